@@ -1,0 +1,1 @@
+//! The robot: a serial kinematic chain loaded from URDF.

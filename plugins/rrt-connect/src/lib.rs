@@ -1,0 +1,1 @@
+//! Native RRT-Connect (Kuffner & LaValle 2000) motion-planner plugin.
