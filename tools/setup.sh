@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# One-time set-up of a fresh Debian machine for metatamp: system packages the
+# optional plugins and the tests need. Safe to re-run. Needs root (or sudo).
+set -euo pipefail
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+
+need_apt=()
+# OMPL for plugins/ompl (the plugin builds without it, as a fallback that says so).
+pkg-config --exists ompl 2>/dev/null || need_apt+=(libompl-dev)
+command -v pkg-config >/dev/null || need_apt+=(pkg-config)
+command -v g++ >/dev/null || need_apt+=(g++)
+
+if [ ${#need_apt[@]} -gt 0 ]; then
+  echo "setup: installing ${need_apt[*]}"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_apt[@]}" >/dev/null
+fi
+echo "setup: done (OMPL $(pkg-config --modversion ompl 2>/dev/null || echo 'not found'))"
