@@ -1,0 +1,363 @@
+// tabletop.rhai — the paper's domain (Chitnis et al. 2019, "Experiments").
+//
+// A KUKA iiwa moves every object from the START table to the GOAL table.
+// Four operators, each with the object as its discrete argument and a target
+// end-effector pose as its continuous parameters θ = [x, y, z, yaw, pitch]:
+//   moveToGrasp(?o)  move the empty gripper to a grasp pose of ?o
+//   grasp(?o)        close the gripper on ?o and lift it to θ
+//   moveToPlace(?o)  carry ?o to a pose above the goal table
+//   place(?o)        lower ?o to θ onto the goal table and release it
+// Pose convention (native `pose_from_theta`): the tool's approach axis is
+// (cos yaw cos pitch, sin yaw cos pitch, -sin pitch): pitch 0 approaches
+// horizontally, pitch π/2 straight down; the fingers close horizontally,
+// perpendicular to the approach's yaw.
+//
+// The paper's difficulties are all here:
+// - grasps depend on geometry: cylinders only from the side (pitch ≈ 0, between
+//   25% and 80% of their height), bowls and vases only from above on their lip
+//   (pitch ≈ π/2, fingers radial across the wall);
+// - poses must agree with each other: where the object lands depends on where
+//   it was grasped (the place pose is the object's target pose composed with the
+//   grasp offset), and the lift pose must follow the grasp pose;
+// - placing the first objects at the front of the goal table (nearest the robot)
+//   blocks reaching the back: the hand-crafted place specializers do exactly that.
+//
+// Tasks: 6 training tasks and 3 evaluation tasks over the three object types
+// (see `task(...)` at the bottom); each task is a distribution over initial
+// arrangements of N objects on the start table.
+
+domain("tabletop");
+
+object_type("table");
+object_type("object");
+constant("start", "table");
+constant("goal", "table");
+
+// ---------------------------------------------------------------- predicates
+// predicate(name, [argument types], loss function or "") — the loss is
+// L_p(state, args, θ) ≥ 0, zero exactly when the fluent holds.
+predicate("OnTable", ["object", "table"], "loss_on_table");
+predicate("HandEmpty", [], "");
+predicate("Holding", ["object"], "loss_holding");
+predicate("AtGrasp", ["object"], "loss_at_grasp");
+predicate("AtPlace", ["object"], "loss_at_place");
+// Infeasibility fluent (Srivastava et al.): added to the initial state when a
+// motion failure is caused by ?b while manipulating ?o. Never a goal, no loss.
+predicate("Obstructs", ["object", "object"], "");
+
+// ---------------------------------------------------------------- operators
+let pose_lower = [-0.2, -1.2, -0.1, -3.1416, -0.2];
+let pose_upper = [1.2, 1.2, 0.8, 3.1416, 1.7708];
+
+operator("moveToGrasp", #{
+    args: ["?o: object"],
+    params: #{ names: ["x", "y", "z", "yaw", "pitch"], lower: pose_lower, upper: pose_upper },
+    pre: ["HandEmpty()", "OnTable(?o, start)", "forall ?b: object. not Obstructs(?b, ?o)"],
+    add: ["AtGrasp(?o)"],
+    del: [],
+    apply: "apply_move",
+    motion: true,
+    specializers: ["grasp_front", "grasp_left", "grasp_right"],
+    sampler: "sample_grasp",
+});
+
+operator("grasp", #{
+    args: ["?o: object"],
+    params: #{ names: ["x", "y", "z", "yaw", "pitch"], lower: pose_lower, upper: pose_upper },
+    pre: ["HandEmpty()", "AtGrasp(?o)", "OnTable(?o, start)"],
+    add: ["Holding(?o)"],
+    del: ["HandEmpty()", "AtGrasp(?o)", "OnTable(?o, start)"],
+    apply: "apply_grasp",
+    motion: true,
+    specializers: ["lift_short", "lift_medium", "lift_high"],
+    sampler: "sample_lift",
+});
+
+operator("moveToPlace", #{
+    args: ["?o: object"],
+    params: #{ names: ["x", "y", "z", "yaw", "pitch"], lower: pose_lower, upper: pose_upper },
+    pre: ["Holding(?o)"],
+    add: ["AtPlace(?o)"],
+    del: [],
+    apply: "apply_move",
+    motion: true,
+    specializers: ["above_goal_front", "above_goal_middle", "above_goal_back"],
+    sampler: "sample_above_goal",
+});
+
+operator("place", #{
+    args: ["?o: object"],
+    params: #{ names: ["x", "y", "z", "yaw", "pitch"], lower: pose_lower, upper: pose_upper },
+    pre: ["Holding(?o)", "AtPlace(?o)"],
+    add: ["OnTable(?o, goal)", "HandEmpty()"],
+    del: ["Holding(?o)", "AtPlace(?o)"],
+    apply: "apply_place",
+    motion: true,
+    specializers: ["lower_onto_table"],
+    sampler: "sample_lower",
+});
+
+// ---------------------------------------------------------------- constants
+const LIFT_MIN = 0.06;        // a lift must raise the object by 6..20 cm
+const LIFT_MAX = 0.20;
+const PLACE_HOVER_MIN = 0.02; // moveToPlace hovers the object 2..8 cm above the table
+const PLACE_HOVER_MAX = 0.08;
+const EDGE_MARGIN = 0.03;     // placed objects keep 3 cm from the table edge
+const CLEARANCE = 0.02;       // and 2 cm from each other
+const PI = 3.14159265358979;
+
+// ---------------------------------------------------------------- world changes
+// apply(world, args, θ) -> true if the step is kinematically possible. The
+// engine motion-plans from the previous configuration to the new one natively.
+fn apply_move(w, args, th) {
+    w.move_to(th)
+}
+
+fn apply_grasp(w, args, th) {
+    let o = args[0];
+    if !w.grasp_legal(o) { return false; }
+    w.attach(o);
+    w.move_to(th)
+}
+
+fn apply_place(w, args, th) {
+    if !w.move_to(th) { return false; }
+    w.release()
+}
+
+// ---------------------------------------------------------------- predicate losses
+// Written on dual numbers: th[i] carries dθ/dθ_i, so the engine gets exact
+// gradients. `s` is the resulting world state (read-only, plain floats).
+
+// Grasp legality as a smooth loss; zero exactly when `grasp_legal` holds.
+fn loss_at_grasp(s, args, th) {
+    let o = args[0];
+    let p = s.object_pos(o);
+    let d = s.object_dims(o);
+    if s.object_kind(o) == "cylinder" {
+        // side grasp: grasp point on the axis, between 25% and 80% of the height
+        let off = dist2(th[0] - p[0], th[1] - p[1]);
+        let z = th[2] - p[2];
+        sq(hinge(off - 0.01)) + sq(hinge(0.25 * d.height - z)) + sq(hinge(z - 0.8 * d.height))
+            + sq(hinge(abs(th[4]) - 0.1))
+    } else {
+        // top grasp on the lip: grasp point on the rim circle, fingers radial
+        let r = s.lip_radius(o);
+        let off = dist2(th[0] - p[0], th[1] - p[1]);
+        let z = th[2] - (p[2] + s.lip_height(o));
+        let along = atan2(th[1] - p[1], th[0] - p[0]);
+        // fingers close along (-sin yaw, cos yaw); radial means yaw = along ± π/2
+        let mis = abs(cos(th[3] - along));
+        sq(hinge(abs(off - r) - 0.01)) + sq(hinge(abs(z) - 0.015)) + sq(hinge(abs(th[4] - PI / 2.0) - 0.1))
+            + sq(hinge(mis - 0.1))
+    }
+}
+
+// After grasp: the lift pose keeps the grasp orientation and position in x/y,
+// and raises the hand by LIFT_MIN..LIFT_MAX.
+fn loss_holding(s, args, th) {
+    let g = s.grasp_pose(args[0]); // the ee pose θ at which ?o was grasped
+    let dz = th[2] - g[2];
+    sq(hinge(abs(th[0] - g[0]) - 0.01)) + sq(hinge(abs(th[1] - g[1]) - 0.01))
+        + sq(hinge(LIFT_MIN - dz)) + sq(hinge(dz - LIFT_MAX))
+        + sq(hinge(abs(angle_diff(th[3], g[3])) - 0.05)) + sq(hinge(abs(th[4] - g[4]) - 0.05))
+}
+
+// Above the goal table: the held object (θ composed with the grasp offset)
+// hovers above the table, inside its edges, clear of placed objects.
+fn loss_at_place(s, args, th) {
+    let o = args[0];
+    let q = held_object_pos(s, o, th);
+    let t = s.table("goal");
+    let rad = s.object_radius(o);
+    let h = q[2] - t.z;
+    placement_loss(s, o, q, rad, t) + sq(hinge(PLACE_HOVER_MIN - h)) + sq(hinge(h - PLACE_HOVER_MAX))
+}
+
+// On the goal table: the object rests on it (bottom within 1.5 cm above the
+// top), inside its edges, clear of other objects.
+fn loss_on_table(s, args, th) {
+    let o = args[0];
+    let t = s.table(args[1]);
+    let q = if s.held() == o { held_object_pos(s, o, th) } else { lift3(s.object_pos(o)) };
+    let rad = s.object_radius(o);
+    let h = q[2] - t.z;
+    placement_loss(s, o, q, rad, t) + sq(hinge(abs(h - 0.0075) - 0.0075))
+}
+
+fn placement_loss(s, o, q, rad, t) {
+    let m = EDGE_MARGIN + rad;
+    let loss = sq(hinge(t.x - t.hx + m - q[0])) + sq(hinge(q[0] - (t.x + t.hx - m)))
+        + sq(hinge(t.y - t.hy + m - q[1])) + sq(hinge(q[1] - (t.y + t.hy - m)));
+    for other in s.objects_on("goal") {
+        if other != o {
+            let p = s.object_pos(other);
+            let need = rad + s.object_radius(other) + CLEARANCE;
+            loss += sq(hinge(need - dist2(q[0] - p[0], q[1] - p[1])));
+        }
+    }
+    loss
+}
+
+// Position of the held object's bottom centre if the hand were at pose θ.
+fn held_object_pos(s, o, th) {
+    tool_point(th, s.held_offset())
+}
+
+fn sq(x) { x * x }
+fn dist2(dx, dy) { sqrt(dx * dx + dy * dy + 1e-12) }
+fn lift3(p) { [dual(p[0]), dual(p[1]), dual(p[2])] }
+fn angle_diff(a, b) { atan2(sin(a - b), cos(a - b)) }
+
+// ---------------------------------------------------------------- hand-crafted specializers
+// σ(state, args, step) -> θ. Task-agnostic, as in the paper: they know the
+// grasp rules but not the task's geometry or the arrangement.
+fn grasp_front(s, args, step) { grasp_from(s, args[0], 0.0) }
+fn grasp_left(s, args, step) { grasp_from(s, args[0], 0.9) }
+fn grasp_right(s, args, step) { grasp_from(s, args[0], -0.9) }
+
+// Approach from the robot's side, rotated by `turn` radians about the object.
+fn grasp_from(s, o, turn) {
+    let p = s.object_pos(o);
+    let d = s.object_dims(o);
+    let toward = atan2(p[1], p[0]) + turn; // direction from the robot to the object
+    if s.object_kind(o) == "cylinder" {
+        [p[0], p[1], p[2] + 0.5 * d.height, toward, 0.0]
+    } else {
+        // the near point of the lip, fingers radial
+        let r = s.lip_radius(o);
+        let a = toward + PI;
+        [p[0] + r * cos(a), p[1] + r * sin(a), p[2] + s.lip_height(o), a + PI / 2.0, PI / 2.0]
+    }
+}
+
+fn lift_short(s, args, step) { lift_by(s, 0.08) }
+fn lift_medium(s, args, step) { lift_by(s, 0.12) }
+fn lift_high(s, args, step) { lift_by(s, 0.18) }
+fn lift_by(s, dz) {
+    let e = s.ee_theta();
+    [e[0], e[1], e[2] + dz, e[3], e[4]]
+}
+
+fn above_goal_front(s, args, step) { above_goal_at(s, args[0], 0.25) }
+fn above_goal_middle(s, args, step) { above_goal_at(s, args[0], 0.5) }
+fn above_goal_back(s, args, step) { above_goal_at(s, args[0], 0.75) }
+
+// Puts the object's centre at fraction `f` of the goal table's depth (front =
+// nearest the robot), on the table's centre line, 5 cm above it, keeping the
+// hand's orientation.
+fn above_goal_at(s, o, f) {
+    let t = s.table("goal");
+    let e = s.ee_theta();
+    let target = [t.x - t.hx + 2.0 * t.hx * f, t.y, t.z + 0.05];
+    hand_for_object_at(s, e, target)
+}
+
+fn lower_onto_table(s, args, step) {
+    let e = s.ee_theta();
+    let q = s.held_object_pos_now();
+    let t = s.table("goal");
+    [e[0], e[1], e[2] - (q[2] - t.z) + 0.004, e[3], e[4]]
+}
+
+// The hand pose (same yaw/pitch as `e`) that puts the held object's bottom
+// centre at `target`.
+fn hand_for_object_at(s, e, target) {
+    let now = s.held_object_pos_now();
+    [e[0] + target[0] - now[0], e[1] + target[1] - now[1], e[2] + target[2] - now[2], e[3], e[4]]
+}
+
+// ---------------------------------------------------------------- random conditional samplers
+// Sample only poses that satisfy the operators' kinematic constraints (the
+// paper's conditional random sampler): legal grasps, lifts, poses above the table.
+fn sample_grasp(s, args, rng) {
+    let o = args[0];
+    let p = s.object_pos(o);
+    let d = s.object_dims(o);
+    let yaw = rng.uniform(-PI, PI);
+    if s.object_kind(o) == "cylinder" {
+        [p[0], p[1], p[2] + rng.uniform(0.25, 0.8) * d.height, yaw, 0.0]
+    } else {
+        let r = s.lip_radius(o);
+        [p[0] + r * cos(yaw), p[1] + r * sin(yaw), p[2] + s.lip_height(o), yaw + PI / 2.0, PI / 2.0]
+    }
+}
+
+fn sample_lift(s, args, rng) { lift_by(s, rng.uniform(LIFT_MIN, LIFT_MAX)) }
+
+fn sample_above_goal(s, args, rng) {
+    let t = s.table("goal");
+    let e = s.ee_theta();
+    let target = [rng.uniform(t.x - t.hx, t.x + t.hx), rng.uniform(t.y - t.hy, t.y + t.hy),
+                  t.z + rng.uniform(PLACE_HOVER_MIN, PLACE_HOVER_MAX)];
+    hand_for_object_at(s, e, target)
+}
+
+fn sample_lower(s, args, rng) { lower_onto_table(s, args, 0) }
+
+// ---------------------------------------------------------------- learned specializers' input
+// features(state, args, step) -> array of floats (the paper: end-effector
+// pose, each object's position and geometry, robot base position, id of the
+// held object), plus the operator's object argument.
+fn features(s, args, step) {
+    let f = s.ee_theta();
+    f += s.base_position();
+    f += s.object_features(args[0]);      // the argument object first
+    for o in s.objects() { f += s.object_features(o); }
+    f += [s.held_index() * 1.0];
+    f
+}
+
+// ---------------------------------------------------------------- tasks
+// task(name, split, spec). Object sizes are drawn per problem within the
+// task's ranges; arrangements are random on the start table.
+task("train_cyl_thin",   "train", #{ kinds: ["cylinder"], radius: [0.025, 0.032], height: [0.14, 0.20] });
+task("train_cyl_wide",   "train", #{ kinds: ["cylinder"], radius: [0.036, 0.045], height: [0.08, 0.12] });
+task("train_bowl_small", "train", #{ kinds: ["bowl"], radius: [0.05, 0.065], height: [0.04, 0.06] });
+task("train_vase_tall",  "train", #{ kinds: ["vase"], radius: [0.04, 0.05], height: [0.16, 0.22] });
+task("train_mix_cb",     "train", #{ kinds: ["cylinder", "bowl"], radius: [0.03, 0.05], height: [0.05, 0.14] });
+task("train_mix_bv",     "train", #{ kinds: ["bowl", "vase"], radius: [0.045, 0.06], height: [0.05, 0.18] });
+task("eval_cyl_mid",     "eval",  #{ kinds: ["cylinder"], radius: [0.03, 0.038], height: [0.11, 0.16] });
+task("eval_bowl_large",  "eval",  #{ kinds: ["bowl"], radius: [0.065, 0.08], height: [0.05, 0.07] });
+task("eval_mix_all",     "eval",  #{ kinds: ["cylinder", "bowl", "vase"], radius: [0.035, 0.055], height: [0.06, 0.18] });
+
+// initial_state(task spec, number of objects, rng) -> array of objects
+// #{ name, kind, radius, height, x, y } on the start table (the engine checks
+// that they do not overlap and retries otherwise).
+fn initial_state(spec, n, rng, s) {
+    let t = s.table("start");
+    let objs = [];
+    for i in 0..n {
+        let kind = spec.kinds[rng.index(spec.kinds.len())];
+        let r = rng.uniform(spec.radius[0], spec.radius[1]);
+        let h = if kind == "bowl" { rng.uniform(0.04, 0.07) } else { rng.uniform(spec.height[0], spec.height[1]) };
+        let placed = false;
+        let x = 0.0; let y = 0.0;
+        for attempt in 0..200 {
+            x = rng.uniform(t.x - t.hx + r + 0.03, t.x + t.hx - r - 0.03);
+            y = rng.uniform(t.y - t.hy + r + 0.03, t.y + t.hy - r - 0.03);
+            let ok = true;
+            for p in objs {
+                if dist2(p.x - x, p.y - y) < p.radius + r + 0.05 { ok = false; }
+            }
+            if ok { placed = true; break; }
+        }
+        if !placed { throw "could not arrange " + n + " objects on the start table"; }
+        objs.push(#{ name: kind + "_" + i, kind: kind, radius: r, height: h, x: x, y: y });
+    }
+    objs
+}
+
+// Initial facts and goal: everything starts on the start table, hand empty;
+// the goal is everything on the goal table.
+fn initial_facts(objs) {
+    let f = ["HandEmpty()"];
+    for o in objs { f.push("OnTable(" + o.name + ", start)"); }
+    f
+}
+
+fn goal_facts(objs) {
+    let g = [];
+    for o in objs { g.push("OnTable(" + o.name + ", goal)"); }
+    g
+}
