@@ -28,6 +28,13 @@ pub trait SpaceInformation {
     /// `a` is assumed valid already (as in OMPL's `DiscreteMotionValidator`).
     fn check_motion(&mut self, a: &[f64], b: &[f64]) -> bool;
 
+    /// True once a callback into the core has failed (a caught panic): the
+    /// planner should stop and return. Only the plugin-side [`FfiSpace`] can
+    /// fail this way; a native space never does.
+    fn aborted(&self) -> bool {
+        false
+    }
+
     fn distance(&self, a: &[f64], b: &[f64]) -> f64 {
         distance(a, b)
     }
@@ -451,6 +458,9 @@ impl SpaceInformation for FfiSpace<'_> {
     }
     fn resolution(&self) -> f64 {
         self.si.resolution
+    }
+    fn aborted(&self) -> bool {
+        self.callback_failed
     }
     fn is_valid(&mut self, q: &[f64]) -> bool {
         if self.callback_failed {
