@@ -1,1 +1,530 @@
-//! (in progress)
+//! The tabletop scene of the paper: a KUKA iiwa between a START table and a
+//! GOAL table, and objects of three kinds (cylinders, bowls, vases) that must
+//! all be moved from one table to the other.
+//!
+//! Why the split between [`Scene`] and [`WorldState`]: the scene is what does
+//! not change during a task (robot, tables, the objects' shapes); the state is
+//! what planning changes (the arm configuration, where each object is, what is
+//! held). Collision checkers are built once per scene and re-posed per state.
+//!
+//! Object frames: origin at the centre of the object's bottom face, +Z up, so
+//! an object standing on a table has its pose's translation on the table top.
+//!
+//! Grasp geometry (used by the grasp-legality test): cylinders are grasped
+//! from the side ([`ObjectKind::side_grasp_height_range`]); bowls and vases
+//! from above, on their lip: the fingers straddle the rim wall, one inside the
+//! mouth and one outside ([`ObjectKind::lip_radius`],
+//! [`ObjectKind::lip_thickness`], [`ObjectKind::lip_height`],
+//! [`ObjectKind::mouth_depth`]). Bowls and vases are therefore hollow
+//! compounds of convex pieces.
+
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::{Iso3, Pt3, Shape, Vec3};
+use crate::robot::Robot;
+
+/// Number of convex wall pieces around a bowl's or vase's rim. 16 keeps the
+/// polygonal rim within 2% of the circle's radius while keeping checks cheap.
+pub const RIM_SEGMENTS: usize = 16;
+
+/// Height of both table tops (m). The robot's base stands at z = 0, on a
+/// pedestal level with the tables, so the arm reaches the table tops both from
+/// above and from the side.
+pub const TABLE_TOP_Z: f64 = 0.0;
+/// Thickness of the table body below its top (m): tables are solid blocks
+/// reaching down to the floor, so no plan can pass under a table.
+pub const TABLE_HEIGHT: f64 = 0.7;
+/// Half extents (x, y) of each table top (m).
+pub const TABLE_HALF_EXTENTS: [f64; 2] = [0.2, 0.25];
+/// Centre (x, y) of the START table top (m), right of the robot.
+/// Its nearest point is 0.35 m from the base; its farthest ~0.95 m.
+pub const START_TABLE_CENTER: [f64; 2] = [0.55, -0.45];
+/// Centre (x, y) of the GOAL table top (m), left of the robot, mirroring the
+/// start table. Objects placed near the FRONT of the goal table (the corner
+/// nearest the robot base, small x and small |y|) block the arm's way to the
+/// back of the table: place order matters, as in the paper.
+pub const GOAL_TABLE_CENTER: [f64; 2] = [0.55, 0.45];
+/// Index of the start table in [`Scene::tables`] for [`Scene::tabletop`].
+pub const START_TABLE: usize = 0;
+/// Index of the goal table in [`Scene::tables`] for [`Scene::tabletop`].
+pub const GOAL_TABLE: usize = 1;
+
+/// A scene description that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SceneError {
+    #[error("object `{object}`: {reason}")]
+    BadObject { object: String, reason: String },
+    #[error("table `{table}`: {reason}")]
+    BadTable { table: String, reason: String },
+    #[error("world state: {reason}")]
+    BadState { reason: String },
+}
+
+/// The three object kinds of the paper, with their sizes as parameters (m).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ObjectKind {
+    /// A solid upright cylinder. Grasped from the side.
+    Cylinder { radius: f64, height: f64 },
+    /// An open bowl: a base disc of `thickness` and a vertical wall of radial
+    /// `thickness` whose outer radius is `radius`. Grasped from above, on the rim.
+    Bowl { radius: f64, height: f64, thickness: f64 },
+    /// A vase: a solid cylindrical body, then a hollow narrower neck (outer
+    /// radius `neck_radius`, wall `thickness`), topped by a hollow lip flange
+    /// (outer radius `lip_radius` ≥ `neck_radius`, height `lip_height`) whose
+    /// opening is the neck's. Grasped from above, on the lip.
+    Vase {
+        body_radius: f64,
+        body_height: f64,
+        neck_radius: f64,
+        neck_height: f64,
+        lip_radius: f64,
+        lip_height: f64,
+        thickness: f64,
+    },
+}
+
+/// Area of a regular `n`-gon with circumradius `r`.
+fn polygon_area(r: f64, n: usize) -> f64 {
+    0.5 * n as f64 * r * r * (2.0 * PI / n as f64).sin()
+}
+
+/// Vertex `i` of the regular rim polygon with circumradius `r` at height `z`.
+fn rim_vertex(r: f64, i: usize, z: f64) -> Pt3 {
+    let a = 2.0 * PI * i as f64 / RIM_SEGMENTS as f64;
+    Pt3::new(r * a.cos(), r * a.sin(), z)
+}
+
+/// A hollow ring between circumradii `r_in < r_out`, from `z0` to `z1`, as
+/// [`RIM_SEGMENTS`] convex prisms that tile it exactly (no gaps, no overlap).
+fn ring(r_in: f64, r_out: f64, z0: f64, z1: f64, out: &mut Vec<(Iso3, Shape)>) {
+    for i in 0..RIM_SEGMENTS {
+        let mut points = Vec::with_capacity(8);
+        for k in [i, i + 1] {
+            for r in [r_in, r_out] {
+                for z in [z0, z1] {
+                    points.push(rim_vertex(r, k, z));
+                }
+            }
+        }
+        out.push((Iso3::identity(), Shape::ConvexHull { points }));
+    }
+}
+
+/// A solid cylinder of `radius` from `z0` to `z1` in the object frame.
+fn upright_cylinder(radius: f64, z0: f64, z1: f64) -> (Iso3, Shape) {
+    (
+        Iso3::translation(0.0, 0.0, 0.5 * (z0 + z1)),
+        Shape::Cylinder { radius, half_height: 0.5 * (z1 - z0) },
+    )
+}
+
+impl ObjectKind {
+    /// A short name of the kind ("cylinder", "bowl", "vase").
+    pub fn kind_name(&self) -> &'static str {
+        match self {
+            Self::Cylinder { .. } => "cylinder",
+            Self::Bowl { .. } => "bowl",
+            Self::Vase { .. } => "vase",
+        }
+    }
+
+    /// Checks that every size is positive and finite and the parts fit
+    /// together (a wall thinner than the radius, a neck narrower than the body).
+    pub fn validate(&self, name: &str) -> Result<(), SceneError> {
+        let bad = |reason: String| SceneError::BadObject { object: name.to_string(), reason };
+        let positive = |field: &str, v: f64| {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(bad(format!("{field} must be positive and finite, got {v}"))) }
+        };
+        match *self {
+            Self::Cylinder { radius, height } => {
+                positive("radius", radius)?;
+                positive("height", height)
+            }
+            Self::Bowl { radius, height, thickness } => {
+                positive("radius", radius)?;
+                positive("height", height)?;
+                positive("thickness", thickness)?;
+                if thickness >= radius {
+                    return Err(bad(format!("thickness {thickness} must be less than radius {radius}")));
+                }
+                if thickness >= height {
+                    return Err(bad(format!("thickness {thickness} must be less than height {height}")));
+                }
+                Ok(())
+            }
+            Self::Vase { body_radius, body_height, neck_radius, neck_height, lip_radius, lip_height, thickness } => {
+                for (f, v) in [
+                    ("body_radius", body_radius),
+                    ("body_height", body_height),
+                    ("neck_radius", neck_radius),
+                    ("neck_height", neck_height),
+                    ("lip_radius", lip_radius),
+                    ("lip_height", lip_height),
+                    ("thickness", thickness),
+                ] {
+                    positive(f, v)?;
+                }
+                if neck_radius > body_radius {
+                    return Err(bad(format!("neck_radius {neck_radius} must not exceed body_radius {body_radius}")));
+                }
+                if lip_radius < neck_radius {
+                    return Err(bad(format!("lip_radius {lip_radius} must be at least neck_radius {neck_radius}")));
+                }
+                if thickness >= neck_radius {
+                    return Err(bad(format!("thickness {thickness} must be less than neck_radius {neck_radius}")));
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// The collision shape in the object frame (origin at the centre of the
+    /// bottom face, +Z up). Cylinders are one [`Shape::Cylinder`]; bowls and
+    /// vases are [`Shape::Compound`]s of convex pieces, hollow inside.
+    pub fn shape(&self) -> Shape {
+        match *self {
+            Self::Cylinder { radius, height } => {
+                Shape::Compound { parts: vec![upright_cylinder(radius, 0.0, height)] }
+            }
+            Self::Bowl { radius, height, thickness } => {
+                let r_in = radius - thickness;
+                let mut parts = Vec::with_capacity(RIM_SEGMENTS + 1);
+                // Base: the inner polygon as a prism, so base and wall tile.
+                let base: Vec<Pt3> = (0..RIM_SEGMENTS)
+                    .flat_map(|i| [rim_vertex(r_in, i, 0.0), rim_vertex(r_in, i, thickness)])
+                    .collect();
+                parts.push((Iso3::identity(), Shape::ConvexHull { points: base }));
+                ring(r_in, radius, 0.0, height, &mut parts);
+                Shape::Compound { parts }
+            }
+            Self::Vase { body_radius, body_height, neck_radius, neck_height, lip_radius, lip_height, thickness } => {
+                let r_open = neck_radius - thickness;
+                let z_neck = body_height + neck_height;
+                let mut parts = Vec::with_capacity(2 * RIM_SEGMENTS + 1);
+                parts.push(upright_cylinder(body_radius, 0.0, body_height));
+                ring(r_open, neck_radius, body_height, z_neck, &mut parts);
+                ring(r_open, lip_radius, z_neck, z_neck + lip_height, &mut parts);
+                Shape::Compound { parts }
+            }
+        }
+    }
+
+    /// Total height above the bottom face.
+    pub fn height(&self) -> f64 {
+        match *self {
+            Self::Cylinder { height, .. } | Self::Bowl { height, .. } => height,
+            Self::Vase { body_height, neck_height, lip_height, .. } => body_height + neck_height + lip_height,
+        }
+    }
+
+    /// Radius of the smallest upright cylinder about the object's Z axis that
+    /// contains it (for placement spacing and table-fit tests).
+    pub fn footprint_radius(&self) -> f64 {
+        match *self {
+            Self::Cylinder { radius, .. } | Self::Bowl { radius, .. } => radius,
+            Self::Vase { body_radius, lip_radius, .. } => body_radius.max(lip_radius),
+        }
+    }
+
+    /// Volume of [`ObjectKind::shape`] (the polygonal rims included), m³.
+    pub fn volume(&self) -> f64 {
+        let n = RIM_SEGMENTS;
+        match *self {
+            Self::Cylinder { radius, height } => PI * radius * radius * height,
+            Self::Bowl { radius, height, thickness } => {
+                let r_in = radius - thickness;
+                polygon_area(r_in, n) * thickness + (polygon_area(radius, n) - polygon_area(r_in, n)) * height
+            }
+            Self::Vase { body_radius, body_height, neck_radius, neck_height, lip_radius, lip_height, thickness } => {
+                let open = polygon_area(neck_radius - thickness, n);
+                PI * body_radius * body_radius * body_height
+                    + (polygon_area(neck_radius, n) - open) * neck_height
+                    + (polygon_area(lip_radius, n) - open) * lip_height
+            }
+        }
+    }
+
+    /// Radius (from the object's axis) of the centre line of the rim wall that
+    /// a top grasp pinches: the finger tips' midpoint should be here. `None`
+    /// for kinds that are not grasped by a lip (cylinders).
+    pub fn lip_radius(&self) -> Option<f64> {
+        match *self {
+            Self::Cylinder { .. } => None,
+            Self::Bowl { radius, thickness, .. } => Some(radius - 0.5 * thickness),
+            Self::Vase { neck_radius, lip_radius, thickness, .. } => {
+                Some(0.5 * (neck_radius - thickness + lip_radius))
+            }
+        }
+    }
+
+    /// Radial width of the rim wall (the fingers must open wider than this).
+    pub fn lip_thickness(&self) -> Option<f64> {
+        match *self {
+            Self::Cylinder { .. } => None,
+            Self::Bowl { thickness, .. } => Some(thickness),
+            Self::Vase { neck_radius, lip_radius, thickness, .. } => Some(lip_radius - neck_radius + thickness),
+        }
+    }
+
+    /// Height of the top of the rim above the bottom face (where a top grasp's
+    /// finger tips close, minus however deep the fingers reach).
+    pub fn lip_height(&self) -> Option<f64> {
+        match self {
+            Self::Cylinder { .. } => None,
+            _ => Some(self.height()),
+        }
+    }
+
+    /// How far below the rim top the inside of the mouth goes before it meets
+    /// the bottom (bowl base, vase body top): the most an inner finger can dip.
+    pub fn mouth_depth(&self) -> Option<f64> {
+        match *self {
+            Self::Cylinder { .. } => None,
+            Self::Bowl { height, thickness, .. } => Some(height - thickness),
+            Self::Vase { neck_height, lip_height, .. } => Some(neck_height + lip_height),
+        }
+    }
+
+    /// Free radius inside the mouth (inscribed in the polygonal inner wall):
+    /// anything narrower can sit inside.
+    pub fn mouth_radius(&self) -> Option<f64> {
+        let c = (PI / RIM_SEGMENTS as f64).cos();
+        match *self {
+            Self::Cylinder { .. } => None,
+            Self::Bowl { radius, thickness, .. } => Some((radius - thickness) * c),
+            Self::Vase { neck_radius, thickness, .. } => Some((neck_radius - thickness) * c),
+        }
+    }
+
+    /// For side grasps (cylinders only): the range of heights above the bottom
+    /// face at which the grasp point (the tool origin) may sit, keeping
+    /// [`SIDE_GRASP_MARGIN`] (or a quarter of the height, if smaller) between
+    /// the grasp point and the top and bottom faces.
+    pub fn side_grasp_height_range(&self) -> Option<(f64, f64)> {
+        match *self {
+            Self::Cylinder { height, .. } => {
+                let m = SIDE_GRASP_MARGIN.min(0.25 * height);
+                Some((m, height - m))
+            }
+            _ => None,
+        }
+    }
+
+    /// For side grasps: the width the fingers must span (the diameter).
+    pub fn side_grasp_width(&self) -> Option<f64> {
+        match *self {
+            Self::Cylinder { radius, .. } => Some(2.0 * radius),
+            _ => None,
+        }
+    }
+}
+
+/// Distance kept between a side grasp point and a cylinder's top or bottom
+/// face (m): about half a finger pad, so the pads stay on the side.
+pub const SIDE_GRASP_MARGIN: f64 = 0.02;
+
+/// A table: a solid box whose top surface is centred at `pose`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Table {
+    pub name: String,
+    /// Pose of the centre of the top surface (+Z up, out of the table).
+    pub pose: Iso3,
+    /// Half extents of the top in its local x and y (m).
+    pub half_extents: [f64; 2],
+    /// Thickness of the box body below the top (m).
+    pub height: f64,
+}
+
+impl Table {
+    /// The box body as (pose of its centre in the table frame, shape).
+    pub fn body(&self) -> (Iso3, Shape) {
+        (
+            Iso3::translation(0.0, 0.0, -0.5 * self.height),
+            Shape::Box { half_extents: Vec3::new(self.half_extents[0], self.half_extents[1], 0.5 * self.height) },
+        )
+    }
+
+    /// World pose of an object standing on this table at local (x, y) of the
+    /// top's centre, turned by `yaw` about +Z.
+    pub fn place(&self, x: f64, y: f64, yaw: f64) -> Iso3 {
+        self.pose * Iso3::new(Vec3::new(x, y, 0.0), Vec3::new(0.0, 0.0, yaw))
+    }
+
+    /// Does a footprint of `radius` centred at the world point `p` lie within
+    /// the top (by its x, y in the table frame)?
+    pub fn contains_footprint(&self, p: &Pt3, radius: f64) -> bool {
+        let local = self.pose.inverse_transform_point(p);
+        local.x.abs() + radius <= self.half_extents[0] && local.y.abs() + radius <= self.half_extents[1]
+    }
+}
+
+/// One object of the scene (its pose lives in [`WorldState`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneObject {
+    pub name: String,
+    pub kind: ObjectKind,
+}
+
+fn default_robot() -> Arc<Robot> {
+    Arc::new(Robot::iiwa14())
+}
+
+/// Robot, tables and objects. Serialising a scene records the tables and
+/// objects only; a deserialised scene gets the bundled iiwa14
+/// ([`Robot::iiwa14`]) as its robot.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Scene {
+    #[serde(skip, default = "default_robot")]
+    pub robot: Arc<Robot>,
+    pub tables: Vec<Table>,
+    pub objects: Vec<SceneObject>,
+}
+
+impl Scene {
+    /// The paper's setting: the bundled iiwa14 at the origin, a START table
+    /// ([`START_TABLE_CENTER`]) and a GOAL table ([`GOAL_TABLE_CENTER`]),
+    /// both tops at [`TABLE_TOP_Z`], with the given objects (poses are in
+    /// the [`WorldState`]; see [`Scene::start_layout`] for a default one).
+    pub fn tabletop(objects: Vec<SceneObject>) -> Scene {
+        Self::tabletop_with_robot(default_robot(), objects)
+    }
+
+    /// [`Scene::tabletop`] with another robot.
+    pub fn tabletop_with_robot(robot: Arc<Robot>, objects: Vec<SceneObject>) -> Scene {
+        let table = |name: &str, c: [f64; 2]| Table {
+            name: name.to_string(),
+            pose: Iso3::translation(c[0], c[1], TABLE_TOP_Z),
+            half_extents: TABLE_HALF_EXTENTS,
+            height: TABLE_HEIGHT,
+        };
+        Scene {
+            robot,
+            tables: vec![table("start", START_TABLE_CENTER), table("goal", GOAL_TABLE_CENTER)],
+            objects,
+        }
+    }
+
+    /// Checks every object's sizes and every table's extents.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        for o in &self.objects {
+            o.kind.validate(&o.name)?;
+        }
+        for t in &self.tables {
+            let ok = t.half_extents.iter().chain([&t.height]).all(|v| v.is_finite() && *v > 0.0);
+            if !ok {
+                return Err(SceneError::BadTable {
+                    table: t.name.clone(),
+                    reason: format!(
+                        "half_extents {:?} and height {} must be positive and finite",
+                        t.half_extents, t.height
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    pub fn table_index(&self, name: &str) -> Option<usize> {
+        self.tables.iter().position(|t| t.name == name)
+    }
+
+    pub fn object_index(&self, name: &str) -> Option<usize> {
+        self.objects.iter().position(|o| o.name == name)
+    }
+
+    /// A default start layout: objects in a grid on the START table (rows
+    /// along x, from the back of the table towards the robot), spaced by the
+    /// largest footprint plus 4 cm; objects that do not fit wrap past the
+    /// table and are reported by [`Table::contains_footprint`].
+    pub fn start_layout(&self) -> Vec<Iso3> {
+        let Some(table) = self.tables.get(START_TABLE) else {
+            return vec![Iso3::identity(); self.objects.len()];
+        };
+        let r = self.objects.iter().map(|o| o.kind.footprint_radius()).fold(0.0, f64::max);
+        let pitch = 2.0 * r + 0.04;
+        let cols = ((2.0 * table.half_extents[1] - 2.0 * r) / pitch).floor().max(0.0) as usize + 1;
+        let x0 = table.half_extents[0] - r;
+        let y0 = -(cols as f64 - 1.0) * pitch / 2.0;
+        (0..self.objects.len())
+            .map(|i| table.place(x0 - (i / cols) as f64 * pitch, y0 + (i % cols) as f64 * pitch, 0.0))
+            .collect()
+    }
+
+    /// The initial state: the robot at home, objects at [`Scene::start_layout`].
+    pub fn initial_state(&self) -> WorldState {
+        WorldState { q: self.robot.home(), object_poses: self.start_layout(), held: None }
+    }
+}
+
+/// An object held in the gripper.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Held {
+    /// Index into [`Scene::objects`].
+    pub object: usize,
+    /// Pose of the object's frame in the tool frame.
+    pub grasp: Iso3,
+}
+
+/// What planning changes: the arm, the object poses, what is held.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorldState {
+    pub q: Vec<f64>,
+    /// World pose of each object, parallel to [`Scene::objects`]. For the held
+    /// object this is stale; use [`WorldState::object_pose`].
+    pub object_poses: Vec<Iso3>,
+    pub held: Option<Held>,
+}
+
+impl WorldState {
+    /// Checks that the state fits the scene (lengths, held index).
+    pub fn validate(&self, scene: &Scene) -> Result<(), SceneError> {
+        let bad = |reason: String| Err(SceneError::BadState { reason });
+        if self.q.len() != scene.robot.dof() {
+            return bad(format!("q has {} values, the robot has {} joints", self.q.len(), scene.robot.dof()));
+        }
+        if self.object_poses.len() != scene.objects.len() {
+            return bad(format!(
+                "{} object poses for {} objects",
+                self.object_poses.len(),
+                scene.objects.len()
+            ));
+        }
+        if let Some(h) = &self.held {
+            if h.object >= scene.objects.len() {
+                return bad(format!("held object index {} out of range ({} objects)", h.object, scene.objects.len()));
+            }
+        }
+        Ok(())
+    }
+
+    /// World pose of the held object at arm configuration `q`:
+    /// `ee_pose(q) * grasp`.
+    pub fn held_pose(&self, robot: &Robot, q: &[f64]) -> Option<Iso3> {
+        self.held.map(|h| robot.ee_pose(q) * h.grasp)
+    }
+
+    /// World pose of object `i` in this state (following the gripper if held).
+    pub fn object_pose(&self, robot: &Robot, i: usize) -> Iso3 {
+        match self.held {
+            Some(h) if h.object == i => robot.ee_pose(&self.q) * h.grasp,
+            _ => self.object_poses[i],
+        }
+    }
+
+    /// Grasps object `i` at the current configuration: records its pose in the
+    /// tool frame, so it moves with the gripper from now on.
+    pub fn grasp(&mut self, robot: &Robot, i: usize) {
+        let grasp = robot.ee_pose(&self.q).inverse() * self.object_poses[i];
+        self.held = Some(Held { object: i, grasp });
+    }
+
+    /// Releases the held object where it is now.
+    pub fn release(&mut self, robot: &Robot) {
+        if let Some(h) = self.held.take() {
+            self.object_poses[h.object] = robot.ee_pose(&self.q) * h.grasp;
+        }
+    }
+}
