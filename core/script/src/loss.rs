@@ -1,0 +1,85 @@
+//! Evaluating a script-written loss with its exact gradient.
+//!
+//! The loss is a script function `fn name(theta, ...)` whose first argument is θ as
+//! an array of [`Dual`]s seeded with the unit tangents; it returns a number or a
+//! `Dual`. A loss is a non-negative finite number by contract, so NaN, ±∞ and
+//! negative values are reported as errors at the function's position instead of
+//! silently steering an optimiser.
+
+use rhai::{AST, CallFnOptions, Dynamic, Engine, FLOAT, FuncArgs, Position, Scope};
+
+use crate::dual::{Dual, seed_duals};
+use crate::ScriptError;
+
+/// θ in front of the caller's arguments, without building an intermediate `Vec`.
+struct WithTheta<A>(Dynamic, A);
+
+impl<A: FuncArgs> FuncArgs for WithTheta<A> {
+    fn parse<ARGS: Extend<Dynamic>>(self, args: &mut ARGS) {
+        args.extend(std::iter::once(self.0));
+        self.1.parse(args);
+    }
+}
+
+/// Position of the body of script function `name` (first overload found).
+fn fn_position(ast: &AST, name: &str) -> Option<Position> {
+    ast.iter_fn_def().find(|f| f.name == name).map(|f| f.body.start_position())
+}
+
+/// Calls script function `fn_name(theta, args...)` in `ast` with θ seeded as duals
+/// and returns the loss value and its gradient (length `theta.len()`).
+///
+/// `args` are passed after θ (a tuple, `Vec<Dynamic>`, or `()`); the AST's top-level
+/// statements are not re-run (constants a loss needs are passed as arguments).
+pub fn eval_loss(
+    engine: &Engine,
+    ast: &AST,
+    fn_name: &str,
+    args: impl FuncArgs,
+    theta: &[f64],
+) -> Result<(f64, Vec<f64>), ScriptError> {
+    let file = ast.source().unwrap_or("<script>");
+    let seeds = seed_duals(theta).map_err(|e| ScriptError::in_file(file, format!("loss `{fn_name}`: {e}")))?;
+    let theta_arr: rhai::Array = seeds.into_iter().map(Dynamic::from).collect();
+
+    let mut scope = Scope::new();
+    let options = CallFnOptions::new().eval_ast(false).rewind_scope(true);
+    let result: Dynamic = engine
+        .call_fn_with_options(options, &mut scope, ast, fn_name, WithTheta(Dynamic::from_array(theta_arr), args))
+        .map_err(|e| ScriptError::from_eval(engine, &e, file))?;
+
+    // Looked up only on failure: the happy path pays nothing for the message.
+    let bad = |what: String| {
+        let pos = fn_position(ast, fn_name).unwrap_or(Position::NONE);
+        ScriptError::at(file, pos, format!("loss `{fn_name}` {what}"))
+    };
+    let (v, grad) = if let Some(d) = result.read_lock::<Dual>() {
+        // A dual built only from constants has n = 0: its missing slots are zeros.
+        let mut g = vec![0.0; theta.len()];
+        let k = d.grad().len().min(theta.len());
+        g[..k].copy_from_slice(&d.grad()[..k]);
+        (d.v, g)
+    } else if let Ok(f) = result.as_float() {
+        (f, vec![0.0; theta.len()])
+    } else if let Ok(i) = result.as_int() {
+        (i as FLOAT, vec![0.0; theta.len()])
+    } else {
+        return Err(bad(format!("must return a number or a Dual, but returned {}", result.type_name())));
+    };
+    if v.is_nan() {
+        return Err(bad("returned NaN".into()));
+    }
+    if v.is_infinite() {
+        return Err(bad(format!("returned {v}")));
+    }
+    if v < 0.0 {
+        return Err(bad(format!("returned {v}, but losses must be ≥ 0 (square it or use relu/hinge)")));
+    }
+    if let Some(i) = grad.iter().position(|g| !g.is_finite()) {
+        return Err(bad(format!(
+            "has a non-finite gradient (∂/∂θ[{i}] = {}) at value {v}",
+            grad[i]
+        )));
+    }
+    Ok((v, grad))
+}
