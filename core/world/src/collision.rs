@@ -1,1 +1,632 @@
-//! (in progress)
+//! Collision checking and signed distance over a [`Scene`].
+//!
+//! Why this shape: motion planning calls [`CollisionChecker::is_valid`]
+//! hundreds of thousands of times, so everything that can be done once is
+//! done in [`CollisionChecker::new`]: every shape becomes parry geometry,
+//! compounds are flattened into convex pieces ("colliders"), each with a local
+//! bounding box, and the list of body pairs to test is fixed. A query then only
+//! re-poses the colliders (forward kinematics) and runs a two-level AABB broad
+//! phase (body, then piece) before the narrow phase; it does not allocate.
+//!
+//! Narrow phase: sphere and capsule pairs (all arm links of the bundled iiwa)
+//! use the exact segment–segment distance minus the radii; other pairs use
+//! parry's f64 GJK. Every piece is a support-map shape (checked at build
+//! time), so no query can meet an unsupported pair.
+//!
+//! What is tested against what (and why):
+//! - arm link vs arm link, except [`Robot::adjacent_pairs`] (links that meet
+//!   at a joint or touch by design);
+//! - arm link vs every table and every object not held;
+//! - the held object vs every table, every other object and every arm link
+//!   except the gripper (the links on the tool's rigid body: palm, fingers,
+//!   flange), whose contact with it is what holding means. Resting contact is
+//!   expected when an object is picked up from (or set down on) a table or out
+//!   of a bowl, so held-object contacts count only when deeper than
+//!   [`CollisionChecker::contact_tolerance`];
+//! - objects vs tables and objects vs objects are never tested: they rest on
+//!   each other and nothing moves them but the gripper.
+
+use std::ops::Range;
+use std::sync::Arc;
+
+use parry3d_f64::math::Pose;
+use parry3d_f64::shape::SharedShape;
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::parry::{
+    GeometryError, flatten_convex, from_vector, segment_segment_distance, signed_distance, to_pose,
+};
+use crate::geometry::{Iso3, Shape, Vec3};
+use crate::robot::Robot;
+use crate::scene::{Scene, WorldState};
+
+/// Default for [`CollisionChecker::contact_tolerance`]: how deep (m) the held
+/// object may sink into a table or another object before it counts as a
+/// collision. 1 mm absorbs IK and round-off error at pick and place.
+pub const DEFAULT_CONTACT_TOLERANCE: f64 = 1e-3;
+
+/// A body of the scene, as collision results name it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum BodyId {
+    /// Index into [`Robot::links`].
+    Link(usize),
+    /// Index into [`Scene::tables`].
+    Table(usize),
+    /// Index into [`Scene::objects`], while not held.
+    Object(usize),
+    /// Index into [`Scene::objects`] of the object in the gripper.
+    Held(usize),
+}
+
+/// Two bodies in collision at a configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Collision {
+    pub a: BodyId,
+    pub b: BodyId,
+    /// Penetration depth (m), ≥ 0.
+    pub depth: f64,
+}
+
+/// Why a configuration is invalid.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Invalidity {
+    /// `q` has the wrong number of joints.
+    WrongDimension { expected: usize, got: usize },
+    /// Joint `joint` is at `value`, outside `[lower, upper]` (or not a number).
+    JointLimit { joint: usize, value: f64, lower: f64, upper: f64 },
+    Collision(Collision),
+}
+
+/// Narrow-phase fast path of a piece, in its own frame.
+#[derive(Debug, Clone, Copy)]
+enum Core {
+    /// Points within `radius` of the segment `a→b` (a sphere when `a == b`).
+    Swept { a: Vec3, b: Vec3, radius: f64 },
+    /// Anything else: ask parry.
+    General,
+}
+
+/// One convex piece of a body.
+struct Collider {
+    /// Index into `CollisionChecker::bodies`.
+    body: usize,
+    /// Pose of the piece in its body's frame.
+    local: Iso3,
+    shape: SharedShape,
+    core: Core,
+    /// Local bounding box of the piece in its own frame: centre, half extents.
+    aabb_center: Vec3,
+    aabb_half: Vec3,
+    // Updated per query:
+    world: Iso3,
+    world_p: Pose,
+    min: Vec3,
+    max: Vec3,
+    seg: (Vec3, Vec3),
+}
+
+impl Collider {
+    fn place(&mut self, body_pose: &Iso3) {
+        self.world = body_pose * self.local;
+        self.world_p = to_pose(&self.world);
+        let rot = self.world.rotation.to_rotation_matrix();
+        let c = self.world * nalgebra::Point3::from(self.aabb_center);
+        let h = rot.matrix().abs() * self.aabb_half;
+        self.min = c.coords - h;
+        self.max = c.coords + h;
+        if let Core::Swept { a, b, .. } = self.core {
+            self.seg = (
+                (self.world * nalgebra::Point3::from(a)).coords,
+                (self.world * nalgebra::Point3::from(b)).coords,
+            );
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum BodyKind {
+    Link,
+    Table,
+    Object,
+}
+
+struct Body {
+    kind: BodyKind,
+    /// Index within its kind.
+    index: usize,
+    name: String,
+    colliders: Range<usize>,
+    min: Vec3,
+    max: Vec3,
+}
+
+#[inline]
+fn overlap(amin: &Vec3, amax: &Vec3, bmin: &Vec3, bmax: &Vec3) -> bool {
+    amin.x <= bmax.x && bmin.x <= amax.x && amin.y <= bmax.y && bmin.y <= amax.y && amin.z <= bmax.z && bmin.z <= amax.z
+}
+
+/// Lower bound on the distance between two boxes (0 when they overlap).
+#[inline]
+fn box_gap(amin: &Vec3, amax: &Vec3, bmin: &Vec3, bmax: &Vec3) -> f64 {
+    let g = |i: usize| (amin[i] - bmax[i]).max(bmin[i] - amax[i]).max(0.0);
+    (g(0).powi(2) + g(1).powi(2) + g(2).powi(2)).sqrt()
+}
+
+/// Collision checker for one scene; see the module documentation.
+pub struct CollisionChecker {
+    robot: Arc<Robot>,
+    colliders: Vec<Collider>,
+    /// Links first (index = link index), then tables, then objects.
+    bodies: Vec<Body>,
+    n_links: usize,
+    first_table: usize,
+    first_object: usize,
+    /// Pairs of link bodies to test against each other.
+    self_pairs: Vec<(usize, usize)>,
+    /// Parallel to links: on the tool's rigid body (excluded vs the held object).
+    gripper: Vec<bool>,
+    /// Pose of the tool frame in the ee link's frame (fixed: same rigid body).
+    tool_in_ee: Iso3,
+    /// The held object's body index and its pose in the ee link's frame.
+    held: Option<(usize, Iso3)>,
+    link_poses: Vec<Iso3>,
+    /// The configuration the link colliders are posed at (to skip re-posing).
+    posed_q: Vec<f64>,
+    posed_valid: bool,
+    checks: u64,
+    /// See [`DEFAULT_CONTACT_TOLERANCE`].
+    pub contact_tolerance: f64,
+}
+
+/// Adds the convex pieces of `shapes` (each at a pose in the body frame) as
+/// colliders of body `body`; returns their range.
+fn add_colliders(
+    colliders: &mut Vec<Collider>,
+    body: usize,
+    shapes: &[(Iso3, Shape)],
+    scratch: &mut Vec<(Iso3, SharedShape)>,
+) -> Result<Range<usize>, GeometryError> {
+    let start = colliders.len();
+    scratch.clear();
+    for (pose, shape) in shapes {
+        flatten_convex(shape, pose, scratch)?;
+    }
+    for (local, shape) in scratch.drain(..) {
+        if shape.as_support_map().is_none() {
+            return Err(GeometryError::Unsupported { a: "non-convex piece", b: "collision checker" });
+        }
+        let core = if let Some(ball) = shape.as_ball() {
+            Core::Swept { a: Vec3::zeros(), b: Vec3::zeros(), radius: ball.radius }
+        } else if let Some(c) = shape.as_capsule() {
+            Core::Swept { a: from_vector(c.segment.a), b: from_vector(c.segment.b), radius: c.radius }
+        } else {
+            Core::General
+        };
+        let aabb = shape.compute_local_aabb();
+        let (mn, mx) = (from_vector(aabb.mins), from_vector(aabb.maxs));
+        colliders.push(Collider {
+            body,
+            local,
+            shape,
+            core,
+            aabb_center: 0.5 * (mn + mx),
+            aabb_half: 0.5 * (mx - mn),
+            world: Iso3::identity(),
+            world_p: Pose::IDENTITY,
+            min: Vec3::zeros(),
+            max: Vec3::zeros(),
+            seg: (Vec3::zeros(), Vec3::zeros()),
+        });
+    }
+    Ok(start..colliders.len())
+}
+
+impl CollisionChecker {
+    /// Converts every shape of the scene once. Fails on invalid geometry
+    /// (non-positive sizes, degenerate hulls), naming the shape.
+    pub fn new(scene: &Scene) -> Result<CollisionChecker, GeometryError> {
+        let robot = scene.robot.clone();
+        let mut colliders = Vec::new();
+        let mut bodies = Vec::new();
+        let mut scratch = Vec::new();
+        let mut push_body = |colliders: &mut Vec<Collider>,
+                             bodies: &mut Vec<Body>,
+                             kind,
+                             index,
+                             name: String,
+                             shapes: &[(Iso3, Shape)]|
+         -> Result<(), GeometryError> {
+            let range = add_colliders(colliders, bodies.len(), shapes, &mut scratch)?;
+            bodies.push(Body { kind, index, name, colliders: range, min: Vec3::zeros(), max: Vec3::zeros() });
+            Ok(())
+        };
+        for (i, link) in robot.links().iter().enumerate() {
+            push_body(&mut colliders, &mut bodies, BodyKind::Link, i, link.name.clone(), &link.collision)?;
+        }
+        let n_links = bodies.len();
+        for (i, t) in scene.tables.iter().enumerate() {
+            push_body(&mut colliders, &mut bodies, BodyKind::Table, i, t.name.clone(), &[t.body()])?;
+        }
+        let first_object = bodies.len();
+        for (i, o) in scene.objects.iter().enumerate() {
+            let shape = o.kind.shape();
+            push_body(&mut colliders, &mut bodies, BodyKind::Object, i, o.name.clone(), &[(Iso3::identity(), shape)])?;
+        }
+        // Tables never move: pose them now.
+        for t in n_links..first_object {
+            let pose = scene.tables[t - n_links].pose;
+            for c in bodies[t].colliders.clone() {
+                colliders[c].place(&pose);
+            }
+        }
+
+        let excluded = robot.adjacent_pairs();
+        let mut self_pairs = Vec::new();
+        for i in 0..n_links {
+            for j in i + 1..n_links {
+                let has_geometry = !bodies[i].colliders.is_empty() && !bodies[j].colliders.is_empty();
+                if has_geometry && !excluded.contains(&(i, j)) {
+                    self_pairs.push((i, j));
+                }
+            }
+        }
+        let link_bodies: Vec<usize> = robot.link_bodies().collect();
+        let ee = robot.ee_link();
+        let gripper = link_bodies.iter().map(|&b| Some(&b) == link_bodies.get(ee)).collect();
+
+        let home = robot.home();
+        let mut link_poses = vec![Iso3::identity(); n_links];
+        robot.link_poses(&home, &mut link_poses);
+        let tool_in_ee = match link_poses.get(ee) {
+            Some(ee_pose) => ee_pose.inverse() * robot.ee_pose(&home),
+            None => Iso3::identity(),
+        };
+
+        let mut checker = CollisionChecker {
+            robot,
+            colliders,
+            bodies,
+            n_links,
+            first_table: n_links,
+            first_object,
+            self_pairs,
+            gripper,
+            tool_in_ee,
+            held: None,
+            link_poses,
+            posed_q: vec![f64::NAN; home.len()],
+            posed_valid: false,
+            checks: 0,
+            contact_tolerance: DEFAULT_CONTACT_TOLERANCE,
+        };
+        for b in n_links..first_object {
+            checker.update_body_aabb(b);
+        }
+        let initial = scene.initial_state();
+        checker.set_state(&initial);
+        Ok(checker)
+    }
+
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// Number of [`is_valid`](Self::is_valid) / [`first_collision`](Self::first_collision)
+    /// evaluations since creation or the last [`reset_checks`](Self::reset_checks).
+    pub fn checks(&self) -> u64 {
+        self.checks
+    }
+
+    pub fn reset_checks(&mut self) {
+        self.checks = 0;
+    }
+
+    /// Poses the objects and records the held object (its pose is taken
+    /// from the gripper at each query). Object poses beyond the scene's
+    /// objects are ignored; missing ones keep their previous pose.
+    pub fn set_state(&mut self, state: &WorldState) {
+        self.held = None;
+        for (i, pose) in state.object_poses.iter().enumerate().take(self.bodies.len() - self.first_object) {
+            let b = self.first_object + i;
+            self.place_body(b, pose);
+        }
+        if let Some(h) = &state.held {
+            if h.object < self.bodies.len() - self.first_object {
+                self.held = Some((self.first_object + h.object, self.tool_in_ee * h.grasp));
+            }
+        }
+        self.posed_valid = false;
+    }
+
+    fn place_body(&mut self, b: usize, pose: &Iso3) {
+        for c in self.bodies[b].colliders.clone() {
+            self.colliders[c].place(pose);
+        }
+        self.update_body_aabb(b);
+    }
+
+    fn update_body_aabb(&mut self, b: usize) {
+        let body = &mut self.bodies[b];
+        let mut min = Vec3::repeat(f64::INFINITY);
+        let mut max = Vec3::repeat(f64::NEG_INFINITY);
+        for c in &self.colliders[body.colliders.clone()] {
+            min = min.inf(&c.min);
+            max = max.sup(&c.max);
+        }
+        body.min = min;
+        body.max = max;
+    }
+
+    /// Poses the arm (and the held object) at `q`. `q` must have `dof` values.
+    fn pose_arm(&mut self, q: &[f64]) {
+        if self.posed_valid && self.posed_q.as_slice() == q {
+            return;
+        }
+        self.robot.link_poses(q, &mut self.link_poses);
+        for l in 0..self.n_links {
+            let pose = self.link_poses[l];
+            self.place_body(l, &pose);
+        }
+        if let Some((b, in_ee)) = self.held {
+            let pose = self.link_poses[self.robot.ee_link()] * in_ee;
+            self.place_body(b, &pose);
+        }
+        self.posed_q.copy_from_slice(q);
+        self.posed_valid = true;
+    }
+
+    fn limits_violation(&self, q: &[f64]) -> Option<Invalidity> {
+        let dof = self.robot.dof();
+        if q.len() != dof {
+            return Some(Invalidity::WrongDimension { expected: dof, got: q.len() });
+        }
+        let (lo, hi) = (self.robot.lower_limits(), self.robot.upper_limits());
+        (0..dof)
+            .find(|&j| !(q[j] >= lo[j] && q[j] <= hi[j]))
+            .map(|j| Invalidity::JointLimit { joint: j, value: q[j], lower: lo[j], upper: hi[j] })
+    }
+
+    /// Is `q` within the joint limits and free of collisions (see the module
+    /// documentation for which pairs count)?
+    pub fn is_valid(&mut self, q: &[f64]) -> bool {
+        self.checks += 1;
+        if self.limits_violation(q).is_some() {
+            return false;
+        }
+        self.pose_arm(q);
+        self.scan().is_none()
+    }
+
+    /// The first colliding pair at `q` with its penetration depth, or `None`
+    /// if there is none. Joint limits are not considered (see
+    /// [`why_invalid`](Self::why_invalid)); a `q` of the wrong length gives `None`.
+    pub fn first_collision(&mut self, q: &[f64]) -> Option<Collision> {
+        self.checks += 1;
+        if q.len() != self.robot.dof() {
+            return None;
+        }
+        self.pose_arm(q);
+        let (ci, cj) = self.scan()?;
+        let depth = (-self.collider_distance(ci, cj)).max(0.0);
+        Some(Collision { a: self.body_id(self.colliders[ci].body), b: self.body_id(self.colliders[cj].body), depth })
+    }
+
+    /// Why `q` is invalid (limits first, then the first collision), or `None`
+    /// if it is valid.
+    pub fn why_invalid(&mut self, q: &[f64]) -> Option<Invalidity> {
+        if let Some(v) = self.limits_violation(q) {
+            return Some(v);
+        }
+        self.first_collision(q).map(Invalidity::Collision)
+    }
+
+    fn body_id(&self, b: usize) -> BodyId {
+        let body = &self.bodies[b];
+        match body.kind {
+            BodyKind::Link => BodyId::Link(body.index),
+            BodyKind::Table => BodyId::Table(body.index),
+            BodyKind::Object if self.held.is_some_and(|(h, _)| h == b) => BodyId::Held(body.index),
+            BodyKind::Object => BodyId::Object(body.index),
+        }
+    }
+
+    fn body_index(&self, id: BodyId) -> Option<usize> {
+        let b = match id {
+            BodyId::Link(i) => (i < self.n_links).then_some(i)?,
+            BodyId::Table(i) => (i < self.first_object - self.first_table).then(|| self.first_table + i)?,
+            BodyId::Object(i) | BodyId::Held(i) => {
+                (i < self.bodies.len() - self.first_object).then(|| self.first_object + i)?
+            }
+        };
+        Some(b)
+    }
+
+    /// A human-readable name: "link lbr_iiwa_link_4", "table goal",
+    /// "object bowl_2", "held object cylinder_1". Unknown ids are named as such.
+    pub fn body_name(&self, id: BodyId) -> String {
+        let name = |b: Option<usize>| b.map_or("<unknown>".to_string(), |b| self.bodies[b].name.clone());
+        match id {
+            BodyId::Link(_) => format!("link {}", name(self.body_index(id))),
+            BodyId::Table(_) => format!("table {}", name(self.body_index(id))),
+            BodyId::Object(_) => format!("object {}", name(self.body_index(id))),
+            BodyId::Held(_) => format!("held object {}", name(self.body_index(id))),
+        }
+    }
+
+    /// Every body the checker knows, in a fixed order (links, tables, objects).
+    pub fn bodies(&self) -> impl Iterator<Item = BodyId> + '_ {
+        (0..self.bodies.len()).map(|b| self.body_id(b))
+    }
+
+    /// Signed distance between two pieces at their current poses.
+    fn collider_distance(&self, i: usize, j: usize) -> f64 {
+        let (a, b) = (&self.colliders[i], &self.colliders[j]);
+        match (a.core, b.core) {
+            (Core::Swept { radius: ra, .. }, Core::Swept { radius: rb, .. }) => {
+                segment_segment_distance(&a.seg.0, &a.seg.1, &b.seg.0, &b.seg.1) - ra - rb
+            }
+            // Invariant: every piece is a support map (checked in `new`), and
+            // parry answers contact and distance for every support-map pair.
+            _ => signed_distance(&a.world_p, a.shape.as_ref(), &b.world_p, b.shape.as_ref()).unwrap_or(0.0),
+        }
+    }
+
+    /// Do two posed pieces collide, allowing `tolerance` of penetration?
+    #[inline]
+    fn colliders_hit(&self, i: usize, j: usize, tolerance: f64) -> bool {
+        let (a, b) = (&self.colliders[i], &self.colliders[j]);
+        if !overlap(&a.min, &a.max, &b.min, &b.max) {
+            return false;
+        }
+        match (a.core, b.core) {
+            (Core::Swept { radius: ra, .. }, Core::Swept { radius: rb, .. }) => {
+                let r = ra + rb - tolerance;
+                segment_segment_distance(&a.seg.0, &a.seg.1, &b.seg.0, &b.seg.1) < r
+            }
+            _ => {
+                let hit = parry3d_f64::query::intersection_test(&a.world_p, a.shape.as_ref(), &b.world_p, b.shape.as_ref())
+                    .map(|r| r.intersecting)
+                    .unwrap_or(true); // invariant as in `collider_distance`; conservative
+                if !hit || tolerance <= 0.0 {
+                    return hit;
+                }
+                self.collider_distance(i, j) < -tolerance
+            }
+        }
+    }
+
+    /// First colliding piece pair between bodies `ba` and `bb`.
+    #[inline]
+    fn bodies_hit(&self, ba: usize, bb: usize, tolerance: f64) -> Option<(usize, usize)> {
+        let (a, b) = (&self.bodies[ba], &self.bodies[bb]);
+        if !overlap(&a.min, &a.max, &b.min, &b.max) {
+            return None;
+        }
+        for i in a.colliders.clone() {
+            let ci = &self.colliders[i];
+            if !overlap(&ci.min, &ci.max, &b.min, &b.max) {
+                continue;
+            }
+            for j in b.colliders.clone() {
+                if self.colliders_hit(i, j, tolerance) {
+                    return Some((i, j));
+                }
+            }
+        }
+        None
+    }
+
+    /// Visits every body pair that is checked, with its tolerance, until `f`
+    /// returns `Some`.
+    fn for_each_pair<T>(&self, mut f: impl FnMut(usize, usize, f64) -> Option<T>) -> Option<T> {
+        let held = self.held.map(|(b, _)| b);
+        for &(i, j) in &self.self_pairs {
+            if let Some(t) = f(i, j, 0.0) {
+                return Some(t);
+            }
+        }
+        for l in 0..self.n_links {
+            for s in self.first_table..self.bodies.len() {
+                if Some(s) == held {
+                    continue;
+                }
+                if let Some(t) = f(l, s, 0.0) {
+                    return Some(t);
+                }
+            }
+        }
+        if let Some(h) = held {
+            let tol = self.contact_tolerance;
+            for l in 0..self.n_links {
+                if self.gripper[l] {
+                    continue;
+                }
+                if let Some(t) = f(l, h, tol) {
+                    return Some(t);
+                }
+            }
+            for s in self.first_table..self.bodies.len() {
+                if s == h {
+                    continue;
+                }
+                if let Some(t) = f(h, s, tol) {
+                    return Some(t);
+                }
+            }
+        }
+        None
+    }
+
+    /// The first colliding piece pair at the current poses.
+    fn scan(&self) -> Option<(usize, usize)> {
+        self.for_each_pair(|a, b, tol| self.bodies_hit(a, b, tol))
+    }
+
+    /// Signed distance (m) between bodies `a` and `b` at `q`: positive when
+    /// apart, negative (minus the penetration depth) when overlapping. Any
+    /// pair may be asked, checked or not. `None` if an id names no body of
+    /// this scene or `q` has the wrong length.
+    pub fn signed_distance(&mut self, q: &[f64], a: BodyId, b: BodyId) -> Option<f64> {
+        let (ba, bb) = (self.body_index(a)?, self.body_index(b)?);
+        if q.len() != self.robot.dof() {
+            return None;
+        }
+        self.pose_arm(q);
+        Some(self.body_distance(ba, bb, f64::INFINITY))
+    }
+
+    /// Minimum signed distance between bodies, or anything ≥ `cutoff` if the
+    /// bodies are at least `cutoff` apart (bounding boxes prune the pieces).
+    fn body_distance(&self, ba: usize, bb: usize, cutoff: f64) -> f64 {
+        let mut best = cutoff;
+        for i in self.bodies[ba].colliders.clone() {
+            for j in self.bodies[bb].colliders.clone() {
+                let (ci, cj) = (&self.colliders[i], &self.colliders[j]);
+                if box_gap(&ci.min, &ci.max, &cj.min, &cj.max) >= best {
+                    continue;
+                }
+                best = best.min(self.collider_distance(i, j));
+            }
+        }
+        best
+    }
+
+    /// The smallest signed distance over every checked pair at `q` (the
+    /// held object's pairs without the contact tolerance): the clearance when
+    /// positive, minus the deepest penetration when negative. Returns `f64::INFINITY` when nothing is checked, `NAN` for a `q` of
+    /// the wrong length.
+    pub fn min_distance_to_obstacles(&mut self, q: &[f64]) -> f64 {
+        if q.len() != self.robot.dof() {
+            return f64::NAN;
+        }
+        self.pose_arm(q);
+        let mut best = f64::INFINITY;
+        self.for_each_pair(|a, b, _| {
+            let (ba, bb) = (&self.bodies[a], &self.bodies[b]);
+            if box_gap(&ba.min, &ba.max, &bb.min, &bb.max) < best {
+                best = best.min(self.body_distance(a, b, best));
+            }
+            None::<()>
+        });
+        best
+    }
+
+    /// World-frame bounding box (min, max) of a body at the last posed
+    /// configuration, for viewers and diagnostics.
+    pub fn body_aabb(&self, id: BodyId) -> Option<(Vec3, Vec3)> {
+        let b = self.body_index(id)?;
+        Some((self.bodies[b].min, self.bodies[b].max))
+    }
+}
+
+/// Signed distance between two of our shapes at world poses: positive when
+/// apart, negative when overlapping. A free function for callers outside a
+/// scene (losses, tests); it converts both shapes per call.
+pub fn shape_signed_distance(
+    pose1: &Iso3,
+    shape1: &Shape,
+    pose2: &Iso3,
+    shape2: &Shape,
+) -> Result<f64, GeometryError> {
+    crate::geometry::parry::shape_signed_distance(pose1, shape1, pose2, shape2)
+}
