@@ -1,0 +1,161 @@
+//! Inverse kinematics for the full 6-D tool pose: damped least squares
+//! (Levenberg–Marquardt style, `dq = Jᵀ (J Jᵀ + λ² I)⁻¹ e`), joint positions
+//! clamped to their limits after every step, and random restarts drawn from
+//! the caller's seeded RNG when an attempt stalls.
+//!
+//! Why DLS and not a closed form: the chain comes from an arbitrary URDF. Why
+//! restarts: with limits clamped, a local method can get stuck against a
+//! limit; a fresh start elsewhere is cheaper than cleverness. The 6×6 system
+//! is solved on the stack; the Jacobian and joint vectors live in an
+//! [`IkSolver`] so the inner loop does not allocate.
+
+use nalgebra::{Matrix6, Matrix6xX, Vector6};
+use rand::RngExt;
+
+use super::Robot;
+use crate::SeededRng;
+use crate::geometry::Iso3;
+
+/// Settings for [`Robot::ik`] / [`IkSolver::solve`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct IkOptions {
+    /// Attempts after the first (each from a uniformly random configuration).
+    pub max_restarts: usize,
+    /// Newton steps per attempt.
+    pub max_iterations: usize,
+    /// Tool position error accepted, metres.
+    pub position_tolerance: f64,
+    /// Tool orientation error accepted (rotation angle), radians.
+    pub orientation_tolerance: f64,
+    /// λ in `J Jᵀ + λ² I`: larger is steadier near singularities, slower elsewhere.
+    pub damping: f64,
+}
+
+impl Default for IkOptions {
+    fn default() -> Self {
+        IkOptions {
+            max_restarts: 20,
+            max_iterations: 100,
+            position_tolerance: 1e-4,
+            orientation_tolerance: 1e-3,
+            damping: 0.01,
+        }
+    }
+}
+
+/// Largest joint change per step (rad or m): keeps a step from jumping across
+/// the workspace when the linearisation is poor.
+const MAX_STEP: f64 = 0.4;
+/// An attempt is abandoned when the error has not shrunk by this factor over
+/// [`STALL_WINDOW`] iterations.
+const STALL_FACTOR: f64 = 0.95;
+const STALL_WINDOW: usize = 12;
+
+/// Reusable IK workspace (Jacobian, joint vectors) for one robot's dof.
+#[derive(Debug, Clone)]
+pub struct IkSolver {
+    jacobian: Matrix6xX<f64>,
+    q: Vec<f64>,
+    dq: Vec<f64>,
+}
+
+impl IkSolver {
+    pub fn new(robot: &Robot) -> IkSolver {
+        IkSolver {
+            jacobian: Matrix6xX::zeros(robot.dof()),
+            q: vec![0.0; robot.dof()],
+            dq: vec![0.0; robot.dof()],
+        }
+    }
+
+    /// Solves for a configuration whose tool pose matches `target` within the
+    /// tolerances and which lies within the joint limits. The first attempt
+    /// starts from `seed` (clamped into the limits) if given, otherwise from a
+    /// random configuration; the rest start at random configurations drawn
+    /// from `rng`. Same rng state and inputs give the same answer.
+    ///
+    /// Returns the solution (borrowed from the workspace) or `None`.
+    pub fn solve(
+        &mut self,
+        robot: &Robot,
+        target: &Iso3,
+        opts: &IkOptions,
+        seed: Option<&[f64]>,
+        rng: &mut SeededRng,
+    ) -> Option<&[f64]> {
+        let n = robot.dof();
+        if self.q.len() != n {
+            *self = IkSolver::new(robot);
+        }
+        for attempt in 0..=opts.max_restarts {
+            match (attempt, seed) {
+                (0, Some(s)) if s.len() == n => {
+                    self.q.copy_from_slice(s);
+                    robot.clamp_to_limits(&mut self.q);
+                }
+                _ => {
+                    for (v, (&lo, &hi)) in self.q.iter_mut().zip(robot.lower_limits().iter().zip(robot.upper_limits())) {
+                        *v = if hi > lo { rng.random_range(lo..=hi) } else { lo };
+                    }
+                }
+            }
+            if self.descend(robot, target, opts) {
+                return Some(&self.q);
+            }
+        }
+        None
+    }
+
+    /// One damped-least-squares descent from `self.q`; true on convergence.
+    fn descend(&mut self, robot: &Robot, target: &Iso3, opts: &IkOptions) -> bool {
+        let lambda2 = opts.damping * opts.damping;
+        let mut window_start_error = f64::INFINITY;
+        for iteration in 0..opts.max_iterations {
+            let pose = robot.jacobian_and_pose(&self.q, &mut self.jacobian);
+            let ep = target.translation.vector - pose.translation.vector;
+            let eo = (target.rotation * pose.rotation.inverse()).scaled_axis();
+            let (pn, on) = (ep.norm(), eo.norm());
+            if pn <= opts.position_tolerance && on <= opts.orientation_tolerance {
+                return true;
+            }
+            let error = pn + on;
+            if iteration % STALL_WINDOW == 0 {
+                if error > STALL_FACTOR * window_start_error {
+                    return false;
+                }
+                window_start_error = error;
+            }
+            let e = Vector6::new(ep.x, ep.y, ep.z, eo.x, eo.y, eo.z);
+            let mut a = Matrix6::<f64>::identity() * lambda2;
+            for col in self.jacobian.column_iter() {
+                a.ger(1.0, &col, &col, 1.0);
+            }
+            let Some(chol) = a.cholesky() else {
+                return false; // only with damping 0 at a singularity
+            };
+            let y = chol.solve(&e);
+            let mut largest = 0.0f64;
+            for (d, col) in self.dq.iter_mut().zip(self.jacobian.column_iter()) {
+                *d = col.dot(&y);
+                largest = largest.max(d.abs());
+            }
+            let scale = if largest > MAX_STEP { MAX_STEP / largest } else { 1.0 };
+            for (v, d) in self.q.iter_mut().zip(&self.dq) {
+                *v += scale * d;
+            }
+            robot.clamp_to_limits(&mut self.q);
+            if !self.q.iter().all(|v| v.is_finite()) {
+                return false;
+            }
+        }
+        false
+    }
+}
+
+impl Robot {
+    /// Inverse kinematics for the full tool pose (see [`IkSolver::solve`]);
+    /// allocates a workspace per call. For many calls keep an [`IkSolver`].
+    pub fn ik(&self, target: &Iso3, opts: &IkOptions, seed: Option<&[f64]>, rng: &mut SeededRng) -> Option<Vec<f64>> {
+        IkSolver::new(self).solve(self, target, opts, seed, rng).map(<[f64]>::to_vec)
+    }
+}
