@@ -1,1 +1,220 @@
-//! (in progress)
+//! The arm's configuration space as planners see it, and an independent
+//! check of the paths they return.
+//!
+//! [`ArmSpace`] is the [`SpaceInformation`] the core hands to motion-planner
+//! plugins: joint-limit bounds, Euclidean joint-space distance, and validity
+//! from a [`CollisionChecker`] posed at one [`crate::scene::WorldState`].
+//! Motions are checked discretely (as OMPL's `DiscreteMotionValidator`) at a
+//! stated joint-space resolution, end state first, then midpoints by
+//! bisection so that a collision in the middle is found early.
+//!
+//! [`validate_path`] does not trust the planner (nor `ArmSpace`): it walks
+//! every segment again at a caller-given, usually finer, resolution and says
+//! which segment failed, where, and which bodies collided.
+
+use metatamp_plugin_api::{Path, SpaceInformation, distance, interpolate};
+use rand::RngExt;
+
+use crate::SeededRng;
+use crate::collision::{CollisionChecker, Invalidity};
+
+/// Default [`ArmSpace`] resolution: at most 0.02 rad of joint-space distance
+/// between consecutive checked states (about 1.5 cm at the iiwa's wrist at
+/// full reach).
+pub const DEFAULT_RESOLUTION: f64 = 0.02;
+
+/// The arm's configuration space over a posed collision checker.
+pub struct ArmSpace<'a> {
+    checker: &'a mut CollisionChecker,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    resolution: f64,
+    /// Interpolation buffer, so checks do not allocate.
+    scratch: Vec<f64>,
+    checks: u64,
+}
+
+impl<'a> ArmSpace<'a> {
+    /// A space with [`DEFAULT_RESOLUTION`]. The checker should already be
+    /// posed at the world state to plan in ([`CollisionChecker::set_state`]).
+    pub fn new(checker: &'a mut CollisionChecker) -> ArmSpace<'a> {
+        let robot = checker.robot();
+        let lower = robot.lower_limits().to_vec();
+        let upper = robot.upper_limits().to_vec();
+        let scratch = vec![0.0; lower.len()];
+        ArmSpace { checker, lower, upper, resolution: DEFAULT_RESOLUTION, scratch, checks: 0 }
+    }
+
+    /// Sets the motion-checking resolution (joint-space distance). Values that
+    /// are not positive and finite are ignored (the resolution is kept).
+    pub fn with_resolution(mut self, resolution: f64) -> ArmSpace<'a> {
+        if resolution.is_finite() && resolution > 0.0 {
+            self.resolution = resolution;
+        }
+        self
+    }
+
+    /// Number of states checked through this space.
+    pub fn checks(&self) -> u64 {
+        self.checks
+    }
+
+    pub fn checker(&mut self) -> &mut CollisionChecker {
+        self.checker
+    }
+
+    fn check_at(&mut self, a: &[f64], b: &[f64], i: usize, n: usize) -> bool {
+        let mut buf = std::mem::take(&mut self.scratch);
+        interpolate(a, b, i as f64 / n as f64, &mut buf);
+        self.checks += 1;
+        let ok = self.checker.is_valid(&buf);
+        self.scratch = buf;
+        ok
+    }
+}
+
+/// Number of equal steps that keep each at most `resolution` long.
+fn steps(d: f64, resolution: f64) -> usize {
+    ((d / resolution).ceil() as usize).max(1)
+}
+
+impl SpaceInformation for ArmSpace<'_> {
+    fn dimension(&self) -> usize {
+        self.lower.len()
+    }
+    fn lower(&self) -> &[f64] {
+        &self.lower
+    }
+    fn upper(&self) -> &[f64] {
+        &self.upper
+    }
+    fn resolution(&self) -> f64 {
+        self.resolution
+    }
+    fn is_valid(&mut self, q: &[f64]) -> bool {
+        self.checks += 1;
+        self.checker.is_valid(q)
+    }
+    fn check_motion(&mut self, a: &[f64], b: &[f64]) -> bool {
+        let dim = self.lower.len();
+        if a.len() != dim || b.len() != dim {
+            return false;
+        }
+        let d = distance(a, b);
+        if !d.is_finite() {
+            return false;
+        }
+        let n = steps(d, self.resolution);
+        // End state first, then interior states i/n by bisection levels:
+        // odd multiples of the largest power of two first.
+        if !self.check_at(a, b, n, n) {
+            return false;
+        }
+        let mut stride = n.next_power_of_two();
+        while stride >= 1 {
+            let mut i = stride;
+            while i < n {
+                if !self.check_at(a, b, i, n) {
+                    return false;
+                }
+                i += 2 * stride;
+            }
+            stride /= 2;
+        }
+        true
+    }
+}
+
+/// How a path fails [`validate_path`]. `reason` says it in words
+/// ("link lbr_iiwa_link_4 collides with table goal (depth 0.0120 m)").
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PathViolation {
+    #[error("the path has no states")]
+    Empty,
+    #[error("the path's states have {got} values, but the robot has {expected} joints")]
+    WrongDimension { expected: usize, got: usize },
+    #[error("the checking resolution must be positive and finite, got {0}")]
+    BadResolution(f64),
+    #[error("waypoint {index} is invalid: {reason}")]
+    Waypoint { index: usize, q: Vec<f64>, invalidity: Invalidity, reason: String },
+    #[error("segment {segment} (waypoint {segment} to {next}) is invalid at t = {t:.3} of the segment: {reason}", next = segment + 1)]
+    Segment { segment: usize, t: f64, q: Vec<f64>, invalidity: Invalidity, reason: String },
+}
+
+/// Describes an invalidity in words, naming bodies.
+pub fn describe(checker: &CollisionChecker, invalidity: &Invalidity) -> String {
+    match *invalidity {
+        Invalidity::WrongDimension { expected, got } => {
+            format!("the configuration has {got} values, the robot has {expected} joints")
+        }
+        Invalidity::JointLimit { joint, value, lower, upper } => {
+            let name = checker.robot().joint_names().get(joint).cloned().unwrap_or_else(|| format!("#{joint}"));
+            format!("joint {name} is at {value}, outside its limits [{lower}, {upper}]")
+        }
+        Invalidity::Collision(c) => format!(
+            "{} collides with {} (depth {:.4} m)",
+            checker.body_name(c.a),
+            checker.body_name(c.b),
+            c.depth
+        ),
+    }
+}
+
+/// Re-checks a path independently of whoever planned it: every waypoint, and
+/// every segment at steps of at most `resolution` (joint-space distance),
+/// walking from its start so the first failure along the path is reported.
+/// The checker must be posed at the path's world state.
+pub fn validate_path(checker: &mut CollisionChecker, path: &Path, resolution: f64) -> Result<(), PathViolation> {
+    if !(resolution.is_finite() && resolution > 0.0) {
+        return Err(PathViolation::BadResolution(resolution));
+    }
+    let dof = checker.robot().dof();
+    if path.is_empty() {
+        return Err(PathViolation::Empty);
+    }
+    if path.dim != dof || path.data.len() % dof != 0 {
+        return Err(PathViolation::WrongDimension { expected: dof, got: path.dim });
+    }
+    for (index, q) in path.states().enumerate() {
+        if let Some(invalidity) = checker.why_invalid(q) {
+            let reason = describe(checker, &invalidity);
+            return Err(PathViolation::Waypoint { index, q: q.to_vec(), invalidity, reason });
+        }
+    }
+    let mut q = vec![0.0; dof];
+    for segment in 0..path.len().saturating_sub(1) {
+        let (a, b) = (path.state(segment), path.state(segment + 1));
+        let n = steps(distance(a, b), resolution);
+        for i in 1..n {
+            let t = i as f64 / n as f64;
+            interpolate(a, b, t, &mut q);
+            if let Some(invalidity) = checker.why_invalid(&q) {
+                let reason = describe(checker, &invalidity);
+                return Err(PathViolation::Segment { segment, t, q, invalidity, reason });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Attempts [`random_valid_config`] makes before giving up.
+pub const RANDOM_CONFIG_ATTEMPTS: usize = 10_000;
+
+/// A uniformly random configuration within the joint limits that is valid
+/// for the checker's current state, or `None` after
+/// [`RANDOM_CONFIG_ATTEMPTS`] invalid samples.
+pub fn random_valid_config(checker: &mut CollisionChecker, rng: &mut SeededRng) -> Option<Vec<f64>> {
+    let robot = checker.robot();
+    let lower = robot.lower_limits().to_vec();
+    let upper = robot.upper_limits().to_vec();
+    let mut q = vec![0.0; lower.len()];
+    for _ in 0..RANDOM_CONFIG_ATTEMPTS {
+        for ((v, &lo), &hi) in q.iter_mut().zip(&lower).zip(&upper) {
+            *v = if hi > lo { rng.random_range(lo..=hi) } else { lo };
+        }
+        if checker.is_valid(&q) {
+            return Some(q);
+        }
+    }
+    None
+}
