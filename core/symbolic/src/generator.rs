@@ -1,0 +1,353 @@
+//! `SymbolicPlan` as a generator of successive distinct plans (paper, Alg. `Plan` and
+//! `PlanT`), with replanning after the TAMP layer adds infeasibility fluents to the
+//! initial state (Srivastava et al. 2014).
+//!
+//! How successive plans are produced:
+//! 1. The first plan of a problem comes from FF ([`ff_plan`]): enforced hill-climbing
+//!    with helpful actions, falling back to complete greedy best-first search. This is
+//!    fast and, if it proves the problem unsolvable, the generator says so.
+//! 2. Later plans come from a [`PlanEnumerator`]: a best-first search over paths
+//!    ordered by `g + w·h_FF`, in which every goal node is a distinct action sequence.
+//!    Paths that reach one of their states later than the shortest known path are
+//!    dropped (no detours), so the plans are the short ones first, differing in object
+//!    order, choice of objects, and so on. Plans equal to one already returned (FF's
+//!    plan reappears there) are skipped.
+//! 3. Returned plans are remembered as (operator, arguments) sequences, which survive
+//!    re-grounding: after [`PlanGenerator::add_init_facts`] the search restarts on the
+//!    new initial state (FF first again) but never hands out a plan twice. Call
+//!    [`PlanGenerator::restart`] to forget them.
+
+use std::collections::HashSet;
+use std::fmt;
+use std::time::Instant;
+
+use crate::error::SymbolicError;
+use crate::ground::{ActionId, GroundTask, first_unachievable_goal, ground};
+use crate::heuristic::FfHeuristic;
+use crate::model::{Domain, GroundAtom, Problem};
+use crate::search::{
+    EnumerationConfig, EnumerationEnd, FfConfig, PlanEnumerator, SearchOutcome, SearchStats, ff_plan,
+};
+
+/// One step of a plan: the ground action and what it means in the lifted model.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct PlanStep {
+    /// Id in the [`GroundTask`] the plan was made for (see [`Plan::grounding`]).
+    pub action: ActionId,
+    /// Index into `Domain::operators`.
+    pub operator: usize,
+    pub operator_name: String,
+    /// Indices into `Problem::objects`, one per operator parameter.
+    pub args: Vec<u32>,
+    pub arg_names: Vec<String>,
+}
+
+impl fmt::Display for PlanStep {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}({})", self.operator_name, self.arg_names.join(", "))
+    }
+}
+
+/// A plan skeleton: ground actions without continuous parameters.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct Plan {
+    pub steps: Vec<PlanStep>,
+    /// Which grounding of the generator the action ids refer to (it increases each
+    /// time the generator re-grounds).
+    pub grounding: u64,
+}
+
+impl Plan {
+    fn from_actions(task: &GroundTask, actions: &[ActionId], grounding: u64) -> Self {
+        let steps = actions
+            .iter()
+            .map(|&a| {
+                let ga = task.action(a);
+                PlanStep {
+                    action: a,
+                    operator: ga.operator,
+                    operator_name: task.operator_name(ga.operator).to_owned(),
+                    args: ga.args.clone(),
+                    arg_names: ga.args.iter().map(|&o| task.object_name(o).to_owned()).collect(),
+                }
+            })
+            .collect();
+        Self { steps, grounding }
+    }
+    pub fn len(&self) -> usize {
+        self.steps.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.steps.is_empty()
+    }
+    pub fn action_ids(&self) -> Vec<ActionId> {
+        self.steps.iter().map(|s| s.action).collect()
+    }
+    /// Identity of the plan independent of grounding: `[op, args..., op, args...]`.
+    fn key(&self) -> Vec<u32> {
+        let mut k = Vec::new();
+        for s in &self.steps {
+            k.push(s.operator as u32);
+            k.extend_from_slice(&s.args);
+        }
+        k
+    }
+}
+
+impl fmt::Display for Plan {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, s) in self.steps.iter().enumerate() {
+            if i > 0 {
+                f.write_str("; ")?;
+            }
+            write!(f, "{s}")?;
+        }
+        Ok(())
+    }
+}
+
+/// Options of [`PlanGenerator`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GeneratorConfig {
+    /// Produce the first plan of each problem with FF (else start enumerating at once).
+    pub first_plan_by_ff: bool,
+    pub ff: FfConfig,
+    pub enumeration: EnumerationConfig,
+}
+
+impl Default for GeneratorConfig {
+    fn default() -> Self {
+        Self { first_plan_by_ff: true, ff: FfConfig::default(), enumeration: EnumerationConfig::default() }
+    }
+}
+
+/// Where the generator stands after a call.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum GeneratorStatus {
+    /// More plans may follow.
+    Ready,
+    /// No plan exists for the current initial state and goal. `unachievable_goal`
+    /// names a goal fluent that is unreachable even in the relaxation, when one is.
+    Unsolvable { unachievable_goal: Option<String> },
+    /// Every plan allowed by the enumeration has been returned.
+    Exhausted,
+    /// The enumeration's node limit was reached.
+    NodeLimit,
+    /// FF's expansion limit was reached and enumeration also ended.
+    LimitReached,
+}
+
+/// Yields successive distinct plans for a domain and problem.
+#[derive(Debug, Clone)]
+pub struct PlanGenerator {
+    domain: Domain,
+    problem: Problem,
+    task: GroundTask,
+    grounding: u64,
+    heuristic: FfHeuristic,
+    config: GeneratorConfig,
+    ff_done: bool,
+    ff_hit_limit: bool,
+    enumerator: Option<PlanEnumerator>,
+    returned: HashSet<Vec<u32>>,
+    found_since_change: usize,
+    status: GeneratorStatus,
+    last_stats: SearchStats,
+    total_stats: SearchStats,
+}
+
+impl PlanGenerator {
+    /// Type-checks and grounds the problem.
+    pub fn new(domain: Domain, problem: Problem, config: GeneratorConfig) -> Result<Self, SymbolicError> {
+        let task = ground(&domain, &problem)?;
+        let heuristic = FfHeuristic::new(&task);
+        Ok(Self {
+            domain,
+            problem,
+            task,
+            grounding: 0,
+            heuristic,
+            config,
+            ff_done: false,
+            ff_hit_limit: false,
+            enumerator: None,
+            returned: HashSet::new(),
+            found_since_change: 0,
+            status: GeneratorStatus::Ready,
+            last_stats: SearchStats::default(),
+            total_stats: SearchStats::default(),
+        })
+    }
+
+    pub fn task(&self) -> &GroundTask {
+        &self.task
+    }
+    pub fn domain(&self) -> &Domain {
+        &self.domain
+    }
+    pub fn problem(&self) -> &Problem {
+        &self.problem
+    }
+    pub fn status(&self) -> &GeneratorStatus {
+        &self.status
+    }
+    /// Effort of the last [`Self::next_plan`] call.
+    pub fn last_stats(&self) -> &SearchStats {
+        &self.last_stats
+    }
+    /// Effort of all calls since construction.
+    pub fn total_stats(&self) -> &SearchStats {
+        &self.total_stats
+    }
+    /// Number of distinct plans handed out so far.
+    pub fn plans_returned(&self) -> usize {
+        self.returned.len()
+    }
+    /// Counter identifying the current grounding (see [`Plan::grounding`]).
+    pub fn grounding(&self) -> u64 {
+        self.grounding
+    }
+    /// See [`first_unachievable_goal`].
+    pub fn first_unachievable_goal(&self) -> Option<String> {
+        first_unachievable_goal(&self.task)
+    }
+
+    /// The next plan not returned before, or `None` when there is none (see
+    /// [`Self::status`] for why).
+    pub fn next_plan(&mut self) -> Option<Plan> {
+        let start = Instant::now();
+        let mut stats = SearchStats::default();
+        let plan = self.next_plan_inner(&mut stats);
+        stats.elapsed = start.elapsed();
+        self.last_stats = stats;
+        self.total_stats.accumulate(&stats);
+        plan
+    }
+
+    fn unsolvable(&self) -> GeneratorStatus {
+        GeneratorStatus::Unsolvable { unachievable_goal: first_unachievable_goal(&self.task) }
+    }
+
+    fn next_plan_inner(&mut self, stats: &mut SearchStats) -> Option<Plan> {
+        if self.status != GeneratorStatus::Ready {
+            return None;
+        }
+        if !self.task.unreachable_goals().is_empty() {
+            self.status = self.unsolvable();
+            return None;
+        }
+        if self.config.first_plan_by_ff && !self.ff_done {
+            self.ff_done = true;
+            let (outcome, st) = ff_plan(&self.task, &mut self.heuristic, &self.config.ff);
+            stats.accumulate(&st);
+            match outcome {
+                SearchOutcome::Plan(actions) => {
+                    self.found_since_change += 1;
+                    if let Some(p) = self.accept(&actions) {
+                        return Some(p);
+                    }
+                }
+                SearchOutcome::Unsolvable => {
+                    self.status = self.unsolvable();
+                    return None;
+                }
+                SearchOutcome::LimitReached => self.ff_hit_limit = true,
+            }
+        }
+        let enumerator =
+            self.enumerator.get_or_insert_with(|| PlanEnumerator::new(&self.task, self.config.enumeration));
+        loop {
+            match enumerator.next_plan(&self.task, &mut self.heuristic, stats) {
+                Ok(actions) => {
+                    self.found_since_change += 1;
+                    let plan = Plan::from_actions(&self.task, &actions, self.grounding);
+                    if self.returned.insert(plan.key()) {
+                        return Some(plan);
+                    }
+                }
+                Err(EnumerationEnd::Exhausted) => {
+                    // The enumeration keeps a shortest path to every reachable state,
+                    // so finding nothing at all proves unsolvability.
+                    self.status = if self.found_since_change == 0 {
+                        self.unsolvable()
+                    } else if self.ff_hit_limit {
+                        GeneratorStatus::LimitReached
+                    } else {
+                        GeneratorStatus::Exhausted
+                    };
+                    return None;
+                }
+                Err(EnumerationEnd::NodeLimit) => {
+                    self.status = GeneratorStatus::NodeLimit;
+                    return None;
+                }
+            }
+        }
+    }
+
+    fn accept(&mut self, actions: &[ActionId]) -> Option<Plan> {
+        let plan = Plan::from_actions(&self.task, actions, self.grounding);
+        self.returned.insert(plan.key()).then_some(plan)
+    }
+
+    fn reset_search(&mut self) {
+        self.ff_done = false;
+        self.ff_hit_limit = false;
+        self.enumerator = None;
+        self.found_since_change = 0;
+        self.status = GeneratorStatus::Ready;
+    }
+
+    /// Forgets the plans returned so far and restarts the search.
+    pub fn restart(&mut self) {
+        self.returned.clear();
+        self.reset_search();
+    }
+
+    /// Adds facts (e.g. infeasibility fluents such as `obstructs(o1, o2)`) to the
+    /// initial state and restarts the search on it. Facts already reachable are added
+    /// without re-grounding (the reachable set cannot change); any other fact causes a
+    /// re-ground, which also type-checks it. On error nothing changes.
+    pub fn add_init_facts(&mut self, facts: &[GroundAtom]) -> Result<(), SymbolicError> {
+        let mut problem = self.problem.clone();
+        let mut fresh = Vec::new();
+        for f in facts {
+            if !problem.init.contains(f) {
+                problem.init.push(f.clone());
+                fresh.push(f);
+            }
+        }
+        if fresh.is_empty() {
+            return Ok(());
+        }
+        let interned: Option<Vec<_>> = fresh.iter().map(|f| self.task.fact_id(f)).collect();
+        match interned {
+            Some(ids) => self.task.add_interned_init(&ids),
+            None => self.reground(&problem)?,
+        }
+        self.problem = problem;
+        self.reset_search();
+        Ok(())
+    }
+
+    /// Removes facts from the initial state (absent ones are ignored) and restarts the
+    /// search. Always re-grounds, since reachability may shrink.
+    pub fn remove_init_facts(&mut self, facts: &[GroundAtom]) -> Result<(), SymbolicError> {
+        let mut problem = self.problem.clone();
+        let before = problem.init.len();
+        problem.init.retain(|f| !facts.contains(f));
+        if problem.init.len() == before {
+            return Ok(());
+        }
+        self.reground(&problem)?;
+        self.problem = problem;
+        self.reset_search();
+        Ok(())
+    }
+
+    fn reground(&mut self, problem: &Problem) -> Result<(), SymbolicError> {
+        self.task = ground(&self.domain, problem)?;
+        self.grounding += 1;
+        Ok(())
+    }
+}
