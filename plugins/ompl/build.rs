@@ -1,0 +1,87 @@
+//! Finds OMPL with pkg-config and compiles the C++ shim (`shim/ompl_shim.cpp`)
+//! against it. Without OMPL the crate still builds: the `metatamp_ompl` cfg is
+//! left unset and the plugin loads but refuses to create planners, saying how
+//! to install OMPL. That keeps `cargo build` of the whole workspace working on
+//! machines without libompl-dev (the heavy dependency stays optional).
+//!
+//! Environment:
+//! - `METATAMP_OMPL_DISABLE=1` builds the fallback even where OMPL is installed
+//!   (to test the fallback).
+//! - `METATAMP_REQUIRE_OMPL=1` turns "OMPL not found" or "the shim failed to
+//!   compile" into a build error instead of a fallback (CI sets it).
+
+use std::path::Path;
+
+const SHIM: &str = "shim/ompl_shim.cpp";
+
+fn main() {
+    println!("cargo::rustc-check-cfg=cfg(metatamp_ompl)");
+    println!("cargo:rerun-if-changed={SHIM}");
+    println!("cargo:rerun-if-changed=build.rs");
+    for var in ["METATAMP_OMPL_DISABLE", "METATAMP_REQUIRE_OMPL", "PKG_CONFIG_PATH", "PKG_CONFIG_LIBDIR"] {
+        println!("cargo:rerun-if-env-changed={var}");
+    }
+    let require = env_flag("METATAMP_REQUIRE_OMPL");
+
+    if env_flag("METATAMP_OMPL_DISABLE") {
+        if require {
+            panic!("METATAMP_OMPL_DISABLE=1 and METATAMP_REQUIRE_OMPL=1 contradict each other; unset one");
+        }
+        fallback("METATAMP_OMPL_DISABLE=1 was set at build time");
+        return;
+    }
+
+    // `cargo_metadata(false)`: Debian's ompl.pc lists `-L_link_dirs-NOTFOUND`
+    // and absolute paths to Boost libraries; the shim only needs `-lompl`
+    // (libompl.so carries its own dependencies), so we emit the link lines.
+    let lib = match pkg_config::Config::new().cargo_metadata(false).probe("ompl") {
+        Ok(lib) => lib,
+        Err(e) => {
+            let why = format!("pkg-config could not find OMPL ({})", one_line(&e.to_string()));
+            if require {
+                panic!(
+                    "METATAMP_REQUIRE_OMPL=1 but {why}. Install it with `apt-get install -y libompl-dev` \
+                     and rebuild with `cargo build -p metatamp-ompl`."
+                );
+            }
+            fallback(&why);
+            return;
+        }
+    };
+
+    let mut build = cc::Build::new();
+    build.cpp(true).std("c++17").file(SHIM).warnings(true).flag_if_supported("-Wno-unused-parameter");
+    for inc in &lib.include_paths {
+        build.include(inc);
+    }
+    if let Err(e) = build.try_compile("metatamp_ompl_shim") {
+        let why = format!("OMPL {} was found but the C++ shim failed to compile: {}", lib.version, one_line(&e.to_string()));
+        if require {
+            panic!("METATAMP_REQUIRE_OMPL=1 but {why}");
+        }
+        fallback(&why);
+        return;
+    }
+    for dir in lib.link_paths.iter().filter(|d| Path::new(d).is_dir()) {
+        println!("cargo:rustc-link-search=native={}", dir.display());
+    }
+    println!("cargo:rustc-link-lib=dylib=ompl");
+    println!("cargo:rustc-cfg=metatamp_ompl");
+    println!("cargo:rustc-env=METATAMP_OMPL_PKG_VERSION={}", lib.version);
+    println!("cargo:rustc-env=METATAMP_OMPL_BUILD_NOTE=built against OMPL {}", lib.version);
+}
+
+fn fallback(why: &str) {
+    println!("cargo:warning=metatamp-ompl: {why}; building the fallback plugin that reports this at run time");
+    println!("cargo:rustc-env=METATAMP_OMPL_PKG_VERSION=");
+    println!("cargo:rustc-env=METATAMP_OMPL_BUILD_NOTE={}", one_line(why));
+}
+
+fn env_flag(name: &str) -> bool {
+    std::env::var(name).is_ok_and(|v| matches!(v.as_str(), "1" | "true" | "yes" | "on"))
+}
+
+/// rustc-env values must be a single line.
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
