@@ -419,7 +419,10 @@ pub(crate) fn num_arg(
     Num::from_dynamic(x).ok_or_else(|| {
         host_error(
             ctx,
-            format!("{func}: `{what}` must be a number or a Dual, found {}", x.type_name()),
+            format!(
+                "{func}: `{what}` must be a number or a Dual, found {}",
+                ctx.engine().map_type_name(x.type_name())
+            ),
         )
     })
 }
@@ -534,7 +537,10 @@ pub(crate) fn vec_arg(
     }
     Err(host_error(
         ctx,
-        format!("{func}: `{what}` must be a vec3 or an array of 3 numbers, found {}", x.type_name()),
+        format!(
+            "{func}: `{what}` must be a vec3 or an array of 3 numbers, found {}",
+            ctx.engine().map_type_name(x.type_name())
+        ),
     ))
 }
 
@@ -575,6 +581,26 @@ impl CustomType for DVec3 {
 
         b.with_fn("dot", |a: DVec3, c: DVec3| a.dot(c));
         b.with_fn("cross", |a: DVec3, c: DVec3| a.cross(c));
+        // Object poses reach scripts as arrays of numbers: let them mix with vec3s.
+        type R<T> = Result<T, Box<EvalAltResult>>;
+        for (name, f) in [
+            ("+", (|a, c| a + c) as fn(DVec3, DVec3) -> DVec3),
+            ("-", |a, c| a - c),
+            ("cross", DVec3::cross),
+        ] {
+            b.with_fn(name, move |ctx: NativeCallContext, a: DVec3, c: Array| -> R<DVec3> {
+                Ok(f(a, vec_arg(&ctx, name, "second argument", &Dynamic::from_array(c))?))
+            });
+            b.with_fn(name, move |ctx: NativeCallContext, a: Array, c: DVec3| -> R<DVec3> {
+                Ok(f(vec_arg(&ctx, name, "first argument", &Dynamic::from_array(a))?, c))
+            });
+        }
+        b.with_fn("dot", |ctx: NativeCallContext, a: DVec3, c: Array| -> R<Dual> {
+            Ok(a.dot(vec_arg(&ctx, "dot", "second argument", &Dynamic::from_array(c))?))
+        });
+        b.with_fn("dot", |ctx: NativeCallContext, a: Array, c: DVec3| -> R<Dual> {
+            Ok(vec_arg(&ctx, "dot", "first argument", &Dynamic::from_array(a))?.dot(c))
+        });
         b.with_fn("norm", |a: DVec3| a.norm());
         b.with_fn("norm_squared", |a: DVec3| a.norm_squared());
         b.with_fn("normalize", |ctx: NativeCallContext, a: DVec3| {

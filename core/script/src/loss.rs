@@ -64,7 +64,7 @@ pub fn eval_loss(
     } else if let Ok(i) = result.as_int() {
         (i as FLOAT, vec![0.0; theta.len()])
     } else {
-        return Err(bad(format!("must return a number or a Dual, but returned {}", result.type_name())));
+        return Err(bad(format!("must return a number or a Dual, but returned {}", engine.map_type_name(result.type_name()))));
     };
     if v.is_nan() {
         return Err(bad("returned NaN".into()));
