@@ -37,16 +37,32 @@ pub const TABLE_TOP_Z: f64 = 0.0;
 /// Thickness of the table body below its top (m): tables are solid blocks
 /// reaching down to the floor, so no plan can pass under a table.
 pub const TABLE_HEIGHT: f64 = 0.7;
-/// Half extents (x, y) of each table top (m).
-pub const TABLE_HALF_EXTENTS: [f64; 2] = [0.2, 0.25];
-/// Centre (x, y) of the START table top (m), right of the robot.
-/// Its nearest point is 0.35 m from the base; its farthest ~0.95 m.
-pub const START_TABLE_CENTER: [f64; 2] = [0.55, -0.45];
-/// Centre (x, y) of the GOAL table top (m), left of the robot, mirroring the
-/// start table. Objects placed near the FRONT of the goal table (the corner
-/// nearest the robot base, small x and small |y|) block the arm's way to the
-/// back of the table: place order matters, as in the paper.
-pub const GOAL_TABLE_CENTER: [f64; 2] = [0.55, 0.45];
+/// Half extents of each table top (m): `[radial, tangential]`. Each table's
+/// local +x points radially away from the robot base, so local −x is the
+/// table's FRONT (nearest the robot) and +x its BACK.
+pub const TABLE_HALF_EXTENTS: [f64; 2] = [0.15, 0.2];
+/// Horizontal distance from the robot base axis to each table's centre (m).
+/// With the half extents above, the table tops span 0.43 m to 0.76 m from
+/// the base axis: inside the iiwa's reach for top grasps (the wrist, 0.216 m
+/// above the tool point, stays within the shoulder's 0.82 m reach) and for
+/// side grasps, and clear of the robot's own base.
+pub const TABLE_DISTANCE: f64 = 0.58;
+/// Direction (yaw about +Z from the world +x axis) of the START table's
+/// centre as seen from the base: to the robot's right.
+pub const START_TABLE_YAW: f64 = -std::f64::consts::FRAC_PI_4;
+/// Direction of the GOAL table's centre: to the robot's left, mirroring the
+/// start table. Objects placed near the FRONT of the goal table (local −x,
+/// nearest the robot) block the arm's way to its back: place order matters,
+/// as in the paper.
+pub const GOAL_TABLE_YAW: f64 = std::f64::consts::FRAC_PI_4;
+
+/// The pose of a default table's top centre, facing away from the base.
+pub fn table_pose(yaw: f64) -> Iso3 {
+    Iso3::new(
+        Vec3::new(TABLE_DISTANCE * yaw.cos(), TABLE_DISTANCE * yaw.sin(), TABLE_TOP_Z),
+        Vec3::new(0.0, 0.0, yaw),
+    )
+}
 /// Index of the start table in [`Scene::tables`] for [`Scene::tabletop`].
 pub const START_TABLE: usize = 0;
 /// Index of the goal table in [`Scene::tables`] for [`Scene::tabletop`].
@@ -326,6 +342,9 @@ impl ObjectKind {
 /// face (m): about half a finger pad, so the pads stay on the side.
 pub const SIDE_GRASP_MARGIN: f64 = 0.02;
 
+/// Clearance between neighbouring objects in [`Scene::start_layout`] (m).
+pub const LAYOUT_GAP: f64 = 0.02;
+
 /// A table: a solid box whose top surface is centred at `pose`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Table {
@@ -354,10 +373,12 @@ impl Table {
     }
 
     /// Does a footprint of `radius` centred at the world point `p` lie within
-    /// the top (by its x, y in the table frame)?
+    /// the top (by its x, y in the table frame)? Touching the edge counts
+    /// as inside (to 1 µm, absorbing round-off).
     pub fn contains_footprint(&self, p: &Pt3, radius: f64) -> bool {
+        const EPS: f64 = 1e-6;
         let local = self.pose.inverse_transform_point(p);
-        local.x.abs() + radius <= self.half_extents[0] && local.y.abs() + radius <= self.half_extents[1]
+        local.x.abs() + radius <= self.half_extents[0] + EPS && local.y.abs() + radius <= self.half_extents[1] + EPS
     }
 }
 
@@ -385,8 +406,8 @@ pub struct Scene {
 
 impl Scene {
     /// The paper's setting: the bundled iiwa14 at the origin, a START table
-    /// ([`START_TABLE_CENTER`]) and a GOAL table ([`GOAL_TABLE_CENTER`]),
-    /// both tops at [`TABLE_TOP_Z`], with the given objects (poses are in
+    /// (at [`START_TABLE_YAW`]) and a GOAL table (at [`GOAL_TABLE_YAW`]), both
+    /// [`TABLE_DISTANCE`] from the base with tops at [`TABLE_TOP_Z`], with the given objects (poses are in
     /// the [`WorldState`]; see [`Scene::start_layout`] for a default one).
     pub fn tabletop(objects: Vec<SceneObject>) -> Scene {
         Self::tabletop_with_robot(default_robot(), objects)
@@ -394,15 +415,15 @@ impl Scene {
 
     /// [`Scene::tabletop`] with another robot.
     pub fn tabletop_with_robot(robot: Arc<Robot>, objects: Vec<SceneObject>) -> Scene {
-        let table = |name: &str, c: [f64; 2]| Table {
+        let table = |name: &str, yaw: f64| Table {
             name: name.to_string(),
-            pose: Iso3::translation(c[0], c[1], TABLE_TOP_Z),
+            pose: table_pose(yaw),
             half_extents: TABLE_HALF_EXTENTS,
             height: TABLE_HEIGHT,
         };
         Scene {
             robot,
-            tables: vec![table("start", START_TABLE_CENTER), table("goal", GOAL_TABLE_CENTER)],
+            tables: vec![table("start", START_TABLE_YAW), table("goal", GOAL_TABLE_YAW)],
             objects,
         }
     }
@@ -435,22 +456,47 @@ impl Scene {
         self.objects.iter().position(|o| o.name == name)
     }
 
-    /// A default start layout: objects in a grid on the START table (rows
-    /// along x, from the back of the table towards the robot), spaced by the
-    /// largest footprint plus 4 cm; objects that do not fit wrap past the
-    /// table and are reported by [`Table::contains_footprint`].
+    /// A default start layout on the START table: objects in scene order,
+    /// in rows across the table (tangentially) filled from the back of the
+    /// table towards the robot, [`LAYOUT_GAP`] apart, each row centred.
+    /// Objects that do not fit continue in rows past the table's front edge;
+    /// [`Table::contains_footprint`] tells which.
     pub fn start_layout(&self) -> Vec<Iso3> {
         let Some(table) = self.tables.get(START_TABLE) else {
             return vec![Iso3::identity(); self.objects.len()];
         };
-        let r = self.objects.iter().map(|o| o.kind.footprint_radius()).fold(0.0, f64::max);
-        let pitch = 2.0 * r + 0.04;
-        let cols = ((2.0 * table.half_extents[1] - 2.0 * r) / pitch).floor().max(0.0) as usize + 1;
-        let x0 = table.half_extents[0] - r;
-        let y0 = -(cols as f64 - 1.0) * pitch / 2.0;
-        (0..self.objects.len())
-            .map(|i| table.place(x0 - (i / cols) as f64 * pitch, y0 + (i % cols) as f64 * pitch, 0.0))
-            .collect()
+        let [hx, hy] = table.half_extents;
+        let radii: Vec<f64> = self.objects.iter().map(|o| o.kind.footprint_radius()).collect();
+        // Greedy rows: (first object, one past the last, row depth).
+        let mut rows = Vec::new();
+        let mut start = 0;
+        while start < radii.len() {
+            let mut end = start;
+            let mut width = 0.0;
+            while end < radii.len() {
+                let w = width + if end > start { LAYOUT_GAP } else { 0.0 } + 2.0 * radii[end];
+                if end > start && w > 2.0 * hy {
+                    break;
+                }
+                width = w;
+                end += 1;
+            }
+            let depth = radii[start..end].iter().fold(0.0, |m: f64, &r| m.max(2.0 * r));
+            rows.push((start, end, width, depth));
+            start = end;
+        }
+        let mut poses = Vec::with_capacity(radii.len());
+        let mut x_back = hx;
+        for (start, end, width, depth) in rows {
+            let x = x_back - 0.5 * depth;
+            let mut y = -0.5 * width;
+            for &r in &radii[start..end] {
+                poses.push(table.place(x, y + r, 0.0));
+                y += 2.0 * r + LAYOUT_GAP;
+            }
+            x_back -= depth + LAYOUT_GAP;
+        }
+        poses
     }
 
     /// The initial state: the robot at home, objects at [`Scene::start_layout`].
