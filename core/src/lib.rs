@@ -7,6 +7,7 @@
 //! `ARCHITECTURE.md` at the workspace root for the bird's-eye view.
 
 pub mod bench;
+pub mod conformance;
 pub mod plugin;
 
 pub use metatamp_plugin_api as plugin_api;

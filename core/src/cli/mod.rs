@@ -1,0 +1,63 @@
+//! Subcommands of the `metatamp` CLI: the clap definitions and dispatch.
+//! Each subcommand lives in its own module with one `run(&Global, Args)`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+
+pub mod conformance;
+pub mod plugins;
+
+/// Task and motion planning with meta-learned specializers.
+#[derive(Debug, Parser)]
+#[command(name = "metatamp", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    #[command(flatten)]
+    pub global: Global,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Options every subcommand takes.
+#[derive(Debug, Clone, Args)]
+pub struct Global {
+    /// Also search DIR for plugins (before METATAMP_PLUGIN_PATH and the
+    /// executable's directory); repeatable.
+    #[arg(long = "plugin-dir", value_name = "DIR", global = true)]
+    pub plugin_dirs: Vec<PathBuf>,
+    /// More log output: -v info, -vv debug, -vvv trace (RUST_LOG overrides).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub verbose: u8,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// List the plugins found on the search path, with versions, planner
+    /// variants and parameters, and the files that failed checks.
+    Plugins(plugins::PluginsArgs),
+    /// Run the planner conformance suite against a planner plugin.
+    Conformance(conformance::ConformanceArgs),
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Plugins(a) => plugins::run(&cli.global, a),
+        Command::Conformance(a) => conformance::run(&cli.global, a),
+    }
+}
+
+pub fn init_logging(verbose: u8) {
+    let level = match verbose {
+        0 => "warn",
+        1 => "info",
+        2 => "debug",
+        _ => "trace",
+    };
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or(level)).init();
+}
+
+/// Joins lines into one paragraph.
+pub fn one_paragraph(s: &str) -> String {
+    s.lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(" ")
+}
