@@ -190,6 +190,30 @@ impl<S: SpaceInformation> SpaceInformation for RaiseStopAfter<'_, S> {
     }
 }
 
+/// The message of the suite's deliberate panics; [`quiet_deliberate_panics`]
+/// keeps them out of the output.
+const DELIBERATE_PANIC: &str = "conformance: validity checker fails on purpose";
+
+/// Installs (once) a panic hook that stays silent for the suite's deliberate
+/// panics and passes every other panic to the hook that was there before.
+fn quiet_deliberate_panics() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            let msg = info
+                .payload()
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| info.payload().downcast_ref::<&str>().copied())
+                .unwrap_or("");
+            if !msg.starts_with(DELIBERATE_PANIC) {
+                previous(info);
+            }
+        }));
+    });
+}
+
 /// Wraps a space; panics on the state check after `after` of them.
 struct PanicAfter<S> {
     inner: S,
@@ -213,7 +237,7 @@ impl<S: SpaceInformation> SpaceInformation for PanicAfter<S> {
     fn is_valid(&mut self, q: &[f64]) -> bool {
         self.calls += 1;
         if self.calls > self.after {
-            panic!("conformance: validity checker fails on purpose (check {})", self.calls);
+            panic!("{DELIBERATE_PANIC} (check {})", self.calls);
         }
         self.inner.is_valid(q)
     }
@@ -504,6 +528,7 @@ pub fn run_conformance(make: &dyn Fn(u64) -> Box<dyn MotionPlanner>) -> Vec<Case
         }
     }));
 
+    quiet_deliberate_panics();
     for (name, after) in [("panicking_checker_at_start", 0u64), ("panicking_checker_mid_solve", 300)] {
         out.push(case(name, || {
             let mut w = PanicAfter { inner: BoxWorld::wall_with_gap(), after, calls: 0 };

@@ -10,9 +10,10 @@
 //! Search path, in priority order (the first plugin of a name wins):
 //! 1. directories given with `--plugin-dir` (the `extra_dirs` arguments here),
 //! 2. the colon-separated `METATAMP_PLUGIN_PATH`,
-//! 3. the directory of the running executable and its parent — cargo puts
-//!    binaries and cdylibs in `target/<profile>/` and test binaries in
-//!    `target/<profile>/deps/`, so both find the workspace's plugins.
+//! 3. the directory of the running executable, its parent, and its `deps/` —
+//!    cargo puts binaries and cdylibs in `target/<profile>/`, test binaries
+//!    and cdylibs built as dependencies in `target/<profile>/deps/`, so both
+//!    binaries and tests find the workspace's plugins.
 //!
 //! In the explicit directories (1, 2) every file with the platform's library
 //! suffix is a candidate; in the implicit ones (3), which also hold cargo's
@@ -48,6 +49,8 @@ pub enum DirOrigin {
     ExeDir,
     /// The parent of the executable's directory.
     ExeParent,
+    /// `deps/` below the executable's directory.
+    ExeDeps,
 }
 
 impl DirOrigin {
@@ -57,11 +60,12 @@ impl DirOrigin {
             Self::Env => PLUGIN_PATH_ENV,
             Self::ExeDir => "executable directory",
             Self::ExeParent => "executable's parent directory",
+            Self::ExeDeps => "executable directory's deps/",
         }
     }
     /// Implicit directories hold other build products; only `libmetatamp_*` files there are candidates.
     fn is_implicit(self) -> bool {
-        matches!(self, Self::ExeDir | Self::ExeParent)
+        matches!(self, Self::ExeDir | Self::ExeParent | Self::ExeDeps)
     }
 }
 
@@ -91,11 +95,15 @@ pub fn search_path(extra_dirs: &[PathBuf]) -> Vec<SearchDir> {
         }
     }
     if let Some(dir) = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf)) {
-        if let Some(parent) = dir.parent().map(Path::to_path_buf) {
-            add(dir, DirOrigin::ExeDir);
+        let parent = dir.parent().map(Path::to_path_buf);
+        let deps = dir.join("deps");
+        add(dir, DirOrigin::ExeDir);
+        if let Some(parent) = parent {
             add(parent, DirOrigin::ExeParent);
-        } else {
-            add(dir, DirOrigin::ExeDir);
+        }
+        // Where cargo puts cdylibs built as dependencies (by `cargo test`).
+        if deps.is_dir() {
+            add(deps, DirOrigin::ExeDeps);
         }
     }
     out

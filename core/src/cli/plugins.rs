@@ -12,6 +12,9 @@ pub struct PluginsArgs {
     /// Print the listing as JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// List planner variants without their parameters.
+    #[arg(long)]
+    pub brief: bool,
 }
 
 pub fn run(global: &Global, args: PluginsArgs) -> anyhow::Result<ExitCode> {
@@ -53,8 +56,16 @@ pub fn run(global: &Global, args: PluginsArgs) -> anyhow::Result<ExitCode> {
         println!("No plugins found. Build the workspace's plugins with `cargo build --workspace`.");
     } else {
         println!("Plugins:");
+        let mut seen: Vec<(&str, String)> = Vec::new();
         for (i, m) in &good {
-            print_plugin(m, &i.path.display().to_string());
+            let path = i.path.display().to_string();
+            // The loader takes the first file of a name; later ones are shadowed.
+            if let Some((_, first)) = seen.iter().find(|(n, _)| *n == m.name) {
+                println!("  ({} {} at {path} is shadowed by {first})", m.kind.as_str(), m.name);
+                continue;
+            }
+            print_plugin(m, &path, !args.brief);
+            seen.push((&m.name, path));
         }
     }
     let broken: Vec<_> = infos.iter().filter_map(|i| i.result.as_ref().err().map(|e| (i, e))).collect();
@@ -69,7 +80,7 @@ pub fn run(global: &Global, args: PluginsArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn print_plugin(m: &PluginMeta, path: &str) {
+fn print_plugin(m: &PluginMeta, path: &str, with_params: bool) {
     println!(
         "  {} {} {} (ABI {}, API {}, {})",
         m.kind.as_str(),
@@ -91,6 +102,9 @@ fn print_plugin(m: &PluginMeta, path: &str) {
         let name = var.get("name").and_then(|n| n.as_str()).unwrap_or("?");
         let mark = if name == default { " (default)" } else { "" };
         println!("      variant {}:{name}{mark}", m.name);
+        if !with_params {
+            continue;
+        }
         for p in var.get("params").and_then(|x| x.as_array()).into_iter().flatten() {
             let pn = p.get("name").and_then(|n| n.as_str()).unwrap_or("?");
             let doc = p.get("doc").and_then(|n| n.as_str()).unwrap_or("");

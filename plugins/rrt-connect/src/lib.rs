@@ -412,15 +412,17 @@ impl MotionPlanner for RrtConnect {
                 }
                 active = passive;
             }
-            restarts += 1;
-            out.restarts = restarts;
-            if max_restarts.is_some_and(|m| restarts > m) {
+            // `restarts` counts fresh starts after the first attempt, as the
+            // termination's allotment does.
+            if max_restarts.is_some_and(|m| restarts >= m) {
+                out.restarts = restarts;
                 out.status = PlannerStatus::Infeasible;
                 out.path.data.clear();
                 out.path.push(problem.start);
                 out.path.push(problem.goal);
                 return out;
             }
+            restarts += 1;
         }
     }
 
