@@ -36,3 +36,236 @@ fn bundled_iiwa_loads() {
     assert!((poses[8].translation.vector - Vec3::new(0.0, 0.0, 1.306)).norm() < 1e-9);
     assert_eq!(robot.links()[robot.ee_link()].name, "gripper_palm");
 }
+
+use metatamp_world::SeededRng;
+use metatamp_world::robot::{IkOptions, IkSolver};
+use nalgebra::{Matrix6xX, Quaternion, UnitQuaternion};
+use rand::{RngExt, SeedableRng};
+
+fn random_q(robot: &Robot, rng: &mut SeededRng) -> Vec<f64> {
+    robot
+        .lower_limits()
+        .iter()
+        .zip(robot.upper_limits())
+        .map(|(&lo, &hi)| rng.random_range(lo..=hi))
+        .collect()
+}
+
+/// FK of the bundled URDF against pybullet's FK of its own kuka_iiwa model
+/// (same joint frames), on 50 random configurations recorded with
+/// /work/shared/tools/pybullet_fk.py (tests/robot_data/README).
+#[test]
+fn fk_matches_pybullet() {
+    let data: serde_json::Value =
+        serde_json::from_str(include_str!("robot_data/pybullet_kuka_iiwa_fk.json")).unwrap();
+    let robot = Robot::iiwa14();
+    let mut poses = vec![Iso3::identity(); robot.links().len()];
+    let configs = data["configs"].as_array().unwrap();
+    assert_eq!(configs.len(), 50);
+    let (mut worst_p, mut worst_r) = (0.0f64, 0.0f64);
+    for config in configs {
+        let q: Vec<f64> = config["q"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        robot.link_poses(&q, &mut poses);
+        for k in 1..=7 {
+            let name = format!("lbr_iiwa_link_{k}");
+            let reference = &config["links"][&name];
+            let p: Vec<f64> = reference["position"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            let r: Vec<f64> =
+                reference["quaternion_xyzw"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            let expected_r = UnitQuaternion::from_quaternion(Quaternion::new(r[3], r[0], r[1], r[2]));
+            let ours = &poses[robot.link_index(&name).unwrap()];
+            worst_p = worst_p.max((ours.translation.vector - Vec3::new(p[0], p[1], p[2])).norm());
+            worst_r = worst_r.max(ours.rotation.angle_to(&expected_r));
+        }
+    }
+    println!("FK vs pybullet: worst position error {worst_p:.2e} m, worst rotation error {worst_r:.2e} rad");
+    assert!(worst_p < 1e-7, "position error {worst_p}");
+    assert!(worst_r < 1e-6, "rotation error {worst_r}");
+}
+
+/// The geometric Jacobian against central differences of FK.
+#[test]
+fn jacobian_matches_finite_differences() {
+    let mut robot = Robot::iiwa14();
+    // A base pose off the origin, so the world-frame convention is exercised.
+    robot.set_base_pose(Iso3::new(Vec3::new(0.3, -0.2, 0.7), Vec3::new(0.1, -0.3, 0.5)));
+    let mut rng = SeededRng::seed_from_u64(11);
+    let mut jac = Matrix6xX::zeros(0);
+    let h = 1e-6;
+    for _ in 0..20 {
+        let q = random_q(&robot, &mut rng);
+        robot.jacobian(&q, &mut jac);
+        for k in 0..robot.dof() {
+            let (mut plus, mut minus) = (q.clone(), q.clone());
+            plus[k] += h;
+            minus[k] -= h;
+            let (a, b) = (robot.ee_pose(&plus), robot.ee_pose(&minus));
+            let linear = (a.translation.vector - b.translation.vector) / (2.0 * h);
+            let angular = (a.rotation * b.rotation.inverse()).scaled_axis() / (2.0 * h);
+            let column = jac.column(k);
+            assert!((column.fixed_rows::<3>(0) - linear).norm() < 1e-6, "linear column {k}");
+            assert!((column.fixed_rows::<3>(3) - angular).norm() < 1e-6, "angular column {k}");
+        }
+    }
+}
+
+fn pose_error(a: &Iso3, b: &Iso3) -> (f64, f64) {
+    ((a.translation.vector - b.translation.vector).norm(), a.rotation.angle_to(&b.rotation))
+}
+
+/// FK of random in-limit configurations → IK → FK matches the target; at
+/// least 99% succeed within 20 restarts. Prints the timing (not asserted).
+#[test]
+fn ik_round_trips() {
+    let robot = Robot::iiwa14();
+    let opts = IkOptions::default();
+    let mut rng = SeededRng::seed_from_u64(2024);
+    let mut solver = IkSolver::new(&robot);
+    let trials = 1000;
+    let mut successes = 0;
+    let mut times = Vec::with_capacity(trials);
+    for _ in 0..trials {
+        let q = random_q(&robot, &mut rng);
+        let target = robot.ee_pose(&q);
+        let start = std::time::Instant::now();
+        let solution = solver.solve(&robot, &target, &opts, None, &mut rng).map(<[f64]>::to_vec);
+        times.push(start.elapsed().as_secs_f64() * 1e6);
+        if let Some(solution) = solution {
+            assert!(robot.within_limits(&solution));
+            let (dp, dr) = pose_error(&robot.ee_pose(&solution), &target);
+            assert!(dp <= opts.position_tolerance && dr <= opts.orientation_tolerance, "{dp} {dr}");
+            successes += 1;
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    let rate = successes as f64 / trials as f64;
+    println!(
+        "IK: success {:.1}% of {trials}, median {:.1} us, p90 {:.1} us, max {:.1} us (this build's opt-level)",
+        100.0 * rate,
+        times[trials / 2],
+        times[trials * 9 / 10],
+        times[trials - 1]
+    );
+    assert!(rate >= 0.99, "IK success rate {rate}");
+}
+
+#[test]
+fn ik_is_deterministic_and_uses_the_seed() {
+    let robot = Robot::iiwa14();
+    let opts = IkOptions::default();
+    let mut rng = SeededRng::seed_from_u64(5);
+    let q = random_q(&robot, &mut rng);
+    let target = robot.ee_pose(&q);
+    let a = robot.ik(&target, &opts, None, &mut SeededRng::seed_from_u64(99));
+    let b = robot.ik(&target, &opts, None, &mut SeededRng::seed_from_u64(99));
+    assert!(a.is_some());
+    assert_eq!(a, b);
+    // Seeded with a nearby configuration, IK stays near it (no restart needed).
+    let near: Vec<f64> = q.iter().map(|v| v + 0.02).collect();
+    let c = robot.ik(&target, &opts, Some(&near), &mut SeededRng::seed_from_u64(1)).unwrap();
+    let distance: f64 = c.iter().zip(&q).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    assert!(distance < 0.05, "seeded IK moved {distance} rad away");
+}
+
+#[test]
+fn ik_fails_cleanly_on_unreachable_targets() {
+    let robot = Robot::iiwa14();
+    let target = Iso3::translation(3.0, 0.0, 0.5);
+    let opts = IkOptions { max_restarts: 3, ..IkOptions::default() };
+    assert!(robot.ik(&target, &opts, None, &mut SeededRng::seed_from_u64(0)).is_none());
+}
+
+#[test]
+fn fk_does_not_depend_on_buffer_contents_and_follows_the_base() {
+    let mut robot = Robot::iiwa14();
+    let q = robot.home();
+    let mut a = vec![Iso3::identity(); robot.links().len()];
+    let mut b = vec![Iso3::translation(5.0, 5.0, 5.0); robot.links().len()];
+    robot.link_poses(&q, &mut a);
+    robot.link_poses(&q, &mut b);
+    assert_eq!(a, b);
+    let base = Iso3::new(Vec3::new(1.0, 2.0, 0.5), Vec3::new(0.0, 0.0, 1.0));
+    robot.set_base_pose(base);
+    robot.link_poses(&q, &mut b);
+    for (x, y) in a.iter().zip(&b) {
+        let (dp, dr) = pose_error(&(base * x), y);
+        assert!(dp < 1e-12 && dr < 1e-12);
+    }
+    assert!(pose_error(&robot.ee_pose(&q), &(base * Robot::iiwa14().ee_pose(&q))).0 < 1e-12);
+}
+
+/// The tool frame convention others rely on: at home the gripper points
+/// down (+Z of the tool is world -Z) and the fingers sit at ±Y of the tool.
+#[test]
+fn tool_frame_convention() {
+    let robot = Robot::iiwa14();
+    let q = robot.home();
+    let tool = robot.ee_pose(&q);
+    let approach = tool.rotation * Vec3::z();
+    assert!((approach - Vec3::new(0.0, 0.0, -1.0)).norm() < 1e-2, "approach {approach}");
+    assert!(tool.translation.vector.z > 0.2 && tool.translation.vector.x > 0.4, "{tool}");
+    let mut poses = vec![Iso3::identity(); robot.links().len()];
+    robot.link_poses(&q, &mut poses);
+    let in_tool = |name: &str| tool.inverse() * poses[robot.link_index(name).unwrap()];
+    let left = in_tool("gripper_finger_left").translation.vector;
+    let right = in_tool("gripper_finger_right").translation.vector;
+    assert!((left - Vec3::new(0.0, 0.0475, -0.06)).norm() < 1e-9, "{left}");
+    assert!((right - Vec3::new(0.0, -0.0475, -0.06)).norm() < 1e-9, "{right}");
+}
+
+/// Self-collision exclusions for the iiwa: exactly the parent/child and
+/// same-body pairs; no other pair touches at home (so home is free of
+/// self-collision), and the wrist pair 5–7 is still checked.
+#[test]
+fn iiwa_adjacent_pairs_and_home_is_free() {
+    let robot = Robot::iiwa14();
+    let pairs = robot.adjacent_pairs();
+    let bodies: Vec<usize> = robot.link_bodies().collect();
+    for &(i, j) in &pairs {
+        assert!(i < j && bodies[j] - bodies[i] <= 1, "pair {i},{j} excluded only for touching at home");
+    }
+    let idx = |n: &str| robot.link_index(n).unwrap();
+    assert!(pairs.contains(&(idx("lbr_iiwa_link_0"), idx("lbr_iiwa_link_1"))));
+    assert!(pairs.contains(&(idx("gripper_palm"), idx("gripper_finger_left"))));
+    assert!(pairs.contains(&(idx("lbr_iiwa_link_7"), idx("gripper_finger_right"))));
+    assert!(pairs.contains(&(idx("lbr_iiwa_link_6"), idx("gripper_palm"))));
+    assert!(!pairs.contains(&(idx("lbr_iiwa_link_5"), idx("lbr_iiwa_link_7"))));
+    assert!(!pairs.contains(&(idx("lbr_iiwa_link_1"), idx("lbr_iiwa_link_3"))));
+    // Checked pairs really are apart at home.
+    let mut poses = vec![Iso3::identity(); robot.links().len()];
+    robot.link_poses(&robot.home(), &mut poses);
+    let links = robot.links();
+    for i in 0..links.len() {
+        for j in i + 1..links.len() {
+            if pairs.contains(&(i, j)) {
+                continue;
+            }
+            for (oi, si) in &links[i].collision {
+                for (oj, sj) in &links[j].collision {
+                    let d = metatamp_world::geometry::parry::shape_signed_distance(
+                        &(poses[i] * oi),
+                        si,
+                        &(poses[j] * oj),
+                        sj,
+                    )
+                    .unwrap();
+                    assert!(d > 0.0, "{} and {} touch at home", links[i].name, links[j].name);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn capsule_convention_and_link_geometry() {
+    use metatamp_world::geometry::Shape;
+    let robot = Robot::iiwa14();
+    let link2 = &robot.links()[robot.link_index("lbr_iiwa_link_2").unwrap()];
+    assert!(matches!(link2.collision[0].1, Shape::Capsule { radius, half_length }
+        if (radius - 0.075).abs() < 1e-12 && (half_length - 0.10225).abs() < 1e-12));
+    let base = &robot.links()[0];
+    assert!(matches!(base.collision[0].1, Shape::Cylinder { .. }));
+    let palm = &robot.links()[robot.link_index("gripper_palm").unwrap()];
+    assert!(matches!(palm.collision[0].1, Shape::Box { .. }));
+    assert!(robot.links().iter().all(|l| !l.visual.is_empty() && !l.collision.is_empty()));
+}

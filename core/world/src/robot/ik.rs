@@ -45,11 +45,14 @@ impl Default for IkOptions {
 
 /// Largest joint change per step (rad or m): keeps a step from jumping across
 /// the workspace when the linearisation is poor.
-const MAX_STEP: f64 = 0.4;
+/// Tuned on the iiwa (1000 FK-generated targets): 0.2–1.5 all reach 100%,
+/// 1.0 needs the fewest iterations.
+const MAX_STEP: f64 = 1.0;
 /// An attempt is abandoned when the error has not shrunk by this factor over
-/// [`STALL_WINDOW`] iterations.
-const STALL_FACTOR: f64 = 0.95;
-const STALL_WINDOW: usize = 12;
+/// [`STALL_WINDOW`] iterations: a stalled descent (pinned at a limit, or in a
+/// local minimum) is cheaper to restart than to wait out. Tuned as above.
+const STALL_FACTOR: f64 = 0.9;
+const STALL_WINDOW: usize = 4;
 
 /// Reusable IK workspace (Jacobian, joint vectors) for one robot's dof.
 #[derive(Debug, Clone)]
@@ -57,6 +60,16 @@ pub struct IkSolver {
     jacobian: Matrix6xX<f64>,
     q: Vec<f64>,
     dq: Vec<f64>,
+    stats: IkStats,
+}
+
+/// What the last [`IkSolver::solve`] call did (for benchmarks and tuning).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct IkStats {
+    /// Descents started (1 = the first attempt succeeded).
+    pub attempts: usize,
+    /// Damped-least-squares steps over all attempts.
+    pub iterations: usize,
 }
 
 impl IkSolver {
@@ -65,7 +78,13 @@ impl IkSolver {
             jacobian: Matrix6xX::zeros(robot.dof()),
             q: vec![0.0; robot.dof()],
             dq: vec![0.0; robot.dof()],
+            stats: IkStats::default(),
         }
+    }
+
+    /// Counters of the last [`IkSolver::solve`] call.
+    pub fn stats(&self) -> IkStats {
+        self.stats
     }
 
     /// Solves for a configuration whose tool pose matches `target` within the
@@ -87,7 +106,9 @@ impl IkSolver {
         if self.q.len() != n {
             *self = IkSolver::new(robot);
         }
+        self.stats = IkStats::default();
         for attempt in 0..=opts.max_restarts {
+            self.stats.attempts += 1;
             match (attempt, seed) {
                 (0, Some(s)) if s.len() == n => {
                     self.q.copy_from_slice(s);
@@ -111,6 +132,7 @@ impl IkSolver {
         let lambda2 = opts.damping * opts.damping;
         let mut window_start_error = f64::INFINITY;
         for iteration in 0..opts.max_iterations {
+            self.stats.iterations += 1;
             let pose = robot.jacobian_and_pose(&self.q, &mut self.jacobian);
             let ep = target.translation.vector - pose.translation.vector;
             let eo = (target.rotation * pose.rotation.inverse()).scaled_axis();

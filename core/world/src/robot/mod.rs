@@ -21,12 +21,12 @@ pub mod urdf;
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Matrix6xX, Translation3, Unit, UnitQuaternion};
+use nalgebra::{Matrix6xX, Unit, UnitQuaternion};
 
 use crate::geometry::mesh::MeshError;
 use crate::geometry::{Iso3, Shape, Vec3};
 
-pub use ik::{IkOptions, IkSolver};
+pub use ik::{IkOptions, IkSolver, IkStats};
 
 /// The bundled KUKA LBR iiwa 14 R820 with a parallel gripper (see the comment
 /// at the top of the file for its conventions).
@@ -141,19 +141,22 @@ pub(crate) struct Joint {
 }
 
 impl Joint {
-    /// The transform across the joint at position `q`: its origin, then the motion.
+    /// `frame` moved across the joint at position `q`.
     #[inline]
-    fn transform(&self, q: f64) -> Iso3 {
+    fn apply(&self, frame: &Iso3, q: f64) -> Iso3 {
+        self.move_at(frame * self.origin, q)
+    }
+
+    /// The joint frame `at_joint` (world pose of the joint at q = 0) moved by `q`.
+    #[inline]
+    fn move_at(&self, mut at_joint: Iso3, q: f64) -> Iso3 {
         match self.kind {
-            JointKind::Revolute => {
-                let mut t = self.origin;
-                t.rotation *= UnitQuaternion::from_axis_angle(&self.axis, q);
-                t
-            }
+            JointKind::Revolute => at_joint.rotation *= UnitQuaternion::from_axis_angle(&self.axis, q),
             JointKind::Prismatic => {
-                self.origin * Translation3::from(self.axis.into_inner() * q)
+                at_joint.translation.vector += at_joint.rotation * (self.axis.into_inner() * q);
             }
         }
+        at_joint
     }
 }
 
@@ -328,7 +331,7 @@ impl Robot {
         let mut applied = 0;
         for (slot, attachment) in out.iter_mut().zip(&self.attachments) {
             while applied < attachment.body {
-                frame *= self.joints[applied].transform(q[applied]);
+                frame = self.joints[applied].apply(&frame, q[applied]);
                 applied += 1;
             }
             *slot = frame * attachment.offset;
@@ -340,7 +343,7 @@ impl Robot {
     fn body_frame(&self, q: &[f64], body: usize) -> Iso3 {
         let mut frame = self.base_pose;
         for (joint, &qi) in self.joints[..body].iter().zip(q) {
-            frame *= joint.transform(qi);
+            frame = joint.apply(&frame, qi);
         }
         frame
     }
@@ -423,7 +426,7 @@ impl Robot {
             let origin = at_joint.translation.vector;
             out.fixed_view_mut::<3, 1>(0, k).copy_from(&origin);
             out.fixed_view_mut::<3, 1>(3, k).copy_from(&axis);
-            frame *= joint.transform(qk);
+            frame = joint.move_at(at_joint, qk);
         }
         // Invariant: the chain ends at the tool's link, so the tool rides on
         // the last body (`tool.body == dof`, set by the loader) and every joint moves it.
