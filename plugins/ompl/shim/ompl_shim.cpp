@@ -138,12 +138,17 @@ namespace
     // ---------------------------------------------------------------- logging
 
     mt_log_fn g_log = nullptr;
+    thread_local bool g_reseeding = false;
 
     class RustOutputHandler : public ompl::msg::OutputHandler
     {
     public:
         void log(const std::string &text, ompl::msg::LogLevel level, const char *filename, int line) override
         {
+            // Our own deliberate reseeding (see `reseed_global`) makes OMPL
+            // report an error that does not apply.
+            if (g_reseeding)
+                return;
             if (g_log != nullptr)
                 g_log(static_cast<int>(level), text.c_str(), filename != nullptr ? filename : "", line);
         }
@@ -152,6 +157,23 @@ namespace
     // Lives for the whole process: OMPL keeps a raw pointer to it.
     RustOutputHandler g_handler;
     std::once_flag g_init_once;
+
+    // OMPL seeds every `RNG()` from one process-wide generator, and keeps some
+    // RNGs private (KPIECE's Discretization, GNAT's pivot selection). To make
+    // those reproducible too, the shim reseeds that generator from the
+    // planner's stream right before it lets OMPL construct planner parts, and
+    // holds this lock meanwhile so that no other planner of this process draws
+    // seeds in between. (OMPL allows reseeding after the first draw; it only
+    // logs that the result would not be deterministic, which does not apply
+    // here since the reseed and the draws are serialised.)
+    std::recursive_mutex g_rng_mu;
+
+    void reseed_global(uint32_t seed)
+    {
+        g_reseeding = true;
+        ompl::RNG::setSeed(seed);
+        g_reseeding = false;
+    }
 
     // ------------------------------------------------------------ seed stream
 
@@ -325,7 +347,10 @@ namespace
             const unsigned n = getDimension();
             if (n <= 2)
             {
-                registerDefaultProjection(std::make_shared<ob::RealVectorIdentityProjectionEvaluator>(this));
+                // Not OMPL's RealVectorIdentityProjectionEvaluator: in 1.5.2
+                // its project() trips an Eigen size assertion.
+                ob::ProjectionMatrix::Matrix id = ob::ProjectionMatrix::Matrix::Identity(n, n);
+                registerDefaultProjection(std::make_shared<ob::RealVectorLinearProjectionEvaluator>(this, id));
                 return;
             }
             const auto p = static_cast<unsigned>(std::max(2.0, std::ceil(std::log(static_cast<double>(n)))));
@@ -438,6 +463,9 @@ namespace
     // A throwaway 2-D space, to query a planner's parameters without a problem.
     ob::PlannerPtr probe_planner(const Variant &v)
     {
+        // Its RNGs draw from the process-wide generator: not between another
+        // planner's reseed and its draws.
+        std::lock_guard<std::recursive_mutex> g(g_rng_mu);
         auto space = std::make_shared<ob::RealVectorStateSpace>(2);
         space->setBounds(0.0, 1.0);
         auto si = std::make_shared<ob::SpaceInformation>(space);
@@ -490,6 +518,8 @@ struct mt_planner
         slot->dim = dim;
         slot->resolution = resolution;
 
+        std::lock_guard<std::recursive_mutex> rng_lock(g_rng_mu);
+        reseed_global(seeds->next());
         auto space = std::make_shared<SeededSpace>(dim, seeds);
         ob::RealVectorBounds bounds(dim);
         for (unsigned i = 0; i < dim; ++i)
@@ -500,6 +530,7 @@ struct mt_planner
         space->setBounds(bounds);
         std::shared_ptr<SeedStream> stream = seeds;
         space->setStateSamplerAllocator([stream](const ob::StateSpace *sp) -> ob::StateSamplerPtr {
+            std::lock_guard<std::recursive_mutex> g(g_rng_mu);
             return std::make_shared<SeededSampler>(sp, stream->next());
         });
 
@@ -711,6 +742,10 @@ mt_attempt_result mt_planner_solve(mt_planner *p, const mt_space *space, const m
         slot->cb = *cb;
         slot->failed.store(false);
 
+        // Clearing and setting up may construct RNGs (nearest-neighbour
+        // structures, STRIDE's GNAT): reseed first, under the lock.
+        std::unique_lock<std::recursive_mutex> rng_lock(g_rng_mu);
+        reseed_global(p->seeds->next());
         p->planner->clear();
         auto pdef = std::make_shared<ob::ProblemDefinition>(p->si);
         ob::ScopedState<> s(p->si->getStateSpace()), g(p->si->getStateSpace());
@@ -732,6 +767,7 @@ mt_attempt_result mt_planner_solve(mt_planner *p, const mt_space *space, const m
         p->planner->setProblemDefinition(pdef);
         if (!p->planner->isSetup())
             p->planner->setup();
+        rng_lock.unlock();
 
         const uint64_t max_iters = attempt->max_iterations;
         ob::PlannerTerminationCondition stop_ptc([slot, &polls, max_iters] {

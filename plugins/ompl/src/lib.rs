@@ -60,6 +60,19 @@ pub const VARIANTS: &[&str] = &[
     "STRIDE",
 ];
 
+/// Variants whose paths are not a function of the seed alone, and why. Every
+/// other variant gives the same path for the same seed and query, also with
+/// other planners built in the same process in between.
+pub const NOT_REPRODUCIBLE: &[(&str, &str)] = &[
+    ("PRM", "OMPL's PRM looks for a solution from a helper thread, so where it stops growing its roadmap depends on timing"),
+    ("PRMstar", "as PRM (a helper thread decides when the roadmap is good enough)"),
+];
+
+/// Whether `variant` gives the same path for the same seed (see [`NOT_REPRODUCIBLE`]).
+pub fn is_reproducible(variant: &str) -> bool {
+    !NOT_REPRODUCIBLE.iter().any(|(v, _)| *v == variant)
+}
+
 /// The error every `create` returns in a build without OMPL.
 pub const NOT_BUILT_MESSAGE: &str = "metatamp-ompl was built without OMPL (libompl-dev not found at build time). \
 Install it with `apt-get install -y libompl-dev` and rebuild with `cargo build -p metatamp-ompl`.";
@@ -162,7 +175,14 @@ fn build_describe() -> String {
                 .map(|(n, d, default)| json!({"name": n, "doc": d, "default": default, "kind": "ompl"}))
                 .collect();
             params.extend(plugin_params.iter().cloned());
-            json!({"name": v, "default": *v == DEFAULT_VARIANT, "params": params})
+            let why_not = NOT_REPRODUCIBLE.iter().find(|(n, _)| n == v).map(|(_, why)| *why);
+            json!({
+                "name": v,
+                "default": *v == DEFAULT_VARIANT,
+                "reproducible": why_not.is_none(),
+                "not_reproducible_because": why_not,
+                "params": params,
+            })
         })
         .collect();
     let doc = json!({
