@@ -60,15 +60,22 @@ impl fmt::Display for Site {
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
 pub enum SymbolicError {
     #[error("{site}: unknown type `{ty}`; declare it in the domain's types (or use `object`)")]
-    UnknownType { ty: String, site: Site },
+    UnknownType { ty: String, site: Box<Site> },
     #[error("{site}: unknown predicate `{predicate}`; declare it in the domain's predicates")]
-    UnknownPredicate { predicate: String, site: Site },
+    UnknownPredicate { predicate: String, site: Box<Site> },
     #[error("{site}: predicate `{predicate}` takes {expected} argument(s) but {found} were given")]
-    ArityMismatch { predicate: String, expected: usize, found: usize, site: Site },
-    #[error("{site}: variable `{var}` is not a parameter of the operator (nor bound by a `forall`)")]
-    UnknownVariable { var: String, site: Site },
+    ArityMismatch {
+        predicate: String,
+        expected: usize,
+        found: usize,
+        site: Box<Site>,
+    },
+    #[error(
+        "{site}: variable `{var}` is not a parameter of the operator (nor bound by a `forall`)"
+    )]
+    UnknownVariable { var: String, site: Box<Site> },
     #[error("{site}: unknown object `{object}`; declare it in the problem's objects")]
-    UnknownObject { object: String, site: Site },
+    UnknownObject { object: String, site: Box<Site> },
     #[error(
         "{site}: argument {position} `{arg}` has type `{found}` but predicate `{predicate}` expects `{expected}` (or a subtype)"
     )]
@@ -78,10 +85,10 @@ pub enum SymbolicError {
         arg: String,
         expected: String,
         found: String,
-        site: Site,
+        site: Box<Site>,
     },
     #[error("{site}: `{name}` is declared more than once")]
-    Duplicate { name: String, site: Site },
+    Duplicate { name: String, site: Box<Site> },
     #[error("type `{ty}` is its own ancestor (cycle in the type hierarchy); fix its parent")]
     TypeCycle { ty: String },
     #[error(

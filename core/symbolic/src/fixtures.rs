@@ -2,7 +2,9 @@
 //! for tests, benchmarks and examples. They are built in code so that the crate's
 //! tests need no files.
 
-use crate::model::{Atom, Domain, GroundAtom, Literal, OperatorDef, PredicateDef, Problem, TypeDef};
+use crate::model::{
+    Atom, Domain, GroundAtom, Literal, OperatorDef, PredicateDef, Problem, TypeDef,
+};
 
 fn a(pred: &str, args: &[&str]) -> Atom {
     Atom::parse_args(pred, args.iter().copied())
@@ -14,7 +16,11 @@ fn neg(pred: &str, args: &[&str]) -> Literal {
     Literal::Neg(a(pred, args))
 }
 fn forall_neg(var: &str, ty: &str, pred: &str, args: &[&str]) -> Literal {
-    Literal::ForallNeg { var: var.to_owned(), ty: ty.to_owned(), atom: a(pred, args) }
+    Literal::ForallNeg {
+        var: var.to_owned(),
+        ty: ty.to_owned(),
+        atom: a(pred, args),
+    }
 }
 fn g(pred: &str, args: &[&str]) -> GroundAtom {
     GroundAtom::new(pred, args.iter().copied())
@@ -25,7 +31,11 @@ fn g(pred: &str, args: &[&str]) -> GroundAtom {
 /// ball counts (11 for 4 balls).
 pub fn gripper(balls: usize) -> (Domain, Problem) {
     let domain = Domain {
-        types: vec![TypeDef::new("room", None), TypeDef::new("ball", None), TypeDef::new("gripper", None)],
+        types: vec![
+            TypeDef::new("room", None),
+            TypeDef::new("ball", None),
+            TypeDef::new("gripper", None),
+        ],
         predicates: vec![
             PredicateDef::new("at-robby", ["room"]),
             PredicateDef::new("at", ["ball", "room"]),
@@ -37,8 +47,8 @@ pub fn gripper(balls: usize) -> (Domain, Problem) {
                 .param("?from", "room")
                 .param("?to", "room")
                 .pre(pos("at-robby", &["?from"]))
-                .add(a("at-robby", &["?to"]))
-                .del(a("at-robby", &["?from"])),
+                .add_effect(a("at-robby", &["?to"]))
+                .del_effect(a("at-robby", &["?from"])),
             OperatorDef::new("pick")
                 .param("?b", "ball")
                 .param("?r", "room")
@@ -46,18 +56,18 @@ pub fn gripper(balls: usize) -> (Domain, Problem) {
                 .pre(pos("at", &["?b", "?r"]))
                 .pre(pos("at-robby", &["?r"]))
                 .pre(pos("free", &["?g"]))
-                .add(a("carry", &["?b", "?g"]))
-                .del(a("at", &["?b", "?r"]))
-                .del(a("free", &["?g"])),
+                .add_effect(a("carry", &["?b", "?g"]))
+                .del_effect(a("at", &["?b", "?r"]))
+                .del_effect(a("free", &["?g"])),
             OperatorDef::new("drop")
                 .param("?b", "ball")
                 .param("?r", "room")
                 .param("?g", "gripper")
                 .pre(pos("carry", &["?b", "?g"]))
                 .pre(pos("at-robby", &["?r"]))
-                .add(a("at", &["?b", "?r"]))
-                .add(a("free", &["?g"]))
-                .del(a("carry", &["?b", "?g"])),
+                .add_effect(a("at", &["?b", "?r"]))
+                .add_effect(a("free", &["?g"]))
+                .del_effect(a("carry", &["?b", "?g"])),
         ],
     };
     let mut objects = vec![
@@ -66,7 +76,11 @@ pub fn gripper(balls: usize) -> (Domain, Problem) {
         ("left".to_owned(), "gripper".to_owned()),
         ("right".to_owned(), "gripper".to_owned()),
     ];
-    let mut init = vec![g("at-robby", &["rooma"]), g("free", &["left"]), g("free", &["right"])];
+    let mut init = vec![
+        g("at-robby", &["rooma"]),
+        g("free", &["left"]),
+        g("free", &["right"]),
+    ];
     let mut goal = Vec::new();
     for i in 1..=balls {
         let b = format!("ball{i}");
@@ -74,7 +88,14 @@ pub fn gripper(balls: usize) -> (Domain, Problem) {
         init.push(g("at", &[&b, "rooma"]));
         goal.push(g("at", &[&b, "roomb"]));
     }
-    (domain, Problem { objects, init, goal })
+    (
+        domain,
+        Problem {
+            objects,
+            init,
+            goal,
+        },
+    )
 }
 
 /// The 4-operator blocksworld.
@@ -94,45 +115,48 @@ pub fn blocksworld_domain() -> Domain {
                 .pre(pos("clear", &["?x"]))
                 .pre(pos("ontable", &["?x"]))
                 .pre(pos("handempty", &[]))
-                .add(a("holding", &["?x"]))
-                .del(a("ontable", &["?x"]))
-                .del(a("clear", &["?x"]))
-                .del(a("handempty", &[])),
+                .add_effect(a("holding", &["?x"]))
+                .del_effect(a("ontable", &["?x"]))
+                .del_effect(a("clear", &["?x"]))
+                .del_effect(a("handempty", &[])),
             OperatorDef::new("put-down")
                 .param("?x", "block")
                 .pre(pos("holding", &["?x"]))
-                .add(a("clear", &["?x"]))
-                .add(a("handempty", &[]))
-                .add(a("ontable", &["?x"]))
-                .del(a("holding", &["?x"])),
+                .add_effect(a("clear", &["?x"]))
+                .add_effect(a("handempty", &[]))
+                .add_effect(a("ontable", &["?x"]))
+                .del_effect(a("holding", &["?x"])),
             OperatorDef::new("stack")
                 .param("?x", "block")
                 .param("?y", "block")
                 .pre(pos("holding", &["?x"]))
                 .pre(pos("clear", &["?y"]))
-                .add(a("clear", &["?x"]))
-                .add(a("handempty", &[]))
-                .add(a("on", &["?x", "?y"]))
-                .del(a("holding", &["?x"]))
-                .del(a("clear", &["?y"])),
+                .add_effect(a("clear", &["?x"]))
+                .add_effect(a("handempty", &[]))
+                .add_effect(a("on", &["?x", "?y"]))
+                .del_effect(a("holding", &["?x"]))
+                .del_effect(a("clear", &["?y"])),
             OperatorDef::new("unstack")
                 .param("?x", "block")
                 .param("?y", "block")
                 .pre(pos("on", &["?x", "?y"]))
                 .pre(pos("clear", &["?x"]))
                 .pre(pos("handempty", &[]))
-                .add(a("holding", &["?x"]))
-                .add(a("clear", &["?y"]))
-                .del(a("clear", &["?x"]))
-                .del(a("handempty", &[]))
-                .del(a("on", &["?x", "?y"])),
+                .add_effect(a("holding", &["?x"]))
+                .add_effect(a("clear", &["?y"]))
+                .del_effect(a("clear", &["?x"]))
+                .del_effect(a("handempty", &[]))
+                .del_effect(a("on", &["?x", "?y"])),
         ],
     }
 }
 
 /// The Sussman anomaly: C on A, A and B on the table; goal A on B on C. Optimal: 6.
 pub fn sussman() -> (Domain, Problem) {
-    let objects = ["a", "b", "c"].iter().map(|b| (b.to_string(), "block".to_owned())).collect();
+    let objects = ["a", "b", "c"]
+        .iter()
+        .map(|b| (b.to_string(), "block".to_owned()))
+        .collect();
     let init = vec![
         g("on", &["c", "a"]),
         g("ontable", &["a"]),
@@ -142,7 +166,14 @@ pub fn sussman() -> (Domain, Problem) {
         g("handempty", &[]),
     ];
     let goal = vec![g("on", &["a", "b"]), g("on", &["b", "c"])];
-    (blocksworld_domain(), Problem { objects, init, goal })
+    (
+        blocksworld_domain(),
+        Problem {
+            objects,
+            init,
+            goal,
+        },
+    )
 }
 
 /// The tabletop pick-and-place domain of the paper's experiments, symbolic part.
@@ -170,31 +201,31 @@ pub fn tabletop_domain() -> Domain {
                 .pre(forall_neg("?x", "item", "AtGraspPose", &["?x"]))
                 .pre(forall_neg("?b", "item", "obstructs", &["?b", "?o"]))
                 .pre(neg("OnTable", &["?o", "goal"]))
-                .add(a("AtGraspPose", &["?o"])),
+                .add_effect(a("AtGraspPose", &["?o"])),
             OperatorDef::new("grasp")
                 .param("?o", "item")
                 .param("?t", "table")
                 .pre(pos("AtGraspPose", &["?o"]))
                 .pre(pos("HandEmpty", &[]))
                 .pre(pos("OnTable", &["?o", "?t"]))
-                .add(a("Holding", &["?o"]))
-                .del(a("HandEmpty", &[]))
-                .del(a("AtGraspPose", &["?o"]))
-                .del(a("OnTable", &["?o", "?t"]))
+                .add_effect(a("Holding", &["?o"]))
+                .del_effect(a("HandEmpty", &[]))
+                .del_effect(a("AtGraspPose", &["?o"]))
+                .del_effect(a("OnTable", &["?o", "?t"]))
                 .del_forall("?x", "item", a("obstructs", &["?o", "?x"])),
             OperatorDef::new("moveToPlace")
                 .param("?o", "item")
                 .pre(pos("Holding", &["?o"]))
                 .pre(neg("AtPlacePose", &["?o"]))
-                .add(a("AtPlacePose", &["?o"])),
+                .add_effect(a("AtPlacePose", &["?o"])),
             OperatorDef::new("place")
                 .param("?o", "item")
                 .pre(pos("Holding", &["?o"]))
                 .pre(pos("AtPlacePose", &["?o"]))
-                .add(a("OnTable", &["?o", "goal"]))
-                .add(a("HandEmpty", &[]))
-                .del(a("Holding", &["?o"]))
-                .del(a("AtPlacePose", &["?o"])),
+                .add_effect(a("OnTable", &["?o", "goal"]))
+                .add_effect(a("HandEmpty", &[]))
+                .del_effect(a("Holding", &["?o"]))
+                .del_effect(a("AtPlacePose", &["?o"])),
         ],
     }
 }
@@ -202,8 +233,10 @@ pub fn tabletop_domain() -> Domain {
 /// `n` items `o1..on` on table `start`; goal: all on table `goal`. A third table
 /// `side` exists but no operator places onto it. Optimal plan length: `4n`.
 pub fn tabletop_problem(n: usize) -> Problem {
-    let mut objects: Vec<(String, String)> =
-        ["start", "goal", "side"].iter().map(|t| (t.to_string(), "table".to_owned())).collect();
+    let mut objects: Vec<(String, String)> = ["start", "goal", "side"]
+        .iter()
+        .map(|t| (t.to_string(), "table".to_owned()))
+        .collect();
     let mut init = vec![g("HandEmpty", &[])];
     let mut goal = Vec::new();
     for i in 1..=n {
@@ -212,5 +245,9 @@ pub fn tabletop_problem(n: usize) -> Problem {
         init.push(g("OnTable", &[&o, "start"]));
         goal.push(g("OnTable", &[&o, "goal"]));
     }
-    Problem { objects, init, goal }
+    Problem {
+        objects,
+        init,
+        goal,
+    }
 }

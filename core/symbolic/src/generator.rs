@@ -26,7 +26,8 @@ use crate::ground::{ActionId, GroundTask, first_unachievable_goal, ground};
 use crate::heuristic::FfHeuristic;
 use crate::model::{Domain, GroundAtom, Problem};
 use crate::search::{
-    EnumerationConfig, EnumerationEnd, FfConfig, PlanEnumerator, SearchOutcome, SearchStats, ff_plan,
+    EnumerationConfig, EnumerationEnd, FfConfig, PlanEnumerator, SearchOutcome, SearchStats,
+    ff_plan,
 };
 
 /// One step of a plan: the ground action and what it means in the lifted model.
@@ -68,7 +69,11 @@ impl Plan {
                     operator: ga.operator,
                     operator_name: task.operator_name(ga.operator).to_owned(),
                     args: ga.args.clone(),
-                    arg_names: ga.args.iter().map(|&o| task.object_name(o).to_owned()).collect(),
+                    arg_names: ga
+                        .args
+                        .iter()
+                        .map(|&o| task.object_name(o).to_owned())
+                        .collect(),
                 }
             })
             .collect();
@@ -117,7 +122,11 @@ pub struct GeneratorConfig {
 
 impl Default for GeneratorConfig {
     fn default() -> Self {
-        Self { first_plan_by_ff: true, ff: FfConfig::default(), enumeration: EnumerationConfig::default() }
+        Self {
+            first_plan_by_ff: true,
+            ff: FfConfig::default(),
+            enumeration: EnumerationConfig::default(),
+        }
     }
 }
 
@@ -158,7 +167,11 @@ pub struct PlanGenerator {
 
 impl PlanGenerator {
     /// Type-checks and grounds the problem.
-    pub fn new(domain: Domain, problem: Problem, config: GeneratorConfig) -> Result<Self, SymbolicError> {
+    pub fn new(
+        domain: Domain,
+        problem: Problem,
+        config: GeneratorConfig,
+    ) -> Result<Self, SymbolicError> {
         let task = ground(&domain, &problem)?;
         let heuristic = FfHeuristic::new(&task);
         Ok(Self {
@@ -225,7 +238,9 @@ impl PlanGenerator {
     }
 
     fn unsolvable(&self) -> GeneratorStatus {
-        GeneratorStatus::Unsolvable { unachievable_goal: first_unachievable_goal(&self.task) }
+        GeneratorStatus::Unsolvable {
+            unachievable_goal: first_unachievable_goal(&self.task),
+        }
     }
 
     fn next_plan_inner(&mut self, stats: &mut SearchStats) -> Option<Plan> {
@@ -254,8 +269,9 @@ impl PlanGenerator {
                 SearchOutcome::LimitReached => self.ff_hit_limit = true,
             }
         }
-        let enumerator =
-            self.enumerator.get_or_insert_with(|| PlanEnumerator::new(&self.task, self.config.enumeration));
+        let enumerator = self
+            .enumerator
+            .get_or_insert_with(|| PlanEnumerator::new(&self.task, self.config.enumeration));
         loop {
             match enumerator.next_plan(&self.task, &mut self.heuristic, stats) {
                 Ok(actions) => {

@@ -134,7 +134,8 @@ impl GroundTask {
     }
     pub fn is_applicable(&self, state: &[u64], a: ActionId) -> bool {
         let a = &self.actions[a as usize];
-        a.pre_pos.iter().all(|&f| has_bit(state, f)) && !a.pre_neg.iter().any(|&f| has_bit(state, f))
+        a.pre_pos.iter().all(|&f| has_bit(state, f))
+            && !a.pre_neg.iter().any(|&f| has_bit(state, f))
     }
     /// Writes the successor of `state` under `a` into `out` (no applicability check).
     pub fn apply_into(&self, state: &[u64], a: ActionId, out: &mut [u64]) {
@@ -190,7 +191,12 @@ impl Types {
             if index.contains_key(&t.name) {
                 return Err(SymbolicError::Duplicate {
                     name: t.name.clone(),
-                    site: Site { operator: None, section: Section::Types, index: i, item: t.name.clone() },
+                    site: Box::new(Site {
+                        operator: None,
+                        section: Section::Types,
+                        index: i,
+                        item: t.name.clone(),
+                    }),
                 });
             }
             index.insert(t.name.clone(), names.len());
@@ -209,7 +215,12 @@ impl Types {
                 None => 0,
                 Some(p) => *index.get(p).ok_or_else(|| SymbolicError::UnknownType {
                     ty: p.clone(),
-                    site: Site { operator: None, section: Section::Types, index: i, item: t.name.clone() },
+                    site: Box::new(Site {
+                        operator: None,
+                        section: Section::Types,
+                        index: i,
+                        item: t.name.clone(),
+                    }),
                 })?,
             };
             parent[me] = Some(p);
@@ -222,11 +233,17 @@ impl Types {
                 t = p;
                 steps += 1;
                 if steps > names.len() {
-                    return Err(SymbolicError::TypeCycle { ty: names[start].clone() });
+                    return Err(SymbolicError::TypeCycle {
+                        ty: names[start].clone(),
+                    });
                 }
             }
         }
-        Ok(Self { names, index, parent })
+        Ok(Self {
+            names,
+            index,
+            parent,
+        })
     }
 
     fn is_subtype(&self, mut t: usize, ancestor: usize) -> bool {
@@ -242,7 +259,13 @@ impl Types {
     }
 
     fn lookup(&self, ty: &str, site: impl FnOnce() -> Site) -> Result<usize, SymbolicError> {
-        self.index.get(ty).copied().ok_or_else(|| SymbolicError::UnknownType { ty: ty.to_owned(), site: site() })
+        self.index
+            .get(ty)
+            .copied()
+            .ok_or_else(|| SymbolicError::UnknownType {
+                ty: ty.to_owned(),
+                site: Box::new(site()),
+            })
     }
 }
 
@@ -283,11 +306,26 @@ impl<'a> Compiler<'a> {
         let mut pred_index = HashMap::new();
         let mut pred_params = Vec::new();
         for (i, p) in domain.predicates.iter().enumerate() {
-            let site = || Site { operator: None, section: Section::Predicates, index: i, item: p.name.clone() };
-            if pred_index.insert(p.name.as_str(), pred_params.len() as u32).is_some() {
-                return Err(SymbolicError::Duplicate { name: p.name.clone(), site: site() });
+            let site = || Site {
+                operator: None,
+                section: Section::Predicates,
+                index: i,
+                item: p.name.clone(),
+            };
+            if pred_index
+                .insert(p.name.as_str(), pred_params.len() as u32)
+                .is_some()
+            {
+                return Err(SymbolicError::Duplicate {
+                    name: p.name.clone(),
+                    site: Box::new(site()),
+                });
             }
-            let params = p.params.iter().map(|t| types.lookup(t, site)).collect::<Result<Vec<_>, _>>()?;
+            let params = p
+                .params
+                .iter()
+                .map(|t| types.lookup(t, site))
+                .collect::<Result<Vec<_>, _>>()?;
             pred_params.push(params);
         }
         let objects = match problem {
@@ -296,17 +334,30 @@ impl<'a> Compiler<'a> {
                 let mut idx = HashMap::new();
                 let mut tys = Vec::new();
                 for (i, (name, ty)) in problem.objects.iter().enumerate() {
-                    let site = || Site { operator: None, section: Section::Objects, index: i, item: name.clone() };
+                    let site = || Site {
+                        operator: None,
+                        section: Section::Objects,
+                        index: i,
+                        item: name.clone(),
+                    };
                     let t = types.lookup(ty, site)?;
                     if idx.insert(name.as_str(), tys.len() as u32).is_some() {
-                        return Err(SymbolicError::Duplicate { name: name.clone(), site: site() });
+                        return Err(SymbolicError::Duplicate {
+                            name: name.clone(),
+                            site: Box::new(site()),
+                        });
                     }
                     tys.push(t);
                 }
                 Some((idx, tys))
             }
         };
-        Ok(Self { types, pred_index, pred_params, objects })
+        Ok(Self {
+            types,
+            pred_index,
+            pred_params,
+            objects,
+        })
     }
 
     /// Checks predicate, arity, variables and types of a lifted atom.
@@ -320,14 +371,17 @@ impl<'a> Compiler<'a> {
         let pred = *self
             .pred_index
             .get(atom.predicate.as_str())
-            .ok_or_else(|| SymbolicError::UnknownPredicate { predicate: atom.predicate.clone(), site: site() })?;
+            .ok_or_else(|| SymbolicError::UnknownPredicate {
+                predicate: atom.predicate.clone(),
+                site: Box::new(site()),
+            })?;
         let expected = &self.pred_params[pred as usize];
         if expected.len() != atom.args.len() {
             return Err(SymbolicError::ArityMismatch {
                 predicate: atom.predicate.clone(),
                 expected: expected.len(),
                 found: atom.args.len(),
-                site: site(),
+                site: Box::new(site()),
             });
         }
         let mut args = Vec::with_capacity(atom.args.len());
@@ -340,15 +394,21 @@ impl<'a> Compiler<'a> {
                     } else if let Some(i) = params.iter().position(|(p, _)| p == v) {
                         (CTerm::Param(i), Some(params[i].1))
                     } else {
-                        return Err(SymbolicError::UnknownVariable { var: v.clone(), site: site() });
+                        return Err(SymbolicError::UnknownVariable {
+                            var: v.clone(),
+                            site: Box::new(site()),
+                        });
                     }
                 }
                 Term::Const(c) => match &self.objects {
                     None => (CTerm::Obj(u32::MAX), None),
                     Some((idx, tys)) => {
-                        let o = *idx
-                            .get(c.as_str())
-                            .ok_or_else(|| SymbolicError::UnknownObject { object: c.clone(), site: site() })?;
+                        let o =
+                            *idx.get(c.as_str())
+                                .ok_or_else(|| SymbolicError::UnknownObject {
+                                    object: c.clone(),
+                                    site: Box::new(site()),
+                                })?;
                         (CTerm::Obj(o), Some(tys[o as usize]))
                     }
                 },
@@ -362,7 +422,7 @@ impl<'a> Compiler<'a> {
                     arg: term.to_string(),
                     expected: self.types.names[want].clone(),
                     found: self.types.names[have].clone(),
-                    site: site(),
+                    site: Box::new(site()),
                 });
             }
             args.push(cterm);
@@ -382,7 +442,10 @@ impl<'a> Compiler<'a> {
             let site = || mk(Section::OperatorParams, i, format!("{v} - {ty}"));
             let t = self.types.lookup(ty, site)?;
             if params.iter().any(|(p, _)| p == v) {
-                return Err(SymbolicError::Duplicate { name: v.clone(), site: site() });
+                return Err(SymbolicError::Duplicate {
+                    name: v.clone(),
+                    site: Box::new(site()),
+                });
             }
             params.push((v.clone(), t));
         }
@@ -395,13 +458,17 @@ impl<'a> Compiler<'a> {
             del: Vec::new(),
             del_forall: Vec::new(),
         };
-        let quantified = |var: &str, ty: &str, site: &dyn Fn() -> Site| -> Result<usize, SymbolicError> {
-            let t = self.types.lookup(ty, site)?;
-            if params.iter().any(|(p, _)| p == var) {
-                return Err(SymbolicError::Duplicate { name: var.to_owned(), site: site() });
-            }
-            Ok(t)
-        };
+        let quantified =
+            |var: &str, ty: &str, site: &dyn Fn() -> Site| -> Result<usize, SymbolicError> {
+                let t = self.types.lookup(ty, site)?;
+                if params.iter().any(|(p, _)| p == var) {
+                    return Err(SymbolicError::Duplicate {
+                        name: var.to_owned(),
+                        site: Box::new(site()),
+                    });
+                }
+                Ok(t)
+            };
         for (i, lit) in op.pre.iter().enumerate() {
             let site = || mk(Section::Precondition, i, lit.to_string());
             match lit {
@@ -409,28 +476,44 @@ impl<'a> Compiler<'a> {
                 Literal::Neg(a) => c.neg.push(self.atom(a, &params, None, &site)?),
                 Literal::ForallNeg { var, ty, atom } => {
                     let t = quantified(var, ty, &site)?;
-                    c.forall_neg.push((t, self.atom(atom, &params, Some((var, t)), &site)?));
+                    c.forall_neg
+                        .push((t, self.atom(atom, &params, Some((var, t)), &site)?));
                 }
             }
         }
         for (i, a) in op.add.iter().enumerate() {
-            c.add.push(self.atom(a, &params, None, &|| mk(Section::AddEffect, i, a.to_string()))?);
+            c.add.push(self.atom(a, &params, None, &|| {
+                mk(Section::AddEffect, i, a.to_string())
+            })?);
         }
         for (i, a) in op.del.iter().enumerate() {
-            c.del.push(self.atom(a, &params, None, &|| mk(Section::DeleteEffect, i, a.to_string()))?);
+            c.del.push(self.atom(a, &params, None, &|| {
+                mk(Section::DeleteEffect, i, a.to_string())
+            })?);
         }
         for (i, q) in op.del_forall.iter().enumerate() {
             let site = || mk(Section::QuantifiedDelete, i, q.to_string());
             let t = quantified(&q.var, &q.ty, &site)?;
-            c.del_forall.push((t, self.atom(&q.atom, &params, Some((&q.var, t)), &site)?));
+            c.del_forall
+                .push((t, self.atom(&q.atom, &params, Some((&q.var, t)), &site)?));
         }
         Ok(c)
     }
 
     /// Checks a ground atom of the problem and returns its key `[pred, args...]`.
-    fn ground_atom(&self, atom: &GroundAtom, section: Section, index: usize) -> Result<Vec<u32>, SymbolicError> {
+    fn ground_atom(
+        &self,
+        atom: &GroundAtom,
+        section: Section,
+        index: usize,
+    ) -> Result<Vec<u32>, SymbolicError> {
         let lifted = Atom::new(atom.predicate.clone(), atom.args.iter().map(Term::constant));
-        let site = || Site { operator: None, section, index, item: atom.to_string() };
+        let site = || Site {
+            operator: None,
+            section,
+            index,
+            item: atom.to_string(),
+        };
         let c = self.atom(&lifted, &[], None, &site)?;
         let mut key = Vec::with_capacity(1 + c.args.len());
         key.push(c.pred);
@@ -438,7 +521,9 @@ impl<'a> Compiler<'a> {
             match t {
                 CTerm::Obj(o) => key.push(o),
                 // Ground atoms only contain constants.
-                CTerm::Param(_) | CTerm::Bound => unreachable!("ground atom compiled to a variable"),
+                CTerm::Param(_) | CTerm::Bound => {
+                    unreachable!("ground atom compiled to a variable")
+                }
             }
         }
         Ok(key)
@@ -580,8 +665,15 @@ impl Matcher<'_> {
 /// initial state in the delete relaxation (see the module documentation).
 pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, SymbolicError> {
     let comp = Compiler::new(domain, Some(problem))?;
-    let ops = domain.operators.iter().map(|op| comp.operator(op)).collect::<Result<Vec<_>, _>>()?;
-    let (_, obj_types) = comp.objects.as_ref().expect("compiler built with a problem");
+    let ops = domain
+        .operators
+        .iter()
+        .map(|op| comp.operator(op))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (_, obj_types) = comp
+        .objects
+        .as_ref()
+        .expect("compiler built with a problem");
     let n_types = comp.types.names.len();
     let mut objects_of_type = vec![Vec::new(); n_types];
     let mut obj_type_ok = vec![false; n_types * obj_types.len()];
@@ -596,8 +688,11 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, Symbolic
     let n_obj = obj_types.len();
     let obj_ok = |o: u32, t: usize| obj_type_ok[t * n_obj + o as usize];
 
-    let mut facts =
-        FactTable { keys: Vec::new(), index: HashMap::new(), by_pred: vec![Vec::new(); comp.pred_params.len()] };
+    let mut facts = FactTable {
+        keys: Vec::new(),
+        index: HashMap::new(),
+        by_pred: vec![Vec::new(); comp.pred_params.len()],
+    };
     let mut init = Vec::with_capacity(problem.init.len());
     for (i, a) in problem.init.iter().enumerate() {
         let key = comp.ground_atom(a, Section::Init, i)?;
@@ -662,7 +757,12 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, Symbolic
                     instantiate(a, args, UNBOUND, &mut key);
                     add.push(facts.intern(&key).0);
                 }
-                pending.push(Pending { op: oi, args: args.to_vec(), pre_pos, add });
+                pending.push(Pending {
+                    op: oi,
+                    args: args.to_vec(),
+                    pre_pos,
+                    add,
+                });
             }
             scratch = bindings;
         }
@@ -709,7 +809,14 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, Symbolic
             continue; // requires a fact both true and false: never applicable
         }
         del.retain(|f| add.binary_search(f).is_err());
-        actions.push(GroundAction { operator: p.op, args: p.args, pre_pos, pre_neg, add, del });
+        actions.push(GroundAction {
+            operator: p.op,
+            args: p.args,
+            pre_pos,
+            pre_neg,
+            add,
+            del,
+        });
     }
 
     let n_facts = facts.keys.len();
@@ -758,10 +865,17 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, Symbolic
         .iter()
         .map(|k| GroundAtom {
             predicate: domain.predicates[k[0] as usize].name.clone(),
-            args: k[1..].iter().map(|&o| object_names[o as usize].clone()).collect(),
+            args: k[1..]
+                .iter()
+                .map(|&o| object_names[o as usize].clone())
+                .collect(),
         })
         .collect();
-    let fact_ids = fact_atoms.iter().enumerate().map(|(i, a)| (a.clone(), i as FactId)).collect();
+    let fact_ids = fact_atoms
+        .iter()
+        .enumerate()
+        .map(|(i, a)| (a.clone(), i as FactId))
+        .collect();
     log::debug!("grounded {} facts, {} actions", n_facts, actions.len());
     Ok(GroundTask {
         operator_names: domain.operators.iter().map(|o| o.name.clone()).collect(),
@@ -784,4 +898,109 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, Symbolic
 /// achieve it from the initial state), names the first one, e.g. `OnTable(o1, side)`.
 pub fn first_unachievable_goal(task: &GroundTask) -> Option<String> {
     task.unreachable_goals.first().map(|a| a.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixtures::{tabletop_domain, tabletop_problem};
+
+    #[test]
+    fn reachability_prunes_unreachable_actions_and_facts() {
+        let task = ground(&tabletop_domain(), &tabletop_problem(3)).unwrap();
+        // moveToGrasp, moveToPlace, place: one per item; grasp from `start` and from
+        // `goal` (reachable via place) but never from `side`.
+        assert_eq!(task.num_actions(), 3 + 3 + 3 + 2 * 3);
+        for a in 0..task.num_actions() as ActionId {
+            assert!(
+                !task.action_name(a).contains("side"),
+                "{}",
+                task.action_name(a)
+            );
+        }
+        assert!(
+            task.fact_id(&GroundAtom::new("OnTable", ["o1", "side"]))
+                .is_none()
+        );
+        assert!(
+            task.fact_id(&GroundAtom::new("obstructs", ["o1", "o2"]))
+                .is_none()
+        );
+        assert!(task.unreachable_goals().is_empty());
+    }
+
+    #[test]
+    fn negative_preconditions_on_unreachable_facts_are_dropped() {
+        let mut problem = tabletop_problem(2);
+        problem
+            .init
+            .push(GroundAtom::new("obstructs", ["o2", "o1"]));
+        let task = ground(&tabletop_domain(), &problem).unwrap();
+        let obs = task
+            .fact_id(&GroundAtom::new("obstructs", ["o2", "o1"]))
+            .unwrap();
+        let name = |a: &GroundAction| {
+            format!(
+                "{}({})",
+                task.operator_name(a.operator),
+                task.object_name(a.args[0])
+            )
+        };
+        let m1 = task
+            .actions()
+            .iter()
+            .find(|a| name(a) == "moveToGrasp(o1)")
+            .unwrap();
+        let m2 = task
+            .actions()
+            .iter()
+            .find(|a| name(a) == "moveToGrasp(o2)")
+            .unwrap();
+        assert!(m1.pre_neg.contains(&obs));
+        // forall ?x: not AtGraspPose(?x) (2 facts) + not OnTable(o, goal) (+ obstruction for o1).
+        assert_eq!(m1.pre_neg.len(), 4);
+        assert_eq!(m2.pre_neg.len(), 3);
+        // grasp(o2, _) deletes the obstruction it caused (quantified delete).
+        let g2 = task
+            .actions()
+            .iter()
+            .find(|a| name(a) == "grasp(o2)")
+            .unwrap();
+        assert!(g2.del.contains(&obs));
+        for a in task.actions() {
+            assert!(a.pre_pos.windows(2).all(|w| w[0] < w[1]));
+            assert!(a.del.iter().all(|f| !a.add.contains(f)));
+        }
+    }
+
+    #[test]
+    fn nullary_operators_ground_once() {
+        use crate::model::{Atom, Domain, OperatorDef, PredicateDef, Problem};
+        let domain = Domain {
+            types: vec![],
+            predicates: vec![
+                PredicateDef::new("p", Vec::<String>::new()),
+                PredicateDef::new("q", Vec::<String>::new()),
+            ],
+            operators: vec![
+                OperatorDef::new("go")
+                    .pre(Literal::Pos(Atom::new("p", [])))
+                    .add_effect(Atom::new("q", [])),
+            ],
+        };
+        let problem = Problem {
+            objects: vec![],
+            init: vec![GroundAtom::new("p", Vec::<String>::new())],
+            goal: vec![GroundAtom::new("q", Vec::<String>::new())],
+        };
+        let task = ground(&domain, &problem).unwrap();
+        assert_eq!(task.num_actions(), 1);
+        let problem = Problem {
+            init: vec![],
+            ..problem
+        };
+        let task = ground(&domain, &problem).unwrap();
+        assert_eq!(task.num_actions(), 0);
+        assert_eq!(first_unachievable_goal(&task).as_deref(), Some("q()"));
+    }
 }

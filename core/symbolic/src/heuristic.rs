@@ -60,7 +60,12 @@ impl FfHeuristic {
     /// h_FF of `state`, or `None` if the goal is unreachable even in the relaxation
     /// (a proven dead end). When `helpful` is given it is cleared and filled with the
     /// helpful actions of `state`, sorted by action id.
-    pub fn evaluate(&mut self, task: &GroundTask, state: &[u64], helpful: Option<&mut Vec<ActionId>>) -> Option<u32> {
+    pub fn evaluate(
+        &mut self,
+        task: &GroundTask,
+        state: &[u64],
+        helpful: Option<&mut Vec<ActionId>>,
+    ) -> Option<u32> {
         self.evaluations += 1;
         if self.fact_level.len() != task.num_facts() || self.counter.len() != task.num_actions() {
             self.resize(task);
@@ -90,7 +95,11 @@ impl FfHeuristic {
                 self.layer_facts.push(f);
             }
         }
-        let mut goals_left = task.goal().iter().filter(|&&g| self.fact_level[g as usize] == INF).count();
+        let mut goals_left = task
+            .goal()
+            .iter()
+            .filter(|&&g| self.fact_level[g as usize] == INF)
+            .count();
         if goals_left == 0 {
             return Some(0);
         }
@@ -116,7 +125,11 @@ impl FfHeuristic {
             }
             for &a in &self.layer_actions {
                 let act = task.action(a);
-                let d: u32 = act.pre_pos.iter().map(|&p| self.fact_level[p as usize]).sum();
+                let d: u32 = act
+                    .pre_pos
+                    .iter()
+                    .map(|&p| self.fact_level[p as usize])
+                    .sum();
                 self.difficulty[a as usize] = d;
                 for &f in &act.add {
                     let fl = &mut self.fact_level[f as usize];
@@ -127,7 +140,9 @@ impl FfHeuristic {
                         if task.is_goal_fact(f) {
                             goals_left -= 1;
                         }
-                    } else if *fl == level + 1 && d < self.difficulty[self.achiever[f as usize] as usize] {
+                    } else if *fl == level + 1
+                        && d < self.difficulty[self.achiever[f as usize] as usize]
+                    {
                         // FF's difficulty tie-break: prefer the achiever with easier preconditions.
                         self.achiever[f as usize] = a;
                     }
@@ -206,12 +221,76 @@ impl FfHeuristic {
                 if act.pre_neg.iter().any(|&f| has_bit(state, f)) {
                     continue;
                 }
-                if act.add.iter().any(|&f| self.fact_level[f as usize] == 1 && self.subgoal_mark[f as usize] == epoch) {
+                if act.add.iter().any(|&f| {
+                    self.fact_level[f as usize] == 1 && self.subgoal_mark[f as usize] == epoch
+                }) {
                     out.push(a);
                 }
             }
             out.sort_unstable();
         }
         Some(h)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixtures::{tabletop_domain, tabletop_problem};
+    use crate::ground::ground;
+
+    #[test]
+    fn exact_on_pick_and_place_with_helpful_moves() {
+        for n in [1, 3, 7] {
+            let task = ground(&tabletop_domain(), &tabletop_problem(n)).unwrap();
+            let mut h = FfHeuristic::new(&task);
+            let mut helpful = Vec::new();
+            let s = task.initial_state();
+            assert_eq!(
+                h.evaluate(&task, &s, Some(&mut helpful)),
+                Some(4 * n as u32)
+            );
+            // Every applicable action (moveToGrasp of each item) is helpful.
+            assert_eq!(helpful.len(), n);
+            assert!(
+                helpful
+                    .iter()
+                    .all(|&a| task.action_name(a).starts_with("moveToGrasp"))
+            );
+            assert!(helpful.iter().all(|&a| task.is_applicable(&s, a)));
+            // Evaluating twice gives the same answer (buffers are reset correctly).
+            assert_eq!(h.evaluate(&task, &s, None), Some(4 * n as u32));
+        }
+    }
+
+    #[test]
+    fn helpful_actions_respect_negative_preconditions() {
+        let mut problem = tabletop_problem(2);
+        problem
+            .init
+            .push(crate::model::GroundAtom::new("obstructs", ["o2", "o1"]));
+        let task = ground(&tabletop_domain(), &problem).unwrap();
+        let mut h = FfHeuristic::new(&task);
+        let mut helpful = Vec::new();
+        let s = task.initial_state();
+        // The relaxation ignores the obstruction, so h is unchanged...
+        assert_eq!(h.evaluate(&task, &s, Some(&mut helpful)), Some(8));
+        // ...but moveToGrasp(o1) is not applicable and so not helpful.
+        let names: Vec<String> = helpful.iter().map(|&a| task.action_name(a)).collect();
+        assert_eq!(names, ["moveToGrasp(o2)"]);
+    }
+
+    #[test]
+    fn goal_state_has_zero_and_dead_end_none() {
+        let task = ground(&tabletop_domain(), &tabletop_problem(2)).unwrap();
+        let mut h = FfHeuristic::new(&task);
+        let mut s = vec![0u64; task.words()];
+        for &g in task.goal() {
+            crate::ground::set_bit(&mut s, g);
+        }
+        assert_eq!(h.evaluate(&task, &s, None), Some(0));
+        // Empty state: no HandEmpty, nothing on a table, no way to start.
+        let empty = vec![0u64; task.words()];
+        assert_eq!(h.evaluate(&task, &empty, None), None);
     }
 }

@@ -25,12 +25,15 @@ pub mod search;
 pub use error::{Section, Site, SymbolicError};
 pub use generator::{GeneratorConfig, GeneratorStatus, Plan, PlanGenerator, PlanStep};
 pub use ground::{
-    ActionId, FactId, GroundAction, GroundTask, first_unachievable_goal, ground, validate_domain, validate_problem,
+    ActionId, FactId, GroundAction, GroundTask, first_unachievable_goal, ground, validate_domain,
+    validate_problem,
 };
 pub use heuristic::FfHeuristic;
 pub use model::{
-    Atom, Domain, ForallAtom, GroundAtom, Literal, OperatorDef, PredicateDef, Problem, ROOT_TYPE, Term, TypeDef,
+    Atom, Domain, ForallAtom, GroundAtom, Literal, OperatorDef, PredicateDef, Problem, ROOT_TYPE,
+    Term, TypeDef,
 };
 pub use search::{
-    EnumerationConfig, EnumerationEnd, FfConfig, PlanEnumerator, SearchOutcome, SearchStats, StateRegistry, ff_plan,
+    EnumerationConfig, EnumerationEnd, FfConfig, PlanEnumerator, SearchOutcome, SearchStats,
+    StateRegistry, ff_plan,
 };

@@ -24,7 +24,10 @@ pub struct TypeDef {
 
 impl TypeDef {
     pub fn new(name: impl Into<String>, parent: Option<&str>) -> Self {
-        Self { name: name.into(), parent: parent.map(str::to_owned) }
+        Self {
+            name: name.into(),
+            parent: parent.map(str::to_owned),
+        }
     }
 }
 
@@ -36,8 +39,14 @@ pub struct PredicateDef {
 }
 
 impl PredicateDef {
-    pub fn new<S: Into<String>>(name: impl Into<String>, params: impl IntoIterator<Item = S>) -> Self {
-        Self { name: name.into(), params: params.into_iter().map(Into::into).collect() }
+    pub fn new<S: Into<String>>(
+        name: impl Into<String>,
+        params: impl IntoIterator<Item = S>,
+    ) -> Self {
+        Self {
+            name: name.into(),
+            params: params.into_iter().map(Into::into).collect(),
+        }
     }
 }
 
@@ -75,14 +84,26 @@ pub struct Atom {
 
 impl Atom {
     pub fn new(predicate: impl Into<String>, args: impl IntoIterator<Item = Term>) -> Self {
-        Self { predicate: predicate.into(), args: args.into_iter().collect() }
+        Self {
+            predicate: predicate.into(),
+            args: args.into_iter().collect(),
+        }
     }
 
     /// Shorthand: arguments starting with `?` are variables, the others constants.
-    pub fn parse_args<'a>(predicate: impl Into<String>, args: impl IntoIterator<Item = &'a str>) -> Self {
+    pub fn parse_args<'a>(
+        predicate: impl Into<String>,
+        args: impl IntoIterator<Item = &'a str>,
+    ) -> Self {
         Self::new(
             predicate,
-            args.into_iter().map(|a| if a.starts_with('?') { Term::var(a) } else { Term::constant(a) }),
+            args.into_iter().map(|a| {
+                if a.starts_with('?') {
+                    Term::var(a)
+                } else {
+                    Term::constant(a)
+                }
+            }),
         )
     }
 }
@@ -107,7 +128,11 @@ pub enum Literal {
     Neg(Atom),
     /// For every object `var` of type `ty`: not `atom`. Used for infeasibility
     /// fluents, e.g. `forall ?b - object: not obstructs(?b, ?o)` on `moveToGrasp(?o)`.
-    ForallNeg { var: String, ty: String, atom: Atom },
+    ForallNeg {
+        var: String,
+        ty: String,
+        atom: Atom,
+    },
 }
 
 impl Literal {
@@ -159,7 +184,10 @@ pub struct OperatorDef {
 
 impl OperatorDef {
     pub fn new(name: impl Into<String>) -> Self {
-        Self { name: name.into(), ..Self::default() }
+        Self {
+            name: name.into(),
+            ..Self::default()
+        }
     }
     pub fn param(mut self, var: &str, ty: &str) -> Self {
         self.params.push((var.to_owned(), ty.to_owned()));
@@ -169,16 +197,20 @@ impl OperatorDef {
         self.pre.push(lit);
         self
     }
-    pub fn add(mut self, atom: Atom) -> Self {
+    pub fn add_effect(mut self, atom: Atom) -> Self {
         self.add.push(atom);
         self
     }
-    pub fn del(mut self, atom: Atom) -> Self {
+    pub fn del_effect(mut self, atom: Atom) -> Self {
         self.del.push(atom);
         self
     }
     pub fn del_forall(mut self, var: &str, ty: &str, atom: Atom) -> Self {
-        self.del_forall.push(ForallAtom { var: var.to_owned(), ty: ty.to_owned(), atom });
+        self.del_forall.push(ForallAtom {
+            var: var.to_owned(),
+            ty: ty.to_owned(),
+            atom,
+        });
         self
     }
 }
@@ -199,8 +231,14 @@ pub struct GroundAtom {
 }
 
 impl GroundAtom {
-    pub fn new<S: Into<String>>(predicate: impl Into<String>, args: impl IntoIterator<Item = S>) -> Self {
-        Self { predicate: predicate.into(), args: args.into_iter().map(Into::into).collect() }
+    pub fn new<S: Into<String>>(
+        predicate: impl Into<String>,
+        args: impl IntoIterator<Item = S>,
+    ) -> Self {
+        Self {
+            predicate: predicate.into(),
+            args: args.into_iter().map(Into::into).collect(),
+        }
     }
 }
 

@@ -27,7 +27,12 @@ pub struct StateRegistry {
 
 impl StateRegistry {
     pub fn new(words: usize) -> Self {
-        Self { words, data: Vec::new(), table: vec![NONE; 1024], len: 0 }
+        Self {
+            words,
+            data: Vec::new(),
+            table: vec![NONE; 1024],
+            len: 0,
+        }
     }
     pub fn len(&self) -> usize {
         self.len
@@ -134,7 +139,10 @@ pub struct FfConfig {
 
 impl Default for FfConfig {
     fn default() -> Self {
-        Self { enforced_hill_climbing: true, max_expansions: 5_000_000 }
+        Self {
+            enforced_hill_climbing: true,
+            max_expansions: 5_000_000,
+        }
     }
 }
 
@@ -142,7 +150,11 @@ impl Default for FfConfig {
 /// greedy best-first search on h_FF over all actions. The fallback is complete: it
 /// keeps every non-dead-end state it reaches (h_FF = ∞ only on proven dead ends), so
 /// it reports [`SearchOutcome::Unsolvable`] only when the reachable space is exhausted.
-pub fn ff_plan(task: &GroundTask, heuristic: &mut FfHeuristic, config: &FfConfig) -> (SearchOutcome, SearchStats) {
+pub fn ff_plan(
+    task: &GroundTask,
+    heuristic: &mut FfHeuristic,
+    config: &FfConfig,
+) -> (SearchOutcome, SearchStats) {
     let start = Instant::now();
     let mut stats = SearchStats::default();
     let init = task.initial_state();
@@ -202,7 +214,12 @@ fn enforced_hill_climbing(
         arena.clear();
         queue.clear();
         arena.extend_from_slice(&cur_helpful);
-        nodes.push(EhcNode { state: cur, parent: NONE, action: NONE, helpful: (0, arena.len() as u32) });
+        nodes.push(EhcNode {
+            state: cur,
+            parent: NONE,
+            action: NONE,
+            helpful: (0, arena.len() as u32),
+        });
         visited.resize(reg.len(), 0);
         visited[cur as usize] = iteration;
         queue.push_back(0u32);
@@ -230,7 +247,12 @@ fn enforced_hill_climbing(
                 };
                 let start = arena.len() as u32;
                 arena.extend_from_slice(&helpful);
-                nodes.push(EhcNode { state: cid, parent: n, action: a, helpful: (start, arena.len() as u32) });
+                nodes.push(EhcNode {
+                    state: cid,
+                    parent: n,
+                    action: a,
+                    helpful: (start, arena.len() as u32),
+                });
                 let id = (nodes.len() - 1) as u32;
                 if h < cur_h {
                     found = Some((id, h));
@@ -337,7 +359,11 @@ pub struct EnumerationConfig {
 
 impl Default for EnumerationConfig {
     fn default() -> Self {
-        Self { weight: 1, prune_dominated: true, max_nodes: 4_000_000 }
+        Self {
+            weight: 1,
+            prune_dominated: true,
+            max_nodes: 4_000_000,
+        }
     }
 }
 
@@ -404,7 +430,8 @@ impl PlanEnumerator {
         let f = node.g as u64 + self.config.weight as u64 * h as u64;
         self.nodes.push(node);
         self.seq += 1;
-        self.open.push(Reverse((f, h, self.seq, (self.nodes.len() - 1) as u32)));
+        self.open
+            .push(Reverse((f, h, self.seq, (self.nodes.len() - 1) as u32)));
     }
 
     fn on_path(&self, mut n: u32, state: u32) -> bool {
@@ -437,7 +464,15 @@ impl PlanEnumerator {
             if h == H_DEAD {
                 return Err(EnumerationEnd::Exhausted);
             }
-            self.push(PathNode { parent: NONE, action: NONE, state: sid, g: 0 }, h);
+            self.push(
+                PathNode {
+                    parent: NONE,
+                    action: NONE,
+                    state: sid,
+                    g: 0,
+                },
+                h,
+            );
         }
         while let Some(Reverse((_, _, _, n))) = self.open.pop() {
             let node = self.nodes[n as usize];
@@ -481,7 +516,9 @@ impl PlanEnumerator {
                 }
                 if self.state_h[c] == H_UNKNOWN {
                     stats.evaluated += 1;
-                    self.state_h[c] = heuristic.evaluate(task, &self.child, None).unwrap_or(H_DEAD);
+                    self.state_h[c] = heuristic
+                        .evaluate(task, &self.child, None)
+                        .unwrap_or(H_DEAD);
                 }
                 let h = self.state_h[c];
                 if h == H_DEAD {
@@ -490,9 +527,35 @@ impl PlanEnumerator {
                 if self.nodes.len() >= self.config.max_nodes {
                     return Err(EnumerationEnd::NodeLimit);
                 }
-                self.push(PathNode { parent: n, action: a, state: cid, g }, h);
+                self.push(
+                    PathNode {
+                        parent: n,
+                        action: a,
+                        state: cid,
+                        g,
+                    },
+                    h,
+                );
             }
         }
         Err(EnumerationEnd::Exhausted)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn registry_interns_states_across_growth() {
+        let mut reg = StateRegistry::new(2);
+        for i in 0..5000u64 {
+            assert_eq!(reg.insert(&[i, i * 7]), (i as u32, true));
+        }
+        for i in 0..5000u64 {
+            assert_eq!(reg.insert(&[i, i * 7]), (i as u32, false));
+            assert_eq!(reg.get(i as u32), &[i, i * 7]);
+        }
+        assert_eq!(reg.len(), 5000);
     }
 }

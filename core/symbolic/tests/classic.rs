@@ -12,12 +12,18 @@ fn gripper_four_balls() {
     let mut g = PlanGenerator::new(domain, problem, GeneratorConfig::default()).unwrap();
     let plan = g.next_plan().unwrap();
     assert_valid(g.domain(), g.problem(), &plan);
-    assert!(plan.len() <= 13, "FF plan too long: {} steps: {plan}", plan.len());
+    assert!(
+        plan.len() <= 13,
+        "FF plan too long: {} steps: {plan}",
+        plan.len()
+    );
     // The enumeration finds the optimum (11) among the next plans, and no plan is
     // shorter than the optimum.
     let mut best = plan.len();
     for i in 0..5 {
-        let p = g.next_plan().unwrap_or_else(|| panic!("plan {i}: {:?} {:?}", g.status(), g.last_stats()));
+        let p = g
+            .next_plan()
+            .unwrap_or_else(|| panic!("plan {i}: {:?} {:?}", g.status(), g.last_stats()));
         assert_valid(g.domain(), g.problem(), &p);
         assert!(p.len() >= 11);
         best = best.min(p.len());
@@ -28,12 +34,16 @@ fn gripper_four_balls() {
 #[test]
 fn sussman_anomaly() {
     let (domain, problem) = sussman();
-    let mut g = PlanGenerator::new(domain.clone(), problem.clone(), GeneratorConfig::default()).unwrap();
+    let mut g =
+        PlanGenerator::new(domain.clone(), problem.clone(), GeneratorConfig::default()).unwrap();
     let plan = g.next_plan().unwrap();
     assert_valid(g.domain(), g.problem(), &plan);
     assert!(plan.len() <= 8, "{plan}");
 
-    let config = GeneratorConfig { first_plan_by_ff: false, ..GeneratorConfig::default() };
+    let config = GeneratorConfig {
+        first_plan_by_ff: false,
+        ..GeneratorConfig::default()
+    };
     let mut g = PlanGenerator::new(domain, problem, config).unwrap();
     let plan = g.next_plan().unwrap();
     assert_valid(g.domain(), g.problem(), &plan);
@@ -47,7 +57,10 @@ fn sussman_anomaly() {
     // so even without pruning there is exactly one simple plan.
     let config = GeneratorConfig {
         first_plan_by_ff: false,
-        enumeration: EnumerationConfig { prune_dominated: false, ..EnumerationConfig::default() },
+        enumeration: EnumerationConfig {
+            prune_dominated: false,
+            ..EnumerationConfig::default()
+        },
         ..GeneratorConfig::default()
     };
     let mut g = PlanGenerator::new(g.domain().clone(), g.problem().clone(), config).unwrap();
@@ -75,19 +88,31 @@ fn gripper_two_balls_has_eight_shortest_plans() {
 fn without_pruning_detours_follow_the_shortest_plans() {
     let (domain, problem) = gripper(2);
     let config = GeneratorConfig {
-        enumeration: EnumerationConfig { prune_dominated: false, ..EnumerationConfig::default() },
+        enumeration: EnumerationConfig {
+            prune_dominated: false,
+            ..EnumerationConfig::default()
+        },
         ..GeneratorConfig::default()
     };
     let mut g = PlanGenerator::new(domain, problem, config).unwrap();
     let mut seen = std::collections::HashSet::new();
     let mut lengths = Vec::new();
     for i in 0..20 {
-        let p = g.next_plan().unwrap_or_else(|| panic!("plan {i}: {:?}", g.status()));
+        let p = g
+            .next_plan()
+            .unwrap_or_else(|| panic!("plan {i}: {:?}", g.status()));
         assert_valid(g.domain(), g.problem(), &p);
         assert!(seen.insert(p.to_string()), "duplicate {p}");
         lengths.push(p.len());
     }
     assert!(lengths.iter().all(|&l| l >= 5), "{lengths:?}");
-    assert_eq!(lengths.iter().filter(|&&l| l == 5).count(), 8, "{lengths:?}");
-    assert!(lengths[..8].iter().all(|&l| l == 5), "shortest first: {lengths:?}");
+    assert_eq!(
+        lengths.iter().filter(|&&l| l == 5).count(),
+        8,
+        "{lengths:?}"
+    );
+    assert!(
+        lengths[..8].iter().all(|&l| l == 5),
+        "shortest first: {lengths:?}"
+    );
 }

@@ -9,12 +9,17 @@ use std::collections::HashSet;
 use common::{assert_valid, grasp_order};
 use metatamp_symbolic::fixtures::{tabletop_domain, tabletop_problem};
 use metatamp_symbolic::{
-    FfConfig, FfHeuristic, GeneratorConfig, GeneratorStatus, GroundAtom, PlanGenerator, SearchOutcome, ff_plan,
-    first_unachievable_goal, ground,
+    FfConfig, FfHeuristic, GeneratorConfig, GeneratorStatus, GroundAtom, PlanGenerator,
+    SearchOutcome, ff_plan, first_unachievable_goal, ground,
 };
 
 fn generator(n: usize) -> PlanGenerator {
-    PlanGenerator::new(tabletop_domain(), tabletop_problem(n), GeneratorConfig::default()).unwrap()
+    PlanGenerator::new(
+        tabletop_domain(),
+        tabletop_problem(n),
+        GeneratorConfig::default(),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -66,19 +71,32 @@ fn obstruction_fluent_changes_the_plan() {
     let order = grasp_order(&first);
     let (blocked, blocker) = (order[0].clone(), order[2].clone());
     // The TAMP layer found `blocker` in the way of grasping `blocked`.
-    g.add_init_facts(&[GroundAtom::new("obstructs", [blocker.as_str(), blocked.as_str()])]).unwrap();
+    g.add_init_facts(&[GroundAtom::new(
+        "obstructs",
+        [blocker.as_str(), blocked.as_str()],
+    )])
+    .unwrap();
     assert_eq!(g.grounding(), 1, "an unreachable fact forces a re-ground");
-    let plan = g.next_plan().expect("still solvable: move the blocker first");
+    let plan = g
+        .next_plan()
+        .expect("still solvable: move the blocker first");
     assert_valid(g.domain(), g.problem(), &plan);
     assert_ne!(plan, first);
     let order = grasp_order(&plan);
     let pos = |o: &str| order.iter().position(|x| x == o).unwrap();
-    assert!(pos(&blocker) < pos(&blocked), "{blocker} must be moved before {blocked}: {plan}");
+    assert!(
+        pos(&blocker) < pos(&blocked),
+        "{blocker} must be moved before {blocked}: {plan}"
+    );
     assert_eq!(plan.len(), 12);
 
     // Removing the fluent again allows the blocked item first (the original plan is
     // not handed out twice, but another with `blocked` first is).
-    g.remove_init_facts(&[GroundAtom::new("obstructs", [blocker.as_str(), blocked.as_str()])]).unwrap();
+    g.remove_init_facts(&[GroundAtom::new(
+        "obstructs",
+        [blocker.as_str(), blocked.as_str()],
+    )])
+    .unwrap();
     let plan = g.next_plan().unwrap();
     assert_valid(g.domain(), g.problem(), &plan);
     assert_ne!(plan.to_string(), first.to_string());
@@ -89,7 +107,8 @@ fn reachable_init_fact_is_added_without_regrounding() {
     let mut g = generator(3);
     g.next_plan().unwrap();
     // o1 already on the goal table: nothing to do for it.
-    g.add_init_facts(&[GroundAtom::new("OnTable", ["o1", "goal"])]).unwrap();
+    g.add_init_facts(&[GroundAtom::new("OnTable", ["o1", "goal"])])
+        .unwrap();
     assert_eq!(g.grounding(), 0);
     let plan = g.next_plan().unwrap();
     assert_valid(g.domain(), g.problem(), &plan);
@@ -102,8 +121,12 @@ fn cyclic_obstructions_are_reported_unsolvable() {
     // Relaxed reachability ignores negative preconditions, so only the real search
     // can prove this: it must exhaust the reachable space.
     let mut problem = tabletop_problem(3);
-    problem.init.push(GroundAtom::new("obstructs", ["o1", "o2"]));
-    problem.init.push(GroundAtom::new("obstructs", ["o2", "o1"]));
+    problem
+        .init
+        .push(GroundAtom::new("obstructs", ["o1", "o2"]));
+    problem
+        .init
+        .push(GroundAtom::new("obstructs", ["o2", "o1"]));
     let task = ground(&tabletop_domain(), &problem).unwrap();
     assert_eq!(first_unachievable_goal(&task), None);
     let (outcome, stats) = ff_plan(&task, &mut FfHeuristic::new(&task), &FfConfig::default());
@@ -113,10 +136,18 @@ fn cyclic_obstructions_are_reported_unsolvable() {
 
     let mut g = PlanGenerator::new(tabletop_domain(), problem, GeneratorConfig::default()).unwrap();
     assert!(g.next_plan().is_none());
-    assert_eq!(*g.status(), GeneratorStatus::Unsolvable { unachievable_goal: None });
+    assert_eq!(
+        *g.status(),
+        GeneratorStatus::Unsolvable {
+            unachievable_goal: None
+        }
+    );
 
     // Same verdict from the enumeration alone.
-    let config = GeneratorConfig { first_plan_by_ff: false, ..GeneratorConfig::default() };
+    let config = GeneratorConfig {
+        first_plan_by_ff: false,
+        ..GeneratorConfig::default()
+    };
     let mut g = PlanGenerator::new(tabletop_domain(), g.problem().clone(), config).unwrap();
     assert!(g.next_plan().is_none());
     assert!(matches!(g.status(), GeneratorStatus::Unsolvable { .. }));
@@ -125,15 +156,24 @@ fn cyclic_obstructions_are_reported_unsolvable() {
 #[test]
 fn unreachable_goal_fluent_is_named() {
     let mut problem = tabletop_problem(3);
-    problem.goal.insert(1, GroundAtom::new("OnTable", ["o2", "side"]));
-    problem.goal.push(GroundAtom::new("OnTable", ["o3", "side"]));
+    problem
+        .goal
+        .insert(1, GroundAtom::new("OnTable", ["o2", "side"]));
+    problem
+        .goal
+        .push(GroundAtom::new("OnTable", ["o3", "side"]));
     let task = ground(&tabletop_domain(), &problem).unwrap();
-    assert_eq!(first_unachievable_goal(&task).as_deref(), Some("OnTable(o2, side)"));
+    assert_eq!(
+        first_unachievable_goal(&task).as_deref(),
+        Some("OnTable(o2, side)")
+    );
     let mut g = PlanGenerator::new(tabletop_domain(), problem, GeneratorConfig::default()).unwrap();
     assert!(g.next_plan().is_none());
     assert_eq!(
         *g.status(),
-        GeneratorStatus::Unsolvable { unachievable_goal: Some("OnTable(o2, side)".to_owned()) }
+        GeneratorStatus::Unsolvable {
+            unachievable_goal: Some("OnTable(o2, side)".to_owned())
+        }
     );
 }
 
@@ -141,14 +181,19 @@ fn unreachable_goal_fluent_is_named() {
 fn same_input_same_plans() {
     let run = || {
         let mut g = generator(4);
-        (0..8).map(|_| g.next_plan().unwrap().to_string()).collect::<Vec<_>>()
+        (0..8)
+            .map(|_| g.next_plan().unwrap().to_string())
+            .collect::<Vec<_>>()
     };
     assert_eq!(run(), run());
 }
 
 #[test]
 fn enumeration_only_mode_gives_every_item_order_once() {
-    let config = GeneratorConfig { first_plan_by_ff: false, ..GeneratorConfig::default() };
+    let config = GeneratorConfig {
+        first_plan_by_ff: false,
+        ..GeneratorConfig::default()
+    };
     let mut g = PlanGenerator::new(tabletop_domain(), tabletop_problem(4), config).unwrap();
     let mut orders = HashSet::new();
     while let Some(plan) = g.next_plan() {

@@ -11,7 +11,12 @@ fn is_subtype<'a>(domain: &'a Domain, mut t: &'a str, ancestor: &str) -> bool {
         if t == ancestor || ancestor == "object" {
             return true;
         }
-        match domain.types.iter().find(|d| d.name == t).and_then(|d| d.parent.as_deref()) {
+        match domain
+            .types
+            .iter()
+            .find(|d| d.name == t)
+            .and_then(|d| d.parent.as_deref())
+        {
             Some(p) => t = p,
             None => return false,
         }
@@ -34,17 +39,31 @@ fn inst(atom: &Atom, b: &HashMap<String, String>) -> GroundAtom {
 
 /// Replays `steps` (operator name, argument names) from `problem.init`; returns the
 /// final state, or a message naming the first violated precondition.
-pub fn replay(domain: &Domain, problem: &Problem, steps: &[(String, Vec<String>)]) -> Result<HashSet<GroundAtom>, String> {
+pub fn replay(
+    domain: &Domain,
+    problem: &Problem,
+    steps: &[(String, Vec<String>)],
+) -> Result<HashSet<GroundAtom>, String> {
     let mut state: HashSet<GroundAtom> = problem.init.iter().cloned().collect();
-    let obj_ty: HashMap<&str, &str> = problem.objects.iter().map(|(n, t)| (n.as_str(), t.as_str())).collect();
+    let obj_ty: HashMap<&str, &str> = problem
+        .objects
+        .iter()
+        .map(|(n, t)| (n.as_str(), t.as_str()))
+        .collect();
     for (i, (name, args)) in steps.iter().enumerate() {
-        let op = domain.operators.iter().find(|o| &o.name == name).ok_or(format!("step {i}: no operator {name}"))?;
+        let op = domain
+            .operators
+            .iter()
+            .find(|o| &o.name == name)
+            .ok_or(format!("step {i}: no operator {name}"))?;
         if op.params.len() != args.len() {
             return Err(format!("step {i}: arity"));
         }
         let mut b = HashMap::new();
         for ((v, ty), a) in op.params.iter().zip(args) {
-            let ot = obj_ty.get(a.as_str()).ok_or(format!("step {i}: unknown object {a}"))?;
+            let ot = obj_ty
+                .get(a.as_str())
+                .ok_or(format!("step {i}: unknown object {a}"))?;
             if !is_subtype(domain, ot, ty) {
                 return Err(format!("step {i}: {a} is not a {ty}"));
             }
@@ -71,7 +90,9 @@ pub fn replay(domain: &Domain, problem: &Problem, steps: &[(String, Vec<String>)
                             b2.insert(var.clone(), o.clone());
                             let g = inst(atom, &b2);
                             if state.contains(&g) {
-                                return Err(format!("step {i} {name}{args:?}: {g} holds but must not"));
+                                return Err(format!(
+                                    "step {i} {name}{args:?}: {g} holds but must not"
+                                ));
                             }
                         }
                     }
@@ -98,12 +119,16 @@ pub fn replay(domain: &Domain, problem: &Problem, steps: &[(String, Vec<String>)
 }
 
 pub fn steps_of(plan: &Plan) -> Vec<(String, Vec<String>)> {
-    plan.steps.iter().map(|s| (s.operator_name.clone(), s.arg_names.clone())).collect()
+    plan.steps
+        .iter()
+        .map(|s| (s.operator_name.clone(), s.arg_names.clone()))
+        .collect()
 }
 
 /// Asserts that `plan` is executable from `problem.init` and reaches the goal.
 pub fn assert_valid(domain: &Domain, problem: &Problem, plan: &Plan) {
-    let state = replay(domain, problem, &steps_of(plan)).unwrap_or_else(|e| panic!("invalid plan {plan}: {e}"));
+    let state = replay(domain, problem, &steps_of(plan))
+        .unwrap_or_else(|e| panic!("invalid plan {plan}: {e}"));
     for g in &problem.goal {
         assert!(state.contains(g), "plan {plan} does not achieve goal {g}");
     }
@@ -111,5 +136,9 @@ pub fn assert_valid(domain: &Domain, problem: &Problem, plan: &Plan) {
 
 /// The items in the order the plan grasps them.
 pub fn grasp_order(plan: &Plan) -> Vec<String> {
-    plan.steps.iter().filter(|s| s.operator_name == "grasp").map(|s| s.arg_names[0].clone()).collect()
+    plan.steps
+        .iter()
+        .filter(|s| s.operator_name == "grasp")
+        .map(|s| s.arg_names[0].clone())
+        .collect()
 }

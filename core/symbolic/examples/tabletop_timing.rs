@@ -1,0 +1,43 @@
+//! Times the plan generator on the tabletop pick-and-place domain: first plan and
+//! ten plans for 3, 5 and 7 items. A measurement, not a test:
+//! `cargo run -p metatamp-symbolic --example tabletop_timing [--release]`.
+
+use std::time::Instant;
+
+use metatamp_symbolic::fixtures::{tabletop_domain, tabletop_problem};
+use metatamp_symbolic::{GeneratorConfig, PlanGenerator, SearchStats, ground};
+
+fn main() {
+    println!(
+        "{:>5} {:>6} {:>7} {:>10} {:>12} {:>10} {:>12} {:>12}",
+        "items", "facts", "actions", "ground", "first plan", "steps", "10 plans", "expanded/10"
+    );
+    for n in [3, 5, 7] {
+        let (domain, problem) = (tabletop_domain(), tabletop_problem(n));
+        let t = Instant::now();
+        let task = ground(&domain, &problem).expect("fixture grounds");
+        let t_ground = t.elapsed();
+        let t = Instant::now();
+        let mut g = PlanGenerator::new(domain, problem, GeneratorConfig::default())
+            .expect("fixture grounds");
+        let first = g.next_plan().expect("solvable");
+        let t_first = t.elapsed();
+        let mut plans = 1;
+        while plans < 10 && g.next_plan().is_some() {
+            plans += 1;
+        }
+        let t_ten = t.elapsed();
+        let s: &SearchStats = g.total_stats();
+        println!(
+            "{:>5} {:>6} {:>7} {:>10.3?} {:>12.3?} {:>10} {:>12.3?} {:>12}",
+            n,
+            task.num_facts(),
+            task.num_actions(),
+            t_ground,
+            t_first,
+            first.len(),
+            t_ten,
+            format!("{}/{}", s.expanded, plans)
+        );
+    }
+}
