@@ -81,7 +81,7 @@ pub fn register_geometry_api(engine: &mut Engine) {
         |ctx: NativeCallContext, p: Dynamic, c: Dynamic, h: Dynamic| -> R {
             let f = "point_box_signed_distance";
             let half = vec_arg(&ctx, f, "half_extents", &h)?;
-            if half.values().iter().any(|&e| !(e >= 0.0)) {
+            if half.values().iter().any(|&e| e.is_nan() || e < 0.0) {
                 return Err(host_error(
                     &ctx,
                     format!("{f}: half extents must be non-negative, found {:?}", half.values()),
@@ -100,7 +100,7 @@ pub fn register_geometry_api(engine: &mut Engine) {
         |ctx: NativeCallContext, p: Dynamic, c: Dynamic, n: Dynamic, r: Dynamic| -> R {
             let f = "point_circle_distance";
             let radius = num_arg(&ctx, f, "radius", &r)?.dual();
-            if !(radius.v >= 0.0) {
+            if radius.v.is_nan() || radius.v < 0.0 {
                 return Err(host_error(&ctx, format!("{f}: radius must be non-negative, found {}", radius.v)));
             }
             point_circle_distance(

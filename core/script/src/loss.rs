@@ -6,20 +6,10 @@
 //! negative values are reported as errors at the function's position instead of
 //! silently steering an optimiser.
 
-use rhai::{AST, CallFnOptions, Dynamic, Engine, FLOAT, FuncArgs, Position, Scope};
+use rhai::{AST, CallFnOptions, Dynamic, Engine, EvalAltResult, FLOAT, FuncArgs, Position, Scope};
 
 use crate::dual::{Dual, seed_duals};
 use crate::ScriptError;
-
-/// θ in front of the caller's arguments, without building an intermediate `Vec`.
-struct WithTheta<A>(Dynamic, A);
-
-impl<A: FuncArgs> FuncArgs for WithTheta<A> {
-    fn parse<ARGS: Extend<Dynamic>>(self, args: &mut ARGS) {
-        args.extend(std::iter::once(self.0));
-        self.1.parse(args);
-    }
-}
 
 /// Position of the body of script function `name` (first overload found).
 fn fn_position(ast: &AST, name: &str) -> Option<Position> {
@@ -42,11 +32,40 @@ pub fn eval_loss(
     let seeds = seed_duals(theta).map_err(|e| ScriptError::in_file(file, format!("loss `{fn_name}`: {e}")))?;
     let theta_arr: rhai::Array = seeds.into_iter().map(Dynamic::from).collect();
 
+    // θ first, then the caller's arguments (the count names the arity in errors).
+    let mut argv: Vec<Dynamic> = Vec::with_capacity(4);
+    argv.push(Dynamic::from_array(theta_arr));
+    args.parse(&mut argv);
+    let arity = argv.len();
+
     let mut scope = Scope::new();
     let options = CallFnOptions::new().eval_ast(false).rewind_scope(true);
     let result: Dynamic = engine
-        .call_fn_with_options(options, &mut scope, ast, fn_name, WithTheta(Dynamic::from_array(theta_arr), args))
-        .map_err(|e| ScriptError::from_eval(engine, &e, file))?;
+        .call_fn_with_options(options, &mut scope, ast, fn_name, argv)
+        .map_err(|e| match *e {
+            // The loss itself is missing (not a function it calls): say what exists.
+            EvalAltResult::ErrorFunctionNotFound(ref sig, _) if sig == fn_name =>
+            {
+                let defined: Vec<String> = ast
+                    .iter_fn_def()
+                    .filter(|f| f.name == fn_name)
+                    .map(|f| format!("{} parameters", f.params.len()))
+                    .collect();
+                let found = if defined.is_empty() {
+                    "no function of that name is defined".to_string()
+                } else {
+                    format!("it is defined with {}", defined.join(", "))
+                };
+                ScriptError::in_file(
+                    file,
+                    format!(
+                        "loss `{fn_name}` with {arity} parameters (θ and {} arguments) is not defined: {found}",
+                        arity - 1
+                    ),
+                )
+            }
+            _ => ScriptError::from_eval(engine, &e, file),
+        })?;
 
     // Looked up only on failure: the happy path pays nothing for the message.
     let bad = |what: String| {

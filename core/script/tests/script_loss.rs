@@ -65,7 +65,8 @@ fn script_loss_gradient_matches_finite_differences() {
 #[test]
 fn mixed_operators_in_script() {
     let engine = sandboxed_engine(&Limits::default(), None);
-    let cases: &[(&str, fn(f64, f64) -> (f64, f64))] = &[
+    type Expected = fn(f64, f64) -> (f64, f64);
+    let cases: &[(&str, Expected)] = &[
         ("x + y", |_, _| (1.0, 1.0)),
         ("x + 2", |_, _| (1.0, 0.0)),
         ("2 + x", |_, _| (1.0, 0.0)),
@@ -149,7 +150,12 @@ fn bad_losses_are_errors() {
     let msg = loss_err("fn pose_loss(theta) { ln(theta[0]) + 1000 }", &[5e-324]);
     assert!(msg.contains("non-finite gradient"), "{msg}");
     let msg = loss_err("fn other(theta) { 1 }", &[1.0]);
-    assert!(msg.contains("pose_loss"), "{msg}");
+    assert!(msg.contains("loss `pose_loss` with 1 parameters (θ and 0 arguments) is not defined: no function"), "{msg}");
+    let msg = loss_err("fn pose_loss(theta, cup) { 1 }", &[1.0]);
+    assert!(msg.contains("it is defined with 2 parameters"), "{msg}");
+    // A missing helper inside the loss is reported where it is called.
+    let msg = loss_err("fn pose_loss(theta) {\n  helper(theta)\n}", &[1.0]);
+    assert!(msg.starts_with("domains/x.rhai:2:3: Function not found: helper"), "{msg}");
     let msg = loss_err("fn pose_loss(theta) { 1 }", &[0.0; 9]);
     assert!(msg.contains("at most 8"), "{msg}");
     // Plain-number losses are fine and have zero gradient.
