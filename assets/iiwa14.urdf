@@ -24,7 +24,7 @@
   Gripper: palm box and two fixed finger boxes (the fingers do not move; a grasp
   places the object between them). TOOL FRAME (iiwa_tool): origin at the grasp
   point between the finger tips, +Z the approach direction (out of the flange),
-  the fingers close along +-Y. Flange to tool: 0.09 m. Finger gap: 0.08 m.
+  the fingers close along +-Y. Flange to tool: 0.09 m. Finger gap: 0.06 m (objects up to 5.6 cm wide fit between the fingers).
 -->
 <robot name="iiwa14">
   <material name="grey"><color rgba="0.4 0.4 0.4 1.0"/></material>
@@ -186,19 +186,19 @@
   <link name="gripper_palm">
     <visual>
       <origin xyz="0 0 0.015" rpy="0 0 0"/>
-      <geometry><box size="0.05 0.14 0.03"/></geometry>
+      <geometry><box size="0.05 0.11 0.03"/></geometry>
       <material name="dark"/>
     </visual>
     <collision>
       <origin xyz="0 0 0.015" rpy="0 0 0"/>
-      <geometry><box size="0.05 0.14 0.03"/></geometry>
+      <geometry><box size="0.05 0.11 0.03"/></geometry>
     </collision>
   </link>
 
   <joint name="gripper_finger_left_joint" type="fixed">
     <parent link="gripper_palm"/>
     <child link="gripper_finger_left"/>
-    <origin xyz="0 0.0475 0.03" rpy="0 0 0"/>
+    <origin xyz="0 0.0375 0.03" rpy="0 0 0"/>
   </joint>
   <link name="gripper_finger_left">
     <visual>
@@ -215,7 +215,7 @@
   <joint name="gripper_finger_right_joint" type="fixed">
     <parent link="gripper_palm"/>
     <child link="gripper_finger_right"/>
-    <origin xyz="0 -0.0475 0.03" rpy="0 0 0"/>
+    <origin xyz="0 -0.0375 0.03" rpy="0 0 0"/>
   </joint>
   <link name="gripper_finger_right">
     <visual>

@@ -202,15 +202,17 @@ fn tool_frame_convention() {
     let q = robot.home();
     let tool = robot.ee_pose(&q);
     let approach = tool.rotation * Vec3::z();
-    assert!((approach - Vec3::new(0.0, 0.0, -1.0)).norm() < 1e-2, "approach {approach}");
-    assert!(tool.translation.vector.z > 0.2 && tool.translation.vector.x > 0.4, "{tool}");
+    // 1e-9, not 1e-15: the URDF writes π/2 with 12 digits, as pybullet does.
+    assert!((approach - Vec3::new(0.0, 0.0, -1.0)).norm() < 1e-9, "approach {approach}");
+    let p = tool.translation.vector;
+    assert!((p.x - 0.547).abs() < 1e-3 && p.y.abs() < 1e-9 && (p.z - 0.311).abs() < 1e-3, "{p}");
     let mut poses = vec![Iso3::identity(); robot.links().len()];
     robot.link_poses(&q, &mut poses);
     let in_tool = |name: &str| tool.inverse() * poses[robot.link_index(name).unwrap()];
     let left = in_tool("gripper_finger_left").translation.vector;
     let right = in_tool("gripper_finger_right").translation.vector;
-    assert!((left - Vec3::new(0.0, 0.0475, -0.06)).norm() < 1e-9, "{left}");
-    assert!((right - Vec3::new(0.0, -0.0475, -0.06)).norm() < 1e-9, "{right}");
+    assert!((left - Vec3::new(0.0, 0.0375, -0.06)).norm() < 1e-9, "{left}");
+    assert!((right - Vec3::new(0.0, -0.0375, -0.06)).norm() < 1e-9, "{right}");
 }
 
 /// Self-collision exclusions for the iiwa: exactly the parent/child and

@@ -148,18 +148,25 @@ impl IkSolver {
                 window_start_error = error;
             }
             let e = Vector6::new(ep.x, ep.y, ep.z, eo.x, eo.y, eo.z);
-            let mut a = Matrix6::<f64>::identity() * lambda2;
-            for col in self.jacobian.column_iter() {
-                a.ger(1.0, &col, &col, 1.0);
-            }
-            let Some(chol) = a.cholesky() else {
+            let Some(mut largest) = self.step(lambda2, &e) else {
                 return false; // only with damping 0 at a singularity
             };
-            let y = chol.solve(&e);
-            let mut largest = 0.0f64;
-            for (d, col) in self.dq.iter_mut().zip(self.jacobian.column_iter()) {
-                *d = col.dot(&y);
-                largest = largest.max(d.abs());
+            // Active set: a joint resting on a limit and pushed further out
+            // cannot help; solve again without it so the others take over.
+            let (lower, upper) = (robot.lower_limits(), robot.upper_limits());
+            let mut locked = false;
+            for k in 0..self.q.len() {
+                let d = self.dq[k];
+                if (d < 0.0 && self.q[k] <= lower[k]) || (d > 0.0 && self.q[k] >= upper[k]) {
+                    self.jacobian.column_mut(k).fill(0.0);
+                    locked = true;
+                }
+            }
+            if locked {
+                match self.step(lambda2, &e) {
+                    Some(l) => largest = l,
+                    None => return false,
+                }
             }
             let scale = if largest > MAX_STEP { MAX_STEP / largest } else { 1.0 };
             for (v, d) in self.q.iter_mut().zip(&self.dq) {
@@ -171,6 +178,24 @@ impl IkSolver {
             }
         }
         false
+    }
+}
+
+impl IkSolver {
+    /// `dq = Jᵀ (J Jᵀ + λ² I)⁻¹ e` into `self.dq`; returns `max |dq|`.
+    #[inline]
+    fn step(&mut self, lambda2: f64, e: &Vector6<f64>) -> Option<f64> {
+        let mut a = Matrix6::<f64>::identity() * lambda2;
+        for col in self.jacobian.column_iter() {
+            a.ger(1.0, &col, &col, 1.0);
+        }
+        let y = a.cholesky()?.solve(e);
+        let mut largest = 0.0f64;
+        for (d, col) in self.dq.iter_mut().zip(self.jacobian.column_iter()) {
+            *d = col.dot(&y);
+            largest = largest.max(d.abs());
+        }
+        Some(largest)
     }
 }
 

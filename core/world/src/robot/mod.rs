@@ -33,10 +33,10 @@ pub use ik::{IkOptions, IkSolver, IkStats};
 pub const IIWA14_URDF: &str = include_str!("../../../../assets/iiwa14.urdf");
 
 /// Home configuration of the bundled iiwa: shoulder and elbow bent so that the
-/// gripper points straight down about 0.55 m in front of the base and 0.45 m
-/// above it, clear of the robot's own links and of a table at the base's
-/// height.
-const IIWA14_HOME: [f64; 7] = [0.0, 0.5, 0.0, -1.6, 0.0, 1.04, 0.0];
+/// gripper points straight down (J2 − J4 + J6 = π) with the tool point 0.55 m
+/// in front of the base (+X) and 0.31 m above it: clear of the robot's own
+/// links and of a table at the base's height, and away from singularities.
+const IIWA14_HOME: [f64; 7] = [0.0, 0.5, 0.0, -1.6, 0.0, std::f64::consts::PI - 2.1, 0.0];
 
 /// Everything that can go wrong turning a URDF into a [`Robot`]. `file` is the
 /// URDF's path (or the `source_name` given to [`Robot::from_urdf_str`]).
@@ -465,8 +465,9 @@ impl Robot {
     }
 
     /// A collision-free home configuration. For [`Robot::iiwa14`]:
-    /// `[0, 0.5, 0, -1.6, 0, 1.04, 0]`, the gripper pointing straight down in
-    /// front of the base (tested free of self-collision). For a loaded URDF:
+    /// `[0, 0.5, 0, -1.6, 0, π − 2.1, 0]`, the gripper pointing straight down,
+    /// tool point at (0.55, 0, 0.31) in the base frame (tested free of
+    /// self-collision). For a loaded URDF:
     /// every joint at zero, clamped into its limits (override with
     /// [`Robot::set_home`]).
     pub fn home(&self) -> Vec<f64> {
