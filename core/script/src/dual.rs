@@ -8,7 +8,8 @@
 //! interpreter's, not this type's.)
 //!
 //! Conventions at non-differentiable points (documented because losses hit them
-//! exactly at their minima): `sqrt`, `pow(x, p<1)`, `abs`, `norm` at 0, and
+//! exactly at their minima): `sqrt`, `pow(x, p<1)`, `abs`, `norm` at 0, `asin`/`acos`
+//! at ±1, and
 //! `min`/`max`/`clamp`/`relu` at their kinks use the derivative 0 or that of the
 //! branch chosen, never ∞/NaN, so a loss that reaches 0 has gradient 0 there.
 //!
@@ -135,6 +136,25 @@ impl Dual {
     pub fn tan(self) -> Self {
         let t = self.v.tan();
         self.chain(t, 1.0 + t * t)
+    }
+    /// Arc sine; derivative 0 at ±1 (see the module conventions).
+    pub fn asin(self) -> Self {
+        let c = 1.0 - self.v * self.v;
+        self.chain(self.v.asin(), if c > 0.0 { 1.0 / c.sqrt() } else { 0.0 })
+    }
+    /// Arc cosine; derivative 0 at ±1 (see the module conventions).
+    pub fn acos(self) -> Self {
+        let c = 1.0 - self.v * self.v;
+        self.chain(self.v.acos(), if c > 0.0 { -1.0 / c.sqrt() } else { 0.0 })
+    }
+    /// Arc tangent.
+    pub fn atan(self) -> Self {
+        self.chain(self.v.atan(), 1.0 / (1.0 + self.v * self.v))
+    }
+    /// Hyperbolic tangent (a smooth step).
+    pub fn tanh(self) -> Self {
+        let t = self.v.tanh();
+        self.chain(t, 1.0 - t * t)
     }
     /// eˣ.
     pub fn exp(self) -> Self {
@@ -482,6 +502,10 @@ impl CustomType for Dual {
         b.with_fn("sin", Dual::sin);
         b.with_fn("cos", Dual::cos);
         b.with_fn("tan", Dual::tan);
+        b.with_fn("asin", Dual::asin);
+        b.with_fn("acos", Dual::acos);
+        b.with_fn("atan", Dual::atan);
+        b.with_fn("tanh", Dual::tanh);
         b.with_fn("exp", Dual::exp);
         b.with_fn("ln", Dual::ln);
         b.with_fn("square", Dual::square);
@@ -494,6 +518,7 @@ impl CustomType for Dual {
         b.with_fn("dual", Dual::constant);
         b.with_fn("dual", |x: INT| Dual::constant(x as FLOAT));
         b.with_fn("value", |x: Dual| x.v);
+        b.with_fn("grad", |x: Dual| -> Array { x.grad().iter().map(|&g| Dynamic::from_float(g)).collect() });
         b.with_get("value", |x: &mut Dual| x.v);
         b.with_fn("grad", |ctx: NativeCallContext, x: Dual, i: INT| -> Result<FLOAT, Box<EvalAltResult>> {
             if i < 0 {
@@ -631,6 +656,10 @@ pub fn register_dual_api(engine: &mut Engine) {
     engine.register_fn("tan", move |x: INT| f(x).tan());
     engine.register_fn("exp", move |x: INT| f(x).exp());
     engine.register_fn("ln", move |x: INT| f(x).ln());
+    engine.register_fn("asin", move |x: INT| f(x).asin());
+    engine.register_fn("acos", move |x: INT| f(x).acos());
+    engine.register_fn("atan", move |x: INT| f(x).atan());
+    engine.register_fn("tanh", move |x: INT| f(x).tanh());
     for (name, func) in [
         ("square", (|x| x * x) as fn(FLOAT) -> FLOAT),
         ("relu", |x: FLOAT| x.max(0.0)),

@@ -24,6 +24,7 @@ use crate::ScriptError;
 pub struct Limits {
     /// Maximum rhai operations per run; stops infinite loops. A small predicate
     /// loss takes a few hundred operations, a domain declaration a few thousand.
+    /// 0 means unlimited (then only `cancel` can stop a loop).
     pub max_operations: u64,
     /// Maximum nesting of function calls (stops runaway recursion before the
     /// native stack does).

@@ -10,6 +10,21 @@
 //!   predicate loss written in script has an exact gradient in θ, which
 //!   [`eval_loss`] returns (the paper's specializers are trained on these losses).
 //!
+//! ```
+//! use metatamp_script::{Limits, compile_str, eval_loss, sandboxed_engine};
+//!
+//! let engine = sandboxed_engine(&Limits::default(), None);
+//! let src = "fn near(theta, target, r) {
+//!     square(hinge(distance(vec3(theta[0], theta[1], theta[2]), target) - r))
+//! }";
+//! let ast = compile_str(&engine, src, "domains/demo.rhai")?;
+//! let target = metatamp_script::rhai::Dynamic::from_array(vec![1.0.into(), 0.0.into(), 0.0.into()]);
+//! let (loss, grad) = eval_loss(&engine, &ast, "near", (target, 0.5), &[0.0, 0.0, 0.0])?;
+//! assert_eq!(loss, 0.25);
+//! assert_eq!(grad, vec![-1.0, 0.0, 0.0]);
+//! # Ok::<(), metatamp_script::ScriptError>(())
+//! ```
+//!
 //! Architecture invariant: scripts describe, native code computes — the geometry
 //! helpers are native so a loss costs a handful of script calls, not hundreds.
 

@@ -65,6 +65,10 @@ fn elementary_functions() {
     check("sin", -3.0, 3.0, |t| mix(t).sin());
     check("cos", -3.0, 3.0, |t| mix(t).cos());
     check("tan", -0.5, 0.5, |t| mix(t).tan());
+    check("asin", -0.5, 0.5, |t| mix(t).asin());
+    check("acos", -0.5, 0.5, |t| mix(t).acos());
+    check("atan", -2.0, 2.0, |t| mix(t).atan());
+    check("tanh", -2.0, 2.0, |t| mix(t).tanh());
     check("exp", -2.0, 2.0, |t| mix(t).exp());
     check("ln", 0.3, 3.0, |t| (t[0] * t[1] + t[2]).ln());
     check("square", -2.0, 2.0, |t| mix(t).square());

@@ -24,7 +24,8 @@ fn pose_loss(theta, cup, lip_radius) {
         + atan2(theta[1], 2) ** 2 + square(clamp(theta[4], -1, 1)) + abs(tan(0.3 * theta[4]))
         + max(theta[0], 0) * min(theta[1] * theta[1], 1.0) + distance(p, cup) / 2
         + norm(cross(p, axis)) + dot(p, p) * 0.01 + (p - cup).norm_squared() * 0.1
-        + normalize(axis + vec3(0, 0, 2)).z;
+        + normalize(axis + vec3(0, 0, 2)).z
+        + acos(0.5 * tanh(theta[1])) + asin(0.3 * sin(theta[2])) + atan(theta[3]) + 2;
     let total = square(lip) * 10 + horizontal + stay + misc;
     total
 }
@@ -114,13 +115,13 @@ fn mixed_operators_in_script() {
 #[test]
 fn value_and_grad_accessors() {
     let engine = sandboxed_engine(&Limits::default(), None);
-    let src = "fn f(theta) { let p = theta[0] * theta[1];\n [value(p), grad(p, 0), grad(p, 1), grad(p, 7), p.value, value(2), grad(2.0, 0)] }";
+    let src = "fn f(theta) { let p = theta[0] * theta[1];\n [value(p), grad(p, 0), grad(p, 1), grad(p, 7), p.value, value(2), grad(2.0, 0)] + grad(p) }";
     let ast = compile_str(&engine, src, "acc.rhai").unwrap();
     let theta = metatamp_script::seed_duals(&[1.5, 4.0]).unwrap();
     let theta: Array = theta.into_iter().map(Dynamic::from).collect();
     let out: Array = engine.call_fn(&mut Default::default(), &ast, "f", (theta,)).unwrap();
     let out: Vec<f64> = out.iter().map(|d| d.as_float().unwrap()).collect();
-    assert_eq!(out, vec![6.0, 4.0, 1.5, 0.0, 6.0, 2.0, 0.0]);
+    assert_eq!(out, vec![6.0, 4.0, 1.5, 0.0, 6.0, 2.0, 0.0, 4.0, 1.5]);
     let err = engine.call_fn::<Dynamic>(&mut Default::default(), &ast, "f", (Array::new(),)).unwrap_err();
     assert!(err.to_string().contains("out of bounds"), "{err}");
 }
