@@ -35,7 +35,7 @@ constant("goal", "table");
 
 // ---------------------------------------------------------------- predicates
 // predicate(name, [argument types], loss function or "") — the loss is
-// L_p(state, args, θ) ≥ 0, zero exactly when the fluent holds.
+// L_p(θ, state, args) ≥ 0, zero exactly when the fluent holds.
 predicate("OnTable", ["object", "table"], "loss_on_table");
 predicate("HandEmpty", [], "");
 predicate("Holding", ["object"], "loss_holding");
@@ -54,7 +54,7 @@ operator("moveToGrasp", #{
     params: #{ names: ["x", "y", "z", "yaw", "pitch"], lower: pose_lower, upper: pose_upper },
     pre: ["HandEmpty()", "OnTable(?o, start)", "forall ?b: object. not Obstructs(?b, ?o)"],
     add: ["AtGrasp(?o)"],
-    del: [],
+    del: ["forall ?x: object. AtGrasp(?x)"],   // the hand leaves any other grasp pose
     apply: "apply_move",
     motion: true,
     specializers: ["grasp_front", "grasp_left", "grasp_right"],
@@ -66,7 +66,8 @@ operator("grasp", #{
     params: #{ names: ["x", "y", "z", "yaw", "pitch"], lower: pose_lower, upper: pose_upper },
     pre: ["HandEmpty()", "AtGrasp(?o)", "OnTable(?o, start)"],
     add: ["Holding(?o)"],
-    del: ["HandEmpty()", "AtGrasp(?o)", "OnTable(?o, start)"],
+    // lifting ?o removes the obstructions it caused
+    del: ["HandEmpty()", "AtGrasp(?o)", "OnTable(?o, start)", "forall ?x: object. Obstructs(?o, ?x)"],
     apply: "apply_grasp",
     motion: true,
     specializers: ["lift_short", "lift_medium", "lift_high"],
@@ -102,7 +103,7 @@ const LIFT_MIN = 0.06;        // a lift must raise the object by 6..20 cm
 const LIFT_MAX = 0.20;
 const PLACE_HOVER_MIN = 0.02; // moveToPlace hovers the object 2..8 cm above the table
 const PLACE_HOVER_MAX = 0.08;
-const EDGE_MARGIN = 0.03;     // placed objects keep 3 cm from the table edge
+const EDGE_MARGIN = 0.02;     // placed objects keep 2 cm from the table edge
 const CLEARANCE = 0.02;       // and 2 cm from each other
 const PI = 3.14159265358979;
 
@@ -130,7 +131,7 @@ fn apply_place(w, args, th) {
 // gradients. `s` is the resulting world state (read-only, plain floats).
 
 // Grasp legality as a smooth loss; zero exactly when `grasp_legal` holds.
-fn loss_at_grasp(s, args, th) {
+fn loss_at_grasp(th, s, args) {
     let o = args[0];
     let p = s.object_pos(o);
     let d = s.object_dims(o);
@@ -155,7 +156,7 @@ fn loss_at_grasp(s, args, th) {
 
 // After grasp: the lift pose keeps the grasp orientation and position in x/y,
 // and raises the hand by LIFT_MIN..LIFT_MAX.
-fn loss_holding(s, args, th) {
+fn loss_holding(th, s, args) {
     let g = s.grasp_pose(args[0]); // the ee pose θ at which ?o was grasped
     let dz = th[2] - g[2];
     sq(hinge(abs(th[0] - g[0]) - 0.01)) + sq(hinge(abs(th[1] - g[1]) - 0.01))
@@ -165,7 +166,7 @@ fn loss_holding(s, args, th) {
 
 // Above the goal table: the held object (θ composed with the grasp offset)
 // hovers above the table, inside its edges, clear of placed objects.
-fn loss_at_place(s, args, th) {
+fn loss_at_place(th, s, args) {
     let o = args[0];
     let q = held_object_pos(s, o, th);
     let t = s.table("goal");
@@ -176,7 +177,7 @@ fn loss_at_place(s, args, th) {
 
 // On the goal table: the object rests on it (bottom within 1.5 cm above the
 // top), inside its edges, clear of other objects.
-fn loss_on_table(s, args, th) {
+fn loss_on_table(th, s, args) {
     let o = args[0];
     let t = s.table(args[1]);
     let q = if s.held() == o { held_object_pos(s, o, th) } else { lift3(s.object_pos(o)) };
@@ -185,11 +186,16 @@ fn loss_on_table(s, args, th) {
     placement_loss(s, o, q, rad, t) + sq(hinge(abs(h - 0.0075) - 0.0075))
 }
 
+// Inside the table's edges (in its own frame: local x radial, local y along
+// the front edge) and clear of the objects already on it.
 fn placement_loss(s, o, q, rad, t) {
     let m = EDGE_MARGIN + rad;
-    let loss = sq(hinge(t.x - t.hx + m - q[0])) + sq(hinge(q[0] - (t.x + t.hx - m)))
-        + sq(hinge(t.y - t.hy + m - q[1])) + sq(hinge(q[1] - (t.y + t.hy - m)));
-    for other in s.objects_on("goal") {
+    let dx = q[0] - t.x;
+    let dy = q[1] - t.y;
+    let lx = t.c * dx + t.s * dy;
+    let ly = t.c * dy - t.s * dx;
+    let loss = sq(hinge(abs(lx) + m - t.hx)) + sq(hinge(abs(ly) + m - t.hy));
+    for other in s.objects_on(t.name) {
         if other != o {
             let p = s.object_pos(other);
             let need = rad + s.object_radius(other) + CLEARANCE;
@@ -239,18 +245,30 @@ fn lift_by(s, dz) {
     [e[0], e[1], e[2] + dz, e[3], e[4]]
 }
 
-fn above_goal_front(s, args, step) { above_goal_at(s, args[0], 0.25) }
-fn above_goal_middle(s, args, step) { above_goal_at(s, args[0], 0.5) }
-fn above_goal_back(s, args, step) { above_goal_at(s, args[0], 0.75) }
+fn above_goal_front(s, args, step) { above_goal_slot(s, args[0], -1.0) }
+fn above_goal_middle(s, args, step) { above_goal_slot(s, args[0], 0.0) }
+fn above_goal_back(s, args, step) { above_goal_slot(s, args[0], 1.0) }
 
-// Puts the object's centre at fraction `f` of the goal table's depth (front =
-// nearest the robot), on the table's centre line, 5 cm above it, keeping the
-// hand's orientation.
-fn above_goal_at(s, o, f) {
+// A human's task-agnostic placing rule: fill the goal table in rows from the
+// FRONT (nearest the robot) to the back, the k-th object into the k-th free
+// slot of a fixed grid, shifted sideways by `shift` (in quarter slots). It
+// does not know the objects' sizes nor that the front rows block the way to
+// the back: exactly the weakness of the paper's hand-crafted specializers.
+fn above_goal_slot(s, o, shift) {
     let t = s.table("goal");
+    let pitch = 0.09;
+    let m = EDGE_MARGIN + 0.036;     // slots sized for objects up to 3.6 cm radius
+    let nx = ((2.0 * (t.hx - m)) / pitch).floor().to_int() + 1;
+    let ny = ((2.0 * (t.hy - m)) / pitch).floor().to_int() + 1;
+    let k = s.objects_on("goal").len();
+    let row = (k / ny) % nx;
+    let col = k % ny;
+    let lx = -t.hx + m + row.to_float() * pitch;
+    let ly = -t.hy + m + col.to_float() * pitch + shift * 0.01;
+    let p = s.table_point("goal", lx, ly);
     let e = s.ee_theta();
-    let target = [t.x - t.hx + 2.0 * t.hx * f, t.y, t.z + 0.05];
-    hand_for_object_at(s, e, target)
+    // turn the hand to face the slot from the robot (radially outward)
+    hand_for_object_at(s, atan2(p[1], p[0]), e[4], [p[0], p[1], t.z + 0.05])
 }
 
 fn lower_onto_table(s, args, step) {
@@ -260,11 +278,11 @@ fn lower_onto_table(s, args, step) {
     [e[0], e[1], e[2] - (q[2] - t.z) + 0.004, e[3], e[4]]
 }
 
-// The hand pose (same yaw/pitch as `e`) that puts the held object's bottom
-// centre at `target`.
-fn hand_for_object_at(s, e, target) {
-    let now = s.held_object_pos_now();
-    [e[0] + target[0] - now[0], e[1] + target[1] - now[1], e[2] + target[2] - now[2], e[3], e[4]]
+// The hand pose with the given yaw and pitch that puts the held object's
+// bottom centre at `target` (the object hangs at the grasp offset).
+fn hand_for_object_at(s, yaw, pitch, target) {
+    let r = pose_point([0.0, 0.0, 0.0, yaw, pitch], s.held_offset());
+    [target[0] - r[0], target[1] - r[1], target[2] - r[2], yaw, pitch]
 }
 
 // ---------------------------------------------------------------- random conditional samplers
@@ -287,10 +305,9 @@ fn sample_lift(s, args, rng) { lift_by(s, rng.uniform(LIFT_MIN, LIFT_MAX)) }
 
 fn sample_above_goal(s, args, rng) {
     let t = s.table("goal");
+    let p = s.table_point("goal", rng.uniform(-t.hx, t.hx), rng.uniform(-t.hy, t.hy));
     let e = s.ee_theta();
-    let target = [rng.uniform(t.x - t.hx, t.x + t.hx), rng.uniform(t.y - t.hy, t.y + t.hy),
-                  t.z + rng.uniform(PLACE_HOVER_MIN, PLACE_HOVER_MAX)];
-    hand_for_object_at(s, e, target)
+    hand_for_object_at(s, rng.uniform(-PI, PI), e[4], [p[0], p[1], t.z + rng.uniform(PLACE_HOVER_MIN, PLACE_HOVER_MAX)])
 }
 
 fn sample_lower(s, args, rng) { lower_onto_table(s, args, 0) }
@@ -309,41 +326,52 @@ fn features(s, args, step) {
 }
 
 // ---------------------------------------------------------------- tasks
-// task(name, split, spec). Object sizes are drawn per problem within the
-// task's ranges; arrangements are random on the start table.
-task("train_cyl_thin",   "train", #{ kinds: ["cylinder"], radius: [0.025, 0.032], height: [0.14, 0.20] });
-task("train_cyl_wide",   "train", #{ kinds: ["cylinder"], radius: [0.036, 0.045], height: [0.08, 0.12] });
-task("train_bowl_small", "train", #{ kinds: ["bowl"], radius: [0.05, 0.065], height: [0.04, 0.06] });
-task("train_vase_tall",  "train", #{ kinds: ["vase"], radius: [0.04, 0.05], height: [0.16, 0.22] });
-task("train_mix_cb",     "train", #{ kinds: ["cylinder", "bowl"], radius: [0.03, 0.05], height: [0.05, 0.14] });
-task("train_mix_bv",     "train", #{ kinds: ["bowl", "vase"], radius: [0.045, 0.06], height: [0.05, 0.18] });
-task("eval_cyl_mid",     "eval",  #{ kinds: ["cylinder"], radius: [0.03, 0.038], height: [0.11, 0.16] });
-task("eval_bowl_large",  "eval",  #{ kinds: ["bowl"], radius: [0.065, 0.08], height: [0.05, 0.07] });
-task("eval_mix_all",     "eval",  #{ kinds: ["cylinder", "bowl", "vase"], radius: [0.035, 0.055], height: [0.06, 0.18] });
+// task(name, split, spec): spec maps each object kind the task uses to its
+// size ranges (m); sizes are drawn per object, arrangements are random on the
+// start table. Cylinders are taller than the arm's wrist is thick (a side
+// grasp lower than ~9 cm puts the wrist into the table); bowls and vases are
+// grasped on their lip, so any height works.
+task("train_cyl_thin",   "train", #{ cylinder: #{ radius: [0.018, 0.022], height: [0.20, 0.26] } });
+task("train_cyl_wide",   "train", #{ cylinder: #{ radius: [0.024, 0.028], height: [0.16, 0.20] } });
+task("train_bowl_small", "train", #{ bowl: #{ radius: [0.030, 0.033], height: [0.04, 0.06] } });
+task("train_vase_tall",  "train", #{ vase: #{ radius: [0.030, 0.034], height: [0.18, 0.24] } });
+task("train_mix_cb",     "train", #{ cylinder: #{ radius: [0.020, 0.026], height: [0.16, 0.22] },
+                                     bowl: #{ radius: [0.030, 0.034], height: [0.04, 0.06] } });
+task("train_mix_bv",     "train", #{ bowl: #{ radius: [0.032, 0.036], height: [0.05, 0.07] },
+                                     vase: #{ radius: [0.030, 0.034], height: [0.14, 0.18] } });
+task("eval_cyl_mid",     "eval",  #{ cylinder: #{ radius: [0.021, 0.027], height: [0.17, 0.24] } });
+task("eval_bowl_large",  "eval",  #{ bowl: #{ radius: [0.033, 0.036], height: [0.05, 0.07] } });
+task("eval_mix_all",     "eval",  #{ cylinder: #{ radius: [0.022, 0.026], height: [0.18, 0.22] },
+                                     bowl: #{ radius: [0.031, 0.035], height: [0.04, 0.06] },
+                                     vase: #{ radius: [0.031, 0.035], height: [0.16, 0.20] } });
 
-// initial_state(task spec, number of objects, rng) -> array of objects
-// #{ name, kind, radius, height, x, y } on the start table (the engine checks
-// that they do not overlap and retries otherwise).
+// initial_state(task spec, number of objects, rng, state) -> array of objects
+// #{ name, kind, radius, height, x, y } on the start table: a jittered grid
+// (cells chosen at random, each object jittered within its cell), so any
+// count that fits the table arranges without overlaps.
 fn initial_state(spec, n, rng, s) {
     let t = s.table("start");
+    let kinds = spec.keys();
+    let rmax = 0.0;
+    for k in kinds { if spec[k].radius[1] > rmax { rmax = spec[k].radius[1]; } }
+    let pitch = 2.0 * rmax + 0.015;
+    let nx = ((2.0 * t.hx - 0.02) / pitch).floor().to_int();
+    let ny = ((2.0 * t.hy - 0.02) / pitch).floor().to_int();
+    if nx * ny < n { throw "only " + (nx * ny) + " objects of this task fit on the start table, asked for " + n; }
+    let cells = [];
+    for c in 0..(nx * ny) { cells.push(c); }
     let objs = [];
     for i in 0..n {
-        let kind = spec.kinds[rng.index(spec.kinds.len())];
-        let r = rng.uniform(spec.radius[0], spec.radius[1]);
-        let h = if kind == "bowl" { rng.uniform(0.04, 0.07) } else { rng.uniform(spec.height[0], spec.height[1]) };
-        let placed = false;
-        let x = 0.0; let y = 0.0;
-        for attempt in 0..200 {
-            x = rng.uniform(t.x - t.hx + r + 0.03, t.x + t.hx - r - 0.03);
-            y = rng.uniform(t.y - t.hy + r + 0.03, t.y + t.hy - r - 0.03);
-            let ok = true;
-            for p in objs {
-                if dist2(p.x - x, p.y - y) < p.radius + r + 0.05 { ok = false; }
-            }
-            if ok { placed = true; break; }
-        }
-        if !placed { throw "could not arrange " + n + " objects on the start table"; }
-        objs.push(#{ name: kind + "_" + i, kind: kind, radius: r, height: h, x: x, y: y });
+        let kind = kinds[rng.index(kinds.len())];
+        let k = spec[kind];
+        let r = rng.uniform(k.radius[0], k.radius[1]);
+        let h = rng.uniform(k.height[0], k.height[1]);
+        let c = cells.remove(rng.index(cells.len()));
+        let slack = pitch / 2.0 - r - 0.005;
+        let lx = -(nx.to_float() * pitch) / 2.0 + (c % nx).to_float() * pitch + pitch / 2.0 + rng.uniform(-slack, slack);
+        let ly = -(ny.to_float() * pitch) / 2.0 + (c / nx).to_float() * pitch + pitch / 2.0 + rng.uniform(-slack, slack);
+        let p = s.table_point("start", lx, ly);
+        objs.push(#{ name: kind + "_" + i, kind: kind, radius: r, height: h, x: p[0], y: p[1] });
     }
     objs
 }

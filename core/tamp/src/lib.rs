@@ -1,1 +1,24 @@
-//! (in progress)
+//! metatamp-tamp: domains written as rhai scripts, and the TAMP search that
+//! solves their problems with specializers, in the structure of the paper's
+//! `Plan` algorithm.
+//!
+//! - [`domain`]: loading and checking a domain script (`file:line:col` errors).
+//! - [`atoms`]: the fluent strings scripts write.
+//! - [`script_api`]: what scripts see of the world (State, World, Rng, poses).
+//! - [`problem`]: problem instances drawn from a task.
+//! - [`skeleton`]: the bridge to the FF task planner (plan skeletons).
+//! - [`search`]: the TAMP search, the baselines' θ strategies, search effort.
+//! - [`validate`]: the independent plan validator.
+
+pub mod atoms;
+pub mod domain;
+pub mod problem;
+pub mod script_api;
+pub mod search;
+pub mod skeleton;
+pub mod validate;
+
+pub use domain::{Domain, Split};
+pub use problem::{Problem, generate};
+pub use search::{Handcrafted, RandomSampler, SearchConfig, SearchOutcome, Searcher, ThetaStrategy};
+pub use validate::{ValidationReport, validate_plan};

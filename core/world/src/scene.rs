@@ -42,11 +42,12 @@ pub const TABLE_HEIGHT: f64 = 0.7;
 /// table's FRONT (nearest the robot) and +x its BACK.
 pub const TABLE_HALF_EXTENTS: [f64; 2] = [0.15, 0.2];
 /// Horizontal distance from the robot base axis to each table's centre (m).
-/// With the half extents above, the table tops span 0.43 m to 0.76 m from
-/// the base axis: inside the iiwa's reach for top grasps (the wrist, 0.216 m
-/// above the tool point, stays within the shoulder's 0.82 m reach) and for
-/// side grasps, and clear of the robot's own base.
-pub const TABLE_DISTANCE: f64 = 0.58;
+/// With the half extents above, the table tops span 0.52 m to 0.82 m from
+/// the base axis. Measured with `cargo run -p metatamp-tamp --example
+/// reach_map`: the iiwa14 with this gripper reaches horizontal (side) grasps
+/// at table height from ~0.55 m to ~0.95 m, and downward (top) grasps from
+/// ~0.5 m to ~0.8 m; nearer than that the folded wrist collides with the arm.
+pub const TABLE_DISTANCE: f64 = 0.67;
 /// Direction (yaw about +Z from the world +x axis) of the START table's
 /// centre as seen from the base: to the robot's right.
 pub const START_TABLE_YAW: f64 = -std::f64::consts::FRAC_PI_4;

@@ -1,0 +1,579 @@
+//! Loading a domain from a rhai script.
+//!
+//! A domain script is run once, top to bottom, with a small declaration API
+//! (`domain`, `object_type`, `constant`, `predicate`, `operator`, `task`); the
+//! functions it names (predicate losses, `apply` functions, specializers,
+//! samplers, `features`, `initial_state`, `initial_facts`, `goal_facts`) are
+//! then checked to exist with the right number of parameters, and every fluent
+//! string is parsed and checked against the declared predicates and types,
+//! all before any planning starts. Every refusal names `file:line:col` of the
+//! declaration at fault.
+//!
+//! The script API for the declaration calls is documented in `docs/domains.md`.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use rhai::{AST, Array, CallFnOptions, Dynamic, Engine, EvalAltResult, Map, NativeCallContext, Position, Scope};
+use serde::Serialize;
+
+use metatamp_script::{Limits, ScriptError};
+
+use crate::atoms::{LiftedAtom, LiftedLiteral, Term, parse_literal};
+
+/// Which problems a task serves: meta-training or the final (evaluation) tasks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Split {
+    Train,
+    Eval,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct PredicateDecl {
+    pub name: String,
+    pub arg_types: Vec<String>,
+    /// Name of the script function `L_p(θ, state, args)`; `None` for purely
+    /// symbolic predicates (their loss is zero by definition).
+    pub loss_fn: Option<String>,
+    #[serde(skip)]
+    pub pos: Position,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ParamSpec {
+    pub names: Vec<String>,
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+}
+
+impl ParamSpec {
+    pub fn dim(&self) -> usize {
+        self.names.len()
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct OperatorDecl {
+    pub name: String,
+    /// `(variable without '?', type)`.
+    pub args: Vec<(String, String)>,
+    pub params: ParamSpec,
+    pub pre: Vec<LiftedLiteral>,
+    pub add: Vec<LiftedLiteral>,
+    pub del: Vec<LiftedLiteral>,
+    /// `apply(world, args, θ) -> bool`.
+    pub apply_fn: String,
+    /// Whether the step moves the arm (and so needs a motion plan).
+    pub motion: bool,
+    /// Hand-crafted specializers `σ(state, args, step) -> θ`.
+    pub specializers: Vec<String>,
+    /// Conditional random sampler `(state, args, rng) -> θ`.
+    pub sampler: Option<String>,
+    /// How many learned specializers this operator gets (the paper: 3, and 1
+    /// for `place`); defaults to the number of hand-crafted ones.
+    pub learned_specializers: usize,
+    #[serde(skip)]
+    pub pos: Position,
+}
+
+#[derive(Debug, Clone)]
+pub struct TaskDecl {
+    pub name: String,
+    pub split: Split,
+    pub spec: Map,
+    pub pos: Position,
+}
+
+/// A loaded, checked domain. Cheap to clone (the engine and AST are shared).
+#[derive(Clone)]
+pub struct Domain {
+    pub name: String,
+    /// The script path as given (used in messages).
+    pub file: String,
+    pub dir: PathBuf,
+    /// FNV-1a hash of the script text: checkpoints record it.
+    pub source_hash: u64,
+    pub types: Vec<(String, Option<String>)>,
+    pub constants: Vec<(String, String)>,
+    pub predicates: Vec<PredicateDecl>,
+    pub operators: Vec<OperatorDecl>,
+    pub tasks: Vec<TaskDecl>,
+    pub engine: Arc<Engine>,
+    pub ast: Arc<AST>,
+}
+
+impl std::fmt::Debug for Domain {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Domain")
+            .field("name", &self.name)
+            .field("file", &self.file)
+            .field("operators", &self.operators.iter().map(|o| &o.name).collect::<Vec<_>>())
+            .finish()
+    }
+}
+
+/// The script functions every domain must define, with their parameter counts.
+pub const REQUIRED_FUNCTIONS: &[(&str, usize, &str)] = &[
+    ("initial_state", 4, "initial_state(task_spec, n_objects, rng, state) -> array of objects"),
+    ("initial_facts", 1, "initial_facts(objects) -> array of fluent strings"),
+    ("goal_facts", 1, "goal_facts(objects) -> array of fluent strings"),
+    ("features", 3, "features(state, args, step) -> array of floats"),
+];
+
+#[derive(Default)]
+struct Builder {
+    name: Option<String>,
+    types: Vec<(String, Option<String>)>,
+    constants: Vec<(String, String)>,
+    predicates: Vec<PredicateDecl>,
+    operators: Vec<OperatorDecl>,
+    tasks: Vec<TaskDecl>,
+    sealed: bool,
+}
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+type HostResult<T> = Result<T, Box<EvalAltResult>>;
+
+fn err_at(ctx: &NativeCallContext, msg: impl Into<String>) -> Box<EvalAltResult> {
+    metatamp_script::host_error(ctx, msg)
+}
+
+fn strings(ctx: &NativeCallContext, what: &str, v: &Dynamic) -> HostResult<Vec<String>> {
+    let arr = v
+        .clone()
+        .try_cast::<Array>()
+        .ok_or_else(|| err_at(ctx, format!("`{what}` must be an array of strings, got {}", v.type_name())))?;
+    arr.into_iter()
+        .map(|x| {
+            x.clone()
+                .into_immutable_string()
+                .map(|s| s.to_string())
+                .map_err(|t| err_at(ctx, format!("`{what}` must contain only strings, found a {t}")))
+        })
+        .collect()
+}
+
+fn floats(ctx: &NativeCallContext, what: &str, v: &Dynamic) -> HostResult<Vec<f64>> {
+    let arr = v
+        .clone()
+        .try_cast::<Array>()
+        .ok_or_else(|| err_at(ctx, format!("`{what}` must be an array of numbers, got {}", v.type_name())))?;
+    arr.into_iter()
+        .map(|x| {
+            if let Some(f) = x.clone().try_cast::<f64>() {
+                Ok(f)
+            } else if let Some(i) = x.clone().try_cast::<i64>() {
+                Ok(i as f64)
+            } else {
+                Err(err_at(ctx, format!("`{what}` must contain only numbers, found a {}", x.type_name())))
+            }
+        })
+        .collect()
+}
+
+fn map_get<'m>(ctx: &NativeCallContext, op: &str, m: &'m Map, key: &str) -> HostResult<&'m Dynamic> {
+    m.get(key).ok_or_else(|| err_at(ctx, format!("operator `{op}`: missing field `{key}`")))
+}
+
+fn literals(ctx: &NativeCallContext, op: &str, what: &str, v: &Dynamic) -> HostResult<Vec<LiftedLiteral>> {
+    strings(ctx, what, v)?
+        .iter()
+        .map(|s| parse_literal(s).map_err(|e| err_at(ctx, format!("operator `{op}`, `{what}`: {e}"))))
+        .collect()
+}
+
+fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
+    fn guard(ctx: &NativeCallContext, b: &Builder, what: &str) -> HostResult<()> {
+        if b.sealed {
+            return Err(err_at(ctx, format!("`{what}(...)` declares the domain and may only be called at the top level of the domain script")));
+        }
+        Ok(())
+    }
+    let bb = b.clone();
+    engine.register_fn("domain", move |ctx: NativeCallContext, name: &str| -> HostResult<()> {
+        let mut b = bb.lock().expect("builder lock");
+        guard(&ctx, &b, "domain")?;
+        b.name = Some(name.to_string());
+        Ok(())
+    });
+    let bb = b.clone();
+    engine.register_fn("object_type", move |ctx: NativeCallContext, name: &str| -> HostResult<()> {
+        let mut b = bb.lock().expect("builder lock");
+        guard(&ctx, &b, "object_type")?;
+        if b.types.iter().any(|(t, _)| t == name) {
+            return Err(err_at(&ctx, format!("object type `{name}` is declared twice")));
+        }
+        b.types.push((name.to_string(), None));
+        Ok(())
+    });
+    let bb = b.clone();
+    engine.register_fn("object_type", move |ctx: NativeCallContext, name: &str, parent: &str| -> HostResult<()> {
+        let mut b = bb.lock().expect("builder lock");
+        guard(&ctx, &b, "object_type")?;
+        if !b.types.iter().any(|(t, _)| t == parent) {
+            return Err(err_at(&ctx, format!("object type `{name}`: parent type `{parent}` is not declared (declare it first)")));
+        }
+        b.types.push((name.to_string(), Some(parent.to_string())));
+        Ok(())
+    });
+    let bb = b.clone();
+    engine.register_fn("constant", move |ctx: NativeCallContext, name: &str, ty: &str| -> HostResult<()> {
+        let mut b = bb.lock().expect("builder lock");
+        guard(&ctx, &b, "constant")?;
+        if !b.types.iter().any(|(t, _)| t == ty) {
+            return Err(err_at(&ctx, format!("constant `{name}`: type `{ty}` is not declared")));
+        }
+        b.constants.push((name.to_string(), ty.to_string()));
+        Ok(())
+    });
+    let bb = b.clone();
+    engine.register_fn(
+        "predicate",
+        move |ctx: NativeCallContext, name: &str, types: Array, loss: &str| -> HostResult<()> {
+            let mut b = bb.lock().expect("builder lock");
+            guard(&ctx, &b, "predicate")?;
+            let arg_types = strings(&ctx, "predicate argument types", &Dynamic::from_array(types))?;
+            for t in &arg_types {
+                if !b.types.iter().any(|(n, _)| n == t) {
+                    return Err(err_at(&ctx, format!("predicate `{name}`: argument type `{t}` is not declared")));
+                }
+            }
+            if b.predicates.iter().any(|p| p.name == name) {
+                return Err(err_at(&ctx, format!("predicate `{name}` is declared twice")));
+            }
+            b.predicates.push(PredicateDecl {
+                name: name.to_string(),
+                arg_types,
+                loss_fn: (!loss.is_empty()).then(|| loss.to_string()),
+                pos: ctx.call_position(),
+            });
+            Ok(())
+        },
+    );
+    let bb = b.clone();
+    engine.register_fn("operator", move |ctx: NativeCallContext, name: &str, spec: Map| -> HostResult<()> {
+        let mut b = bb.lock().expect("builder lock");
+        guard(&ctx, &b, "operator")?;
+        if b.operators.iter().any(|o| o.name == name) {
+            return Err(err_at(&ctx, format!("operator `{name}` is declared twice")));
+        }
+        let known = ["args", "params", "pre", "add", "del", "apply", "motion", "specializers", "sampler", "learned_specializers"];
+        for k in spec.keys() {
+            if !known.contains(&k.as_str()) {
+                return Err(err_at(&ctx, format!("operator `{name}`: unknown field `{k}` (fields: {})", known.join(", "))));
+            }
+        }
+        let mut args = Vec::new();
+        for a in strings(&ctx, "args", map_get(&ctx, name, &spec, "args")?)? {
+            let Some((v, t)) = a.split_once(':') else {
+                return Err(err_at(&ctx, format!("operator `{name}`: argument `{a}` must be written `?name: type`")));
+            };
+            let v = v.trim();
+            let Some(v) = v.strip_prefix('?') else {
+                return Err(err_at(&ctx, format!("operator `{name}`: argument `{a}` must start with `?`")));
+            };
+            let t = t.trim();
+            if !b.types.iter().any(|(n, _)| n == t) {
+                return Err(err_at(&ctx, format!("operator `{name}`: argument type `{t}` is not declared")));
+            }
+            args.push((v.to_string(), t.to_string()));
+        }
+        let params_map = map_get(&ctx, name, &spec, "params")?
+            .clone()
+            .try_cast::<Map>()
+            .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `params` must be a map #{{ names, lower, upper }}")))?;
+        let pnames = strings(&ctx, "params.names", map_get(&ctx, name, &params_map, "names")?)?;
+        let lower = floats(&ctx, "params.lower", map_get(&ctx, name, &params_map, "lower")?)?;
+        let upper = floats(&ctx, "params.upper", map_get(&ctx, name, &params_map, "upper")?)?;
+        if lower.len() != pnames.len() || upper.len() != pnames.len() {
+            return Err(err_at(
+                &ctx,
+                format!(
+                    "operator `{name}`: parameter dimension mismatch: {} names but {} lower and {} upper bounds",
+                    pnames.len(),
+                    lower.len(),
+                    upper.len()
+                ),
+            ));
+        }
+        if pnames.len() > metatamp_script::MAX_DUAL_DIM {
+            return Err(err_at(
+                &ctx,
+                format!("operator `{name}`: {} continuous parameters; at most {} are supported", pnames.len(), metatamp_script::MAX_DUAL_DIM),
+            ));
+        }
+        for (i, (l, u)) in lower.iter().zip(&upper).enumerate() {
+            if !(l < u) {
+                return Err(err_at(&ctx, format!("operator `{name}`: parameter `{}` has lower bound {l} ≥ upper bound {u}", pnames[i])));
+            }
+        }
+        let pre = literals(&ctx, name, "pre", map_get(&ctx, name, &spec, "pre")?)?;
+        let add = literals(&ctx, name, "add", map_get(&ctx, name, &spec, "add")?)?;
+        let del = match spec.get("del") {
+            Some(d) => literals(&ctx, name, "del", d)?,
+            None => Vec::new(),
+        };
+        let apply_fn = map_get(&ctx, name, &spec, "apply")?
+            .clone()
+            .into_immutable_string()
+            .map_err(|_| err_at(&ctx, format!("operator `{name}`: `apply` must be a function name (string)")))?
+            .to_string();
+        let motion = match spec.get("motion") {
+            None => false,
+            Some(m) => m.as_bool().map_err(|_| err_at(&ctx, format!("operator `{name}`: `motion` must be true or false")))?,
+        };
+        let specializers = match spec.get("specializers") {
+            None => Vec::new(),
+            Some(s) => strings(&ctx, "specializers", s)?,
+        };
+        let sampler = match spec.get("sampler") {
+            None => None,
+            Some(s) => Some(
+                s.clone()
+                    .into_immutable_string()
+                    .map_err(|_| err_at(&ctx, format!("operator `{name}`: `sampler` must be a function name (string)")))?
+                    .to_string(),
+            ),
+        };
+        let learned_specializers = match spec.get("learned_specializers") {
+            None => specializers.len().max(1),
+            Some(n) => n
+                .as_int()
+                .ok()
+                .filter(|n| *n >= 1)
+                .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned_specializers` must be an integer ≥ 1")))?
+                as usize,
+        };
+        b.operators.push(OperatorDecl {
+            name: name.to_string(),
+            args,
+            params: ParamSpec { names: pnames, lower, upper },
+            pre,
+            add,
+            del,
+            apply_fn,
+            motion,
+            specializers,
+            sampler,
+            learned_specializers,
+            pos: ctx.call_position(),
+        });
+        Ok(())
+    });
+    let bb = b;
+    engine.register_fn("task", move |ctx: NativeCallContext, name: &str, split: &str, spec: Map| -> HostResult<()> {
+        let mut b = bb.lock().expect("builder lock");
+        guard(&ctx, &b, "task")?;
+        let split = match split {
+            "train" => Split::Train,
+            "eval" => Split::Eval,
+            other => return Err(err_at(&ctx, format!("task `{name}`: split must be \"train\" or \"eval\", got \"{other}\""))),
+        };
+        if b.tasks.iter().any(|t| t.name == name) {
+            return Err(err_at(&ctx, format!("task `{name}` is declared twice")));
+        }
+        b.tasks.push(TaskDecl { name: name.to_string(), split, spec, pos: ctx.call_position() });
+        Ok(())
+    });
+}
+
+impl Domain {
+    /// Loads and checks a domain script.
+    pub fn load(path: &Path) -> Result<Domain, ScriptError> {
+        let file = path.display().to_string();
+        let src = std::fs::read_to_string(path)
+            .map_err(|e| ScriptError::in_file(&file, format!("cannot read domain script: {e}")))?;
+        let dir = path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
+        Self::load_str(&src, &file, &dir)
+    }
+
+    /// Loads a domain from text; `file` names it in errors; imports resolve in `dir`.
+    pub fn load_str(src: &str, file: &str, dir: &Path) -> Result<Domain, ScriptError> {
+        let limits = Limits::default();
+        let mut engine = metatamp_script::sandboxed_engine(&limits, Some(dir));
+        let builder = Arc::new(Mutex::new(Builder::default()));
+        register_declarations(&mut engine, builder.clone());
+        crate::script_api::register(&mut engine);
+        let ast = metatamp_script::compile_str(&engine, src, file)?;
+        let mut scope = Scope::new();
+        engine.run_ast_with_scope(&mut scope, &ast).map_err(|e| ScriptError::from_eval(&engine, &e, file))?;
+        // rhai functions cannot see top-level variables. Top-level `const`s are
+        // made visible inside functions by compiling once more with them in the
+        // scope, so that the optimiser inlines them (a documented domain rule).
+        let mut consts = Scope::new();
+        for (name, is_const, value) in scope.iter_raw() {
+            if is_const {
+                consts.push_constant_dynamic(name.to_string(), value.clone());
+            }
+        }
+        let mut ast = engine.compile_with_scope(&consts, src).map_err(|e| ScriptError::from_parse(&e, file))?;
+        ast.set_source(file);
+        let mut b = builder.lock().expect("builder lock");
+        b.sealed = true;
+        let b = std::mem::take(&mut *b);
+        let name = b.name.ok_or_else(|| ScriptError::in_file(file, "the script never calls `domain(\"name\")`"))?;
+        let domain = Domain {
+            name,
+            file: file.to_string(),
+            dir: dir.to_path_buf(),
+            source_hash: fnv1a(src.as_bytes()),
+            types: b.types,
+            constants: b.constants,
+            predicates: b.predicates,
+            operators: b.operators,
+            tasks: b.tasks,
+            engine: Arc::new(engine),
+            ast: Arc::new(ast),
+        };
+        domain.check()?;
+        Ok(domain)
+    }
+
+    fn err(&self, pos: Position, msg: impl Into<String>) -> ScriptError {
+        ScriptError::at(&self.file, pos, msg)
+    }
+
+    /// Every name refers to something declared, with the right arity.
+    fn check(&self) -> Result<(), ScriptError> {
+        let fns: HashMap<String, Vec<usize>> = self.ast.iter_functions().fold(HashMap::new(), |mut m, f| {
+            m.entry(f.name.to_string()).or_default().push(f.params.len());
+            m
+        });
+        let has_fn = |name: &str, arity: usize| fns.get(name).is_some_and(|a| a.contains(&arity));
+        let describe_fn = |name: &str, arity: usize| -> String {
+            match fns.get(name) {
+                None => format!("function `{name}` is not defined in the script"),
+                Some(a) => format!("function `{name}` takes {:?} parameters but must take {arity}", a),
+            }
+        };
+        for (name, arity, doc) in REQUIRED_FUNCTIONS {
+            if !has_fn(name, *arity) {
+                return Err(ScriptError::in_file(&self.file, format!("{}; every domain defines `{doc}`", describe_fn(name, *arity))));
+            }
+        }
+        if self.operators.is_empty() {
+            return Err(ScriptError::in_file(&self.file, "the domain declares no operators"));
+        }
+        for p in &self.predicates {
+            if let Some(l) = &p.loss_fn {
+                if !has_fn(l, 3) {
+                    return Err(self.err(p.pos, format!("predicate `{}`: loss {} (a loss is `fn {l}(theta, state, args)`)", p.name, describe_fn(l, 3))));
+                }
+            }
+        }
+        for op in &self.operators {
+            let vars: Vec<&str> = op.args.iter().map(|(v, _)| v.as_str()).collect();
+            let lits = op.pre.iter().map(|l| ("pre", l)).chain(op.add.iter().map(|l| ("add", l))).chain(op.del.iter().map(|l| ("del", l)));
+            for (part, lit) in lits {
+                let (atom, bound): (&LiftedAtom, Option<(&str, &str)>) = match lit {
+                    LiftedLiteral::Pos(a) => (a, None),
+                    LiftedLiteral::Neg(a) => {
+                        if part != "pre" {
+                            return Err(self.err(op.pos, format!("operator `{}`: `not` is only allowed in `pre`; list deleted fluents in `del`", op.name)));
+                        }
+                        (a, None)
+                    }
+                    LiftedLiteral::Forall { var, ty, atom, negated } => {
+                        if !self.types.iter().any(|(t, _)| t == ty) {
+                            return Err(self.err(op.pos, format!("operator `{}`, `{part}`: type `{ty}` in `forall` is not declared", op.name)));
+                        }
+                        if part == "pre" && !negated {
+                            return Err(self.err(op.pos, format!("operator `{}`: only `forall ?x: t. not P(..)` is supported in `pre`", op.name)));
+                        }
+                        if part != "pre" && *negated {
+                            return Err(self.err(op.pos, format!("operator `{}`: write effects without `not` (deleted fluents go in `del`)", op.name)));
+                        }
+                        (atom, Some((var.as_str(), ty.as_str())))
+                    }
+                };
+                let Some(pred) = self.predicates.iter().find(|p| p.name == atom.predicate) else {
+                    return Err(self.err(
+                        op.pos,
+                        format!(
+                            "operator `{}`, `{part}`: unknown predicate `{}` (declared: {})",
+                            op.name,
+                            atom.predicate,
+                            self.predicates.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", ")
+                        ),
+                    ));
+                };
+                if pred.arg_types.len() != atom.args.len() {
+                    return Err(self.err(
+                        op.pos,
+                        format!("operator `{}`, `{part}`: `{}` has {} arguments but predicate `{}` takes {}", op.name, atom, atom.args.len(), pred.name, pred.arg_types.len()),
+                    ));
+                }
+                for t in &atom.args {
+                    match t {
+                        Term::Var(v) => {
+                            if !vars.contains(&v.as_str()) && bound.map(|b| b.0) != Some(v.as_str()) {
+                                return Err(self.err(op.pos, format!("operator `{}`, `{part}`: variable `?{v}` in `{atom}` is not an argument of the operator", op.name)));
+                            }
+                        }
+                        Term::Const(c) => {
+                            if !self.constants.iter().any(|(n, _)| n == c) {
+                                return Err(self.err(op.pos, format!("operator `{}`, `{part}`: `{c}` in `{atom}` is neither a variable (`?{c}`) nor a declared constant", op.name)));
+                            }
+                        }
+                    }
+                }
+            }
+            if !has_fn(&op.apply_fn, 3) {
+                return Err(self.err(op.pos, format!("operator `{}`: apply {} (`fn {}(world, args, theta)`)", op.name, describe_fn(&op.apply_fn, 3), op.apply_fn)));
+            }
+            for s in &op.specializers {
+                if !has_fn(s, 3) {
+                    return Err(self.err(op.pos, format!("operator `{}`: specializer {} (`fn {s}(state, args, step)`)", op.name, describe_fn(s, 3))));
+                }
+            }
+            if let Some(s) = &op.sampler {
+                if !has_fn(s, 3) {
+                    return Err(self.err(op.pos, format!("operator `{}`: sampler {} (`fn {s}(state, args, rng)`)", op.name, describe_fn(s, 3))));
+                }
+            }
+        }
+        if !self.tasks.iter().any(|t| t.split == Split::Eval) {
+            return Err(ScriptError::in_file(&self.file, "the domain declares no evaluation task (`task(name, \"eval\", spec)`)"));
+        }
+        Ok(())
+    }
+
+    pub fn operator(&self, name: &str) -> Option<(usize, &OperatorDecl)> {
+        self.operators.iter().enumerate().find(|(_, o)| o.name == name)
+    }
+
+    pub fn predicate(&self, name: &str) -> Option<&PredicateDecl> {
+        self.predicates.iter().find(|p| p.name == name)
+    }
+
+    pub fn task(&self, name: &str) -> Result<&TaskDecl, String> {
+        self.tasks.iter().find(|t| t.name == name).ok_or_else(|| {
+            format!(
+                "domain `{}` has no task `{name}`; its tasks are: {}",
+                self.name,
+                self.tasks.iter().map(|t| format!("{} ({:?})", t.name, t.split).to_lowercase()).collect::<Vec<_>>().join(", ")
+            )
+        })
+    }
+
+    pub fn tasks_of(&self, split: Split) -> impl Iterator<Item = &TaskDecl> {
+        self.tasks.iter().filter(move |t| t.split == split)
+    }
+
+    /// Calls a script function without re-running the script's top level.
+    pub fn call<T: rhai::Variant + Clone>(&self, name: &str, args: impl rhai::FuncArgs) -> Result<T, ScriptError> {
+        let mut scope = Scope::new();
+        self.engine
+            .call_fn_with_options::<T>(CallFnOptions::new().eval_ast(false).rewind_scope(true), &mut scope, &self.ast, name, args)
+            .map_err(|e| ScriptError::from_eval(&self.engine, &e, &self.file))
+    }
+}

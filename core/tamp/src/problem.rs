@@ -1,0 +1,182 @@
+//! Problem instances drawn from a task: the script's `initial_state` arranges
+//! objects on the start table, `initial_facts` and `goal_facts` say what holds
+//! and what must hold. Same (task, n, seed), same problem.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use rhai::{Array, Dynamic, INT, Map};
+use serde::Serialize;
+
+use metatamp_script::ScriptError;
+use metatamp_world::scene::{ObjectKind, Scene, SceneObject, WorldState};
+
+use crate::atoms::{GroundAtom, parse_ground};
+use crate::domain::Domain;
+use crate::script_api::{ScriptRng, ScriptState, StateView};
+
+/// One TAMP problem `(I, G)`.
+#[derive(Clone)]
+pub struct Problem {
+    pub task: String,
+    pub n_objects: usize,
+    pub seed: u64,
+    pub scene: Arc<Scene>,
+    /// Object name → index into `scene.objects`.
+    pub names: Arc<HashMap<String, usize>>,
+    pub init: WorldState,
+    pub init_facts: Vec<GroundAtom>,
+    pub goal: Vec<GroundAtom>,
+}
+
+/// A short description for reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProblemId {
+    pub task: String,
+    pub n_objects: usize,
+    pub seed: u64,
+}
+
+impl Problem {
+    pub fn id(&self) -> ProblemId {
+        ProblemId { task: self.task.clone(), n_objects: self.n_objects, seed: self.seed }
+    }
+
+    /// Objects of the symbolic problem: the scene objects (type from the script,
+    /// default `object`) and the domain's constants.
+    pub fn symbolic_objects(&self, domain: &Domain) -> Vec<(String, String)> {
+        let mut v: Vec<(String, String)> = self.scene.objects.iter().map(|o| (o.name.clone(), "object".to_string())).collect();
+        v.extend(domain.constants.iter().cloned());
+        v
+    }
+
+    pub fn view(&self) -> StateView {
+        StateView::new(self.scene.clone(), self.names.clone(), self.init.clone(), None)
+    }
+}
+
+fn get_f(m: &Map, k: &str) -> Option<f64> {
+    let v = m.get(k)?;
+    v.as_float().ok().or_else(|| v.as_int().ok().map(|i| i as f64))
+}
+
+fn kind_from_map(domain: &Domain, m: &Map) -> Result<(String, ObjectKind, f64, f64), String> {
+    let name = m.get("name").and_then(|v| v.clone().into_immutable_string().ok()).ok_or("each object needs a `name` string")?;
+    let kind = m.get("kind").and_then(|v| v.clone().into_immutable_string().ok()).ok_or_else(|| format!("object `{name}`: needs a `kind` string"))?;
+    let need = |k: &str| get_f(m, k).ok_or_else(|| format!("object `{name}`: needs a number `{k}`"));
+    let (r, h) = (need("radius")?, need("height")?);
+    let (x, y) = (need("x")?, need("y")?);
+    let t = get_f(m, "thickness").unwrap_or(0.006);
+    let kind = match kind.as_str() {
+        "cylinder" => ObjectKind::Cylinder { radius: r, height: h },
+        "bowl" => ObjectKind::Bowl { radius: r, height: h, thickness: t },
+        // A vase of body radius r and total height h: body 60% of the height,
+        // a neck of 0.75 r for 30%, a flared lip of 0.95 r for the last 10%.
+        "vase" => ObjectKind::Vase {
+            body_radius: r,
+            body_height: 0.6 * h,
+            neck_radius: 0.75 * r,
+            neck_height: 0.3 * h,
+            lip_radius: 0.95 * r,
+            lip_height: 0.1 * h,
+            thickness: t,
+        },
+        other => return Err(format!("object `{name}`: unknown kind `{other}` (cylinder, bowl, vase)")),
+    };
+    kind.validate(&name).map_err(|e| e.to_string())?;
+    let _ = domain;
+    Ok((name.to_string(), kind, x, y))
+}
+
+fn facts(domain: &Domain, fn_name: &str, objs: &Array) -> Result<Vec<GroundAtom>, ScriptError> {
+    let v: Array = domain.call(fn_name, (objs.clone(),))?;
+    v.into_iter()
+        .map(|f| {
+            let s = f
+                .into_immutable_string()
+                .map_err(|t| ScriptError::in_file(&domain.file, format!("`{fn_name}` must return fluent strings, found a {t}")))?;
+            let a = parse_ground(&s).map_err(|e| ScriptError::in_file(&domain.file, format!("`{fn_name}`: {e}")))?;
+            let Some(p) = domain.predicate(&a.predicate) else {
+                return Err(ScriptError::in_file(&domain.file, format!("`{fn_name}` returned `{a}`: unknown predicate `{}`", a.predicate)));
+            };
+            if p.arg_types.len() != a.args.len() {
+                return Err(ScriptError::in_file(
+                    &domain.file,
+                    format!("`{fn_name}` returned `{a}`: `{}` takes {} arguments", p.name, p.arg_types.len()),
+                ));
+            }
+            Ok(a)
+        })
+        .collect()
+}
+
+/// Draws a problem of `task` with `n` objects. The script's sampler is
+/// retried with derived seeds when an arrangement overlaps.
+pub fn generate(domain: &Domain, task: &str, n: usize, seed: u64) -> Result<Problem, ScriptError> {
+    let t = domain.task(task).map_err(|e| ScriptError::in_file(&domain.file, e))?;
+    let empty = Arc::new(Scene::tabletop(Vec::new()));
+    let empty_view = StateView::new(empty.clone(), Arc::new(HashMap::new()), WorldState { q: empty.robot.home(), object_poses: vec![], held: None }, None);
+    let mut last_err = String::new();
+    for attempt in 0..20u64 {
+        let rng = ScriptRng::new(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(attempt));
+        let objs: Array = domain.call("initial_state", (t.spec.clone(), n as INT, rng, ScriptState(Arc::new(empty_view.clone()))))?;
+        let mut scene_objs = Vec::with_capacity(objs.len());
+        let mut xy = Vec::with_capacity(objs.len());
+        for o in &objs {
+            let m = o.clone().try_cast::<Map>().ok_or_else(|| {
+                ScriptError::in_file(&domain.file, format!("`initial_state` must return an array of maps, found a {}", o.type_name()))
+            })?;
+            let (name, kind, x, y) = kind_from_map(domain, &m).map_err(|e| ScriptError::in_file(&domain.file, format!("`initial_state`: {e}")))?;
+            if scene_objs.iter().any(|s: &SceneObject| s.name == name) {
+                return Err(ScriptError::in_file(&domain.file, format!("`initial_state`: two objects are named `{name}`")));
+            }
+            scene_objs.push(SceneObject { name, kind });
+            xy.push((x, y));
+        }
+        // Footprints must not overlap (the script should ensure it; check natively).
+        let mut overlap = None;
+        for i in 0..xy.len() {
+            for j in i + 1..xy.len() {
+                let d = ((xy[i].0 - xy[j].0).powi(2) + (xy[i].1 - xy[j].1).powi(2)).sqrt();
+                if d < scene_objs[i].kind.footprint_radius() + scene_objs[j].kind.footprint_radius() {
+                    overlap = Some((i, j));
+                }
+            }
+        }
+        if let Some((i, j)) = overlap {
+            last_err = format!("`{}` and `{}` overlap", scene_objs[i].name, scene_objs[j].name);
+            continue;
+        }
+        let scene = Scene::tabletop(scene_objs);
+        let start = &scene.tables[metatamp_world::scene::START_TABLE];
+        let top = start.pose.translation.vector.z;
+        let poses = xy.iter().map(|&(x, y)| metatamp_world::geometry::Iso3::translation(x, y, top)).collect();
+        let init = WorldState { q: scene.robot.home(), object_poses: poses, held: None };
+        let names: HashMap<String, usize> = scene.objects.iter().enumerate().map(|(i, o)| (o.name.clone(), i)).collect();
+        let init_facts = facts(domain, "initial_facts", &objs)?;
+        let goal = facts(domain, "goal_facts", &objs)?;
+        return Ok(Problem { task: task.to_string(), n_objects: n, seed, scene: Arc::new(scene), names: Arc::new(names), init, init_facts, goal });
+    }
+    Err(ScriptError::in_file(&domain.file, format!("task `{task}`: could not draw a non-overlapping arrangement of {n} objects in 20 tries ({last_err})")))
+}
+
+/// Converts a value returned by a specializer or sampler into θ.
+pub fn theta_from_dynamic(domain: &Domain, fn_name: &str, v: Dynamic, dim: usize) -> Result<Vec<f64>, ScriptError> {
+    let arr = v
+        .clone()
+        .try_cast::<Array>()
+        .ok_or_else(|| ScriptError::in_file(&domain.file, format!("`{fn_name}` must return an array of {dim} numbers, got a {}", v.type_name())))?;
+    if arr.len() != dim {
+        return Err(ScriptError::in_file(&domain.file, format!("`{fn_name}` returned {} values; the operator has {dim} parameters", arr.len())));
+    }
+    arr.iter()
+        .map(|x| {
+            let f = x.as_float().ok().or_else(|| x.as_int().ok().map(|i| i as f64));
+            match f {
+                Some(f) if f.is_finite() => Ok(f),
+                Some(f) => Err(ScriptError::in_file(&domain.file, format!("`{fn_name}` returned the non-finite value {f}"))),
+                None => Err(ScriptError::in_file(&domain.file, format!("`{fn_name}` returned a {} where a number was expected", x.type_name()))),
+            }
+        })
+        .collect()
+}

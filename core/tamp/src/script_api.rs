@@ -1,0 +1,571 @@
+//! What domain scripts see of the world: `State` (read-only), `World` (what an
+//! operator's `apply` function may change), `Rng` (seeded), and the pose
+//! helpers on θ = [x, y, z, yaw, pitch].
+//!
+//! One place for the whole script API of these types (STYLE.md, rhai habit).
+//! Everything here is called a handful of times per plan step, never inside a
+//! collision check or a motion-planner step: scripts describe, native code
+//! computes.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use rand::{RngExt as _, SeedableRng};
+use rhai::{Array, Dynamic, Engine, EvalAltResult, FLOAT, INT, Map, NativeCallContext};
+
+use metatamp_script::{Dual, host_error};
+use metatamp_world::SeededRng;
+use metatamp_world::geometry::{Iso3, Vec3};
+use metatamp_world::robot::IkOptions;
+use metatamp_world::scene::{ObjectKind, Scene, WorldState};
+
+type HostResult<T> = Result<T, Box<EvalAltResult>>;
+
+/// Dimension of the pose parameters θ used by the native pose helpers.
+pub const POSE_DIM: usize = 5;
+
+/// θ = [x, y, z, yaw, pitch] → tool pose. The approach axis (tool +Z) is
+/// (cos yaw cos pitch, sin yaw cos pitch, −sin pitch); the fingers close along
+/// tool ±Y = (−sin yaw, cos yaw, 0), always horizontal.
+pub fn pose_from_theta(th: &[f64]) -> Iso3 {
+    let (yaw, pitch) = (th[3], th[4]);
+    let z = Vector3::new(yaw.cos() * pitch.cos(), yaw.sin() * pitch.cos(), -pitch.sin());
+    let y = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
+    let x = y.cross(&z);
+    let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    Iso3::from_parts(Vector3::new(th[0], th[1], th[2]).into(), UnitQuaternion::from_rotation_matrix(&rot))
+}
+
+/// Tool pose → θ (inverse of [`pose_from_theta`] for poses of that family;
+/// for others, the closest θ by approach axis and finger axis).
+pub fn theta_from_pose(p: &Iso3) -> [f64; POSE_DIM] {
+    let r = p.rotation.to_rotation_matrix();
+    let y = r.matrix().column(1);
+    let z = r.matrix().column(2);
+    let yaw = (-y[0]).atan2(y[1]);
+    let horiz = z[0] * yaw.cos() + z[1] * yaw.sin();
+    let pitch = (-z[2]).atan2(horiz);
+    let t = p.translation.vector;
+    [t.x, t.y, t.z, yaw, pitch]
+}
+
+/// Dual-number version of `pose_from_theta(θ) * local` for a point.
+fn tool_point_dual(th: &[Dual], local: [f64; 3]) -> [Dual; 3] {
+    let (cy, sy) = (th[3].cos(), th[3].sin());
+    let (cp, sp) = (th[4].cos(), th[4].sin());
+    // columns: x = y × z, y = (−sy, cy, 0), z = (cy cp, sy cp, −sp)
+    let zc = [cy * cp, sy * cp, -sp];
+    let yc = [-sy, cy, Dual::constant(0.0)];
+    let xc = [yc[1] * zc[2] - yc[2] * zc[1], yc[2] * zc[0] - yc[0] * zc[2], yc[0] * zc[1] - yc[1] * zc[0]];
+    let mut out = [th[0], th[1], th[2]];
+    for i in 0..3 {
+        out[i] = out[i] + xc[i] * local[0] + yc[i] * local[1] + zc[i] * local[2];
+    }
+    out
+}
+
+/// Everything a script may read about one world state.
+#[derive(Clone)]
+pub struct StateView {
+    pub scene: Arc<Scene>,
+    pub names: Arc<HashMap<String, usize>>,
+    pub ws: WorldState,
+    pub ee: Iso3,
+    /// θ of the tool when the held object was grasped.
+    pub grasp_theta: Option<[f64; POSE_DIM]>,
+}
+
+impl StateView {
+    pub fn new(scene: Arc<Scene>, names: Arc<HashMap<String, usize>>, ws: WorldState, grasp_theta: Option<[f64; POSE_DIM]>) -> Self {
+        let ee = scene.robot.ee_pose(&ws.q);
+        Self { scene, names, ws, ee, grasp_theta }
+    }
+
+    fn object(&self, ctx: &NativeCallContext, name: &str) -> HostResult<usize> {
+        self.names.get(name).copied().ok_or_else(|| {
+            let mut known: Vec<&String> = self.names.keys().collect();
+            known.sort();
+            host_error(ctx, format!("no object named `{name}`; objects: {}", known.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ")))
+        })
+    }
+
+    pub fn object_pose(&self, i: usize) -> Iso3 {
+        self.ws.object_pose(&self.scene.robot, i)
+    }
+
+    fn table(&self, ctx: &NativeCallContext, name: &str) -> HostResult<Map> {
+        let t = self.scene.tables.iter().find(|t| t.name == name).ok_or_else(|| {
+            host_error(ctx, format!("no table named `{name}`; tables: {}", self.scene.tables.iter().map(|t| t.name.as_str()).collect::<Vec<_>>().join(", ")))
+        })?;
+        let c = t.pose.translation.vector;
+        let mut m = Map::new();
+        m.insert("name".into(), Dynamic::from(t.name.clone()));
+        m.insert("x".into(), Dynamic::from_float(c.x));
+        m.insert("y".into(), Dynamic::from_float(c.y));
+        m.insert("z".into(), Dynamic::from_float(c.z));
+        m.insert("hx".into(), Dynamic::from_float(t.half_extents[0]));
+        m.insert("hy".into(), Dynamic::from_float(t.half_extents[1]));
+        // the table's local axes: local +x = (c, s), local +y = (-s, c)
+        let x_axis = t.pose.rotation * Vec3::x();
+        m.insert("c".into(), Dynamic::from_float(x_axis.x));
+        m.insert("s".into(), Dynamic::from_float(x_axis.y));
+        Ok(m)
+    }
+
+    /// Objects resting on table `name` (not held; bottom within 2 cm of the
+    /// top; centre over the top).
+    pub fn objects_on(&self, name: &str) -> Vec<usize> {
+        let Some(t) = self.scene.tables.iter().find(|t| t.name == name) else { return Vec::new() };
+        (0..self.scene.objects.len())
+            .filter(|&i| self.ws.held.map(|h| h.object) != Some(i))
+            .filter(|&i| {
+                let p = self.ws.object_poses[i].translation.vector;
+                let top = t.pose.translation.vector.z;
+                t.contains_footprint(&p.into(), 0.0) && (p.z - top).abs() < 0.02
+            })
+            .collect()
+    }
+
+    pub fn held_offset(&self) -> Option<[f64; 3]> {
+        self.ws.held.map(|h| {
+            let t = h.grasp.translation.vector;
+            [t.x, t.y, t.z]
+        })
+    }
+}
+
+fn arr3(v: Vec3) -> Array {
+    vec![Dynamic::from_float(v.x), Dynamic::from_float(v.y), Dynamic::from_float(v.z)]
+}
+
+fn arr(v: &[f64]) -> Array {
+    v.iter().map(|x| Dynamic::from_float(*x)).collect()
+}
+
+fn kind_dims(k: &ObjectKind) -> Map {
+    let mut m = Map::new();
+    let mut put = |k: &str, v: f64| {
+        m.insert(k.into(), Dynamic::from_float(v));
+    };
+    match *k {
+        ObjectKind::Cylinder { radius, height } => {
+            put("radius", radius);
+            put("height", height);
+        }
+        ObjectKind::Bowl { radius, height, thickness } => {
+            put("radius", radius);
+            put("height", height);
+            put("thickness", thickness);
+        }
+        ObjectKind::Vase { body_radius, .. } => {
+            put("radius", body_radius);
+            put("height", k.height());
+            put("thickness", k.lip_thickness().unwrap_or(0.0));
+        }
+    }
+    m
+}
+
+/// Native grasp-legality test (the predicate `AtGrasp`): cylinders from the
+/// side, bowls and vases from above on the lip. The script's `loss_at_grasp`
+/// is its smooth version (a test checks they agree).
+pub fn grasp_legal(kind: &ObjectKind, object: &Iso3, tool: &Iso3) -> bool {
+    let th = theta_from_pose(tool);
+    let p = object.translation.vector;
+    let off = ((th[0] - p.x).powi(2) + (th[1] - p.y).powi(2)).sqrt();
+    let z = th[2] - p.z;
+    match kind {
+        ObjectKind::Cylinder { height, .. } => off <= 0.01 && z >= 0.25 * height && z <= 0.8 * height && th[4].abs() <= 0.1,
+        _ => {
+            let r = kind.lip_radius().unwrap_or(0.0);
+            let lip = kind.lip_height().unwrap_or(0.0);
+            let along = (th[1] - p.y).atan2(th[0] - p.x);
+            (off - r).abs() <= 0.01
+                && (z - lip).abs() <= 0.015
+                && (th[4] - std::f64::consts::FRAC_PI_2).abs() <= 0.1
+                && (th[3] - along).cos().abs() <= 0.1
+        }
+    }
+}
+
+/// How `World.move_to` finds configurations.
+#[derive(Clone)]
+pub enum MoveMode {
+    /// Solve IK, seeded from the current configuration, then random restarts.
+    Solve { ik: IkOptions, rng: Arc<Mutex<SeededRng>> },
+    /// Replay a recorded configuration (the validator): check that its tool
+    /// pose matches θ instead of solving.
+    Replay { q: Option<Vec<f64>>, tolerance: f64 },
+}
+
+/// What one `apply` call did.
+#[derive(Debug, Clone, Default)]
+pub struct ApplyRecord {
+    /// The configuration `move_to` reached (None if no move or it failed).
+    pub target_q: Option<Vec<f64>>,
+    /// The first reason the step is impossible, in words.
+    pub failure: Option<String>,
+    pub attached: Option<usize>,
+    pub released: Option<usize>,
+}
+
+pub struct WorldEdit {
+    pub view: StateView,
+    pub mode: MoveMode,
+    pub record: ApplyRecord,
+}
+
+/// The script's handle on the world being changed by an `apply` function.
+#[derive(Clone)]
+pub struct ScriptWorld(pub Arc<Mutex<WorldEdit>>);
+
+/// The script's read-only state.
+#[derive(Clone)]
+pub struct ScriptState(pub Arc<StateView>);
+
+/// The script's seeded random number generator.
+#[derive(Clone)]
+pub struct ScriptRng(pub Arc<Mutex<SeededRng>>);
+
+impl ScriptRng {
+    pub fn new(seed: u64) -> Self {
+        Self(Arc::new(Mutex::new(SeededRng::seed_from_u64(seed))))
+    }
+}
+
+fn num(ctx: &NativeCallContext, what: &str, v: &Dynamic) -> HostResult<f64> {
+    if let Some(f) = v.clone().try_cast::<FLOAT>() {
+        Ok(f)
+    } else if let Some(i) = v.clone().try_cast::<INT>() {
+        Ok(i as f64)
+    } else if let Some(d) = v.clone().try_cast::<Dual>() {
+        Ok(d.v)
+    } else {
+        Err(host_error(ctx, format!("{what} must be a number, got {}", v.type_name())))
+    }
+}
+
+/// Reads a plain θ (numbers) of exactly `n` values.
+pub fn theta_arg(ctx: &NativeCallContext, th: &Array, n: usize) -> HostResult<Vec<f64>> {
+    if th.len() != n {
+        return Err(host_error(ctx, format!("θ must have {n} values [x, y, z, yaw, pitch], got {}", th.len())));
+    }
+    th.iter().enumerate().map(|(i, v)| num(ctx, &format!("θ[{i}]"), v)).collect()
+}
+
+fn duals_arg(ctx: &NativeCallContext, th: &Array) -> HostResult<Vec<Dual>> {
+    if th.len() != POSE_DIM {
+        return Err(host_error(ctx, format!("θ must have {POSE_DIM} values [x, y, z, yaw, pitch], got {}", th.len())));
+    }
+    th.iter()
+        .enumerate()
+        .map(|(i, v)| {
+            if let Some(d) = v.clone().try_cast::<Dual>() {
+                Ok(d)
+            } else {
+                num(ctx, &format!("θ[{i}]"), v).map(Dual::constant)
+            }
+        })
+        .collect()
+}
+
+macro_rules! view_fns {
+    ($engine:ident, $ty:ty, $get:expr) => {{
+        let get = $get;
+        $engine.register_fn("object_pos", move |ctx: NativeCallContext, s: &mut $ty, o: &str| -> HostResult<Array> {
+            let v = get(s);
+            let i = v.object(&ctx, o)?;
+            Ok(arr3(v.object_pose(i).translation.vector))
+        });
+        $engine.register_fn("object_kind", move |ctx: NativeCallContext, s: &mut $ty, o: &str| -> HostResult<String> {
+            let v = get(s);
+            let i = v.object(&ctx, o)?;
+            Ok(v.scene.objects[i].kind.kind_name().to_string())
+        });
+        $engine.register_fn("object_dims", move |ctx: NativeCallContext, s: &mut $ty, o: &str| -> HostResult<Map> {
+            let v = get(s);
+            let i = v.object(&ctx, o)?;
+            Ok(kind_dims(&v.scene.objects[i].kind))
+        });
+        $engine.register_fn("object_radius", move |ctx: NativeCallContext, s: &mut $ty, o: &str| -> HostResult<FLOAT> {
+            let v = get(s);
+            let i = v.object(&ctx, o)?;
+            Ok(v.scene.objects[i].kind.footprint_radius())
+        });
+        $engine.register_fn("lip_radius", move |ctx: NativeCallContext, s: &mut $ty, o: &str| -> HostResult<FLOAT> {
+            let v = get(s);
+            let i = v.object(&ctx, o)?;
+            v.scene.objects[i].kind.lip_radius().ok_or_else(|| host_error(&ctx, format!("`{o}` is a {} and has no lip", v.scene.objects[i].kind.kind_name())))
+        });
+        $engine.register_fn("lip_height", move |ctx: NativeCallContext, s: &mut $ty, o: &str| -> HostResult<FLOAT> {
+            let v = get(s);
+            let i = v.object(&ctx, o)?;
+            v.scene.objects[i].kind.lip_height().ok_or_else(|| host_error(&ctx, format!("`{o}` is a {} and has no lip", v.scene.objects[i].kind.kind_name())))
+        });
+        $engine.register_fn("ee_theta", move |s: &mut $ty| -> Array { arr(&theta_from_pose(&get(s).ee)) });
+        $engine.register_fn("ee_pos", move |s: &mut $ty| -> Array { arr3(get(s).ee.translation.vector) });
+        $engine.register_fn("held", move |s: &mut $ty| -> String {
+            let v = get(s);
+            v.ws.held.map(|h| v.scene.objects[h.object].name.clone()).unwrap_or_default()
+        });
+        $engine.register_fn("held_index", move |s: &mut $ty| -> INT { get(s).ws.held.map_or(-1, |h| h.object as INT) });
+        $engine.register_fn("held_offset", move |ctx: NativeCallContext, s: &mut $ty| -> HostResult<Array> {
+            get(s).held_offset().map(|o| arr(&o)).ok_or_else(|| host_error(&ctx, "held_offset(): nothing is held"))
+        });
+        $engine.register_fn("held_object_pos_now", move |ctx: NativeCallContext, s: &mut $ty| -> HostResult<Array> {
+            let v = get(s);
+            let h = v.ws.held.ok_or_else(|| host_error(&ctx, "held_object_pos_now(): nothing is held"))?;
+            Ok(arr3(v.object_pose(h.object).translation.vector))
+        });
+        $engine.register_fn("grasp_pose", move |ctx: NativeCallContext, s: &mut $ty, o: &str| -> HostResult<Array> {
+            let v = get(s);
+            let i = v.object(&ctx, o)?;
+            match (v.ws.held, v.grasp_theta) {
+                (Some(h), Some(g)) if h.object == i => Ok(arr(&g)),
+                _ => Err(host_error(&ctx, format!("grasp_pose(`{o}`): `{o}` is not held"))),
+            }
+        });
+        $engine.register_fn("table", move |ctx: NativeCallContext, s: &mut $ty, name: &str| -> HostResult<Map> { get(s).table(&ctx, name) });
+        $engine.register_fn("table_point", move |ctx: NativeCallContext, s: &mut $ty, name: &str, lx: Dynamic, ly: Dynamic| -> HostResult<Array> {
+            let v = get(s);
+            let (lx, ly) = (num(&ctx, "table_point: x", &lx)?, num(&ctx, "table_point: y", &ly)?);
+            let t = v.scene.tables.iter().find(|t| t.name == name).ok_or_else(|| host_error(&ctx, format!("no table named `{name}`")))?;
+            Ok(arr3((t.pose * nalgebra::Point3::new(lx, ly, 0.0)).coords))
+        });
+        $engine.register_fn("objects", move |s: &mut $ty| -> Array {
+            get(s).scene.objects.iter().map(|o| Dynamic::from(o.name.clone())).collect()
+        });
+        $engine.register_fn("objects_on", move |s: &mut $ty, t: &str| -> Array {
+            let v = get(s);
+            v.objects_on(t).into_iter().map(|i| Dynamic::from(v.scene.objects[i].name.clone())).collect()
+        });
+        $engine.register_fn("base_position", move |s: &mut $ty| -> Array { arr3(get(s).scene.robot.base_pose().translation.vector) });
+        $engine.register_fn("object_features", move |ctx: NativeCallContext, s: &mut $ty, o: &str| -> HostResult<Array> {
+            let v = get(s);
+            let i = v.object(&ctx, o)?;
+            let k = &v.scene.objects[i].kind;
+            let p = v.object_pose(i).translation.vector;
+            let onehot = match k {
+                ObjectKind::Cylinder { .. } => [1.0, 0.0, 0.0],
+                ObjectKind::Bowl { .. } => [0.0, 1.0, 0.0],
+                ObjectKind::Vase { .. } => [0.0, 0.0, 1.0],
+            };
+            Ok(arr(&[p.x, p.y, p.z, onehot[0], onehot[1], onehot[2], k.footprint_radius(), k.height(), k.lip_radius().unwrap_or(0.0)]))
+        });
+    }};
+}
+
+/// Registers State, World, Rng and the pose helpers on a domain engine.
+pub fn register(engine: &mut Engine) {
+    engine.register_type_with_name::<ScriptState>("State");
+    engine.register_type_with_name::<ScriptWorld>("World");
+    engine.register_type_with_name::<ScriptRng>("Rng");
+
+    view_fns!(engine, ScriptState, |s: &ScriptState| -> Arc<StateView> { s.0.clone() });
+    view_fns!(engine, ScriptWorld, |w: &ScriptWorld| -> Arc<StateView> { Arc::new(w.0.lock().expect("world lock").view.clone()) });
+
+    engine.register_fn("move_to", |ctx: NativeCallContext, w: &mut ScriptWorld, th: Array| -> HostResult<bool> {
+        let th = theta_arg(&ctx, &th, POSE_DIM)?;
+        let mut e = w.0.lock().expect("world lock");
+        let target = pose_from_theta(&th);
+        let robot = e.view.scene.robot.clone();
+        let q = match &e.mode {
+            MoveMode::Solve { ik, rng } => {
+                let mut rng = rng.lock().expect("rng lock");
+                robot.ik(&target, ik, Some(&e.view.ws.q), &mut rng)
+            }
+            MoveMode::Replay { q, tolerance } => q.clone().filter(|q| {
+                let p = robot.ee_pose(q);
+                (p.translation.vector - target.translation.vector).norm() <= *tolerance
+                    && p.rotation.angle_to(&target.rotation) <= 10.0 * tolerance
+            }),
+        };
+        match q {
+            Some(q) => {
+                e.view.ws.q = q.clone();
+                e.view.ee = robot.ee_pose(&q);
+                e.record.target_q = Some(q);
+                Ok(true)
+            }
+            None => {
+                if e.record.failure.is_none() {
+                    e.record.failure = Some(match e.mode {
+                        MoveMode::Solve { .. } => format!(
+                            "IK unreachable: no configuration reaches the pose [{:.3}, {:.3}, {:.3}, yaw {:.2}, pitch {:.2}]",
+                            th[0], th[1], th[2], th[3], th[4]
+                        ),
+                        MoveMode::Replay { .. } => "the recorded configuration does not reach θ".into(),
+                    });
+                }
+                Ok(false)
+            }
+        }
+    });
+    engine.register_fn("grasp_legal", |ctx: NativeCallContext, w: &mut ScriptWorld, o: &str| -> HostResult<bool> {
+        let mut e = w.0.lock().expect("world lock");
+        let i = e.view.object(&ctx, o)?;
+        let ok = e.view.ws.held.is_none() && grasp_legal(&e.view.scene.objects[i].kind, &e.view.object_pose(i), &e.view.ee);
+        if !ok && e.record.failure.is_none() {
+            e.record.failure = Some(if e.view.ws.held.is_some() {
+                format!("cannot grasp `{o}`: the hand is not empty")
+            } else {
+{
+                    let t = theta_from_pose(&e.view.ee);
+                    let p = e.view.object_pose(i).translation.vector;
+                    format!(
+                        "illegal grasp of `{o}`: hand at [{:.3}, {:.3}, {:.3}, yaw {:.2}, pitch {:.2}] is not a legal grasp of a {} at [{:.3}, {:.3}, {:.3}]",
+                        t[0], t[1], t[2], t[3], t[4], e.view.scene.objects[i].kind.kind_name(), p.x, p.y, p.z
+                    )
+                }
+            });
+        }
+        Ok(ok)
+    });
+    engine.register_fn("attach", |ctx: NativeCallContext, w: &mut ScriptWorld, o: &str| -> HostResult<()> {
+        let mut e = w.0.lock().expect("world lock");
+        let i = e.view.object(&ctx, o)?;
+        if e.view.ws.held.is_some() {
+            return Err(host_error(&ctx, format!("attach(`{o}`): the hand already holds an object")));
+        }
+        let robot = e.view.scene.robot.clone();
+        e.view.ws.grasp(&robot, i);
+        e.view.grasp_theta = Some(theta_from_pose(&e.view.ee));
+        e.record.attached = Some(i);
+        Ok(())
+    });
+    engine.register_fn("release", |w: &mut ScriptWorld| -> bool {
+        let mut e = w.0.lock().expect("world lock");
+        let Some(h) = e.view.ws.held else {
+            if e.record.failure.is_none() {
+                e.record.failure = Some("release(): nothing is held".into());
+            }
+            return false;
+        };
+        let robot = e.view.scene.robot.clone();
+        e.view.ws.release(&robot);
+        e.view.grasp_theta = None;
+        e.record.released = Some(h.object);
+        // Settle onto the table below if the object is within 1.5 cm of its top.
+        let p = e.view.ws.object_poses[h.object].translation.vector;
+        let r = e.view.scene.objects[h.object].kind.footprint_radius();
+        let below = e.view.scene.tables.iter().find(|t| {
+            let top = t.pose.translation.vector.z;
+            t.contains_footprint(&p.into(), r) && p.z >= top - 1e-6 && p.z - top <= 0.015
+        });
+        match below {
+            Some(t) => {
+                let top = t.pose.translation.vector.z;
+                e.view.ws.object_poses[h.object].translation.vector.z = top;
+                true
+            }
+            None => {
+                if e.record.failure.is_none() {
+                    e.record.failure = Some(format!(
+                        "released `{}` at [{:.3}, {:.3}, {:.3}], not resting on a table",
+                        e.view.scene.objects[h.object].name, p.x, p.y, p.z
+                    ));
+                }
+                false
+            }
+        }
+    });
+
+    engine.register_fn("uniform", |ctx: NativeCallContext, r: &mut ScriptRng, a: Dynamic, b: Dynamic| -> HostResult<FLOAT> {
+        let (a, b) = (num(&ctx, "uniform(a, b): a", &a)?, num(&ctx, "uniform(a, b): b", &b)?);
+        if !(a <= b) {
+            return Err(host_error(&ctx, format!("uniform({a}, {b}): the lower bound is above the upper bound")));
+        }
+        let mut g = r.0.lock().expect("rng lock");
+        Ok(if a == b { a } else { g.random_range(a..b) })
+    });
+    engine.register_fn("index", |ctx: NativeCallContext, r: &mut ScriptRng, n: INT| -> HostResult<INT> {
+        if n <= 0 {
+            return Err(host_error(&ctx, format!("index({n}): needs a positive count")));
+        }
+        let mut g = r.0.lock().expect("rng lock");
+        Ok(g.random_range(0..n))
+    });
+
+    engine.register_fn("dual", |x: FLOAT| Dual::constant(x));
+    engine.register_fn("dual", |x: INT| Dual::constant(x as f64));
+    engine.register_fn("dual", |x: Dual| x);
+    engine.register_fn("tool_point", |ctx: NativeCallContext, th: Array, local: Array| -> HostResult<Array> {
+        let th = duals_arg(&ctx, &th)?;
+        let l = theta_arg(&ctx, &local, 3).map_err(|_| host_error(&ctx, "tool_point(θ, p): p must be [x, y, z]"))?;
+        Ok(tool_point_dual(&th, [l[0], l[1], l[2]]).into_iter().map(Dynamic::from).collect())
+    });
+    engine.register_fn("pose_point", |ctx: NativeCallContext, th: Array, local: Array| -> HostResult<Array> {
+        let th = theta_arg(&ctx, &th, POSE_DIM)?;
+        let l = theta_arg(&ctx, &local, 3)?;
+        Ok(arr3((pose_from_theta(&th) * nalgebra::Point3::new(l[0], l[1], l[2])).coords))
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn theta_pose_round_trip() {
+        for th in [[0.5, -0.3, 0.2, 0.7, 0.0], [0.4, 0.1, 0.1, -2.0, 1.5], [0.6, 0.0, 0.3, 3.0, 0.8]] {
+            let p = pose_from_theta(&th);
+            let back = theta_from_pose(&p);
+            for i in 0..5 {
+                let d = if i >= 3 { (th[i] - back[i]).sin().abs() } else { (th[i] - back[i]).abs() };
+                assert!(d < 1e-9, "{th:?} vs {back:?}");
+            }
+            // approach axis as documented
+            let z = p.rotation * Vector3::z();
+            assert!((z.z + th[4].sin()).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn tool_point_matches_pose() {
+        let th = [0.5, -0.3, 0.2, 0.7, 0.4];
+        let duals = metatamp_script::seed_duals(&th).unwrap();
+        let local = [0.01, -0.02, 0.05];
+        let d = tool_point_dual(&duals, local);
+        let p = pose_from_theta(&th) * nalgebra::Point3::new(local[0], local[1], local[2]);
+        for i in 0..3 {
+            assert!((d[i].v - p[i]).abs() < 1e-12);
+        }
+        // gradient vs central differences
+        let h = 1e-6;
+        for j in 0..5 {
+            let mut a = th;
+            let mut b = th;
+            a[j] += h;
+            b[j] -= h;
+            let pa = pose_from_theta(&a) * nalgebra::Point3::new(local[0], local[1], local[2]);
+            let pb = pose_from_theta(&b) * nalgebra::Point3::new(local[0], local[1], local[2]);
+            for i in 0..3 {
+                let fd = (pa[i] - pb[i]) / (2.0 * h);
+                assert!((d[i].d[j] - fd).abs() < 1e-6, "d{i}/dθ{j}: {} vs {fd}", d[i].d[j]);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod grasp_debug {
+    use super::*;
+    use metatamp_world::scene::{Scene, SceneObject};
+    use rand::SeedableRng;
+
+    #[test]
+    fn ik_to_side_grasp_is_legal() {
+        let scene = Scene::tabletop(vec![SceneObject { name: "c".into(), kind: ObjectKind::Cylinder { radius: 0.03, height: 0.14 } }]);
+        let obj = Iso3::translation(0.5, -0.4, 0.0);
+        let toward = (-0.4f64).atan2(0.5);
+        let th = [0.5, -0.4, 0.07, toward, 0.0];
+        let target = pose_from_theta(&th);
+        let mut rng = SeededRng::seed_from_u64(1);
+        let q = scene.robot.ik(&target, &IkOptions::default(), Some(&scene.robot.home()), &mut rng).expect("ik");
+        let ee = scene.robot.ee_pose(&q);
+        let back = theta_from_pose(&ee);
+        eprintln!("th {th:?}\nback {back:?}");
+        assert!(grasp_legal(&scene.objects[0].kind, &obj, &ee));
+    }
+}
