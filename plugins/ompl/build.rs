@@ -8,7 +8,8 @@
 //! - `METATAMP_OMPL_DISABLE=1` builds the fallback even where OMPL is installed
 //!   (to test the fallback).
 //! - `METATAMP_REQUIRE_OMPL=1` turns "OMPL not found" or "the shim failed to
-//!   compile" into a build error instead of a fallback (CI sets it).
+//!   compile" into a build error instead of a fallback (CI sets it; the tests
+//!   read it too and fail instead of skipping).
 
 use std::path::Path;
 
@@ -23,10 +24,9 @@ fn main() {
     }
     let require = env_flag("METATAMP_REQUIRE_OMPL");
 
+    // An explicit disable wins over METATAMP_REQUIRE_OMPL (then the tests
+    // that need OMPL fail at run time, which is how that path is tested).
     if env_flag("METATAMP_OMPL_DISABLE") {
-        if require {
-            panic!("METATAMP_OMPL_DISABLE=1 and METATAMP_REQUIRE_OMPL=1 contradict each other; unset one");
-        }
         fallback("METATAMP_OMPL_DISABLE=1 was set at build time");
         return;
     }
@@ -37,7 +37,13 @@ fn main() {
     let lib = match pkg_config::Config::new().cargo_metadata(false).probe("ompl") {
         Ok(lib) => lib,
         Err(e) => {
-            let why = format!("pkg-config could not find OMPL ({})", one_line(&e.to_string()));
+            let detail = one_line(&e.to_string());
+            // pkg-config's error repeats itself at length; its gist suffices.
+            let gist = match detail.find("Package ompl was not found") {
+                Some(_) => "no ompl.pc in the pkg-config search path".to_string(),
+                None => detail.chars().take(200).collect(),
+            };
+            let why = format!("pkg-config could not find OMPL: {gist}");
             if require {
                 panic!(
                     "METATAMP_REQUIRE_OMPL=1 but {why}. Install it with `apt-get install -y libompl-dev` \

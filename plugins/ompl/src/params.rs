@@ -57,6 +57,7 @@ impl Default for PluginParams {
     }
 }
 
+#[cfg_attr(not(metatamp_ompl), allow(dead_code))] // only the OMPL planner routes keys
 pub fn is_plugin_param(name: &str) -> bool {
     PLUGIN_PARAMS.iter().any(|(n, _)| *n == name)
 }

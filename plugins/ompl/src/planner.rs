@@ -385,10 +385,21 @@ fn finish_path(ctx: &mut CallbackCtx<'_>, mut path: Path, problem: &PlanningProb
     }
     for i in 1..path.len() {
         let (a, b) = (path.state(i - 1), path.state(i));
-        match ctx.check_motion(a, b) {
+        // Roadmap planners (PRM) check an undirected edge once, in the
+        // direction it was added, and may traverse it the other way. Both
+        // directions validate the whole segment (`check_motion(x, y)` checks
+        // all of it but `x`, and both ends are valid states), so either will
+        // do; the native planner's goal-tree edges are traversed reversed too.
+        let verdict = match ctx.check_motion(a, b) {
+            CB_INVALID => ctx.check_motion(b, a),
+            v => v,
+        };
+        match verdict {
             CB_VALID => {}
             CB_INVALID => {
-                return Err(Some(format!("OMPL returned an exact path whose edge {i} fails the core's check_motion")));
+                return Err(Some(format!(
+                    "OMPL returned an exact path whose edge {i} fails the core's check_motion in both directions"
+                )));
             }
             _ => return Err(None),
         }

@@ -82,6 +82,24 @@ fn every_variant_solves_easy_queries_with_paths_valid_at_finer_resolution() {
 }
 
 #[test]
+fn paths_stay_valid_over_many_seeds() {
+    if !ompl_or_skip("paths_stay_valid_over_many_seeds") {
+        return;
+    }
+    // Roadmap planners traverse undirected edges in either direction; a rare
+    // edge direction problem only shows over many seeds.
+    let term = Termination::with_time(Duration::from_secs(20));
+    for v in VARIANTS {
+        let seeds = if v.contains("PRM") { 150 } else { 15 };
+        for seed in 0..seeds {
+            let mut space = BoxSpace::walls_2d();
+            let out = solve(create(v, "", seed).unwrap().as_mut(), &mut space, &term);
+            assert_exact_and_valid(&format!("{v} seed {seed}"), &out, &space);
+        }
+    }
+}
+
+#[test]
 fn simplify_keeps_paths_valid_and_no_longer() {
     if !ompl_or_skip("simplify_keeps_paths_valid_and_no_longer") {
         return;
