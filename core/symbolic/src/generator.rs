@@ -9,9 +9,15 @@
 //! 2. Later plans come from a [`PlanEnumerator`]: a best-first search over paths
 //!    ordered by `g + w·h_FF`, in which every goal node is a distinct action sequence.
 //!    Paths that reach one of their states later than the shortest known path are
-//!    dropped (no detours), so the plans are the short ones first, differing in object
-//!    order, choice of objects, and so on. Plans equal to one already returned (FF's
-//!    plan reappears there) are skipped.
+//!    dropped (no detours, see [`EnumerationConfig::prune_dominated`]), so the plans
+//!    are the short ones first, differing in object order, choice of objects, and so
+//!    on. Plans equal to one already returned (FF's plan reappears there) are skipped.
+//!    Each call expands at most [`EnumerationConfig::max_expansions_per_call`] nodes;
+//!    if that runs out first the call returns `None` with status
+//!    [`GeneratorStatus::CallBudget`] and the next call resumes. In domains where
+//!    h_FF is exact (pick-and-place) the next plan costs a few expansions; where it is
+//!    not and few short plans exist (blocksworld towers), finding that there is no
+//!    further plan can cost the whole budget.
 //! 3. Returned plans are remembered as (operator, arguments) sequences, which survive
 //!    re-grounding: after [`PlanGenerator::add_init_facts`] the search restarts on the
 //!    new initial state (FF first again) but never hands out a plan twice. Call
@@ -142,6 +148,10 @@ pub enum GeneratorStatus {
     Exhausted,
     /// The enumeration's node limit was reached.
     NodeLimit,
+    /// The last call used up its expansion budget
+    /// ([`EnumerationConfig::max_expansions_per_call`]) before finding a new plan;
+    /// calling [`PlanGenerator::next_plan`] again continues the search.
+    CallBudget,
     /// FF's expansion limit was reached and enumeration also ended.
     LimitReached,
 }
@@ -244,8 +254,11 @@ impl PlanGenerator {
     }
 
     fn next_plan_inner(&mut self, stats: &mut SearchStats) -> Option<Plan> {
-        if self.status != GeneratorStatus::Ready {
-            return None;
+        match self.status {
+            GeneratorStatus::Ready | GeneratorStatus::CallBudget => {
+                self.status = GeneratorStatus::Ready
+            }
+            _ => return None,
         }
         if !self.task.unreachable_goals().is_empty() {
             self.status = self.unsolvable();
@@ -295,6 +308,10 @@ impl PlanGenerator {
                 }
                 Err(EnumerationEnd::NodeLimit) => {
                     self.status = GeneratorStatus::NodeLimit;
+                    return None;
+                }
+                Err(EnumerationEnd::CallBudget) => {
+                    self.status = GeneratorStatus::CallBudget;
                     return None;
                 }
             }

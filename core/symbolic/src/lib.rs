@@ -13,6 +13,21 @@
 //! the operator, section and atom ([`Site`]) so the domain layer can attach script
 //! positions; action and fact ids are dense per [`GroundTask`] and every action keeps
 //! its operator index and argument objects so callers can map back.
+//!
+//! ```
+//! use metatamp_symbolic::fixtures::{tabletop_domain, tabletop_problem};
+//! use metatamp_symbolic::{GeneratorConfig, GroundAtom, PlanGenerator};
+//!
+//! let mut plans = PlanGenerator::new(tabletop_domain(), tabletop_problem(3), GeneratorConfig::default())?;
+//! let first = plans.next_plan().expect("solvable");
+//! assert_eq!(first.len(), 12);
+//! assert_eq!(first.steps[0].to_string(), "moveToGrasp(o1)");
+//! // Motion planning found o3 in the way of o1: tell the task planner and replan.
+//! plans.add_init_facts(&[GroundAtom::new("obstructs", ["o3", "o1"])])?;
+//! let next = plans.next_plan().expect("still solvable");
+//! assert_eq!(next.steps[0].to_string(), "moveToGrasp(o2)");
+//! # Ok::<(), metatamp_symbolic::SymbolicError>(())
+//! ```
 
 pub mod error;
 pub mod fixtures;

@@ -349,12 +349,20 @@ fn greedy_best_first(
 pub struct EnumerationConfig {
     /// Nodes are ordered by `g + weight * h_FF` (ties: lower h, then first generated).
     pub weight: u32,
-    /// Drop a path when a strictly shorter path to one of its states is known. This
-    /// removes detours (move to a pose, move elsewhere, come back) while keeping every
-    /// equally short alternative, such as other object orders.
+    /// Drop a path when a strictly shorter path to one of its states is known. Every
+    /// prefix of a returned plan is then a shortest known path to its state, so the
+    /// plans are the shortest routes to each goal state, all equally short
+    /// alternatives included (other object orders, other grippers). Plans with detours
+    /// are never produced; without pruning they are, after the shorter ones, and
+    /// paths are only kept simple (no state twice). Pruning also bounds the work:
+    /// without it the number of paths grows with every transposition.
     pub prune_dominated: bool,
     /// Search nodes allowed before giving up (memory bound).
     pub max_nodes: usize,
+    /// Expansions allowed per [`PlanEnumerator::next_plan`] call (time bound). When
+    /// they run out the call ends with [`EnumerationEnd::CallBudget`] and the next call
+    /// resumes where this one stopped.
+    pub max_expansions_per_call: u64,
 }
 
 impl Default for EnumerationConfig {
@@ -363,6 +371,7 @@ impl Default for EnumerationConfig {
             weight: 1,
             prune_dominated: true,
             max_nodes: 4_000_000,
+            max_expansions_per_call: 100_000,
         }
     }
 }
@@ -374,6 +383,8 @@ pub enum EnumerationEnd {
     Exhausted,
     /// `max_nodes` was reached.
     NodeLimit,
+    /// `max_expansions_per_call` was reached; calling again continues the search.
+    CallBudget,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -474,7 +485,14 @@ impl PlanEnumerator {
                 h,
             );
         }
-        while let Some(Reverse((_, _, _, n))) = self.open.pop() {
+        let mut expansions = 0u64;
+        loop {
+            if expansions >= self.config.max_expansions_per_call {
+                return Err(EnumerationEnd::CallBudget);
+            }
+            let Some(Reverse((_, _, _, n))) = self.open.pop() else {
+                break;
+            };
             let node = self.nodes[n as usize];
             if self.config.prune_dominated && node.g > self.best_g[node.state as usize] {
                 continue;
@@ -493,6 +511,7 @@ impl PlanEnumerator {
                 return Ok(plan);
             }
             stats.expanded += 1;
+            expansions += 1;
             for a in 0..task.num_actions() as ActionId {
                 if !task.is_applicable(&self.state, a) {
                     continue;

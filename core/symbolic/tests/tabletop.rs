@@ -9,8 +9,8 @@ use std::collections::HashSet;
 use common::{assert_valid, grasp_order};
 use metatamp_symbolic::fixtures::{tabletop_domain, tabletop_problem};
 use metatamp_symbolic::{
-    FfConfig, FfHeuristic, GeneratorConfig, GeneratorStatus, GroundAtom, PlanGenerator,
-    SearchOutcome, ff_plan, first_unachievable_goal, ground,
+    EnumerationConfig, FfConfig, FfHeuristic, GeneratorConfig, GeneratorStatus, GroundAtom,
+    PlanGenerator, SearchOutcome, ff_plan, first_unachievable_goal, ground,
 };
 
 fn generator(n: usize) -> PlanGenerator {
@@ -203,4 +203,39 @@ fn enumeration_only_mode_gives_every_item_order_once() {
     }
     assert_eq!(orders.len(), 24, "one plan per order of the 4 items");
     assert_eq!(*g.status(), GeneratorStatus::Exhausted);
+}
+
+#[test]
+fn per_call_budget_pauses_and_resumes_the_enumeration() {
+    let plans = |budget: u64| {
+        let config = GeneratorConfig {
+            first_plan_by_ff: false,
+            enumeration: EnumerationConfig {
+                max_expansions_per_call: budget,
+                ..EnumerationConfig::default()
+            },
+            ..GeneratorConfig::default()
+        };
+        let mut g = PlanGenerator::new(tabletop_domain(), tabletop_problem(4), config).unwrap();
+        let (mut out, mut pauses) = (Vec::new(), 0);
+        loop {
+            match g.next_plan() {
+                Some(p) => out.push(p.to_string()),
+                None if *g.status() == GeneratorStatus::CallBudget => pauses += 1,
+                None => break,
+            }
+            assert!(pauses < 10_000, "no progress");
+        }
+        assert_eq!(*g.status(), GeneratorStatus::Exhausted);
+        (out, pauses)
+    };
+    let (all, none) = plans(u64::MAX);
+    let (resumed, pauses) = plans(3);
+    assert_eq!(none, 0);
+    assert!(pauses > 0);
+    assert_eq!(
+        all, resumed,
+        "pausing must not change the plans or their order"
+    );
+    assert_eq!(all.len(), 24);
 }
