@@ -166,6 +166,14 @@ impl Joint {
 pub(crate) struct Attachment {
     pub(crate) body: usize,
     pub(crate) offset: Iso3,
+    /// `offset` is exactly the identity.
+    pub(crate) at_body_frame: bool,
+}
+
+impl Attachment {
+    pub(crate) fn new(body: usize, offset: Iso3) -> Attachment {
+        Attachment { body, offset, at_body_frame: offset == Iso3::identity() }
+    }
 }
 
 /// A serial-chain robot. Build it with [`Robot::from_urdf_file`],
@@ -334,7 +342,8 @@ impl Robot {
                 frame = self.joints[applied].apply(&frame, q[applied]);
                 applied += 1;
             }
-            *slot = frame * attachment.offset;
+            // Most links sit at their body's frame; skip the identity product.
+            *slot = if attachment.at_body_frame { frame } else { frame * attachment.offset };
         }
     }
 

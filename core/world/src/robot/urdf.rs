@@ -229,10 +229,7 @@ impl Loader {
         // The root's own fixed subtree (e.g. a base plate).
         self.attach_fixed_subtree(root, 0, Iso3::identity(), &children, &on_chain, &link_index, &mut links)?;
 
-        let tool = Attachment {
-            body: joints.len(),
-            offset,
-        };
+        let tool = Attachment::new(joints.len(), offset);
         Ok(Robot::from_parts(
             urdf.name.clone(),
             joint_names,
@@ -366,7 +363,7 @@ impl Loader {
                 collision,
                 visual,
             },
-            Attachment { body, offset },
+            Attachment::new(body, offset),
         ));
         Ok(true)
     }
