@@ -38,16 +38,31 @@ fn constant(theta) { 1.0 }
 fn main() {
     let engine = sandboxed_engine(&Limits::default(), None);
     let ast = compile_str(&engine, SCRIPT, "bench.rhai").expect("bench script compiles");
-    let cup: Array = [0.2, 0.1, 0.3].iter().map(|&v| Dynamic::from_float(v)).collect();
+    let cup: Array = [0.2, 0.1, 0.3]
+        .iter()
+        .map(|&v| Dynamic::from_float(v))
+        .collect();
     let theta = [0.25, 0.12, 0.35, 0.3, 0.1];
     let n = 50_000;
     println!("{:<22} {:>12}", "loss", "µs per call");
-    for name in ["constant", "horizontal", "near_lip", "near_lip_scripted", "both"] {
+    for name in [
+        "constant",
+        "horizontal",
+        "near_lip",
+        "near_lip_scripted",
+        "both",
+    ] {
         let call = || {
             if name == "constant" || name == "horizontal" {
                 eval_loss(&engine, &ast, name, (), &theta)
             } else {
-                eval_loss(&engine, &ast, name, (Dynamic::from_array(cup.clone()), 0.04), &theta)
+                eval_loss(
+                    &engine,
+                    &ast,
+                    name,
+                    (Dynamic::from_array(cup.clone()), 0.04),
+                    &theta,
+                )
             }
         };
         call().expect("loss evaluates"); // warm up, and fail loudly on a script error
@@ -55,6 +70,10 @@ fn main() {
         for _ in 0..n {
             black_box(call().ok());
         }
-        println!("{:<22} {:>12.2}", name, t.elapsed().as_secs_f64() * 1e6 / n as f64);
+        println!(
+            "{:<22} {:>12.2}",
+            name,
+            t.elapsed().as_secs_f64() * 1e6 / n as f64
+        );
     }
 }

@@ -75,7 +75,11 @@ pub fn seed_duals(theta: &[f64]) -> Result<Vec<Dual>, TooManyParameters> {
 impl Dual {
     /// A constant (all derivatives 0).
     pub const fn constant(v: f64) -> Self {
-        Self { v, d: [0.0; MAX_DUAL_DIM], n: 0 }
+        Self {
+            v,
+            d: [0.0; MAX_DUAL_DIM],
+            n: 0,
+        }
     }
 
     /// The value.
@@ -105,7 +109,11 @@ impl Dual {
         for ((o, x), y) in d.iter_mut().zip(a.d.iter()).zip(b.d.iter()) {
             *o = da * x + db * y;
         }
-        Self { v, d, n: a.n.max(b.n) }
+        Self {
+            v,
+            d,
+            n: a.n.max(b.n),
+        }
     }
 
     /// Square root; derivative 0 at 0 (see the module conventions).
@@ -187,14 +195,22 @@ impl Dual {
             return self.powf(e.v);
         }
         let v = self.v.powf(e.v);
-        let da = if self.v == 0.0 { 0.0 } else { e.v * self.v.powf(e.v - 1.0) };
+        let da = if self.v == 0.0 {
+            0.0
+        } else {
+            e.v * self.v.powf(e.v - 1.0)
+        };
         let db = if v == 0.0 { 0.0 } else { v * self.v.ln() };
         Self::chain2(self, e, v, da, db)
     }
     /// `atan2(self, x)`: angle of the point (x, self); derivative 0 at the origin.
     pub fn atan2(self, x: Self) -> Self {
         let r2 = x.v * x.v + self.v * self.v;
-        let (dy, dx) = if r2 > 0.0 { (x.v / r2, -self.v / r2) } else { (0.0, 0.0) };
+        let (dy, dx) = if r2 > 0.0 {
+            (x.v / r2, -self.v / r2)
+        } else {
+            (0.0, 0.0)
+        };
         Self::chain2(self, x, self.v.atan2(x.v), dy, dx)
     }
     /// The smaller by value (ties pick `self`).
@@ -211,7 +227,11 @@ impl Dual {
     }
     /// `max(0, self)`, the hinge; derivative 0 at 0.
     pub fn relu(self) -> Self {
-        if self.v > 0.0 { self } else { Self::constant(0.0) }
+        if self.v > 0.0 {
+            self
+        } else {
+            Self::constant(0.0)
+        }
     }
     /// `sqrt(self² + eps²) − eps`: a smooth |x| that is 0 at 0.
     pub fn smooth_abs(self, eps: f64) -> Self {
@@ -221,7 +241,11 @@ impl Dual {
     pub fn softplus(self) -> Self {
         let x = self.v;
         let v = x.max(0.0) + (-x.abs()).exp().ln_1p();
-        let sigmoid = if x >= 0.0 { 1.0 / (1.0 + (-x).exp()) } else { x.exp() / (1.0 + x.exp()) };
+        let sigmoid = if x >= 0.0 {
+            1.0 / (1.0 + (-x).exp())
+        } else {
+            x.exp() / (1.0 + x.exp())
+        };
         self.chain(v, sigmoid)
     }
 }
@@ -266,13 +290,19 @@ impl Neg for Dual {
 impl Add<f64> for Dual {
     type Output = Dual;
     fn add(self, o: f64) -> Dual {
-        Dual { v: self.v + o, ..self }
+        Dual {
+            v: self.v + o,
+            ..self
+        }
     }
 }
 impl Sub<f64> for Dual {
     type Output = Dual;
     fn sub(self, o: f64) -> Dual {
-        Dual { v: self.v - o, ..self }
+        Dual {
+            v: self.v - o,
+            ..self
+        }
     }
 }
 impl Mul<f64> for Dual {
@@ -330,7 +360,11 @@ impl DVec3 {
     }
     /// A constant vector.
     pub const fn constant(v: [f64; 3]) -> Self {
-        Self::new(Dual::constant(v[0]), Dual::constant(v[1]), Dual::constant(v[2]))
+        Self::new(
+            Dual::constant(v[0]),
+            Dual::constant(v[1]),
+            Dual::constant(v[2]),
+        )
     }
     /// Values of the components.
     pub const fn values(&self) -> [f64; 3] {
@@ -359,7 +393,11 @@ impl DVec3 {
     /// Unit vector in the same direction; `None` for the zero vector.
     pub fn normalize(self) -> Option<Self> {
         let n = self.norm();
-        if n.v > 0.0 && n.v.is_finite() { Some(self / n) } else { None }
+        if n.v > 0.0 && n.v.is_finite() {
+            Some(self / n)
+        } else {
+            None
+        }
     }
     /// Component-wise map.
     fn map(self, f: impl Fn(Dual) -> Dual) -> Self {
@@ -456,7 +494,10 @@ fn lift2(
     b: &Dynamic,
     fd: fn(Dual, Dual) -> Dual,
 ) -> Result<Dynamic, Box<EvalAltResult>> {
-    let (a, b) = (num_arg(ctx, func, "first argument", a)?, num_arg(ctx, func, "second argument", b)?);
+    let (a, b) = (
+        num_arg(ctx, func, "first argument", a)?,
+        num_arg(ctx, func, "second argument", b)?,
+    );
     Ok(match (a, b) {
         (Num::Plain(x), Num::Plain(y)) => Dynamic::from_float(fd(x.into(), y.into()).v),
         _ => Dynamic::from(fd(a.dual(), b.dual())),
@@ -470,8 +511,12 @@ macro_rules! register_mixed {
         $b.with_fn($name, move |a: Dual, c: Dual| f(a, c));
         $b.with_fn($name, move |a: Dual, c: FLOAT| f(a, Dual::constant(c)));
         $b.with_fn($name, move |a: FLOAT, c: Dual| f(Dual::constant(a), c));
-        $b.with_fn($name, move |a: Dual, c: INT| f(a, Dual::constant(c as FLOAT)));
-        $b.with_fn($name, move |a: INT, c: Dual| f(Dual::constant(a as FLOAT), c));
+        $b.with_fn($name, move |a: Dual, c: INT| {
+            f(a, Dual::constant(c as FLOAT))
+        });
+        $b.with_fn($name, move |a: INT, c: Dual| {
+            f(Dual::constant(a as FLOAT), c)
+        });
     }};
 }
 
@@ -518,15 +563,23 @@ impl CustomType for Dual {
         b.with_fn("dual", Dual::constant);
         b.with_fn("dual", |x: INT| Dual::constant(x as FLOAT));
         b.with_fn("value", |x: Dual| x.v);
-        b.with_fn("grad", |x: Dual| -> Array { x.grad().iter().map(|&g| Dynamic::from_float(g)).collect() });
-        b.with_get("value", |x: &mut Dual| x.v);
-        b.with_fn("grad", |ctx: NativeCallContext, x: Dual, i: INT| -> Result<FLOAT, Box<EvalAltResult>> {
-            if i < 0 {
-                return Err(host_error(&ctx, format!("grad: index {i} is negative")));
-            }
-            // A dual does not depend on seeds beyond its slots: derivative 0.
-            Ok(usize::try_from(i).ok().and_then(|i| x.grad().get(i).copied()).unwrap_or(0.0))
+        b.with_fn("grad", |x: Dual| -> Array {
+            x.grad().iter().map(|&g| Dynamic::from_float(g)).collect()
         });
+        b.with_get("value", |x: &mut Dual| x.v);
+        b.with_fn(
+            "grad",
+            |ctx: NativeCallContext, x: Dual, i: INT| -> Result<FLOAT, Box<EvalAltResult>> {
+                if i < 0 {
+                    return Err(host_error(&ctx, format!("grad: index {i} is negative")));
+                }
+                // A dual does not depend on seeds beyond its slots: derivative 0.
+                Ok(usize::try_from(i)
+                    .ok()
+                    .and_then(|i| x.grad().get(i).copied())
+                    .unwrap_or(0.0))
+            },
+        );
         b.with_fn("to_string", |x: &mut Dual| format!("{}", DisplayDual(x)));
         b.with_fn("to_debug", |x: &mut Dual| format!("{}", DisplayDual(x)));
     }
@@ -557,7 +610,10 @@ pub(crate) fn vec_arg(
         }
         return Err(host_error(
             ctx,
-            format!("{func}: `{what}` must have 3 components, found an array of {}", a.len()),
+            format!(
+                "{func}: `{what}` must have 3 components, found an array of {}",
+                a.len()
+            ),
         ));
     }
     Err(host_error(
@@ -576,17 +632,27 @@ impl CustomType for DVec3 {
         b.with_get_set("y", |v: &mut DVec3| v.y, |v: &mut DVec3, c: Dual| v.y = c);
         b.with_get_set("z", |v: &mut DVec3| v.z, |v: &mut DVec3, c: Dual| v.z = c);
         for (axis, set) in [
-            ("set$x", (|v: &mut DVec3, c| v.x = c) as fn(&mut DVec3, Dual)),
+            (
+                "set$x",
+                (|v: &mut DVec3, c| v.x = c) as fn(&mut DVec3, Dual),
+            ),
             ("set$y", |v: &mut DVec3, c| v.y = c),
             ("set$z", |v: &mut DVec3, c| v.z = c),
         ] {
-            b.with_fn(axis, move |v: &mut DVec3, c: FLOAT| set(v, Dual::constant(c)));
-            b.with_fn(axis, move |v: &mut DVec3, c: INT| set(v, Dual::constant(c as FLOAT)));
+            b.with_fn(axis, move |v: &mut DVec3, c: FLOAT| {
+                set(v, Dual::constant(c))
+            });
+            b.with_fn(axis, move |v: &mut DVec3, c: INT| {
+                set(v, Dual::constant(c as FLOAT))
+            });
         }
-        b.with_fn("vec3", |ctx: NativeCallContext, x: Dynamic, y: Dynamic, z: Dynamic| {
-            let c = |w: &str, a: &Dynamic| num_arg(&ctx, "vec3", w, a).map(Num::dual);
-            Ok::<_, Box<EvalAltResult>>(DVec3::new(c("x", &x)?, c("y", &y)?, c("z", &z)?))
-        });
+        b.with_fn(
+            "vec3",
+            |ctx: NativeCallContext, x: Dynamic, y: Dynamic, z: Dynamic| {
+                let c = |w: &str, a: &Dynamic| num_arg(&ctx, "vec3", w, a).map(Num::dual);
+                Ok::<_, Box<EvalAltResult>>(DVec3::new(c("x", &x)?, c("y", &y)?, c("z", &z)?))
+            },
+        );
         b.with_fn("vec3", |ctx: NativeCallContext, a: Array| {
             vec_arg(&ctx, "vec3", "argument", &Dynamic::from_array(a))
         });
@@ -613,19 +679,42 @@ impl CustomType for DVec3 {
             ("-", |a, c| a - c),
             ("cross", DVec3::cross),
         ] {
-            b.with_fn(name, move |ctx: NativeCallContext, a: DVec3, c: Array| -> R<DVec3> {
-                Ok(f(a, vec_arg(&ctx, name, "second argument", &Dynamic::from_array(c))?))
-            });
-            b.with_fn(name, move |ctx: NativeCallContext, a: Array, c: DVec3| -> R<DVec3> {
-                Ok(f(vec_arg(&ctx, name, "first argument", &Dynamic::from_array(a))?, c))
-            });
+            b.with_fn(
+                name,
+                move |ctx: NativeCallContext, a: DVec3, c: Array| -> R<DVec3> {
+                    Ok(f(
+                        a,
+                        vec_arg(&ctx, name, "second argument", &Dynamic::from_array(c))?,
+                    ))
+                },
+            );
+            b.with_fn(
+                name,
+                move |ctx: NativeCallContext, a: Array, c: DVec3| -> R<DVec3> {
+                    Ok(f(
+                        vec_arg(&ctx, name, "first argument", &Dynamic::from_array(a))?,
+                        c,
+                    ))
+                },
+            );
         }
-        b.with_fn("dot", |ctx: NativeCallContext, a: DVec3, c: Array| -> R<Dual> {
-            Ok(a.dot(vec_arg(&ctx, "dot", "second argument", &Dynamic::from_array(c))?))
-        });
-        b.with_fn("dot", |ctx: NativeCallContext, a: Array, c: DVec3| -> R<Dual> {
-            Ok(vec_arg(&ctx, "dot", "first argument", &Dynamic::from_array(a))?.dot(c))
-        });
+        b.with_fn(
+            "dot",
+            |ctx: NativeCallContext, a: DVec3, c: Array| -> R<Dual> {
+                Ok(a.dot(vec_arg(
+                    &ctx,
+                    "dot",
+                    "second argument",
+                    &Dynamic::from_array(c),
+                )?))
+            },
+        );
+        b.with_fn(
+            "dot",
+            |ctx: NativeCallContext, a: Array, c: DVec3| -> R<Dual> {
+                Ok(vec_arg(&ctx, "dot", "first argument", &Dynamic::from_array(a))?.dot(c))
+            },
+        );
         b.with_fn("norm", |a: DVec3| a.norm());
         b.with_fn("norm_squared", |a: DVec3| a.norm_squared());
         b.with_fn("normalize", |ctx: NativeCallContext, a: DVec3| {
@@ -635,9 +724,16 @@ impl CustomType for DVec3 {
         b.with_fn("value", |a: DVec3| -> Array {
             a.values().iter().map(|&c| Dynamic::from_float(c)).collect()
         });
-        b.with_fn("to_string", |a: &mut DVec3| format!("vec3({}, {}, {})", a.x.v, a.y.v, a.z.v));
+        b.with_fn("to_string", |a: &mut DVec3| {
+            format!("vec3({}, {}, {})", a.x.v, a.y.v, a.z.v)
+        });
         b.with_fn("to_debug", |a: &mut DVec3| {
-            format!("vec3({}, {}, {})", DisplayDual(&a.x), DisplayDual(&a.y), DisplayDual(&a.z))
+            format!(
+                "vec3({}, {}, {})",
+                DisplayDual(&a.x),
+                DisplayDual(&a.y),
+                DisplayDual(&a.z)
+            )
         });
     }
 }
@@ -682,16 +778,21 @@ pub fn register_dual_api(engine: &mut Engine) {
     engine.register_fn("pow", |ctx: NativeCallContext, a: Dynamic, p: Dynamic| {
         lift2(&ctx, "pow", &a, &p, Dual::pow)
     });
-    engine.register_fn("smooth_abs", |ctx: NativeCallContext, x: Dynamic, eps: Dynamic| {
-        let eps = match num_arg(&ctx, "smooth_abs", "eps", &eps)? {
-            Num::Plain(e) => e,
-            Num::Dual(_) => return Err(host_error(&ctx, "smooth_abs: `eps` must be a plain number")),
-        };
-        Ok::<_, Box<EvalAltResult>>(match num_arg(&ctx, "smooth_abs", "x", &x)? {
-            Num::Plain(v) => Dynamic::from_float(Dual::constant(v).smooth_abs(eps).v),
-            Num::Dual(d) => Dynamic::from(d.smooth_abs(eps)),
-        })
-    });
+    engine.register_fn(
+        "smooth_abs",
+        |ctx: NativeCallContext, x: Dynamic, eps: Dynamic| {
+            let eps = match num_arg(&ctx, "smooth_abs", "eps", &eps)? {
+                Num::Plain(e) => e,
+                Num::Dual(_) => {
+                    return Err(host_error(&ctx, "smooth_abs: `eps` must be a plain number"));
+                }
+            };
+            Ok::<_, Box<EvalAltResult>>(match num_arg(&ctx, "smooth_abs", "x", &x)? {
+                Num::Plain(v) => Dynamic::from_float(Dual::constant(v).smooth_abs(eps).v),
+                Num::Dual(d) => Dynamic::from(d.smooth_abs(eps)),
+            })
+        },
+    );
     engine.register_fn(
         "clamp",
         |ctx: NativeCallContext, x: Dynamic, lo: Dynamic, hi: Dynamic| {
@@ -701,11 +802,17 @@ pub fn register_dual_api(engine: &mut Engine) {
             if lo.dual().v > hi.dual().v {
                 return Err(host_error(
                     &ctx,
-                    format!("clamp: lower bound {} is above upper bound {}", lo.dual().v, hi.dual().v),
+                    format!(
+                        "clamp: lower bound {} is above upper bound {}",
+                        lo.dual().v,
+                        hi.dual().v
+                    ),
                 ));
             }
             Ok::<_, Box<EvalAltResult>>(match (x, lo, hi) {
-                (Num::Plain(x), Num::Plain(lo), Num::Plain(hi)) => Dynamic::from_float(x.clamp(lo, hi)),
+                (Num::Plain(x), Num::Plain(lo), Num::Plain(hi)) => {
+                    Dynamic::from_float(x.clamp(lo, hi))
+                }
                 _ => Dynamic::from(x.dual().clamp(lo.dual(), hi.dual())),
             })
         },

@@ -84,7 +84,11 @@ pub fn sandboxed_engine(limits: &Limits, root_dir: Option<&Path>) -> Engine {
     engine.set_max_modules(limits.max_modules);
     if let Some(flag) = limits.cancel.clone() {
         engine.on_progress(move |_ops| {
-            if flag.load(Ordering::Relaxed) { Some("cancelled".into()) } else { None }
+            if flag.load(Ordering::Relaxed) {
+                Some("cancelled".into())
+            } else {
+                None
+            }
         });
     }
 
@@ -123,7 +127,9 @@ pub fn compile_file(engine: &Engine, path: &Path) -> Result<AST, ScriptError> {
 /// Compiles script text; `file_name` names it in error messages and becomes the
 /// AST's source.
 pub fn compile_str(engine: &Engine, src: &str, file_name: &str) -> Result<AST, ScriptError> {
-    let mut ast = engine.compile(src).map_err(|e| ScriptError::from_parse(&e, file_name))?;
+    let mut ast = engine
+        .compile(src)
+        .map_err(|e| ScriptError::from_parse(&e, file_name))?;
     ast.set_source(file_name);
     Ok(ast)
 }
@@ -167,7 +173,10 @@ pub struct RootedModuleResolver {
 impl RootedModuleResolver {
     /// A resolver for modules under `root` (the domain's folder).
     pub fn new(root: &Path) -> Self {
-        Self { root: root.to_path_buf(), cache: Mutex::new(HashMap::new()) }
+        Self {
+            root: root.to_path_buf(),
+            cache: Mutex::new(HashMap::new()),
+        }
     }
 
     /// The file `import "<path>"` refers to, or why it is refused.
@@ -200,10 +209,12 @@ impl RootedModuleResolver {
             file = PathBuf::from(name);
         }
         // Lexical checks pass; a symlink could still lead out of the folder.
-        let root = self
-            .root
-            .canonicalize()
-            .map_err(|e| format!("domain folder {} is not accessible: {e}", self.root.display()))?;
+        let root = self.root.canonicalize().map_err(|e| {
+            format!(
+                "domain folder {} is not accessible: {e}",
+                self.root.display()
+            )
+        })?;
         let real = file
             .canonicalize()
             .map_err(|_| format!("module file {} not found", file.display()))?;
@@ -227,7 +238,10 @@ impl ModuleResolver for RootedModuleResolver {
         pos: Position,
     ) -> Result<SharedModule, Box<EvalAltResult>> {
         let refuse = |why: String| {
-            Box::new(EvalAltResult::ErrorRuntime(format!("cannot import \"{path}\": {why}").into(), pos))
+            Box::new(EvalAltResult::ErrorRuntime(
+                format!("cannot import \"{path}\": {why}").into(),
+                pos,
+            ))
         };
         let file = self.locate(path).map_err(refuse)?;
         if let Ok(cache) = self.cache.lock()
@@ -238,11 +252,16 @@ impl ModuleResolver for RootedModuleResolver {
         let cycle = LOADING.with(|l| {
             let l = l.borrow();
             if l.contains(&file) {
-                let names: Vec<String> =
-                    l.iter().chain(std::iter::once(&file)).map(|p| p.display().to_string()).collect();
+                let names: Vec<String> = l
+                    .iter()
+                    .chain(std::iter::once(&file))
+                    .map(|p| p.display().to_string())
+                    .collect();
                 Some(format!("import cycle: {}", names.join(" → ")))
             } else if l.len() >= MAX_IMPORT_NESTING {
-                Some(format!("imports nested deeper than {MAX_IMPORT_NESTING} modules"))
+                Some(format!(
+                    "imports nested deeper than {MAX_IMPORT_NESTING} modules"
+                ))
             } else {
                 None
             }

@@ -31,7 +31,12 @@ pub struct ScriptError {
 
 impl fmt::Display for ScriptError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", location(&self.file, self.line, self.column), self.message)?;
+        write!(
+            f,
+            "{}: {}",
+            location(&self.file, self.line, self.column),
+            self.message
+        )?;
         for link in &self.chain {
             write!(f, "\n  {link}")?;
         }
@@ -85,14 +90,20 @@ impl ScriptError {
         loop {
             match err {
                 EvalAltResult::ErrorInFunctionCall(name, source, inner, pos) => {
-                    chain.push(format!("in `{name}`, called at {}", pos_location(&file, *pos)));
+                    chain.push(format!(
+                        "in `{name}`, called at {}",
+                        pos_location(&file, *pos)
+                    ));
                     if !source.is_empty() {
                         file = source.clone();
                     }
                     err = inner;
                 }
                 EvalAltResult::ErrorInModule(name, inner, pos) => {
-                    chain.push(format!("in module `{name}` imported at {}", pos_location(&file, *pos)));
+                    chain.push(format!(
+                        "in module `{name}` imported at {}",
+                        pos_location(&file, *pos)
+                    ));
                     // Our module resolver names modules by their resolved file path
                     // (see `engine::RootedModuleResolver`), so the inner file is `name`.
                     file = name.clone();
@@ -157,5 +168,8 @@ fn root_message(engine: &Engine, err: &EvalAltResult) -> String {
 /// A run-time error at the position of the current host-function call, for host
 /// functions registered on the engine (the message becomes the root cause).
 pub fn host_error(ctx: &NativeCallContext, message: impl Into<String>) -> Box<EvalAltResult> {
-    Box::new(EvalAltResult::ErrorRuntime(message.into().into(), ctx.call_position()))
+    Box::new(EvalAltResult::ErrorRuntime(
+        message.into().into(),
+        ctx.call_position(),
+    ))
 }

@@ -32,7 +32,11 @@ pub fn point_segment_distance(p: DVec3, a: DVec3, b: DVec3) -> Dual {
 /// `half_extents`: negative inside, 0 on the surface, positive outside.
 pub fn point_box_signed_distance(p: DVec3, center: DVec3, half_extents: DVec3) -> Dual {
     let w = p - center;
-    let q = [w.x.abs() - half_extents.x, w.y.abs() - half_extents.y, w.z.abs() - half_extents.z];
+    let q = [
+        w.x.abs() - half_extents.x,
+        w.y.abs() - half_extents.y,
+        w.z.abs() - half_extents.z,
+    ];
     let zero = Dual::constant(0.0);
     let outside = DVec3::new(q[0].max(zero), q[1].max(zero), q[2].max(zero)).norm();
     let inside = q[0].max(q[1]).max(q[2]).min(zero);
@@ -62,9 +66,15 @@ pub fn point_circle_distance(p: DVec3, center: DVec3, normal: DVec3, radius: Dua
 /// Registers the geometry queries on `engine` (called by `sandboxed_engine`).
 pub fn register_geometry_api(engine: &mut Engine) {
     type R = Result<Dual, Box<EvalAltResult>>;
-    engine.register_fn("distance", |ctx: NativeCallContext, p: Dynamic, q: Dynamic| -> R {
-        Ok(distance(vec_arg(&ctx, "distance", "p", &p)?, vec_arg(&ctx, "distance", "q", &q)?))
-    });
+    engine.register_fn(
+        "distance",
+        |ctx: NativeCallContext, p: Dynamic, q: Dynamic| -> R {
+            Ok(distance(
+                vec_arg(&ctx, "distance", "p", &p)?,
+                vec_arg(&ctx, "distance", "q", &q)?,
+            ))
+        },
+    );
     engine.register_fn(
         "point_segment_distance",
         |ctx: NativeCallContext, p: Dynamic, a: Dynamic, b: Dynamic| -> R {
@@ -84,24 +94,37 @@ pub fn register_geometry_api(engine: &mut Engine) {
             if half.values().iter().any(|&e| e.is_nan() || e < 0.0) {
                 return Err(host_error(
                     &ctx,
-                    format!("{f}: half extents must be non-negative, found {:?}", half.values()),
+                    format!(
+                        "{f}: half extents must be non-negative, found {:?}",
+                        half.values()
+                    ),
                 ));
             }
-            Ok(point_box_signed_distance(vec_arg(&ctx, f, "p", &p)?, vec_arg(&ctx, f, "center", &c)?, half))
+            Ok(point_box_signed_distance(
+                vec_arg(&ctx, f, "p", &p)?,
+                vec_arg(&ctx, f, "center", &c)?,
+                half,
+            ))
         },
     );
-    engine.register_fn("angle_between", |ctx: NativeCallContext, u: Dynamic, v: Dynamic| -> R {
-        let f = "angle_between";
-        angle_between(vec_arg(&ctx, f, "u", &u)?, vec_arg(&ctx, f, "v", &v)?)
-            .ok_or_else(|| host_error(&ctx, format!("{f}: a direction has zero length")))
-    });
+    engine.register_fn(
+        "angle_between",
+        |ctx: NativeCallContext, u: Dynamic, v: Dynamic| -> R {
+            let f = "angle_between";
+            angle_between(vec_arg(&ctx, f, "u", &u)?, vec_arg(&ctx, f, "v", &v)?)
+                .ok_or_else(|| host_error(&ctx, format!("{f}: a direction has zero length")))
+        },
+    );
     engine.register_fn(
         "point_circle_distance",
         |ctx: NativeCallContext, p: Dynamic, c: Dynamic, n: Dynamic, r: Dynamic| -> R {
             let f = "point_circle_distance";
             let radius = num_arg(&ctx, f, "radius", &r)?.dual();
             if radius.v.is_nan() || radius.v < 0.0 {
-                return Err(host_error(&ctx, format!("{f}: radius must be non-negative, found {}", radius.v)));
+                return Err(host_error(
+                    &ctx,
+                    format!("{f}: radius must be non-negative, found {}", radius.v),
+                ));
             }
             point_circle_distance(
                 vec_arg(&ctx, f, "p", &p)?,

@@ -8,19 +8,23 @@
 
 use rhai::{AST, CallFnOptions, Dynamic, Engine, EvalAltResult, FLOAT, FuncArgs, Position, Scope};
 
-use crate::dual::{Dual, seed_duals};
 use crate::ScriptError;
+use crate::dual::{Dual, seed_duals};
 
-/// Position of the body of script function `name` (first overload found).
-fn fn_position(ast: &AST, name: &str) -> Option<Position> {
-    ast.iter_fn_def().find(|f| f.name == name).map(|f| f.body.start_position())
+/// Position of the body of script function `name` taking `arity` parameters.
+fn fn_position(ast: &AST, name: &str, arity: usize) -> Option<Position> {
+    ast.iter_fn_def()
+        .find(|f| f.name == name && f.params.len() == arity)
+        .map(|f| f.body.start_position())
 }
 
 /// Calls script function `fn_name(theta, args...)` in `ast` with θ seeded as duals
 /// and returns the loss value and its gradient (length `theta.len()`).
 ///
-/// `args` are passed after θ (a tuple, `Vec<Dynamic>`, or `()`); the AST's top-level
-/// statements are not re-run (constants a loss needs are passed as arguments).
+/// `args` are passed after θ (a tuple, `Vec<Dynamic>`, or `()`). The AST's top-level
+/// statements are not re-run (speed, and no side effects per call), so a loss sees
+/// only its arguments — rhai functions cannot read top-level `let`/`const` without
+/// that: pass constants as arguments or write them as functions (`fn lip_r() { 0.04 }`).
 pub fn eval_loss(
     engine: &Engine,
     ast: &AST,
@@ -29,7 +33,8 @@ pub fn eval_loss(
     theta: &[f64],
 ) -> Result<(f64, Vec<f64>), ScriptError> {
     let file = ast.source().unwrap_or("<script>");
-    let seeds = seed_duals(theta).map_err(|e| ScriptError::in_file(file, format!("loss `{fn_name}`: {e}")))?;
+    let seeds = seed_duals(theta)
+        .map_err(|e| ScriptError::in_file(file, format!("loss `{fn_name}`: {e}")))?;
     let theta_arr: rhai::Array = seeds.into_iter().map(Dynamic::from).collect();
 
     // θ first, then the caller's arguments (the count names the arity in errors).
@@ -69,7 +74,7 @@ pub fn eval_loss(
 
     // Looked up only on failure: the happy path pays nothing for the message.
     let bad = |what: String| {
-        let pos = fn_position(ast, fn_name).unwrap_or(Position::NONE);
+        let pos = fn_position(ast, fn_name, arity).unwrap_or(Position::NONE);
         ScriptError::at(file, pos, format!("loss `{fn_name}` {what}"))
     };
     let (v, grad) = if let Some(d) = result.read_lock::<Dual>() {
@@ -83,7 +88,10 @@ pub fn eval_loss(
     } else if let Ok(i) = result.as_int() {
         (i as FLOAT, vec![0.0; theta.len()])
     } else {
-        return Err(bad(format!("must return a number or a Dual, but returned {}", engine.map_type_name(result.type_name()))));
+        return Err(bad(format!(
+            "must return a number or a Dual, but returned {}",
+            engine.map_type_name(result.type_name())
+        )));
     };
     if v.is_nan() {
         return Err(bad("returned NaN".into()));
@@ -92,7 +100,9 @@ pub fn eval_loss(
         return Err(bad(format!("returned {v}")));
     }
     if v < 0.0 {
-        return Err(bad(format!("returned {v}, but losses must be ≥ 0 (square it or use relu/hinge)")));
+        return Err(bad(format!(
+            "returned {v}, but losses must be ≥ 0 (square it or use relu/hinge)"
+        )));
     }
     if let Some(i) = grad.iter().position(|g| !g.is_finite()) {
         return Err(bad(format!(

@@ -2,7 +2,8 @@
 //! vs central finite differences of the values, at random points (fixed seed).
 
 use metatamp_script::geometry::{
-    angle_between, distance, point_box_signed_distance, point_circle_distance, point_segment_distance,
+    angle_between, distance, point_box_signed_distance, point_circle_distance,
+    point_segment_distance,
 };
 use metatamp_script::{DVec3, Dual, seed_duals};
 use rand::{RngExt, SeedableRng};
@@ -23,7 +24,11 @@ fn check(name: &str, lo: f64, hi: f64, f: impl Fn(&[Dual]) -> Dual) {
         let theta: Vec<f64> = (0..N).map(|_| rng.random_range(lo..hi)).collect();
         let out = f(&seed_duals(&theta).unwrap());
         assert!(out.v.is_finite(), "{name}: value {} at {theta:?}", out.v);
-        assert_eq!(out.v, f(&constants(&theta)).v, "{name}: dual value differs from plain value");
+        assert_eq!(
+            out.v,
+            f(&constants(&theta)).v,
+            "{name}: dual value differs from plain value"
+        );
         for i in 0..N {
             let mut tp = theta.clone();
             let mut tm = theta.clone();
@@ -54,7 +59,9 @@ fn arithmetic() {
     check("add", -2.0, 2.0, |t| t[0] + t[1] + 1.5 + (2.0 + t[2]));
     check("sub", -2.0, 2.0, |t| t[0] - t[1] - 1.5 - (2.0 - t[3]));
     check("mul", -2.0, 2.0, |t| t[0] * t[1] * 1.5 * (2.0 * t[2]));
-    check("div", 0.5, 2.0, |t| t[0] / t[1] / 1.5 + 2.0 / t[2] + t[3] / (t[0] + 3.0));
+    check("div", 0.5, 2.0, |t| {
+        t[0] / t[1] / 1.5 + 2.0 / t[2] + t[3] / (t[0] + 3.0)
+    });
     check("neg", -2.0, 2.0, |t| -(t[0] * t[1]) - t[3]);
 }
 
@@ -72,13 +79,21 @@ fn elementary_functions() {
     check("exp", -2.0, 2.0, |t| mix(t).exp());
     check("ln", 0.3, 3.0, |t| (t[0] * t[1] + t[2]).ln());
     check("square", -2.0, 2.0, |t| mix(t).square());
-    check("powf", 0.3, 3.0, |t| (t[0] + t[1]).powf(2.5) + (t[2] * t[3]).powf(0.5));
+    check("powf", 0.3, 3.0, |t| {
+        (t[0] + t[1]).powf(2.5) + (t[2] * t[3]).powf(0.5)
+    });
     check("powf_int", -2.0, 2.0, |t| mix(t).powf(3.0));
     check("pow_dual", 0.3, 2.0, |t| (t[0] + t[1]).pow(t[2] * t[3]));
     check("atan2", -2.0, 2.0, |t| mix(t).atan2(t[1] - t[3] * 0.5));
-    check("min", -2.0, 2.0, |t| t[0].min(t[1] * t[2]).min(Dual::constant(0.3)));
-    check("max", -2.0, 2.0, |t| t[0].max(t[1] * t[2]).max(Dual::constant(-0.3)));
-    check("clamp", -2.0, 2.0, |t| mix(t).clamp(Dual::constant(-0.5), t[3] * 0.5 + 1.5));
+    check("min", -2.0, 2.0, |t| {
+        t[0].min(t[1] * t[2]).min(Dual::constant(0.3))
+    });
+    check("max", -2.0, 2.0, |t| {
+        t[0].max(t[1] * t[2]).max(Dual::constant(-0.3))
+    });
+    check("clamp", -2.0, 2.0, |t| {
+        mix(t).clamp(Dual::constant(-0.5), t[3] * 0.5 + 1.5)
+    });
     check("relu", -2.0, 2.0, |t| (mix(t) * t[2]).relu());
     check("smooth_abs", -2.0, 2.0, |t| mix(t).smooth_abs(0.1));
     check("softplus", -40.0, 40.0, |t| mix(t).softplus());
@@ -87,9 +102,15 @@ fn elementary_functions() {
 #[test]
 fn vector_operations() {
     check("dot", -2.0, 2.0, |t| v3(t, 0, 1, 2).dot(v3(t, 3, 2, 1)));
-    check("cross_x", -2.0, 2.0, |t| v3(t, 0, 1, 2).cross(v3(t, 3, 2, 1)).x);
-    check("cross_y", -2.0, 2.0, |t| v3(t, 0, 1, 2).cross(v3(t, 3, 2, 1)).y);
-    check("cross_z", -2.0, 2.0, |t| v3(t, 0, 1, 2).cross(v3(t, 3, 2, 1)).z);
+    check("cross_x", -2.0, 2.0, |t| {
+        v3(t, 0, 1, 2).cross(v3(t, 3, 2, 1)).x
+    });
+    check("cross_y", -2.0, 2.0, |t| {
+        v3(t, 0, 1, 2).cross(v3(t, 3, 2, 1)).y
+    });
+    check("cross_z", -2.0, 2.0, |t| {
+        v3(t, 0, 1, 2).cross(v3(t, 3, 2, 1)).z
+    });
     check("norm", -2.0, 2.0, |t| v3(t, 0, 1, 2).norm());
     check("norm_squared", -2.0, 2.0, |t| v3(t, 0, 1, 2).norm_squared());
     check("normalize", -2.0, 2.0, |t| {
@@ -104,7 +125,9 @@ fn vector_operations() {
 
 #[test]
 fn geometry_queries() {
-    check("distance", -2.0, 2.0, |t| distance(v3(t, 0, 1, 2), DVec3::constant([0.3, -0.2, 0.1])));
+    check("distance", -2.0, 2.0, |t| {
+        distance(v3(t, 0, 1, 2), DVec3::constant([0.3, -0.2, 0.1]))
+    });
     check("point_segment_distance", -2.0, 2.0, |t| {
         point_segment_distance(
             v3(t, 0, 1, 2),
@@ -127,7 +150,11 @@ fn geometry_queries() {
         point_circle_distance(
             v3(t, 0, 1, 2),
             DVec3::constant([0.1, 0.2, 0.0]),
-            DVec3::new(Dual::constant(0.1), Dual::constant(0.0), Dual::constant(1.0)),
+            DVec3::new(
+                Dual::constant(0.1),
+                Dual::constant(0.0),
+                Dual::constant(1.0),
+            ),
             t[3] * 0.1 + 0.3,
         )
         .unwrap()
@@ -146,14 +173,24 @@ fn geometry_values_are_right() {
     assert!((seg.v - 1.0).abs() < 1e-15);
     let half = DVec3::constant([1.0, 1.0, 1.0]);
     assert!((point_box_signed_distance(o, o, half).v + 1.0).abs() < 1e-15);
-    assert!((point_box_signed_distance(DVec3::constant([2.0, 2.0, 0.0]), o, half).v - 2f64.sqrt()).abs() < 1e-15);
+    assert!(
+        (point_box_signed_distance(DVec3::constant([2.0, 2.0, 0.0]), o, half).v - 2f64.sqrt())
+            .abs()
+            < 1e-15
+    );
     let z = DVec3::constant([0.0, 0.0, 1.0]);
     let ang = angle_between(DVec3::constant([1.0, 0.0, 0.0]), z).unwrap();
     assert!((ang.v - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
     assert!(angle_between(o, z).is_none());
     // Rim of the unit circle in the xy plane: a point on it, at its center, above it.
     let r = Dual::constant(1.0);
-    assert!(point_circle_distance(DVec3::constant([0.0, 1.0, 0.0]), o, z, r).unwrap().v.abs() < 1e-15);
+    assert!(
+        point_circle_distance(DVec3::constant([0.0, 1.0, 0.0]), o, z, r)
+            .unwrap()
+            .v
+            .abs()
+            < 1e-15
+    );
     assert!((point_circle_distance(o, o, z, r).unwrap().v - 1.0).abs() < 1e-15);
     let above = point_circle_distance(DVec3::constant([1.0, 0.0, 1.0]), o, z, r).unwrap();
     assert!((above.v - 1.0).abs() < 1e-15);
@@ -164,11 +201,21 @@ fn geometry_values_are_right() {
 fn kinks_have_finite_gradients() {
     let t = seed_duals(&[0.0, 0.0, 0.0]).unwrap();
     let v = DVec3::new(t[0], t[1], t[2]);
-    for d in [v.norm(), t[0].sqrt(), t[0].abs(), t[0].relu(), t[0].powf(0.5), t[0].atan2(t[1])] {
+    for d in [
+        v.norm(),
+        t[0].sqrt(),
+        t[0].abs(),
+        t[0].relu(),
+        t[0].powf(0.5),
+        t[0].atan2(t[1]),
+    ] {
         assert!(d.grad().iter().all(|g| g.is_finite()), "{d:?}");
     }
     // At the minimum of a distance loss the gradient is 0, not NaN.
-    assert_eq!(distance(v, DVec3::constant([0.0; 3])).grad(), &[0.0, 0.0, 0.0]);
+    assert_eq!(
+        distance(v, DVec3::constant([0.0; 3])).grad(),
+        &[0.0, 0.0, 0.0]
+    );
 }
 
 #[test]

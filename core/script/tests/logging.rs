@@ -15,7 +15,10 @@ impl Log for Capture {
         true
     }
     fn log(&self, r: &Record) {
-        LINES.lock().unwrap().push((r.level(), r.target().to_string(), r.args().to_string()));
+        LINES
+            .lock()
+            .unwrap()
+            .push((r.level(), r.target().to_string(), r.args().to_string()));
     }
     fn flush(&self) {}
 }
@@ -30,9 +33,14 @@ fn print_and_debug_are_logged() {
     let ast = compile_str(&e, "print(\"hello \" + 42);\ndebug(dual(1.5));", "p.rhai").unwrap();
     e.run_ast(&ast).unwrap();
     let lines = LINES.lock().unwrap();
-    assert!(lines.contains(&(Level::Info, "metatamp::script".into(), "hello 42".into())), "{lines:?}");
     assert!(
-        lines.iter().any(|(l, t, m)| *l == Level::Debug && t == "metatamp::script" && m.starts_with("p.rhai:2:1: Dual(1.5")),
+        lines.contains(&(Level::Info, "metatamp::script".into(), "hello 42".into())),
+        "{lines:?}"
+    );
+    assert!(
+        lines.iter().any(|(l, t, m)| *l == Level::Debug
+            && t == "metatamp::script"
+            && m.starts_with("p.rhai:2:1: Dual(1.5")),
         "{lines:?}"
     );
 }

@@ -12,7 +12,9 @@ use metatamp_script::{Limits, ScriptError, compile_file, compile_str, sandboxed_
 /// Compiles and runs `src`, returning the error (compile or run) as a ScriptError.
 fn run(engine: &Engine, src: &str, file: &str) -> Result<Dynamic, ScriptError> {
     let ast = compile_str(engine, src, file)?;
-    engine.eval_ast::<Dynamic>(&ast).map_err(|e| ScriptError::from_eval(engine, &e, file))
+    engine
+        .eval_ast::<Dynamic>(&ast)
+        .map_err(|e| ScriptError::from_eval(engine, &e, file))
 }
 
 fn engine() -> Engine {
@@ -22,28 +24,42 @@ fn engine() -> Engine {
 #[test]
 fn eval_is_refused_with_position() {
     let err = run(&engine(), "let a = 1;\nlet x = eval(\"1\");", "e.rhai").unwrap_err();
-    assert_eq!((err.file.as_str(), err.line, err.column), ("e.rhai", 2, 9), "{err}");
+    assert_eq!(
+        (err.file.as_str(), err.line, err.column),
+        ("e.rhai", 2, 9),
+        "{err}"
+    );
     assert!(err.message.contains("eval"), "{err}");
 }
 
 #[test]
 fn syntax_error_has_file_line_col() {
     let err = run(&engine(), "let a = 1;\nlet b = ;\n", "domains/bad.rhai").unwrap_err();
-    assert!(err.to_string().starts_with("domains/bad.rhai:2:9: "), "{err}");
+    assert!(
+        err.to_string().starts_with("domains/bad.rhai:2:9: "),
+        "{err}"
+    );
     assert!(err.chain.is_empty());
 }
 
 #[test]
 fn infinite_loop_stops_with_operation_limit_and_position() {
-    let limits = Limits { max_operations: 10_000, ..Limits::default() };
+    let limits = Limits {
+        max_operations: 10_000,
+        ..Limits::default()
+    };
     let e = sandboxed_engine(&limits, None);
     let err = run(&e, "let i = 0;\nwhile true {\n    i += 1;\n}", "loop.rhai").unwrap_err();
     assert!(
-        err.message.starts_with("script exceeded the operation limit (10000) — an infinite loop?"),
+        err.message
+            .starts_with("script exceeded the operation limit (10000) — an infinite loop?"),
         "{err}"
     );
     assert_eq!(err.file, "loop.rhai");
-    assert!((2..=3).contains(&err.line), "position inside the loop: {err}");
+    assert!(
+        (2..=3).contains(&err.line),
+        "position inside the loop: {err}"
+    );
     assert!(err.column > 0);
 }
 
@@ -52,11 +68,19 @@ fn deep_recursion_stops_with_clear_message() {
     // Runs on a test thread (2 MiB stack): the call-depth limit must trigger well
     // before the native stack overflows.
     let err = run(&engine(), "fn down(n) { down(n + 1) }\ndown(0)", "rec.rhai").unwrap_err();
-    assert!(err.message.contains("call-depth limit (48 nested calls)"), "{err}");
+    assert!(
+        err.message.contains("call-depth limit (48 nested calls)"),
+        "{err}"
+    );
     // rhai reports the overflow at the call that started the recursion.
     assert_eq!((err.line, err.column), (2, 1), "{err}");
     // Mutual recursion through modules-free helpers too.
-    let err = run(&engine(), "fn a(n) { b(n) }\nfn b(n) { a(n) }\na(1)", "rec.rhai").unwrap_err();
+    let err = run(
+        &engine(),
+        "fn a(n) { b(n) }\nfn b(n) { a(n) }\na(1)",
+        "rec.rhai",
+    )
+    .unwrap_err();
     assert!(err.message.contains("call-depth limit"), "{err}");
 }
 
@@ -64,11 +88,18 @@ fn deep_recursion_stops_with_clear_message() {
 fn nested_call_error_reports_root_cause_and_chain() {
     let src = "fn inner(x) {\n    x / 0\n}\nfn outer(x) {\n    let y = 1;\n    inner(x + y)\n}\nouter(1)\n";
     let err = run(&engine(), src, "nest.rhai").unwrap_err();
-    assert_eq!((err.line, err.column), (2, 7), "root cause is the division: {err}");
+    assert_eq!(
+        (err.line, err.column),
+        (2, 7),
+        "root cause is the division: {err}"
+    );
     assert!(err.message.contains("Division by zero"), "{err}");
     assert_eq!(
         err.chain,
-        vec!["in `inner`, called at nest.rhai:6:5".to_string(), "in `outer`, called at nest.rhai:8:1".to_string()]
+        vec![
+            "in `inner`, called at nest.rhai:6:5".to_string(),
+            "in `outer`, called at nest.rhai:8:1".to_string()
+        ]
     );
     assert_eq!(
         err.to_string(),
@@ -78,7 +109,12 @@ fn nested_call_error_reports_root_cause_and_chain() {
 
 #[test]
 fn thrown_and_host_errors_read_plainly() {
-    let err = run(&engine(), "fn f() { throw \"cup not reachable\"; }\nf()", "t.rhai").unwrap_err();
+    let err = run(
+        &engine(),
+        "fn f() { throw \"cup not reachable\"; }\nf()",
+        "t.rhai",
+    )
+    .unwrap_err();
     assert_eq!(err.message, "cup not reachable");
     assert_eq!((err.line, err.column), (1, 10));
     let err = ScriptError::at("x.rhai", metatamp_script::rhai::Position::new(3, 4), "bad");
@@ -88,7 +124,11 @@ fn thrown_and_host_errors_read_plainly() {
 #[test]
 fn cancel_flag_stops_a_running_script() {
     let flag = Arc::new(AtomicBool::new(false));
-    let limits = Limits { max_operations: 0, cancel: Some(flag.clone()), ..Limits::default() };
+    let limits = Limits {
+        max_operations: 0,
+        cancel: Some(flag.clone()),
+        ..Limits::default()
+    };
     let e = sandboxed_engine(&limits, None);
     let ast = compile_str(&e, "let i = 0; loop { i += 1; }", "c.rhai").unwrap();
     let stopper = std::thread::spawn(move || {
@@ -103,12 +143,22 @@ fn cancel_flag_stops_a_running_script() {
 
 #[test]
 fn data_size_limits() {
-    let limits = Limits { max_string_size: 1000, max_array_size: 100, ..Limits::default() };
+    let limits = Limits {
+        max_string_size: 1000,
+        max_array_size: 100,
+        ..Limits::default()
+    };
     let e = sandboxed_engine(&limits, None);
     let err = run(&e, "let s = \"ab\"; loop { s += s; }", "s.rhai").unwrap_err();
-    assert!(err.message.contains("size limit") || err.message.contains("too large"), "{err}");
+    assert!(
+        err.message.contains("size limit") || err.message.contains("too large"),
+        "{err}"
+    );
     let err = run(&e, "let a = []; loop { a.push(1); }", "a.rhai").unwrap_err();
-    assert!(err.message.contains("size limit") || err.message.contains("too large"), "{err}");
+    assert!(
+        err.message.contains("size limit") || err.message.contains("too large"),
+        "{err}"
+    );
 }
 
 fn write(dir: &Path, name: &str, text: &str) {
@@ -125,19 +175,31 @@ fn imports_are_confined_to_the_domain_folder() {
     let root = tmp.path().join("domain");
     fs::create_dir_all(&root).unwrap();
     write(tmp.path(), "secret.rhai", "export const KEY = 42;");
-    write(&root, "helpers.rhai", "export const R = 0.05;\nfn twice(x) { x * 2 }\nfn bad(x) {\n  x / 0\n}");
+    write(
+        &root,
+        "helpers.rhai",
+        "export const R = 0.05;\nfn twice(x) { x * 2 }\nfn bad(x) {\n  x / 0\n}",
+    );
     write(&root, "sub/more.rhai", "fn three() { 3 }");
     let e = sandboxed_engine(&Limits::default(), Some(&root));
 
     // Inside the folder: works, with and without the extension, in subfolders.
     let v = run(&e, "import \"helpers\" as h;\nh::twice(h::R)", "main.rhai").unwrap();
     assert_eq!(v.as_float().unwrap(), 0.1);
-    let v = run(&e, "import \"sub/more.rhai\" as m;\nm::three()", "main.rhai").unwrap();
+    let v = run(
+        &e,
+        "import \"sub/more.rhai\" as m;\nm::three()",
+        "main.rhai",
+    )
+    .unwrap();
     assert_eq!(v.as_int().unwrap(), 3);
 
     // Absolute path, parent escape, and a symlink out: refused by name.
     let err = run(&e, "import \"/etc/passwd\" as p;", "main.rhai").unwrap_err();
-    assert!(err.message.contains("absolute paths are not allowed"), "{err}");
+    assert!(
+        err.message.contains("absolute paths are not allowed"),
+        "{err}"
+    );
     assert_eq!((err.line, err.column), (1, 8), "{err}");
     let err = run(&e, "import \"../secret\" as s;\ns::KEY", "main.rhai").unwrap_err();
     assert!(err.message.contains("`..` is not allowed"), "{err}");
@@ -147,7 +209,10 @@ fn imports_are_confined_to_the_domain_folder() {
     {
         std::os::unix::fs::symlink(tmp.path().join("secret.rhai"), root.join("link.rhai")).unwrap();
         let err = run(&e, "import \"link\" as s;", "main.rhai").unwrap_err();
-        assert!(err.message.contains("resolves outside the domain folder"), "{err}");
+        assert!(
+            err.message.contains("resolves outside the domain folder"),
+            "{err}"
+        );
     }
     let err = run(&e, "import \"missing\" as s;", "main.rhai").unwrap_err();
     assert!(err.message.contains("not found"), "{err}");
@@ -155,8 +220,16 @@ fn imports_are_confined_to_the_domain_folder() {
     // An error inside a module function points into the module file.
     let err = run(&e, "import \"helpers\" as h;\nh::bad(1)", "main.rhai").unwrap_err();
     let helpers = root.join("helpers.rhai").display().to_string();
-    assert_eq!((err.file.as_str(), err.line, err.column), (helpers.as_str(), 4, 5), "{err}");
-    assert_eq!(err.chain, vec!["in `bad`, called at main.rhai:2:4".to_string()], "{err}");
+    assert_eq!(
+        (err.file.as_str(), err.line, err.column),
+        (helpers.as_str(), 4, 5),
+        "{err}"
+    );
+    assert_eq!(
+        err.chain,
+        vec!["in `bad`, called at main.rhai:2:4".to_string()],
+        "{err}"
+    );
 }
 
 #[test]
@@ -167,7 +240,10 @@ fn module_errors_and_cycles() {
     write(root, "a.rhai", "import \"b\" as b;");
     write(root, "b.rhai", "import \"a\" as a;");
     write(root, "loopy.rhai", "loop { }");
-    let limits = Limits { max_operations: 5_000, ..Limits::default() };
+    let limits = Limits {
+        max_operations: 5_000,
+        ..Limits::default()
+    };
     let e = sandboxed_engine(&limits, Some(root));
 
     let err = run(&e, "import \"broken\" as m;", "main.rhai").unwrap_err();
@@ -246,7 +322,11 @@ fn malformed_scripts_never_panic() {
 
 #[test]
 fn eval_via_function_pointer_is_refused() {
-    for src in ["Fn(\"eval\").call(\"1\")", "call(Fn(\"eval\"), \"1\")", "let f = Fn(\"eval\"); f.call(\"40 + 2\")"] {
+    for src in [
+        "Fn(\"eval\").call(\"1\")",
+        "call(Fn(\"eval\"), \"1\")",
+        "let f = Fn(\"eval\"); f.call(\"40 + 2\")",
+    ] {
         let err = run(&engine(), src, "m.rhai").unwrap_err();
         assert!(err.message.contains("eval"), "{src}: {err}");
     }
