@@ -49,6 +49,10 @@ pub const PARAMS: &[(&str, &str)] = &[
         "max_restarts",
         "random restarts before the query is judged infeasible, used when the termination gives neither a restart allotment nor a time limit; default 4",
     ),
+    (
+        "direct",
+        "try the straight motion start→goal before growing trees (one motion check); default true",
+    ),
     ("shortcut", "shorten found paths by random vertex shortcuts, each new edge checked; default true"),
     ("shortcut_attempts", "random shortcut attempts per found path; default 64"),
 ];
@@ -170,6 +174,7 @@ pub struct RrtConnect {
     goal_bias: f64,
     max_iterations: u64,
     max_restarts: u64,
+    direct: bool,
     shortcut: bool,
     shortcut_attempts: u64,
     rng: ChaCha8Rng,
@@ -178,6 +183,8 @@ pub struct RrtConnect {
     sample: Vec<f64>,
     target: Vec<f64>,
     step: Vec<f64>,
+    /// Shortcut pairs already found blocked (see [`shortcut`]).
+    tried: Vec<bool>,
 }
 
 impl RrtConnect {
@@ -188,6 +195,7 @@ impl RrtConnect {
             goal_bias: DEFAULT_GOAL_BIAS,
             max_iterations: DEFAULT_MAX_ITERATIONS,
             max_restarts: DEFAULT_MAX_RESTARTS,
+            direct: true,
             shortcut: true,
             shortcut_attempts: DEFAULT_SHORTCUT_ATTEMPTS,
             rng: ChaCha8Rng::seed_from_u64(seed),
@@ -195,6 +203,7 @@ impl RrtConnect {
             sample: Vec::new(),
             target: Vec::new(),
             step: Vec::new(),
+            tried: Vec::new(),
         }
     }
 
@@ -216,6 +225,7 @@ impl RrtConnect {
         }
         p.max_iterations = parse_count(params, "max_iterations", DEFAULT_MAX_ITERATIONS, 1)?;
         p.max_restarts = parse_count(params, "max_restarts", DEFAULT_MAX_RESTARTS, 0)?;
+        p.direct = params.parse_bool(PLUGIN_NAME, "direct", true)?;
         p.shortcut = params.parse_bool(PLUGIN_NAME, "shortcut", true)?;
         p.shortcut_attempts = parse_count(params, "shortcut_attempts", DEFAULT_SHORTCUT_ATTEMPTS, 0)?;
         Ok(p)
@@ -309,17 +319,36 @@ fn extract_path(start_tree: &Tree, a: u32, goal_tree: &Tree, b: u32, out: &mut P
 
 /// Random vertex shortcutting: replace the stretch between two random path
 /// vertices by a straight edge when `check_motion` accepts it.
-fn shortcut(si: &mut dyn SpaceInformation, rng: &mut ChaCha8Rng, path: &mut Path, attempts: u64) {
+///
+/// A pair that failed is not checked again until the path changes (`tried`,
+/// an `n × n` scratch reused across solves); once every pair has failed the
+/// path cannot be shortened this way and the loop ends early.
+fn shortcut(si: &mut dyn SpaceInformation, rng: &mut ChaCha8Rng, path: &mut Path, attempts: u64, tried: &mut Vec<bool>) {
     let dim = path.dim;
+    let mut n = path.len();
+    let reset = |tried: &mut Vec<bool>, n: usize| {
+        tried.clear();
+        tried.resize(n * n, false);
+    };
+    reset(tried, n);
+    let mut untried = n.saturating_sub(1) * n.saturating_sub(2) / 2;
     for _ in 0..attempts {
-        let n = path.len();
-        if n < 3 || si.aborted() {
+        if n < 3 || untried == 0 || si.aborted() {
             return;
         }
         let i = rng.random_range(0..n - 2);
         let j = rng.random_range(i + 2..n);
+        if tried[i * n + j] {
+            continue;
+        }
         if si.check_motion(path.state(i), path.state(j)) {
             path.data.drain((i + 1) * dim..j * dim);
+            n = path.len();
+            reset(tried, n);
+            untried = n.saturating_sub(1) * n.saturating_sub(2) / 2;
+        } else {
+            tried[i * n + j] = true;
+            untried -= 1;
         }
     }
 }
@@ -353,6 +382,17 @@ impl MotionPlanner for RrtConnect {
         }
         if !si.is_valid(problem.goal) {
             out.status = if si.aborted() { PlannerStatus::Crash } else { PlannerStatus::InvalidGoal };
+            return out;
+        }
+        // Many arm motions between nearby tabletop poses are straight; one
+        // motion check settles them without a tree (and returns the shortest path).
+        if self.direct && si.check_motion(problem.start, problem.goal) {
+            if si.aborted() {
+                return crash(out);
+            }
+            out.status = PlannerStatus::Exact;
+            out.path.push(problem.start);
+            out.path.push(problem.goal);
             return out;
         }
         self.sample.resize(dim, 0.0);
@@ -401,7 +441,7 @@ impl MotionPlanner for RrtConnect {
                     out.path.data.clear();
                     extract_path(&self.trees[0], start_node, &self.trees[1], goal_node, &mut out.path);
                     if self.shortcut {
-                        shortcut(si, &mut self.rng, &mut out.path, self.shortcut_attempts);
+                        shortcut(si, &mut self.rng, &mut out.path, self.shortcut_attempts, &mut self.tried);
                     }
                     if si.aborted() {
                         return crash(out);
