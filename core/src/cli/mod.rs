@@ -7,7 +7,10 @@ use std::process::ExitCode;
 use clap::{Args, Parser, Subcommand};
 
 pub mod conformance;
+pub mod eval;
+pub mod plan;
 pub mod plugins;
+pub mod solve;
 
 /// Task and motion planning with meta-learned specializers.
 #[derive(Debug, Parser)]
@@ -38,12 +41,18 @@ pub enum Command {
     Plugins(plugins::PluginsArgs),
     /// Run the planner conformance suite against a planner plugin.
     Conformance(conformance::ConformanceArgs),
+    /// Solve one problem of a domain and print the plan, its validation and statistics.
+    Plan(plan::PlanArgs),
+    /// Evaluate a strategy on a seeded set of problems (solve %, search effort, times).
+    Eval(eval::EvalArgs),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Plugins(a) => plugins::run(&cli.global, a),
         Command::Conformance(a) => conformance::run(&cli.global, a),
+        Command::Plan(a) => plan::run(&cli.global, a),
+        Command::Eval(a) => eval::run(&cli.global, a),
     }
 }
 

@@ -9,9 +9,11 @@
 //! - [`skeleton`]: the bridge to the FF task planner (plan skeletons).
 //! - [`search`]: the TAMP search, the baselines' θ strategies, search effort.
 //! - [`validate`]: the independent plan validator.
+//! - [`eval`]: seeded parallel evaluation (solve %, search effort, times).
 
 pub mod atoms;
 pub mod domain;
+pub mod eval;
 pub mod problem;
 pub mod script_api;
 pub mod search;

@@ -1,0 +1,105 @@
+//! Options shared by `plan` and `eval`: the domain, the problem, the strategy,
+//! the motion planner and the search budget.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+
+use metatamp::plugin_api::{MotionPlanner, PlannerParams};
+use metatamp_tamp::Domain;
+use metatamp_tamp::eval::StrategySpec;
+use metatamp_tamp::search::SearchConfig;
+
+use super::Global;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum StrategyName {
+    /// The random conditional sampler baseline.
+    Random,
+    /// The domain script's hand-crafted, task-agnostic specializers.
+    Handcrafted,
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct SolveArgs {
+    /// Domain script.
+    #[arg(long, value_name = "FILE", default_value = "domains/tabletop.rhai")]
+    pub domain: PathBuf,
+    /// Number of objects.
+    #[arg(long, default_value_t = 3)]
+    pub objects: usize,
+    /// How continuous parameters are chosen.
+    #[arg(long, value_enum, default_value_t = StrategyName::Handcrafted)]
+    pub strategy: StrategyName,
+    /// Random strategy: fresh samples per search node before backtracking.
+    #[arg(long, default_value_t = 3)]
+    pub samples_per_step: usize,
+    /// Motion planner plugin (`rrt-connect`, `ompl:RRTConnect`, ...).
+    #[arg(long, default_value = "rrt-connect")]
+    pub planner: String,
+    /// Planner parameters, `name=value`, comma-separated or repeated.
+    #[arg(long = "planner-param", value_name = "NAME=VALUE")]
+    pub planner_params: Vec<String>,
+    /// Seed of everything stochastic.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Wall-clock limit per problem, seconds (the paper: 30).
+    #[arg(long, default_value_t = 30.0)]
+    pub timeout: f64,
+    /// Cap on motion-planner calls per problem (the compute-comparable budget).
+    #[arg(long)]
+    pub max_motion_calls: Option<u64>,
+    /// Joint-space distance between collision checks along motions (rad).
+    #[arg(long, default_value_t = 0.02)]
+    pub resolution: f64,
+    /// RRT-Connect restarts before a motion is judged infeasible.
+    #[arg(long, default_value_t = 2)]
+    pub motion_restarts: u64,
+}
+
+impl SolveArgs {
+    pub fn load_domain(&self) -> anyhow::Result<Domain> {
+        Domain::load(&self.domain).map_err(|e| anyhow::anyhow!("{e}"))
+    }
+
+    pub fn strategy(&self) -> anyhow::Result<StrategySpec> {
+        Ok(match self.strategy {
+            StrategyName::Random => {
+                anyhow::ensure!(self.samples_per_step >= 1, "--samples-per-step must be at least 1");
+                StrategySpec::Random { samples_per_step: self.samples_per_step }
+            }
+            StrategyName::Handcrafted => StrategySpec::Handcrafted,
+        })
+    }
+
+    pub fn params(&self) -> anyhow::Result<PlannerParams> {
+        let mut all = PlannerParams::default();
+        for p in &self.planner_params {
+            let parsed = PlannerParams::parse(p).map_err(|e| anyhow::anyhow!(e))?;
+            all.0.extend(parsed.0);
+        }
+        Ok(all)
+    }
+
+    pub fn search_config(&self) -> anyhow::Result<SearchConfig> {
+        anyhow::ensure!(self.timeout > 0.0 && self.timeout.is_finite(), "--timeout must be a positive number of seconds");
+        anyhow::ensure!(self.resolution > 0.0 && self.resolution.is_finite(), "--resolution must be positive");
+        Ok(SearchConfig {
+            timeout: Duration::from_secs_f64(self.timeout),
+            max_motion_calls: self.max_motion_calls,
+            motion_resolution: self.resolution,
+            motion_restarts: self.motion_restarts,
+            seed: self.seed,
+            ..SearchConfig::default()
+        })
+    }
+
+    /// Opens the planner once (so a wrong name fails before any work).
+    pub fn open_planner(&self, global: &Global) -> anyhow::Result<Box<dyn MotionPlanner>> {
+        let params = self.params()?;
+        metatamp::plugin::open_planner(&self.planner, &params, self.seed, &global.plugin_dirs)
+            .with_context(|| format!("cannot open motion planner `{}`", self.planner))
+    }
+}

@@ -1,0 +1,230 @@
+//! Evaluation: a seeded set of problems solved in parallel, every solved plan
+//! checked by the independent validator, summarised as the paper reports it
+//! (solve %, search effort, times).
+//!
+//! Problem `i` of an evaluation uses task `tasks[i % tasks.len()]` and seed
+//! `seed * 1_000_003 + i`, so the same seed gives the same problems whatever
+//! the strategy or planner; the planner and the random strategy get seeds
+//! derived from the problem's.
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use metatamp_plugin_api::MotionPlanner;
+
+use crate::domain::Domain;
+use crate::problem::{ProblemId, generate};
+use crate::search::{Handcrafted, RandomSampler, SearchConfig, SearchOutcome, Searcher, StopReason, ThetaStrategy};
+use crate::validate::validate_plan;
+
+/// Which continuous-parameter strategy to evaluate.
+#[derive(Debug, Clone, Serialize)]
+#[serde(tag = "name", rename_all = "snake_case")]
+pub enum StrategySpec {
+    Random { samples_per_step: usize },
+    Handcrafted,
+}
+
+impl StrategySpec {
+    pub fn build(&self, seed: u64) -> Box<dyn ThetaStrategy> {
+        match self {
+            StrategySpec::Random { samples_per_step } => Box::new(RandomSampler::new(*samples_per_step, seed)),
+            StrategySpec::Handcrafted => Box::new(Handcrafted),
+        }
+    }
+    pub fn label(&self) -> &'static str {
+        match self {
+            StrategySpec::Random { .. } => "random",
+            StrategySpec::Handcrafted => "handcrafted",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalConfig {
+    pub tasks: Vec<String>,
+    pub n_objects: usize,
+    pub problems: usize,
+    pub seed: u64,
+    pub search: SearchConfig,
+    /// Validator resolution as a fraction of the search's motion resolution.
+    pub validation_refinement: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ProblemResult {
+    pub problem: ProblemId,
+    pub solved: bool,
+    /// Solved and accepted by the validator.
+    pub valid: bool,
+    pub stop: Option<StopReason>,
+    pub time_s: f64,
+    pub search_effort: usize,
+    pub skeletons: usize,
+    pub motion_calls: u64,
+    pub plan_steps: usize,
+    pub error: Option<String>,
+    pub validation_errors: Vec<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    pub strategy: String,
+    pub planner: String,
+    pub n_objects: usize,
+    pub tasks: Vec<String>,
+    pub problems: usize,
+    /// Solved with a plan the validator accepted.
+    pub solved: usize,
+    pub solve_rate: f64,
+    /// Mean over all problems of skeletons + specializers searched over.
+    pub search_effort: f64,
+    pub median_time_s: f64,
+    pub p90_time_s: f64,
+    pub mean_motion_calls: f64,
+    /// Solved by the search but refused by the validator (should be 0).
+    pub validator_rejections: usize,
+    pub wall_time_s: f64,
+    pub timeout_s: f64,
+    pub max_motion_calls: Option<u64>,
+    pub results: Vec<ProblemResult>,
+}
+
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let i = ((v.len() - 1) as f64 * q).round() as usize;
+    v[i]
+}
+
+/// Solves one problem: generate, search, validate.
+pub fn run_one(
+    domain: &Domain,
+    cfg: &EvalConfig,
+    strategy: &StrategySpec,
+    planner: &mut dyn MotionPlanner,
+    index: usize,
+    stop: Option<&AtomicBool>,
+) -> (ProblemResult, Option<SearchOutcome>) {
+    let task = &cfg.tasks[index % cfg.tasks.len()];
+    let seed = cfg.seed.wrapping_mul(1_000_003).wrapping_add(index as u64);
+    let id = ProblemId { task: task.clone(), n_objects: cfg.n_objects, seed };
+    let fail = |e: String| ProblemResult {
+        problem: id.clone(),
+        solved: false,
+        valid: false,
+        stop: None,
+        time_s: 0.0,
+        search_effort: 0,
+        skeletons: 0,
+        motion_calls: 0,
+        plan_steps: 0,
+        error: Some(e),
+        validation_errors: Vec::new(),
+    };
+    let problem = match generate(domain, task, cfg.n_objects, seed) {
+        Ok(p) => p,
+        Err(e) => return (fail(e.to_string()), None),
+    };
+    planner.set_seed(seed ^ 0x5eed);
+    let mut strat = strategy.build(seed ^ 0xabcd);
+    let search = SearchConfig { seed, ..cfg.search.clone() };
+    let mut s = Searcher { domain, problem: &problem, planner, strategy: strat.as_mut(), config: &search, stop };
+    let out = match s.run() {
+        Ok(o) => o,
+        Err(e) => return (fail(e.to_string()), None),
+    };
+    let (valid, verrs) = match &out.plan {
+        Some(plan) => {
+            let r = validate_plan(domain, &problem, plan, search.motion_resolution * cfg.validation_refinement, search.effect_tolerance);
+            (r.valid, r.errors)
+        }
+        None => (false, Vec::new()),
+    };
+    let res = ProblemResult {
+        problem: id,
+        solved: out.solved(),
+        valid,
+        stop: Some(out.stop),
+        time_s: out.stats.time_s,
+        search_effort: out.stats.search_effort(),
+        skeletons: out.stats.skeletons,
+        motion_calls: out.stats.motion_calls,
+        plan_steps: out.plan.as_ref().map_or(0, |p| p.steps.len()),
+        error: None,
+        validation_errors: verrs,
+    };
+    (res, Some(out))
+}
+
+/// Evaluates a strategy on `cfg.problems` problems in parallel (rayon's pool).
+/// `make_planner(i)` builds a planner for one worker; `progress(done, solved)`
+/// is called after each problem.
+pub fn evaluate(
+    domain: &Domain,
+    cfg: &EvalConfig,
+    strategy: &StrategySpec,
+    planner_name: &str,
+    make_planner: &(dyn Fn() -> Result<Box<dyn MotionPlanner>, String> + Sync),
+    progress: &(dyn Fn(usize, usize) + Sync),
+    stop: Option<&AtomicBool>,
+) -> Result<EvalReport, String> {
+    let started = Instant::now();
+    let done = AtomicUsize::new(0);
+    let solved = AtomicUsize::new(0);
+    // One planner per worker thread, created lazily and reused.
+    let pool: Mutex<Vec<Box<dyn MotionPlanner>>> = Mutex::new(Vec::new());
+    let first_error: Mutex<Option<String>> = Mutex::new(None);
+    let results: Vec<ProblemResult> = (0..cfg.problems)
+        .into_par_iter()
+        .filter_map(|i| {
+            let planner = pool.lock().expect("planner pool").pop();
+            let mut planner = match planner {
+                Some(p) => p,
+                None => match make_planner() {
+                    Ok(p) => p,
+                    Err(e) => {
+                        first_error.lock().expect("error slot").get_or_insert(e);
+                        return None;
+                    }
+                },
+            };
+            let (r, _) = run_one(domain, cfg, strategy, planner.as_mut(), i, stop);
+            pool.lock().expect("planner pool").push(planner);
+            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+            let s = solved.fetch_add(usize::from(r.valid), Ordering::Relaxed) + usize::from(r.valid);
+            progress(d, s);
+            Some(r)
+        })
+        .collect();
+    if let Some(e) = first_error.into_inner().expect("error slot") {
+        return Err(e);
+    }
+    let n = results.len().max(1) as f64;
+    let solved = results.iter().filter(|r| r.valid).count();
+    let mut times: Vec<f64> = results.iter().map(|r| r.time_s).collect();
+    Ok(EvalReport {
+        strategy: strategy.label().to_string(),
+        planner: planner_name.to_string(),
+        n_objects: cfg.n_objects,
+        tasks: cfg.tasks.clone(),
+        problems: results.len(),
+        solved,
+        solve_rate: solved as f64 / n,
+        search_effort: results.iter().map(|r| r.search_effort as f64).sum::<f64>() / n,
+        median_time_s: quantile(&mut times, 0.5),
+        p90_time_s: quantile(&mut times, 0.9),
+        mean_motion_calls: results.iter().map(|r| r.motion_calls as f64).sum::<f64>() / n,
+        validator_rejections: results.iter().filter(|r| r.solved && !r.valid).count(),
+        wall_time_s: started.elapsed().as_secs_f64(),
+        timeout_s: cfg.search.timeout.as_secs_f64(),
+        max_motion_calls: cfg.search.max_motion_calls,
+        results,
+    })
+}
