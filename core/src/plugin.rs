@@ -489,10 +489,15 @@ pub fn find_planner_plugin(name: &str, extra_dirs: &[PathBuf]) -> Result<LoadedP
     }) {
         return Err(err);
     }
-    let mut found: Vec<String> = infos
-        .iter()
-        .filter_map(|i| i.meta().filter(|m| is_planner(m)).map(|m| format!("`{}` ({})", m.name, i.path.display())))
-        .collect();
+    let mut found: Vec<String> = Vec::new();
+    let mut names: Vec<&str> = Vec::new();
+    for (i, m) in infos.iter().filter_map(|i| i.meta().filter(|m| is_planner(m)).map(|m| (i, m))) {
+        // Later files of a name are shadowed by the first; list each name once.
+        if !names.contains(&m.name.as_str()) {
+            names.push(&m.name);
+            found.push(format!("`{}` ({})", m.name, i.path.display()));
+        }
+    }
     let broken = infos.iter().filter(|i| i.result.is_err()).count();
     if found.is_empty() {
         found.push("no planner plugins".into());
