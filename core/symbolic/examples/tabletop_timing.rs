@@ -1,5 +1,6 @@
 //! Times the plan generator on the tabletop pick-and-place domain: first plan and
-//! ten plans for 3, 5 and 7 items. A measurement, not a test:
+//! ten plans for 3, 5 and 7 items (3 items have only 3! = 6 plans). Times include
+//! grounding inside `PlanGenerator::new`. A measurement, not a test:
 //! `cargo run -p metatamp-symbolic --example tabletop_timing [--release]`.
 
 use std::time::Instant;
@@ -10,7 +11,14 @@ use metatamp_symbolic::{GeneratorConfig, PlanGenerator, SearchStats, ground};
 fn main() {
     println!(
         "{:>5} {:>6} {:>7} {:>10} {:>12} {:>10} {:>12} {:>12}",
-        "items", "facts", "actions", "ground", "first plan", "steps", "10 plans", "expanded/10"
+        "items",
+        "facts",
+        "actions",
+        "ground",
+        "new+plan 1",
+        "steps",
+        "plans 1..10",
+        "expanded/plans"
     );
     for n in [3, 5, 7] {
         let (domain, problem) = (tabletop_domain(), tabletop_problem(n));

@@ -59,6 +59,10 @@ pub struct GroundTask {
     pre_of_start: Vec<u32>,
     pre_of: Vec<ActionId>,
     free_actions: Vec<ActionId>,
+    /// CSR index keyed by each action's first (smallest) positive precondition: every
+    /// applicable action is found from one fact of the state.
+    first_pre_start: Vec<u32>,
+    first_pre: Vec<ActionId>,
     words: usize,
 }
 
@@ -118,6 +122,37 @@ impl GroundTask {
     /// Actions without positive preconditions.
     pub fn free_actions(&self) -> &[ActionId] {
         &self.free_actions
+    }
+
+    /// Clears `out` and fills it with the actions applicable in `state`, sorted by id.
+    /// Only actions whose first precondition holds are tested, so the cost follows the
+    /// state's facts rather than the number of actions.
+    pub fn applicable_actions(&self, state: &[u64], out: &mut Vec<ActionId>) {
+        out.clear();
+        out.extend(
+            self.free_actions
+                .iter()
+                .copied()
+                .filter(|&a| self.is_applicable(state, a)),
+        );
+        for (w, &bits) in state.iter().enumerate() {
+            let mut bits = bits;
+            while bits != 0 {
+                let f = w * 64 + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                let (s, e) = (
+                    self.first_pre_start[f] as usize,
+                    self.first_pre_start[f + 1] as usize,
+                );
+                out.extend(
+                    self.first_pre[s..e]
+                        .iter()
+                        .copied()
+                        .filter(|&a| self.is_applicable(state, a)),
+                );
+            }
+        }
+        out.sort_unstable();
     }
 
     /// Number of `u64` words in a state bitset.
@@ -859,6 +894,24 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, Symbolic
         }
     }
 
+    let mut first_pre_start = vec![0u32; n_facts + 1];
+    for a in &actions {
+        if let Some(&f) = a.pre_pos.first() {
+            first_pre_start[f as usize + 1] += 1;
+        }
+    }
+    for f in 0..n_facts {
+        first_pre_start[f + 1] += first_pre_start[f];
+    }
+    let mut fill = first_pre_start.clone();
+    let mut first_pre = vec![0; first_pre_start[n_facts] as usize];
+    for (i, a) in actions.iter().enumerate() {
+        if let Some(&f) = a.pre_pos.first() {
+            first_pre[fill[f as usize] as usize] = i as ActionId;
+            fill[f as usize] += 1;
+        }
+    }
+
     let object_names: Vec<String> = problem.objects.iter().map(|(n, _)| n.clone()).collect();
     let fact_atoms: Vec<GroundAtom> = facts
         .keys
@@ -890,6 +943,8 @@ pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, Symbolic
         pre_of_start,
         pre_of,
         free_actions,
+        first_pre_start,
+        first_pre,
         words: n_facts.div_ceil(64).max(1),
     })
 }
@@ -1002,5 +1057,31 @@ mod tests {
         let task = ground(&domain, &problem).unwrap();
         assert_eq!(task.num_actions(), 0);
         assert_eq!(first_unachievable_goal(&task).as_deref(), Some("q()"));
+    }
+
+    #[test]
+    fn applicable_actions_match_a_linear_scan() {
+        let (d, p) = crate::fixtures::gripper(3);
+        for task in [
+            ground(&d, &p).unwrap(),
+            ground(&tabletop_domain(), &tabletop_problem(4)).unwrap(),
+        ] {
+            let mut s = task.initial_state();
+            let mut next = s.clone();
+            let mut fast = Vec::new();
+            // A deterministic walk: take the (k mod n)-th applicable action.
+            for k in 0..40usize {
+                task.applicable_actions(&s, &mut fast);
+                let slow: Vec<ActionId> = (0..task.num_actions() as ActionId)
+                    .filter(|&a| task.is_applicable(&s, a))
+                    .collect();
+                assert_eq!(fast, slow);
+                if slow.is_empty() {
+                    break;
+                }
+                task.apply_into(&s, slow[(k * 7) % slow.len()], &mut next);
+                s.copy_from_slice(&next);
+            }
+        }
     }
 }

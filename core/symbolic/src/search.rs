@@ -299,6 +299,7 @@ fn greedy_best_first(
     open.push(Reverse((h0, seq, root)));
     let mut state = vec![0u64; task.words()];
     let mut child = vec![0u64; task.words()];
+    let mut applicable = Vec::new();
     let reconstruct = |parent: &[u32], via: &[ActionId], mut s: u32| {
         let mut plan = Vec::new();
         while parent[s as usize] != NONE {
@@ -318,10 +319,8 @@ fn greedy_best_first(
         }
         stats.expanded += 1;
         state.copy_from_slice(reg.get(sid));
-        for a in 0..task.num_actions() as ActionId {
-            if !task.is_applicable(&state, a) {
-                continue;
-            }
+        task.applicable_actions(&state, &mut applicable);
+        for &a in &applicable {
             task.apply_into(&state, a, &mut child);
             stats.generated += 1;
             let (cid, new) = reg.insert(&child);
@@ -414,6 +413,7 @@ pub struct PlanEnumerator {
     started: bool,
     state: Vec<u64>,
     child: Vec<u64>,
+    applicable: Vec<ActionId>,
 }
 
 impl PlanEnumerator {
@@ -429,6 +429,7 @@ impl PlanEnumerator {
             started: false,
             state: vec![0; task.words()],
             child: vec![0; task.words()],
+            applicable: Vec::new(),
         }
     }
 
@@ -512,10 +513,9 @@ impl PlanEnumerator {
             }
             stats.expanded += 1;
             expansions += 1;
-            for a in 0..task.num_actions() as ActionId {
-                if !task.is_applicable(&self.state, a) {
-                    continue;
-                }
+            let mut applicable = std::mem::take(&mut self.applicable);
+            task.applicable_actions(&self.state, &mut applicable);
+            for &a in &applicable {
                 task.apply_into(&self.state, a, &mut self.child);
                 stats.generated += 1;
                 let (cid, new) = self.reg.insert(&self.child);
@@ -556,6 +556,8 @@ impl PlanEnumerator {
                     h,
                 );
             }
+            // Hand the buffer back so the next expansion reuses its capacity.
+            self.applicable = applicable;
         }
         Err(EnumerationEnd::Exhausted)
     }
