@@ -37,6 +37,7 @@ use crate::geometry::parry::{
     GeometryError, flatten_convex, from_vector, segment_segment_distance, signed_distance, to_pose,
 };
 use crate::geometry::{Iso3, Shape, Vec3};
+use nalgebra::Matrix3;
 use crate::robot::Robot;
 use crate::scene::{Scene, WorldState};
 
@@ -82,6 +83,10 @@ pub enum Invalidity {
 enum Core {
     /// Points within `radius` of the segment `a→b` (a sphere when `a == b`).
     Swept { a: Vec3, b: Vec3, radius: f64 },
+    /// A box centred on the piece's origin (tables, palm, fingers): parry
+    /// answers the narrow phase, but separating-axis tests on the box's own
+    /// axes reject most pairs first.
+    Box { half: Vec3 },
     /// Anything else: ask parry.
     General,
 }
@@ -97,28 +102,34 @@ struct Collider {
     /// Local bounding box of the piece in its own frame: centre, half extents.
     aabb_center: Vec3,
     aabb_half: Vec3,
+    /// Radius of a sphere about the box centre that contains the piece.
+    bound: f64,
     // Updated per query:
-    world: Iso3,
-    world_p: Pose,
+    /// `local` as a rotation matrix and translation (posing multiplies
+    /// matrices: cheaper than quaternions for the box and segment updates).
+    local_rot: Matrix3<f64>,
+    local_t: Vec3,
+    world_rot: Matrix3<f64>,
+    world_t: Vec3,
     min: Vec3,
     max: Vec3,
+    /// World centre of the bounding sphere.
+    center: Vec3,
     seg: (Vec3, Vec3),
 }
 
 impl Collider {
-    fn place(&mut self, body_pose: &Iso3) {
-        self.world = body_pose * self.local;
-        self.world_p = to_pose(&self.world);
-        let rot = self.world.rotation.to_rotation_matrix();
-        let c = self.world * nalgebra::Point3::from(self.aabb_center);
-        let h = rot.matrix().abs() * self.aabb_half;
-        self.min = c.coords - h;
-        self.max = c.coords + h;
+    fn place(&mut self, body_pose: &Iso3, body_rot: &Matrix3<f64>) {
+        let (rot, t) = (body_rot, &body_pose.translation.vector);
+        self.world_rot = rot * self.local_rot;
+        self.world_t = rot * self.local_t + t;
+        let c = self.world_rot * self.aabb_center + self.world_t;
+        let h = self.world_rot.abs() * self.aabb_half;
+        self.min = c - h;
+        self.max = c + h;
+        self.center = c;
         if let Core::Swept { a, b, .. } = self.core {
-            self.seg = (
-                (self.world * nalgebra::Point3::from(a)).coords,
-                (self.world * nalgebra::Point3::from(b)).coords,
-            );
+            self.seg = (self.world_rot * a + self.world_t, self.world_rot * b + self.world_t);
         }
     }
 }
@@ -136,6 +147,8 @@ struct Body {
     index: usize,
     name: String,
     colliders: Range<usize>,
+    /// World pose at the last posing.
+    pose: Iso3,
     min: Vec3,
     max: Vec3,
 }
@@ -174,8 +187,59 @@ pub struct CollisionChecker {
     posed_q: Vec<f64>,
     posed_valid: bool,
     checks: u64,
+    /// Narrow-phase piece-pair tests run (a cost measure for benchmarks).
+    narrow: std::cell::Cell<u64>,
     /// See [`DEFAULT_CONTACT_TOLERANCE`].
     pub contact_tolerance: f64,
+}
+
+/// Radius of a sphere about `center` containing the piece: exact for hulls
+/// (farthest vertex), the box corner otherwise.
+fn bounding_radius(shape: &dyn parry3d_f64::shape::Shape, center: Vec3, half: Vec3) -> f64 {
+    if let Some(ball) = shape.as_ball() {
+        return ball.radius;
+    }
+    if let Some(c) = shape.as_capsule() {
+        return 0.5 * (from_vector(c.segment.b) - from_vector(c.segment.a)).norm() + c.radius;
+    }
+    if let Some(h) = shape.as_convex_polyhedron() {
+        return h.points().iter().map(|p| (from_vector(*p) - center).norm()).fold(0.0, f64::max);
+    }
+    half.norm()
+}
+
+/// Is `b` certainly apart from the box `a` (separating axis among the box's
+/// own three axes)? `b` is a swept sphere, another box, or any piece by its
+/// bounding sphere.
+#[inline]
+fn box_rejects(a: &Collider, half: &Vec3, b: &Collider) -> bool {
+    let m = &a.world_rot;
+    let t = a.world_t;
+    let to_local = |p: &Vec3| m.tr_mul(&(p - t));
+    match b.core {
+        Core::Swept { radius, .. } => {
+            let (p, q) = (to_local(&b.seg.0), to_local(&b.seg.1));
+            (0..3).any(|k| p[k].min(q[k]) - radius > half[k] || p[k].max(q[k]) + radius < -half[k])
+        }
+        Core::Box { half: hb } => {
+            // B's axes in A's frame.
+            let rel = m.tr_mul(&b.world_rot);
+            let c = to_local(&b.world_t);
+            (0..3).any(|k| {
+                let extent = hb[0] * rel[(k, 0)].abs() + hb[1] * rel[(k, 1)].abs() + hb[2] * rel[(k, 2)].abs();
+                c[k].abs() > half[k] + extent
+            })
+        }
+        Core::General => {
+            let c = to_local(&b.center);
+            let d = Vec3::new(
+                (c.x.abs() - half.x).max(0.0),
+                (c.y.abs() - half.y).max(0.0),
+                (c.z.abs() - half.z).max(0.0),
+            );
+            d.norm() > b.bound
+        }
+    }
 }
 
 /// Adds the convex pieces of `shapes` (each at a pose in the body frame) as
@@ -199,11 +263,14 @@ fn add_colliders(
             Core::Swept { a: Vec3::zeros(), b: Vec3::zeros(), radius: ball.radius }
         } else if let Some(c) = shape.as_capsule() {
             Core::Swept { a: from_vector(c.segment.a), b: from_vector(c.segment.b), radius: c.radius }
+        } else if let Some(b) = shape.as_cuboid() {
+            Core::Box { half: from_vector(b.half_extents) }
         } else {
             Core::General
         };
         let aabb = shape.compute_local_aabb();
         let (mn, mx) = (from_vector(aabb.mins), from_vector(aabb.maxs));
+        let bound = bounding_radius(shape.as_ref(), 0.5 * (mn + mx), 0.5 * (mx - mn));
         colliders.push(Collider {
             body,
             local,
@@ -211,10 +278,14 @@ fn add_colliders(
             core,
             aabb_center: 0.5 * (mn + mx),
             aabb_half: 0.5 * (mx - mn),
-            world: Iso3::identity(),
-            world_p: Pose::IDENTITY,
+            bound,
+            local_rot: *local.rotation.to_rotation_matrix().matrix(),
+            local_t: local.translation.vector,
+            world_rot: Matrix3::identity(),
+            world_t: Vec3::zeros(),
             min: Vec3::zeros(),
             max: Vec3::zeros(),
+            center: Vec3::zeros(),
             seg: (Vec3::zeros(), Vec3::zeros()),
         });
     }
@@ -237,7 +308,15 @@ impl CollisionChecker {
                              shapes: &[(Iso3, Shape)]|
          -> Result<(), GeometryError> {
             let range = add_colliders(colliders, bodies.len(), shapes, &mut scratch)?;
-            bodies.push(Body { kind, index, name, colliders: range, min: Vec3::zeros(), max: Vec3::zeros() });
+            bodies.push(Body {
+                kind,
+                index,
+                name,
+                colliders: range,
+                pose: Iso3::identity(),
+                min: Vec3::zeros(),
+                max: Vec3::zeros(),
+            });
             Ok(())
         };
         for (i, link) in robot.links().iter().enumerate() {
@@ -251,13 +330,6 @@ impl CollisionChecker {
         for (i, o) in scene.objects.iter().enumerate() {
             let shape = o.kind.shape();
             push_body(&mut colliders, &mut bodies, BodyKind::Object, i, o.name.clone(), &[(Iso3::identity(), shape)])?;
-        }
-        // Tables never move: pose them now.
-        for t in n_links..first_object {
-            let pose = scene.tables[t - n_links].pose;
-            for c in bodies[t].colliders.clone() {
-                colliders[c].place(&pose);
-            }
         }
 
         let excluded = robot.adjacent_pairs();
@@ -297,10 +369,12 @@ impl CollisionChecker {
             posed_q: vec![f64::NAN; home.len()],
             posed_valid: false,
             checks: 0,
+            narrow: std::cell::Cell::new(0),
             contact_tolerance: DEFAULT_CONTACT_TOLERANCE,
         };
-        for b in n_links..first_object {
-            checker.update_body_aabb(b);
+        // Tables never move: pose them now.
+        for (i, t) in scene.tables.iter().enumerate() {
+            checker.place_body(n_links + i, &t.pose);
         }
         let initial = scene.initial_state();
         checker.set_state(&initial);
@@ -317,8 +391,15 @@ impl CollisionChecker {
         self.checks
     }
 
+    /// Narrow-phase tests (piece pairs whose boxes overlapped) run by
+    /// validity checks since creation or the last reset.
+    pub fn narrow_phase_tests(&self) -> u64 {
+        self.narrow.get()
+    }
+
     pub fn reset_checks(&mut self) {
         self.checks = 0;
+        self.narrow.set(0);
     }
 
     /// Poses the objects and records the held object (its pose is taken
@@ -330,17 +411,19 @@ impl CollisionChecker {
             let b = self.first_object + i;
             self.place_body(b, pose);
         }
-        if let Some(h) = &state.held {
-            if h.object < self.bodies.len() - self.first_object {
-                self.held = Some((self.first_object + h.object, self.tool_in_ee * h.grasp));
-            }
+        if let Some(h) = &state.held
+            && h.object < self.bodies.len() - self.first_object
+        {
+            self.held = Some((self.first_object + h.object, self.tool_in_ee * h.grasp));
         }
         self.posed_valid = false;
     }
 
     fn place_body(&mut self, b: usize, pose: &Iso3) {
+        let rot = *pose.rotation.to_rotation_matrix().matrix();
+        self.bodies[b].pose = *pose;
         for c in self.bodies[b].colliders.clone() {
-            self.colliders[c].place(pose);
+            self.colliders[c].place(pose, &rot);
         }
         self.update_body_aabb(b);
     }
@@ -458,6 +541,13 @@ impl CollisionChecker {
         (0..self.bodies.len()).map(|b| self.body_id(b))
     }
 
+    /// parry pose of a piece at its body's current pose (only the narrow
+    /// phase needs it, so it is not kept up to date while posing).
+    #[inline]
+    fn pose_of(&self, c: &Collider) -> Pose {
+        to_pose(&(self.bodies[c.body].pose * c.local))
+    }
+
     /// Signed distance between two pieces at their current poses.
     fn collider_distance(&self, i: usize, j: usize) -> f64 {
         let (a, b) = (&self.colliders[i], &self.colliders[j]);
@@ -467,7 +557,7 @@ impl CollisionChecker {
             }
             // Invariant: every piece is a support map (checked in `new`), and
             // parry answers contact and distance for every support-map pair.
-            _ => signed_distance(&a.world_p, a.shape.as_ref(), &b.world_p, b.shape.as_ref()).unwrap_or(0.0),
+            _ => signed_distance(&self.pose_of(a), a.shape.as_ref(), &self.pose_of(b), b.shape.as_ref()).unwrap_or(0.0),
         }
     }
 
@@ -478,13 +568,22 @@ impl CollisionChecker {
         if !overlap(&a.min, &a.max, &b.min, &b.max) {
             return false;
         }
+        if (a.center - b.center).norm() > a.bound + b.bound {
+            return false;
+        }
+        match (a.core, b.core) {
+            (Core::Box { half }, _) if box_rejects(a, &half, b) => return false,
+            (_, Core::Box { half }) if box_rejects(b, &half, a) => return false,
+            _ => {}
+        }
+        self.narrow.set(self.narrow.get() + 1);
         match (a.core, b.core) {
             (Core::Swept { radius: ra, .. }, Core::Swept { radius: rb, .. }) => {
                 let r = ra + rb - tolerance;
                 segment_segment_distance(&a.seg.0, &a.seg.1, &b.seg.0, &b.seg.1) < r
             }
             _ => {
-                let hit = parry3d_f64::query::intersection_test(&a.world_p, a.shape.as_ref(), &b.world_p, b.shape.as_ref())
+                let hit = parry3d_f64::query::intersection_test(&self.pose_of(a), a.shape.as_ref(), &self.pose_of(b), b.shape.as_ref())
                     .map(|r| r.intersecting)
                     .unwrap_or(true); // invariant as in `collider_distance`; conservative
                 if !hit || tolerance <= 0.0 {

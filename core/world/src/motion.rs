@@ -172,7 +172,7 @@ pub fn validate_path(checker: &mut CollisionChecker, path: &Path, resolution: f6
     if path.is_empty() {
         return Err(PathViolation::Empty);
     }
-    if path.dim != dof || path.data.len() % dof != 0 {
+    if path.dim != dof || !path.data.len().is_multiple_of(dof) {
         return Err(PathViolation::WrongDimension { expected: dof, got: path.dim });
     }
     for (index, q) in path.states().enumerate() {

@@ -539,10 +539,10 @@ impl WorldState {
                 scene.objects.len()
             ));
         }
-        if let Some(h) = &self.held {
-            if h.object >= scene.objects.len() {
-                return bad(format!("held object index {} out of range ({} objects)", h.object, scene.objects.len()));
-            }
+        if let Some(h) = &self.held
+            && h.object >= scene.objects.len()
+        {
+            return bad(format!("held object index {} out of range ({} objects)", h.object, scene.objects.len()));
         }
         Ok(())
     }
