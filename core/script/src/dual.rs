@@ -653,6 +653,8 @@ impl CustomType for DVec3 {
                 Ok::<_, Box<EvalAltResult>>(DVec3::new(c("x", &x)?, c("y", &y)?, c("z", &z)?))
             },
         );
+        // The common all-dual case without the Dynamic fallback lookup.
+        b.with_fn("vec3", DVec3::new);
         b.with_fn("vec3", |ctx: NativeCallContext, a: Array| {
             vec_arg(&ctx, "vec3", "argument", &Dynamic::from_array(a))
         });
