@@ -30,7 +30,10 @@ fn bundled_iiwa_loads() {
     assert!(robot.within_limits(&robot.home()));
     // Zero configuration: the arm stands straight up; flange at 1.306 m, tool 0.09 m above it.
     let tool = robot.ee_pose(&[0.0; 7]);
-    assert!((tool.translation.vector - Vec3::new(0.0, 0.0, 1.306 + 0.09)).norm() < 1e-9, "{tool}");
+    assert!(
+        (tool.translation.vector - Vec3::new(0.0, 0.0, 1.306 + 0.09)).norm() < 1e-9,
+        "{tool}"
+    );
     let mut poses = vec![Iso3::identity(); robot.links().len()];
     robot.link_poses(&[0.0; 7], &mut poses);
     assert!((poses[8].translation.vector - Vec3::new(0.0, 0.0, 1.306)).norm() < 1e-9);
@@ -64,21 +67,38 @@ fn fk_matches_pybullet() {
     assert_eq!(configs.len(), 50);
     let (mut worst_p, mut worst_r) = (0.0f64, 0.0f64);
     for config in configs {
-        let q: Vec<f64> = config["q"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let q: Vec<f64> = config["q"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
         robot.link_poses(&q, &mut poses);
         for k in 1..=7 {
             let name = format!("lbr_iiwa_link_{k}");
             let reference = &config["links"][&name];
-            let p: Vec<f64> = reference["position"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-            let r: Vec<f64> =
-                reference["quaternion_xyzw"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-            let expected_r = UnitQuaternion::from_quaternion(Quaternion::new(r[3], r[0], r[1], r[2]));
+            let p: Vec<f64> = reference["position"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            let r: Vec<f64> = reference["quaternion_xyzw"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            let expected_r =
+                UnitQuaternion::from_quaternion(Quaternion::new(r[3], r[0], r[1], r[2]));
             let ours = &poses[robot.link_index(&name).unwrap()];
             worst_p = worst_p.max((ours.translation.vector - Vec3::new(p[0], p[1], p[2])).norm());
             worst_r = worst_r.max(ours.rotation.angle_to(&expected_r));
         }
     }
-    println!("FK vs pybullet: worst position error {worst_p:.2e} m, worst rotation error {worst_r:.2e} rad");
+    println!(
+        "FK vs pybullet: worst position error {worst_p:.2e} m, worst rotation error {worst_r:.2e} rad"
+    );
     assert!(worst_p < 1e-7, "position error {worst_p}");
     assert!(worst_r < 1e-6, "rotation error {worst_r}");
 }
@@ -88,7 +108,10 @@ fn fk_matches_pybullet() {
 fn jacobian_matches_finite_differences() {
     let mut robot = Robot::iiwa14();
     // A base pose off the origin, so the world-frame convention is exercised.
-    robot.set_base_pose(Iso3::new(Vec3::new(0.3, -0.2, 0.7), Vec3::new(0.1, -0.3, 0.5)));
+    robot.set_base_pose(Iso3::new(
+        Vec3::new(0.3, -0.2, 0.7),
+        Vec3::new(0.1, -0.3, 0.5),
+    ));
     let mut rng = SeededRng::seed_from_u64(11);
     let mut jac = Matrix6xX::zeros(0);
     let h = 1e-6;
@@ -103,14 +126,23 @@ fn jacobian_matches_finite_differences() {
             let linear = (a.translation.vector - b.translation.vector) / (2.0 * h);
             let angular = (a.rotation * b.rotation.inverse()).scaled_axis() / (2.0 * h);
             let column = jac.column(k);
-            assert!((column.fixed_rows::<3>(0) - linear).norm() < 1e-6, "linear column {k}");
-            assert!((column.fixed_rows::<3>(3) - angular).norm() < 1e-6, "angular column {k}");
+            assert!(
+                (column.fixed_rows::<3>(0) - linear).norm() < 1e-6,
+                "linear column {k}"
+            );
+            assert!(
+                (column.fixed_rows::<3>(3) - angular).norm() < 1e-6,
+                "angular column {k}"
+            );
         }
     }
 }
 
 fn pose_error(a: &Iso3, b: &Iso3) -> (f64, f64) {
-    ((a.translation.vector - b.translation.vector).norm(), a.rotation.angle_to(&b.rotation))
+    (
+        (a.translation.vector - b.translation.vector).norm(),
+        a.rotation.angle_to(&b.rotation),
+    )
 }
 
 /// FK of random in-limit configurations → IK → FK matches the target; at
@@ -128,12 +160,17 @@ fn ik_round_trips() {
         let q = random_q(&robot, &mut rng);
         let target = robot.ee_pose(&q);
         let start = std::time::Instant::now();
-        let solution = solver.solve(&robot, &target, &opts, None, &mut rng).map(<[f64]>::to_vec);
+        let solution = solver
+            .solve(&robot, &target, &opts, None, &mut rng)
+            .map(<[f64]>::to_vec);
         times.push(start.elapsed().as_secs_f64() * 1e6);
         if let Some(solution) = solution {
             assert!(robot.within_limits(&solution));
             let (dp, dr) = pose_error(&robot.ee_pose(&solution), &target);
-            assert!(dp <= opts.position_tolerance && dr <= opts.orientation_tolerance, "{dp} {dr}");
+            assert!(
+                dp <= opts.position_tolerance && dr <= opts.orientation_tolerance,
+                "{dp} {dr}"
+            );
             successes += 1;
         }
     }
@@ -162,8 +199,19 @@ fn ik_is_deterministic_and_uses_the_seed() {
     assert_eq!(a, b);
     // Seeded with a nearby configuration, IK stays near it (no restart needed).
     let near: Vec<f64> = q.iter().map(|v| v + 0.02).collect();
-    let c = robot.ik(&target, &opts, Some(&near), &mut SeededRng::seed_from_u64(1)).unwrap();
-    let distance: f64 = c.iter().zip(&q).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let c = robot
+        .ik(
+            &target,
+            &opts,
+            Some(&near),
+            &mut SeededRng::seed_from_u64(1),
+        )
+        .unwrap();
+    let distance: f64 = c
+        .iter()
+        .zip(&q)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
     assert!(distance < 0.05, "seeded IK moved {distance} rad away");
 }
 
@@ -171,8 +219,15 @@ fn ik_is_deterministic_and_uses_the_seed() {
 fn ik_fails_cleanly_on_unreachable_targets() {
     let robot = Robot::iiwa14();
     let target = Iso3::translation(3.0, 0.0, 0.5);
-    let opts = IkOptions { max_restarts: 3, ..IkOptions::default() };
-    assert!(robot.ik(&target, &opts, None, &mut SeededRng::seed_from_u64(0)).is_none());
+    let opts = IkOptions {
+        max_restarts: 3,
+        ..IkOptions::default()
+    };
+    assert!(
+        robot
+            .ik(&target, &opts, None, &mut SeededRng::seed_from_u64(0))
+            .is_none()
+    );
 }
 
 #[test]
@@ -203,16 +258,28 @@ fn tool_frame_convention() {
     let tool = robot.ee_pose(&q);
     let approach = tool.rotation * Vec3::z();
     // 1e-9, not 1e-15: the URDF writes π/2 with 12 digits, as pybullet does.
-    assert!((approach - Vec3::new(0.0, 0.0, -1.0)).norm() < 1e-9, "approach {approach}");
+    assert!(
+        (approach - Vec3::new(0.0, 0.0, -1.0)).norm() < 1e-9,
+        "approach {approach}"
+    );
     let p = tool.translation.vector;
-    assert!((p.x - 0.547).abs() < 1e-3 && p.y.abs() < 1e-9 && (p.z - 0.311).abs() < 1e-3, "{p}");
+    assert!(
+        (p.x - 0.547).abs() < 1e-3 && p.y.abs() < 1e-9 && (p.z - 0.311).abs() < 1e-3,
+        "{p}"
+    );
     let mut poses = vec![Iso3::identity(); robot.links().len()];
     robot.link_poses(&q, &mut poses);
     let in_tool = |name: &str| tool.inverse() * poses[robot.link_index(name).unwrap()];
     let left = in_tool("gripper_finger_left").translation.vector;
     let right = in_tool("gripper_finger_right").translation.vector;
-    assert!((left - Vec3::new(0.0, 0.0375, -0.06)).norm() < 1e-9, "{left}");
-    assert!((right - Vec3::new(0.0, -0.0375, -0.06)).norm() < 1e-9, "{right}");
+    assert!(
+        (left - Vec3::new(0.0, 0.0375, -0.06)).norm() < 1e-9,
+        "{left}"
+    );
+    assert!(
+        (right - Vec3::new(0.0, -0.0375, -0.06)).norm() < 1e-9,
+        "{right}"
+    );
 }
 
 /// Self-collision exclusions for the iiwa: exactly the parent/child and
@@ -224,7 +291,10 @@ fn iiwa_adjacent_pairs_and_home_is_free() {
     let pairs = robot.adjacent_pairs();
     let bodies: Vec<usize> = robot.link_bodies().collect();
     for &(i, j) in &pairs {
-        assert!(i < j && bodies[j] - bodies[i] <= 1, "pair {i},{j} excluded only for touching at home");
+        assert!(
+            i < j && bodies[j] - bodies[i] <= 1,
+            "pair {i},{j} excluded only for touching at home"
+        );
     }
     let idx = |n: &str| robot.link_index(n).unwrap();
     assert!(pairs.contains(&(idx("lbr_iiwa_link_0"), idx("lbr_iiwa_link_1"))));
@@ -251,7 +321,12 @@ fn iiwa_adjacent_pairs_and_home_is_free() {
                         sj,
                     )
                     .unwrap();
-                    assert!(d > 0.0, "{} and {} touch at home", links[i].name, links[j].name);
+                    assert!(
+                        d > 0.0,
+                        "{} and {} touch at home",
+                        links[i].name,
+                        links[j].name
+                    );
                 }
             }
         }
@@ -263,11 +338,18 @@ fn capsule_convention_and_link_geometry() {
     use metatamp_world::geometry::Shape;
     let robot = Robot::iiwa14();
     let link2 = &robot.links()[robot.link_index("lbr_iiwa_link_2").unwrap()];
-    assert!(matches!(link2.collision[0].1, Shape::Capsule { radius, half_length }
-        if (radius - 0.075).abs() < 1e-12 && (half_length - 0.10225).abs() < 1e-12));
+    assert!(
+        matches!(link2.collision[0].1, Shape::Capsule { radius, half_length }
+        if (radius - 0.075).abs() < 1e-12 && (half_length - 0.10225).abs() < 1e-12)
+    );
     let base = &robot.links()[0];
     assert!(matches!(base.collision[0].1, Shape::Cylinder { .. }));
     let palm = &robot.links()[robot.link_index("gripper_palm").unwrap()];
     assert!(matches!(palm.collision[0].1, Shape::Box { .. }));
-    assert!(robot.links().iter().all(|l| !l.visual.is_empty() && !l.collision.is_empty()));
+    assert!(
+        robot
+            .links()
+            .iter()
+            .all(|l| !l.visual.is_empty() && !l.collision.is_empty())
+    );
 }

@@ -18,7 +18,12 @@ fn robot_timings() {
     let mut rng = SeededRng::seed_from_u64(7);
     let configs: Vec<Vec<f64>> = (0..2000)
         .map(|_| {
-            robot.lower_limits().iter().zip(robot.upper_limits()).map(|(&l, &h)| rng.random_range(l..=h)).collect()
+            robot
+                .lower_limits()
+                .iter()
+                .zip(robot.upper_limits())
+                .map(|(&l, &h)| rng.random_range(l..=h))
+                .collect()
         })
         .collect();
 
@@ -58,7 +63,9 @@ fn robot_timings() {
     for q in &configs {
         let target = robot.ee_pose(q);
         let start = Instant::now();
-        let solved = solver.solve(&robot, &target, &opts, None, &mut rng).is_some();
+        let solved = solver
+            .solve(&robot, &target, &opts, None, &mut rng)
+            .is_some();
         times.push(start.elapsed().as_secs_f64() * 1e6);
         ok += solved as usize;
         attempts += solver.stats().attempts;
@@ -66,7 +73,10 @@ fn robot_timings() {
     }
     times.sort_by(f64::total_cmp);
     let n = configs.len();
-    println!("link_poses ({} links): {fk_all:.0} ns   ee_pose: {fk_ee:.0} ns   jacobian: {jac_ns:.0} ns", poses.len());
+    println!(
+        "link_poses ({} links): {fk_all:.0} ns   ee_pose: {fk_ee:.0} ns   jacobian: {jac_ns:.0} ns",
+        poses.len()
+    );
     println!(
         "IK ({n} FK-generated targets, no seed): success {:.2}%, median {:.1} us, mean {:.1} us, p90 {:.1} us, \
          p99 {:.1} us; {:.2} attempts and {:.1} iterations per solve",

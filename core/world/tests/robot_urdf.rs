@@ -20,8 +20,18 @@ fn cube_stl() -> String {
     };
     // Two triangles per face, as corner indices.
     let faces = [
-        [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-        [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
     ];
     let mut s = String::from("solid cube\n");
     for f in faces {
@@ -91,25 +101,39 @@ fn mesh_urdf_loads_with_hulls_and_fk_works() {
     assert_eq!(robot.velocity_limits()[1], 0.5);
 
     let base = &robot.links()[0];
-    let Shape::ConvexHull { points } = &base.collision[0].1 else { panic!("base collision is {:?}", base.collision[0].1) };
+    let Shape::ConvexHull { points } = &base.collision[0].1 else {
+        panic!("base collision is {:?}", base.collision[0].1)
+    };
     let max = points.iter().fold(Vec3::zeros(), |m, p| m.sup(&p.coords));
-    assert!((max - Vec3::new(0.05, 0.1, 0.15)).norm() < 1e-6, "scale not applied: {max}");
-    let Shape::TriMesh { vertices, indices } = &base.visual[0].1 else { panic!("base visual is not a TriMesh") };
+    assert!(
+        (max - Vec3::new(0.05, 0.1, 0.15)).norm() < 1e-6,
+        "scale not applied: {max}"
+    );
+    let Shape::TriMesh { vertices, indices } = &base.visual[0].1 else {
+        panic!("base visual is not a TriMesh")
+    };
     assert_eq!(indices.len(), 12);
     assert_eq!(vertices.len(), 8);
 
     let arm = &robot.links()[1];
-    let Shape::ConvexHull { points } = &arm.collision[0].1 else { panic!("arm collision is not a hull") };
+    let Shape::ConvexHull { points } = &arm.collision[0].1 else {
+        panic!("arm collision is not a hull")
+    };
     assert_eq!(points.len(), 4);
     assert!(matches!(&arm.visual[0].1, Shape::TriMesh { indices, .. } if indices.len() == 4));
     assert!((arm.collision[0].0.translation.vector - Vec3::new(0.25, 0.0, 0.0)).norm() < 1e-12);
-    assert!(matches!(robot.links()[2].collision[0].1, Shape::Capsule { radius, half_length }
-        if radius == 0.02 && half_length == 0.05));
+    assert!(
+        matches!(robot.links()[2].collision[0].1, Shape::Capsule { radius, half_length }
+        if radius == 0.02 && half_length == 0.05)
+    );
 
     // FK: turn a quarter to +Y, slide out 0.1 (the axis is normalised).
     let q = [std::f64::consts::FRAC_PI_2, 0.1];
     let tool = robot.ee_pose(&q);
-    assert!((tool.translation.vector - Vec3::new(0.0, 0.65, 0.5)).norm() < 1e-12, "{tool}");
+    assert!(
+        (tool.translation.vector - Vec3::new(0.0, 0.65, 0.5)).norm() < 1e-12,
+        "{tool}"
+    );
     let mut poses = vec![Iso3::identity(); robot.links().len()];
     robot.link_poses(&q, &mut poses);
     assert!((poses[2].translation.vector - Vec3::new(0.0, 0.6, 0.5)).norm() < 1e-12);
@@ -123,8 +147,10 @@ fn mesh_urdf_loads_with_hulls_and_fk_works() {
         let (mut a, mut b) = (q, q);
         a[k] += h;
         b[k] -= h;
-        let lin = (robot.ee_pose(&a).translation.vector - robot.ee_pose(&b).translation.vector) / (2.0 * h);
-        let ang = (robot.ee_pose(&a).rotation * robot.ee_pose(&b).rotation.inverse()).scaled_axis() / (2.0 * h);
+        let lin = (robot.ee_pose(&a).translation.vector - robot.ee_pose(&b).translation.vector)
+            / (2.0 * h);
+        let ang = (robot.ee_pose(&a).rotation * robot.ee_pose(&b).rotation.inverse()).scaled_axis()
+            / (2.0 * h);
         assert!((jac.fixed_view::<3, 1>(0, k) - lin).norm() < 1e-7);
         assert!((jac.fixed_view::<3, 1>(3, k) - ang).norm() < 1e-7);
     }
@@ -150,11 +176,16 @@ fn binary_stl_and_explicit_end_link() {
     let mut file = std::fs::File::create(dir.path().join("meshes/cube.stl")).unwrap();
     stl_io::write_stl(&mut file, [triangle].iter()).unwrap();
     drop(file);
-    let options = UrdfOptions { end_link: Some("arm".to_string()) };
+    let options = UrdfOptions {
+        end_link: Some("arm".to_string()),
+        ..UrdfOptions::default()
+    };
     let robot = urdf::load_file(&path, &options).unwrap();
     assert_eq!(robot.dof(), 1);
     assert_eq!(robot.links().len(), 2);
-    assert!(matches!(&robot.links()[0].collision[0].1, Shape::ConvexHull { points } if points.len() == 3));
+    assert!(
+        matches!(&robot.links()[0].collision[0].1, Shape::ConvexHull { points } if points.len() == 3)
+    );
 }
 
 fn error_of(xml: &str, dir: &Path) -> String {
@@ -171,9 +202,15 @@ fn broken_urdf_names_the_file() {
     std::fs::write(&path, "<robot name=\"x\"><link name=\"a\"></robot>").unwrap();
     let err = Robot::from_urdf_file(&path).unwrap_err();
     assert!(matches!(err, RobotError::Parse { .. }), "{err:?}");
-    assert!(err.to_string().contains(&path.display().to_string()), "{err}");
+    assert!(
+        err.to_string().contains(&path.display().to_string()),
+        "{err}"
+    );
     let missing = Robot::from_urdf_file(&dir.path().join("nope.urdf")).unwrap_err();
-    assert!(matches!(missing, RobotError::Io { .. }) && missing.to_string().contains("nope.urdf"), "{missing}");
+    assert!(
+        matches!(missing, RobotError::Io { .. }) && missing.to_string().contains("nope.urdf"),
+        "{missing}"
+    );
     assert!(error_of("not xml at all", dir.path()).starts_with("test.urdf: "));
 }
 
@@ -187,32 +224,57 @@ fn missing_mesh_names_file_link_and_path() {
     assert!(matches!(err, RobotError::Mesh { .. }), "{err:?}");
     assert!(message.contains("meshy.urdf"), "{message}");
     assert!(message.contains("link `base`"), "{message}");
-    assert!(message.contains(&dir.path().join("meshes/cube.stl").display().to_string()), "{message}");
+    assert!(
+        message.contains(&dir.path().join("meshes/cube.stl").display().to_string()),
+        "{message}"
+    );
 
     // An unresolvable package:// path lists where it looked.
     std::fs::remove_file(dir.path().join("meshes/tetra.obj")).unwrap();
     let xml = MESHY_URDF.replace("meshes/cube.stl", "meshes/tetra.obj");
     let message = error_of(&xml, dir.path());
-    assert!(message.contains("link `base`") && message.contains("tetra.obj"), "{message}");
+    assert!(
+        message.contains("link `base`") && message.contains("tetra.obj"),
+        "{message}"
+    );
     let xml = MESHY_URDF.replace("meshes/cube.stl", "package://meshy/meshes/none.stl");
     let message = error_of(&xml, dir.path());
-    assert!(message.contains("package://meshy/meshes/none.stl") && message.contains("link `base`"), "{message}");
+    assert!(
+        message.contains("package://meshy/meshes/none.stl") && message.contains("link `base`"),
+        "{message}"
+    );
 }
 
 #[test]
 fn bad_mesh_files_are_errors() {
     let dir = tempfile::tempdir().unwrap();
     write_meshy(dir.path());
-    std::fs::write(dir.path().join("meshes/cube.stl"), "solid x\nfacet normal oops\n").unwrap();
+    std::fs::write(
+        dir.path().join("meshes/cube.stl"),
+        "solid x\nfacet normal oops\n",
+    )
+    .unwrap();
     let message = error_of(MESHY_URDF, dir.path());
-    assert!(message.contains("STL") && message.contains("cube.stl"), "{message}");
+    assert!(
+        message.contains("STL") && message.contains("cube.stl"),
+        "{message}"
+    );
     std::fs::write(dir.path().join("meshes/thing.dae"), "<COLLADA/>").unwrap();
-    let message = error_of(&MESHY_URDF.replace("meshes/cube.stl", "meshes/thing.dae"), dir.path());
+    let message = error_of(
+        &MESHY_URDF.replace("meshes/cube.stl", "meshes/thing.dae"),
+        dir.path(),
+    );
     assert!(message.contains("unsupported format"), "{message}");
     std::fs::write(dir.path().join("meshes/empty.obj"), "# nothing\n").unwrap();
-    let message = error_of(&MESHY_URDF.replace("meshes/cube.stl", "meshes/empty.obj"), dir.path());
+    let message = error_of(
+        &MESHY_URDF.replace("meshes/cube.stl", "meshes/empty.obj"),
+        dir.path(),
+    );
     assert!(message.contains("no triangles"), "{message}");
-    let message = error_of(&MESHY_URDF.replace("scale=\"0.1 0.2 0.3\"", "scale=\"0 1 1\""), dir.path());
+    let message = error_of(
+        &MESHY_URDF.replace("scale=\"0.1 0.2 0.3\"", "scale=\"0 1 1\""),
+        dir.path(),
+    );
     assert!(message.contains("scale"), "{message}");
 }
 
@@ -224,7 +286,10 @@ const TWO_LINKS: &str = r#"<robot name="r">
 </robot>"#;
 
 fn two_links(joint_type: &str, axis: &str, radius: &str) -> String {
-    TWO_LINKS.replace("JOINT_TYPE", joint_type).replace("AXIS", axis).replace("RADIUS", radius)
+    TWO_LINKS
+        .replace("JOINT_TYPE", joint_type)
+        .replace("AXIS", axis)
+        .replace("RADIUS", radius)
 }
 
 #[test]
@@ -232,16 +297,26 @@ fn invalid_structures_are_clear_errors() {
     let dir = Path::new(".");
     assert!(Robot::from_urdf_str(&two_links("revolute", "0 0 1", "0.1"), dir, "t").is_ok());
     let m = error_of(&two_links("floating", "0 0 1", "0.1"), dir);
-    assert!(m.contains("joint `j`") && m.contains("floating") && m.contains("not supported"), "{m}");
+    assert!(
+        m.contains("joint `j`") && m.contains("floating") && m.contains("not supported"),
+        "{m}"
+    );
     let m = error_of(&two_links("planar", "0 0 1", "0.1"), dir);
     assert!(m.contains("planar"), "{m}");
     let m = error_of(&two_links("revolute", "0 0 0", "0.1"), dir);
     assert!(m.contains("joint `j`") && m.contains("axis"), "{m}");
     let m = error_of(&two_links("revolute", "0 0 1", "-0.1"), dir);
     assert!(m.contains("link `b`") && m.contains("radius"), "{m}");
-    let m = error_of(&two_links("revolute", "0 0 1", "0.1").replace("<child link=\"b\"/>", "<child link=\"zz\"/>"), dir);
+    let m = error_of(
+        &two_links("revolute", "0 0 1", "0.1")
+            .replace("<child link=\"b\"/>", "<child link=\"zz\"/>"),
+        dir,
+    );
     assert!(m.contains("`zz`"), "{m}");
-    let m = error_of(&two_links("revolute", "0 0 1", "0.1").replace("lower=\"-1\"", "lower=\"2\""), dir);
+    let m = error_of(
+        &two_links("revolute", "0 0 1", "0.1").replace("lower=\"-1\"", "lower=\"2\""),
+        dir,
+    );
     assert!(m.contains("limits"), "{m}");
     // Two roots.
     let m = error_of(
@@ -253,10 +328,16 @@ fn invalid_structures_are_clear_errors() {
         &two_links("revolute", "0 0 1", "0.1"),
         dir,
         "t",
-        &UrdfOptions { end_link: Some("nope".into()) },
+        &UrdfOptions {
+            end_link: Some("nope".into()),
+            ..UrdfOptions::default()
+        },
     )
     .unwrap_err();
-    assert!(matches!(err, RobotError::UnknownEndLink { .. }) && err.to_string().contains("nope"), "{err}");
+    assert!(
+        matches!(err, RobotError::UnknownEndLink { .. }) && err.to_string().contains("nope"),
+        "{err}"
+    );
 }
 
 /// Truncated or mangled versions of the bundled URDF give errors, not panics.
@@ -274,9 +355,17 @@ fn mangled_urdf_never_panics() {
         }
     }
     assert!(errors > 50);
-    for (from, to) in [("0.2025", "abc"), ("revolute", "spherical"), ("0.075", "nan"), ("lbr_iiwa_link_3\"/>", "x\"/>")] {
+    for (from, to) in [
+        ("0.2025", "abc"),
+        ("revolute", "spherical"),
+        ("0.075", "nan"),
+        ("lbr_iiwa_link_3\"/>", "x\"/>"),
+    ] {
         let mangled = xml.replacen(from, to, 1);
-        assert!(Robot::from_urdf_str(&mangled, dir, "m.urdf").is_err(), "{from} -> {to} accepted");
+        assert!(
+            Robot::from_urdf_str(&mangled, dir, "m.urdf").is_err(),
+            "{from} -> {to} accepted"
+        );
     }
 }
 
@@ -300,4 +389,37 @@ fn adjacency_rule_touching_at_home() {
     assert_eq!(robot.home(), vec![0.0; 3]);
     // a–b, b–c, c–d: one joint apart; a–c: overlapping at home; a–d, b–d: checked.
     assert_eq!(robot.adjacent_pairs(), vec![(0, 1), (0, 2), (1, 2), (2, 3)]);
+}
+
+/// An OBJ with two objects: one hull by default, a compound of two hulls with
+/// `MeshCollision::HullPerObject`.
+#[test]
+fn hull_per_object_option() {
+    use metatamp_world::robot::urdf::MeshCollision;
+    let dir = tempfile::tempdir().unwrap();
+    let obj = "o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n\
+               o b\nv 5 0 0\nv 6 0 0\nv 5 1 0\nf 5 6 7\n";
+    std::fs::write(dir.path().join("two.obj"), obj).unwrap();
+    let xml = r#"<robot name="r">
+      <link name="a"><collision><geometry><mesh filename="two.obj"/></geometry></collision></link>
+      <joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>
+        <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+      <link name="b"/>
+    </robot>"#;
+    let one = Robot::from_urdf_str(xml, dir.path(), "r").unwrap();
+    assert!(
+        matches!(&one.links()[0].collision[0].1, Shape::ConvexHull { points } if points.len() == 7)
+    );
+    let options = UrdfOptions {
+        mesh_collision: MeshCollision::HullPerObject,
+        ..UrdfOptions::default()
+    };
+    let split = urdf::load_str(xml, dir.path(), "r", &options).unwrap();
+    let Shape::Compound { parts } = &split.links()[0].collision[0].1 else {
+        panic!("not a compound")
+    };
+    assert_eq!(parts.len(), 2);
+    assert!(
+        matches!(&parts[1].1, Shape::ConvexHull { points } if points.len() == 3 && points[0].x == 5.0)
+    );
 }

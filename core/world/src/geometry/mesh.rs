@@ -27,6 +27,10 @@ use super::{Pt3, Vec3};
 pub struct TriangleMesh {
     pub vertices: Vec<Pt3>,
     pub indices: Vec<[u32; 3]>,
+    /// Vertex ranges of the file's objects (OBJ `o`/`g` groups, in file
+    /// order; one range for STL). Lets a caller build one convex piece per
+    /// object when the author decomposed the mesh.
+    pub objects: Vec<std::ops::Range<usize>>,
 }
 
 /// Why a mesh file could not be read.
@@ -115,7 +119,12 @@ pub fn read_stl(path: &Path) -> Result<TriangleMesh, MeshError> {
         }
         indices.push(tri);
     }
-    Ok(TriangleMesh { vertices, indices })
+    let objects = std::iter::once(0..vertices.len()).collect();
+    Ok(TriangleMesh {
+        vertices,
+        indices,
+        objects,
+    })
 }
 
 /// Reads a Wavefront OBJ file, merging all its objects into one mesh.
@@ -128,16 +137,18 @@ pub fn read_obj(path: &Path) -> Result<TriangleMesh, MeshError> {
         ..Default::default()
     };
     // Materials are not needed for geometry: never open .mtl files.
-    let (models, _materials) =
-        tobj::load_obj_buf(&mut file, &options, |_| Err(tobj::LoadError::OpenFileFailed))
-            .map_err(|e| MeshError::Parse {
-                path: path.to_path_buf(),
-                format: "OBJ",
-                message: e.to_string(),
-            })?;
+    let (models, _materials) = tobj::load_obj_buf(&mut file, &options, |_| {
+        Err(tobj::LoadError::OpenFileFailed)
+    })
+    .map_err(|e| MeshError::Parse {
+        path: path.to_path_buf(),
+        format: "OBJ",
+        message: e.to_string(),
+    })?;
     let mut mesh = TriangleMesh {
         vertices: Vec::new(),
         indices: Vec::new(),
+        objects: Vec::new(),
     };
     for model in &models {
         let m = &model.mesh;
@@ -165,6 +176,9 @@ pub fn read_obj(path: &Path) -> Result<TriangleMesh, MeshError> {
                 })?;
             }
             mesh.indices.push(out);
+        }
+        if count > 0 {
+            mesh.objects.push(base..base + count);
         }
     }
     Ok(mesh)

@@ -118,8 +118,16 @@ impl IkSolver {
                     robot.clamp_to_limits(&mut self.q);
                 }
                 _ => {
-                    for (v, (&lo, &hi)) in self.q.iter_mut().zip(robot.lower_limits().iter().zip(robot.upper_limits())) {
-                        *v = if hi > lo { rng.random_range(lo..=hi) } else { lo };
+                    for (v, (&lo, &hi)) in self
+                        .q
+                        .iter_mut()
+                        .zip(robot.lower_limits().iter().zip(robot.upper_limits()))
+                    {
+                        *v = if hi > lo {
+                            rng.random_range(lo..=hi)
+                        } else {
+                            lo
+                        };
                     }
                 }
             }
@@ -171,7 +179,11 @@ impl IkSolver {
                     None => return false,
                 }
             }
-            let scale = if largest > MAX_STEP { MAX_STEP / largest } else { 1.0 };
+            let scale = if largest > MAX_STEP {
+                MAX_STEP / largest
+            } else {
+                1.0
+            };
             for (v, d) in self.q.iter_mut().zip(&self.dq) {
                 *v += scale * d;
             }
@@ -205,7 +217,15 @@ impl IkSolver {
 impl Robot {
     /// Inverse kinematics for the full tool pose (see [`IkSolver::solve`]);
     /// allocates a workspace per call. For many calls keep an [`IkSolver`].
-    pub fn ik(&self, target: &Iso3, opts: &IkOptions, seed: Option<&[f64]>, rng: &mut SeededRng) -> Option<Vec<f64>> {
-        IkSolver::new(self).solve(self, target, opts, seed, rng).map(<[f64]>::to_vec)
+    pub fn ik(
+        &self,
+        target: &Iso3,
+        opts: &IkOptions,
+        seed: Option<&[f64]>,
+        rng: &mut SeededRng,
+    ) -> Option<Vec<f64>> {
+        IkSolver::new(self)
+            .solve(self, target, opts, seed, rng)
+            .map(<[f64]>::to_vec)
     }
 }

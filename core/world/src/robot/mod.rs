@@ -55,8 +55,9 @@ pub enum RobotError {
         file: String,
         link: String,
         mesh: PathBuf,
+        /// Boxed: keeps `RobotError` small on the `Ok` path.
         #[source]
-        source: MeshError,
+        source: Box<MeshError>,
     },
     #[error("{file}: link `{link}`: mesh filename `{filename}` cannot be resolved: {reason}")]
     MeshPath {
@@ -98,7 +99,9 @@ pub enum RobotError {
         link: String,
         available: String,
     },
-    #[error("{file}: the URDF must have exactly one root link (a link that is no joint's child); found {roots:?}")]
+    #[error(
+        "{file}: the URDF must have exactly one root link (a link that is no joint's child); found {roots:?}"
+    )]
     Root { file: String, roots: Vec<String> },
     #[error("{file}: no chain of joints leads from root link `{root}` to end link `{end}`")]
     NoChain {
@@ -151,7 +154,9 @@ impl Joint {
     #[inline]
     fn move_at(&self, mut at_joint: Iso3, q: f64) -> Iso3 {
         match self.kind {
-            JointKind::Revolute => at_joint.rotation *= UnitQuaternion::from_axis_angle(&self.axis, q),
+            JointKind::Revolute => {
+                at_joint.rotation *= UnitQuaternion::from_axis_angle(&self.axis, q)
+            }
             JointKind::Prismatic => {
                 at_joint.translation.vector += at_joint.rotation * (self.axis.into_inner() * q);
             }
@@ -172,8 +177,26 @@ pub(crate) struct Attachment {
 
 impl Attachment {
     pub(crate) fn new(body: usize, offset: Iso3) -> Attachment {
-        Attachment { body, offset, at_body_frame: offset == Iso3::identity() }
+        Attachment {
+            body,
+            offset,
+            at_body_frame: offset == Iso3::identity(),
+        }
     }
+}
+
+/// What the loader hands over to build a [`Robot`].
+pub(crate) struct Chain {
+    pub(crate) name: String,
+    pub(crate) joint_names: Vec<String>,
+    pub(crate) joints: Vec<Joint>,
+    /// (lower, upper, velocity) per actuated joint.
+    pub(crate) limits: Vec<(f64, f64, f64)>,
+    pub(crate) links: Vec<(RobotLink, Attachment)>,
+    pub(crate) tool: Attachment,
+    pub(crate) tool_name: String,
+    /// The last chain link with geometry (carries the tool).
+    pub(crate) carrier: Option<String>,
 }
 
 /// A serial-chain robot. Build it with [`Robot::from_urdf_file`],
@@ -205,7 +228,11 @@ impl Robot {
 
     /// Loads a URDF document held in memory. `base_dir` resolves relative mesh
     /// paths; `source_name` names the document in error messages.
-    pub fn from_urdf_str(xml: &str, base_dir: &Path, source_name: &str) -> Result<Robot, RobotError> {
+    pub fn from_urdf_str(
+        xml: &str,
+        base_dir: &Path,
+        source_name: &str,
+    ) -> Result<Robot, RobotError> {
         urdf::load_str(xml, base_dir, source_name, &urdf::UrdfOptions::default())
     }
 
@@ -220,17 +247,17 @@ impl Robot {
         robot
     }
 
-    pub(crate) fn from_parts(
-        name: String,
-        joint_names: Vec<String>,
-        joints: Vec<Joint>,
-        limits: Vec<(f64, f64, f64)>,
-        links: Vec<(RobotLink, Attachment)>,
-        tool: Attachment,
-        tool_name: String,
-        carrier: Option<String>,
-    ) -> Robot {
-        let mut links = links;
+    pub(crate) fn from_chain(chain: Chain) -> Robot {
+        let Chain {
+            name,
+            joint_names,
+            joints,
+            limits,
+            mut links,
+            tool,
+            tool_name,
+            carrier,
+        } = chain;
         // Stable sort: links keep URDF chain order within a body.
         links.sort_by_key(|(_, a)| a.body);
         let (links, attachments): (Vec<_>, Vec<_>) = links.into_iter().unzip();
@@ -334,7 +361,11 @@ impl Robot {
     /// (a programming error, not a user input).
     pub fn link_poses(&self, q: &[f64], out: &mut [Iso3]) {
         assert_eq!(q.len(), self.dof(), "link_poses: q has the wrong length");
-        assert_eq!(out.len(), self.links.len(), "link_poses: out has the wrong length");
+        assert_eq!(
+            out.len(),
+            self.links.len(),
+            "link_poses: out has the wrong length"
+        );
         let mut frame = self.base_pose;
         let mut applied = 0;
         for (slot, attachment) in out.iter_mut().zip(&self.attachments) {
@@ -343,7 +374,11 @@ impl Robot {
                 applied += 1;
             }
             // Most links sit at their body's frame; skip the identity product.
-            *slot = if attachment.at_body_frame { frame } else { frame * attachment.offset };
+            *slot = if attachment.at_body_frame {
+                frame
+            } else {
+                frame * attachment.offset
+            };
         }
     }
 
@@ -402,8 +437,13 @@ impl Robot {
     fn touching(&self, i: usize, j: usize, poses: &[Iso3]) -> bool {
         self.links[i].collision.iter().any(|(oi, si)| {
             self.links[j].collision.iter().any(|(oj, sj)| {
-                crate::geometry::parry::shape_signed_distance(&(poses[i] * oi), si, &(poses[j] * oj), sj)
-                    .is_ok_and(|d| d <= 0.0)
+                crate::geometry::parry::shape_signed_distance(
+                    &(poses[i] * oi),
+                    si,
+                    &(poses[j] * oj),
+                    sj,
+                )
+                .is_ok_and(|d| d <= 0.0)
             })
         })
     }
@@ -446,7 +486,8 @@ impl Robot {
             match joint.kind {
                 JointKind::Revolute => {
                     let origin: Vec3 = out.fixed_view::<3, 1>(0, k).into_owned();
-                    out.fixed_view_mut::<3, 1>(0, k).copy_from(&axis.cross(&(p - origin)));
+                    out.fixed_view_mut::<3, 1>(0, k)
+                        .copy_from(&axis.cross(&(p - origin)));
                 }
                 JointKind::Prismatic => {
                     out.fixed_view_mut::<3, 1>(0, k).copy_from(&axis);
@@ -460,8 +501,7 @@ impl Robot {
     /// Is `q` of the right length and inside the joint limits (inclusive)?
     pub fn within_limits(&self, q: &[f64]) -> bool {
         q.len() == self.dof()
-            && q
-                .iter()
+            && q.iter()
                 .zip(self.lower.iter().zip(&self.upper))
                 .all(|(&v, (&lo, &hi))| v >= lo && v <= hi)
     }

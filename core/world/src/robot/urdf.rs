@@ -16,6 +16,9 @@
 //!   and radius (standard tools see the cylinder, which lies inside it).
 //! - Meshes (`.stl`, `.obj`): collision meshes become the **convex hull** of
 //!   their (scaled) vertices, [`Shape::ConvexHull`]: concave parts are filled.
+//!   With [`MeshCollision::HullPerObject`], an OBJ with several objects
+//!   becomes a [`Shape::Compound`] of one hull per object (no automatic
+//!   convex decomposition).
 //!   Visual meshes are kept as [`Shape::TriMesh`]. Paths are relative to the
 //!   URDF's directory; `file://` paths are absolute; `package://NAME/REST` is
 //!   looked up as `REST` relative to the URDF's directory, then its parent,
@@ -29,7 +32,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Translation3, Unit, UnitQuaternion};
 
-use super::{Attachment, Joint, JointKind, Robot, RobotError, RobotLink};
+use super::{Attachment, Chain, Joint, JointKind, Robot, RobotError, RobotLink};
 use crate::geometry::mesh::{self, TriangleMesh};
 use crate::geometry::{Iso3, Shape, Vec3};
 
@@ -39,6 +42,21 @@ pub struct UrdfOptions {
     /// The link that ends the chain and carries the tool frame. `None`: the
     /// default rule in the module documentation.
     pub end_link: Option<String>,
+    /// How collision meshes become convex collision shapes.
+    pub mesh_collision: MeshCollision,
+}
+
+/// How a collision mesh becomes collision geometry (collision queries need
+/// convex pieces).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum MeshCollision {
+    /// One convex hull of the whole mesh: fast, fills concavities.
+    #[default]
+    ConvexHull,
+    /// One convex hull per object of the file (OBJ `o`/`g` groups), as a
+    /// [`Shape::Compound`] when there are several: for meshes whose author
+    /// already decomposed them into convex parts. STL files have one object.
+    HullPerObject,
 }
 
 /// Bound used for `continuous` joints (radians).
@@ -85,6 +103,7 @@ pub fn load_str(
         file,
         base_dir: base_dir.to_path_buf(),
         urdf,
+        mesh_collision: options.mesh_collision,
     }
     .build(options)
 }
@@ -93,6 +112,7 @@ struct Loader {
     file: String,
     base_dir: PathBuf,
     urdf: urdf_rs::Robot,
+    mesh_collision: MeshCollision,
 }
 
 fn pose_of(p: &urdf_rs::Pose) -> Iso3 {
@@ -122,24 +142,32 @@ impl Loader {
         let mut children: Vec<Vec<usize>> = vec![Vec::new(); urdf.links.len()];
         for (ji, joint) in urdf.joints.iter().enumerate() {
             let lookup = |name: &str| {
-                link_index.get(name).copied().ok_or_else(|| RobotError::UnknownLink {
-                    file: self.file.clone(),
-                    joint: joint.name.clone(),
-                    link: name.to_string(),
-                })
+                link_index
+                    .get(name)
+                    .copied()
+                    .ok_or_else(|| RobotError::UnknownLink {
+                        file: self.file.clone(),
+                        joint: joint.name.clone(),
+                        link: name.to_string(),
+                    })
             };
             let parent = lookup(&joint.parent.link)?;
             let child = lookup(&joint.child.link)?;
             if parent_joint[child].is_some() {
                 return Err(self.invalid_joint(
                     &joint.name,
-                    format!("link `{}` is the child of two joints (the URDF is not a tree)", joint.child.link),
+                    format!(
+                        "link `{}` is the child of two joints (the URDF is not a tree)",
+                        joint.child.link
+                    ),
                 ));
             }
             parent_joint[child] = Some(ji);
             children[parent].push(ji);
         }
-        let roots: Vec<usize> = (0..urdf.links.len()).filter(|&l| parent_joint[l].is_none()).collect();
+        let roots: Vec<usize> = (0..urdf.links.len())
+            .filter(|&l| parent_joint[l].is_none())
+            .collect();
         if roots.len() != 1 {
             return Err(RobotError::Root {
                 file: self.file.clone(),
@@ -149,11 +177,20 @@ impl Loader {
         let root = roots[0];
 
         let end = match &options.end_link {
-            Some(name) => *link_index.get(name.as_str()).ok_or_else(|| RobotError::UnknownEndLink {
-                file: self.file.clone(),
-                link: name.clone(),
-                available: urdf.links.iter().map(|l| l.name.as_str()).collect::<Vec<_>>().join(", "),
-            })?,
+            Some(name) => {
+                *link_index
+                    .get(name.as_str())
+                    .ok_or_else(|| RobotError::UnknownEndLink {
+                        file: self.file.clone(),
+                        link: name.clone(),
+                        available: urdf
+                            .links
+                            .iter()
+                            .map(|l| l.name.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                    })?
+            }
             None => self.default_end(root, &children),
         };
 
@@ -199,7 +236,8 @@ impl Loader {
                     let axis = joint.axis.xyz.0;
                     let axis = Vec3::new(axis[0], axis[1], axis[2]);
                     if !axis.iter().all(|v| v.is_finite()) || axis.norm() < 1e-9 {
-                        return Err(self.invalid_joint(&joint.name, "the axis is zero or not finite".into()));
+                        return Err(self
+                            .invalid_joint(&joint.name, "the axis is zero or not finite".into()));
                     }
                     joints.push(Joint {
                         kind,
@@ -207,7 +245,11 @@ impl Loader {
                         axis: Unit::new_normalize(axis),
                     });
                     joint_names.push(joint.name.clone());
-                    let velocity = if joint.limit.velocity.is_finite() { joint.limit.velocity } else { 0.0 };
+                    let velocity = if joint.limit.velocity.is_finite() {
+                        joint.limit.velocity
+                    } else {
+                        0.0
+                    };
                     limits.push((lo, hi, velocity));
                     offset = Iso3::identity();
                 }
@@ -224,30 +266,50 @@ impl Loader {
                 carrier = Some(urdf.links[child].name.clone());
             }
             // Links hanging off this chain link through fixed joints only.
-            self.attach_fixed_subtree(child, body, offset, &children, &on_chain, &link_index, &mut links)?;
+            self.attach_fixed_subtree(
+                child,
+                body,
+                offset,
+                &children,
+                &on_chain,
+                &link_index,
+                &mut links,
+            )?;
         }
         // The root's own fixed subtree (e.g. a base plate).
-        self.attach_fixed_subtree(root, 0, Iso3::identity(), &children, &on_chain, &link_index, &mut links)?;
+        self.attach_fixed_subtree(
+            root,
+            0,
+            Iso3::identity(),
+            &children,
+            &on_chain,
+            &link_index,
+            &mut links,
+        )?;
 
         let tool = Attachment::new(joints.len(), offset);
-        Ok(Robot::from_parts(
-            urdf.name.clone(),
+        Ok(Robot::from_chain(Chain {
+            name: urdf.name.clone(),
             joint_names,
             joints,
             limits,
             links,
             tool,
-            urdf.links[end].name.clone(),
+            tool_name: urdf.links[end].name.clone(),
             carrier,
-        ))
+        }))
     }
 
     fn default_end(&self, root: usize, children: &[Vec<usize>]) -> usize {
         // Depth-first from the root, counting actuated joints; iterative so a
         // deep URDF cannot overflow the stack.
         let urdf = &self.urdf;
-        let index: HashMap<&str, usize> =
-            urdf.links.iter().enumerate().map(|(i, l)| (l.name.as_str(), i)).collect();
+        let index: HashMap<&str, usize> = urdf
+            .links
+            .iter()
+            .enumerate()
+            .map(|(i, l)| (l.name.as_str(), i))
+            .collect();
         let mut best = (0usize, false, 0usize, root); // (actuated, no geometry, declaration order, link)
         let mut stack = vec![(root, 0usize)];
         let mut visited = vec![false; urdf.links.len()];
@@ -257,7 +319,12 @@ impl Loader {
             }
             if children[link].is_empty() {
                 let l = &urdf.links[link];
-                let key = (depth, l.collision.is_empty() && l.visual.is_empty(), link, link);
+                let key = (
+                    depth,
+                    l.collision.is_empty() && l.visual.is_empty(),
+                    link,
+                    link,
+                );
                 if (key.0, key.1, key.2) > (best.0, best.1, best.2) {
                     best = key;
                 }
@@ -330,7 +397,10 @@ impl Loader {
             let bound = match kind {
                 JointKind::Revolute => CONTINUOUS_LIMIT,
                 JointKind::Prismatic => {
-                    return Err(self.invalid_joint(&joint.name, "a prismatic joint needs finite limits".into()));
+                    return Err(self.invalid_joint(
+                        &joint.name,
+                        "a prismatic joint needs finite limits".into(),
+                    ));
                 }
             };
             return Ok((kind, lo.max(-bound), hi.min(bound)));
@@ -395,7 +465,9 @@ impl Loader {
             if v.is_finite() && v >= 0.0 {
                 Ok(v)
             } else {
-                Err(bad(format!("{what} must be non-negative and finite, got {v}")))
+                Err(bad(format!(
+                    "{what} must be non-negative and finite, got {v}"
+                )))
             }
         };
         let shape = match geometry {
@@ -433,18 +505,19 @@ impl Loader {
             urdf_rs::Geometry::Mesh { filename, scale } => {
                 let scale = scale.as_ref().map(|s| s.0).unwrap_or([1.0, 1.0, 1.0]);
                 if !finite3(&scale) || scale.contains(&0.0) {
-                    return Err(bad(format!("mesh scale {scale:?} must be finite and non-zero")));
+                    return Err(bad(format!(
+                        "mesh scale {scale:?} must be finite and non-zero"
+                    )));
                 }
                 let path = self.resolve_mesh(&link.name, filename)?;
-                let mesh = mesh::read_mesh(&path, Vec3::new(scale[0], scale[1], scale[2])).map_err(|source| {
-                    RobotError::Mesh {
+                let mesh = mesh::read_mesh(&path, Vec3::new(scale[0], scale[1], scale[2]))
+                    .map_err(|source| RobotError::Mesh {
                         file: self.file.clone(),
                         link: link.name.clone(),
                         mesh: path.clone(),
-                        source,
-                    }
-                })?;
-                mesh_shape(mesh, for_collision)
+                        source: Box::new(source),
+                    })?;
+                mesh_shape(mesh, for_collision, self.mesh_collision)
             }
         };
         Ok((pose_of(origin), shape))
@@ -462,7 +535,11 @@ impl Loader {
                 .split_once('/')
                 .ok_or_else(|| unresolvable("expected package://PACKAGE/PATH".into()))?;
             let parent = self.base_dir.parent().unwrap_or(&self.base_dir);
-            let candidates = [self.base_dir.join(rel), parent.join(rel), parent.join(package).join(rel)];
+            let candidates = [
+                self.base_dir.join(rel),
+                parent.join(rel),
+                parent.join(package).join(rel),
+            ];
             return candidates.iter().find(|c| c.is_file()).cloned().ok_or_else(|| {
                 unresolvable(format!(
                     "ROS packages are not searched; looked for {} (place the mesh relative to the URDF, \
@@ -475,7 +552,9 @@ impl Loader {
             return Ok(PathBuf::from(abs));
         }
         if filename.contains("://") {
-            return Err(unresolvable("only relative paths, file:// and package:// are supported".into()));
+            return Err(unresolvable(
+                "only relative paths, file:// and package:// are supported".into(),
+            ));
         }
         Ok(self.base_dir.join(filename))
     }
@@ -498,9 +577,25 @@ impl Loader {
 }
 
 /// A collision mesh becomes its convex hull (the points; parry builds the
-/// hull when the scene is built); a visual mesh stays a triangle mesh.
-fn mesh_shape(mesh: TriangleMesh, for_collision: bool) -> Shape {
+/// hull when the scene is built), or one hull per object; a visual mesh stays
+/// a triangle mesh.
+fn mesh_shape(mesh: TriangleMesh, for_collision: bool, mode: MeshCollision) -> Shape {
     if for_collision {
+        if mode == MeshCollision::HullPerObject && mesh.objects.len() > 1 {
+            let parts = mesh
+                .objects
+                .iter()
+                .map(|r| {
+                    (
+                        Iso3::identity(),
+                        Shape::ConvexHull {
+                            points: mesh.vertices[r.clone()].to_vec(),
+                        },
+                    )
+                })
+                .collect();
+            return Shape::Compound { parts };
+        }
         Shape::ConvexHull {
             points: mesh.vertices,
         }
