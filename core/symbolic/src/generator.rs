@@ -378,6 +378,30 @@ impl PlanGenerator {
         Ok(())
     }
 
+    /// Replaces the whole initial state (e.g. with the state reached after a plan
+    /// prefix, see [`Self::state_after`]) and restarts the search; re-grounds.
+    pub fn set_init(&mut self, init: Vec<GroundAtom>) -> Result<(), SymbolicError> {
+        let problem = Problem {
+            init,
+            ..self.problem.clone()
+        };
+        self.reground(&problem)?;
+        self.problem = problem;
+        self.reset_search();
+        Ok(())
+    }
+
+    /// The planning state after the first `steps` steps of `plan`, as facts. `None`
+    /// if the plan was made for another grounding or a step is not applicable.
+    pub fn state_after(&self, plan: &Plan, steps: usize) -> Option<Vec<GroundAtom>> {
+        if plan.grounding != self.grounding || steps > plan.len() {
+            return None;
+        }
+        let actions: Vec<ActionId> = plan.steps[..steps].iter().map(|s| s.action).collect();
+        let state = self.task.simulate(&actions).ok()?;
+        Some(self.task.decode_state(&state))
+    }
+
     fn reground(&mut self, problem: &Problem) -> Result<(), SymbolicError> {
         self.task = ground(&self.domain, problem)?;
         self.grounding += 1;

@@ -183,6 +183,29 @@ impl GroundTask {
             set_bit(out, f);
         }
     }
+    /// Replays `actions` from the initial state; returns the final state, or the index
+    /// of the first action that is not applicable.
+    pub fn simulate(&self, actions: &[ActionId]) -> Result<Vec<u64>, usize> {
+        let mut s = self.initial_state();
+        let mut next = s.clone();
+        for (i, &a) in actions.iter().enumerate() {
+            if a as usize >= self.actions.len() || !self.is_applicable(&s, a) {
+                return Err(i);
+            }
+            self.apply_into(&s, a, &mut next);
+            std::mem::swap(&mut s, &mut next);
+        }
+        Ok(s)
+    }
+
+    /// The facts true in `state`, in fact-id order.
+    pub fn decode_state(&self, state: &[u64]) -> Vec<GroundAtom> {
+        (0..self.facts.len() as FactId)
+            .filter(|&f| has_bit(state, f))
+            .map(|f| self.facts[f as usize].clone())
+            .collect()
+    }
+
     pub fn is_goal_state(&self, state: &[u64]) -> bool {
         self.unreachable_goals.is_empty() && self.goal.iter().all(|&f| has_bit(state, f))
     }

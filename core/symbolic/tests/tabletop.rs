@@ -239,3 +239,25 @@ fn per_call_budget_pauses_and_resumes_the_enumeration() {
     );
     assert_eq!(all.len(), 24);
 }
+
+#[test]
+fn replanning_from_a_plan_prefix() {
+    // Srivastava-style: execute a prefix, then replan from the state it reaches.
+    let mut g = generator(3);
+    let plan = g.next_plan().unwrap();
+    assert!(
+        g.task()
+            .simulate(&plan.action_ids())
+            .is_ok_and(|s| g.task().is_goal_state(&s))
+    );
+    let mid = g.state_after(&plan, 4).unwrap();
+    assert!(mid.contains(&GroundAtom::new("OnTable", ["o1", "goal"])));
+    g.set_init(mid).unwrap();
+    let rest = g.next_plan().unwrap();
+    assert_valid(g.domain(), g.problem(), &rest);
+    assert_eq!(rest.len(), 8);
+    // Plans from an older grounding are refused rather than misread.
+    assert!(g.state_after(&plan, 1).is_none());
+    // An action id out of range is reported as the failing step, not a panic.
+    assert_eq!(g.task().simulate(&[u32::MAX]), Err(0));
+}
