@@ -92,6 +92,7 @@ enum Core {
 }
 
 /// One convex piece of a body.
+#[derive(Clone)]
 struct Collider {
     /// Index into `CollisionChecker::bodies`.
     body: usize,
@@ -141,6 +142,7 @@ enum BodyKind {
     Object,
 }
 
+#[derive(Clone)]
 struct Body {
     kind: BodyKind,
     /// Index within its kind.
@@ -166,6 +168,9 @@ fn box_gap(amin: &Vec3, amax: &Vec3, bmin: &Vec3, bmax: &Vec3) -> f64 {
 }
 
 /// Collision checker for one scene; see the module documentation.
+/// Cloning is cheap (shapes are shared): clone one per thread to check in
+/// parallel.
+#[derive(Clone)]
 pub struct CollisionChecker {
     robot: Arc<Robot>,
     colliders: Vec<Collider>,
@@ -239,6 +244,19 @@ fn box_rejects(a: &Collider, half: &Vec3, b: &Collider) -> bool {
             );
             d.norm() > b.bound
         }
+    }
+}
+
+impl std::fmt::Debug for CollisionChecker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CollisionChecker")
+            .field("robot", &self.robot.name())
+            .field("bodies", &self.bodies.len())
+            .field("pieces", &self.colliders.len())
+            .field("self_pairs", &self.self_pairs.len())
+            .field("held", &self.held.map(|(b, _)| self.bodies[b].name.as_str()))
+            .field("checks", &self.checks)
+            .finish()
     }
 }
 
