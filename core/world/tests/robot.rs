@@ -103,6 +103,55 @@ fn fk_matches_pybullet() {
     assert!(worst_r < 1e-6, "rotation error {worst_r}");
 }
 
+fn reference_pose(entry: &serde_json::Value) -> Iso3 {
+    let v = |key: &str| -> Vec<f64> {
+        entry[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    let (p, r) = (v("position"), v("quaternion_xyzw"));
+    Iso3::from_parts(
+        nalgebra::Translation3::new(p[0], p[1], p[2]),
+        UnitQuaternion::from_quaternion(Quaternion::new(r[3], r[0], r[1], r[2])),
+    )
+}
+
+/// Every frame of our URDF (gripper parts and the tool frame included)
+/// against pybullet loading the same file (tests/robot_data/README.md).
+#[test]
+fn all_frames_match_pybullet_on_our_urdf() {
+    let data: serde_json::Value =
+        serde_json::from_str(include_str!("robot_data/pybullet_iiwa14_fk.json")).unwrap();
+    let robot = Robot::iiwa14();
+    let mut poses = vec![Iso3::identity(); robot.links().len()];
+    let configs = data["configs"].as_array().unwrap();
+    assert_eq!(configs.len(), 30);
+    let mut compared = 0;
+    for config in configs {
+        let q: Vec<f64> = config["q"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        robot.link_poses(&q, &mut poses);
+        for (i, link) in robot.links().iter().enumerate().skip(1) {
+            let (dp, dr) = pose_error(&poses[i], &reference_pose(&config["links"][&link.name]));
+            assert!(dp < 1e-7 && dr < 1e-6, "{}: {dp} m, {dr} rad", link.name);
+            compared += 1;
+        }
+        let (dp, dr) = pose_error(
+            &robot.ee_pose(&q),
+            &reference_pose(&config["links"]["iiwa_tool"]),
+        );
+        assert!(dp < 1e-7 && dr < 1e-6, "tool: {dp} m, {dr} rad");
+    }
+    assert_eq!(compared, 30 * 10);
+}
+
 /// The geometric Jacobian against central differences of FK.
 #[test]
 fn jacobian_matches_finite_differences() {
