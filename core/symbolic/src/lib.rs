@@ -50,5 +50,5 @@ pub use model::{
 };
 pub use search::{
     EnumerationConfig, EnumerationEnd, FfConfig, PlanEnumerator, SearchOutcome, SearchStats,
-    StateRegistry, ff_plan,
+    StateRegistry, ff_plan, remove_state_cycles,
 };

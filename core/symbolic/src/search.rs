@@ -164,6 +164,12 @@ pub fn ff_plan(
     }
     let outcome = if config.enforced_hill_climbing {
         match enforced_hill_climbing(task, heuristic, &init, config, &mut stats) {
+            Some(SearchOutcome::Plan(mut plan)) => {
+                // Each breadth-first step may pass through states an earlier step
+                // visited; cut such loops out.
+                remove_state_cycles(task, &mut plan);
+                SearchOutcome::Plan(plan)
+            }
             Some(outcome) => outcome,
             None => {
                 stats.fell_back_to_best_first = true;
@@ -175,6 +181,40 @@ pub fn ff_plan(
     };
     stats.elapsed = start.elapsed();
     (outcome, stats)
+}
+
+/// Shortens an applicable plan by cutting out every segment that returns to a state
+/// visited before (the rest stays applicable: it starts from the same state).
+pub fn remove_state_cycles(task: &GroundTask, plan: &mut Vec<ActionId>) {
+    let mut reg = StateRegistry::new(task.words());
+    // `path[i]` is the state after the first `i` kept steps; `position_of[id]` where a
+    // state was last put on the path (stale once cut, hence the check against `path`).
+    let mut path: Vec<u32> = Vec::with_capacity(plan.len() + 1);
+    let mut position_of: Vec<usize> = Vec::with_capacity(plan.len() + 1);
+    let mut state = task.initial_state();
+    let mut next = state.clone();
+    reg.insert(&state);
+    position_of.push(0);
+    path.push(0);
+    let mut kept: Vec<ActionId> = Vec::with_capacity(plan.len());
+    for &a in plan.iter() {
+        task.apply_into(&state, a, &mut next);
+        std::mem::swap(&mut state, &mut next);
+        let (id, new) = reg.insert(&state);
+        if new {
+            position_of.push(0);
+        }
+        let p = position_of[id as usize];
+        if !new && path.get(p) == Some(&id) {
+            kept.truncate(p);
+            path.truncate(p + 1);
+        } else {
+            kept.push(a);
+            position_of[id as usize] = kept.len();
+            path.push(id);
+        }
+    }
+    *plan = kept;
 }
 
 struct EhcNode {
@@ -566,6 +606,35 @@ impl PlanEnumerator {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn state_cycles_are_cut_out() {
+        let (d, p) = crate::fixtures::gripper(1);
+        let task = crate::ground::ground(&d, &p).unwrap();
+        let id = |name: &str| {
+            (0..task.num_actions() as ActionId)
+                .find(|&a| task.action_name(a) == name)
+                .unwrap()
+        };
+        let (ab, ba) = (id("move(rooma, roomb)"), id("move(roomb, rooma)"));
+        let (pick, drop) = (
+            id("pick(ball1, rooma, left)"),
+            id("drop(ball1, roomb, left)"),
+        );
+        // Walk over and back before doing the job: a loop through the initial state.
+        let mut plan = vec![ab, ba, pick, ab, drop];
+        assert!(task.simulate(&plan).is_ok());
+        remove_state_cycles(&task, &mut plan);
+        assert_eq!(plan, vec![pick, ab, drop]);
+        let mut plan = vec![pick, ab, ba, ab, drop];
+        remove_state_cycles(&task, &mut plan);
+        assert_eq!(plan, vec![pick, ab, drop]);
+        // A state on a cut-out loop that is reached again later must not be cut to.
+        let mut plan = vec![ab, ba, pick, ab, ba, ab, drop];
+        remove_state_cycles(&task, &mut plan);
+        assert_eq!(plan, vec![pick, ab, drop]);
+        assert!(task.simulate(&plan).is_ok_and(|s| task.is_goal_state(&s)));
+    }
 
     #[test]
     fn registry_interns_states_across_growth() {
