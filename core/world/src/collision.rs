@@ -325,7 +325,14 @@ impl CollisionChecker {
                              name: String,
                              shapes: &[(Iso3, Shape)]|
          -> Result<(), GeometryError> {
-            let range = add_colliders(colliders, bodies.len(), shapes, &mut scratch)?;
+            let range = add_colliders(colliders, bodies.len(), shapes, &mut scratch).map_err(|e| {
+                let what = match kind {
+                    BodyKind::Link => "link",
+                    BodyKind::Table => "table",
+                    BodyKind::Object => "object",
+                };
+                GeometryError::InBody { body: format!("{what} `{name}`"), source: Box::new(e) }
+            })?;
             bodies.push(Body {
                 kind,
                 index,
@@ -346,6 +353,10 @@ impl CollisionChecker {
         }
         let first_object = bodies.len();
         for (i, o) in scene.objects.iter().enumerate() {
+            o.kind.validate(&o.name).map_err(|e| match e {
+                crate::scene::SceneError::BadObject { object, reason } => GeometryError::BadObject { object, reason },
+                other => GeometryError::BadObject { object: o.name.clone(), reason: other.to_string() },
+            })?;
             let shape = o.kind.shape();
             push_body(&mut colliders, &mut bodies, BodyKind::Object, i, o.name.clone(), &[(Iso3::identity(), shape)])?;
         }

@@ -317,7 +317,13 @@ fn bad_geometry_is_an_error_not_a_panic() {
         name: "flat".into(),
         kind: ObjectKind::Cylinder { radius: 0.0, height: 0.1 },
     }]);
-    assert!(CollisionChecker::new(&scene).is_err());
+    let err = CollisionChecker::new(&scene).unwrap_err();
+    assert!(err.to_string().contains("flat") && err.to_string().contains("radius"), "{err}");
+    // A bad table names the table.
+    let mut scene = Scene::tabletop(vec![]);
+    scene.tables[GOAL_TABLE].half_extents[0] = -1.0;
+    let err = CollisionChecker::new(&scene).unwrap_err();
+    assert!(err.to_string().contains("table `goal`"), "{err}");
 }
 
 /// Time per full check, printed (not asserted). Run with

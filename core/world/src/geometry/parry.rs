@@ -40,6 +40,16 @@ pub enum GeometryError {
     /// A compound (or a mesh) with nothing in it.
     #[error("empty {what}: it needs at least one part")]
     Empty { what: &'static str },
+    /// A shape of a named body (a robot link, a table, an object) is bad.
+    #[error("{body}: {source}")]
+    InBody {
+        body: String,
+        #[source]
+        source: Box<GeometryError>,
+    },
+    /// An object's sizes do not fit together (checked before its shape is built).
+    #[error("object `{object}`: {reason}")]
+    BadObject { object: String, reason: String },
     /// parry has no algorithm for this pair of shapes.
     #[error("unsupported geometry query between a {a} and a {b}")]
     Unsupported { a: &'static str, b: &'static str },
