@@ -408,3 +408,35 @@ impl PlanGenerator {
         Ok(())
     }
 }
+
+/// `for plan in generator { ... }` reads like the paper's `for π in SymbolicPlan(...)`.
+/// The iterator ends when [`PlanGenerator::next_plan`] returns `None`; check
+/// [`PlanGenerator::status`] afterwards (by `&mut` iteration) to learn why.
+impl Iterator for PlanGenerator {
+    type Item = Plan;
+    fn next(&mut self) -> Option<Plan> {
+        self.next_plan()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixtures::{tabletop_domain, tabletop_problem};
+
+    #[test]
+    fn generator_is_an_iterator_and_thread_safe() {
+        fn assert_send_sync<T: Send + Sync>() {}
+        assert_send_sync::<PlanGenerator>();
+        let mut g = PlanGenerator::new(
+            tabletop_domain(),
+            tabletop_problem(3),
+            GeneratorConfig::default(),
+        )
+        .unwrap();
+        let plans: Vec<Plan> = g.by_ref().collect();
+        assert_eq!(plans.len(), 6);
+        assert_eq!(*g.status(), GeneratorStatus::Exhausted);
+        assert!(g.total_stats().expanded >= plans[0].len() as u64);
+    }
+}
