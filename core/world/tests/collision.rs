@@ -352,3 +352,46 @@ fn measure_check_time() {
         println!("{label}: {:.2} µs per is_valid ({} of {} valid)", per * 1e6, valid / n, set.len());
     }
 }
+
+/// The layout's documented property: a row of tall objects along the FRONT
+/// of the goal table (nearest the robot) blocks side grasps at its back.
+#[test]
+fn objects_at_the_front_of_the_goal_table_block_its_back() {
+    let blockers: Vec<SceneObject> = (0..6)
+        .map(|i| SceneObject {
+            name: format!("blocker_{i}"),
+            kind: ObjectKind::Cylinder { radius: 0.025, height: 0.25 },
+        })
+        .collect();
+    let n = blockers.len();
+    let scene = Scene::tabletop(blockers);
+    let goal = &scene.tables[GOAL_TABLE];
+    let mut state = scene.initial_state();
+    for i in 0..n {
+        state.object_poses[i] = goal.place(-0.11, -0.15 + 0.06 * i as f64, 0.0);
+    }
+    // Side grasp at the back centre, 10 cm up (a horizontal approach needs
+    // the tool at least ~7 cm up: the wrist's capsule, 0.216 m behind the
+    // tool point, has radius 0.065): approach radially outwards (table +x),
+    // fingers closing along the table's y.
+    let d = goal.pose.rotation * Vec3::x();
+    let t = goal.pose.rotation * Vec3::y();
+    let rot = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[t.cross(&d), t, d]));
+    let p = goal.pose * nalgebra::Point3::new(0.10, 0.0, 0.10);
+    let target = Iso3::from_parts(p.coords.into(), nalgebra::UnitQuaternion::from_rotation_matrix(&rot));
+
+    let mut clear = CollisionChecker::new(&Scene::tabletop(vec![])).unwrap();
+    let mut blocked = CollisionChecker::new(&scene).unwrap();
+    blocked.set_state(&state);
+    let (mut free_without, mut free_with, mut solved) = (0, 0, 0);
+    for seed in 0..20 {
+        let mut rng = SeededRng::seed_from_u64(seed);
+        let Some(q) = scene.robot.ik(&target, &IkOptions::default(), None, &mut rng) else { continue };
+        solved += 1;
+        free_without += clear.is_valid(&q) as usize;
+        free_with += blocked.is_valid(&q) as usize;
+    }
+    assert!(solved > 0, "the back of the goal table is reachable by IK");
+    assert!(free_without > 0, "without blockers some side grasp at the back is collision-free");
+    assert_eq!(free_with, 0, "the front row blocks every side grasp at the back");
+}
