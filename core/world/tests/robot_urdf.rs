@@ -164,17 +164,23 @@ fn mesh_urdf_loads_with_hulls_and_fk_works() {
 fn binary_stl_and_explicit_end_link() {
     let dir = tempfile::tempdir().unwrap();
     let path = write_meshy(dir.path());
-    // Replace the ASCII cube by a binary STL of one triangle.
-    let triangle = stl_io::Triangle {
-        normal: stl_io::Normal::new([0.0, 0.0, 1.0]),
-        vertices: [
-            stl_io::Vertex::new([0.0, 0.0, 0.0]),
-            stl_io::Vertex::new([1.0, 0.0, 0.0]),
-            stl_io::Vertex::new([0.0, 1.0, 0.0]),
-        ],
-    };
+    // Replace the ASCII cube by a binary STL tetrahedron.
+    let v = |x: f32, y: f32, z: f32| stl_io::Vertex::new([x, y, z]);
+    let corners = [
+        v(0.0, 0.0, 0.0),
+        v(1.0, 0.0, 0.0),
+        v(0.0, 1.0, 0.0),
+        v(0.0, 0.0, 1.0),
+    ];
+    let triangles: Vec<stl_io::Triangle> = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
+        .iter()
+        .map(|f| stl_io::Triangle {
+            normal: stl_io::Normal::new([0.0, 0.0, 0.0]),
+            vertices: [corners[f[0]], corners[f[1]], corners[f[2]]],
+        })
+        .collect();
     let mut file = std::fs::File::create(dir.path().join("meshes/cube.stl")).unwrap();
-    stl_io::write_stl(&mut file, [triangle].iter()).unwrap();
+    stl_io::write_stl(&mut file, triangles.iter()).unwrap();
     drop(file);
     let options = UrdfOptions {
         end_link: Some("arm".to_string()),
@@ -184,8 +190,30 @@ fn binary_stl_and_explicit_end_link() {
     assert_eq!(robot.dof(), 1);
     assert_eq!(robot.links().len(), 2);
     assert!(
-        matches!(&robot.links()[0].collision[0].1, Shape::ConvexHull { points } if points.len() == 3)
+        matches!(&robot.links()[0].collision[0].1, Shape::ConvexHull { points } if points.len() == 4)
     );
+    assert!(
+        matches!(&robot.links()[0].visual[0].1, Shape::TriMesh { indices, .. } if indices.len() == 4)
+    );
+}
+
+/// A flat collision mesh has no convex volume: a clear error at load time
+/// naming the file, link and mesh, not a failure later when a scene is built.
+#[test]
+fn flat_collision_mesh_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    write_meshy(dir.path());
+    let flat = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n";
+    std::fs::write(dir.path().join("meshes/flat.obj"), flat).unwrap();
+    let m = error_of(
+        &MESHY_URDF.replace("meshes/cube.stl", "meshes/flat.obj"),
+        dir.path(),
+    );
+    assert!(
+        m.contains("test.urdf") && m.contains("link `base`") && m.contains("flat.obj"),
+        "{m}"
+    );
+    assert!(m.contains("plane"), "{m}");
 }
 
 fn error_of(xml: &str, dir: &Path) -> String {
@@ -398,7 +426,7 @@ fn hull_per_object_option() {
     use metatamp_world::robot::urdf::MeshCollision;
     let dir = tempfile::tempdir().unwrap();
     let obj = "o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n\
-               o b\nv 5 0 0\nv 6 0 0\nv 5 1 0\nf 5 6 7\n";
+               o b\nv 5 0 0\nv 6 0 0\nv 5 1 0\nv 5 0 1\nf 5 6 7\nf 5 6 8\n";
     std::fs::write(dir.path().join("two.obj"), obj).unwrap();
     let xml = r#"<robot name="r">
       <link name="a"><collision><geometry><mesh filename="two.obj"/></geometry></collision></link>
@@ -407,9 +435,9 @@ fn hull_per_object_option() {
       <link name="b"/>
     </robot>"#;
     let one = Robot::from_urdf_str(xml, dir.path(), "r").unwrap();
-    assert!(
-        matches!(&one.links()[0].collision[0].1, Shape::ConvexHull { points } if points.len() == 7)
-    );
+    // One hull over both objects: points on its edges or inside are dropped.
+    assert!(matches!(&one.links()[0].collision[0].1,
+        Shape::ConvexHull { points } if (4..8).contains(&points.len())));
     let options = UrdfOptions {
         mesh_collision: MeshCollision::HullPerObject,
         ..UrdfOptions::default()
@@ -419,7 +447,6 @@ fn hull_per_object_option() {
         panic!("not a compound")
     };
     assert_eq!(parts.len(), 2);
-    assert!(
-        matches!(&parts[1].1, Shape::ConvexHull { points } if points.len() == 3 && points[0].x == 5.0)
-    );
+    assert!(matches!(&parts[1].1,
+        Shape::ConvexHull { points } if points.len() == 4 && points.iter().all(|p| p.x >= 5.0)));
 }

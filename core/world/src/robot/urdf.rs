@@ -18,7 +18,9 @@
 //!   their (scaled) vertices, [`Shape::ConvexHull`]: concave parts are filled.
 //!   With [`MeshCollision::HullPerObject`], an OBJ with several objects
 //!   becomes a [`Shape::Compound`] of one hull per object (no automatic
-//!   convex decomposition).
+//!   convex decomposition). Hulls are reduced to their own vertices at load
+//!   time; a collision mesh without volume (flat, or fewer than 4 points) is
+//!   an error naming the file, link and mesh.
 //!   Visual meshes are kept as [`Shape::TriMesh`]. Paths are relative to the
 //!   URDF's directory; `file://` paths are absolute; `package://NAME/REST` is
 //!   looked up as `REST` relative to the URDF's directory, then its parent,
@@ -517,7 +519,18 @@ impl Loader {
                         mesh: path.clone(),
                         source: Box::new(source),
                     })?;
-                mesh_shape(mesh, for_collision, self.mesh_collision)
+                let shape = mesh_shape(mesh, for_collision, self.mesh_collision);
+                if for_collision {
+                    reduce_hulls(shape).map_err(|reason| {
+                        bad(format!(
+                            "collision mesh {} cannot be made convex: {reason} (give it volume, or \
+                             use a box for a flat part)",
+                            path.display()
+                        ))
+                    })?
+                } else {
+                    shape
+                }
             }
         };
         Ok((pose_of(origin), shape))
@@ -573,6 +586,44 @@ impl Loader {
             root: self.urdf.links[root].name.clone(),
             end: self.urdf.links[end].name.clone(),
         }
+    }
+}
+
+/// Replaces each hull's points by the hull's own vertices (a 50k-vertex
+/// mesh becomes a few hundred points), and finds a hull without volume now,
+/// where the URDF file and link can be named, rather than when a scene is built.
+fn reduce_hulls(shape: Shape) -> Result<Shape, String> {
+    let reduce = |points: &[crate::geometry::Pt3]| -> Result<Vec<crate::geometry::Pt3>, String> {
+        let hull = crate::geometry::parry::convex_hull(points, "collision mesh")
+            .map_err(|e| e.to_string())?;
+        let polyhedron = hull
+            .as_convex_polyhedron()
+            .ok_or("the hull is not a polyhedron")?;
+        Ok(polyhedron
+            .points()
+            .iter()
+            .map(|v| crate::geometry::parry::from_vector(*v).into())
+            .collect())
+    };
+    match shape {
+        Shape::ConvexHull { points } => Ok(Shape::ConvexHull {
+            points: reduce(&points)?,
+        }),
+        Shape::Compound { parts } => Ok(Shape::Compound {
+            parts: parts
+                .into_iter()
+                .map(|(pose, part)| match part {
+                    Shape::ConvexHull { points } => Ok((
+                        pose,
+                        Shape::ConvexHull {
+                            points: reduce(&points)?,
+                        },
+                    )),
+                    other => Ok((pose, other)),
+                })
+                .collect::<Result<_, String>>()?,
+        }),
+        other => Ok(other),
     }
 }
 
