@@ -4,7 +4,7 @@
 //! it caused).
 //!
 //! These are plain data types: the domain layer builds them from scripts and
-//! [`crate::ground`] checks them. Nothing here is validated on construction, so
+//! [`crate::ground()`] checks them. Nothing here is validated on construction, so
 //! every mistake is reported once, with context, by the grounder.
 
 use std::fmt;
