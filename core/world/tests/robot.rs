@@ -277,6 +277,9 @@ fn ik_fails_cleanly_on_unreachable_targets() {
             .ik(&target, &opts, None, &mut SeededRng::seed_from_u64(0))
             .is_none()
     );
+    let nan = Iso3::translation(f64::NAN, 0.0, 0.5);
+    let mut rng = SeededRng::seed_from_u64(0);
+    assert!(robot.ik(&nan, &opts, None, &mut rng).is_none());
 }
 
 #[test]

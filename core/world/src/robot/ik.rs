@@ -110,6 +110,15 @@ impl IkSolver {
             *self = IkSolver::new(robot);
         }
         self.stats = IkStats::default();
+        let finite = target
+            .translation
+            .vector
+            .iter()
+            .chain(target.rotation.coords.iter())
+            .all(|v| v.is_finite());
+        if !finite {
+            return None;
+        }
         for attempt in 0..=opts.max_restarts {
             self.stats.attempts += 1;
             match (attempt, seed) {

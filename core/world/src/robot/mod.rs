@@ -415,7 +415,8 @@ impl Robot {
     ///    their geometry meets at the joint by construction);
     /// 3. any other pair whose collision shapes touch or overlap at the home
     ///    configuration ([`Robot::home`]), since a pair in contact at rest is
-    ///    modelled as touching by design. A pair whose distance cannot be
+    ///    modelled as touching by design (this also covers pairs that touch
+    ///    in every configuration, which touch at home). A pair whose distance cannot be
     ///    computed (an unsupported shape) is kept (checked), never excluded
     ///    silently.
     pub fn adjacent_pairs(&self) -> Vec<(usize, usize)> {
