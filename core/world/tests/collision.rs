@@ -395,3 +395,56 @@ fn objects_at_the_front_of_the_goal_table_block_its_back() {
     assert!(free_without > 0, "without blockers some side grasp at the back is collision-free");
     assert_eq!(free_with, 0, "the front row blocks every side grasp at the back");
 }
+
+/// The native capsule path agrees with parry (f64) on random capsule pairs,
+/// separated and overlapping (while the core segments stay apart, where the
+/// penetration depth is exactly the radii minus the segment distance).
+#[test]
+fn native_capsule_distance_agrees_with_parry() {
+    use rand::RngExt;
+    let mut rng = SeededRng::seed_from_u64(21);
+    let mut compared = (0, 0);
+    for _ in 0..500 {
+        let capsule = |rng: &mut SeededRng| {
+            let r = rng.random_range(0.02..0.1);
+            let h = rng.random_range(0.0..0.2);
+            let pose = Iso3::new(
+                Vec3::new(rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2)),
+                Vec3::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0)),
+            );
+            let a = (pose * nalgebra::Point3::new(0.0, 0.0, -h)).coords;
+            let b = (pose * nalgebra::Point3::new(0.0, 0.0, h)).coords;
+            (pose, Shape::Capsule { radius: r, half_length: h }, a, b, r)
+        };
+        let (p1, s1, a1, b1, r1) = capsule(&mut rng);
+        let (p2, s2, a2, b2, r2) = capsule(&mut rng);
+        let seg = segment_segment_distance(&a1, &b1, &a2, &b2);
+        if seg < 1e-3 {
+            continue;
+        }
+        let native = seg - r1 - r2;
+        let parry = shape_signed_distance(&p1, &s1, &p2, &s2).unwrap();
+        // An independent oracle: the squared distance between points of the
+        // segments is jointly convex in (s, t): nested ternary search.
+        let at = |s: f64, t: f64| ((a1 + (b1 - a1) * s) - (a2 + (b2 - a2) * t)).norm();
+        let ternary = |f: &dyn Fn(f64) -> f64| {
+            let (mut lo, mut hi) = (0.0, 1.0);
+            for _ in 0..100 {
+                let (m1, m2) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
+                if f(m1) < f(m2) { hi = m2 } else { lo = m1 }
+            }
+            f(0.5 * (lo + hi))
+        };
+        let oracle = ternary(&|s| ternary(&|t| at(s, t)));
+        assert!((seg - oracle).abs() < 1e-9, "closed form {seg} vs search {oracle}");
+        // parry's GJK stops within ~1e-5 (from above: its distance is an
+        // upper bound) and its EPA depth within ~1e-4; the closed form is exact.
+        let tolerance = if native > 0.0 { 5e-5 } else { 1e-4 };
+        assert!((native - parry).abs() < tolerance, "native {native} vs parry {parry}");
+        if native > 0.0 {
+            assert!(native <= parry + 1e-9, "exact distance above GJK's upper bound: {native} vs {parry}");
+        }
+        if native < 0.0 { compared.1 += 1 } else { compared.0 += 1 }
+    }
+    assert!(compared.0 > 50 && compared.1 > 50, "both cases covered: {compared:?}");
+}

@@ -8,9 +8,11 @@
 //! is built.
 //!
 //! Everything is `f64` (`parry3d-f64`): parry's f32 capsule queries are wrong
-//! near contact. For capsule and sphere pairs the collision checker does not
-//! call parry at all; it uses the exact segment–segment distance in
-//! [`segment_segment_distance`] and subtracts the radii.
+//! near contact. Even in f64, parry's GJK distances stop within about 1e-5 m
+//! (from above) and its EPA penetration depths within about 1e-4 m (measured
+//! in `tests/collision.rs`), so for capsule and sphere pairs the collision
+//! checker does not call parry at all: it uses the exact segment–segment
+//! distance in [`segment_segment_distance`] and subtracts the radii.
 //!
 //! Queries are free functions over (pose, shape) pairs, as in parry
 //! ([`signed_distance`], [`intersects`]). An unsupported pair of shapes is a
