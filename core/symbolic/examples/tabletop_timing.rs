@@ -6,11 +6,12 @@
 use std::time::Instant;
 
 use metatamp_symbolic::fixtures::{tabletop_domain, tabletop_problem};
-use metatamp_symbolic::{GeneratorConfig, PlanGenerator, SearchStats, ground};
+use metatamp_symbolic::{EnumerationConfig, GeneratorConfig, PlanGenerator, SearchStats, ground};
 
 fn main() {
     println!(
-        "{:>5} {:>6} {:>7} {:>10} {:>12} {:>10} {:>12} {:>12}",
+        "{:>9} {:>5} {:>6} {:>7} {:>10} {:>12} {:>10} {:>12} {:>12}",
+        "mode",
         "items",
         "facts",
         "actions",
@@ -20,32 +21,41 @@ fn main() {
         "plans 1..10",
         "expanded/plans"
     );
-    for n in [3, 5, 7] {
-        let (domain, problem) = (tabletop_domain(), tabletop_problem(n));
-        let t = Instant::now();
-        let task = ground(&domain, &problem).expect("fixture grounds");
-        let t_ground = t.elapsed();
-        let t = Instant::now();
-        let mut g = PlanGenerator::new(domain, problem, GeneratorConfig::default())
-            .expect("fixture grounds");
-        let first = g.next_plan().expect("solvable");
-        let t_first = t.elapsed();
-        let mut plans = 1;
-        while plans < 10 && g.next_plan().is_some() {
-            plans += 1;
+    for (mode, diversify) in [("plain", false), ("diversify", true)] {
+        for n in [3, 5, 7] {
+            let (domain, problem) = (tabletop_domain(), tabletop_problem(n));
+            let t = Instant::now();
+            let task = ground(&domain, &problem).expect("fixture grounds");
+            let t_ground = t.elapsed();
+            let t = Instant::now();
+            let config = GeneratorConfig {
+                enumeration: EnumerationConfig {
+                    diversify_first_step: diversify,
+                    ..EnumerationConfig::default()
+                },
+                ..GeneratorConfig::default()
+            };
+            let mut g = PlanGenerator::new(domain, problem, config).expect("fixture grounds");
+            let first = g.next_plan().expect("solvable");
+            let t_first = t.elapsed();
+            let mut plans = 1;
+            while plans < 10 && g.next_plan().is_some() {
+                plans += 1;
+            }
+            let t_ten = t.elapsed();
+            let s: &SearchStats = g.total_stats();
+            println!(
+                "{:>9} {:>5} {:>6} {:>7} {:>10.3?} {:>12.3?} {:>10} {:>12.3?} {:>12}",
+                mode,
+                n,
+                task.num_facts(),
+                task.num_actions(),
+                t_ground,
+                t_first,
+                first.len(),
+                t_ten,
+                format!("{}/{}", s.expanded, plans)
+            );
         }
-        let t_ten = t.elapsed();
-        let s: &SearchStats = g.total_stats();
-        println!(
-            "{:>5} {:>6} {:>7} {:>10.3?} {:>12.3?} {:>10} {:>12.3?} {:>12}",
-            n,
-            task.num_facts(),
-            task.num_actions(),
-            t_ground,
-            t_first,
-            first.len(),
-            t_ten,
-            format!("{}/{}", s.expanded, plans)
-        );
     }
 }

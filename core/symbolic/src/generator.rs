@@ -12,6 +12,9 @@
 //!    dropped (no detours, see [`EnumerationConfig::prune_dominated`]), so the plans
 //!    are the short ones first, differing in object order, choice of objects, and so
 //!    on. Plans equal to one already returned (FF's plan reappears there) are skipped.
+//!    Equally short plans come deepest-first, so they differ near their end; set
+//!    [`EnumerationConfig::diversify_first_step`] to rotate their first step instead
+//!    (for `PlanT`, whose n_plans candidates are worth spreading out).
 //!    Each call expands at most [`EnumerationConfig::max_expansions_per_call`] nodes;
 //!    if that runs out first the call returns `None` with status
 //!    [`GeneratorStatus::CallBudget`] and the next call resumes. In domains where

@@ -402,6 +402,12 @@ pub struct EnumerationConfig {
     /// they run out the call ends with [`EnumerationEnd::CallBudget`] and the next call
     /// resumes where this one stopped.
     pub max_expansions_per_call: u64,
+    /// Spread successive plans over different first steps: the search keeps one
+    /// frontier per first action and, among frontiers whose best `f` is the global
+    /// minimum, takes turns (round-robin). Plans still come out shortest first, but
+    /// equally short ones alternate their first step (in pick-and-place: which object
+    /// is moved first) instead of differing only near the end.
+    pub diversify_first_step: bool,
 }
 
 impl Default for EnumerationConfig {
@@ -411,6 +417,7 @@ impl Default for EnumerationConfig {
             prune_dominated: true,
             max_nodes: 4_000_000,
             max_expansions_per_call: 100_000,
+            diversify_first_step: false,
         }
     }
 }
@@ -432,7 +439,12 @@ struct PathNode {
     action: ActionId,
     state: u32,
     g: u32,
+    /// Which frontier the node lives in (see `diversify_first_step`).
+    branch: u32,
 }
+
+/// Open list entries are `(f, h, insertion order, node)`, smallest first.
+type Frontier = BinaryHeap<Reverse<(u64, u32, u64, u32)>>;
 
 const H_UNKNOWN: u32 = u32::MAX;
 const H_DEAD: u32 = u32::MAX - 1;
@@ -448,7 +460,11 @@ pub struct PlanEnumerator {
     state_h: Vec<u32>,
     best_g: Vec<u32>,
     nodes: Vec<PathNode>,
-    open: BinaryHeap<Reverse<(u64, u32, u64, u32)>>,
+    /// One frontier per branch; a single one unless `diversify_first_step`.
+    open: Vec<Frontier>,
+    /// Branch being searched, and where the round-robin goes next.
+    current: Option<usize>,
+    next_branch: usize,
     seq: u64,
     started: bool,
     state: Vec<u64>,
@@ -464,7 +480,9 @@ impl PlanEnumerator {
             state_h: Vec::new(),
             best_g: Vec::new(),
             nodes: Vec::new(),
-            open: BinaryHeap::new(),
+            open: vec![BinaryHeap::new()],
+            current: None,
+            next_branch: 0,
             seq: 0,
             started: false,
             state: vec![0; task.words()],
@@ -482,8 +500,29 @@ impl PlanEnumerator {
         let f = node.g as u64 + self.config.weight as u64 * h as u64;
         self.nodes.push(node);
         self.seq += 1;
-        self.open
-            .push(Reverse((f, h, self.seq, (self.nodes.len() - 1) as u32)));
+        let branch = node.branch as usize;
+        if branch == self.open.len() {
+            self.open.push(BinaryHeap::new());
+        }
+        self.open[branch].push(Reverse((f, h, self.seq, (self.nodes.len() - 1) as u32)));
+    }
+
+    /// The frontier to pop from: the current one while it holds a node of minimal
+    /// `f`, else the next such frontier in round-robin order.
+    fn select_branch(&mut self) -> Option<usize> {
+        let top = |h: &Frontier| h.peek().map(|r| r.0.0);
+        let min = self.open.iter().filter_map(top).min()?;
+        if let Some(c) = self.current
+            && top(&self.open[c]) == Some(min)
+        {
+            return Some(c);
+        }
+        let k = self.open.len();
+        let b = (0..k)
+            .map(|i| (self.next_branch + i) % k)
+            .find(|&b| top(&self.open[b]) == Some(min))?;
+        self.current = Some(b);
+        Some(b)
     }
 
     fn on_path(&self, mut n: u32, state: u32) -> bool {
@@ -522,6 +561,7 @@ impl PlanEnumerator {
                     action: NONE,
                     state: sid,
                     g: 0,
+                    branch: 0,
                 },
                 h,
             );
@@ -531,8 +571,11 @@ impl PlanEnumerator {
             if expansions >= self.config.max_expansions_per_call {
                 return Err(EnumerationEnd::CallBudget);
             }
-            let Some(Reverse((_, _, _, n))) = self.open.pop() else {
+            let Some(branch) = self.select_branch() else {
                 break;
+            };
+            let Some(Reverse((_, _, _, n))) = self.open[branch].pop() else {
+                break; // select_branch only returns non-empty frontiers
             };
             let node = self.nodes[n as usize];
             if self.config.prune_dominated && node.g > self.best_g[node.state as usize] {
@@ -549,6 +592,8 @@ impl PlanEnumerator {
                     m = self.nodes[m as usize].parent;
                 }
                 plan.reverse();
+                self.current = None;
+                self.next_branch = branch + 1;
                 return Ok(plan);
             }
             stats.expanded += 1;
@@ -586,12 +631,18 @@ impl PlanEnumerator {
                 if self.nodes.len() >= self.config.max_nodes {
                     return Err(EnumerationEnd::NodeLimit);
                 }
+                let branch = if node.parent == NONE && self.config.diversify_first_step {
+                    self.open.len() as u32 // a new frontier per first step
+                } else {
+                    node.branch
+                };
                 self.push(
                     PathNode {
                         parent: n,
                         action: a,
                         state: cid,
                         g,
+                        branch,
                     },
                     h,
                 );

@@ -261,3 +261,45 @@ fn replanning_from_a_plan_prefix() {
     // An action id out of range is reported as the failing step, not a panic.
     assert_eq!(g.task().simulate(&[u32::MAX]), Err(0));
 }
+
+#[test]
+fn diversified_enumeration_alternates_the_first_object() {
+    let config = GeneratorConfig {
+        enumeration: EnumerationConfig {
+            diversify_first_step: true,
+            ..EnumerationConfig::default()
+        },
+        ..GeneratorConfig::default()
+    };
+    let mut g = PlanGenerator::new(tabletop_domain(), tabletop_problem(5), config).unwrap();
+    let mut firsts = Vec::new();
+    for _ in 0..10 {
+        let plan = g.next_plan().unwrap();
+        assert_valid(g.domain(), g.problem(), &plan);
+        assert_eq!(plan.len(), 20, "still shortest first: {plan}");
+        firsts.push(grasp_order(&plan)[0].clone());
+    }
+    // Each of the 5 items leads once in the first 5 plans, and again in the next 5.
+    for round in firsts.chunks(5) {
+        let distinct: HashSet<_> = round.iter().collect();
+        assert_eq!(distinct.len(), 5, "{firsts:?}");
+    }
+
+    // Same plans overall as the plain enumeration, only in another order.
+    let collect = |diversify: bool| {
+        let config = GeneratorConfig {
+            enumeration: EnumerationConfig {
+                diversify_first_step: diversify,
+                ..EnumerationConfig::default()
+            },
+            ..GeneratorConfig::default()
+        };
+        let g = PlanGenerator::new(tabletop_domain(), tabletop_problem(4), config).unwrap();
+        let mut v: Vec<String> = g.map(|p| p.to_string()).collect();
+        v.sort();
+        v
+    };
+    let plain = collect(false);
+    assert_eq!(plain.len(), 24);
+    assert_eq!(plain, collect(true));
+}
