@@ -1,6 +1,7 @@
 //! Hot paths do not allocate: `is_valid`, `first_collision` (on separated
 //! pieces) and `ArmSpace::check_motion`, counted with a global allocator.
-//! One test per binary, so no other test thread allocates meanwhile.
+//! Only allocations made on the test's own thread count (the harness's
+//! threads allocate at will).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -15,9 +16,16 @@ use rand::SeedableRng;
 struct Counting;
 static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 
+thread_local! {
+    // Const-initialised: reading it never allocates.
+    static COUNT_HERE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        if COUNT_HERE.try_with(|c| c.get()).unwrap_or(false) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -30,6 +38,7 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn validity_checks_do_not_allocate() {
+    COUNT_HERE.with(|c| c.set(true));
     let scene = Scene::tabletop(vec![
         SceneObject { name: "cylinder_1".into(), kind: ObjectKind::Cylinder { radius: 0.025, height: 0.15 } },
         SceneObject { name: "bowl_2".into(), kind: ObjectKind::Bowl { radius: 0.08, height: 0.06, thickness: 0.01 } },
