@@ -17,6 +17,8 @@
 
 pub mod planner;
 pub use planner::*;
+pub mod specializer;
+pub use specializer::*;
 
 use std::ffi::{CStr, c_char};
 
@@ -26,6 +28,9 @@ pub const ABI_VERSION: u32 = 1;
 
 /// Version of the motion-planner vtable semantics.
 pub const PLANNER_API_VERSION: u32 = 1;
+
+/// Version of the specializer-backend vtable semantics.
+pub const SPECIALIZER_API_VERSION: u32 = 1;
 
 /// The compiler that built this copy of the crate (recorded by build.rs).
 pub const RUSTC_VERSION: &str = env!("METATAMP_RUSTC_VERSION");
