@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 
+pub mod bench;
 pub mod conformance;
 pub mod eval;
 pub mod plan;
@@ -45,6 +46,8 @@ pub enum Command {
     Plan(plan::PlanArgs),
     /// Evaluate a strategy on a seeded set of problems (solve %, search effort, times).
     Eval(eval::EvalArgs),
+    /// Benchmarks that print a table: `bench motion` (planners side by side on seeded reach queries).
+    Bench(bench::BenchArgs),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -53,6 +56,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Conformance(a) => conformance::run(&cli.global, a),
         Command::Plan(a) => plan::run(&cli.global, a),
         Command::Eval(a) => eval::run(&cli.global, a),
+        Command::Bench(a) => bench::run(&cli.global, a),
     }
 }
 
