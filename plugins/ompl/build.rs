@@ -72,6 +72,12 @@ fn main() {
         println!("cargo:rustc-link-search=native={}", dir.display());
     }
     println!("cargo:rustc-link-lib=dylib=ompl");
+    // OMPL keeps process-wide pointers into this library (its output handler)
+    // and libompl.so itself is never unloaded (it has GNU-unique symbols), so
+    // this library must not be unmapped by dlclose either: the loader drops
+    // libraries it only inspected, and a later call into OMPL would then jump
+    // into unmapped memory.
+    println!("cargo:rustc-cdylib-link-arg=-Wl,-z,nodelete");
     println!("cargo:rustc-cfg=metatamp_ompl");
     println!("cargo:rustc-env=METATAMP_OMPL_PKG_VERSION={}", lib.version);
     println!("cargo:rustc-env=METATAMP_OMPL_BUILD_NOTE=built against OMPL {}", lib.version);

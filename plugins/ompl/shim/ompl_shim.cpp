@@ -138,18 +138,25 @@ namespace
     // ---------------------------------------------------------------- logging
 
     mt_log_fn g_log = nullptr;
-    thread_local bool g_reseeding = false;
+    // The level given to OMPL in mt_ompl_init (written once, before any log).
+    ompl::msg::LogLevel g_level = ompl::msg::LOG_INFO;
+
+    // What OMPL says when its seed generator is reseeded after first use.
+    // The shim does that on purpose (see `reseed_global`), so the message is
+    // demoted to DEBUG. Matched by text rather than by a flag because a
+    // process can hold two copies of this shim (the loader may open the same
+    // plugin from two paths) sharing one libompl and one output handler.
+    const char *const RESEED_MESSAGE = "Random number generation already started";
 
     class RustOutputHandler : public ompl::msg::OutputHandler
     {
     public:
         void log(const std::string &text, ompl::msg::LogLevel level, const char *filename, int line) override
         {
-            // Our own deliberate reseeding (see `reseed_global`) makes OMPL
-            // report an error that does not apply.
-            if (g_reseeding)
-                return;
-            if (g_log != nullptr)
+            if (text.rfind(RESEED_MESSAGE, 0) == 0)
+                level = ompl::msg::LOG_DEBUG;
+            // Not ompl::msg::getLogLevel(): OMPL holds its console lock here.
+            if (g_log != nullptr && level >= g_level)
                 g_log(static_cast<int>(level), text.c_str(), filename != nullptr ? filename : "", line);
         }
     };
@@ -170,9 +177,7 @@ namespace
 
     void reseed_global(uint32_t seed)
     {
-        g_reseeding = true;
         ompl::RNG::setSeed(seed);
-        g_reseeding = false;
     }
 
     // ------------------------------------------------------------ seed stream
@@ -563,7 +568,8 @@ void mt_ompl_init(mt_log_fn log, int ompl_level, uint32_t global_seed)
         std::call_once(g_init_once, [&] {
             g_log = log;
             ompl::msg::useOutputHandler(&g_handler);
-            ompl::msg::setLogLevel(static_cast<ompl::msg::LogLevel>(ompl_level));
+            g_level = static_cast<ompl::msg::LogLevel>(ompl_level);
+            ompl::msg::setLogLevel(g_level);
             ompl::RNG::setSeed(global_seed == 0 ? 1u : global_seed);
         });
     }

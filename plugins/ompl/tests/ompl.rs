@@ -304,7 +304,7 @@ fn a_panicking_validity_checker_is_a_crash_not_an_abort() {
         return;
     }
     let term = Termination::with_time(Duration::from_secs(10));
-    for v in ["RRTConnect", "PRM", "KPIECE1", "LazyPRM"] {
+    for v in VARIANTS {
         // Call 1 is the start check, 2 the goal check, later ones inside OMPL;
         // the goal is unreachable so every call number is reached.
         for panic_at in [1, 2, 3, 500] {
