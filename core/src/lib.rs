@@ -9,6 +9,7 @@
 pub mod bench;
 pub mod conformance;
 pub mod plugin;
+pub mod specializer;
 
 pub use metatamp_plugin_api as plugin_api;
 pub use metatamp_symbolic as symbolic;

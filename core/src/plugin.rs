@@ -31,6 +31,7 @@ use metatamp_plugin_api::{
     ABI_VERSION, DECLARATION_SYMBOL, MotionPlanner, PLANNER_API_VERSION, PluginDeclaration, PluginKind,
     PluginPlanner, PlannerParams, PlannerVTable, RUSTC_VERSION, cstr,
 };
+use metatamp_plugin_api::{PluginBackend, SPECIALIZER_API_VERSION, SpecializerBackend, SpecializerBackendVTable};
 
 /// Environment variable holding extra plugin directories (colon-separated).
 pub const PLUGIN_PATH_ENV: &str = "METATAMP_PLUGIN_PATH";
@@ -215,6 +216,10 @@ pub enum PluginError {
 
     #[error("planner plugin `{plugin}` (`{}`) could not create planner `{spec}`: {message}", file.display())]
     CreateFailed { plugin: String, file: PathBuf, spec: String, message: String },
+
+    /// No specializer-backend plugin of this name (see `crate::specializer`).
+    #[error("no specializer-backend plugin named `{name}`: found {found}; searched {search_path}; {advice}")]
+    UnknownBackend { name: String, found: String, search_path: String, advice: String },
 }
 
 impl PluginError {
@@ -231,7 +236,7 @@ impl PluginError {
             | Self::RustcMismatch { file, .. }
             | Self::BadDeclaration { file, .. }
             | Self::CreateFailed { file, .. } => Some(file),
-            Self::BadSpec { .. } | Self::UnknownPlanner { .. } => None,
+            Self::BadSpec { .. } | Self::UnknownPlanner { .. } | Self::UnknownBackend { .. } => None,
         }
     }
 }
@@ -320,6 +325,7 @@ pub fn load(file: &Path) -> Result<LoadedPlugin, PluginError> {
         .ok_or(PluginError::UnknownKind { file: file.clone(), found: decl.kind, rebuild: rebuild.clone() })?;
     let expected_api = match kind {
         PluginKind::MotionPlanner => PLANNER_API_VERSION,
+        PluginKind::SpecializerBackend => SPECIALIZER_API_VERSION,
         other => {
             return Err(PluginError::UnsupportedKind {
                 file,
@@ -416,6 +422,29 @@ impl LoadedPlugin {
             }
         })?;
         Ok(Box::new(planner))
+    }
+}
+
+impl LoadedPlugin {
+    /// Creates an empty specializer backend (add networks to it).
+    pub fn create_backend(&self) -> Result<Box<dyn SpecializerBackend>, PluginError> {
+        let fail = |message: String| PluginError::CreateFailed {
+            plugin: self.meta.name.clone(),
+            file: self.path.clone(),
+            spec: self.meta.name.clone(),
+            message,
+        };
+        if self.meta.kind != PluginKind::SpecializerBackend {
+            return Err(fail(format!("it is a {} plugin, not a specializer backend", self.meta.kind.as_str())));
+        }
+        // SAFETY: `load` checked kind and API version, so `vtable` is a
+        // `SpecializerBackendVTable` in static data of `library`, which the Arc
+        // handed to the backend keeps loaded.
+        let vtable = unsafe { &*(self.vtable as *const SpecializerBackendVTable) };
+        let keep_alive: Arc<dyn std::any::Any + Send + Sync> = self.library.clone();
+        // SAFETY: as above.
+        let backend = unsafe { PluginBackend::create(vtable, keep_alive) }.map_err(|e| fail(one_paragraph(&e.message)))?;
+        Ok(Box::new(backend))
     }
 }
 

@@ -1,0 +1,96 @@
+//! Opening a specializer backend (the networks behind learned specializers) by
+//! name through the plugin loader.
+//!
+//! Backends are plugins of kind `specializer-backend`; the workspace builds
+//! `native` (crate `metatamp-specializer-native`). A backend crate is named
+//! `metatamp-specializer-<name>`, so its library is looked for first under
+//! that file name, and only when that fails is the whole search path
+//! inspected (as for planners, see [`crate::plugin`]).
+
+use std::path::PathBuf;
+
+use metatamp_plugin_api::{PluginKind, SpecializerBackend};
+
+use crate::plugin::{LoadedPlugin, PluginError, PluginMeta, discover_in, load, search_path};
+
+/// The backend the workspace always builds.
+pub const DEFAULT_BACKEND: &str = "native";
+
+/// Backends the project knows of, with the advice given when one is missing.
+const KNOWN_BACKENDS: &[(&str, &str)] = &[
+    ("native", "build it with `cargo build -p metatamp-specializer-native`"),
+    (
+        "tch",
+        "the tch backend is not built (it needs libtorch and is not a default workspace member); see README for how to build it",
+    ),
+];
+
+fn library_file_name(name: &str) -> String {
+    format!(
+        "{}metatamp_specializer_{}{}",
+        std::env::consts::DLL_PREFIX,
+        name.replace('-', "_"),
+        std::env::consts::DLL_SUFFIX
+    )
+}
+
+/// Finds and loads the specializer-backend plugin `name`, searching
+/// [`search_path`]`(extra_dirs)`. A broken library file named after the
+/// backend gives its own load error (more useful than "not found").
+pub fn find_backend_plugin(name: &str, extra_dirs: &[PathBuf]) -> Result<LoadedPlugin, PluginError> {
+    let dirs = search_path(extra_dirs);
+    let is_backend = |m: &PluginMeta| m.kind == PluginKind::SpecializerBackend && m.name == name;
+    let mut named_error = None;
+    for dir in &dirs {
+        let file = dir.path.join(library_file_name(name));
+        if !file.is_file() {
+            continue;
+        }
+        match load(&file) {
+            Ok(p) if is_backend(&p.meta) => return Ok(p),
+            Ok(_) => {}
+            Err(e) => {
+                named_error.get_or_insert(e);
+            }
+        }
+    }
+    let infos = discover_in(&dirs);
+    if let Some(info) = infos.iter().find(|i| i.meta().is_some_and(is_backend)) {
+        return load(&info.path);
+    }
+    if let Some(e) = named_error {
+        return Err(e);
+    }
+    let mut names: Vec<String> = Vec::new();
+    for m in infos.iter().filter_map(|i| i.meta()) {
+        if m.kind == PluginKind::SpecializerBackend && !names.contains(&m.name) {
+            names.push(m.name.clone());
+        }
+    }
+    let found = if names.is_empty() {
+        "no specializer-backend plugins".to_string()
+    } else {
+        names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ")
+    };
+    let advice = match KNOWN_BACKENDS.iter().find(|(n, _)| *n == name) {
+        Some((_, advice)) => (*advice).to_string(),
+        None => format!(
+            "known backends are {}; add a directory holding another with `--plugin-dir DIR` or `{}`",
+            KNOWN_BACKENDS.iter().map(|(n, _)| format!("`{n}`")).collect::<Vec<_>>().join(", "),
+            crate::plugin::PLUGIN_PATH_ENV
+        ),
+    };
+    let search = dirs.iter().map(|d| d.path.display().to_string()).collect::<Vec<_>>().join(", ");
+    Err(PluginError::UnknownBackend {
+        name: name.to_string(),
+        found,
+        search_path: if search.is_empty() { "(empty)".into() } else { search },
+        advice,
+    })
+}
+
+/// Opens an empty backend `name` (`"native"`), searching
+/// [`search_path`]`(extra_dirs)`. The backend keeps its library loaded.
+pub fn open_backend(name: &str, extra_dirs: &[PathBuf]) -> Result<Box<dyn SpecializerBackend>, PluginError> {
+    find_backend_plugin(name.trim(), extra_dirs)?.create_backend()
+}
