@@ -41,7 +41,7 @@ pub const REVALIDATION_REFINEMENT: f64 = 4.0;
 
 /// Shoulder angle (joint 2, `q[1]`, radians from vertical) at which the
 /// [cage ring](cage_ring_tables) blocks the upper arm. See [`QueryClass::Disconnected`].
-pub const CAGE_SHOULDER_ANGLE: f64 = 1.0;
+pub const CAGE_SHOULDER_ANGLE: f64 = 1.2;
 /// Every configuration with `|q[1] − CAGE_SHOULDER_ANGLE| ≤ CAGE_BAND` collides
 /// with the ring (checked by the `bench_motion` tests on random samples); the
 /// band is far wider than any planning resolution, so no discretely checked
@@ -204,6 +204,8 @@ pub struct MotionQuery {
     pub seed: u64,
     pub start: Vec<f64>,
     pub goal: Option<Vec<f64>>,
+    /// How the start was made, in words.
+    pub start_target: String,
     /// How the goal was made, in words ("top-down above cylinder_1").
     pub goal_target: String,
     /// Goal tool pose `[x, y, z, qx, qy, qz, qw]` (none for a sampled goal).
@@ -218,7 +220,8 @@ pub struct QuerySet {
     /// the construction is right), with their median time.
     pub unreachable_ik_calls: usize,
     pub unreachable_ik_failures: usize,
-    pub unreachable_ik_median_us: f64,
+    /// `None` when there were no unreachable queries.
+    pub unreachable_ik_median_us: Option<f64>,
 }
 
 /// One planner on one query.
@@ -479,20 +482,52 @@ impl Generator {
         None
     }
 
+    /// A valid configuration of the caged scene with `q[1]` uniform in
+    /// `[q1_lo, q1_hi)` and the other joints uniform within their limits.
+    fn sample_caged(&mut self, rng: &mut SeededRng, q1_lo: f64, q1_hi: f64) -> Option<Vec<f64>> {
+        let robot = self.scene.robot.clone();
+        let (lo, hi) = (robot.lower_limits(), robot.upper_limits());
+        let mut g = vec![0.0; robot.dof()];
+        for _ in 0..GENERATION_ATTEMPTS * 20 {
+            for (j, v) in g.iter_mut().enumerate() {
+                *v = rng.random_range(lo[j]..hi[j]);
+            }
+            g[1] = rng.random_range(q1_lo..q1_hi);
+            if self.caged.is_valid(&g) {
+                return Some(g);
+            }
+        }
+        None
+    }
+
     fn query(&mut self, index: usize, seed: u64, unreachable_us: &mut Vec<f64>) -> Result<(MotionQuery, bool), BenchError> {
         let class = QueryClass::of_index(index);
         let mut rng = SeededRng::seed_from_u64(seed);
         let fail = |end| BenchError::QueryGeneration { index, class, end, attempts: GENERATION_ATTEMPTS };
         let caged = class == QueryClass::Disconnected;
         let below = |q: &[f64]| q[1].abs() < CAGE_SHOULDER_ANGLE - CAGE_BAND - 0.05;
-        let (start, _, _) = if caged { self.reach(&mut rng, true, below) } else { self.reach(&mut rng, false, |_| true) }
-            .ok_or_else(|| fail("start"))?;
+        let (start, start_target) = if caged {
+            // Most reach targets need the shoulder near or past the cage
+            // angle; fall back to a sampled configuration below the cage.
+            match self.reach(&mut rng, true, below) {
+                Some((q, _, what)) => (q, what),
+                None => {
+                    let top = CAGE_SHOULDER_ANGLE - CAGE_BAND - 0.05;
+                    let q = self.sample_caged(&mut rng, -top, top).ok_or_else(|| fail("start below the cage"))?;
+                    (q, format!("random valid configuration with |q[1]| < {top:.2} (below the cage)"))
+                }
+            }
+        } else {
+            let (q, _, what) = self.reach(&mut rng, false, |_| true).ok_or_else(|| fail("start"))?;
+            (q, what)
+        };
         let mut q = MotionQuery {
             index,
             class,
             scene: if caged { BenchScene::Caged } else { BenchScene::Tabletop },
             seed,
             start,
+            start_target,
             goal: None,
             goal_target: String::new(),
             goal_pose: None,
@@ -547,23 +582,8 @@ impl Generator {
             QueryClass::Disconnected => {
                 // A valid configuration beyond the cage band, sampled directly
                 // (the other joints uniform within their limits).
-                let robot = self.scene.robot.clone();
-                let (lo, hi) = (robot.lower_limits(), robot.upper_limits());
-                let mut g = vec![0.0; robot.dof()];
-                let mut found = false;
-                for _ in 0..GENERATION_ATTEMPTS * 20 {
-                    for (j, v) in g.iter_mut().enumerate() {
-                        *v = rng.random_range(lo[j]..hi[j]);
-                    }
-                    g[1] = rng.random_range(CAGE_SHOULDER_ANGLE + CAGE_BAND + 0.05..hi[1]);
-                    if self.caged.is_valid(&g) {
-                        found = true;
-                        break;
-                    }
-                }
-                if !found {
-                    return Err(fail("goal beyond the cage"));
-                }
+                let top = self.scene.robot.upper_limits()[1];
+                let g = self.sample_caged(&mut rng, CAGE_SHOULDER_ANGLE + CAGE_BAND + 0.05, top).ok_or_else(|| fail("goal beyond the cage"))?;
                 q.goal = Some(g);
                 q.goal_target = format!("random valid configuration with q[1] > {CAGE_SHOULDER_ANGLE} + {CAGE_BAND} (beyond the cage)");
             }
@@ -589,7 +609,7 @@ pub fn generate_queries(cfg: &BenchConfig) -> Result<QuerySet, BenchError> {
         queries,
         unreachable_ik_calls: calls,
         unreachable_ik_failures: failures,
-        unreachable_ik_median_us: percentile(&mut us, 0.5).unwrap_or(f64::NAN),
+        unreachable_ik_median_us: percentile(&mut us, 0.5),
     })
 }
 
@@ -869,8 +889,10 @@ pub fn format_report(r: &MotionBenchReport) -> String {
     );
     let _ = writeln!(
         s,
-        "unreachable targets: {}/{} IK failures (no planner run), IK median {:.1} µs to give up",
-        r.queries.unreachable_ik_failures, r.queries.unreachable_ik_calls, r.queries.unreachable_ik_median_us
+        "unreachable targets: {}/{} IK failures (no planner run), IK median {} to give up",
+        r.queries.unreachable_ik_failures,
+        r.queries.unreachable_ik_calls,
+        r.queries.unreachable_ik_median_us.map_or("-".to_string(), |v| format!("{v:.1} µs"))
     );
     let m = &r.micro;
     let _ = writeln!(s, "micro ({} samples each):", m.samples);
