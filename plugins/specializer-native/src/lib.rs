@@ -275,21 +275,23 @@ impl Net {
         let lr = adam.lr_at(self.t);
         self.t += 1;
         let t = self.t.min(i32::MAX as u64) as i32;
-        let bc1 = 1.0 - adam.beta1.powi(t);
-        let bc2 = 1.0 - adam.beta2.powi(t);
-        let (b1, b2) = (adam.beta1, adam.beta2);
-        for (((p, &g), m), v) in self.params.iter_mut().zip(&self.grad).zip(&mut self.m).zip(&mut self.v) {
-            let mut mi = b1 * *m + (1.0 - b1) * g;
-            let mut vi = b2 * *v + (1.0 - b2) * g * g;
-            if mi.abs() < FLUSH_BELOW {
-                mi = 0.0;
-            }
-            if vi < FLUSH_BELOW {
-                vi = 0.0;
-            }
-            *m = mi;
-            *v = vi;
-            *p -= lr * (mi / bc1) / ((vi / bc2).sqrt() + adam.eps);
+        // p -= lr · m̂ / (sqrt(v̂) + eps) with m̂ = m / bc1, v̂ = v / bc2, the
+        // corrections folded into two scalars.
+        let step = lr / (1.0 - adam.beta1.powi(t));
+        let inv_sqrt_bc2 = 1.0 / (1.0 - adam.beta2.powi(t)).sqrt();
+        let (b1, b2, eps) = (adam.beta1, adam.beta2, adam.eps);
+        let n = self.params.len();
+        let (p, g, m, v) = (&mut self.params[..n], &self.grad[..n], &mut self.m[..n], &mut self.v[..n]);
+        // Indexing equal-length slices, branch-free, so the loop vectorises.
+        for i in 0..n {
+            let gi = g[i];
+            let mi = b1 * m[i] + (1.0 - b1) * gi;
+            let vi = b2 * v[i] + (1.0 - b2) * gi * gi;
+            let mi = if mi.abs() < FLUSH_BELOW { 0.0 } else { mi };
+            let vi = if vi < FLUSH_BELOW { 0.0 } else { vi };
+            m[i] = mi;
+            v[i] = vi;
+            p[i] -= step * mi / (vi.sqrt() * inv_sqrt_bc2 + eps);
         }
     }
 }
