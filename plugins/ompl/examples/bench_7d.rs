@@ -1,4 +1,5 @@
-//! Solve-time table for the OMPL plugin on the tests' synthetic spaces,
+//! Solve-time table for the OMPL plugin on the tests' synthetic spaces (and
+//! the core conformance suite's 7-D joint box),
 //! through the C vtable as the core calls it. A benchmark, not a test:
 //! `cargo run -p metatamp-ompl --example bench_7d [--release] [-- RUNS [VARIANT...]]`.
 
@@ -22,7 +23,10 @@ fn main() {
         std::process::exit(1);
     }
     let term = Termination::with_time(Duration::from_secs(10));
-    println!("{:<12} {:<9} {:>5} {:>6} {:>10} {:>10} {:>10} {:>8} {:>7}", "variant", "space", "runs", "exact", "median", "p90", "max", "states", "checks");
+    println!(
+        "{:<12} {:<9} {:>5} {:>6} {:>10} {:>10} {:>10} {:>8} {:>7} {:>13}",
+        "variant", "space", "runs", "exact", "median", "p90", "max", "states", "checks", "median reuse"
+    );
     for v in &variants {
         for (name, space) in [("walls_2d", BoxSpace::walls_2d()), ("boxes_7d", BoxSpace::boxes_7d())] {
             let mut times = Vec::with_capacity(runs);
@@ -43,10 +47,22 @@ fn main() {
                 }
                 checks += s.calls;
             }
+            // One planner for all runs (its seed stream continues), to show
+            // the cost of building OMPL's objects on a fresh planner.
+            let mut reused = Vec::with_capacity(runs);
+            let mut p = create(v, "", 0).unwrap_or_else(|e| panic!("{e}"));
+            for _ in 0..runs {
+                let mut s = space.clone();
+                let (a, b) = (s.start.clone(), s.goal.clone());
+                let t = Instant::now();
+                let _ = p.solve(&mut s, &PlanningProblem { start: &a, goal: &b }, &term);
+                reused.push(t.elapsed());
+            }
+            reused.sort();
             times.sort();
             let q = |f: f64| times[((times.len() - 1) as f64 * f).round() as usize];
             println!(
-                "{:<12} {:<9} {:>5} {:>6} {:>10.3?} {:>10.3?} {:>10.3?} {:>8.1} {:>7}",
+                "{:<12} {:<9} {:>5} {:>6} {:>10.3?} {:>10.3?} {:>10.3?} {:>8.1} {:>7} {:>13.3?}",
                 v,
                 name,
                 runs,
@@ -55,8 +71,25 @@ fn main() {
                 q(0.9),
                 q(1.0),
                 states as f64 / exact.max(1) as f64,
-                checks / runs as u64
+                checks / runs as u64,
+                reused[runs / 2]
             );
         }
+        // The core conformance suite's 7-D joint box ([-pi, pi]^7, exact
+        // segment checks): a harder query than boxes_7d.
+        let mut times = Vec::with_capacity(runs);
+        let mut exact = 0;
+        for seed in 0..runs as u64 {
+            let mut p = create(v, "", seed).unwrap_or_else(|e| panic!("{e}"));
+            let mut w = metatamp::conformance::BoxWorld::joint_space_7d();
+            let (a, b) = (metatamp::conformance::START_7D, metatamp::conformance::GOAL_7D);
+            let t = Instant::now();
+            let out = p.solve(&mut w, &PlanningProblem { start: &a, goal: &b }, &term);
+            times.push(t.elapsed());
+            exact += usize::from(out.status == PlannerStatus::Exact);
+        }
+        times.sort();
+        let q = |f: f64| times[((times.len() - 1) as f64 * f).round() as usize];
+        println!("{:<12} {:<9} {:>5} {:>6} {:>10.3?} {:>10.3?} {:>10.3?}", v, "joint_7d", runs, exact, q(0.5), q(0.9), q(1.0));
     }
 }

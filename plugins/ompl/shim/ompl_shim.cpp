@@ -15,9 +15,11 @@
 //   paths and that OMPL lets a subclass reach: the planner's `rng_`, the state
 //   samplers (through a sampler allocator), the path simplifier's `rng_`, and
 //   the random projection used by projection-based planners (computed here).
-//   RNGs OMPL keeps private (GNAT pivot selection, which does not change exact
-//   nearest-neighbour answers; KPIECE's Discretization) still draw from the
-//   process-wide generator, seeded once in `mt_ompl_init`.
+//   RNGs OMPL keeps private (KPIECE's Discretization, GNAT's pivots, which
+//   STRIDE samples from) are reached by reseeding the process-wide generator
+//   from the planner's stream right before OMPL constructs them, under a lock
+//   (`reseed_global`). PRM and PRMstar stay timing-dependent: they look for
+//   a solution from a helper thread.
 // - OMPL's console output goes through an OutputHandler that forwards to a
 //   Rust callback (the `log` crate), never to stdout.
 

@@ -250,6 +250,22 @@ pub struct OmplParam {
     pub range: String,
 }
 
+impl OmplParam {
+    /// One line for errors and describe().
+    pub fn doc(&self) -> String {
+        let default = match (self.name.as_str(), self.default.as_str()) {
+            // OMPL's convention: 0 asks the planner to choose at setup.
+            ("range", "0") => "0: OMPL picks a fifth of the space's extent".to_string(),
+            (_, d) => d.to_string(),
+        };
+        if self.range.is_empty() {
+            format!("OMPL parameter (default {default})")
+        } else {
+            format!("OMPL parameter (default {default}; suggested range {})", self.range)
+        }
+    }
+}
+
 /// The OMPL parameters of `variant` (from its ParamSet).
 pub fn variant_params(variant: &str) -> Result<Vec<OmplParam>, String> {
     ensure_init();

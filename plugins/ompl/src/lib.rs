@@ -5,17 +5,43 @@
 //! Design:
 //! - OMPL has no C API, so a small C++ shim (`shim/ompl_shim.cpp`, compiled by
 //!   build.rs with `cc`) wraps it behind `extern "C"` functions (src/ffi.rs).
-//!   No C++ exception and no Rust panic crosses that line.
-//! - The planner sees the core's [`SpaceInformation`] only: OMPL's validity
-//!   checker and motion validator call the core's `is_valid` / `check_motion`,
-//!   so OMPL's paths meet the same standard as the native planner's. Exact
-//!   paths are re-checked edge by edge before they are reported.
-//! - Restarts implement the paper's crude infeasibility test: repeated solve
-//!   attempts; `Infeasible` (with the straight line) when the allotment is used
-//!   up, `Timeout` when the time limit passes first.
+//!   No C++ exception and no Rust panic crosses that line: the shim catches
+//!   everything, the callbacks into the core catch panics (-> `Crash`).
+//! - The planner sees the core's [`SpaceInformation`](metatamp_plugin_api::SpaceInformation)
+//!   only: OMPL's validity checker and motion validator call the core's
+//!   `is_valid` / `check_motion`, so OMPL's paths meet the same standard as the
+//!   native planner's. Exact paths are re-checked edge by edge before they are
+//!   reported (an edge passes if `check_motion` accepts it in either
+//!   direction: roadmap edges are checked once and traversed either way).
+//! - A solve is a sequence of attempts (restarts): the paper's crude
+//!   infeasibility test. `Infeasible` (with the straight line) when the
+//!   restart allotment is used up, `Timeout` when the time limit passes with
+//!   attempts left, `Stopped` on the stop flag. OMPL's APPROXIMATE (RRT's
+//!   answer on timeout) only ends an attempt; it is never a solution.
+//! - Parameters: the OMPL planner's own ParamSet (`range`, `goal_bias`, ...;
+//!   listed per variant in describe() and in the error for an unknown key)
+//!   plus the plugin's [`PLUGIN_PARAMS`] (`simplify`, `restarts`,
+//!   `attempt_time`, ...).
+//! - Reproducibility: same seed, same path, also with other planners built in
+//!   the same process in between, for every variant except
+//!   [`NOT_REPRODUCIBLE`] (PRM, PRMstar: a helper thread decides when to
+//!   stop). OMPL seeds all its RNGs from one process-wide generator that can
+//!   officially be seeded once; the shim reseeds each planner's RNGs from its
+//!   own seed (see the shim's header for how). Across threads this holds as
+//!   long as the planners live in one copy of the plugin.
+//! - Logging: OMPL's console goes to the `log` crate (target `ompl`; OMPL's
+//!   INFO as `debug`, its DEBUG as `trace`), never to stdout. Inside the
+//!   cdylib the `log` crate is the plugin's own copy, normally without a
+//!   logger; then OMPL warnings and errors go to stderr, at the level in
+//!   `METATAMP_OMPL_LOG` (off|error|warn|info|debug, default warn).
 //! - Without OMPL at build time the crate still builds; the plugin loads and
 //!   every `create` explains how to install OMPL. `describe()` says which
-//!   (`"built_with_ompl"`), so CI can check the real one was built.
+//!   (`"built_with_ompl"`), so CI can check the real one was built; CI sets
+//!   `METATAMP_REQUIRE_OMPL=1` to turn a missing OMPL into a build error and
+//!   the OMPL tests' skips into failures.
+//!
+//! Architecture invariant: only src/ffi.rs declares the shim's functions and
+//! only src/planner.rs calls the solve path; the shim is the only C++.
 
 use metatamp_plugin_api::{MotionPlanner, PlannerParams, PlannerPlugin, export_planner};
 
@@ -206,11 +232,7 @@ fn ompl_param_docs(variant: &str) -> Vec<(String, String, String)> {
             .unwrap_or_default()
             .into_iter()
             .map(|p| {
-                let doc = if p.range.is_empty() {
-                    format!("OMPL parameter (default {})", p.default)
-                } else {
-                    format!("OMPL parameter (default {}, suggested range {})", p.default, p.range)
-                };
+                let doc = p.doc();
                 (p.name, doc, p.default)
             })
             .collect()

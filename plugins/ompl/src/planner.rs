@@ -82,7 +82,12 @@ impl OmplPlanner {
                         known: known_params_text(variant),
                     });
                 }
-                _ => return Err(bad(&format!("was refused: {} (got `{v}`)", err.text()))),
+                _ => {
+                    return Err(OmplError::BadValue {
+                        planner: planner_name.clone(),
+                        message: format!("planner `{planner_name}`: {}", err.text()),
+                    });
+                }
             }
         }
         Ok(planner)
@@ -102,16 +107,7 @@ impl OmplPlanner {
 /// "  name: doc" lines for the OMPL and plugin parameters of `variant`.
 fn known_params_text(variant: &str) -> String {
     let mut lines: Vec<String> = match ffi::variant_params(variant) {
-        Ok(ps) => ps
-            .into_iter()
-            .map(|p| {
-                if p.range.is_empty() {
-                    format!("  {}: OMPL parameter (default {})", p.name, p.default)
-                } else {
-                    format!("  {}: OMPL parameter (default {}, suggested range {})", p.name, p.default, p.range)
-                }
-            })
-            .collect(),
+        Ok(ps) => ps.into_iter().map(|p| format!("  {}: {}", p.name, p.doc())).collect(),
         Err(e) => vec![format!("  (could not list OMPL's parameters: {e})")],
     };
     lines.extend(PLUGIN_PARAMS.iter().map(|(n, d)| format!("  {n}: {d}")));
