@@ -100,6 +100,24 @@ fn paths_stay_valid_over_many_seeds() {
 }
 
 #[test]
+fn one_planner_serves_spaces_of_different_shapes() {
+    if !ompl_or_skip("one_planner_serves_spaces_of_different_shapes") {
+        return;
+    }
+    // The shim rebuilds OMPL's space when dimension, bounds or resolution change.
+    let term = Termination::with_time(Duration::from_secs(10));
+    for v in ["RRTConnect", "KPIECE1", "LazyPRM"] {
+        let mut p = create(v, "", 8).unwrap();
+        let mut shifted = BoxSpace::walls_2d();
+        shifted.upper = vec![1.2, 1.0];
+        for mut space in [BoxSpace::walls_2d(), BoxSpace::boxes_7d(), shifted, BoxSpace::walls_2d()] {
+            let out = solve(p.as_mut(), &mut space, &term);
+            assert_exact_and_valid(&format!("{v} in {}-D", space.lower.len()), &out, &space);
+        }
+    }
+}
+
+#[test]
 fn simplify_keeps_paths_valid_and_no_longer() {
     if !ompl_or_skip("simplify_keeps_paths_valid_and_no_longer") {
         return;
