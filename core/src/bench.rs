@@ -261,6 +261,8 @@ pub struct ClassSummary {
     /// Over successful queries only (`None` if none).
     pub median_success_ms: Option<f64>,
     pub mean_validity_checks: f64,
+    /// Planner-reported iterations (tree extensions) per query.
+    pub mean_iterations: f64,
     /// Status name → count.
     pub statuses: BTreeMap<String, usize>,
 }
@@ -708,6 +710,7 @@ pub fn summarise(planners: &[String], runs: &[QueryRun]) -> Vec<ClassSummary> {
                 p90_ms: percentile(&mut times, 0.9).unwrap_or(f64::NAN),
                 median_success_ms: percentile(&mut ok_times, 0.5),
                 mean_validity_checks: rs.iter().map(|r| r.validity_checks as f64).sum::<f64>() / n as f64,
+                mean_iterations: rs.iter().map(|r| r.iterations as f64).sum::<f64>() / n as f64,
                 statuses,
             });
         }
@@ -862,16 +865,17 @@ pub fn format_report(r: &MotionBenchReport) -> String {
         c.resolution,
         c.resolution / REVALIDATION_REFINEMENT
     );
+    let w = r.summaries.iter().map(|x| x.planner.len()).max().unwrap_or(0).max(7);
     let _ = writeln!(
         s,
-        "{:<22} {:<13} {:>5} {:>9} {:>8} {:>9} {:>9} {:>10}  statuses",
-        "planner", "class", "n", "success", "reval!", "med ms", "p90 ms", "checks/q"
+        "{:<w$} {:<13} {:>5} {:>9} {:>8} {:>9} {:>9} {:>10} {:>9}  statuses",
+        "planner", "class", "n", "success", "reval!", "med ms", "p90 ms", "checks/q", "iters/q"
     );
     for x in &r.summaries {
         let st: Vec<String> = x.statuses.iter().map(|(k, v)| format!("{k} {v}")).collect();
         let _ = writeln!(
             s,
-            "{:<22} {:<13} {:>5} {:>8.1}% {:>8} {:>9.2} {:>9.2} {:>10.0}  {}",
+            "{:<w$} {:<13} {:>5} {:>8.1}% {:>8} {:>9.2} {:>9.2} {:>10.0} {:>9.1}  {}",
             x.planner,
             x.class.as_str(),
             x.queries,
@@ -880,6 +884,7 @@ pub fn format_report(r: &MotionBenchReport) -> String {
             x.median_ms,
             x.p90_ms,
             x.mean_validity_checks,
+            x.mean_iterations,
             st.join(", ")
         );
     }
