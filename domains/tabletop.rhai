@@ -57,6 +57,8 @@ operator("moveToGrasp", #{
     del: ["forall ?x: object. AtGrasp(?x)"],   // the hand leaves any other grasp pose
     apply: "apply_move",
     motion: true,
+    depart: 0.04,      // back off the object just placed before moving on
+    approach: 0.05,    // come straight in along the approach axis
     specializers: ["grasp_front", "grasp_left", "grasp_right"],
     sampler: "sample_grasp",
 });
@@ -214,6 +216,7 @@ fn sq(x) { x * x }
 fn dist2(dx, dy) { sqrt(dx * dx + dy * dy + 1e-12) }
 fn lift3(p) { [dual(p[0]), dual(p[1]), dual(p[2])] }
 fn angle_diff(a, b) { atan2(sin(a - b), cos(a - b)) }
+fn wrap(a) { atan2(sin(a), cos(a)) }   // an angle into [-π, π]
 
 // ---------------------------------------------------------------- hand-crafted specializers
 // σ(state, args, step) -> θ. Task-agnostic, as in the paper: they know the
@@ -226,14 +229,14 @@ fn grasp_right(s, args, step) { grasp_from(s, args[0], -0.9) }
 fn grasp_from(s, o, turn) {
     let p = s.object_pos(o);
     let d = s.object_dims(o);
-    let toward = atan2(p[1], p[0]) + turn; // direction from the robot to the object
+    let toward = wrap(atan2(p[1], p[0]) + turn); // direction from the robot to the object
     if s.object_kind(o) == "cylinder" {
         [p[0], p[1], p[2] + 0.5 * d.height, toward, 0.0]
     } else {
         // the near point of the lip, fingers radial
         let r = s.lip_radius(o);
         let a = toward + PI;
-        [p[0] + r * cos(a), p[1] + r * sin(a), p[2] + s.lip_height(o), a + PI / 2.0, PI / 2.0]
+        [p[0] + r * cos(a), p[1] + r * sin(a), p[2] + s.lip_height(o), wrap(a + PI / 2.0), PI / 2.0]
     }
 }
 
@@ -256,7 +259,7 @@ fn above_goal_back(s, args, step) { above_goal_slot(s, args[0], 1.0) }
 // the back: exactly the weakness of the paper's hand-crafted specializers.
 fn above_goal_slot(s, o, shift) {
     let t = s.table("goal");
-    let pitch = 0.09;
+    let pitch = 0.11;
     let m = EDGE_MARGIN + 0.036;     // slots sized for objects up to 3.6 cm radius
     let nx = ((2.0 * (t.hx - m)) / pitch).floor().to_int() + 1;
     let ny = ((2.0 * (t.hy - m)) / pitch).floor().to_int() + 1;
@@ -297,7 +300,7 @@ fn sample_grasp(s, args, rng) {
         [p[0], p[1], p[2] + rng.uniform(0.25, 0.8) * d.height, yaw, 0.0]
     } else {
         let r = s.lip_radius(o);
-        [p[0] + r * cos(yaw), p[1] + r * sin(yaw), p[2] + s.lip_height(o), yaw + PI / 2.0, PI / 2.0]
+        [p[0] + r * cos(yaw), p[1] + r * sin(yaw), p[2] + s.lip_height(o), wrap(yaw + PI / 2.0), PI / 2.0]
     }
 }
 

@@ -63,7 +63,7 @@ pub fn run(global: &Global, a: EvalArgs) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(a.problems >= 1, "--problems must be at least 1");
     // Fail fast on a wrong planner name or parameter.
     drop(a.solve.open_planner(global)?);
-    let cfg = EvalConfig { tasks, n_objects: a.solve.objects, problems: a.problems, seed: a.solve.seed, search, validation_refinement: 0.25 };
+    let cfg = EvalConfig { tasks, n_objects: a.solve.objects, problems: a.problems, seed: a.solve.seed, search, validation_refinement: 0.125 };
     let bar = if a.quiet { ProgressBar::hidden() } else { ProgressBar::new(a.problems as u64) };
     bar.set_style(
         ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} solved {msg} ({elapsed}, eta {eta})")

@@ -78,6 +78,7 @@ fn stop_words(s: StopReason) -> &'static str {
         StopReason::Solved => "solved",
         StopReason::Timeout => "timeout",
         StopReason::MotionBudget => "motion-planner call budget used up",
+        StopReason::EffortBudget => "search-effort budget used up",
         StopReason::NoMoreSkeletons => "the task planner has no more plan skeletons",
         StopReason::SkeletonLimit => "skeleton limit reached",
         StopReason::SymbolicallyUnsolvable => "the goal is unreachable symbolically",
@@ -93,7 +94,7 @@ pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
     let mut strat = strategy.build(a.solve.seed ^ 0xabcd);
     let mut s = Searcher { domain: &domain, problem: &problem, planner: planner.as_mut(), strategy: strat.as_mut(), config: &config, stop: None };
     let out = s.run().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let report = out.plan.as_ref().map(|p| validate_plan(&domain, &problem, p, config.motion_resolution / 4.0, config.effect_tolerance));
+    let report = out.plan.as_ref().map(|p| validate_plan(&domain, &problem, p, config.motion_resolution / (2.0 * config.recheck_refinement), config.effect_tolerance));
 
     println!(
         "problem: domain {} task {} objects {} seed {} | strategy {} | planner {}",

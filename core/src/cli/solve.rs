@@ -48,9 +48,13 @@ pub struct SolveArgs {
     /// Wall-clock limit per problem, seconds (the paper: 30).
     #[arg(long, default_value_t = 30.0)]
     pub timeout: f64,
-    /// Cap on motion-planner calls per problem (the compute-comparable budget).
+    /// Cap on motion-planner calls per problem.
     #[arg(long)]
     pub max_motion_calls: Option<u64>,
+    /// Cap on search effort (skeletons + θ candidates) per problem: the
+    /// compute-comparable budget; `per-object:K` means K × objects.
+    #[arg(long, value_name = "N|per-object:K")]
+    pub max_effort: Option<String>,
     /// Joint-space distance between collision checks along motions (rad).
     #[arg(long, default_value_t = 0.02)]
     pub resolution: f64,
@@ -89,11 +93,21 @@ impl SolveArgs {
         Ok(SearchConfig {
             timeout: Duration::from_secs_f64(self.timeout),
             max_motion_calls: self.max_motion_calls,
+            max_effort: self.effort_cap()?,
             motion_resolution: self.resolution,
             motion_restarts: self.motion_restarts,
             seed: self.seed,
             ..SearchConfig::default()
         })
+    }
+
+    pub fn effort_cap(&self) -> anyhow::Result<Option<usize>> {
+        let Some(s) = &self.max_effort else { return Ok(None) };
+        let parsed = match s.strip_prefix("per-object:") {
+            Some(k) => k.parse::<usize>().ok().map(|k| k * self.objects),
+            None => s.parse::<usize>().ok(),
+        };
+        parsed.filter(|n| *n > 0).map(Some).ok_or_else(|| anyhow::anyhow!("--max-effort must be a positive integer or per-object:K, got `{s}`"))
     }
 
     /// Opens the planner once (so a wrong name fails before any work).

@@ -66,6 +66,13 @@ pub struct OperatorDecl {
     pub apply_fn: String,
     /// Whether the step moves the arm (and so needs a motion plan).
     pub motion: bool,
+    /// Length (m) of a straight final approach along the tool axis into the
+    /// target pose (0: none). Grasps need one: a free-space planner's random
+    /// last edge would sweep the fingers across the object.
+    pub approach: f64,
+    /// Length (m) of a straight retreat along the tool axis from the start
+    /// pose before the free-space motion (0: none), e.g. after releasing.
+    pub depart: f64,
     /// Hand-crafted specializers `σ(state, args, step) -> θ`.
     pub specializers: Vec<String>,
     /// Conditional random sampler `(state, args, rng) -> θ`.
@@ -266,7 +273,7 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
         if b.operators.iter().any(|o| o.name == name) {
             return Err(err_at(&ctx, format!("operator `{name}` is declared twice")));
         }
-        let known = ["args", "params", "pre", "add", "del", "apply", "motion", "specializers", "sampler", "learned_specializers"];
+        let known = ["args", "params", "pre", "add", "del", "apply", "motion", "approach", "depart", "specializers", "sampler", "learned_specializers"];
         for k in spec.keys() {
             if !known.contains(&k.as_str()) {
                 return Err(err_at(&ctx, format!("operator `{name}`: unknown field `{k}` (fields: {})", known.join(", "))));
@@ -331,6 +338,18 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
             None => false,
             Some(m) => m.as_bool().map_err(|_| err_at(&ctx, format!("operator `{name}`: `motion` must be true or false")))?,
         };
+        let length = |key: &str| -> HostResult<f64> {
+            match spec.get(key) {
+                None => Ok(0.0),
+                Some(v) => {
+                    let x = v.as_float().ok().or_else(|| v.as_int().ok().map(|i| i as f64));
+                    x.filter(|x| x.is_finite() && *x >= 0.0 && *x <= 0.5)
+                        .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `{key}` must be a length in metres between 0 and 0.5")))
+                }
+            }
+        };
+        let approach = length("approach")?;
+        let depart = length("depart")?;
         let specializers = match spec.get("specializers") {
             None => Vec::new(),
             Some(s) => strings(&ctx, "specializers", s)?,
@@ -362,6 +381,8 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
             del,
             apply_fn,
             motion,
+            approach,
+            depart,
             specializers,
             sampler,
             learned_specializers,

@@ -71,15 +71,17 @@ fn kind_from_map(domain: &Domain, m: &Map) -> Result<(String, ObjectKind, f64, f
         "cylinder" => ObjectKind::Cylinder { radius: r, height: h },
         "bowl" => ObjectKind::Bowl { radius: r, height: h, thickness: t },
         // A vase of body radius r and total height h: body 60% of the height,
-        // a neck of 0.75 r for 30%, a flared lip of 0.95 r for the last 10%.
+        // a neck of 0.9 r for 30%, a lip flush with the body for the last 10%,
+        // 5 mm walls. (A narrower neck would not let the inner finger of the
+        // fixed 6 cm gripper in: a lip grasp straddles the wall.)
         "vase" => ObjectKind::Vase {
             body_radius: r,
             body_height: 0.6 * h,
-            neck_radius: 0.75 * r,
+            neck_radius: 0.9 * r,
             neck_height: 0.3 * h,
-            lip_radius: 0.95 * r,
+            lip_radius: r,
             lip_height: 0.1 * h,
-            thickness: t,
+            thickness: get_f(m, "thickness").unwrap_or(0.005),
         },
         other => return Err(format!("object `{name}`: unknown kind `{other}` (cylinder, bowl, vase)")),
     };

@@ -147,8 +147,11 @@ impl ThetaStrategy for RandomSampler {
 pub struct SearchConfig {
     /// Wall-clock limit per problem (the paper: 30 s).
     pub timeout: Duration,
-    /// Optional cap on motion-planner calls (the compute-comparable budget).
+    /// Optional cap on motion-planner calls.
     pub max_motion_calls: Option<u64>,
+    /// Optional cap on search effort (skeletons + θ candidates): the
+    /// compute-comparable budget (see ARCHITECTURE.md, "Budgets").
+    pub max_effort: Option<usize>,
     /// Skeletons to try before giving up.
     pub max_skeletons: usize,
     /// Joint-space distance between collision checks along motions (rad).
@@ -159,6 +162,9 @@ pub struct SearchConfig {
     pub motion_iterations: u64,
     /// Effects hold when their predicate loss is at most this.
     pub effect_tolerance: f64,
+    /// Found paths are re-checked at `motion_resolution / recheck_refinement`
+    /// before they are accepted (the validator uses a finer resolution still).
+    pub recheck_refinement: f64,
     pub ik: IkOptionsConfig,
     pub seed: u64,
     /// Keep every failed attempt for `--explain`.
@@ -176,11 +182,13 @@ impl Default for SearchConfig {
         Self {
             timeout: Duration::from_secs(30),
             max_motion_calls: None,
+            max_effort: None,
             max_skeletons: 200,
             motion_resolution: 0.02,
             motion_restarts: 2,
             motion_iterations: 1500,
             effect_tolerance: 1e-9,
+            recheck_refinement: 4.0,
             ik: IkOptionsConfig { max_restarts: 20 },
             seed: 0,
             record_attempts: true,
@@ -230,7 +238,17 @@ impl FailureReason {
     /// A short category for ranking causes.
     pub fn summary(&self) -> String {
         match self {
-            FailureReason::Apply { detail } => detail.split(':').next().unwrap_or(detail).to_string(),
+            // The category and its first clause ("departure: no IK solution ..."),
+            // without the numbers that make every attempt different.
+            FailureReason::Apply { detail } => {
+                let head: Vec<&str> = detail.splitn(3, ':').collect();
+                let s = if head.len() >= 2 && (head[0] == "departure" || head[0] == "approach") {
+                    format!("{}:{}", head[0], head[1])
+                } else {
+                    head[0].to_string()
+                };
+                s.split(" [").next().unwrap_or(&s).trim().to_string()
+            }
             FailureReason::EndPoseCollision { body_a, body_b } => format!("end pose: {body_a} collides with {body_b}"),
             FailureReason::Motion { status, blamed } if blamed.is_empty() => format!("motion planner: {status}"),
             FailureReason::Motion { status, blamed } => format!("motion planner: {status}, blocked by {}", blamed.join(", ")),
@@ -259,6 +277,8 @@ pub enum StopReason {
     Solved,
     Timeout,
     MotionBudget,
+    /// The search-effort budget was used up.
+    EffortBudget,
     /// The task planner has no more skeletons.
     NoMoreSkeletons,
     SkeletonLimit,
@@ -383,6 +403,12 @@ impl<'s, 'a> Run<'s, 'a> {
                 return true;
             }
         }
+        if let Some(m) = self.s.config.max_effort {
+            if self.stats.search_effort() >= m {
+                self.out_of_budget = Some(StopReason::EffortBudget);
+                return true;
+            }
+        }
         false
     }
 
@@ -481,6 +507,14 @@ impl<'s, 'a> Run<'s, 'a> {
                 return Ok(false);
             }
             self.stats.candidates += 1;
+            if let Some(i) = (0..cand.theta.len()).find(|&i| !(op.params.lower[i]..=op.params.upper[i]).contains(&cand.theta[i])) {
+                let detail = format!(
+                    "θ out of bounds: {} = {:.4} is outside [{}, {}]",
+                    op.params.names[i], cand.theta[i], op.params.lower[i], op.params.upper[i]
+                );
+                self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Apply { detail });
+                continue;
+            }
             // 1. apply: the script changes the world (IK, attach, release).
             let edit = WorldEdit {
                 view: state.clone(),
@@ -530,6 +564,25 @@ impl<'s, 'a> Run<'s, 'a> {
                     self.fail(j, &op.name, &st.args, &cand.label, FailureReason::EndPoseCollision { body_a: na, body_b: nb });
                     continue;
                 }
+                // Straight retreat from the start and straight approach into
+                // the target along the tool axis, where the operator asks.
+                let fine = self.s.config.motion_resolution / self.s.config.recheck_refinement;
+                let depart = if j > 0 { op.depart } else { 0.0 };
+                let q_from = match self.straight_leg(&motion_world, &state.ws.q, -depart, fine) {
+                    Ok(q) => q,
+                    Err(detail) => {
+                        self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Apply { detail: format!("departure: {detail}") });
+                        continue;
+                    }
+                };
+                let q_to = match self.straight_leg(&motion_world, &target, -op.approach, fine) {
+                    Ok(q) => q,
+                    Err(detail) => {
+                        self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Apply { detail: format!("approach: {detail}") });
+                        continue;
+                    }
+                };
+                self.checker.set_state(&motion_world);
                 let remaining = self.deadline.saturating_duration_since(Instant::now());
                 let term = Termination {
                     time_limit: Some(remaining),
@@ -538,9 +591,9 @@ impl<'s, 'a> Run<'s, 'a> {
                     stop: self.s.stop,
                 };
                 let t0 = Instant::now();
-                let outcome = {
+                let mut outcome = {
                     let mut space = ArmSpace::new(&mut self.checker).with_resolution(self.s.config.motion_resolution);
-                    let out = self.s.planner.solve(&mut space, &PlanningProblem { start: &state.ws.q, goal: &target }, &term);
+                    let out = self.s.planner.solve(&mut space, &PlanningProblem { start: &q_from, goal: &q_to }, &term);
                     self.stats.validity_checks += space.checks();
                     out
                 };
@@ -550,7 +603,7 @@ impl<'s, 'a> Run<'s, 'a> {
                 if !outcome.status.is_solved() {
                     let mut blamed = Vec::new();
                     if outcome.status == PlannerStatus::Infeasible || outcome.status == PlannerStatus::Timeout {
-                        let hit = self.blame_straight_line(&motion_world, &state.ws.q, &target, manipulated);
+                        let hit = self.blame_straight_line(&motion_world, &q_from, &q_to, manipulated);
                         for o in hit {
                             blamed.push(self.s.problem.scene.objects[o].name.clone());
                             if let Some(t) = st.args.first() {
@@ -561,6 +614,26 @@ impl<'s, 'a> Run<'s, 'a> {
                         }
                     }
                     self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Motion { status: outcome.status.to_string(), blamed });
+                    continue;
+                }
+                // Full path: start → (retreat) → free motion → (approach) → target.
+                let mut full = metatamp_plugin_api::Path::new(target.len());
+                if depart > 0.0 {
+                    full.push(&state.ws.q);
+                }
+                for q in outcome.path.states() {
+                    full.push(q);
+                }
+                if op.approach > 0.0 {
+                    full.push(&target);
+                }
+                outcome.path = full;
+                // Discrete checking can step over a thin contact: re-check the
+                // found path at a finer resolution before accepting it (the
+                // validator re-checks at a finer one still).
+                self.checker.set_state(&motion_world);
+                if let Err(v) = metatamp_world::motion::validate_path(&mut self.checker, &outcome.path, fine) {
+                    self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Motion { status: format!("path grazes an obstacle between checked states ({v})"), blamed: Vec::new() });
                     continue;
                 }
                 path = Some(outcome.path.states().map(|s| s.to_vec()).collect::<Vec<_>>());
@@ -601,6 +674,35 @@ impl<'s, 'a> Run<'s, 'a> {
             states.pop();
         }
         Ok(false)
+    }
+
+    /// The configuration `offset` metres along the tool axis from `q` (negative:
+    /// backwards), found by IK seeded at `q` only, with the straight joint-space
+    /// segment between them collision-free at `fine` resolution. `offset == 0`
+    /// returns `q`.
+    fn straight_leg(&mut self, world: &WorldState, q: &[f64], offset: f64, fine: f64) -> Result<Vec<f64>, String> {
+        if offset == 0.0 {
+            return Ok(q.to_vec());
+        }
+        let robot = self.s.problem.scene.robot.clone();
+        let pose = robot.ee_pose(q) * metatamp_world::geometry::Iso3::translation(0.0, 0.0, offset);
+        let opts = IkOptions { max_restarts: 4, ..IkOptions::default() };
+        let mut rng = self.ik_rng.lock().expect("rng lock");
+        let Some(q2) = robot.ik(&pose, &opts, Some(q), &mut rng) else {
+            return Err(format!("no IK solution {:.0} mm along the tool axis", offset.abs() * 1000.0));
+        };
+        drop(rng);
+        if metatamp_plugin_api::distance(q, &q2) > 0.5 {
+            return Err("the straight leg needs a large joint motion (near a singularity)".into());
+        }
+        self.checker.set_state(world);
+        let mut leg = metatamp_plugin_api::Path::new(q.len());
+        leg.push(q);
+        leg.push(&q2);
+        if let Err(v) = metatamp_world::motion::validate_path(&mut self.checker, &leg, fine) {
+            return Err(format!("the straight leg collides: {v}"));
+        }
+        Ok(q2)
     }
 
     fn on_start_table(&self, ws: &WorldState, o: usize) -> bool {

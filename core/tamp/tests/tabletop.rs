@@ -41,7 +41,7 @@ fn handcrafted_solves_and_validates() {
         }
         eprintln!("   fluents: {:?}", out.infeasibility_fluents);
         if let Some(plan) = &out.plan {
-            let report = validate_plan(&d, &p, plan, config.motion_resolution / 4.0, 1e-9);
+            let report = validate_plan(&d, &p, plan, config.motion_resolution / 8.0, 1e-9);
             assert!(report.valid, "seed {seed}: {:?}", report.errors);
             solved += 1;
         }
@@ -60,7 +60,7 @@ fn random_sampler_runs() {
     let out = s.run().unwrap_or_else(|e| panic!("{e}"));
     eprintln!("random: {:?} {:?}", out.stop, out.stats);
     if let Some(plan) = &out.plan {
-        let report = validate_plan(&d, &p, plan, config.motion_resolution / 4.0, 1e-9);
+        let report = validate_plan(&d, &p, plan, config.motion_resolution / 8.0, 1e-9);
         assert!(report.valid, "{:?}", report.errors);
     }
 }
