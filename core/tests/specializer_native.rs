@@ -108,6 +108,29 @@ fn backward_matches_central_finite_differences_for_every_parameter() {
 }
 
 #[test]
+fn single_row_forward_agrees_with_the_batched_pass() {
+    // Batch 1 takes its own (dot-product) path; it must compute the same function.
+    let mut b = backend();
+    let spec = NetSpec::paper(60, 5);
+    let net = b.add_network(&spec, 21).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let x = random_vec(&mut rng, 32 * 60);
+    let mut y = vec![0.0; 32 * 5];
+    b.forward(net, &x, 32, &mut y).unwrap();
+    assert!(y.iter().any(|v| v.abs() > 1e-3), "outputs all ~0: {y:?}");
+    let mut y1 = [0.0; 5];
+    for (row, yb) in x.chunks(60).zip(y.chunks(5)) {
+        b.forward(net, row, 1, &mut y1).unwrap();
+        for (a, c) in y1.iter().zip(yb) {
+            assert!((a - c).abs() <= 1e-12 * c.abs().max(1.0), "{a} vs {c}");
+        }
+    }
+    // The batch-1 pass also leaves activations a backward pass can use.
+    b.backward(net, &[1.0; 5]).unwrap();
+    assert!(grad(&*b, net).iter().any(|&g| g != 0.0));
+}
+
+#[test]
 fn adam_step_follows_the_formula_and_the_decay_schedule() {
     let mut b = backend();
     // y = w x + b: with x = 1 and output gradient g, dL/dw = dL/db = g.

@@ -11,7 +11,14 @@
 //! grown only when a larger batch arrives, so forward, backward and step
 //! allocate nothing in this crate after the first call with a given batch
 //! size. (`matrixmultiply` takes a small packing buffer from the allocator
-//! inside each product.)
+//! inside each product; `tests/allocations.rs` pins the counts.) A batch of
+//! one row, the planner's case, skips the products for plain dot products:
+//! no packing, no allocation, about half the time.
+//!
+//! Why `f64` rather than `f32`: exact gradient checks and bit-stable
+//! checkpoints matter more here than the ~2x a wider SIMD lane would give;
+//! the paper's networks are small enough that a train step stays well under
+//! a planning call either way.
 //!
 //! Parameter and optimiser-state layouts are those documented in
 //! `metatamp_plugin_api::specializer` (per layer: weights `[out][in]`
@@ -152,28 +159,36 @@ impl Net {
             let (lo, hi) = self.acts.split_at_mut(l + 1);
             let x = &lo[l][..batch * wi];
             let z = &mut hi[0][..batch * wo];
-            for row in z.chunks_exact_mut(wo) {
-                row.copy_from_slice(b);
-            }
-            // z (B×wo) += x (B×wi) · Wᵀ, with W stored [wo][wi] row-major.
-            // SAFETY: the strides describe exactly the slices above.
-            unsafe {
-                matrixmultiply::dgemm(
-                    batch,
-                    wi,
-                    wo,
-                    1.0,
-                    x.as_ptr(),
-                    wi as isize,
-                    1,
-                    w.as_ptr(),
-                    1,
-                    wi as isize,
-                    1.0,
-                    z.as_mut_ptr(),
-                    wo as isize,
-                    1,
-                );
+            if batch == 1 {
+                // One row (a specializer evaluated while planning): dot products
+                // straight from W beat packing W for a matrix product.
+                for ((zo, wrow), bo) in z.iter_mut().zip(w.chunks_exact(wi)).zip(b) {
+                    *zo = bo + dot(wrow, x);
+                }
+            } else {
+                for row in z.chunks_exact_mut(wo) {
+                    row.copy_from_slice(b);
+                }
+                // z (B×wo) += x (B×wi) · Wᵀ, with W stored [wo][wi] row-major.
+                // SAFETY: the strides describe exactly the slices above.
+                unsafe {
+                    matrixmultiply::dgemm(
+                        batch,
+                        wi,
+                        wo,
+                        1.0,
+                        x.as_ptr(),
+                        wi as isize,
+                        1,
+                        w.as_ptr(),
+                        1,
+                        wi as isize,
+                        1.0,
+                        z.as_mut_ptr(),
+                        wo as isize,
+                        1,
+                    );
+                }
             }
             if l + 1 < layers {
                 for v in z.iter_mut() {
@@ -294,6 +309,22 @@ impl Net {
             p[i] -= step * mi / (vi.sqrt() * inv_sqrt_bc2 + eps);
         }
     }
+}
+
+/// `Σ a_i b_i` with four independent sums (the ILP a single running sum lacks).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let (ac, bc) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ac.remainder().iter().zip(bc.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in ac.zip(bc) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// A set of networks; see the crate docs.
