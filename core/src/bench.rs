@@ -669,7 +669,7 @@ fn run_one(
 /// at `resolution`; otherwise why not.
 pub fn revalidate(checker: &mut CollisionChecker, path: &Path, start: &[f64], goal: &[f64], resolution: f64) -> Option<String> {
     const END_TOLERANCE: f64 = 1e-9;
-    if path.len() < 1 || path.dim != start.len() {
+    if path.is_empty() || path.dim != start.len() {
         return Some(format!("the path has {} states of dimension {}", path.len(), path.dim));
     }
     if metatamp_plugin_api::distance(path.state(0), start) > END_TOLERANCE {
@@ -758,7 +758,7 @@ pub fn micro_bench(samples: usize, seed: u64) -> Result<MicroBench, BenchError> 
     let samples = samples.max(1);
     let (mut checker, _) = bench_checker(BenchScene::Tabletop)?;
     let robot: Robot = checker.robot().clone();
-    let mut rng = SeededRng::seed_from_u64(seed ^ 0x6d69_6372_6f);
+    let mut rng = SeededRng::seed_from_u64(seed ^ 0x006d_6963_726f);
     let (lo, hi) = (robot.lower_limits().to_vec(), robot.upper_limits().to_vec());
     let configs: Vec<Vec<f64>> =
         (0..samples).map(|_| (0..lo.len()).map(|j| rng.random_range(lo[j]..=hi[j])).collect()).collect();
