@@ -796,8 +796,8 @@ impl SpecializerBackend for PluginBackend {
     }
 
     fn zero_grad(&mut self) {
-        // Cannot fail for a live handle; a caught plugin panic is logged by
-        // nothing here, and the next call on the backend reports its state.
+        // Zeroing cannot fail for a live handle, so the trait has no error
+        // channel here; a plugin panic is still caught (on both sides) and dropped.
         let _ = call(|err| unsafe { (self.vtable.zero_grad)(self.handle, err) });
     }
 
