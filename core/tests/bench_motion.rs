@@ -132,7 +132,9 @@ fn bench_runs_planners_in_alternation_and_every_success_revalidates() {
 
 #[test]
 fn same_seed_gives_the_same_per_query_statuses() {
-    let config = cfg(10, 21);
+    // A generous limit: only the disconnected queries may time out, so the
+    // statuses do not depend on machine load.
+    let config = BenchConfig { time_limit_s: 1.0, ..cfg(10, 21) };
     let set = generate_queries(&config).unwrap();
     let statuses = || -> Vec<(usize, String, String)> {
         let mut ps = planners();
