@@ -881,6 +881,105 @@ mod tests {
         assert!(huge.validate().unwrap_err().message.contains("too large"));
     }
 
+    /// A backend whose forward pass panics, to check that the panic becomes
+    /// an error on the core side instead of unwinding across `extern "C"`.
+    #[derive(Default, Clone)]
+    struct Panicky {
+        nets: usize,
+    }
+
+    impl SpecializerBackend for Panicky {
+        fn add_network(&mut self, spec: &NetSpec, _seed: u64) -> Result<usize, BackendError> {
+            spec.validate()?;
+            self.nets += 1;
+            Ok(self.nets - 1)
+        }
+        fn num_networks(&self) -> usize {
+            self.nets
+        }
+        fn spec(&self, _net: usize) -> Result<NetSpec, BackendError> {
+            Ok(NetSpec { inputs: 1, outputs: 1, hidden: (1..=20).collect() })
+        }
+        fn forward(&mut self, _: usize, _: &[f64], _: usize, _: &mut [f64]) -> Result<(), BackendError> {
+            panic!("forward exploded")
+        }
+        fn backward(&mut self, _: usize, _: &[f64]) -> Result<(), BackendError> {
+            Err(BackendError::new("no forward yet"))
+        }
+        fn zero_grad(&mut self) {
+            panic!("zero_grad exploded")
+        }
+        fn step(&mut self, nets: &[usize], _: &AdamConfig) -> Result<(), BackendError> {
+            Err(BackendError::new(format!("asked to step {nets:?}")))
+        }
+        fn num_params(&self, _: usize) -> Result<usize, BackendError> {
+            Ok(2)
+        }
+        fn get_params(&self, _: usize, out: &mut [f64]) -> Result<(), BackendError> {
+            out.fill(1.5);
+            Ok(())
+        }
+        fn set_params(&mut self, _: usize, _: &[f64]) -> Result<(), BackendError> {
+            Ok(())
+        }
+        fn get_grad(&self, _: usize, _: &mut [f64]) -> Result<(), BackendError> {
+            Ok(())
+        }
+        fn get_optimizer_state(&self, _: usize) -> Result<Vec<f64>, BackendError> {
+            Ok(vec![7.0; 5])
+        }
+        fn set_optimizer_state(&mut self, _: usize, _: &[f64]) -> Result<(), BackendError> {
+            Ok(())
+        }
+        fn clone_backend(&self) -> Result<Box<dyn SpecializerBackend>, BackendError> {
+            Ok(Box::new(self.clone()))
+        }
+    }
+
+    static PANICKY: SpecializerBackendVTable = SpecializerBackendVTable {
+        create: backend_ffi_create::<Panicky>,
+        destroy: backend_ffi_destroy,
+        clone: backend_ffi_clone,
+        add_network: backend_ffi_add_network,
+        num_networks: backend_ffi_num_networks,
+        spec: backend_ffi_spec,
+        forward: backend_ffi_forward,
+        backward: backend_ffi_backward,
+        zero_grad: backend_ffi_zero_grad,
+        step: backend_ffi_step,
+        num_params: backend_ffi_num_params,
+        get_params: backend_ffi_get_params,
+        set_params: backend_ffi_set_params,
+        get_grad: backend_ffi_get_grad,
+        get_optimizer_state: backend_ffi_get_optimizer_state,
+        set_optimizer_state: backend_ffi_set_optimizer_state,
+    };
+
+    #[test]
+    fn the_adapter_round_trips_calls_errors_and_panics_through_the_vtable() {
+        let keep: Arc<dyn std::any::Any + Send + Sync> = Arc::new(());
+        // SAFETY: the vtable is static and in this binary.
+        let mut b = unsafe { PluginBackend::create(&PANICKY, keep) }.unwrap();
+        assert_eq!(b.add_network(&NetSpec::paper(3, 2), 0).unwrap(), 0);
+        assert!(b.add_network(&NetSpec { inputs: 0, outputs: 1, hidden: vec![] }, 0).is_err());
+        assert_eq!(b.num_networks(), 1);
+        // More hidden layers than the adapter's first buffer holds.
+        assert_eq!(b.spec(0).unwrap().hidden, (1..=20).collect::<Vec<_>>());
+        let e = b.forward(0, &[1.0], 1, &mut [0.0]).unwrap_err();
+        assert!(e.message.contains("panicked") && e.message.contains("forward exploded"), "{e}");
+        b.zero_grad(); // panics inside; must not unwind here
+        assert_eq!(b.backward(0, &[1.0]).unwrap_err().message, "no forward yet");
+        let many: Vec<usize> = (0..40).collect();
+        assert!(b.step(&many, &AdamConfig::default()).unwrap_err().message.contains("39]"));
+        let mut p = [0.0; 2];
+        b.get_params(0, &mut p).unwrap();
+        assert_eq!(p, [1.5, 1.5]);
+        assert_eq!(b.get_optimizer_state(0).unwrap(), vec![7.0; 5]);
+        let c = b.clone_backend().unwrap();
+        drop(b);
+        assert_eq!(c.num_networks(), 1);
+    }
+
     #[test]
     fn learning_rate_decays_by_ten_percent_every_thousand_steps() {
         let a = AdamConfig::default();
