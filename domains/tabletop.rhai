@@ -61,6 +61,8 @@ operator("moveToGrasp", #{
     approach: 0.05,    // come straight in along the approach axis
     specializers: ["grasp_front", "grasp_left", "grasp_right"],
     sampler: "sample_grasp",
+    // learned: θ = base + scale ⊙ network output (three networks, as in the paper)
+    learned: #{ count: 3, base: "base_grasp", scale: [0.06, 0.06, 0.12, 3.1416, 1.6] },
 });
 
 operator("grasp", #{
@@ -74,6 +76,7 @@ operator("grasp", #{
     motion: true,
     specializers: ["lift_short", "lift_medium", "lift_high"],
     sampler: "sample_lift",
+    learned: #{ count: 3, base: "base_here", scale: [0.03, 0.03, 0.2, 0.2, 0.2] },
 });
 
 operator("moveToPlace", #{
@@ -86,6 +89,7 @@ operator("moveToPlace", #{
     motion: true,
     specializers: ["above_goal_front", "above_goal_middle", "above_goal_back"],
     sampler: "sample_above_goal",
+    learned: #{ count: 3, base: "base_above_goal", scale: [0.2, 0.2, 0.1, 3.1416, 0.3] },
 });
 
 operator("place", #{
@@ -98,6 +102,7 @@ operator("place", #{
     motion: true,
     specializers: ["lower_onto_table"],
     sampler: "sample_lower",
+    learned: #{ count: 1, base: "base_here", scale: [0.03, 0.03, 0.12, 0.2, 0.2] },
 });
 
 // ---------------------------------------------------------------- constants
@@ -314,6 +319,20 @@ fn sample_above_goal(s, args, rng) {
 }
 
 fn sample_lower(s, args, rng) { lower_onto_table(s, args, 0) }
+
+// ---------------------------------------------------------------- learned specializers' output
+// θ = base(state, args, step) + scale ⊙ y: the networks learn corrections
+// around a reference the script names (no knowledge of legal grasps in it).
+fn base_grasp(s, args, step) {
+    let p = s.object_pos(args[0]);
+    [p[0], p[1], p[2] + 0.5 * s.object_dims(args[0]).height, atan2(p[1], p[0]), 0.0]
+}
+fn base_here(s, args, step) { s.ee_theta() }
+fn base_above_goal(s, args, step) {
+    let t = s.table("goal");
+    let e = s.ee_theta();
+    [t.x, t.y, t.z + 0.15, atan2(t.y, t.x), e[4]]
+}
 
 // ---------------------------------------------------------------- learned specializers' input
 // features(state, args, step) -> array of floats (the paper: end-effector

@@ -80,6 +80,12 @@ pub struct OperatorDecl {
     /// How many learned specializers this operator gets (the paper: 3, and 1
     /// for `place`); defaults to the number of hand-crafted ones.
     pub learned_specializers: usize,
+    /// Output parametrisation of learned specializers: θ = base(state, args,
+    /// step) + scale ⊙ y, with y the network's output. `None`: base is the
+    /// middle of the parameter bounds.
+    pub learned_base: Option<String>,
+    /// See `learned_base`; defaults to half the width of the bounds.
+    pub learned_scale: Vec<f64>,
     #[serde(skip)]
     pub pos: Position,
 }
@@ -273,7 +279,7 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
         if b.operators.iter().any(|o| o.name == name) {
             return Err(err_at(&ctx, format!("operator `{name}` is declared twice")));
         }
-        let known = ["args", "params", "pre", "add", "del", "apply", "motion", "approach", "depart", "specializers", "sampler", "learned_specializers"];
+        let known = ["args", "params", "pre", "add", "del", "apply", "motion", "approach", "depart", "specializers", "sampler", "learned"];
         for k in spec.keys() {
             if !known.contains(&k.as_str()) {
                 return Err(err_at(&ctx, format!("operator `{name}`: unknown field `{k}` (fields: {})", known.join(", "))));
@@ -363,14 +369,43 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
                     .to_string(),
             ),
         };
-        let learned_specializers = match spec.get("learned_specializers") {
+        // learned: #{ count: 3, base: "fn", scale: [..] }
+        let learned = match spec.get("learned") {
+            None => Map::new(),
+            Some(m) => m.clone().try_cast::<Map>().ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned` must be a map #{{ count, base, scale }}")))?,
+        };
+        for k in learned.keys() {
+            if !["count", "base", "scale"].contains(&k.as_str()) {
+                return Err(err_at(&ctx, format!("operator `{name}`: unknown field `learned.{k}` (fields: count, base, scale)")));
+            }
+        }
+        let learned_specializers = match learned.get("count") {
             None => specializers.len().max(1),
             Some(n) => n
                 .as_int()
                 .ok()
-                .filter(|n| *n >= 1)
-                .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned_specializers` must be an integer ≥ 1")))?
+                .filter(|n| *n >= 1 && *n <= 64)
+                .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned.count` must be an integer from 1 to 64")))?
                 as usize,
+        };
+        let learned_base = match learned.get("base") {
+            None => None,
+            Some(b) => Some(
+                b.clone()
+                    .into_immutable_string()
+                    .map_err(|_| err_at(&ctx, format!("operator `{name}`: `learned.base` must be a function name (string)")))?
+                    .to_string(),
+            ),
+        };
+        let learned_scale = match learned.get("scale") {
+            None => lower.iter().zip(&upper).map(|(l, u)| 0.5 * (u - l)).collect(),
+            Some(v) => {
+                let sc = floats(&ctx, "learned.scale", v)?;
+                if sc.len() != pnames.len() {
+                    return Err(err_at(&ctx, format!("operator `{name}`: `learned.scale` has {} values; the operator has {} parameters", sc.len(), pnames.len())));
+                }
+                sc
+            }
         };
         b.operators.push(OperatorDecl {
             name: name.to_string(),
@@ -386,6 +421,8 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
             specializers,
             sampler,
             learned_specializers,
+            learned_base,
+            learned_scale,
             pos: ctx.call_position(),
         });
         Ok(())
@@ -554,6 +591,11 @@ impl Domain {
             for s in &op.specializers {
                 if !has_fn(s, 3) {
                     return Err(self.err(op.pos, format!("operator `{}`: specializer {} (`fn {s}(state, args, step)`)", op.name, describe_fn(s, 3))));
+                }
+            }
+            if let Some(b) = &op.learned_base {
+                if !has_fn(b, 3) {
+                    return Err(self.err(op.pos, format!("operator `{}`: learned.base {} (`fn {b}(state, args, step)`)", op.name, describe_fn(b, 3))));
                 }
             }
             if let Some(s) = &op.sampler {
