@@ -49,10 +49,10 @@ pub const CAGE_SHOULDER_ANGLE: f64 = 1.2;
 pub const CAGE_BAND: f64 = 0.15;
 /// Distance along the upper arm, from the shoulder joint, of the point the
 /// ring passes through (on link 3's capsule axis, radius 0.07).
-const CAGE_ARM_POINT: f64 = 0.3;
+pub const CAGE_ARM_POINT: f64 = 0.3;
 /// Height of the shoulder joint (joint 2) above the base of the bundled iiwa14.
 const SHOULDER_Z: f64 = 0.36;
-const CAGE_SEGMENTS: usize = 16;
+pub const CAGE_SEGMENTS: usize = 16;
 /// Cross-section of each ring segment (m).
 const CAGE_THICKNESS: f64 = 0.03;
 
