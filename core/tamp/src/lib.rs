@@ -19,6 +19,7 @@ pub mod script_api;
 pub mod search;
 pub mod skeleton;
 pub mod validate;
+pub mod view;
 
 pub use domain::{Domain, Split};
 pub use problem::{Problem, generate};

@@ -224,8 +224,17 @@ pub struct SolvedPlan {
 pub enum FailureReason {
     /// The `apply` function refused (IK unreachable, illegal grasp, ...).
     Apply { detail: String },
-    /// The end configuration collides.
-    EndPoseCollision { body_a: String, body_b: String },
+    /// The end configuration collides. `q` is that configuration; `bodies`
+    /// and `world` (the state the check ran in) let viewers draw it.
+    EndPoseCollision {
+        body_a: String,
+        body_b: String,
+        q: Vec<f64>,
+        #[serde(skip)]
+        bodies: [BodyId; 2],
+        #[serde(skip)]
+        world: Box<WorldState>,
+    },
     /// The motion planner did not find a path.
     Motion { status: String, blamed: Vec<String> },
     /// A positive effect's predicate loss is above zero.
@@ -249,7 +258,7 @@ impl FailureReason {
                 };
                 s.split(" [").next().unwrap_or(&s).trim().to_string()
             }
-            FailureReason::EndPoseCollision { body_a, body_b } => format!("end pose: {body_a} collides with {body_b}"),
+            FailureReason::EndPoseCollision { body_a, body_b, .. } => format!("end pose: {body_a} collides with {body_b}"),
             FailureReason::Motion { status, blamed } if blamed.is_empty() => format!("motion planner: {status}"),
             FailureReason::Motion { status, blamed } => format!("motion planner: {status}, blocked by {}", blamed.join(", ")),
             FailureReason::EffectLoss { fluent, .. } => {
@@ -561,7 +570,12 @@ impl<'s, 'a> Run<'s, 'a> {
                             }
                         }
                     }
-                    self.fail(j, &op.name, &st.args, &cand.label, FailureReason::EndPoseCollision { body_a: na, body_b: nb });
+                    // The state copy is for viewers; only taken when attempts are kept.
+                    if self.s.config.record_attempts {
+                        let world = Box::new(WorldState { q: target.clone(), ..motion_world.clone() });
+                        let reason = FailureReason::EndPoseCollision { body_a: na, body_b: nb, q: target.clone(), bodies: [c.a, c.b], world };
+                        self.fail(j, &op.name, &st.args, &cand.label, reason);
+                    }
                     continue;
                 }
                 // Straight retreat from the start and straight approach into
