@@ -14,6 +14,7 @@
 pub mod atoms;
 pub mod domain;
 pub mod eval;
+pub mod learn;
 pub mod problem;
 pub mod script_api;
 pub mod search;

@@ -1,0 +1,179 @@
+//! `AD-Learn(A, D, Σ(W), n_iters, n_plans)`: alternating descent.
+//!
+//! ```text
+//! for t = 1..n_iters:
+//!     (I, G) ~ D;  π ← PlanT(A, I, G, Σ(W), t, n_plans);  W ← W − α ∇_W L_τ(W; I, G, π)
+//! ```
+//!
+//! Batches (the paper: 32): every step of the sampled plan gives one sample
+//! `(features, ∂L_τ/∂y)` for the network that chose it; each network has its
+//! own buffer and takes one Adam step on the mean gradient when 32 samples
+//! have accumulated. A network's weights change only when its buffer is
+//! stepped, so every sample in a buffer was computed at the current weights
+//! and the step is an exact minibatch gradient. The buffers are flushed (a
+//! last, smaller step) at the end of each `ad_learn` call, so a short inner
+//! loop of MetaLearn still moves the weights.
+
+use std::collections::BTreeMap;
+
+use rand::{RngExt, SeedableRng};
+
+use metatamp_plugin_api::MotionPlanner;
+use metatamp_plugin_api::specializer::AdamConfig;
+use metatamp_world::SeededRng;
+
+use super::plan_t::{PlanTConfig, plan_t};
+use super::specializers::SpecializerSet;
+use super::trajectory::{StepGrad, accumulate_gradient};
+use super::LearnError;
+use crate::domain::Domain;
+use crate::problem::{Problem, generate};
+
+#[derive(Debug, Clone)]
+pub struct AdConfig {
+    pub plan_t: PlanTConfig,
+    /// The paper: lr 1e-2, decaying by 10% every 1000 steps.
+    pub adam: AdamConfig,
+    /// Samples per network per Adam step (the paper: 32).
+    pub batch: usize,
+}
+
+impl Default for AdConfig {
+    fn default() -> Self {
+        Self { plan_t: PlanTConfig::default(), adam: AdamConfig::default(), batch: 32 }
+    }
+}
+
+/// A task's problem distribution `D`, split into train and test problems by
+/// the seed's top bit (evaluation problems use small seeds, so neither split
+/// meets them in practice).
+#[derive(Debug, Clone)]
+pub struct TaskData {
+    pub tasks: Vec<String>,
+    pub n_objects: usize,
+    pub test: bool,
+}
+
+impl TaskData {
+    pub fn train(task: &str, n_objects: usize) -> Self {
+        Self { tasks: vec![task.to_string()], n_objects, test: false }
+    }
+    pub fn test(task: &str, n_objects: usize) -> Self {
+        Self { tasks: vec![task.to_string()], n_objects, test: true }
+    }
+    /// Draws `(I, G)`.
+    pub fn sample(&self, domain: &Domain, rng: &mut SeededRng) -> Result<Problem, LearnError> {
+        let task = &self.tasks[rng.random_range(0..self.tasks.len())];
+        let seed = (rng.random::<u64>() >> 1) | if self.test { 1 << 63 } else { 0 };
+        Ok(generate(domain, task, self.n_objects, seed)?)
+    }
+}
+
+/// Per-network buffers of step samples (see the module docs).
+#[derive(Debug, Default)]
+pub struct GradBuffer {
+    buffers: BTreeMap<(usize, usize), Vec<StepGrad>>,
+    /// Adam steps taken through this buffer.
+    pub steps: usize,
+}
+
+impl GradBuffer {
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Adds samples; steps every network whose buffer reached `batch`.
+    pub fn push(&mut self, set: &mut SpecializerSet, grads: Vec<StepGrad>, batch: usize, adam: &AdamConfig) -> Result<(), LearnError> {
+        let mut full = Vec::new();
+        for g in grads {
+            let key = (g.operator, g.net);
+            let b = self.buffers.entry(key).or_default();
+            b.push(g);
+            if b.len() >= batch.max(1) && !full.contains(&key) {
+                full.push(key);
+            }
+        }
+        for key in full {
+            self.step_one(set, key, adam)?;
+        }
+        Ok(())
+    }
+    /// Steps every non-empty buffer.
+    pub fn flush(&mut self, set: &mut SpecializerSet, adam: &AdamConfig) -> Result<(), LearnError> {
+        let keys: Vec<_> = self.buffers.iter().filter(|(_, v)| !v.is_empty()).map(|(k, _)| *k).collect();
+        for key in keys {
+            self.step_one(set, key, adam)?;
+        }
+        Ok(())
+    }
+    fn step_one(&mut self, set: &mut SpecializerSet, key: (usize, usize), adam: &AdamConfig) -> Result<(), LearnError> {
+        let Some(samples) = self.buffers.remove(&key) else { return Ok(()) };
+        if samples.is_empty() {
+            return Ok(());
+        }
+        let name = set.backend_name.clone();
+        set.backend_mut().zero_grad();
+        accumulate_gradient(set, &samples, 1.0 / samples.len() as f64)?;
+        let id = set.net_id(key.0, key.1);
+        set.backend_mut()
+            .step(&[id], adam)
+            .map_err(|source| LearnError::Backend { backend: name, context: format!("Adam step of network {} of operator {}", key.1, key.0), source })?;
+        self.steps += 1;
+        Ok(())
+    }
+}
+
+/// What one `ad_learn` call did.
+#[derive(Debug, Clone, Default)]
+pub struct AdStats {
+    pub iterations: usize,
+    /// PlanT returned a motion-feasible plan.
+    pub feasible: usize,
+    /// PlanT returned only a prefix.
+    pub partial: usize,
+    /// PlanT returned nothing (iteration skipped).
+    pub skipped: usize,
+    /// Mean L_τ of the sampled plans.
+    pub mean_loss: f64,
+    pub adam_steps: usize,
+    pub reinitialized: usize,
+}
+
+/// `AD-Learn` for `n_iters` iterations; `t0` is the temperature clock's
+/// value at the first iteration (so annealing continues across calls).
+#[allow(clippy::too_many_arguments)]
+pub fn ad_learn(
+    domain: &Domain,
+    data: &TaskData,
+    set: &mut SpecializerSet,
+    n_iters: usize,
+    t0: u64,
+    cfg: &AdConfig,
+    planner: &mut dyn MotionPlanner,
+    rng: &mut SeededRng,
+) -> Result<AdStats, LearnError> {
+    let mut stats = AdStats::default();
+    let mut buf = GradBuffer::new();
+    let mut total = 0.0;
+    for k in 0..n_iters {
+        let problem = data.sample(domain, rng)?;
+        let mut prng = SeededRng::seed_from_u64(rng.random::<u64>());
+        stats.iterations += 1;
+        let Some(pi) = plan_t(domain, &problem, set, Some(t0 + k as u64), &cfg.plan_t, planner, &mut prng)? else {
+            stats.skipped += 1;
+            continue;
+        };
+        stats.reinitialized += pi.reinitialized;
+        if pi.complete {
+            stats.feasible += 1;
+        } else {
+            stats.partial += 1;
+        }
+        total += pi.loss.value;
+        buf.push(set, pi.loss.grads, cfg.batch, &cfg.adam)?;
+    }
+    buf.flush(set, &cfg.adam)?;
+    let used = stats.feasible + stats.partial;
+    stats.mean_loss = if used > 0 { total / used as f64 } else { f64::NAN };
+    stats.adam_steps = buf.steps;
+    Ok(stats)
+}

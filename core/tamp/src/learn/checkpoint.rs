@@ -1,0 +1,163 @@
+//! Checkpoints: everything needed to use or resume a specializer set, as
+//! versioned JSON (f64 values round-trip exactly through serde_json), written
+//! atomically (a temporary file in the same directory, then a rename).
+//!
+//! Loading refuses, naming the file and the reason, a file that does not
+//! parse, another format version, another domain (source hash), or networks
+//! whose shapes do not match what the domain produces at that object count.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use metatamp_plugin_api::specializer::SpecializerBackend;
+
+use super::meta::Learner;
+use super::specializers::SpecializerSet;
+use super::LearnError;
+use crate::domain::Domain;
+use crate::problem::generate;
+
+pub const CHECKPOINT_VERSION: u32 = 1;
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("{path}: {reason}")]
+    Refused { path: PathBuf, reason: String },
+    #[error("{path}: cannot write the checkpoint: {source}")]
+    Write { path: PathBuf, source: std::io::Error },
+}
+
+/// One network's weights and optimiser state.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct NetCheckpoint {
+    pub operator: String,
+    pub index: usize,
+    pub inputs: usize,
+    pub outputs: usize,
+    pub hidden: Vec<usize>,
+    pub active: bool,
+    /// Flat parameters (the backend layout).
+    pub params: Vec<f64>,
+    /// `[t, m.., v..]`.
+    pub optimizer: Vec<f64>,
+}
+
+/// A serialized specializer set plus the training counters.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Checkpoint {
+    pub version: u32,
+    pub domain: String,
+    pub domain_hash: u64,
+    pub learner: Learner,
+    pub backend: String,
+    pub n_objects: usize,
+    /// Seed of the set and of the meta-training run (its RNG streams are
+    /// `mix_seed(seed, iteration, ·)`, so seed + iteration reproduce them).
+    pub seed: u64,
+    /// MetaLearn iterations done.
+    pub iteration: u64,
+    pub reinits: u64,
+    pub networks: Vec<NetCheckpoint>,
+    /// Free-form settings of the run (for `--resume` and for people).
+    #[serde(default)]
+    pub settings: serde_json::Value,
+}
+
+impl Checkpoint {
+    pub fn capture(domain: &Domain, set: &SpecializerSet, learner: Learner, iteration: u64, settings: serde_json::Value) -> Result<Self, LearnError> {
+        let mut networks = Vec::new();
+        for (a, i) in set.all_nets() {
+            let spec = set.spec(a);
+            networks.push(NetCheckpoint {
+                operator: domain.operators[a].name.clone(),
+                index: i,
+                inputs: spec.inputs,
+                outputs: spec.outputs,
+                hidden: spec.hidden.clone(),
+                active: set.active(a)[i],
+                params: set.params(a, i)?,
+                optimizer: set.optimizer_state(a, i)?,
+            });
+        }
+        Ok(Checkpoint {
+            version: CHECKPOINT_VERSION,
+            domain: domain.name.clone(),
+            domain_hash: domain.source_hash,
+            learner,
+            backend: set.backend_name.clone(),
+            n_objects: set.n_objects,
+            seed: set.seed,
+            iteration,
+            reinits: set.reinits,
+            networks,
+            settings,
+        })
+    }
+
+    /// Writes atomically: `path.tmp` in the same directory, then rename.
+    pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
+        let werr = |source| CheckpointError::Write { path: path.to_path_buf(), source };
+        let json = serde_json::to_vec(self).map_err(|e| werr(std::io::Error::other(e)))?;
+        let mut tmp = path.as_os_str().to_owned();
+        tmp.push(".tmp");
+        let tmp = PathBuf::from(tmp);
+        std::fs::write(&tmp, &json).map_err(werr)?;
+        std::fs::rename(&tmp, path).map_err(werr)
+    }
+
+    /// Reads and parses (no domain checks yet: see [`Checkpoint::restore`]).
+    pub fn load(path: &Path) -> Result<Self, CheckpointError> {
+        let refuse = |reason: String| CheckpointError::Refused { path: path.to_path_buf(), reason };
+        let bytes = std::fs::read(path).map_err(|e| refuse(format!("cannot read: {e}")))?;
+        let v: serde_json::Value = serde_json::from_slice(&bytes).map_err(|e| refuse(format!("not a specializer checkpoint (corrupt or truncated JSON: {e})")))?;
+        match v.get("version").and_then(|x| x.as_u64()) {
+            Some(x) if x == CHECKPOINT_VERSION as u64 => {}
+            Some(x) => return Err(refuse(format!("checkpoint format version {x}; this build reads version {CHECKPOINT_VERSION} (re-run meta-train with this build)"))),
+            None => return Err(refuse("not a specializer checkpoint (no `version` field)".into())),
+        }
+        serde_json::from_value(v).map_err(|e| refuse(format!("malformed checkpoint: {e}")))
+    }
+
+    /// Rebuilds the specializer set in `backend` for `domain`, refusing a
+    /// checkpoint of another domain or with other shapes.
+    pub fn restore(&self, path: &Path, domain: &Domain, backend: Box<dyn SpecializerBackend>) -> Result<SpecializerSet, LearnError> {
+        let refuse = |reason: String| LearnError::Checkpoint(CheckpointError::Refused { path: path.to_path_buf(), reason });
+        if self.domain_hash != domain.source_hash {
+            return Err(refuse(format!(
+                "written for domain `{}` with source hash {:016x}; `{}` has hash {:016x} (the domain script changed: retrain, or use the script it was trained with)",
+                self.domain, self.domain_hash, domain.file, domain.source_hash
+            )));
+        }
+        let hidden = self.networks.first().map(|n| n.hidden.clone()).ok_or_else(|| refuse("holds no networks".into()))?;
+        let task = domain.tasks.first().ok_or_else(|| refuse("the domain declares no tasks".into()))?;
+        let probe = generate(domain, &task.name, self.n_objects, 0)?;
+        let mut set = SpecializerSet::new(domain, &probe, backend, &self.backend, &hidden, self.seed)?;
+        let expected = set.all_nets();
+        if expected.len() != self.networks.len() {
+            return Err(refuse(format!("holds {} networks; the domain has {} learned specializers", self.networks.len(), expected.len())));
+        }
+        let mut masks: Vec<Vec<bool>> = (0..set.num_operators()).map(|a| vec![false; set.count(a)]).collect();
+        for ((a, i), n) in expected.into_iter().zip(&self.networks) {
+            let spec = set.spec(a).clone();
+            let opname = &domain.operators[a].name;
+            if &n.operator != opname || n.index != i {
+                return Err(refuse(format!("network order differs: found {}[{}] where the domain has {opname}[{i}]", n.operator, n.index)));
+            }
+            if n.inputs != spec.inputs || n.outputs != spec.outputs || n.hidden != spec.hidden {
+                return Err(refuse(format!(
+                    "network {opname}[{i}] has shape {}→{:?}→{}; the domain at {} objects needs {}→{:?}→{}",
+                    n.inputs, n.hidden, n.outputs, self.n_objects, spec.inputs, spec.hidden, spec.outputs
+                )));
+            }
+            set.set_params(a, i, &n.params).map_err(|e| refuse(format!("network {opname}[{i}]: {e}")))?;
+            set.set_optimizer_state(a, i, &n.optimizer).map_err(|e| refuse(format!("network {opname}[{i}] optimiser state: {e}")))?;
+            masks[a][i] = n.active;
+        }
+        for (a, m) in masks.iter().enumerate() {
+            set.set_active(a, m).map_err(|e| refuse(e.to_string()))?;
+        }
+        set.reinits = self.reinits;
+        Ok(set)
+    }
+}

@@ -1,0 +1,231 @@
+//! `MetaLearn(A, D_1, ..., D_m, Σ(W))`, first-order and MAML-like:
+//!
+//! ```text
+//! while not done:
+//!     j ← sample(1..m)
+//!     W_j ← Learn(A, D_j^train, Σ(W))        AD: a few AD-Learn iterations on a copy
+//!                                             SS: subset selection, weights unchanged
+//!     W ← W − β ∇_{W_j} L_{τ, D_j^test}(Σ(W_j))
+//! ```
+//!
+//! The outer gradient is the paper's estimator: the sum over `n_gradEst`
+//! test problems of `∇_{W_j} L_τ(W_j; I, G, PlanT(.., Σ(W_j), ∞, ..))`, taken at
+//! `W_j` (the Hessian term dropped) and applied to `W` with Adam (β = the outer
+//! Adam's learning rate): the gradient is accumulated in `W_j`'s backend, the
+//! touched networks' parameters and outer optimiser state are replaced by
+//! `W`'s, the backend steps them, and they are copied back into `W`. Only the
+//! networks the test plans used are stepped; with SS those are exactly the
+//! chosen subset's. Each inner `Learn` starts from fresh Adam state.
+//! PlanT for the gradient never re-initialises networks (that would change
+//! `W_j` under the estimate).
+//!
+//! Iteration `i`'s randomness comes from `mix_seed(seed, i, ·)`, so a run
+//! resumed from a checkpoint at iteration `i` continues exactly as the
+//! uninterrupted one.
+
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use metatamp_plugin_api::MotionPlanner;
+use metatamp_plugin_api::specializer::AdamConfig;
+use metatamp_world::SeededRng;
+
+use super::ad::{AdConfig, AdStats, TaskData, ad_learn};
+use super::plan_t::{PlanTConfig, plan_t};
+use super::specializers::SpecializerSet;
+use super::subset::{SubsetConfig, SubsetReport, subset_select};
+use super::trajectory::accumulate_gradient;
+use super::{LearnError, mix_seed};
+use crate::domain::{Domain, Split};
+
+/// The single-task learner `Learn`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Learner {
+    /// Alternating descent.
+    Ad,
+    /// Subset selection.
+    Ss,
+}
+
+impl Learner {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Learner::Ad => "ad",
+            Learner::Ss => "ss",
+        }
+    }
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "ad" => Ok(Learner::Ad),
+            "ss" => Ok(Learner::Ss),
+            other => Err(format!("unknown learner `{other}` (ad, ss)")),
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct MetaConfig {
+    pub learner: Learner,
+    pub train_tasks: Vec<String>,
+    pub n_objects: usize,
+    pub seed: u64,
+    /// AD-Learn iterations of the inner `Learn` (AD).
+    pub inner_iters: usize,
+    /// Training problems per SS evaluation batch (SS).
+    pub ss_batch: usize,
+    /// Test problems per outer gradient estimate (`n_gradEst`).
+    pub n_grad_est: usize,
+    pub ad: AdConfig,
+    pub subset: SubsetConfig,
+    /// The outer step (β).
+    pub outer_adam: AdamConfig,
+}
+
+impl MetaConfig {
+    pub fn new(domain: &Domain, learner: Learner, n_objects: usize, seed: u64) -> Self {
+        Self {
+            learner,
+            train_tasks: domain.tasks_of(Split::Train).map(|t| t.name.clone()).collect(),
+            n_objects,
+            seed,
+            inner_iters: 3,
+            ss_batch: 2,
+            n_grad_est: 2,
+            ad: AdConfig::default(),
+            subset: SubsetConfig::default(),
+            outer_adam: AdamConfig::default(),
+        }
+    }
+}
+
+/// The meta-learner's state: `W` and the iteration counter.
+pub struct MetaState {
+    pub set: SpecializerSet,
+    pub iteration: u64,
+}
+
+/// What one MetaLearn iteration did.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct MetaIterStats {
+    pub iteration: u64,
+    pub task: String,
+    /// Mean L_τ of the test plans at W_j.
+    pub test_loss: f64,
+    /// Test plans that were motion-feasible.
+    pub test_feasible: usize,
+    pub test_plans: usize,
+    /// Networks the outer step moved.
+    pub stepped: usize,
+    /// SS: L_S of the chosen subset on the train batch.
+    pub subset_loss: Option<f64>,
+    /// AD: mean inner L_τ.
+    pub inner_loss: Option<f64>,
+}
+
+/// One iteration of MetaLearn.
+pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaState, planner: &mut dyn MotionPlanner) -> Result<MetaIterStats, LearnError> {
+    if cfg.train_tasks.is_empty() {
+        return Err(LearnError::Setup(format!("domain `{}` declares no training tasks", domain.name)));
+    }
+    let it = state.iteration;
+    let mut rng = SeededRng::seed_from_u64(mix_seed(cfg.seed, it, 1));
+    let task = cfg.train_tasks[rng.random_range(0..cfg.train_tasks.len())].clone();
+    let mut wj = state.set.try_clone()?;
+    wj.activate_all();
+    wj.reset_optimizer()?;
+    let mut stats = MetaIterStats { iteration: it, task: task.clone(), ..MetaIterStats::default() };
+    match cfg.learner {
+        Learner::Ad => {
+            let s = ad_learn(domain, &TaskData::train(&task, cfg.n_objects), &mut wj, cfg.inner_iters, it * cfg.inner_iters as u64, &cfg.ad, planner, &mut rng)?;
+            stats.inner_loss = Some(s.mean_loss);
+        }
+        Learner::Ss => {
+            let data = TaskData::train(&task, cfg.n_objects);
+            let batch = (0..cfg.ss_batch.max(1)).map(|_| data.sample(domain, &mut rng)).collect::<Result<Vec<_>, _>>()?;
+            let r = subset_select(domain, &batch, &mut wj, &cfg.subset, planner, &mut rng)?;
+            stats.subset_loss = Some(r.loss);
+        }
+    }
+    // ∇_{W_j} L_{τ, D_j^test}(Σ(W_j)) by n_gradEst PlanT(.., ∞, ..) plans.
+    let test = TaskData::test(&task, cfg.n_objects);
+    let pt = PlanTConfig { max_reinit_rounds: 0, ..cfg.ad.plan_t.clone() };
+    wj.backend_mut().zero_grad();
+    let mut touched: Vec<(usize, usize)> = Vec::new();
+    let mut total = 0.0;
+    for _ in 0..cfg.n_grad_est.max(1) {
+        let problem = test.sample(domain, &mut rng)?;
+        let mut prng = SeededRng::seed_from_u64(rng.random::<u64>());
+        let Some(pi) = plan_t(domain, &problem, &mut wj, None, &pt, planner, &mut prng)? else { continue };
+        stats.test_plans += 1;
+        stats.test_feasible += usize::from(pi.complete);
+        total += pi.loss.value;
+        for n in accumulate_gradient(&mut wj, &pi.loss.grads, 1.0 / cfg.n_grad_est.max(1) as f64)? {
+            if !touched.contains(&n) {
+                touched.push(n);
+            }
+        }
+    }
+    stats.test_loss = if stats.test_plans > 0 { total / stats.test_plans as f64 } else { f64::NAN };
+    touched.sort();
+    if !touched.is_empty() {
+        let mut ids = Vec::with_capacity(touched.len());
+        for &(a, i) in &touched {
+            wj.set_params(a, i, &state.set.params(a, i)?)?;
+            wj.set_optimizer_state(a, i, &state.set.optimizer_state(a, i)?)?;
+            ids.push(wj.net_id(a, i));
+        }
+        let name = wj.backend_name.clone();
+        wj.backend_mut().step(&ids, &cfg.outer_adam).map_err(|source| LearnError::Backend { backend: name, context: "outer (meta) Adam step".into(), source })?;
+        for &(a, i) in &touched {
+            state.set.set_params(a, i, &wj.params(a, i)?)?;
+            state.set.set_optimizer_state(a, i, &wj.optimizer_state(a, i)?)?;
+        }
+    }
+    stats.stepped = touched.len();
+    state.iteration += 1;
+    Ok(stats)
+}
+
+/// Deployment: how the final task's specializers are learned from `W`.
+#[derive(Debug, Clone)]
+pub struct AdaptConfig {
+    pub learner: Learner,
+    /// AD: batches of the final task's training data (the paper: 10), as
+    /// `batches · batch` step samples, i.e. `⌈batches · batch / plan length⌉`
+    /// AD-Learn iterations.
+    pub batches: usize,
+    /// SS: problems in the one batch (the paper: one batch).
+    pub ss_batch: usize,
+    pub ad: AdConfig,
+    pub subset: SubsetConfig,
+    pub seed: u64,
+}
+
+/// What `adapt` did.
+#[derive(Debug, Clone)]
+pub enum AdaptReport {
+    Ad(AdStats),
+    Ss(SubsetReport),
+}
+
+/// `Learn(A, D_final^train, Σ(W))` in place on `set`.
+pub fn adapt(domain: &Domain, task: &str, set: &mut SpecializerSet, cfg: &AdaptConfig, planner: &mut dyn MotionPlanner) -> Result<AdaptReport, LearnError> {
+    let mut rng = SeededRng::seed_from_u64(mix_seed(cfg.seed, 0xada9, 0));
+    let data = TaskData::train(task, set.n_objects);
+    set.activate_all();
+    match cfg.learner {
+        Learner::Ad => {
+            set.reset_optimizer()?;
+            // Plan length of the first problem (steps per AD-Learn iteration).
+            let probe = data.sample(domain, &mut rng.clone())?;
+            let len = crate::skeleton::SkeletonGenerator::new(domain, &probe)?.next_skeleton()?.map_or(1, |s| s.steps.len().max(1));
+            let iters = (cfg.batches * cfg.ad.batch).div_ceil(len);
+            Ok(AdaptReport::Ad(ad_learn(domain, &data, set, iters, 1, &cfg.ad, planner, &mut rng)?))
+        }
+        Learner::Ss => {
+            let batch = (0..cfg.ss_batch.max(1)).map(|_| data.sample(domain, &mut rng)).collect::<Result<Vec<_>, _>>()?;
+            Ok(AdaptReport::Ss(subset_select(domain, &batch, set, &cfg.subset, planner, &mut rng)?))
+        }
+    }
+}

@@ -1,0 +1,204 @@
+//! `PlanT(A, I, G, Σ(W), t, n_plans)`: the annealed approximation of `Plan`
+//! that AD-Learn and MetaLearn optimise through.
+//!
+//! How plans over `A(Σ(W))` are drawn (the paper leaves it open):
+//! the first `n_skeletons` skeletons of the FF plan generator are taken;
+//! plan `i` is skeleton `i mod n_skeletons` with, at every step, one of the
+//! operator's *active* networks drawn uniformly with the seeded RNG. Each is
+//! executed ([`execute_assignment`]: IK, end pose, one motion-planner call per
+//! motion, with the cheaper allotment in `PlanTConfig::exec`); the
+//! motion-feasible ones (every step executed) get `score = −L_τ`, and one is
+//! sampled with probability `∝ exp(score / T(t))`, `T(t) = T0 / (1 + t/τ)`
+//! (`t = None` is the paper's `t = ∞`: `T = 0`, the least loss).
+//!
+//! "If no scores were computed, randomly initialize more specializers;
+//! repeat": up to `max_reinit_rounds` times, the network that most often sat
+//! at the failing step is re-initialised — only if it has never taken an
+//! optimiser step (trained networks are kept) — and the `n_plans` are drawn
+//! again. If still none is feasible, the plan whose executed prefix is
+//! longest (then least loss) is returned, marked incomplete: its prefix's
+//! `L_τ` still carries gradient (e.g. an illegal grasp pose is penalised by
+//! `AtGrasp`'s loss before the grasp itself fails).
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+
+use rand::{RngExt, SeedableRng};
+
+use metatamp_plugin_api::MotionPlanner;
+use metatamp_world::SeededRng;
+use metatamp_world::collision::CollisionChecker;
+
+use super::specializers::SpecializerSet;
+use super::trajectory::{PlanTrace, TrajectoryLoss, execute_assignment, trajectory_loss};
+use super::LearnError;
+use crate::domain::Domain;
+use crate::problem::Problem;
+use crate::search::SearchConfig;
+use crate::skeleton::SkeletonGenerator;
+
+#[derive(Debug, Clone)]
+pub struct PlanTConfig {
+    pub n_plans: usize,
+    /// Skeletons taken from the FF generator.
+    pub n_skeletons: usize,
+    /// Initial temperature T0 (loss units).
+    pub t0: f64,
+    /// Iterations for the temperature to halve (τ).
+    pub tau: f64,
+    pub max_reinit_rounds: usize,
+    /// Execution limits: `timeout` per plan, motion allotment, IK restarts.
+    pub exec: SearchConfig,
+}
+
+impl Default for PlanTConfig {
+    fn default() -> Self {
+        Self {
+            n_plans: 4,
+            n_skeletons: 2,
+            t0: 1.0,
+            tau: 100.0,
+            max_reinit_rounds: 2,
+            exec: SearchConfig { timeout: std::time::Duration::from_secs(5), motion_restarts: 1, motion_iterations: 1000, ik: crate::search::IkOptionsConfig { max_restarts: 10 }, ..SearchConfig::default() },
+        }
+    }
+}
+
+/// `T(t) = T0 / (1 + t/τ)`; `None` (t = ∞) gives 0.
+pub fn temperature(cfg: &PlanTConfig, t: Option<u64>) -> f64 {
+    match t {
+        Some(t) => cfg.t0 / (1.0 + t as f64 / cfg.tau.max(1e-9)),
+        None => 0.0,
+    }
+}
+
+/// The plan `PlanT` returned.
+pub struct SampledPlan {
+    pub trace: PlanTrace,
+    pub loss: TrajectoryLoss,
+    /// Every step executed (motion-feasible).
+    pub complete: bool,
+    /// Feasible plans that were scored.
+    pub scored: usize,
+    /// Networks re-initialised in this call.
+    pub reinitialized: usize,
+}
+
+/// Samples index `i` with probability `∝ exp(score_i / T)` (`T = 0`: argmax,
+/// first on ties).
+pub fn boltzmann(scores: &[f64], temperature: f64, rng: &mut SeededRng) -> usize {
+    let best = scores.iter().enumerate().fold(0, |b, (i, s)| if *s > scores[b] { i } else { b });
+    if temperature <= 0.0 || scores.len() < 2 {
+        return best;
+    }
+    let w: Vec<f64> = scores.iter().map(|s| ((s - scores[best]) / temperature).exp()).collect();
+    let total: f64 = w.iter().sum();
+    let mut u = rng.random::<f64>() * total;
+    for (i, wi) in w.iter().enumerate() {
+        if u < *wi {
+            return i;
+        }
+        u -= wi;
+    }
+    best
+}
+
+/// `PlanT`; `None` when the problem has no skeleton or no step of any drawn
+/// plan could be executed.
+pub fn plan_t(
+    domain: &Domain,
+    problem: &Problem,
+    set: &mut SpecializerSet,
+    t: Option<u64>,
+    cfg: &PlanTConfig,
+    planner: &mut dyn MotionPlanner,
+    rng: &mut SeededRng,
+) -> Result<Option<SampledPlan>, LearnError> {
+    let mut generator = SkeletonGenerator::new(domain, problem)?;
+    if generator.unachievable_goal().is_some() {
+        return Ok(None);
+    }
+    let mut skeletons = Vec::new();
+    while skeletons.len() < cfg.n_skeletons.max(1) {
+        match generator.next_skeleton()? {
+            Some(s) => skeletons.push(s),
+            None => break,
+        }
+    }
+    if skeletons.is_empty() {
+        return Ok(None);
+    }
+    let mut checker = CollisionChecker::new(&problem.scene).map_err(|e| LearnError::Setup(format!("cannot build the collision world: {e}")))?;
+    planner.set_seed(rng.random::<u64>());
+    let ik_rng = Arc::new(Mutex::new(SeededRng::seed_from_u64(rng.random::<u64>())));
+    let mut reinitialized = 0;
+    let mut partial: Vec<PlanTrace> = Vec::new();
+    for round in 0..=cfg.max_reinit_rounds {
+        let mut feasible: Vec<(PlanTrace, TrajectoryLoss)> = Vec::new();
+        let mut blame: BTreeMap<(usize, usize), usize> = BTreeMap::new();
+        for i in 0..cfg.n_plans.max(1) {
+            let sk = &skeletons[i % skeletons.len()];
+            let assignment: Vec<usize> = sk
+                .steps
+                .iter()
+                .map(|st| {
+                    let act = set.active_indices(st.operator);
+                    act[rng.random_range(0..act.len())]
+                })
+                .collect();
+            let trace = execute_assignment(domain, problem, set, sk, &assignment, planner, &mut checker, &cfg.exec, &ik_rng)?;
+            if trace.complete() {
+                let loss = trajectory_loss(domain, set, &trace)?;
+                feasible.push((trace, loss));
+            } else {
+                if let Some((j, _)) = &trace.failure {
+                    *blame.entry((sk.steps[*j].operator, assignment[*j])).or_default() += 1;
+                }
+                partial.push(trace);
+            }
+        }
+        if !feasible.is_empty() {
+            let scores: Vec<f64> = feasible.iter().map(|(_, l)| -l.value).collect();
+            let k = boltzmann(&scores, temperature(cfg, t), rng);
+            let scored = feasible.len();
+            let (trace, loss) = feasible.swap_remove(k);
+            return Ok(Some(SampledPlan { trace, loss, complete: true, scored, reinitialized }));
+        }
+        if round == cfg.max_reinit_rounds {
+            break;
+        }
+        // Re-initialise the most-blamed network that has never been trained.
+        let mut ranked: Vec<((usize, usize), usize)> = blame.into_iter().collect();
+        ranked.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+        let mut done = false;
+        for ((a, i), _) in ranked {
+            if set.steps_taken(a, i)? == 0 {
+                set.reinitialize(a, i)?;
+                reinitialized += 1;
+                done = true;
+                break;
+            }
+        }
+        if !done {
+            break;
+        }
+        // Earlier prefixes were executed with the old network.
+        partial.clear();
+    }
+    // No feasible plan: the longest executed prefix, then the least loss.
+    let mut best: Option<(PlanTrace, TrajectoryLoss)> = None;
+    for trace in partial {
+        if trace.steps.is_empty() {
+            continue;
+        }
+        let loss = trajectory_loss(domain, set, &trace)?;
+        let better = match &best {
+            None => true,
+            Some((b, bl)) => trace.steps.len() > b.steps.len() || (trace.steps.len() == b.steps.len() && loss.value < bl.value),
+        };
+        if better {
+            best = Some((trace, loss));
+        }
+    }
+    Ok(best.map(|(trace, loss)| SampledPlan { trace, loss, complete: false, scored: 0, reinitialized }))
+}

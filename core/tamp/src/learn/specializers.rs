@@ -1,0 +1,381 @@
+//! `Σ(W)`: the learned specializers of every operator.
+//!
+//! Operator `a` has `OperatorDecl::learned_specializers` networks σ_a^i. Each
+//! maps the script's `features(state, args, step)` to `y`, and θ is
+//! `clamp(base(state, args, step) + scale ⊙ y)` into the operator's bounds:
+//! the script names a reference pose (`learned.base`; the middle of the
+//! bounds if none) and the networks learn corrections around it. The clamp's
+//! gradient is passed straight through (so a loss that wants θ back inside
+//! the bounds still reaches the weights).
+//!
+//! The networks sit in one backend, operator-major (operator 0's networks
+//! first); cloning the set deep-copies the backend (MetaLearn's `W_j`). The
+//! `active` mask is subset selection's ρ_a: only active networks are offered
+//! to the search.
+
+use std::sync::{Arc, Mutex};
+
+use rhai::{Array, Dynamic, INT};
+
+use metatamp_plugin_api::specializer::{NetSpec, SpecializerBackend, optimizer_state_len};
+use metatamp_script::ScriptError;
+
+use super::{LearnError, mix_seed};
+use crate::domain::Domain;
+use crate::problem::{Problem, theta_from_dynamic};
+use crate::script_api::{ScriptState, StateView};
+use crate::search::{Candidate, StepContext, ThetaSourceKind, ThetaStrategy};
+
+/// The paper's hidden layers.
+pub const PAPER_HIDDEN: [usize; 3] = [100, 50, 20];
+
+/// The learned specializers `Σ(W)` of a domain at one object count.
+pub struct SpecializerSet {
+    backend: Box<dyn SpecializerBackend>,
+    /// An empty backend of the same kind, to draw fresh initialisations from.
+    factory: Box<dyn SpecializerBackend>,
+    pub backend_name: String,
+    /// `nets[a][i]`: backend index of σ_a^i.
+    nets: Vec<Vec<usize>>,
+    /// ρ_a: which of operator `a`'s networks the search may use.
+    active: Vec<Vec<bool>>,
+    /// Network shape per operator.
+    specs: Vec<NetSpec>,
+    pub n_objects: usize,
+    pub seed: u64,
+    /// Networks re-initialised so far (each draws a fresh seed from it).
+    pub reinits: u64,
+}
+
+impl std::fmt::Debug for SpecializerSet {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SpecializerSet")
+            .field("backend", &self.backend_name)
+            .field("networks", &self.nets.iter().map(|n| n.len()).collect::<Vec<_>>())
+            .field("n_objects", &self.n_objects)
+            .field("seed", &self.seed)
+            .finish()
+    }
+}
+
+fn backend_err(name: &str, context: impl Into<String>) -> impl FnOnce(metatamp_plugin_api::specializer::BackendError) -> LearnError + '_ {
+    let context = context.into();
+    move |source| LearnError::Backend { backend: name.to_string(), context, source }
+}
+
+/// Script arguments for one step.
+pub(crate) fn args_array(args: &[String]) -> Array {
+    args.iter().map(|a| Dynamic::from(a.clone())).collect()
+}
+
+/// Calls the script's `features(state, args, step)`.
+pub fn script_features(domain: &Domain, state: &StateView, args: &[String], step: usize) -> Result<Vec<f64>, ScriptError> {
+    let v: Dynamic = domain.call("features", (ScriptState(Arc::new(state.clone())), args_array(args), step as INT))?;
+    let arr = v
+        .clone()
+        .try_cast::<Array>()
+        .ok_or_else(|| ScriptError::in_file(&domain.file, format!("`features` must return an array of numbers, got a {}", v.type_name())))?;
+    arr.iter()
+        .enumerate()
+        .map(|(i, x)| {
+            let f = x.as_float().ok().or_else(|| x.as_int().ok().map(|i| i as f64));
+            match f {
+                Some(f) if f.is_finite() => Ok(f),
+                _ => Err(ScriptError::in_file(&domain.file, format!("`features` value {i} is {x:?}, not a finite number"))),
+            }
+        })
+        .collect()
+}
+
+impl SpecializerSet {
+    /// Builds `Σ(W)` for `domain` at `probe`'s object count: operator `a`
+    /// gets `learned_specializers` networks with inputs = the length of the
+    /// script's features on `probe`'s initial state, outputs = θ's dimension,
+    /// the given hidden widths. Network `(a, i)` is initialised from
+    /// `mix_seed(seed, a, i)`.
+    pub fn new(domain: &Domain, probe: &Problem, backend: Box<dyn SpecializerBackend>, backend_name: &str, hidden: &[usize], seed: u64) -> Result<Self, LearnError> {
+        if backend.num_networks() != 0 {
+            return Err(LearnError::Setup(format!("specializer backend `{backend_name}` must be empty to build a specializer set")));
+        }
+        let factory = backend.clone_backend().map_err(backend_err(backend_name, "cloning the empty backend"))?;
+        let mut set = SpecializerSet {
+            backend,
+            factory,
+            backend_name: backend_name.to_string(),
+            nets: Vec::new(),
+            active: Vec::new(),
+            specs: Vec::new(),
+            n_objects: probe.n_objects,
+            seed,
+            reinits: 0,
+        };
+        let view = probe.view();
+        let objects: Vec<String> = probe.scene.objects.iter().map(|o| o.name.clone()).collect();
+        for (a, op) in domain.operators.iter().enumerate() {
+            // Probe arguments: the first objects (tabletop operators take one object).
+            let args: Vec<String> = (0..op.args.len()).map(|k| objects.get(k).cloned().unwrap_or_default()).collect();
+            let inputs = script_features(domain, &view, &args, 0)?.len();
+            let spec = NetSpec { inputs, outputs: op.params.dim(), hidden: hidden.to_vec() };
+            let mut ids = Vec::with_capacity(op.learned_specializers);
+            for i in 0..op.learned_specializers {
+                let id = set
+                    .backend
+                    .add_network(&spec, mix_seed(seed, a as u64, i as u64))
+                    .map_err(backend_err(backend_name, format!("creating network {i} of operator `{}`", op.name)))?;
+                ids.push(id);
+            }
+            set.active.push(vec![true; ids.len()]);
+            set.nets.push(ids);
+            set.specs.push(spec);
+        }
+        Ok(set)
+    }
+
+    /// A deep copy (networks, gradients, optimiser state, masks).
+    pub fn try_clone(&self) -> Result<Self, LearnError> {
+        Ok(SpecializerSet {
+            backend: self.backend.clone_backend().map_err(backend_err(&self.backend_name, "cloning the specializer set"))?,
+            factory: self.factory.clone_backend().map_err(backend_err(&self.backend_name, "cloning the empty backend"))?,
+            backend_name: self.backend_name.clone(),
+            nets: self.nets.clone(),
+            active: self.active.clone(),
+            specs: self.specs.clone(),
+            n_objects: self.n_objects,
+            seed: self.seed,
+            reinits: self.reinits,
+        })
+    }
+
+    pub fn num_operators(&self) -> usize {
+        self.nets.len()
+    }
+    /// Networks of operator `a`.
+    pub fn count(&self, a: usize) -> usize {
+        self.nets[a].len()
+    }
+    pub fn spec(&self, a: usize) -> &NetSpec {
+        &self.specs[a]
+    }
+    /// Backend index of σ_a^i.
+    pub fn net_id(&self, a: usize, i: usize) -> usize {
+        self.nets[a][i]
+    }
+    /// Every network's (operator, index), operator-major.
+    pub fn all_nets(&self) -> Vec<(usize, usize)> {
+        self.nets.iter().enumerate().flat_map(|(a, v)| (0..v.len()).map(move |i| (a, i))).collect()
+    }
+    pub fn active(&self, a: usize) -> &[bool] {
+        &self.active[a]
+    }
+    /// Indices of operator `a`'s active networks.
+    pub fn active_indices(&self, a: usize) -> Vec<usize> {
+        self.active[a].iter().enumerate().filter(|(_, b)| **b).map(|(i, _)| i).collect()
+    }
+    /// Activates every network.
+    pub fn activate_all(&mut self) {
+        for m in &mut self.active {
+            m.iter_mut().for_each(|b| *b = true);
+        }
+    }
+    /// Sets the mask `active[a] = mask` (at least one network stays active).
+    pub fn set_active(&mut self, a: usize, mask: &[bool]) -> Result<(), LearnError> {
+        if mask.len() != self.nets[a].len() || !mask.iter().any(|b| *b) {
+            return Err(LearnError::Setup(format!("active mask {mask:?} for operator {a}: needs {} entries, at least one true", self.nets[a].len())));
+        }
+        self.active[a] = mask.to_vec();
+        Ok(())
+    }
+    pub fn masks(&self) -> &[Vec<bool>] {
+        &self.active
+    }
+
+    pub fn backend(&self) -> &dyn SpecializerBackend {
+        self.backend.as_ref()
+    }
+    pub fn backend_mut(&mut self) -> &mut dyn SpecializerBackend {
+        self.backend.as_mut()
+    }
+
+    /// Flat parameters of σ_a^i (the backend's documented layout).
+    pub fn params(&self, a: usize, i: usize) -> Result<Vec<f64>, LearnError> {
+        let id = self.nets[a][i];
+        let n = self.backend.num_params(id).map_err(backend_err(&self.backend_name, "reading the parameter count"))?;
+        let mut p = vec![0.0; n];
+        self.backend.get_params(id, &mut p).map_err(backend_err(&self.backend_name, format!("reading network {i} of operator {a}")))?;
+        Ok(p)
+    }
+    pub fn set_params(&mut self, a: usize, i: usize, p: &[f64]) -> Result<(), LearnError> {
+        let id = self.nets[a][i];
+        self.backend.set_params(id, p).map_err(backend_err(&self.backend_name, format!("writing network {i} of operator {a}")))
+    }
+    pub fn optimizer_state(&self, a: usize, i: usize) -> Result<Vec<f64>, LearnError> {
+        self.backend.get_optimizer_state(self.nets[a][i]).map_err(backend_err(&self.backend_name, "reading optimiser state"))
+    }
+    pub fn set_optimizer_state(&mut self, a: usize, i: usize, s: &[f64]) -> Result<(), LearnError> {
+        let id = self.nets[a][i];
+        self.backend.set_optimizer_state(id, s).map_err(backend_err(&self.backend_name, "writing optimiser state"))
+    }
+    /// Forgets every network's Adam state (a fresh single-task learner).
+    pub fn reset_optimizer(&mut self) -> Result<(), LearnError> {
+        for (a, i) in self.all_nets() {
+            let n = self.backend.num_params(self.nets[a][i]).map_err(backend_err(&self.backend_name, "reading the parameter count"))?;
+            self.set_optimizer_state(a, i, &vec![0.0; optimizer_state_len(n)])?;
+        }
+        Ok(())
+    }
+    /// Adam steps network (a, i) has taken.
+    pub fn steps_taken(&self, a: usize, i: usize) -> Result<u64, LearnError> {
+        Ok(self.optimizer_state(a, i)?.first().copied().unwrap_or(0.0) as u64)
+    }
+
+    /// Replaces σ_a^i by a fresh random network (seeded from the set's seed
+    /// and its re-initialisation counter) with fresh optimiser state: the
+    /// paper's "randomly initialize more specializers".
+    pub fn reinitialize(&mut self, a: usize, i: usize) -> Result<(), LearnError> {
+        self.reinits += 1;
+        let mut f = self.factory.clone_backend().map_err(backend_err(&self.backend_name, "cloning the empty backend"))?;
+        let id = f
+            .add_network(&self.specs[a], mix_seed(self.seed ^ 0x5ee_d1e5, self.reinits, (a * 64 + i) as u64))
+            .map_err(backend_err(&self.backend_name, "drawing a fresh network"))?;
+        let n = f.num_params(id).map_err(backend_err(&self.backend_name, "reading the parameter count"))?;
+        let mut p = vec![0.0; n];
+        f.get_params(id, &mut p).map_err(backend_err(&self.backend_name, "reading a fresh network"))?;
+        self.set_params(a, i, &p)?;
+        self.set_optimizer_state(a, i, &vec![0.0; optimizer_state_len(n)])
+    }
+
+    /// The script's features for a step of operator `a`, checked against the
+    /// networks' input width.
+    pub fn features(&self, domain: &Domain, a: usize, state: &StateView, args: &[String], step: usize) -> Result<Vec<f64>, ScriptError> {
+        let x = script_features(domain, state, args, step)?;
+        if x.len() != self.specs[a].inputs {
+            return Err(ScriptError::in_file(
+                &domain.file,
+                format!(
+                    "`features` returned {} values for operator `{}`; the specializers were built for {} ({} objects) — use specializers trained at this object count",
+                    x.len(),
+                    domain.operators[a].name,
+                    self.specs[a].inputs,
+                    self.n_objects
+                ),
+            ));
+        }
+        Ok(x)
+    }
+
+    /// `base(state, args, step)`: the script's reference θ, or the middle of the bounds.
+    pub fn base(&self, domain: &Domain, a: usize, state: &StateView, args: &[String], step: usize) -> Result<Vec<f64>, ScriptError> {
+        let op = &domain.operators[a];
+        match &op.learned_base {
+            Some(f) => {
+                let v: Dynamic = domain.call(f, (ScriptState(Arc::new(state.clone())), args_array(args), step as INT))?;
+                theta_from_dynamic(domain, f, v, op.params.dim())
+            }
+            None => Ok(op.params.lower.iter().zip(&op.params.upper).map(|(l, u)| 0.5 * (l + u)).collect()),
+        }
+    }
+
+    /// `y = σ_a^i(x)` (one row).
+    pub fn forward(&mut self, a: usize, i: usize, x: &[f64]) -> Result<Vec<f64>, LearnError> {
+        let mut y = vec![0.0; self.specs[a].outputs];
+        let id = self.nets[a][i];
+        self.backend.forward(id, x, 1, &mut y).map_err(backend_err(&self.backend_name, format!("forward pass of network {i} of operator {a}")))?;
+        Ok(y)
+    }
+
+    /// θ = clamp(base + scale ⊙ y) for σ_a^i at a step.
+    pub fn theta_from(&mut self, domain: &Domain, a: usize, i: usize, x: &[f64], base: &[f64]) -> Result<Vec<f64>, LearnError> {
+        let y = self.forward(a, i, x)?;
+        let op = &domain.operators[a];
+        let mut th = Vec::with_capacity(y.len());
+        for k in 0..y.len() {
+            let v = base[k] + op.learned_scale[k] * y[k];
+            if !v.is_finite() {
+                return Err(LearnError::Setup(format!("network {i} of operator `{}` produced a non-finite θ[{k}] (diverged weights?)", op.name)));
+            }
+            th.push(v.clamp(op.params.lower[k], op.params.upper[k]));
+        }
+        Ok(th)
+    }
+}
+
+fn to_script(domain: &Domain, e: LearnError) -> ScriptError {
+    match e {
+        LearnError::Script(s) => s,
+        other => ScriptError::in_file(&domain.file, other.to_string()),
+    }
+}
+
+/// The search strategy of learned specializers: each active network's θ, in
+/// network order (`ThetaSourceKind::Learned(i)`, label `net i`).
+pub struct LearnedStrategy<'a> {
+    pub set: &'a mut SpecializerSet,
+}
+
+impl ThetaStrategy for LearnedStrategy<'_> {
+    fn name(&self) -> String {
+        "learned".into()
+    }
+    fn candidates(&mut self, ctx: &StepContext<'_>) -> Result<Vec<Candidate>, ScriptError> {
+        learned_candidates(self.set, ctx)
+    }
+}
+
+fn learned_candidates(set: &mut SpecializerSet, ctx: &StepContext<'_>) -> Result<Vec<Candidate>, ScriptError> {
+    let a = ctx.operator;
+    let x = set.features(ctx.domain, a, ctx.state, ctx.args, ctx.step)?;
+    let base = set.base(ctx.domain, a, ctx.state, ctx.args, ctx.step)?;
+    set.active_indices(a)
+        .into_iter()
+        .map(|i| {
+            let theta = set.theta_from(ctx.domain, a, i, &x, &base).map_err(|e| to_script(ctx.domain, e))?;
+            Ok(Candidate { source: ThetaSourceKind::Learned(i), label: format!("net {i}"), theta })
+        })
+        .collect()
+}
+
+/// A specializer set shared by parallel evaluations: each problem gets its
+/// own deep copy (networks keep per-call activations, so they are not shared).
+#[derive(Clone)]
+pub struct SharedSpecializers(pub Arc<Mutex<SpecializerSet>>);
+
+impl std::fmt::Debug for SharedSpecializers {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0.lock() {
+            Ok(s) => s.fmt(f),
+            Err(_) => f.write_str("SpecializerSet(<poisoned>)"),
+        }
+    }
+}
+
+impl SharedSpecializers {
+    pub fn new(set: SpecializerSet) -> Self {
+        Self(Arc::new(Mutex::new(set)))
+    }
+    /// An owned strategy over a copy of the set.
+    pub fn strategy(&self) -> Box<dyn ThetaStrategy> {
+        let copy = match self.0.lock() {
+            Ok(s) => s.try_clone().map_err(|e| e.to_string()),
+            Err(_) => Err("the specializer set's lock is poisoned (a thread panicked)".to_string()),
+        };
+        Box::new(OwnedLearned { set: copy })
+    }
+}
+
+/// [`LearnedStrategy`] over an owned copy; a copy that could not be made
+/// reports its error at the first step.
+struct OwnedLearned {
+    set: Result<SpecializerSet, String>,
+}
+
+impl ThetaStrategy for OwnedLearned {
+    fn name(&self) -> String {
+        "learned".into()
+    }
+    fn candidates(&mut self, ctx: &StepContext<'_>) -> Result<Vec<Candidate>, ScriptError> {
+        match &mut self.set {
+            Ok(s) => learned_candidates(s, ctx),
+            Err(e) => Err(ScriptError::in_file(&ctx.domain.file, format!("learned specializers unavailable: {e}"))),
+        }
+    }
+}

@@ -1,0 +1,223 @@
+//! Executing a plan with a fixed specializer per step, and the trajectory loss
+//!
+//! ```text
+//! L_τ(W; I, G, π) = Σ_j Σ_{φ ∈ eff⁺(a_j)} L_{p(φ)}(ō_j, θ_j, s_j),   θ_j = σ_j(I_j, ō_j, j; W)
+//! ```
+//!
+//! [`execute_assignment`] runs a skeleton forward with network `assignment[j]`
+//! at step `j`: `apply` (IK), the end configuration collision-free, a motion
+//! plan from the previous configuration. Unlike the search it does not require
+//! the effects' losses to be zero (that is what `L_τ` scores) and, to be cheap
+//! (the paper allows a crude feasibility check), it plans the free motion
+//! directly between the two configurations, without the search's straight
+//! approach/departure legs or the fine re-check. It stops at the first step
+//! that cannot be executed and returns the executed prefix.
+//!
+//! [`trajectory_loss`] recomputes each θ_j from the current weights on the
+//! recorded features, evaluates every positive effect's predicate loss in the
+//! recorded resulting state `s_j` with its exact gradient ∂L/∂θ_j (dual
+//! numbers), and chains it through θ = base + scale ⊙ y into ∂L/∂y_j. As in the
+//! paper, the plan structure (skeleton, states) is held fixed.
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use rhai::{Array, Dynamic};
+
+use metatamp_plugin_api::{MotionPlanner, PlanningProblem, Termination};
+use metatamp_world::SeededRng;
+use metatamp_world::collision::CollisionChecker;
+use metatamp_world::motion::ArmSpace;
+use metatamp_world::robot::IkOptions;
+
+use super::specializers::{SpecializerSet, args_array};
+use super::LearnError;
+use crate::atoms::GroundAtom;
+use crate::domain::Domain;
+use crate::problem::Problem;
+use crate::script_api::{ApplyRecord, MoveMode, ScriptState, ScriptWorld, StateView, WorldEdit};
+use crate::search::{SearchConfig, motion_world};
+use crate::skeleton::Skeleton;
+
+/// One executed step.
+#[derive(Clone)]
+pub struct TraceStep {
+    pub operator: usize,
+    pub args: Vec<String>,
+    /// Step index `j` in the plan.
+    pub step: usize,
+    /// Which of the operator's networks chose θ.
+    pub net: usize,
+    /// The network's input at the step (features of `I_j`).
+    pub features: Vec<f64>,
+    /// `base(I_j, ō_j, j)`.
+    pub base: Vec<f64>,
+    pub theta: Vec<f64>,
+    /// Configuration after the step.
+    pub q: Vec<f64>,
+    /// The resulting world state `s_j`.
+    pub post: StateView,
+    /// Positive effects of the step (ground).
+    pub add: Vec<GroundAtom>,
+}
+
+/// An executed plan (or its executable prefix).
+#[derive(Clone)]
+pub struct PlanTrace {
+    pub steps: Vec<TraceStep>,
+    /// Length of the skeleton that was executed.
+    pub skeleton_len: usize,
+    /// Where and why execution stopped early (`None`: every step executed,
+    /// so the plan is motion-feasible).
+    pub failure: Option<(usize, String)>,
+}
+
+impl PlanTrace {
+    pub fn complete(&self) -> bool {
+        self.failure.is_none() && self.steps.len() == self.skeleton_len
+    }
+}
+
+/// Runs `skeleton` with network `assignment[j]` of its operator at step `j`.
+#[allow(clippy::too_many_arguments)]
+pub fn execute_assignment(
+    domain: &Domain,
+    problem: &Problem,
+    set: &mut SpecializerSet,
+    skeleton: &Skeleton,
+    assignment: &[usize],
+    planner: &mut dyn MotionPlanner,
+    checker: &mut CollisionChecker,
+    cfg: &SearchConfig,
+    ik_rng: &Arc<Mutex<SeededRng>>,
+) -> Result<PlanTrace, LearnError> {
+    let deadline = Instant::now() + cfg.timeout;
+    let mut state = problem.view();
+    let mut steps = Vec::with_capacity(skeleton.steps.len());
+    let fail = |steps: Vec<TraceStep>, j: usize, why: String| Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, why)) });
+    for (j, st) in skeleton.steps.iter().enumerate() {
+        let a = st.operator;
+        let op = &domain.operators[a];
+        let net = assignment[j];
+        let features = set.features(domain, a, &state, &st.args, j)?;
+        let base = set.base(domain, a, &state, &st.args, j)?;
+        let theta = set.theta_from(domain, a, net, &features, &base)?;
+        let edit = WorldEdit {
+            view: state.clone(),
+            mode: MoveMode::Solve { ik: IkOptions { max_restarts: cfg.ik.max_restarts, ..IkOptions::default() }, rng: ik_rng.clone() },
+            record: ApplyRecord::default(),
+        };
+        let world = ScriptWorld(Arc::new(Mutex::new(edit)));
+        let theta_arr: Array = theta.iter().map(|x| Dynamic::from_float(*x)).collect();
+        let ok = domain.call::<bool>(&op.apply_fn, (world.clone(), args_array(&st.args), theta_arr))?;
+        let (next, record) = {
+            // Invariant: the script finished, nobody else holds the lock.
+            let e = world.0.lock().expect("world lock");
+            (e.view.clone(), e.record.clone())
+        };
+        if !ok {
+            let why = record.failure.unwrap_or_else(|| format!("`{}` returned false", op.apply_fn));
+            return fail(steps, j, format!("{}: {why}", op.name));
+        }
+        if op.motion {
+            let Some(target) = record.target_q.clone() else {
+                return fail(steps, j, format!("motion operator `{}` did not call move_to", op.name));
+            };
+            let w = motion_world(&state.ws, &next.ws);
+            checker.set_state(&w);
+            if checker.first_collision(&target).is_some() {
+                return fail(steps, j, format!("{}: end configuration collides", op.name));
+            }
+            let remaining = deadline.saturating_duration_since(Instant::now());
+            if remaining == Duration::ZERO {
+                return fail(steps, j, "out of time".into());
+            }
+            let term = Termination { time_limit: Some(remaining), max_restarts: Some(cfg.motion_restarts), max_iterations: Some(cfg.motion_iterations), stop: None };
+            let out = {
+                let mut space = ArmSpace::new(checker).with_resolution(cfg.motion_resolution);
+                planner.solve(&mut space, &PlanningProblem { start: &state.ws.q, goal: &target }, &term)
+            };
+            planner.clear();
+            if !out.status.is_solved() {
+                return fail(steps, j, format!("{}: no motion ({})", op.name, out.status));
+            }
+        }
+        steps.push(TraceStep { operator: a, args: st.args.clone(), step: j, net, features, base, theta, q: next.ws.q.clone(), post: next.clone(), add: st.add.clone() });
+        state = next;
+    }
+    Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: None })
+}
+
+/// `∂L_τ/∂y` for one step: what the network that chose θ_j must be told.
+#[derive(Debug, Clone)]
+pub struct StepGrad {
+    pub operator: usize,
+    pub net: usize,
+    pub features: Vec<f64>,
+    pub grad_y: Vec<f64>,
+}
+
+/// `L_τ` of a trace and its gradient, step by step.
+#[derive(Debug, Clone)]
+pub struct TrajectoryLoss {
+    pub value: f64,
+    pub per_step: Vec<f64>,
+    pub grads: Vec<StepGrad>,
+}
+
+/// `L_τ(W; I, G, π)` and `∂L_τ/∂y_j` with the plan structure fixed.
+pub fn trajectory_loss(domain: &Domain, set: &mut SpecializerSet, trace: &PlanTrace) -> Result<TrajectoryLoss, LearnError> {
+    let mut value = 0.0;
+    let mut per_step = Vec::with_capacity(trace.steps.len());
+    let mut grads = Vec::with_capacity(trace.steps.len());
+    for s in &trace.steps {
+        let op = &domain.operators[s.operator];
+        let theta = set.theta_from(domain, s.operator, s.net, &s.features, &s.base)?;
+        let mut l = 0.0;
+        let mut g = vec![0.0; theta.len()];
+        for phi in &s.add {
+            let Some(p) = domain.predicate(&phi.predicate) else { continue };
+            let Some(loss_fn) = &p.loss_fn else { continue };
+            let a: Array = phi.args.iter().map(|x| Dynamic::from(x.clone())).collect();
+            let (v, dv) = metatamp_script::eval_loss(&domain.engine, &domain.ast, loss_fn, (ScriptState(Arc::new(s.post.clone())), a), &theta)?;
+            l += v;
+            for (gk, dk) in g.iter_mut().zip(&dv) {
+                *gk += dk;
+            }
+        }
+        // θ = clamp(base + scale ⊙ y): ∂θ/∂y = scale (clamp passed straight through).
+        let grad_y: Vec<f64> = g.iter().zip(&op.learned_scale).map(|(gk, sk)| gk * sk).collect();
+        value += l;
+        per_step.push(l);
+        grads.push(StepGrad { operator: s.operator, net: s.net, features: s.features.clone(), grad_y });
+    }
+    Ok(TrajectoryLoss { value, per_step, grads })
+}
+
+/// Adds `weight · ∇_W` of the given step gradients to the backend's gradient
+/// buffers (one batched forward + backward per network used). Returns the
+/// networks touched, as (operator, index).
+pub fn accumulate_gradient(set: &mut SpecializerSet, grads: &[StepGrad], weight: f64) -> Result<Vec<(usize, usize)>, LearnError> {
+    let mut by_net: BTreeMap<(usize, usize), Vec<&StepGrad>> = BTreeMap::new();
+    for g in grads {
+        by_net.entry((g.operator, g.net)).or_default().push(g);
+    }
+    let name = set.backend_name.clone();
+    for (&(a, i), rows) in &by_net {
+        let spec = set.spec(a).clone();
+        let id = set.net_id(a, i);
+        let n = rows.len();
+        let mut x = Vec::with_capacity(n * spec.inputs);
+        let mut gy = Vec::with_capacity(n * spec.outputs);
+        for r in rows {
+            x.extend_from_slice(&r.features);
+            gy.extend(r.grad_y.iter().map(|v| v * weight));
+        }
+        let mut y = vec![0.0; n * spec.outputs];
+        let be = set.backend_mut();
+        be.forward(id, &x, n, &mut y).map_err(|source| LearnError::Backend { backend: name.clone(), context: format!("batched forward of network {i} of operator {a}"), source })?;
+        be.backward(id, &gy).map_err(|source| LearnError::Backend { backend: name.clone(), context: format!("backward of network {i} of operator {a}"), source })?;
+    }
+    Ok(by_net.into_keys().collect())
+}
