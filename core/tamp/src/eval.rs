@@ -27,6 +27,11 @@ use crate::validate::validate_plan;
 pub enum StrategySpec {
     Random { samples_per_step: usize },
     Handcrafted,
+    /// Learned specializers (each problem searches with its own copy).
+    Learned {
+        #[serde(skip)]
+        set: crate::learn::SharedSpecializers,
+    },
 }
 
 impl StrategySpec {
@@ -34,12 +39,14 @@ impl StrategySpec {
         match self {
             StrategySpec::Random { samples_per_step } => Box::new(RandomSampler::new(*samples_per_step, seed)),
             StrategySpec::Handcrafted => Box::new(Handcrafted),
+            StrategySpec::Learned { set } => set.strategy(),
         }
     }
     pub fn label(&self) -> &'static str {
         match self {
             StrategySpec::Random { .. } => "random",
             StrategySpec::Handcrafted => "handcrafted",
+            StrategySpec::Learned { .. } => "learned",
         }
     }
 }
