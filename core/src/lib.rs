@@ -7,7 +7,9 @@
 //! `ARCHITECTURE.md` at the workspace root for the bird's-eye view.
 
 pub mod bench;
+pub mod experiment;
 pub mod conformance;
+pub mod plot;
 pub mod plugin;
 pub mod specializer;
 

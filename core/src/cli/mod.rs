@@ -11,6 +11,7 @@ pub mod conformance;
 pub mod eval;
 pub mod plan;
 pub mod plugins;
+pub mod run;
 pub mod solve;
 
 /// Task and motion planning with meta-learned specializers.
@@ -46,6 +47,8 @@ pub enum Command {
     Plan(plan::PlanArgs),
     /// Evaluate a strategy on a seeded set of problems (solve %, search effort, times).
     Eval(eval::EvalArgs),
+    /// Run an experiment script (rhai), e.g. scripts/table1.rhai.
+    Run(run::RunArgs),
     /// Benchmarks that print a table: `bench motion` (planners side by side on seeded reach queries).
     Bench(bench::BenchArgs),
 }
@@ -56,6 +59,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Conformance(a) => conformance::run(&cli.global, a),
         Command::Plan(a) => plan::run(&cli.global, a),
         Command::Eval(a) => eval::run(&cli.global, a),
+        Command::Run(a) => run::run(&cli.global, a),
         Command::Bench(a) => bench::run(&cli.global, a),
     }
 }

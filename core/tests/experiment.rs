@@ -1,0 +1,52 @@
+//! The experiment scripting frontend: a tiny script runs an evaluation and
+//! writes its files; mistakes are positioned errors.
+
+use std::path::PathBuf;
+
+use metatamp::experiment::{ExperimentContext, run_script};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn run(src: &str) -> (Result<(), String>, tempfile::TempDir) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let script = dir.path().join("exp.rhai");
+    std::fs::write(&script, src).expect("write script");
+    let exp = ExperimentContext { profile: "quick".into(), out_dir: dir.path().join("out"), plugin_dirs: vec![], seed: 3, quiet: true };
+    // Scripts name the domain relative to the workspace root.
+    std::env::set_current_dir(root()).expect("cd");
+    (run_script(&script, exp).map_err(|e| e.to_string()), dir)
+}
+
+#[test]
+fn a_script_evaluates_and_writes_tables() {
+    let (r, dir) = run(r#"
+        let d = load_domain("domains/tabletop.rhai");
+        let r = evaluate(d, #{ strategy: "handcrafted", objects: 2, problems: 2, timeout: 5.0, max_effort: 40 });
+        if r.problems != 2 { throw "wrong problem count"; }
+        write_json("r.json", r);
+        write_text("t.md", table_md(["system", "solve %"], [["handcrafted", 100.0 * r.solve_rate]]));
+        if tasks(d, "eval").len() != 3 { throw "expected 3 eval tasks"; }
+    "#);
+    r.unwrap();
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/r.json")).unwrap()).unwrap();
+    assert_eq!(json["problems"], 2);
+    assert!(json["solve_rate"].as_f64().is_some());
+    let md = std::fs::read_to_string(dir.path().join("out/t.md")).unwrap();
+    assert!(md.starts_with("| system | solve % |\n|---|---|\n| handcrafted |"), "{md}");
+}
+
+#[test]
+fn mistakes_are_positioned_errors() {
+    let (r, _d) = run("let d = load_domain(\"domains/tabletop.rhai\");\nevaluate(d, #{ stratgy: \"random\" });");
+    let e = r.unwrap_err();
+    assert!(e.contains("exp.rhai:2:") && e.contains("unknown option `stratgy`"), "{e}");
+    let (r, _d) = run("write_text(\"../escape.txt\", \"x\");");
+    let e = r.unwrap_err();
+    assert!(e.contains("exp.rhai:1:") && e.contains("inside the output folder"), "{e}");
+    let (r, _d) = run("let d = load_domain(\"domains/nope.rhai\");");
+    assert!(r.unwrap_err().contains("cannot read domain script"));
+    let (r, _d) = run("let d = load_domain(\"domains/tabletop.rhai\");\nevaluate(d, #{ planner: \"no-such-planner\", problems: 1 });");
+    assert!(r.unwrap_err().contains("no-such-planner"));
+}
