@@ -26,6 +26,12 @@ pub struct PlanArgs {
     /// Write the plan, validation and statistics as JSON.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+    /// Write the plan as a self-contained HTML page with a 3-D animation.
+    #[arg(long, value_name = "FILE")]
+    pub view: Option<PathBuf>,
+    /// With --view: also list the failed attempts whose end pose collided.
+    #[arg(long, requires = "view")]
+    pub view_attempts: bool,
 }
 
 pub fn explanation_lines(out: &SearchOutcome) -> Vec<String> {
@@ -153,6 +159,15 @@ pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
             },
         });
         std::fs::write(path, serde_json::to_string_pretty(&v)?).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    }
+    if let Some(path) = &a.view {
+        let title = format!("{} {} ({} objects, seed {}): {}", domain.name, a.task, a.solve.objects, a.solve.seed, stop_words(out.stop));
+        let attempts = a.view_attempts.then_some(out.attempts.as_slice());
+        let st = metatamp_tamp::view::write_plan_html(path, &problem, out.plan.as_ref(), attempts, &title)?;
+        println!(
+            "view: wrote {} ({:.1} KiB, {} frames over {:.1} s of plan time, {} triangles, {} failed attempts shown) in {:.3} s",
+            path.display(), st.bytes as f64 / 1024.0, st.frames, st.duration_s, st.triangles, st.attempts_shown, st.elapsed.as_secs_f64()
+        );
     }
     let ok = report.as_ref().is_some_and(|r| r.valid);
     Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(2) })

@@ -529,8 +529,8 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
     let mut stats = PageStats { bytes: 0, bodies: 0, triangles: 0, frames: 0, duration_s: 0.0, attempts_shown: 0, shapes_skipped: 0, elapsed: Duration::ZERO };
 
     // Bodies: links (dynamic), tables (static), objects (dynamic), floor (static).
-    let mut bodies = Vec::new();
-    let mut add_body = |stats: &mut PageStats, name: &str, color: [f64; 3], shapes: &[(Iso3, Shape)], fixed: Option<&Iso3>| {
+    let mut bodies: Vec<Value> = Vec::new();
+    let body = |stats: &mut PageStats, name: &str, color: [f64; 3], shapes: &[(Iso3, Shape)], fixed: Option<&Iso3>| {
         let (mesh, skipped) = body_mesh(shapes);
         stats.shapes_skipped += skipped;
         stats.triangles += mesh.triangles.len();
@@ -538,7 +538,7 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
         if let Some(p) = fixed {
             b["pose"] = json!(pose7(p).map(round4));
         }
-        bodies.push(b);
+        b
     };
     let ee = robot.ee_link();
     for (i, l) in robot.links().iter().enumerate() {
@@ -546,16 +546,21 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
         // none is drawn with its collision shapes.
         let shapes = if l.visual.is_empty() { &l.collision } else { &l.visual };
         let color = if i >= ee { [0.25, 0.25, 0.28] } else if i % 2 == 1 { [0.95, 0.5, 0.12] } else { [0.86, 0.86, 0.88] };
-        add_body(&mut stats, &format!("link {}", l.name), color, shapes, None);
+        let mut b = body(&mut stats, &format!("link {}", l.name), color, shapes, None);
+        // Odd links win the depth test where they meet their neighbours (see viewer.js, uBias).
+        if i % 2 == 1 {
+            b["bias"] = json!(0.0015);
+        }
+        bodies.push(b);
     }
     let mut low = 0.0f64;
     let mut reach = 0.5f64;
     for (k, t) in scene.tables.iter().enumerate() {
-        let body = t.body();
+        let table_body = t.body();
         low = low.min(t.pose.translation.vector.z - t.height);
         reach = reach.max(t.pose.translation.vector.xy().norm() + t.half_extents[0].hypot(t.half_extents[1]));
         let color = if k % 2 == 0 { [0.62, 0.46, 0.32] } else { [0.52, 0.4, 0.3] };
-        add_body(&mut stats, &format!("table {}", t.name), color, &[body], Some(&t.pose));
+        bodies.push(body(&mut stats, &format!("table {}", t.name), color, &[table_body], Some(&t.pose)));
     }
     for o in &scene.objects {
         let color = match o.kind.kind_name() {
@@ -563,12 +568,12 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
             "vase" => [0.55, 0.35, 0.75],
             _ => [0.2, 0.45, 0.85],
         };
-        add_body(&mut stats, &format!("object {}", o.name), color, &[(Iso3::identity(), o.kind.shape())], None);
+        bodies.push(body(&mut stats, &format!("object {}", o.name), color, &[(Iso3::identity(), o.kind.shape())], None));
     }
     let floor_half = 1.6 * reach;
     let floor = Shape::Box { half_extents: Vec3::new(floor_half, floor_half, 0.005) };
     let floor_pose = Iso3::translation(0.0, 0.0, low - 0.006);
-    add_body(&mut stats, "floor", [0.9, 0.9, 0.88], &[(Iso3::identity(), floor)], Some(&floor_pose));
+    bodies.push(body(&mut stats, "floor", [0.9, 0.9, 0.88], &[(Iso3::identity(), floor)], Some(&floor_pose)));
     stats.bodies = bodies.len();
 
     // The animation.
@@ -627,7 +632,7 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
         "steps": steps,
         "attempts": shown,
         "attemptsGiven": attempts.is_some(),
-        "view": { "center": [center.x, center.y, center.z], "distance": 2.6 * reach },
+        "view": { "center": [center.x, center.y, center.z], "distance": 2.6 * reach, "yaw": std::f64::consts::PI - 0.35, "pitch": 0.85 },
         "problem": { "task": problem.task, "objects": problem.n_objects, "seed": problem.seed },
     });
     // `</` inside the JSON would end the script element early; `<\/` is the same JSON string.

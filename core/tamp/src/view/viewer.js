@@ -72,9 +72,13 @@
     var uintExt = webgl2 || !!gl.getExtension("OES_element_index_uint");
 
     // --- shaders ---------------------------------------------------------
-    var vs = "attribute vec3 aPos; attribute vec3 aNrm; uniform mat4 uModel; uniform mat4 uVP;" +
+    // uBias moves a body towards the eye by a millimetre or two: adjacent
+    // robot links share joint spheres of the same radius, tessellated in
+    // different frames, which would otherwise z-fight into a speckle.
+    var vs = "attribute vec3 aPos; attribute vec3 aNrm; uniform mat4 uModel; uniform mat4 uView; uniform mat4 uProj; uniform float uBias;" +
       "varying vec3 vN; varying vec3 vW;" +
-      "void main() { vec4 w = uModel * vec4(aPos, 1.0); vW = w.xyz; vN = (uModel * vec4(aNrm, 0.0)).xyz; gl_Position = uVP * w; }";
+      "void main() { vec4 w = uModel * vec4(aPos, 1.0); vW = w.xyz; vN = (uModel * vec4(aNrm, 0.0)).xyz;" +
+      " vec4 e = uView * w; e.z += uBias; gl_Position = uProj * e; }";
     // Two-sided Lambert: a key light from above, a fill from the eye, ambient.
     var fs = "precision mediump float; uniform vec3 uColor; uniform vec3 uEye; varying vec3 vN; varying vec3 vW;" +
       "void main() { vec3 n = normalize(vN); vec3 v = normalize(uEye - vW); if (dot(n, v) < 0.0) n = -n;" +
@@ -94,7 +98,8 @@
     if (!gl.getProgramParameter(prog, gl.LINK_STATUS)) throw new Error("program: " + gl.getProgramInfoLog(prog));
     gl.useProgram(prog);
     var aPos = gl.getAttribLocation(prog, "aPos"), aNrm = gl.getAttribLocation(prog, "aNrm");
-    var uModel = gl.getUniformLocation(prog, "uModel"), uVP = gl.getUniformLocation(prog, "uVP");
+    var uModel = gl.getUniformLocation(prog, "uModel"), uView = gl.getUniformLocation(prog, "uView");
+    var uProj = gl.getUniformLocation(prog, "uProj"), uBias = gl.getUniformLocation(prog, "uBias");
     var uColor = gl.getUniformLocation(prog, "uColor"), uEye = gl.getUniformLocation(prog, "uEye");
     gl.enableVertexAttribArray(aPos);
     gl.enableVertexAttribArray(aNrm);
@@ -137,7 +142,10 @@
     }
 
     // --- camera --------------------------------------------------------------
-    var cam = { yaw: -2.45, pitch: 0.62, dist: D.view.distance, center: D.view.center };
+    var q = new URLSearchParams(window.location.search);
+    function num(k, d) { var v = parseFloat(q.get(k)); return isFinite(v) ? v : d; }
+    // Default: from above and behind the robot, both tables in sight.
+    var cam = { yaw: num("yaw", D.view.yaw), pitch: num("pitch", D.view.pitch), dist: num("dist", D.view.distance), center: D.view.center };
     var home = { yaw: cam.yaw, pitch: cam.pitch, dist: cam.dist };
 
     // --- state and drawing ---------------------------------------------------
@@ -154,7 +162,8 @@
       gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
       var cp = Math.cos(cam.pitch), c = cam.center;
       var eye = [c[0] + cam.dist * cp * Math.cos(cam.yaw), c[1] + cam.dist * cp * Math.sin(cam.yaw), c[2] + cam.dist * Math.sin(cam.pitch)];
-      gl.uniformMatrix4fv(uVP, false, mul(perspective(0.7, w / h, 0.02, 60), lookAt(eye, c, [0, 0, 1])));
+      gl.uniformMatrix4fv(uView, false, lookAt(eye, c, [0, 0, 1]));
+      gl.uniformMatrix4fv(uProj, false, perspective(0.7, w / h, 0.05, 60));
       gl.uniform3f(uEye, eye[0], eye[1], eye[2]);
       for (var i = 0; i < nb; i++) {
         var m = meshes[i];
@@ -163,6 +172,7 @@
         gl.uniformMatrix4fv(uModel, false, model);
         var col = red[i] ? [0.92, 0.1, 0.1] : D.bodies[i].color;
         gl.uniform3f(uColor, col[0], col[1], col[2]);
+        gl.uniform1f(uBias, D.bodies[i].bias || 0);
         gl.bindBuffer(gl.ARRAY_BUFFER, m.pos); gl.vertexAttribPointer(aPos, 3, gl.FLOAT, false, 0, 0);
         gl.bindBuffer(gl.ARRAY_BUFFER, m.nrm); gl.vertexAttribPointer(aNrm, 3, gl.BYTE, true, 0, 0);
         gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, m.idx);
@@ -227,7 +237,11 @@
       posesAt(time);
       slider.value = D.duration > 0 ? Math.round(1000 * time / D.duration) : 0;
       var j = currentStep(time);
-      stepItems.forEach(function (li, k) { li.className = k === j ? "cur" : ""; });
+      stepItems.forEach(function (li, k) {
+        var cur = k === j;
+        if (cur && li.className !== "cur" && li.scrollIntoView) li.scrollIntoView({ block: "nearest" });
+        li.className = cur ? "cur" : "";
+      });
       timeEl.textContent = "t = " + time.toFixed(2) + " / " + D.duration.toFixed(2) + " s" + (j >= 0 ? ", step " + (j + 1) + "/" + D.steps.length : "");
       redraw();
     }
@@ -237,6 +251,7 @@
       D.attempts[k].red.forEach(function (b) { red[b] = true; });
       posesOfAttempt(D.attempts[k]);
       attemptItems.forEach(function (li, i) { li.className = i === k ? "cur" : ""; });
+      if (attemptItems[k].scrollIntoView) attemptItems[k].scrollIntoView({ block: "nearest" });
       stepItems.forEach(function (li) { li.className = ""; });
       timeEl.textContent = "failed attempt " + (k + 1) + " of " + D.attempts.length + " (colliding bodies in red)";
       redraw();
@@ -283,7 +298,6 @@
     window.addEventListener("resize", redraw);
 
     // --- start ---------------------------------------------------------------
-    var q = new URLSearchParams(window.location.search);
     var t0 = parseFloat(q.get("t"));
     var ak = parseInt(q.get("attempt"), 10);
     if (ak >= 1 && ak <= D.attempts.length) {

@@ -1,0 +1,93 @@
+//! Plots: a learning curve, an anytime curve and a histogram are written as
+//! SVG and PNG; the PNG decodes to the plot size and has drawn text and
+//! lines on it (not a blank page), the SVG names the series.
+
+use std::path::Path;
+
+use metatamp::plot::{PLOT_SIZE, PlotError, histogram, learning_curve, solve_vs_budget};
+
+/// Decodes a PNG; returns (width, height, RGB(A) bytes, channels).
+fn decode(path: &Path) -> (u32, u32, Vec<u8>, usize) {
+    let file = std::fs::File::open(path).unwrap();
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    (info.width, info.height, buf, info.color_type.samples())
+}
+
+/// The text of every `<text>` element of an SVG, trimmed.
+fn svg_texts(svg: &str) -> Vec<String> {
+    svg.split("<text").skip(1).filter_map(|t| Some(t.split_once('>')?.1.split_once("</text>")?.0.trim().to_string())).collect()
+}
+
+/// Pixels that are neither white nor near-white.
+fn ink(buf: &[u8], channels: usize) -> usize {
+    buf.chunks(channels).filter(|p| p[..3].iter().any(|&c| c < 200)).count()
+}
+
+#[test]
+fn learning_curve_writes_svg_and_png() {
+    let dir = tempfile::tempdir().unwrap();
+    let stem = dir.path().join("curve");
+    let series = vec![
+        ("meta-learned".to_string(), (0..10).map(|i| (i as f64 * 100.0, 20.0 + 7.0 * i as f64)).collect::<Vec<_>>()),
+        ("random sampler".to_string(), (0..10).map(|i| (i as f64 * 100.0, 15.0 + 2.0 * i as f64)).collect()),
+    ];
+    let files = learning_curve(&stem, "Solve rate while meta-training", "iterations", "solved (%)", &series).unwrap();
+    assert_eq!(files.svg, dir.path().join("curve.svg"));
+    let svg = std::fs::read_to_string(&files.svg).unwrap();
+    assert!(svg.starts_with("<svg") || svg.contains("<svg"), "not an SVG");
+    for s in ["meta-learned", "random sampler", "iterations", "Solve rate while meta-training"] {
+        assert!(svg.contains(s), "SVG lacks the text {s:?}");
+    }
+    let (w, h, buf, ch) = decode(&files.png);
+    assert_eq!((w, h), PLOT_SIZE);
+    // Axes, two lines, a legend and text: well over a thousand dark pixels.
+    let n = ink(&buf, ch);
+    assert!(n > 3000, "only {n} drawn pixels in the PNG");
+    // The title's glyphs are drawn (the font works): the caption band at the
+    // top centre has ink.
+    let band = (10..45).flat_map(|y| (300..660).map(move |x| (y, x))).filter(|&(y, x)| {
+        let i = (y * w as usize + x) * ch;
+        buf[i..i + 3].iter().any(|&c| c < 128)
+    });
+    assert!(band.count() > 200, "no title text in the PNG");
+}
+
+#[test]
+fn anytime_curve_and_histogram() {
+    let dir = tempfile::tempdir().unwrap();
+    let series = vec![("handcrafted".to_string(), vec![(10.0, 5.0), (20.0, 35.0), (50.0, 80.0), (100.0, 95.0)])];
+    let f = solve_vs_budget(&dir.path().join("anytime"), "Solved vs search effort", "search effort", &series).unwrap();
+    let (w, h, _, _) = decode(&f.png);
+    assert_eq!((w, h), PLOT_SIZE);
+    let svg = std::fs::read_to_string(&f.svg).unwrap();
+    // Integer ticks on the count axis: "100" but no "12.5"-style labels.
+    let texts = svg_texts(&svg);
+    assert!(texts.iter().any(|t| t == "100"), "no 100% tick in {texts:?}");
+    assert!(texts.iter().any(|t| t == "handcrafted"));
+    let effort: Vec<f64> = [3, 5, 5, 6, 9, 12, 12, 12, 30, 31].iter().map(|&x| x as f64).collect();
+    let f = histogram(&dir.path().join("effort"), "Search effort", "skeletons + candidates", &effort, 10).unwrap();
+    let (w, h, buf, ch) = decode(&f.png);
+    assert_eq!((w, h), PLOT_SIZE);
+    assert!(ink(&buf, ch) > 3000);
+    let svg = std::fs::read_to_string(&f.svg).unwrap();
+    let texts = svg_texts(&svg);
+    let numeric: Vec<&String> = texts.iter().filter(|t| t.parse::<f64>().is_ok()).collect();
+    assert!(numeric.len() >= 6, "too few tick labels: {texts:?}");
+    assert!(numeric.iter().all(|t| !t.contains('.')), "fractional tick labels on a count axis: {numeric:?}");
+}
+
+#[test]
+fn no_data_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = learning_curve(&dir.path().join("x"), "empty", "x", "y", &[("a".into(), vec![(f64::NAN, 1.0)])]).unwrap_err();
+    assert!(matches!(e, PlotError::NoData { .. }), "{e}");
+    assert!(e.to_string().contains("empty"));
+    let e = histogram(&dir.path().join("h"), "h", "x", &[], 5).unwrap_err();
+    assert!(matches!(e, PlotError::NoData { .. }));
+    let e = learning_curve(&dir.path().join("missing/dir/x"), "t", "x", "y", &[("a".into(), vec![(0.0, 1.0), (1.0, 2.0)])]).unwrap_err();
+    assert!(matches!(e, PlotError::Draw { .. }), "{e}");
+}
+
