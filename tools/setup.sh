@@ -17,3 +17,14 @@ if [ ${#need_apt[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_apt[@]}" >/dev/null
 fi
 echo "setup: done (OMPL $(pkg-config --modversion ompl 2>/dev/null || echo 'not found'))"
+# The plan viewer's browser test (core/tamp/tests/view_browser.rs) renders
+# pages with headless Debian chromium (software WebGL); DejaVu for its text.
+need_view=()
+command -v chromium >/dev/null || need_view+=(chromium)
+[ -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] || need_view+=(fonts-dejavu-core)
+if [ ${#need_view[@]} -gt 0 ]; then
+  echo "setup: installing ${need_view[*]}"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_view[@]}" >/dev/null
+fi
+echo "setup: browser $(command -v chromium >/dev/null && chromium --version 2>/dev/null | head -1 || echo 'not found')"
