@@ -29,6 +29,23 @@ use crate::search::{Candidate, StepContext, ThetaSourceKind, ThetaStrategy};
 /// The paper's hidden layers.
 pub const PAPER_HIDDEN: [usize; 3] = [100, 50, 20];
 
+/// The output layer's initial weights are the backend's times this, so that
+/// untrained networks propose θ near the script's reference (`base`): with
+/// full-size outputs (|y| ~ 1 on θ scales of centimetres and radians) almost
+/// every first grasp pose puts a finger through the object, no step of any
+/// plan executes, and `L_τ` has nothing to differentiate.
+pub const OUTPUT_INIT_SCALE: f64 = 0.1;
+
+/// Scales the output layer (the last `outputs · (h + 1)` values of the flat layout).
+fn shrink_output_layer(spec: &NetSpec, p: &mut [f64]) {
+    let w = spec.widths();
+    let last = w[w.len() - 2] * w[w.len() - 1] + w[w.len() - 1];
+    let n = p.len();
+    for v in &mut p[n - last..] {
+        *v *= OUTPUT_INIT_SCALE;
+    }
+}
+
 /// The learned specializers `Σ(W)` of a domain at one object count.
 pub struct SpecializerSet {
     backend: Box<dyn SpecializerBackend>,
@@ -123,6 +140,10 @@ impl SpecializerSet {
                     .add_network(&spec, mix_seed(seed, a as u64, i as u64))
                     .map_err(backend_err(backend_name, format!("creating network {i} of operator `{}`", op.name)))?;
                 ids.push(id);
+                let mut p = vec![0.0; spec.num_params()];
+                set.backend.get_params(id, &mut p).map_err(backend_err(backend_name, "reading a fresh network"))?;
+                shrink_output_layer(&spec, &mut p);
+                set.backend.set_params(id, &p).map_err(backend_err(backend_name, "writing a fresh network"))?;
             }
             set.active.push(vec![true; ids.len()]);
             set.nets.push(ids);
@@ -240,6 +261,7 @@ impl SpecializerSet {
         let n = f.num_params(id).map_err(backend_err(&self.backend_name, "reading the parameter count"))?;
         let mut p = vec![0.0; n];
         f.get_params(id, &mut p).map_err(backend_err(&self.backend_name, "reading a fresh network"))?;
+        shrink_output_layer(&self.specs[a], &mut p);
         self.set_params(a, i, &p)?;
         self.set_optimizer_state(a, i, &vec![0.0; optimizer_state_len(n)])
     }

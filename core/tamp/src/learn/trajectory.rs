@@ -7,11 +7,15 @@
 //! [`execute_assignment`] runs a skeleton forward with network `assignment[j]`
 //! at step `j`: `apply` (IK), the end configuration collision-free, a motion
 //! plan from the previous configuration. Unlike the search it does not require
-//! the effects' losses to be zero (that is what `L_τ` scores) and, to be cheap
-//! (the paper allows a crude feasibility check), it plans the free motion
-//! directly between the two configurations, without the search's straight
-//! approach/departure legs or the fine re-check. It stops at the first step
-//! that cannot be executed and returns the executed prefix.
+//! the effects' losses to be zero (that is what `L_τ` scores), and to be cheap
+//! (the paper allows a crude feasibility check) it uses the smaller motion
+//! allotment it is given and skips the search's fine re-check of found paths;
+//! like the search it retreats and approaches along the tool axis (an
+//! operator's `depart` / `approach`), since the free motion into a grasp
+//! pose is otherwise hardly ever found. It stops at the first step that
+//! cannot be executed and returns the executed prefix (including that step
+//! when only its motion failed: its `apply` produced a state, in which its
+//! effects' losses are defined).
 //!
 //! [`trajectory_loss`] recomputes each θ_j from the current weights on the
 //! recorded features, evaluates every positive effect's predicate loss in the
@@ -120,33 +124,87 @@ pub fn execute_assignment(
             let why = record.failure.unwrap_or_else(|| format!("`{}` returned false", op.apply_fn));
             return fail(steps, j, format!("{}: {why}", op.name));
         }
-        if op.motion {
-            let Some(target) = record.target_q.clone() else {
-                return fail(steps, j, format!("motion operator `{}` did not call move_to", op.name));
-            };
-            let w = motion_world(&state.ws, &next.ws);
-            checker.set_state(&w);
-            if checker.first_collision(&target).is_some() {
-                return fail(steps, j, format!("{}: end configuration collides", op.name));
-            }
-            let remaining = deadline.saturating_duration_since(Instant::now());
-            if remaining == Duration::ZERO {
-                return fail(steps, j, "out of time".into());
-            }
-            let term = Termination { time_limit: Some(remaining), max_restarts: Some(cfg.motion_restarts), max_iterations: Some(cfg.motion_iterations), stop: None };
-            let out = {
-                let mut space = ArmSpace::new(checker).with_resolution(cfg.motion_resolution);
-                planner.solve(&mut space, &PlanningProblem { start: &state.ws.q, goal: &target }, &term)
-            };
-            planner.clear();
-            if !out.status.is_solved() {
-                return fail(steps, j, format!("{}: no motion ({})", op.name, out.status));
-            }
-        }
+        let motion = if op.motion { motion_check(problem, planner, checker, cfg, ik_rng, deadline, op, j, &state, &next, record.target_q.as_deref()) } else { Ok(()) };
+        // The step's apply succeeded, so its resulting state exists and its
+        // effects' losses are defined: a step that fails only on motion stays
+        // in the trace (it is the last one) so `L_τ` still teaches its network.
         steps.push(TraceStep { operator: a, args: st.args.clone(), step: j, net, features, base, theta, q: next.ws.q.clone(), post: next.clone(), add: st.add.clone() });
+        if let Err(why) = motion {
+            return fail(steps, j, format!("{}: {why}", op.name));
+        }
         state = next;
     }
     Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: None })
+}
+
+/// End configuration collision-free, straight legs, a motion plan.
+#[allow(clippy::too_many_arguments)]
+fn motion_check(
+    problem: &Problem,
+    planner: &mut dyn MotionPlanner,
+    checker: &mut CollisionChecker,
+    cfg: &SearchConfig,
+    ik_rng: &Arc<Mutex<SeededRng>>,
+    deadline: Instant,
+    op: &crate::domain::OperatorDecl,
+    j: usize,
+    state: &StateView,
+    next: &StateView,
+    target: Option<&[f64]>,
+) -> Result<(), String> {
+    let Some(target) = target else { return Err(format!("motion operator `{}` did not call move_to", op.name)) };
+    let w = motion_world(&state.ws, &next.ws);
+    checker.set_state(&w);
+    if checker.first_collision(target).is_some() {
+        return Err("end configuration collides".into());
+    }
+    let fine = cfg.motion_resolution / cfg.recheck_refinement;
+    let depart = if j > 0 { op.depart } else { 0.0 };
+    let q_from = straight_leg(problem, checker, &w, &state.ws.q, -depart, fine, ik_rng).map_err(|e| format!("departure: {e}"))?;
+    let q_to = straight_leg(problem, checker, &w, target, -op.approach, fine, ik_rng).map_err(|e| format!("approach: {e}"))?;
+    checker.set_state(&w);
+    let remaining = deadline.saturating_duration_since(Instant::now());
+    if remaining == Duration::ZERO {
+        return Err("out of time".into());
+    }
+    let term = Termination { time_limit: Some(remaining), max_restarts: Some(cfg.motion_restarts), max_iterations: Some(cfg.motion_iterations), stop: None };
+    let out = {
+        let mut space = ArmSpace::new(checker).with_resolution(cfg.motion_resolution);
+        planner.solve(&mut space, &PlanningProblem { start: &q_from, goal: &q_to }, &term)
+    };
+    planner.clear();
+    if !out.status.is_solved() {
+        return Err(format!("no motion ({})", out.status));
+    }
+    Ok(())
+}
+
+/// The configuration `offset` metres along the tool axis from `q` (IK seeded
+/// at `q` only), with the straight joint-space segment to it collision-free;
+/// the same rule as the search's approach and departure legs.
+#[allow(clippy::too_many_arguments)]
+fn straight_leg(problem: &Problem, checker: &mut CollisionChecker, world: &metatamp_world::scene::WorldState, q: &[f64], offset: f64, fine: f64, ik_rng: &Arc<Mutex<SeededRng>>) -> Result<Vec<f64>, String> {
+    if offset == 0.0 {
+        return Ok(q.to_vec());
+    }
+    let robot = &problem.scene.robot;
+    let pose = robot.ee_pose(q) * metatamp_world::geometry::Iso3::translation(0.0, 0.0, offset);
+    let opts = IkOptions { max_restarts: 4, ..IkOptions::default() };
+    let q2 = {
+        // Invariant: only this thread uses the IK generator.
+        let mut rng = ik_rng.lock().expect("ik rng lock");
+        robot.ik(&pose, &opts, Some(q), &mut rng)
+    };
+    let Some(q2) = q2 else { return Err(format!("no IK solution {:.0} mm along the tool axis", offset.abs() * 1000.0)) };
+    if metatamp_plugin_api::distance(q, &q2) > 0.5 {
+        return Err("the straight leg needs a large joint motion".into());
+    }
+    checker.set_state(world);
+    let mut leg = metatamp_plugin_api::Path::new(q.len());
+    leg.push(q);
+    leg.push(&q2);
+    metatamp_world::motion::validate_path(checker, &leg, fine).map_err(|v| format!("the straight leg collides: {v}"))?;
+    Ok(q2)
 }
 
 /// `∂L_τ/∂y` for one step: what the network that chose θ_j must be told.

@@ -1,0 +1,338 @@
+//! Learning specializers end to end on the tabletop domain: the trajectory
+//! loss's gradient against finite differences, descent on it, determinism,
+//! checkpoints (round trip, resume, refusals), subset selection, and the
+//! in-process pipeline meta-train → adapt → evaluate.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use rand::SeedableRng;
+
+use metatamp_plugin_api::specializer::AdamConfig;
+use metatamp_rrt_connect::RrtConnect;
+use metatamp_specializer_native::NativeBackend;
+use metatamp_tamp::eval::{EvalConfig, StrategySpec, evaluate};
+use metatamp_tamp::learn::ad::{AdConfig, TaskData, ad_learn};
+use metatamp_tamp::learn::checkpoint::Checkpoint;
+use metatamp_tamp::learn::meta::{AdaptConfig, Learner, MetaConfig, MetaState, adapt, meta_learn_iteration};
+use metatamp_tamp::learn::plan_t::{PlanTConfig, boltzmann, plan_t};
+use metatamp_tamp::learn::specializers::{LearnedStrategy, SharedSpecializers, SpecializerSet};
+use metatamp_tamp::learn::subset::{SubsetConfig, subset_select};
+use metatamp_tamp::learn::trajectory::{PlanTrace, accumulate_gradient, execute_assignment, trajectory_loss};
+use metatamp_tamp::learn::{GradBuffer, LearnError};
+use metatamp_tamp::search::{SearchConfig, Searcher};
+use metatamp_tamp::skeleton::SkeletonGenerator;
+use metatamp_tamp::{Domain, Problem, generate};
+use metatamp_world::SeededRng;
+use metatamp_world::collision::CollisionChecker;
+
+fn domain() -> Domain {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
+    Domain::load(&p).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn set(d: &Domain, n: usize, hidden: &[usize], seed: u64) -> SpecializerSet {
+    let probe = generate(d, "train_cyl_wide", n, 0).unwrap_or_else(|e| panic!("{e}"));
+    SpecializerSet::new(d, &probe, Box::new(NativeBackend::new()), "native", hidden, seed).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn small_plan_t() -> PlanTConfig {
+    PlanTConfig {
+        n_plans: 2,
+        n_skeletons: 1,
+        exec: SearchConfig { timeout: Duration::from_secs(3), motion_restarts: 1, motion_iterations: 600, ..PlanTConfig::default().exec },
+        ..PlanTConfig::default()
+    }
+}
+
+fn all_params(s: &SpecializerSet) -> Vec<Vec<f64>> {
+    s.all_nets().into_iter().map(|(a, i)| s.params(a, i).unwrap()).collect()
+}
+
+/// Executes the first skeleton with network 0 everywhere; the longest of a
+/// few problems' traces (so the loss covers several steps).
+fn some_trace(d: &Domain, s: &mut SpecializerSet, task: &str, n: usize) -> (Problem, PlanTrace) {
+    let mut best: Option<(Problem, PlanTrace)> = None;
+    for seed in 0..6 {
+        let p = generate(d, task, n, seed).unwrap();
+        let sk = SkeletonGenerator::new(d, &p).unwrap().next_skeleton().unwrap().unwrap();
+        let assignment = vec![0; sk.steps.len()];
+        let mut planner = RrtConnect::new(seed);
+        let mut checker = CollisionChecker::new(&p.scene).unwrap();
+        let ik = std::sync::Arc::new(std::sync::Mutex::new(SeededRng::seed_from_u64(seed)));
+        let cfg = small_plan_t().exec;
+        let t = execute_assignment(d, &p, s, &sk, &assignment, &mut planner, &mut checker, &cfg, &ik).unwrap();
+        if best.as_ref().is_none_or(|(_, b)| t.steps.len() > b.steps.len()) {
+            best = Some((p, t));
+        }
+    }
+    best.unwrap()
+}
+
+#[test]
+fn trajectory_loss_gradient_matches_finite_differences() {
+    let d = domain();
+    let mut s = set(&d, 1, &[4], 3);
+    let (_, trace) = some_trace(&d, &mut s, "train_cyl_wide", 1);
+    assert!(trace.steps.len() >= 2, "need a trace of at least two steps, got {}: {:?}", trace.steps.len(), trace.failure);
+    let loss = trajectory_loss(&d, &mut s, &trace).unwrap();
+    assert!(loss.value > 0.0, "untrained networks should violate some effect (loss {})", loss.value);
+    s.backend_mut().zero_grad();
+    let used = accumulate_gradient(&mut s, &loss.grads, 1.0).unwrap();
+    let mut checked = 0;
+    let mut nonzero = 0;
+    for (a, i) in used {
+        let id = s.net_id(a, i);
+        let p0 = s.params(a, i).unwrap();
+        let mut g = vec![0.0; p0.len()];
+        s.backend().get_grad(id, &mut g).unwrap();
+        // A spread of weights: first layer, hidden biases, output layer.
+        for k in (0..p0.len()).step_by((p0.len() / 9).max(1)) {
+            let h = 1e-6;
+            let mut p = p0.clone();
+            p[k] = p0[k] + h;
+            s.set_params(a, i, &p).unwrap();
+            let lp = trajectory_loss(&d, &mut s, &trace).unwrap().value;
+            p[k] = p0[k] - h;
+            s.set_params(a, i, &p).unwrap();
+            let lm = trajectory_loss(&d, &mut s, &trace).unwrap().value;
+            s.set_params(a, i, &p0).unwrap();
+            let fd = (lp - lm) / (2.0 * h);
+            assert!((fd - g[k]).abs() <= 1e-5 + 1e-4 * fd.abs().max(g[k].abs()), "net ({a},{i}) weight {k}: analytic {} vs central difference {fd}", g[k]);
+            checked += 1;
+            nonzero += usize::from(g[k].abs() > 1e-8);
+        }
+    }
+    assert!(checked >= 9 && nonzero >= 3, "checked {checked} weights, {nonzero} with a nonzero gradient");
+}
+
+#[test]
+fn descent_on_a_fixed_plan_reduces_the_trajectory_loss() {
+    let d = domain();
+    let mut s = set(&d, 1, &[16], 5);
+    let (_, trace) = some_trace(&d, &mut s, "train_cyl_wide", 1);
+    let l0 = trajectory_loss(&d, &mut s, &trace).unwrap().value;
+    let adam = AdamConfig { lr: 3e-3, ..AdamConfig::default() };
+    for _ in 0..30 {
+        let l = trajectory_loss(&d, &mut s, &trace).unwrap();
+        let mut buf = GradBuffer::new();
+        buf.push(&mut s, l.grads, 1000, &adam).unwrap();
+        buf.flush(&mut s, &adam).unwrap();
+    }
+    let l1 = trajectory_loss(&d, &mut s, &trace).unwrap().value;
+    assert!(l1 < 0.5 * l0, "30 Adam steps on L_τ: {l0} → {l1}");
+}
+
+#[test]
+fn learned_strategy_offers_the_active_networks_within_bounds() {
+    let d = domain();
+    let mut s = set(&d, 2, &[8], 1);
+    let p = generate(&d, "eval_mix_all", 2, 4).unwrap();
+    let view = p.view();
+    let args = vec![p.scene.objects[0].name.clone()];
+    let ctx = metatamp_tamp::search::StepContext { domain: &d, operator: 0, args: &args, step: 0, state: &view };
+    use metatamp_tamp::ThetaStrategy;
+    let c = LearnedStrategy { set: &mut s }.candidates(&ctx).unwrap();
+    assert_eq!(c.iter().map(|c| c.label.as_str()).collect::<Vec<_>>(), ["net 0", "net 1", "net 2"]);
+    let op = &d.operators[0];
+    for cand in &c {
+        for (k, v) in cand.theta.iter().enumerate() {
+            assert!((op.params.lower[k]..=op.params.upper[k]).contains(v));
+        }
+    }
+    s.set_active(0, &[false, true, false]).unwrap();
+    let c = LearnedStrategy { set: &mut s }.candidates(&ctx).unwrap();
+    assert_eq!(c.len(), 1);
+    assert_eq!(c[0].source, metatamp_tamp::search::ThetaSourceKind::Learned(1));
+    assert!(s.set_active(0, &[false, false, false]).is_err());
+    // Features built for 2 objects refuse a 3-object state, saying why.
+    let p3 = generate(&d, "eval_mix_all", 3, 4).unwrap();
+    let v3 = p3.view();
+    let ctx3 = metatamp_tamp::search::StepContext { domain: &d, operator: 0, args: &args, step: 0, state: &v3 };
+    let e = LearnedStrategy { set: &mut s }.candidates(&ctx3).err().unwrap().to_string();
+    assert!(e.contains("2 objects"), "{e}");
+}
+
+#[test]
+fn boltzmann_anneals_to_the_best_plan() {
+    let mut rng = SeededRng::seed_from_u64(0);
+    let scores = [-3.0, -1.0, -2.0];
+    assert_eq!(boltzmann(&scores, 0.0, &mut rng), 1);
+    let mut counts = [0; 3];
+    for _ in 0..3000 {
+        counts[boltzmann(&scores, 1.0, &mut rng)] += 1;
+    }
+    // p ∝ e^-3, e^-1, e^-2 = 0.090, 0.665, 0.245
+    assert!(counts[1] > 1800 && counts[0] > 150 && counts[2] > 550, "{counts:?}");
+}
+
+#[test]
+fn plan_t_and_ad_learn_are_deterministic_and_move_only_used_networks() {
+    let d = domain();
+    let cfg = AdConfig { plan_t: small_plan_t(), batch: 8, ..AdConfig::default() };
+    let run = || {
+        let mut s = set(&d, 1, &[8], 11);
+        let before = all_params(&s);
+        let mut planner = RrtConnect::new(0);
+        let mut rng = SeededRng::seed_from_u64(42);
+        let stats = ad_learn(&d, &TaskData::train("train_cyl_wide", 1), &mut s, 2, 1, &cfg, &mut planner, &mut rng).unwrap();
+        (before, all_params(&s), stats)
+    };
+    let (b1, a1, st1) = run();
+    let (_, a2, _) = run();
+    assert_eq!(a1, a2, "same seed, different weights");
+    assert!(st1.feasible + st1.partial > 0, "{st1:?}");
+    let moved = b1.iter().zip(&a1).filter(|(b, a)| b != a).count();
+    assert!(moved >= 1 && st1.adam_steps == moved, "moved {moved} networks, {} Adam steps: {st1:?}", st1.adam_steps);
+    // PlanT itself is deterministic given its RNG.
+    let p = generate(&d, "train_cyl_wide", 1, 9).unwrap();
+    let mut l = Vec::new();
+    for _ in 0..2 {
+        // A fresh set each time: PlanT may re-initialise untrained networks.
+        let mut s = set(&d, 1, &[8], 11);
+        let mut rng = SeededRng::seed_from_u64(5);
+        let pi = plan_t(&d, &p, &mut s, Some(0), &small_plan_t(), &mut RrtConnect::new(0), &mut rng).unwrap().unwrap();
+        l.push((pi.loss.value, pi.trace.steps.iter().map(|s| s.net).collect::<Vec<_>>()));
+    }
+    assert_eq!(l[0], l[1]);
+}
+
+fn meta_cfg(d: &Domain, learner: Learner) -> MetaConfig {
+    let mut c = MetaConfig::new(d, learner, 1, 7);
+    c.train_tasks = vec!["train_cyl_wide".into(), "train_cyl_thin".into()];
+    c.inner_iters = 1;
+    c.n_grad_est = 1;
+    c.ss_batch = 1;
+    c.ad = AdConfig { plan_t: small_plan_t(), batch: 8, ..AdConfig::default() };
+    c.subset = SubsetConfig { search: SearchConfig { timeout: Duration::from_millis(800), max_effort: Some(8), record_attempts: false, ..SearchConfig::default() }, ..SubsetConfig::default() };
+    c
+}
+
+#[test]
+fn meta_learning_resumed_from_a_checkpoint_matches_the_uninterrupted_run() {
+    let d = domain();
+    let cfg = meta_cfg(&d, Learner::Ad);
+    let mut planner = RrtConnect::new(0);
+    let mut full = MetaState { set: set(&d, 1, &[8], 7), iteration: 0 };
+    for _ in 0..2 {
+        meta_learn_iteration(&d, &cfg, &mut full, &mut planner).unwrap();
+    }
+    let mut half = MetaState { set: set(&d, 1, &[8], 7), iteration: 0 };
+    meta_learn_iteration(&d, &cfg, &mut half, &mut planner).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("w.json");
+    Checkpoint::capture(&d, &half.set, Learner::Ad, half.iteration, serde_json::json!({})).unwrap().save(&path).unwrap();
+    drop(half);
+    let ck = Checkpoint::load(&path).unwrap();
+    let mut resumed = MetaState { set: ck.restore(&path, &d, Box::new(NativeBackend::new())).unwrap(), iteration: ck.iteration };
+    meta_learn_iteration(&d, &cfg, &mut resumed, &mut planner).unwrap();
+    assert_eq!(all_params(&full.set), all_params(&resumed.set));
+    for (a, i) in full.set.all_nets() {
+        assert_eq!(full.set.optimizer_state(a, i).unwrap(), resumed.set.optimizer_state(a, i).unwrap());
+    }
+    assert!(full.set.all_nets().iter().any(|&(a, i)| full.set.steps_taken(a, i).unwrap() > 0), "meta-training stepped no network");
+}
+
+#[test]
+fn checkpoints_round_trip_and_refuse_what_does_not_fit() {
+    let d = domain();
+    let mut s = set(&d, 2, &[6], 9);
+    s.set_active(2, &[false, false, true]).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.json");
+    let ck = Checkpoint::capture(&d, &s, Learner::Ss, 4, serde_json::json!({"k": 1})).unwrap();
+    ck.save(&path).unwrap();
+    assert!(!dir.path().join("s.json.tmp").exists());
+    let back = Checkpoint::load(&path).unwrap();
+    assert_eq!(back, ck);
+    let r = back.restore(&path, &d, Box::new(NativeBackend::new())).unwrap();
+    assert_eq!(all_params(&r), all_params(&s));
+    assert_eq!(r.masks(), s.masks());
+
+    let refused = |text: String, what: &str| {
+        let p = dir.path().join(format!("{what}.json"));
+        std::fs::write(&p, text).unwrap();
+        let e = match Checkpoint::load(&p) {
+            Err(e) => e.to_string(),
+            Ok(ck) => match ck.restore(&p, &d, Box::new(NativeBackend::new())) {
+                Err(e) => e.to_string(),
+                Ok(_) => panic!("{what}: accepted"),
+            },
+        };
+        assert!(e.contains(&p.display().to_string()), "{what}: error does not name the file: {e}");
+        e
+    };
+    let json = std::fs::read_to_string(&path).unwrap();
+    let e = refused(json[..json.len() / 2].to_string(), "truncated");
+    assert!(e.contains("corrupt"), "{e}");
+    let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    v["version"] = 99.into();
+    assert!(refused(v.to_string(), "version").contains("version 99"));
+    let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    v["domain_hash"] = 1.into();
+    assert!(refused(v.to_string(), "hash").contains("hash"));
+    let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    v["n_objects"] = 3.into();
+    assert!(refused(v.to_string(), "shape").contains("needs"));
+}
+
+#[test]
+fn subset_selection_picks_one_network_per_operator() {
+    let d = domain();
+    let mut s = set(&d, 1, &[4], 2);
+    let p = generate(&d, "train_cyl_wide", 1, 1).unwrap();
+    let cfg = SubsetConfig { search: SearchConfig { timeout: Duration::from_millis(500), max_effort: Some(6), record_attempts: false, ..SearchConfig::default() }, ..SubsetConfig::default() };
+    let mut rng = SeededRng::seed_from_u64(0);
+    let r = subset_select(&d, &[p.clone()], &mut s, &cfg, &mut RrtConnect::new(0), &mut rng).unwrap();
+    assert_eq!(r.combinations, 27);
+    for (a, m) in r.masks.iter().enumerate() {
+        assert_eq!(m.iter().filter(|b| **b).count(), 1, "operator {a}: {m:?}");
+    }
+    assert!((0.0..=1.0).contains(&r.loss));
+    // The search then only offers the chosen networks.
+    let search = SearchConfig { timeout: Duration::from_millis(500), max_effort: Some(6), ..SearchConfig::default() };
+    let mut planner = RrtConnect::new(0);
+    let mut strategy = LearnedStrategy { set: &mut s };
+    let out = Searcher { domain: &d, problem: &p, planner: &mut planner, strategy: &mut strategy, config: &search, stop: None }.run().unwrap();
+    for a in &out.attempts {
+        let (op, _) = d.operator(&a.operator).unwrap();
+        let i: usize = a.candidate.trim_start_matches("net ").parse().unwrap();
+        assert!(r.masks[op][i], "{} used net {i}", a.operator);
+    }
+}
+
+#[test]
+fn pipeline_meta_train_adapt_evaluate() -> Result<(), LearnError> {
+    let d = domain();
+    for learner in [Learner::Ad, Learner::Ss] {
+        let cfg = meta_cfg(&d, learner);
+        let mut planner = RrtConnect::new(0);
+        let mut st = MetaState { set: set(&d, 1, &[8], 7), iteration: 0 };
+        let stats = meta_learn_iteration(&d, &cfg, &mut st, &mut planner)?;
+        assert_eq!(st.iteration, 1);
+        assert!(stats.test_plans <= 1);
+        let acfg = AdaptConfig { learner, batches: 1, ss_batch: 1, ad: AdConfig { batch: 4, ..cfg.ad.clone() }, subset: cfg.subset.clone(), seed: 1 };
+        adapt(&d, "eval_cyl_mid", &mut st.set, &acfg, &mut planner)?;
+        if learner == Learner::Ss {
+            assert!(st.set.masks().iter().all(|m| m.iter().filter(|b| **b).count() == 1));
+        }
+        let ecfg = EvalConfig {
+            tasks: vec!["eval_cyl_mid".into()],
+            n_objects: 1,
+            problems: 2,
+            seed: 0,
+            search: SearchConfig { timeout: Duration::from_secs(2), max_effort: Some(15), record_attempts: false, ..SearchConfig::default() },
+            validation_refinement: 0.25,
+        };
+        let spec = StrategySpec::Learned { set: SharedSpecializers::new(st.set) };
+        let make = || -> Result<Box<dyn metatamp_plugin_api::MotionPlanner>, String> { Ok(Box::new(RrtConnect::new(0))) };
+        let report = evaluate(&d, &ecfg, &spec, "rrt-connect", &make, &|_, _| {}, None).map_err(LearnError::Setup)?;
+        assert_eq!(report.problems, 2);
+        assert_eq!(report.strategy, "learned");
+        for r in &report.results {
+            assert!(r.error.is_none(), "{:?}", r.error);
+        }
+        assert_eq!(report.validator_rejections, 0);
+    }
+    Ok(())
+}
