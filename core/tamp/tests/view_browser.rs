@@ -1,0 +1,171 @@
+//! The plan page in a real browser: headless Debian chromium (software WebGL)
+//! renders a 5-object plan at two times; the page reports no error, the two
+//! screenshots differ around where the gripper was at each time (projected
+//! with the page's own camera), and a failed attempt is drawn in red.
+//!
+//! Needs `chromium` (or `$METATAMP_CHROMIUM`). Without it the test prints a
+//! SKIP notice, unless `METATAMP_REQUIRE_BROWSER=1` (CI), where it fails.
+
+mod view_support;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use metatamp_tamp::view::write_plan_html;
+use nalgebra::{Matrix4, Point3, Vector3};
+use serde_json::Value;
+use view_support::*;
+
+const WINDOW: (usize, usize) = (1280, 800);
+/// The page's layout (viewer.css): a 340 px side panel, a 44 px time bar.
+const CANVAS: (usize, usize) = (WINDOW.0 - 340, WINDOW.1 - 44);
+
+fn chromium() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("METATAMP_CHROMIUM") {
+        return Some(PathBuf::from(p));
+    }
+    let path = std::env::var_os("PATH")?;
+    for name in ["chromium", "chromium-browser", "google-chrome"] {
+        for dir in std::env::split_paths(&path) {
+            let p = dir.join(name);
+            if p.is_file() {
+                return Some(p);
+            }
+        }
+    }
+    None
+}
+
+/// Runs chromium headless on `url` with `mode` (`--screenshot=FILE` or
+/// `--dump-dom`); returns stdout.
+fn run_chromium(bin: &Path, profile: &Path, url: &str, mode: &str) -> String {
+    let out = Command::new(bin)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--enable-unsafe-swiftshader",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .args([&format!("--window-size={},{}", WINDOW.0, WINDOW.1), "--hide-scrollbars", "--virtual-time-budget=3000", mode, url])
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {}: {e}", bin.display()));
+    assert!(out.status.success(), "chromium failed on {url}: {}\n{}", out.status, String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// RGB pixels of a PNG, row-major.
+fn rgb(path: &Path) -> (usize, usize, Vec<[u8; 3]>) {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("no screenshot {}: {e}", path.display()));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let ch = info.color_type.samples();
+    assert!(ch >= 3, "screenshot is not RGB(A)");
+    let px = buf[..info.buffer_size()].chunks(ch).map(|p| [p[0], p[1], p[2]]).collect();
+    (info.width as usize, info.height as usize, px)
+}
+
+/// Pixel coordinates of a world point with the page's default camera
+/// (viewer.js: orbit at yaw/pitch/distance about the centre, fovy 0.7).
+fn project(data: &Value, p: Point3<f64>) -> (f64, f64) {
+    let v = &data["view"];
+    let c: Vec<f64> = v["center"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let (yaw, pitch, dist) = (v["yaw"].as_f64().unwrap(), v["pitch"].as_f64().unwrap(), v["distance"].as_f64().unwrap());
+    let center = Point3::new(c[0], c[1], c[2]);
+    let eye = center + dist * Vector3::new(pitch.cos() * yaw.cos(), pitch.cos() * yaw.sin(), pitch.sin());
+    let view = Matrix4::look_at_rh(&eye, &center, &Vector3::z());
+    let proj = Matrix4::new_perspective(CANVAS.0 as f64 / CANVAS.1 as f64, 0.7, 0.05, 60.0);
+    let ndc = (proj * view).transform_point(&p);
+    ((ndc.x + 1.0) / 2.0 * CANVAS.0 as f64, (1.0 - ndc.y) / 2.0 * CANVAS.1 as f64)
+}
+
+fn differs(a: [u8; 3], b: [u8; 3]) -> bool {
+    a.iter().zip(&b).any(|(x, y)| x.abs_diff(*y) > 24)
+}
+
+#[test]
+fn plan_page_renders_in_headless_chromium() {
+    let Some(bin) = chromium() else {
+        if std::env::var("METATAMP_REQUIRE_BROWSER").as_deref() == Ok("1") {
+            panic!("METATAMP_REQUIRE_BROWSER=1 but no chromium on PATH: install it with `bash tools/setup.sh` (apt package `chromium`) or point METATAMP_CHROMIUM at a Chromium binary");
+        }
+        eprintln!("SKIP plan_page_renders_in_headless_chromium: no chromium on PATH (set METATAMP_REQUIRE_BROWSER=1 to make this a failure)");
+        return;
+    };
+    let d = domain();
+    let (p, out) = solve(&d, 5, 2);
+    let plan = out.plan.as_ref().expect("eval_mix_all, 5 objects, seed 2 is solved");
+    let dir = tempfile::tempdir().unwrap();
+    let page = dir.path().join("plan.html");
+    let st = write_plan_html(&page, &p, Some(plan), Some(&out.attempts), "browser test").unwrap();
+    eprintln!("page: {} bytes, {} frames, {:.1} s, {} attempts, written in {:?}", st.bytes, st.frames, st.duration_s, st.attempts_shown, st.elapsed);
+    let data = page_data(&std::fs::read_to_string(&page).unwrap());
+    let url = |q: &str| format!("file://{}?{q}", page.display());
+
+    // Two times: the start of moveToPlace (gripper over the start table) and
+    // its end (over the goal table).
+    let j = plan.steps.iter().position(|s| s.operator == "moveToPlace").unwrap();
+    let times = [data["steps"][j]["t"].as_f64().unwrap(), data["steps"][j + 1]["t"].as_f64().unwrap()];
+    let ee = p.scene.robot.ee_link();
+    let mut shots = Vec::new();
+    for (k, t) in times.iter().enumerate() {
+        let profile = tempfile::tempdir().unwrap();
+        let dom = run_chromium(&bin, profile.path(), &url(&format!("t={t}")), "--dump-dom");
+        assert!(dom.contains(r#"id="status" data-state="ok""#), "the page reported a problem at t = {t}: {}", dom.split("id=\"status\"").nth(1).map(|s| &s[..s.len().min(300)]).unwrap_or("no #status element"));
+        let profile = tempfile::tempdir().unwrap();
+        let shot = dir.path().join(format!("t{k}.png"));
+        run_chromium(&bin, profile.path(), &url(&format!("t={t}")), &format!("--screenshot={}", shot.display()));
+        if let Ok(keep) = std::env::var("METATAMP_KEEP_SCREENSHOTS") {
+            std::fs::copy(&shot, Path::new(&keep).join(format!("view_t{k}.png"))).unwrap();
+        }
+        let (w, h, px) = rgb(&shot);
+        assert_eq!((w, h), WINDOW, "screenshot size");
+        let f = (t * data["fps"].as_f64().unwrap()).round() as usize;
+        let g = frame_poses(&data, f)[ee];
+        shots.push((px, project(&data, Point3::new(g[0], g[1], g[2]))));
+    }
+    let (a, b) = (&shots[0].0, &shots[1].0);
+    // Not a blank canvas: many colours in the 3-D view.
+    let mut colours: Vec<[u8; 3]> = (0..CANVAS.1).step_by(4).flat_map(|y| (0..CANVAS.0).step_by(4).map(move |x| a[y * WINDOW.0 + x])).collect();
+    colours.sort();
+    colours.dedup();
+    assert!(colours.len() > 50, "the 3-D view has only {} colours: nothing drawn?", colours.len());
+    // The arm moved: pixels changed around the gripper's projected place at
+    // both times, and the view did not change everywhere (same camera).
+    let changed_near = |(cx, cy): (f64, f64)| {
+        let mut n = 0;
+        for y in (cy as i64 - 60).max(0)..(cy as i64 + 60).min(CANVAS.1 as i64) {
+            for x in (cx as i64 - 60).max(0)..(cx as i64 + 60).min(CANVAS.0 as i64) {
+                let i = y as usize * WINDOW.0 + x as usize;
+                n += differs(a[i], b[i]) as usize;
+            }
+        }
+        n
+    };
+    for (k, (_, at)) in shots.iter().enumerate() {
+        assert!(at.0 > 0.0 && at.0 < CANVAS.0 as f64 && at.1 > 0.0 && at.1 < CANVAS.1 as f64, "gripper {k} projects outside the view: {at:?}");
+        let n = changed_near(*at);
+        eprintln!("gripper at t = {:.2} s projects to ({:.0}, {:.0}); {n} pixels changed near it", times[k], at.0, at.1);
+        assert!(n > 300, "only {n} pixels changed around the gripper at t = {} ({at:?})", times[k]);
+    }
+    let total = (0..CANVAS.1).flat_map(|y| (0..CANVAS.0).map(move |x| y * WINDOW.0 + x)).filter(|&i| differs(a[i], b[i])).count();
+    let share = total as f64 / (CANVAS.0 * CANVAS.1) as f64;
+    eprintln!("{:.1}% of the 3-D view changed", 100.0 * share);
+    assert!(share > 0.002 && share < 0.35, "{:.1}% of the view changed between the two times", 100.0 * share);
+
+    // A failed attempt is drawn with its colliding bodies in red.
+    if st.attempts_shown > 0 {
+        let profile = tempfile::tempdir().unwrap();
+        let shot = dir.path().join("attempt.png");
+        run_chromium(&bin, profile.path(), &url("attempt=1"), &format!("--screenshot={}", shot.display()));
+        let (_, _, px) = rgb(&shot);
+        let red = (0..CANVAS.1).flat_map(|y| (0..CANVAS.0).map(move |x| y * WINDOW.0 + x)).filter(|&i| px[i][0] > 150 && px[i][1] < 60 && px[i][2] < 60).count();
+        assert!(red > 200, "the failed attempt's bodies are not drawn in red ({red} red pixels)");
+    }
+}
