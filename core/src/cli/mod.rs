@@ -6,9 +6,11 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 
+pub mod adapt;
 pub mod bench;
 pub mod conformance;
 pub mod eval;
+pub mod meta_train;
 pub mod plan;
 pub mod plugins;
 pub mod run;
@@ -51,6 +53,10 @@ pub enum Command {
     Run(run::RunArgs),
     /// Benchmarks that print a table: `bench motion` (planners side by side on seeded reach queries).
     Bench(bench::BenchArgs),
+    /// Meta-train learned specializers (MetaLearn with AD or SS) on the training tasks.
+    MetaTrain(meta_train::MetaTrainArgs),
+    /// Adapt meta-trained specializers to one final task (AD or SS deployment).
+    Adapt(adapt::AdaptArgs),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -61,6 +67,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Eval(a) => eval::run(&cli.global, a),
         Command::Run(a) => run::run(&cli.global, a),
         Command::Bench(a) => bench::run(&cli.global, a),
+        Command::MetaTrain(a) => meta_train::run(&cli.global, a),
+        Command::Adapt(a) => adapt::run(&cli.global, a),
     }
 }
 

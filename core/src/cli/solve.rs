@@ -20,6 +20,8 @@ pub enum StrategyName {
     Random,
     /// The domain script's hand-crafted, task-agnostic specializers.
     Handcrafted,
+    /// Learned specializers from a checkpoint (`--specializers FILE`).
+    Learned,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -33,6 +35,9 @@ pub struct SolveArgs {
     /// How continuous parameters are chosen.
     #[arg(long, value_enum, default_value_t = StrategyName::Handcrafted)]
     pub strategy: StrategyName,
+    /// Learned strategy: the specializers (a `meta-train` or `adapt` checkpoint).
+    #[arg(long, value_name = "FILE")]
+    pub specializers: Option<PathBuf>,
     /// Random strategy: fresh samples per search node before backtracking.
     #[arg(long, default_value_t = 3)]
     pub samples_per_step: usize,
@@ -75,7 +80,20 @@ impl SolveArgs {
                 StrategySpec::Random { samples_per_step: self.samples_per_step }
             }
             StrategyName::Handcrafted => StrategySpec::Handcrafted,
+            StrategyName::Learned => self.learned_strategy()?,
         })
+    }
+
+    /// Loads `--specializers` (its backend found on METATAMP_PLUGIN_PATH or
+    /// next to the executable).
+    fn learned_strategy(&self) -> anyhow::Result<StrategySpec> {
+        let path = self.specializers.as_ref().ok_or_else(|| anyhow::anyhow!("--strategy learned needs --specializers FILE (from `metatamp meta-train` or `metatamp adapt`)"))?;
+        let domain = self.load_domain()?;
+        let ck = metatamp_tamp::learn::Checkpoint::load(path)?;
+        anyhow::ensure!(ck.n_objects == self.objects, "{}: the specializers were trained at {} objects; use --objects {}", path.display(), ck.n_objects, ck.n_objects);
+        let backend = metatamp::specializer::open_backend(&ck.backend, &[]).with_context(|| format!("cannot open specializer backend `{}`", ck.backend))?;
+        let set = ck.restore(path, &domain, backend)?;
+        Ok(StrategySpec::Learned { set: metatamp_tamp::learn::SharedSpecializers::new(set) })
     }
 
     pub fn params(&self) -> anyhow::Result<PlannerParams> {

@@ -1,0 +1,84 @@
+//! `metatamp adapt`: deployment of meta-trained specializers on one final
+//! task — AD optimises on batches of the task's training data, SS chooses the
+//! subset on one batch — written as a new checkpoint for `eval --strategy learned`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::Args;
+
+use metatamp_tamp::Domain;
+use metatamp_tamp::learn::checkpoint::Checkpoint;
+use metatamp_tamp::learn::meta::{AdaptConfig, AdaptReport, adapt};
+
+use super::Global;
+use super::meta_train::LearnArgs;
+
+#[derive(Debug, Args)]
+pub struct AdaptArgs {
+    /// Domain script (the one the specializers were trained with).
+    #[arg(long, value_name = "FILE", default_value = "domains/tabletop.rhai")]
+    pub domain: PathBuf,
+    /// Meta-trained specializers (a meta-train checkpoint).
+    #[arg(long, value_name = "FILE")]
+    pub specializers: PathBuf,
+    /// The final task to adapt to.
+    #[arg(long)]
+    pub task: String,
+    /// Where to write the adapted specializers.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// AD: batches of the task's training data (the paper: 10).
+    #[arg(long, default_value_t = 10)]
+    pub batches: usize,
+    /// Specializer backend plugin (default: the one the checkpoint names).
+    #[arg(long)]
+    pub backend: Option<String>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[command(flatten)]
+    pub learn: LearnArgs,
+}
+
+pub fn run(global: &Global, a: AdaptArgs) -> anyhow::Result<ExitCode> {
+    let domain = Domain::load(&a.domain).map_err(|e| anyhow::anyhow!("{e}"))?;
+    domain.task(&a.task).map_err(|e| anyhow::anyhow!(e))?;
+    let ck = Checkpoint::load(&a.specializers)?;
+    let name = a.backend.clone().unwrap_or_else(|| ck.backend.clone());
+    let backend = metatamp::specializer::open_backend(&name, &global.plugin_dirs).with_context(|| format!("cannot open specializer backend `{name}`"))?;
+    let mut set = ck.restore(&a.specializers, &domain, backend)?;
+    let cfg = AdaptConfig { learner: ck.learner, batches: a.batches, ss_batch: a.learn.ss_batch, ad: a.learn.ad()?, subset: a.learn.subset(ck.n_objects)?, seed: a.seed };
+    let mut planner = a.learn.open_planner(global, a.seed)?;
+    let t0 = std::time::Instant::now();
+    let report = adapt(&domain, &a.task, &mut set, &cfg, planner.as_mut())?;
+    let mut settings = ck.settings.clone();
+    if let Some(m) = settings.as_object_mut() {
+        m.insert("adapted_task".into(), serde_json::json!(a.task));
+    }
+    Checkpoint::capture(&domain, &set, ck.learner, ck.iteration, settings)?.save(&a.out)?;
+    match report {
+        AdaptReport::Ad(s) => println!(
+            "adapt ad on {}: {} AD-Learn iterations ({} feasible, {} partial, {} skipped), {} Adam steps, mean L_τ {:.4}, {:.1} s → {}",
+            a.task,
+            s.iterations,
+            s.feasible,
+            s.partial,
+            s.skipped,
+            s.adam_steps,
+            s.mean_loss,
+            t0.elapsed().as_secs_f64(),
+            a.out.display()
+        ),
+        AdaptReport::Ss(r) => {
+            let chosen: Vec<String> = domain
+                .operators
+                .iter()
+                .zip(&r.masks)
+                .map(|(op, m)| format!("{}: net {}", op.name, m.iter().enumerate().filter(|(_, b)| **b).map(|(i, _)| i.to_string()).collect::<Vec<_>>().join("+")))
+                .collect();
+            println!("adapt ss on {}: {} combinations, L_S {:.2}; {} ({:.1} s) → {}", a.task, r.combinations, r.loss, chosen.join(", "), t0.elapsed().as_secs_f64(), a.out.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
