@@ -214,11 +214,23 @@ fn quiet_deliberate_panics() {
     });
 }
 
-/// Wraps a space; panics on the state check after `after` of them.
+/// When [`PanicAfter`] panics.
+#[derive(Debug, Clone, Copy)]
+enum PanicOn {
+    /// The very first callback of either kind.
+    FirstCall,
+    /// The second `check_motion`: the query's straight line is blocked, so an
+    /// exact path needs at least two checked edges, and the panic is certain
+    /// to come before any solution.
+    SecondMotion,
+}
+
+/// Wraps a space; panics as chosen by [`PanicOn`].
 struct PanicAfter<S> {
     inner: S,
-    after: u64,
+    on: PanicOn,
     calls: u64,
+    motions: u64,
 }
 
 impl<S: SpaceInformation> SpaceInformation for PanicAfter<S> {
@@ -236,12 +248,17 @@ impl<S: SpaceInformation> SpaceInformation for PanicAfter<S> {
     }
     fn is_valid(&mut self, q: &[f64]) -> bool {
         self.calls += 1;
-        if self.calls > self.after {
-            panic!("{DELIBERATE_PANIC} (check {})", self.calls);
+        if matches!(self.on, PanicOn::FirstCall) {
+            panic!("{DELIBERATE_PANIC} (callback {})", self.calls);
         }
         self.inner.is_valid(q)
     }
     fn check_motion(&mut self, a: &[f64], b: &[f64]) -> bool {
+        self.calls += 1;
+        self.motions += 1;
+        if matches!(self.on, PanicOn::FirstCall) || self.motions >= 2 {
+            panic!("{DELIBERATE_PANIC} (callback {}, motion check {})", self.calls, self.motions);
+        }
         self.inner.check_motion(a, b)
     }
 }
@@ -529,9 +546,9 @@ pub fn run_conformance(make: &dyn Fn(u64) -> Box<dyn MotionPlanner>) -> Vec<Case
     }));
 
     quiet_deliberate_panics();
-    for (name, after) in [("panicking_checker_at_start", 0u64), ("panicking_checker_mid_solve", 300)] {
+    for (name, on) in [("panicking_checker_at_start", PanicOn::FirstCall), ("panicking_checker_mid_solve", PanicOn::SecondMotion)] {
         out.push(case(name, || {
-            let mut w = PanicAfter { inner: BoxWorld::wall_with_gap(), after, calls: 0 };
+            let mut w = PanicAfter { inner: BoxWorld::wall_with_gap(), on, calls: 0, motions: 0 };
             let mut p = make(7);
             let term = Termination { time_limit: Some(Duration::from_secs(20)), max_restarts: Some(5), ..Termination::default() };
             match guarded(p.as_mut(), &mut w, &START_2D, &GOAL_2D, &term) {

@@ -20,7 +20,8 @@
 //! build products (proc macros, test fixtures), only `libmetatamp_*` files are.
 //!
 //! Libraries stay loaded as long as a planner made from them exists: each
-//! [`PluginPlanner`] holds an `Arc` of its library.
+//! [`PluginPlanner`] holds an `Arc` of its library. Libraries that pass the
+//! checks are also kept for the rest of the process (never `dlclose`d).
 
 use std::ffi::c_char;
 use std::fmt;
@@ -298,11 +299,14 @@ pub fn load(file: &Path) -> Result<LoadedPlugin, PluginError> {
     let rebuild = rebuild_advice(&file);
     // SAFETY: loading a library runs its initialisers; that is the contract of
     // a plugin directory. Nothing else in it is called before the checks below.
-    let library = unsafe { libloading::Library::new(&file) }.map_err(|e| PluginError::NotALibrary {
-        file: file.clone(),
-        reason: e.to_string(),
-        rebuild: rebuild.clone(),
-    })?;
+    let library = match cached_library(&file) {
+        Some(l) => l,
+        None => Arc::new(unsafe { libloading::Library::new(&file) }.map_err(|e| PluginError::NotALibrary {
+            file: file.clone(),
+            reason: e.to_string(),
+            rebuild: rebuild.clone(),
+        })?),
+    };
     // SAFETY: the symbol's type is fixed by the plugin ABI (any version: the
     // function signature never changes).
     let decl_fn: DeclarationFn = unsafe { library.get::<DeclarationFn>(DECLARATION_SYMBOL) }
@@ -381,7 +385,26 @@ pub fn load(file: &Path) -> Result<LoadedPlugin, PluginError> {
         description,
         describe,
     };
-    Ok(LoadedPlugin { path: file, meta, library: Arc::new(library), vtable })
+    cache_library(&file, &library);
+    Ok(LoadedPlugin { path: file, meta, library, vtable })
+}
+
+/// Libraries that passed every check, kept loaded for the whole process:
+/// plugins wrapping C++ libraries (OMPL, boost) do not reliably survive
+/// `dlclose` and a later `dlopen`, and discovery followed by opening a planner
+/// would otherwise do exactly that.
+static LOADED: std::sync::Mutex<Vec<(PathBuf, Arc<libloading::Library>)>> = std::sync::Mutex::new(Vec::new());
+
+fn cached_library(file: &Path) -> Option<Arc<libloading::Library>> {
+    let loaded = LOADED.lock().unwrap_or_else(|e| e.into_inner());
+    loaded.iter().find(|(p, _)| p == file).map(|(_, l)| l.clone())
+}
+
+fn cache_library(file: &Path, library: &Arc<libloading::Library>) {
+    let mut loaded = LOADED.lock().unwrap_or_else(|e| e.into_inner());
+    if !loaded.iter().any(|(p, _)| p == file) {
+        loaded.push((file.to_path_buf(), library.clone()));
+    }
 }
 
 /// # Safety
@@ -505,8 +528,32 @@ pub fn parse_planner_spec(spec: &str) -> Result<(&str, &str), PluginError> {
 /// Finds the planner plugin `name` on the search path and loads it. If the
 /// only file for `name` is broken, its error is returned (more useful than
 /// "not found").
+///
+/// Files named after the plugin (`libmetatamp_<name>.so`) are tried first, so
+/// that asking for one plugin does not load every other one; only when none of
+/// them is it does the loader inspect everything on the path.
+///
+/// Load once and call [`LoadedPlugin::create_planner`] for each planner:
+/// every call here loads (and on drop may unload) libraries.
 pub fn find_planner_plugin(name: &str, extra_dirs: &[PathBuf]) -> Result<LoadedPlugin, PluginError> {
     let dirs = search_path(extra_dirs);
+    for dir in &dirs {
+        let file = dir.path.join(format!(
+            "{}metatamp_{}{}",
+            std::env::consts::DLL_PREFIX,
+            name.replace('-', "_"),
+            std::env::consts::DLL_SUFFIX
+        ));
+        if !file.is_file() {
+            continue;
+        }
+        if let Ok(p) = load(&file)
+            && p.meta.kind == PluginKind::MotionPlanner
+            && p.meta.name == name
+        {
+            return Ok(p);
+        }
+    }
     let infos = discover_in(&dirs);
     let is_planner = |m: &PluginMeta| m.kind == PluginKind::MotionPlanner;
     if let Some(info) = infos.iter().find(|i| i.meta().is_some_and(|m| is_planner(m) && m.name == name)) {
