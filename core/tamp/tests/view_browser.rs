@@ -95,7 +95,9 @@ fn plan_page_renders_in_headless_chromium() {
         if std::env::var("METATAMP_REQUIRE_BROWSER").as_deref() == Ok("1") {
             panic!("METATAMP_REQUIRE_BROWSER=1 but no chromium on PATH: install it with `bash tools/setup.sh` (apt package `chromium`) or point METATAMP_CHROMIUM at a Chromium binary");
         }
-        eprintln!("SKIP plan_page_renders_in_headless_chromium: no chromium on PATH (set METATAMP_REQUIRE_BROWSER=1 to make this a failure)");
+        // Straight to stderr, past the test harness's capture, so the skip shows.
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), "SKIP plan_page_renders_in_headless_chromium: no chromium on PATH (set METATAMP_REQUIRE_BROWSER=1 to make this a failure)");
         return;
     };
     let d = domain();
@@ -158,6 +160,12 @@ fn plan_page_renders_in_headless_chromium() {
     let share = total as f64 / (CANVAS.0 * CANVAS.1) as f64;
     eprintln!("{:.1}% of the 3-D view changed", 100.0 * share);
     assert!(share > 0.002 && share < 0.35, "{:.1}% of the view changed between the two times", 100.0 * share);
+
+    // Opened without `?t=`, the page plays: its clock has moved on.
+    let profile = tempfile::tempdir().unwrap();
+    let dom = run_chromium(&bin, profile.path(), &format!("file://{}", page.display()), "--dump-dom");
+    let clock = dom.split(r#"<span id="time">t = "#).nth(1).and_then(|s| s.split(' ').next()).and_then(|s| s.parse::<f64>().ok());
+    assert!(clock.is_some_and(|t| t > 0.1), "the animation did not play: clock at {clock:?}");
 
     // A failed attempt is drawn with its colliding bodies in red.
     if st.attempts_shown > 0 {
