@@ -32,15 +32,15 @@ for b in budgets {
             all.push(r);
             let p = paper[s][n.to_string()];
             rows.push([b.name, n, s, 100.0 * r.solve_rate, p[0], r.search_effort, p[1],
-                       r.median_time_s, r.wall_time_s]);
+                       fmt(r.median_time_s, 3), fmt(r.wall_time_s, 1)]);
             print(`${b.name} | ${n} obj | ${s}: ${r.solved}/${r.problems} solved, effort ${r.search_effort}`);
         }
     }
 }
 
 let md = "# Baselines on the tabletop domain\n\n";
-md += `Profile ${profile()}, seed ${seed()}, ${problems} problems per row over the evaluation tasks, planner rrt-connect.\n`;
-md += `Machine: ${machine()}. Finished ${now()} after ${elapsed()} s.\n\n`;
+md += "Profile " + profile() + ", seed " + seed() + ", " + problems + " problems per row over the evaluation tasks, planner rrt-connect.\n";
+md += "Machine: " + machine() + ". Finished " + now() + " after " + fmt(elapsed(), 0) + " s.\n\n";
 md += table_md(["budget", "objects", "system", "solve % (ours)", "solve % (paper)", "search effort (ours)",
                 "search effort (paper)", "median time s", "wall time s"], rows);
 md += "\nThe paper's numbers are for its 30 s timeout; our planner is far faster, so the compute-comparable rows are the fair comparison.\n";

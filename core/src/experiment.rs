@@ -18,7 +18,8 @@
 //!   problem's time, or -1 when unsolved, for anytime curves).
 //! - `write_text(name, text)`, `write_json(name, value)`: files under the
 //!   output folder (names may not leave it).
-//! - `table_md(headers, rows)` → a Markdown table.
+//! - `table_md(headers, rows)` → a Markdown table (floats with one decimal);
+//!   `fmt(x, decimals)` → a number as text.
 //! - `machine()` → a one-line description of this machine; `now()` → a UTC
 //!   timestamp; `elapsed()` → seconds since the script started.
 
@@ -273,6 +274,8 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
         write_atomic(&p, text.as_bytes()).map_err(|err| host_error(&ctx, format!("cannot write {}: {err}", p.display())))?;
         Ok(())
     });
+    engine.register_fn("fmt", |x: FLOAT, decimals: INT| format!("{x:.*}", decimals.clamp(0, 12) as usize));
+    engine.register_fn("fmt", |x: INT, _decimals: INT| x.to_string());
     engine.register_fn("table_md", |ctx: NativeCallContext, headers: Array, rows: Array| -> HostResult<String> {
         let cell = |v: &Dynamic| -> String {
             if let Ok(x) = v.as_float() { format!("{x:.1}") } else { v.to_string() }
@@ -307,6 +310,8 @@ pub fn run_script(path: &Path, exp: ExperimentContext) -> Result<(), ScriptError
     let limits = Limits { max_operations: 0, ..Limits::default() };
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
     let mut engine = sandboxed_engine(&limits, Some(&dir));
+    // An experiment talks to the person running it: `print` goes to stdout.
+    engine.on_print(|text| println!("{text}"));
     let started = Instant::now();
     register(&mut engine, Arc::new(exp), started);
     let ast = metatamp_script::compile_file(&engine, path)?;
