@@ -13,8 +13,9 @@
 //!   [`EVENT_SECONDS`] per step without motion), quantised to `i16`; the page
 //!   interpolates between samples, so scrubbing is smooth.
 //!
-//! The page reads `?t=SECONDS` (open paused at that time) and `?attempt=K`
-//! (open failed attempt K), and writes `data-state="ok"` or `"error"` (with a
+//! The page reads `?t=SECONDS` (open paused at that time), `?attempt=K`
+//! (open failed attempt K), `yaw`, `pitch`, `dist` (camera) and `webgl=1`
+//! (force WebGL 1), and writes `data-state="ok"` or `"error"` (with a
 //! message) on its `#status` element, which the browser test reads.
 
 use std::collections::HashMap;

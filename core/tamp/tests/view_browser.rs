@@ -85,6 +85,11 @@ fn project(data: &Value, p: Point3<f64>) -> (f64, f64) {
     ((ndc.x + 1.0) / 2.0 * CANVAS.0 as f64, (1.0 - ndc.y) / 2.0 * CANVAS.1 as f64)
 }
 
+/// The page's `#status` element as serialised in the DOM dump.
+fn status_of(dom: &str) -> String {
+    dom.split(r#"<span id="status""#).nth(1).map_or("no #status element".into(), |s| s.chars().take(300).collect())
+}
+
 fn differs(a: [u8; 3], b: [u8; 3]) -> bool {
     a.iter().zip(&b).any(|(x, y)| x.abs_diff(*y) > 24)
 }
@@ -119,7 +124,7 @@ fn plan_page_renders_in_headless_chromium() {
     for (k, t) in times.iter().enumerate() {
         let profile = tempfile::tempdir().unwrap();
         let dom = run_chromium(&bin, profile.path(), &url(&format!("t={t}")), "--dump-dom");
-        assert!(dom.contains(r#"id="status" data-state="ok""#), "the page reported a problem at t = {t}: {}", dom.split("id=\"status\"").nth(1).map(|s| &s[..s.len().min(300)]).unwrap_or("no #status element"));
+        assert!(dom.contains(r#"id="status" data-state="ok""#), "the page reported a problem at t = {t}: {}", status_of(&dom));
         let profile = tempfile::tempdir().unwrap();
         let shot = dir.path().join(format!("t{k}.png"));
         run_chromium(&bin, profile.path(), &url(&format!("t={t}")), &format!("--screenshot={}", shot.display()));
@@ -160,6 +165,11 @@ fn plan_page_renders_in_headless_chromium() {
     let share = total as f64 / (CANVAS.0 * CANVAS.1) as f64;
     eprintln!("{:.1}% of the 3-D view changed", 100.0 * share);
     assert!(share > 0.002 && share < 0.35, "{:.1}% of the view changed between the two times", 100.0 * share);
+
+    // The WebGL 1 path works too (browsers without WebGL 2).
+    let profile = tempfile::tempdir().unwrap();
+    let dom = run_chromium(&bin, profile.path(), &url("t=1&webgl=1"), "--dump-dom");
+    assert!(dom.contains(r#"data-state="ok">ok (WebGL 1"#), "WebGL 1 path: {}", status_of(&dom));
 
     // Opened without `?t=`, the page plays: its clock has moved on.
     let profile = tempfile::tempdir().unwrap();

@@ -65,8 +65,11 @@
   function main() {
     var D = JSON.parse(document.getElementById("data").textContent);
     var canvas = document.getElementById("view");
+    var q = new URLSearchParams(window.location.search);
     var opts = { antialias: true, depth: true, preserveDrawingBuffer: true };
-    var gl = canvas.getContext("webgl2", opts) || canvas.getContext("webgl", opts) || canvas.getContext("experimental-webgl", opts);
+    // ?webgl=1 forces WebGL 1 (to check the fallback path on a WebGL 2 browser).
+    var gl = (q.get("webgl") === "1" ? null : canvas.getContext("webgl2", opts)) ||
+      canvas.getContext("webgl", opts) || canvas.getContext("experimental-webgl", opts);
     if (!gl) throw new Error("this browser offers no WebGL context");
     var webgl2 = typeof WebGL2RenderingContext !== "undefined" && gl instanceof WebGL2RenderingContext;
     var uintExt = webgl2 || !!gl.getExtension("OES_element_index_uint");
@@ -142,7 +145,6 @@
     }
 
     // --- camera --------------------------------------------------------------
-    var q = new URLSearchParams(window.location.search);
     function num(k, d) { var v = parseFloat(q.get(k)); return isFinite(v) ? v : d; }
     // Default: from above and behind the robot, both tables in sight.
     var cam = { yaw: num("yaw", D.view.yaw), pitch: num("pitch", D.view.pitch), dist: num("dist", D.view.distance), center: D.view.center };
