@@ -13,6 +13,7 @@ pub mod eval;
 pub mod meta_train;
 pub mod plan;
 pub mod plugins;
+pub mod robot;
 pub mod run;
 pub mod solve;
 
@@ -51,6 +52,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Run an experiment script (rhai), e.g. scripts/table1.rhai.
     Run(run::RunArgs),
+    /// Load a robot (URDF) and print its joints, links and collision shapes.
+    Robot(robot::RobotArgs),
     /// Benchmarks that print a table: `bench motion` (planners side by side on seeded reach queries).
     Bench(bench::BenchArgs),
     /// Meta-train learned specializers (MetaLearn with AD or SS) on the training tasks.
@@ -66,6 +69,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Plan(a) => plan::run(&cli.global, a),
         Command::Eval(a) => eval::run(&cli.global, a),
         Command::Run(a) => run::run(&cli.global, a),
+        Command::Robot(a) => robot::run(&cli.global, a),
         Command::Bench(a) => bench::run(&cli.global, a),
         Command::MetaTrain(a) => meta_train::run(&cli.global, a),
         Command::Adapt(a) => adapt::run(&cli.global, a),
