@@ -1,9 +1,13 @@
 //! `PlanT(A, I, G, Σ(W), t, n_plans)`: the annealed approximation of `Plan`
 //! that AD-Learn and MetaLearn optimise through.
 //!
-//! How plans over `A(Σ(W))` are drawn (the paper leaves it open):
-//! the first `n_skeletons` skeletons of the FF plan generator are taken;
-//! plan `i` is skeleton `i mod n_skeletons` with, at every step, one of the
+//! How plans over `A(Σ(W))` are drawn (the paper leaves it open): skeletons
+//! come from the FF plan generator in the loop of Srivastava et al., as in
+//! the search: when a plan's end configuration collides with another object
+//! still on the start table, `Obstructs(blocker, target)` is added to the
+//! initial state (unless it closes a cycle) and the generator's next skeleton
+//! joins the pool. Plan `i` uses one of the `n_skeletons` most recent
+//! skeletons (round robin, newest first) with, at every step, one of the
 //! operator's *active* networks drawn uniformly with the seeded RNG. Each is
 //! executed ([`execute_assignment`]: IK, end pose, one motion-planner call per
 //! motion, with the cheaper allotment in `PlanTConfig::exec`); the
@@ -103,6 +107,22 @@ pub fn boltzmann(scores: &[f64], temperature: f64, rng: &mut SeededRng) -> usize
     best
 }
 
+/// Is there a chain of `Obstructs` from `from` to `to`? (Adding
+/// `Obstructs(to, from)` would then close a cycle.)
+fn reaches(edges: &[(String, String)], from: &str, to: &str) -> bool {
+    let mut stack = vec![from.to_string()];
+    let mut seen = std::collections::HashSet::new();
+    while let Some(x) = stack.pop() {
+        if x == to {
+            return true;
+        }
+        if seen.insert(x.clone()) {
+            stack.extend(edges.iter().filter(|(a, _)| *a == x).map(|(_, b)| b.clone()));
+        }
+    }
+    false
+}
+
 /// `PlanT`; `None` when the problem has no skeleton or no step of any drawn
 /// plan could be executed.
 pub fn plan_t(
@@ -119,15 +139,11 @@ pub fn plan_t(
         return Ok(None);
     }
     let mut skeletons = Vec::new();
-    while skeletons.len() < cfg.n_skeletons.max(1) {
-        match generator.next_skeleton()? {
-            Some(s) => skeletons.push(s),
-            None => break,
-        }
+    match generator.next_skeleton()? {
+        Some(s) => skeletons.push(s),
+        None => return Ok(None),
     }
-    if skeletons.is_empty() {
-        return Ok(None);
-    }
+    let mut obstructs: Vec<(String, String)> = Vec::new();
     let mut checker = CollisionChecker::new(&problem.scene).map_err(|e| LearnError::Setup(format!("cannot build the collision world: {e}")))?;
     planner.set_seed(rng.random::<u64>());
     let ik_rng = Arc::new(Mutex::new(SeededRng::seed_from_u64(rng.random::<u64>())));
@@ -137,7 +153,9 @@ pub fn plan_t(
         let mut feasible: Vec<(PlanTrace, TrajectoryLoss)> = Vec::new();
         let mut blame: BTreeMap<(usize, usize), usize> = BTreeMap::new();
         for i in 0..cfg.n_plans.max(1) {
-            let sk = &skeletons[i % skeletons.len()];
+            let pool = skeletons.len().min(cfg.n_skeletons.max(1));
+            let sk = skeletons[skeletons.len() - 1 - i % pool].clone();
+            let sk = &sk;
             let assignment: Vec<usize> = sk
                 .steps
                 .iter()
@@ -153,6 +171,16 @@ pub fn plan_t(
             } else {
                 if let Some((j, _)) = &trace.failure {
                     *blame.entry((sk.steps[*j].operator, assignment[*j])).or_default() += 1;
+                }
+                if let Some((b, target)) = trace.obstruction.as_ref().filter(|_| domain.predicate("Obstructs").is_some()) {
+                    let blocker = problem.scene.objects[*b].name.clone();
+                    if !obstructs.iter().any(|(x, y)| x == &blocker && y == target) && !reaches(&obstructs, target, &blocker) {
+                        obstructs.push((blocker.clone(), target.clone()));
+                        generator.add_init_facts(&[crate::atoms::GroundAtom { predicate: "Obstructs".into(), args: vec![blocker, target.clone()] }])?;
+                        if let Some(s) = generator.next_skeleton()? {
+                            skeletons.push(s);
+                        }
+                    }
                 }
                 partial.push(trace);
             }

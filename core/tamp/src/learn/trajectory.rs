@@ -75,6 +75,10 @@ pub struct PlanTrace {
     /// Where and why execution stopped early (`None`: every step executed,
     /// so the plan is motion-feasible).
     pub failure: Option<(usize, String)>,
+    /// The failure was an end configuration colliding with movable object
+    /// `.0` (still on the start table) while handling object `.1`: the
+    /// search's `Obstructs(.0, .1)` infeasibility fluent.
+    pub obstruction: Option<(usize, String)>,
 }
 
 impl PlanTrace {
@@ -99,7 +103,7 @@ pub fn execute_assignment(
     let deadline = Instant::now() + cfg.timeout;
     let mut state = problem.view();
     let mut steps = Vec::with_capacity(skeleton.steps.len());
-    let fail = |steps: Vec<TraceStep>, j: usize, why: String| Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, why)) });
+    let fail = |steps: Vec<TraceStep>, j: usize, why: String| Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, why)), obstruction: None });
     for (j, st) in skeleton.steps.iter().enumerate() {
         let a = st.operator;
         let op = &domain.operators[a];
@@ -129,12 +133,15 @@ pub fn execute_assignment(
         // effects' losses are defined: a step that fails only on motion stays
         // in the trace (it is the last one) so `L_τ` still teaches its network.
         steps.push(TraceStep { operator: a, args: st.args.clone(), step: j, net, features, base, theta, q: next.ws.q.clone(), post: next.clone(), add: st.add.clone() });
-        if let Err(why) = motion {
-            return fail(steps, j, format!("{}: {why}", op.name));
+        if let Err((why, blocker)) = motion {
+            let manipulated = st.args.first().and_then(|x| problem.names.get(x).copied());
+            let on_start = state.objects_on("start");
+            let obstruction = blocker.filter(|b| Some(*b) != manipulated && on_start.contains(b)).zip(st.args.first().cloned());
+            return Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, format!("{}: {why}", op.name))), obstruction });
         }
         state = next;
     }
-    Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: None })
+    Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: None, obstruction: None })
 }
 
 /// End configuration collision-free, straight legs, a motion plan.
@@ -151,21 +158,25 @@ fn motion_check(
     state: &StateView,
     next: &StateView,
     target: Option<&[f64]>,
-) -> Result<(), String> {
-    let Some(target) = target else { return Err(format!("motion operator `{}` did not call move_to", op.name)) };
+) -> Result<(), (String, Option<usize>)> {
+    let Some(target) = target else { return Err((format!("motion operator `{}` did not call move_to", op.name), None)) };
     let w = motion_world(&state.ws, &next.ws);
     checker.set_state(&w);
-    if checker.first_collision(target).is_some() {
-        return Err("end configuration collides".into());
+    if let Some(c) = checker.first_collision(target) {
+        let object = [c.a, c.b].into_iter().find_map(|b| match b {
+            metatamp_world::collision::BodyId::Object(o) => Some(o),
+            _ => None,
+        });
+        return Err((format!("end configuration: {} collides with {}", checker.body_name(c.a), checker.body_name(c.b)), object));
     }
     let fine = cfg.motion_resolution / cfg.recheck_refinement;
     let depart = if j > 0 { op.depart } else { 0.0 };
-    let q_from = straight_leg(problem, checker, &w, &state.ws.q, -depart, fine, ik_rng).map_err(|e| format!("departure: {e}"))?;
-    let q_to = straight_leg(problem, checker, &w, target, -op.approach, fine, ik_rng).map_err(|e| format!("approach: {e}"))?;
+    let q_from = straight_leg(problem, checker, &w, &state.ws.q, -depart, fine, ik_rng).map_err(|e| (format!("departure: {e}"), None))?;
+    let q_to = straight_leg(problem, checker, &w, target, -op.approach, fine, ik_rng).map_err(|e| (format!("approach: {e}"), None))?;
     checker.set_state(&w);
     let remaining = deadline.saturating_duration_since(Instant::now());
     if remaining == Duration::ZERO {
-        return Err("out of time".into());
+        return Err(("out of time".into(), None));
     }
     let term = Termination { time_limit: Some(remaining), max_restarts: Some(cfg.motion_restarts), max_iterations: Some(cfg.motion_iterations), stop: None };
     let out = {
@@ -174,7 +185,7 @@ fn motion_check(
     };
     planner.clear();
     if !out.status.is_solved() {
-        return Err(format!("no motion ({})", out.status));
+        return Err((format!("no motion ({})", out.status), None));
     }
     Ok(())
 }
