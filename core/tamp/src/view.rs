@@ -7,11 +7,14 @@
 //! needs is computed here, natively and once:
 //! - every [`Shape`] is tessellated into a triangle mesh per body (links,
 //!   tables, objects), with normals split at creases so boxes look boxy and
-//!   cylinders round, embedded as base64 `f32`/`i8`/`u16|u32` arrays;
+//!   cylinders round, as `f32`/`i8`/`u16|u32` arrays;
 //! - the animation is a table of body poses sampled at [`FRAMES_PER_SECOND`]
 //!   over *plan time* (joint-space path length at [`JOINT_SPEED`] rad/s plus
 //!   [`EVENT_SECONDS`] per step without motion), quantised to `i16`; the page
-//!   interpolates between samples, so scrubbing is smooth.
+//!   interpolates between samples, so scrubbing is smooth;
+//! - all binary data is one zlib stream in base64, which the page inflates
+//!   with the browser's `DecompressionStream` (Chrome 80+, Firefox 113+,
+//!   Safari 16.4+): a third of the size of the plain arrays.
 //!
 //! The page reads `?t=SECONDS` (open paused at that time), `?attempt=K`
 //! (open failed attempt K), `yaw`, `pitch`, `dist` (camera) and `webgl=1`
@@ -322,7 +325,24 @@ fn base64(bytes: &[u8]) -> String {
     s
 }
 
-fn mesh_json(m: &BodyMesh) -> Value {
+/// The page's binary data: sections, each 4-byte aligned (so the page can view
+/// them as typed arrays in place), deflated as one zlib stream.
+#[derive(Default)]
+struct Blob(Vec<u8>);
+
+impl Blob {
+    /// Appends a section; returns `[offset, length]` for the page.
+    fn push(&mut self, data: &[u8]) -> [usize; 2] {
+        while self.0.len() % 4 != 0 {
+            self.0.push(0);
+        }
+        let at = self.0.len();
+        self.0.extend_from_slice(data);
+        [at, data.len()]
+    }
+}
+
+fn mesh_json(m: &BodyMesh, blob: &mut Blob) -> Value {
     let mut p = Vec::with_capacity(m.positions.len() * 12);
     for v in &m.positions {
         for c in v {
@@ -342,7 +362,7 @@ fn mesh_json(m: &BodyMesh) -> Value {
             }
         }
     }
-    json!({ "p": base64(&p), "n": base64(&n), "i": base64(&i), "wide": wide })
+    json!({ "p": blob.push(&p), "n": blob.push(&n), "i": blob.push(&i), "wide": wide })
 }
 
 /// Pose as `[x, y, z, qx, qy, qz, qw]`.
@@ -459,7 +479,10 @@ fn sample_frames(scene: &Scene, plan: &SolvedPlan, times: &[StepTime], duration:
 
 /// Quantises poses to `i16`: positions in units of `scale` m, quaternions × 32767,
 /// each body's quaternion kept on one hemisphere from frame to frame so that
-/// the page can interpolate component-wise.
+/// the page can interpolate component-wise. The bytes are stored as each
+/// value's (wrapping) difference from the same value one frame earlier, low
+/// bytes first, then high bytes: most differences are tiny, so this deflates
+/// about three times smaller than the plain table.
 fn quantise(poses: &mut [[f64; 7]], per_frame: usize) -> (Vec<u8>, f64) {
     let max = poses.iter().flat_map(|p| p[..3].iter()).fold(0.0f64, |m, x| m.max(x.abs()));
     let scale = (max / 32000.0).max(1e-6);
@@ -472,12 +495,19 @@ fn quantise(poses: &mut [[f64; 7]], per_frame: usize) -> (Vec<u8>, f64) {
             }
         }
     }
-    let mut bytes = Vec::with_capacity(poses.len() * 14);
-    for p in poses.iter() {
-        for (i, &x) in p.iter().enumerate() {
-            let v = if i < 3 { (x / scale).round() } else { (x * 32767.0).round() };
-            bytes.extend_from_slice(&(v.clamp(-32767.0, 32767.0) as i16).to_le_bytes());
-        }
+    let values: Vec<i16> = poses
+        .iter()
+        .flat_map(|p| p.iter().enumerate().map(|(i, &x)| if i < 3 { (x / scale).round() } else { (x * 32767.0).round() }))
+        .map(|v| v.clamp(-32767.0, 32767.0) as i16)
+        .collect();
+    let stride = per_frame * 7;
+    let n = values.len();
+    let mut bytes = vec![0u8; 2 * n];
+    for (i, &v) in values.iter().enumerate() {
+        let prev = if i >= stride { values[i - stride] } else { 0 };
+        let d = v.wrapping_sub(prev) as u16;
+        bytes[i] = d as u8;
+        bytes[n + i] = (d >> 8) as u8;
     }
     (bytes, scale)
 }
@@ -531,11 +561,12 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
 
     // Bodies: links (dynamic), tables (static), objects (dynamic), floor (static).
     let mut bodies: Vec<Value> = Vec::new();
-    let body = |stats: &mut PageStats, name: &str, color: [f64; 3], shapes: &[(Iso3, Shape)], fixed: Option<&Iso3>| {
+    let mut blob = Blob::default();
+    let mut body = |stats: &mut PageStats, name: &str, color: [f64; 3], shapes: &[(Iso3, Shape)], fixed: Option<&Iso3>| {
         let (mesh, skipped) = body_mesh(shapes);
         stats.shapes_skipped += skipped;
         stats.triangles += mesh.triangles.len();
-        let mut b = json!({ "name": name, "color": color, "mesh": mesh_json(&mesh) });
+        let mut b = json!({ "name": name, "color": color, "mesh": mesh_json(&mesh, &mut blob) });
         if let Some(p) = fixed {
             b["pose"] = json!(pose7(p).map(round4));
         }
@@ -584,6 +615,8 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
     stats.frames = poses.len() / per_frame.max(1);
     stats.duration_s = duration;
     let (frame_bytes, pos_scale) = quantise(&mut poses, per_frame);
+    let frame_section = blob.push(&frame_bytes);
+    let packed = miniz_oxide::deflate::compress_to_vec_zlib(&blob.0, 9);
     let dynamic: Vec<usize> = (0..layout.links).chain((0..scene.objects.len()).map(|o| layout.links + layout.tables + o)).collect();
 
     let steps: Vec<Value> = plan
@@ -628,7 +661,9 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
         "frames": stats.frames,
         "posScale": pos_scale,
         "dynamic": dynamic,
-        "framePoses": base64(&frame_bytes),
+        "framePoses": frame_section,
+        "blob": base64(&packed),
+        "blobBytes": blob.0.len(),
         "bodies": bodies,
         "steps": steps,
         "attempts": shown,

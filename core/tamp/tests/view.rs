@@ -184,9 +184,10 @@ fn mesh_robot_is_drawn_with_its_visual_mesh() {
     let data = page_data(&html);
     let body = &data["bodies"][arm];
     assert_eq!(body["name"].as_str(), Some("link arm"));
-    let idx = b64_decode(body["mesh"]["i"].as_str().unwrap());
+    let all = blob(&data);
+    let idx = section(&all, &body["mesh"]["i"]);
     assert_eq!(idx.len() / 6, 8, "the arm is drawn with the 8 triangles of its mesh, not its hull");
-    let pos = b64_decode(body["mesh"]["p"].as_str().unwrap());
+    let pos = section(&all, &body["mesh"]["p"]);
     let xs: Vec<f32> = pos.chunks(12).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
     assert!(xs.iter().any(|&x| x > 0.35) && xs.iter().any(|&x| x < 0.05), "both tetrahedra are there");
 }

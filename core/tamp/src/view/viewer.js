@@ -14,11 +14,25 @@
     setStatus("error", "error: " + (e.message || e));
   });
 
-  try {
-    main();
-  } catch (e) {
+  function fail(e) {
     setStatus("error", "error: " + (e && e.message ? e.message : e));
-    throw e;
+  }
+  // The binary data (meshes, poses) is one zlib stream: inflate it, then start.
+  var D;
+  try {
+    D = JSON.parse(document.getElementById("data").textContent);
+    if (typeof DecompressionStream === "undefined")
+      throw new Error("this browser cannot inflate the page's data (it needs DecompressionStream: Chrome 80+, Firefox 113+, Safari 16.4+)");
+    // Read through fetch() of a data: URL: a load, which headless browsers
+    // with virtual time wait for (a Blob stream would let that clock run out).
+    fetch("data:application/octet-stream;base64," + D.blob).then(function (r) {
+      return new Response(r.body.pipeThrough(new DecompressionStream("deflate"))).arrayBuffer();
+    }).then(function (buf) {
+      if (buf.byteLength !== D.blobBytes) throw new Error("the page's data inflated to " + buf.byteLength + " bytes, expected " + D.blobBytes);
+      main(D, buf);
+    }).catch(fail);
+  } catch (e) {
+    fail(e);
   }
 
   function b64(s) {
@@ -62,8 +76,9 @@
     out[12] = p[o]; out[13] = p[o + 1]; out[14] = p[o + 2]; out[15] = 1;
   }
 
-  function main() {
-    var D = JSON.parse(document.getElementById("data").textContent);
+  function main(D, buf) {
+    // A section [offset, length] of the inflated data as a typed array.
+    function view(Type, sec) { return new Type(buf, sec[0], sec[1] / Type.BYTES_PER_ELEMENT); }
     var canvas = document.getElementById("view");
     var q = new URLSearchParams(window.location.search);
     var opts = { antialias: true, depth: true, preserveDrawingBuffer: true };
@@ -110,8 +125,8 @@
     // --- meshes ------------------------------------------------------------
     var nb = D.bodies.length;
     var meshes = D.bodies.map(function (b) {
-      var pos = new Float32Array(b64(b.mesh.p)), nrm = new Int8Array(b64(b.mesh.n));
-      var idx = b.mesh.wide ? new Uint32Array(b64(b.mesh.i)) : new Uint16Array(b64(b.mesh.i));
+      var pos = view(Float32Array, b.mesh.p), nrm = view(Int8Array, b.mesh.n);
+      var idx = view(b.mesh.wide ? Uint32Array : Uint16Array, b.mesh.i);
       if (b.mesh.wide && !uintExt) throw new Error("body " + b.name + " needs 32-bit indices, which this WebGL lacks");
       var m = { count: idx.length, type: b.mesh.wide ? gl.UNSIGNED_INT : gl.UNSIGNED_SHORT };
       m.pos = gl.createBuffer(); gl.bindBuffer(gl.ARRAY_BUFFER, m.pos); gl.bufferData(gl.ARRAY_BUFFER, pos, gl.STATIC_DRAW);
@@ -122,8 +137,11 @@
 
     // --- poses -------------------------------------------------------------
     var dyn = D.dynamic, nd = dyn.length;
-    var frames = new Int16Array(b64(D.framePoses));
-    if (frames.length !== D.frames * nd * 7) throw new Error("pose table has " + frames.length + " values, expected " + D.frames * nd * 7);
+    // Poses: i16 differences from the previous frame, low-byte plane then high-byte plane.
+    var nv = D.frames * nd * 7, stride = nd * 7;
+    if (D.framePoses[1] !== 2 * nv) throw new Error("pose table has " + D.framePoses[1] + " bytes, expected " + 2 * nv);
+    var planes = view(Uint8Array, D.framePoses), frames = new Int16Array(nv);
+    for (var v = 0; v < nv; v++) frames[v] = (v >= stride ? frames[v - stride] : 0) + (planes[v] | (planes[nv + v] << 8));
     var pose = new Float32Array(nb * 7);
     D.bodies.forEach(function (b, i) { if (b.pose) for (var k = 0; k < 7; k++) pose[i * 7 + k] = b.pose[k]; });
     function frameTime(k) { return Math.min(k / D.fps, D.duration); }

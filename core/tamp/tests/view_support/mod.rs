@@ -55,17 +55,42 @@ pub fn b64_decode(s: &str) -> Vec<u8> {
     out
 }
 
+/// The page's binary data, inflated.
+pub fn blob(data: &Value) -> Vec<u8> {
+    let raw = miniz_oxide::inflate::decompress_to_vec_zlib(&b64_decode(data["blob"].as_str().unwrap())).expect("the blob is a zlib stream");
+    assert_eq!(raw.len() as u64, data["blobBytes"].as_u64().unwrap());
+    raw
+}
+
+/// A section `[offset, length]` of the inflated data.
+pub fn section<'a>(blob: &'a [u8], sec: &Value) -> &'a [u8] {
+    let (at, len) = (sec[0].as_u64().unwrap() as usize, sec[1].as_u64().unwrap() as usize);
+    assert_eq!(at % 4, 0, "sections are 4-byte aligned");
+    &blob[at..at + len]
+}
+
 /// The dequantised poses `[x, y, z, qx, qy, qz, qw]` of the dynamic bodies in frame `f`.
 pub fn frame_poses(data: &Value, f: usize) -> Vec<[f64; 7]> {
-    let raw = b64_decode(data["framePoses"].as_str().unwrap());
+    let all = blob(data);
+    let planes = section(&all, &data["framePoses"]);
     let nd = data["dynamic"].as_array().unwrap().len();
+    let n = planes.len() / 2;
+    assert_eq!(n, data["frames"].as_u64().unwrap() as usize * nd * 7);
+    // Undo the frame-to-frame differences (wrapping i16) up to frame f.
+    let stride = nd * 7;
+    let mut values = vec![0i16; stride];
+    for g in 0..=f {
+        for (k, v) in values.iter_mut().enumerate() {
+            let i = g * stride + k;
+            *v = v.wrapping_add(u16::from_le_bytes([planes[i], planes[n + i]]) as i16);
+        }
+    }
     let scale = data["posScale"].as_f64().unwrap();
     (0..nd)
         .map(|d| {
             let mut p = [0.0; 7];
             for (k, v) in p.iter_mut().enumerate() {
-                let i = ((f * nd + d) * 7 + k) * 2;
-                let q = i16::from_le_bytes([raw[i], raw[i + 1]]) as f64;
+                let q = values[d * 7 + k] as f64;
                 *v = if k < 3 { q * scale } else { q / 32767.0 };
             }
             p
