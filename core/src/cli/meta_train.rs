@@ -288,6 +288,7 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         Ok(())
     };
     let mut interrupted = false;
+    let mut eval_s = 0.0;
     while state.iteration < a.iters {
         if STOP.load(Ordering::SeqCst) {
             interrupted = true;
@@ -305,14 +306,16 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
             last_rate.map_or("-".to_string(), |r| format!("{:.0} %", 100.0 * r))
         ));
         let at_end = state.iteration == a.iters;
-        if (a.eval_every > 0 && state.iteration % a.eval_every == 0) || at_end {
+        if (a.eval_every > 0 && state.iteration.is_multiple_of(a.eval_every)) || at_end {
             bar.set_message(format!("loss {loss_ema:.4}  evaluating on the final tasks..."));
+            let t_eval = Instant::now();
             let (rate, per_task) = evaluate_final_tasks(global, &domain, &state.set, learner, &a.learn, a.adapt_batches, a.objects, a.eval_problems, &eval_search, a.seed)?;
+            eval_s += t_eval.elapsed().as_secs_f64();
             last_rate = Some(rate);
             curve.push(CurvePoint { iteration: state.iteration, wall_s: started.elapsed().as_secs_f64(), train_loss: loss_ema, solve_rate: rate, per_task });
             write_curve(&a.out, &curve)?;
         }
-        if state.iteration % a.checkpoint_every.max(1) == 0 || at_end {
+        if state.iteration.is_multiple_of(a.checkpoint_every.max(1)) || at_end {
             save(&state)?;
         }
     }
@@ -321,9 +324,9 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
     let done = state.iteration - start;
     let secs = started.elapsed().as_secs_f64();
     println!(
-        "meta-train {}: {done} iterations in {secs:.1} s ({:.3} it/s), checkpoint {}",
+        "meta-train {}: {done} iterations in {secs:.1} s, {eval_s:.1} s of it evaluating ({:.3} training it/s), checkpoint {}",
         learner.name(),
-        done as f64 / secs.max(1e-9),
+        done as f64 / (secs - eval_s).max(1e-9),
         a.out.display()
     );
     if let Some(p) = curve.last() {

@@ -283,7 +283,7 @@ fn subset_selection_picks_one_network_per_operator() {
     let p = generate(&d, "train_cyl_wide", 1, 1).unwrap();
     let cfg = SubsetConfig { search: SearchConfig { timeout: Duration::from_millis(500), max_effort: Some(6), record_attempts: false, ..SearchConfig::default() }, ..SubsetConfig::default() };
     let mut rng = SeededRng::seed_from_u64(0);
-    let r = subset_select(&d, &[p.clone()], &mut s, &cfg, &mut RrtConnect::new(0), &mut rng).unwrap();
+    let r = subset_select(&d, std::slice::from_ref(&p), &mut s, &cfg, &mut RrtConnect::new(0), &mut rng).unwrap();
     assert_eq!(r.combinations, 27);
     for (a, m) in r.masks.iter().enumerate() {
         assert_eq!(m.iter().filter(|b| **b).count(), 1, "operator {a}: {m:?}");
