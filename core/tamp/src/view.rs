@@ -13,8 +13,8 @@
 //!   [`EVENT_SECONDS`] per step without motion), quantised to `i16`; the page
 //!   interpolates between samples, so scrubbing is smooth;
 //! - all binary data is one zlib stream in base64, which the page inflates
-//!   with the browser's `DecompressionStream` (Chrome 80+, Firefox 113+,
-//!   Safari 16.4+): a third of the size of the plain arrays.
+//!   synchronously with its own small inflate (so it draws before the load
+//!   event, in any browser): a third of the size of the plain arrays.
 //!
 //! The page reads `?t=SECONDS` (open paused at that time), `?attempt=K`
 //! (open failed attempt K), `yaw`, `pitch`, `dist` (camera) and `webgl=1`
@@ -726,8 +726,13 @@ mod tests {
         let (m, skipped) = body_mesh(&[(Iso3::identity(), Shape::ConvexHull { points: cube })]);
         assert_eq!(skipped, 0);
         assert_eq!(m.triangles.len(), 12);
+        // A flat point set is still drawn (as a flat polygon); too few points are skipped.
         let flat: Vec<Pt3> = (0..4).map(|i| Pt3::new((i & 1) as f64, (i >> 1) as f64, 0.0)).collect();
         let (m, skipped) = body_mesh(&[(Iso3::identity(), Shape::ConvexHull { points: flat })]);
+        assert_eq!(skipped, 0);
+        assert!(!m.triangles.is_empty());
+        let few = vec![Pt3::origin(), Pt3::new(1.0, 0.0, 0.0), Pt3::new(0.0, 1.0, 0.0)];
+        let (m, skipped) = body_mesh(&[(Iso3::identity(), Shape::ConvexHull { points: few })]);
         assert_eq!((skipped, m.triangles.len()), (1, 0));
     }
 }

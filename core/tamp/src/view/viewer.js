@@ -17,22 +17,124 @@
   function fail(e) {
     setStatus("error", "error: " + (e && e.message ? e.message : e));
   }
-  // The binary data (meshes, poses) is one zlib stream: inflate it, then start.
-  var D;
+  // Inflate's tables (RFC 1951, 3.2.5 and 3.2.7), before the start below uses them.
+  var LBASE = [3, 4, 5, 6, 7, 8, 9, 10, 11, 13, 15, 17, 19, 23, 27, 31, 35, 43, 51, 59, 67, 83, 99, 115, 131, 163, 195, 227, 258];
+  var LEXT = [0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 0];
+  var DBASE = [1, 2, 3, 4, 5, 7, 9, 13, 17, 25, 33, 49, 65, 97, 129, 193, 257, 385, 513, 769, 1025, 1537, 2049, 3073, 4097, 6145, 8193, 12289, 16385, 24577];
+  var DEXT = [0, 0, 0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 8, 8, 9, 9, 10, 10, 11, 11, 12, 12, 13, 13];
+  var ORDER = [16, 17, 18, 0, 8, 7, 9, 6, 10, 5, 11, 4, 12, 3, 13, 2, 14, 1, 15];
+  // The binary data (meshes, poses) is one zlib stream: inflate it, then
+  // start. Synchronously, with our own inflate below: the page is drawn
+  // before load ends (headless screenshots see it), in any browser.
   try {
-    D = JSON.parse(document.getElementById("data").textContent);
-    if (typeof DecompressionStream === "undefined")
-      throw new Error("this browser cannot inflate the page's data (it needs DecompressionStream: Chrome 80+, Firefox 113+, Safari 16.4+)");
-    // Read through fetch() of a data: URL: a load, which headless browsers
-    // with virtual time wait for (a Blob stream would let that clock run out).
-    fetch("data:application/octet-stream;base64," + D.blob).then(function (r) {
-      return new Response(r.body.pipeThrough(new DecompressionStream("deflate"))).arrayBuffer();
-    }).then(function (buf) {
-      if (buf.byteLength !== D.blobBytes) throw new Error("the page's data inflated to " + buf.byteLength + " bytes, expected " + D.blobBytes);
-      main(D, buf);
-    }).catch(fail);
+    var D = JSON.parse(document.getElementById("data").textContent);
+    var buf = inflate(new Uint8Array(b64(D.blob)), D.blobBytes).buffer;
+    main(D, buf);
   } catch (e) {
     fail(e);
+    throw e;
+  }
+
+  // --- inflate (RFC 1950/1951), after Mark Adler's puff -----------------------
+  function inflate(src, outLen) {
+    if (src.length < 6 || (src[0] & 15) !== 8 || ((src[0] << 8) | src[1]) % 31 !== 0 || (src[1] & 32))
+      throw new Error("the page's data is not a zlib stream");
+    var out = new Uint8Array(outLen), op = 0, pos = 2, bitbuf = 0, bitcnt = 0;
+    function bits(n) {
+      while (bitcnt < n) {
+        if (pos >= src.length) throw new Error("the page's data is truncated");
+        bitbuf |= src[pos++] << bitcnt;
+        bitcnt += 8;
+      }
+      var v = bitbuf & ((1 << n) - 1);
+      bitbuf >>>= n;
+      bitcnt -= n;
+      return v;
+    }
+    // Canonical Huffman code from code lengths: counts per length, symbols by code.
+    function build(lengths, n) {
+      var count = new Int16Array(16), offs = new Int16Array(16), symbol = new Int16Array(n);
+      for (var s = 0; s < n; s++) count[lengths[s]]++;
+      for (var l = 1; l < 15; l++) offs[l + 1] = offs[l] + count[l];
+      for (s = 0; s < n; s++) if (lengths[s]) symbol[offs[lengths[s]]++] = s;
+      return { count: count, symbol: symbol };
+    }
+    function decode(h) {
+      var code = 0, first = 0, index = 0;
+      for (var len = 1; len < 16; len++) {
+        code |= bits(1);
+        var c = h.count[len];
+        if (code - c < first) return h.symbol[index + (code - first)];
+        index += c; first += c; first <<= 1; code <<= 1;
+      }
+      throw new Error("the page's data has a bad Huffman code");
+    }
+    function codes(lencode, distcode) {
+      for (;;) {
+        var sym = decode(lencode);
+        if (sym < 256) {
+          if (op >= outLen) throw new Error("the page's data inflates too long");
+          out[op++] = sym;
+        } else if (sym === 256) {
+          return;
+        } else {
+          sym -= 257;
+          if (sym >= 29) throw new Error("the page's data has a bad length code");
+          var len = LBASE[sym] + bits(LEXT[sym]);
+          var ds = decode(distcode);
+          if (ds >= 30) throw new Error("the page's data has a bad distance code");
+          var dist = DBASE[ds] + bits(DEXT[ds]);
+          if (dist > op || op + len > outLen) throw new Error("the page's data has a bad back-reference");
+          for (var k = 0; k < len; k++, op++) out[op] = out[op - dist];
+        }
+      }
+    }
+    var fixedLen = null, fixedDist = null, last;
+    do {
+      last = bits(1);
+      var type = bits(2);
+      if (type === 0) {
+        bitbuf = 0; bitcnt = 0; // stored: byte aligned
+        if (pos + 4 > src.length) throw new Error("the page's data is truncated");
+        var n = src[pos] | (src[pos + 1] << 8);
+        if ((n ^ 0xffff) !== (src[pos + 2] | (src[pos + 3] << 8))) throw new Error("the page's data has a bad stored block");
+        pos += 4;
+        if (pos + n > src.length || op + n > outLen) throw new Error("the page's data is truncated");
+        out.set(src.subarray(pos, pos + n), op);
+        pos += n; op += n;
+      } else if (type === 1) {
+        if (!fixedLen) {
+          var l = new Uint8Array(288), d = new Uint8Array(30);
+          for (var i = 0; i < 288; i++) l[i] = i < 144 ? 8 : i < 256 ? 9 : i < 280 ? 7 : 8;
+          for (i = 0; i < 30; i++) d[i] = 5;
+          fixedLen = build(l, 288); fixedDist = build(d, 30);
+        }
+        codes(fixedLen, fixedDist);
+      } else if (type === 2) {
+        var nlen = bits(5) + 257, ndist = bits(5) + 1, ncode = bits(4) + 4;
+        if (nlen > 286 || ndist > 30) throw new Error("the page's data has bad code counts");
+        var cl = new Uint8Array(19);
+        for (i = 0; i < ncode; i++) cl[ORDER[i]] = bits(3);
+        var clcode = build(cl, 19), all = new Uint8Array(nlen + ndist), at = 0;
+        while (at < nlen + ndist) {
+          var sym = decode(clcode);
+          if (sym < 16) { all[at++] = sym; continue; }
+          var val = 0, rep;
+          if (sym === 16) {
+            if (at === 0) throw new Error("the page's data repeats no length");
+            val = all[at - 1]; rep = 3 + bits(2);
+          } else if (sym === 17) rep = 3 + bits(3);
+          else rep = 11 + bits(7);
+          if (at + rep > nlen + ndist) throw new Error("the page's data has too many lengths");
+          while (rep--) all[at++] = val;
+        }
+        codes(build(all.subarray(0, nlen), nlen), build(all.subarray(nlen), ndist));
+      } else {
+        throw new Error("the page's data has a bad block type");
+      }
+    } while (!last);
+    if (op !== outLen) throw new Error("the page's data inflated to " + op + " bytes, expected " + outLen);
+    return out;
   }
 
   function b64(s) {
