@@ -333,7 +333,7 @@ struct Blob(Vec<u8>);
 impl Blob {
     /// Appends a section; returns `[offset, length]` for the page.
     fn push(&mut self, data: &[u8]) -> [usize; 2] {
-        while self.0.len() % 4 != 0 {
+        while !self.0.len().is_multiple_of(4) {
             self.0.push(0);
         }
         let at = self.0.len();
