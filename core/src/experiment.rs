@@ -20,6 +20,12 @@
 //!   output folder (names may not leave it).
 //! - `table_md(headers, rows)` → a Markdown table (floats with one decimal);
 //!   `fmt(x, decimals)` → a number as text.
+//! - `plan_view(domain, #{ task, objects, seed, strategy, timeout, max_effort,
+//!   planner, attempts }, "name.html")` → solves one problem and writes the
+//!   self-contained 3-D plan viewer page; returns `#{ solved, bytes, steps }`.
+//! - `plot_curve(name, title, x_label, y_label, #{ series: [[x, y], ...] })`,
+//!   `plot_budget(name, title, x_label, #{ series: [[budget, solve %], ...] })`,
+//!   `plot_histogram(name, title, x_label, values, bins)`: SVG + PNG plots.
 //! - `machine()` → a one-line description of this machine; `now()` → a UTC
 //!   timestamp; `elapsed()` → seconds since the script started.
 
@@ -274,6 +280,26 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
         write_atomic(&p, text.as_bytes()).map_err(|err| host_error(&ctx, format!("cannot write {}: {err}", p.display())))?;
         Ok(())
     });
+    let e = exp.clone();
+    engine.register_fn("plan_view", move |ctx: NativeCallContext, d: &mut DomainHandle, m: Map, name: &str| -> HostResult<Map> {
+        run_plan_view(&ctx, &e, d, &m, name)
+    });
+    let e = exp.clone();
+    engine.register_fn("plot_curve", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, yl: &str, series: Map| -> HostResult<()> {
+        let stem = out_path(&ctx, &e, name)?;
+        crate::plot::learning_curve(&stem, title, xl, yl, &series_arg(&ctx, &series)?).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
+    });
+    let e = exp.clone();
+    engine.register_fn("plot_budget", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, series: Map| -> HostResult<()> {
+        let stem = out_path(&ctx, &e, name)?;
+        crate::plot::solve_vs_budget(&stem, title, xl, &series_arg(&ctx, &series)?).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
+    });
+    let e = exp.clone();
+    engine.register_fn("plot_histogram", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, values: Array, bins: INT| -> HostResult<()> {
+        let stem = out_path(&ctx, &e, name)?;
+        let v: Vec<f64> = values.iter().filter_map(|d| d.as_float().ok().or_else(|| d.as_int().ok().map(|i| i as f64))).collect();
+        crate::plot::histogram(&stem, title, xl, &v, bins.clamp(1, 1000) as usize).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
+    });
     engine.register_fn("fmt", |x: FLOAT, decimals: INT| format!("{x:.*}", decimals.clamp(0, 12) as usize));
     engine.register_fn("fmt", |x: INT, _decimals: INT| x.to_string());
     engine.register_fn("table_md", |ctx: NativeCallContext, headers: Array, rows: Array| -> HostResult<String> {
@@ -291,6 +317,63 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
         }
         Ok(s)
     });
+}
+
+fn series_arg(ctx: &NativeCallContext, m: &Map) -> HostResult<Vec<(String, Vec<(f64, f64)>)>> {
+    let mut out = Vec::new();
+    for (name, pts) in m {
+        let pts = pts.clone().try_cast::<Array>().ok_or_else(|| host_error(ctx, format!("series `{name}` must be an array of [x, y] pairs")))?;
+        let mut v = Vec::with_capacity(pts.len());
+        for p in pts {
+            let p = p.try_cast::<Array>().filter(|p| p.len() == 2).ok_or_else(|| host_error(ctx, format!("series `{name}`: each point must be [x, y]")))?;
+            let num = |d: &Dynamic| d.as_float().ok().or_else(|| d.as_int().ok().map(|i| i as f64));
+            match (num(&p[0]), num(&p[1])) {
+                (Some(x), Some(y)) => v.push((x, y)),
+                _ => return Err(host_error(ctx, format!("series `{name}`: points must be numbers"))),
+            }
+        }
+        out.push((name.to_string(), v));
+    }
+    Ok(out)
+}
+
+fn run_plan_view(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, m: &Map, name: &str) -> HostResult<Map> {
+    let domain = d.0.clone();
+    let task = opt_s(ctx, m, "task", "eval_mix_all")?;
+    let objects = opt_i(ctx, m, "objects", 3)?.max(1) as usize;
+    let seed = opt_i(ctx, m, "seed", exp.seed as i64)? as u64;
+    let strategy = match opt_s(ctx, m, "strategy", "handcrafted")?.as_str() {
+        "random" => StrategySpec::Random { samples_per_step: opt_i(ctx, m, "samples_per_step", 3)?.max(1) as usize },
+        "handcrafted" => StrategySpec::Handcrafted,
+        other => return Err(host_error(ctx, format!("plan_view: unknown strategy `{other}` (random, handcrafted)"))),
+    };
+    let max_effort = match m.get("max_effort") {
+        None => None,
+        Some(_) => Some(opt_i(ctx, m, "max_effort", 0)?.max(1) as usize),
+    };
+    let config = SearchConfig {
+        timeout: Duration::from_secs_f64(opt_f(ctx, m, "timeout", 30.0)?.max(0.01)),
+        max_effort,
+        seed,
+        ..SearchConfig::default()
+    };
+    let planner_name = opt_s(ctx, m, "planner", "rrt-connect")?;
+    let mut planner = crate::plugin::open_planner(&planner_name, &PlannerParams::default(), seed, &exp.plugin_dirs)
+        .map_err(|e| host_error(ctx, e.to_string()))?;
+    let problem = metatamp_tamp::generate(&domain, &task, objects, seed).map_err(|e| host_error(ctx, e.to_string()))?;
+    let mut strat = strategy.build(seed ^ 0xabcd);
+    let mut s = metatamp_tamp::Searcher { domain: &domain, problem: &problem, planner: planner.as_mut(), strategy: strat.as_mut(), config: &config, stop: None };
+    let out = s.run().map_err(|e| host_error(ctx, e.to_string()))?;
+    let path = out_path(ctx, exp, name)?;
+    let with_attempts = m.get("attempts").and_then(|v| v.as_bool().ok()).unwrap_or(false);
+    let title = format!("{} {task}, {objects} objects, seed {seed}, {}", domain.name, strategy.label());
+    let st = metatamp_tamp::view::write_plan_html(&path, &problem, out.plan.as_ref(), with_attempts.then_some(out.attempts.as_slice()), &title)
+        .map_err(|e| host_error(ctx, e.to_string()))?;
+    let mut r = Map::new();
+    r.insert("solved".into(), Dynamic::from_bool(out.solved()));
+    r.insert("bytes".into(), Dynamic::from_int(st.bytes as INT));
+    r.insert("steps".into(), Dynamic::from_int(out.plan.as_ref().map_or(0, |p| p.steps.len()) as INT));
+    Ok(r)
 }
 
 /// Writes through a temporary file and a rename, so a reader never sees half a file.

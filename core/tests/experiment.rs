@@ -28,8 +28,16 @@ fn a_script_evaluates_and_writes_tables() {
         write_json("r.json", r);
         write_text("t.md", table_md(["system", "solve %"], [["handcrafted", 100.0 * r.solve_rate]]));
         if tasks(d, "eval").len() != 3 { throw "expected 3 eval tasks"; }
+        let v = plan_view(d, #{ task: "eval_cyl_mid", objects: 2, seed: 0, timeout: 10.0, attempts: true }, "plan.html");
+        if v.bytes < 1000 { throw "page too small"; }
+        plot_curve("curve", "solve % against iteration", "iteration", "solve %", #{ ad: [[0, 10.0], [100, 40.0]], ss: [[0, 20.0], [100, 30.0]] });
+        plot_histogram("effort", "search effort", "effort", [1, 2, 2, 3, 5, 8], 4);
     "#);
     r.unwrap();
+    for f in ["plan.html", "curve.svg", "curve.png", "effort.svg", "effort.png"] {
+        let len = std::fs::metadata(dir.path().join("out").join(f)).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 500, "{f}: {len} bytes");
+    }
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/r.json")).unwrap()).unwrap();
     assert_eq!(json["problems"], 2);
     assert!(json["solve_rate"].as_f64().is_some());
