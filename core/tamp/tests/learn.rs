@@ -176,14 +176,19 @@ fn plan_t_and_ad_learn_are_deterministic_and_move_only_used_networks() {
         let mut planner = RrtConnect::new(0);
         let mut rng = SeededRng::seed_from_u64(42);
         let stats = ad_learn(&d, &TaskData::train("train_cyl_wide", 1), &mut s, 2, 1, &cfg, &mut planner, &mut rng).unwrap();
-        (before, all_params(&s), stats)
+        let stepped: Vec<bool> = s.all_nets().into_iter().map(|(a, i)| s.steps_taken(a, i).unwrap() > 0).collect();
+        (before, all_params(&s), stats, stepped)
     };
-    let (b1, a1, st1) = run();
-    let (_, a2, _) = run();
+    let (b1, a1, st1, stepped) = run();
+    let (_, a2, _, _) = run();
     assert_eq!(a1, a2, "same seed, different weights");
     assert!(st1.feasible + st1.partial > 0, "{st1:?}");
+    // Only networks that took an Adam step or were re-initialised changed
+    // (a stepped network whose samples all had zero gradient stays put).
     let moved = b1.iter().zip(&a1).filter(|(b, a)| b != a).count();
-    assert!(moved >= 1 && st1.adam_steps == moved, "moved {moved} networks, {} Adam steps: {st1:?}", st1.adam_steps);
+    assert!(stepped.iter().any(|s| *s) && moved >= 1, "nothing learned: {st1:?}");
+    let unexplained = (0..b1.len()).filter(|&k| b1[k] != a1[k] && !stepped[k]).count();
+    assert!(unexplained <= st1.reinitialized, "{unexplained} networks changed without a step: {st1:?}");
     // PlanT itself is deterministic given its RNG.
     let p = generate(&d, "train_cyl_wide", 1, 9).unwrap();
     let mut l = Vec::new();

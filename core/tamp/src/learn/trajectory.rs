@@ -15,7 +15,13 @@
 //! pose is otherwise hardly ever found. It stops at the first step that
 //! cannot be executed and returns the executed prefix (including that step
 //! when only its motion failed: its `apply` produced a state, in which its
-//! effects' losses are defined).
+//! effects' losses are defined). When `apply` itself refuses (an illegal
+//! grasp, a release above the table, IK), the step is kept as `refused` with
+//! its effects' losses evaluated in the state *before* it, where they are
+//! still functions of θ_j (a held object's height above the goal table, a
+//! grasp pose's distance from the lip); an effect whose loss needs the
+//! step's result and errors there is skipped. Without this, a network whose
+//! θ makes `apply` refuse never gets a gradient.
 //!
 //! [`trajectory_loss`] recomputes each θ_j from the current weights on the
 //! recorded features, evaluates every positive effect's predicate loss in the
@@ -64,6 +70,9 @@ pub struct TraceStep {
     pub post: StateView,
     /// Positive effects of the step (ground).
     pub add: Vec<GroundAtom>,
+    /// `apply` refused the step, so `post` is the state *before* it (see
+    /// [`execute_assignment`]).
+    pub refused: bool,
 }
 
 /// An executed plan (or its executable prefix).
@@ -126,13 +135,15 @@ pub fn execute_assignment(
         };
         if !ok {
             let why = record.failure.unwrap_or_else(|| format!("`{}` returned false", op.apply_fn));
+            let q = state.ws.q.clone();
+            steps.push(TraceStep { operator: a, args: st.args.clone(), step: j, net, features, base, theta, q, post: state.clone(), add: st.add.clone(), refused: true });
             return fail(steps, j, format!("{}: {why}", op.name));
         }
         let motion = if op.motion { motion_check(problem, planner, checker, cfg, ik_rng, deadline, op, j, &state, &next, record.target_q.as_deref()) } else { Ok(()) };
         // The step's apply succeeded, so its resulting state exists and its
         // effects' losses are defined: a step that fails only on motion stays
         // in the trace (it is the last one) so `L_τ` still teaches its network.
-        steps.push(TraceStep { operator: a, args: st.args.clone(), step: j, net, features, base, theta, q: next.ws.q.clone(), post: next.clone(), add: st.add.clone() });
+        steps.push(TraceStep { operator: a, args: st.args.clone(), step: j, net, features, base, theta, q: next.ws.q.clone(), post: next.clone(), add: st.add.clone(), refused: false });
         if let Err((why, blocker)) = motion {
             let manipulated = st.args.first().and_then(|x| problem.names.get(x).copied());
             let on_start = state.objects_on("start");
@@ -249,7 +260,13 @@ pub fn trajectory_loss(domain: &Domain, set: &mut SpecializerSet, trace: &PlanTr
             let Some(p) = domain.predicate(&phi.predicate) else { continue };
             let Some(loss_fn) = &p.loss_fn else { continue };
             let a: Array = phi.args.iter().map(|x| Dynamic::from(x.clone())).collect();
-            let (v, dv) = metatamp_script::eval_loss(&domain.engine, &domain.ast, loss_fn, (ScriptState(Arc::new(s.post.clone())), a), &theta)?;
+            let (v, dv) = match metatamp_script::eval_loss(&domain.engine, &domain.ast, loss_fn, (ScriptState(Arc::new(s.post.clone())), a), &theta) {
+                Ok(r) => r,
+                // A refused step's state is the one before it: a loss that
+                // reads the step's result (e.g. the grasp pose) cannot apply.
+                Err(_) if s.refused => continue,
+                Err(e) => return Err(e.into()),
+            };
             l += v;
             for (gk, dk) in g.iter_mut().zip(&dv) {
                 *gk += dk;
