@@ -341,3 +341,36 @@ fn pipeline_meta_train_adapt_evaluate() -> Result<(), LearnError> {
     }
     Ok(())
 }
+
+/// Learning works end to end where the geometry allows: single-task AD from
+/// randomly initialised paper-sized networks on one-object problems yields
+/// motion-feasible plans, and the adapted specializers solve (validated)
+/// problems the untrained ones do not.
+#[test]
+fn ad_learn_from_scratch_solves_one_object_problems() -> Result<(), LearnError> {
+    let d = domain();
+    let ecfg = EvalConfig {
+        tasks: vec!["eval_cyl_mid".into()],
+        n_objects: 1,
+        problems: 10,
+        seed: 0,
+        search: SearchConfig { timeout: Duration::from_secs(10), max_effort: Some(15), record_attempts: false, ..SearchConfig::default() },
+        validation_refinement: 0.125,
+    };
+    let make = || -> Result<Box<dyn metatamp_plugin_api::MotionPlanner>, String> { Ok(Box::new(RrtConnect::new(0))) };
+    let solved = |s: &SpecializerSet| -> Result<usize, LearnError> {
+        let spec = StrategySpec::Learned { set: SharedSpecializers::new(s.try_clone()?) };
+        let r = evaluate(&d, &ecfg, &spec, "rrt-connect", &make, &|_, _| {}, None).map_err(LearnError::Setup)?;
+        assert_eq!(r.validator_rejections, 0);
+        Ok(r.solved)
+    };
+    let mut s = set(&d, 1, &metatamp_tamp::learn::specializers::PAPER_HIDDEN, 0);
+    let before = solved(&s)?;
+    let acfg = AdaptConfig { learner: Learner::Ad, batches: 100, ss_batch: 1, ad: AdConfig { batch: 4, ..AdConfig::default() }, subset: SubsetConfig::default(), seed: 0 };
+    let report = adapt(&d, "eval_cyl_mid", &mut s, &acfg, &mut RrtConnect::new(0))?;
+    let metatamp_tamp::learn::meta::AdaptReport::Ad(stats) = report else { panic!("AD adapt returned an SS report") };
+    assert!(stats.feasible >= 10, "{stats:?}");
+    let after = solved(&s)?;
+    assert!(after >= 3 && after > before, "solved {before}/10 before AD, {after}/10 after ({stats:?})");
+    Ok(())
+}
