@@ -54,7 +54,7 @@ pub fn print_report(r: &EvalReport) {
 
 pub fn run(global: &Global, a: EvalArgs) -> anyhow::Result<ExitCode> {
     let domain = a.solve.load_domain()?;
-    let strategy = a.solve.strategy()?;
+    let strategy = a.solve.strategy(global)?;
     let search = a.solve.search_config()?;
     let tasks: Vec<String> = if a.tasks.is_empty() { domain.tasks_of(Split::Eval).map(|t| t.name.clone()).collect() } else { a.tasks.clone() };
     for t in &tasks {

@@ -93,7 +93,7 @@ fn stop_words(s: StopReason) -> &'static str {
 
 pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
     let domain = a.solve.load_domain()?;
-    let strategy = a.solve.strategy()?;
+    let strategy = a.solve.strategy(global)?;
     let config = a.solve.search_config()?;
     let mut planner = a.solve.open_planner(global)?;
     let problem = generate(&domain, &a.task, a.solve.objects, a.solve.seed).map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -73,25 +73,25 @@ impl SolveArgs {
         Domain::load(&self.domain).map_err(|e| anyhow::anyhow!("{e}"))
     }
 
-    pub fn strategy(&self) -> anyhow::Result<StrategySpec> {
+    pub fn strategy(&self, global: &Global) -> anyhow::Result<StrategySpec> {
         Ok(match self.strategy {
             StrategyName::Random => {
                 anyhow::ensure!(self.samples_per_step >= 1, "--samples-per-step must be at least 1");
                 StrategySpec::Random { samples_per_step: self.samples_per_step }
             }
             StrategyName::Handcrafted => StrategySpec::Handcrafted,
-            StrategyName::Learned => self.learned_strategy()?,
+            StrategyName::Learned => self.learned_strategy(global)?,
         })
     }
 
-    /// Loads `--specializers` (its backend found on METATAMP_PLUGIN_PATH or
+    /// Loads `--specializers` (its backend found on --plugin-dir, METATAMP_PLUGIN_PATH or
     /// next to the executable).
-    fn learned_strategy(&self) -> anyhow::Result<StrategySpec> {
+    fn learned_strategy(&self, global: &Global) -> anyhow::Result<StrategySpec> {
         let path = self.specializers.as_ref().ok_or_else(|| anyhow::anyhow!("--strategy learned needs --specializers FILE (from `metatamp meta-train` or `metatamp adapt`)"))?;
         let domain = self.load_domain()?;
         let ck = metatamp_tamp::learn::Checkpoint::load(path)?;
         anyhow::ensure!(ck.n_objects == self.objects, "{}: the specializers were trained at {} objects; use --objects {}", path.display(), ck.n_objects, ck.n_objects);
-        let backend = metatamp::specializer::open_backend(&ck.backend, &[]).with_context(|| format!("cannot open specializer backend `{}`", ck.backend))?;
+        let backend = metatamp::specializer::open_backend(&ck.backend, &global.plugin_dirs).with_context(|| format!("cannot open specializer backend `{}`", ck.backend))?;
         let set = ck.restore(path, &domain, backend)?;
         Ok(StrategySpec::Learned { set: metatamp_tamp::learn::SharedSpecializers::new(set) })
     }
