@@ -522,11 +522,10 @@ impl Domain {
             return Err(ScriptError::in_file(&self.file, "the domain declares no operators"));
         }
         for p in &self.predicates {
-            if let Some(l) = &p.loss_fn {
-                if !has_fn(l, 3) {
+            if let Some(l) = &p.loss_fn
+                && !has_fn(l, 3) {
                     return Err(self.err(p.pos, format!("predicate `{}`: loss {} (a loss is `fn {l}(theta, state, args)`)", p.name, describe_fn(l, 3))));
                 }
-            }
         }
         for op in &self.operators {
             let vars: Vec<&str> = op.args.iter().map(|(v, _)| v.as_str()).collect();
@@ -593,16 +592,14 @@ impl Domain {
                     return Err(self.err(op.pos, format!("operator `{}`: specializer {} (`fn {s}(state, args, step)`)", op.name, describe_fn(s, 3))));
                 }
             }
-            if let Some(b) = &op.learned_base {
-                if !has_fn(b, 3) {
+            if let Some(b) = &op.learned_base
+                && !has_fn(b, 3) {
                     return Err(self.err(op.pos, format!("operator `{}`: learned.base {} (`fn {b}(state, args, step)`)", op.name, describe_fn(b, 3))));
                 }
-            }
-            if let Some(s) = &op.sampler {
-                if !has_fn(s, 3) {
+            if let Some(s) = &op.sampler
+                && !has_fn(s, 3) {
                     return Err(self.err(op.pos, format!("operator `{}`: sampler {} (`fn {s}(state, args, rng)`)", op.name, describe_fn(s, 3))));
                 }
-            }
         }
         if !self.tasks.iter().any(|t| t.split == Split::Eval) {
             return Err(ScriptError::in_file(&self.file, "the domain declares no evaluation task (`task(name, \"eval\", spec)`)"));

@@ -406,18 +406,16 @@ impl<'s, 'a> Run<'s, 'a> {
             self.out_of_budget = Some(StopReason::Timeout);
             return true;
         }
-        if let Some(m) = self.s.config.max_motion_calls {
-            if self.stats.motion_calls >= m {
+        if let Some(m) = self.s.config.max_motion_calls
+            && self.stats.motion_calls >= m {
                 self.out_of_budget = Some(StopReason::MotionBudget);
                 return true;
             }
-        }
-        if let Some(m) = self.s.config.max_effort {
-            if self.stats.search_effort() >= m {
+        if let Some(m) = self.s.config.max_effort
+            && self.stats.search_effort() >= m {
                 self.out_of_budget = Some(StopReason::EffortBudget);
                 return true;
             }
-        }
         false
     }
 
@@ -445,11 +443,10 @@ impl<'s, 'a> Run<'s, 'a> {
             metatamp_plugin_api::interpolate(a, b, i as f64 / n as f64, &mut q);
             if let Some(c) = self.checker.first_collision(&q) {
                 for id in [c.a, c.b] {
-                    if let Some(o) = body_object(id) {
-                        if Some(o) != manipulated && !hit.contains(&o) && world.held.map(|h| h.object) != Some(o) {
+                    if let Some(o) = body_object(id)
+                        && Some(o) != manipulated && !hit.contains(&o) && world.held.map(|h| h.object) != Some(o) {
                             hit.push(o);
                         }
-                    }
                 }
             }
         }
@@ -485,11 +482,10 @@ impl<'s, 'a> Run<'s, 'a> {
                 continue;
             }
             for f in &self.known_fluents {
-                if f.args.first() == Some(&x) {
-                    if let Some(y) = f.args.get(1) {
+                if f.args.first() == Some(&x)
+                    && let Some(y) = f.args.get(1) {
                         stack.push(y.clone());
                     }
-                }
             }
         }
         false
@@ -564,11 +560,10 @@ impl<'s, 'a> Run<'s, 'a> {
                 if let Some(c) = self.checker.first_collision(&target) {
                     let (na, nb) = (self.checker.body_name(c.a), self.checker.body_name(c.b));
                     for id in [c.a, c.b] {
-                        if let (Some(o), Some(t)) = (body_object(id), st.args.first()) {
-                            if Some(o) != manipulated && self.on_start_table(&state.ws, o) {
+                        if let (Some(o), Some(t)) = (body_object(id), st.args.first())
+                            && Some(o) != manipulated && self.on_start_table(&state.ws, o) {
                                 self.record_obstruction(o, t, format!("{} end pose of {t} collides with it", op.name));
                             }
-                        }
                     }
                     // The state copy is for viewers; only taken when attempts are kept.
                     if self.s.config.record_attempts {
@@ -620,11 +615,10 @@ impl<'s, 'a> Run<'s, 'a> {
                         let hit = self.blame_straight_line(&motion_world, &q_from, &q_to, manipulated);
                         for o in hit {
                             blamed.push(self.s.problem.scene.objects[o].name.clone());
-                            if let Some(t) = st.args.first() {
-                                if self.on_start_table(&state.ws, o) {
+                            if let Some(t) = st.args.first()
+                                && self.on_start_table(&state.ws, o) {
                                     self.record_obstruction(o, t, format!("{} motion for {t} was blocked by it", op.name));
                                 }
-                            }
                         }
                     }
                     self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Motion { status: outcome.status.to_string(), blamed });
