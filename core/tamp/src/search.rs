@@ -379,6 +379,44 @@ pub fn motion_world(prev: &WorldState, next: &WorldState) -> WorldState {
     w
 }
 
+/// The configuration `offset` metres along the tool axis from `q` (negative:
+/// backwards), found by IK seeded at `q` (few restarts; a solution more than
+/// 0.5 rad away is refused, since the straight joint-space segment would not be
+/// a straight tool motion), with that segment collision-free at `fine`
+/// resolution in `world`. `offset == 0` returns `q`. Shared by the search's
+/// approach/departure legs and the learners' plan execution.
+pub fn straight_leg(
+    robot: &metatamp_world::robot::Robot,
+    checker: &mut CollisionChecker,
+    world: &WorldState,
+    q: &[f64],
+    offset: f64,
+    fine: f64,
+    ik_rng: &std::sync::Mutex<SeededRng>,
+) -> Result<Vec<f64>, String> {
+    if offset == 0.0 {
+        return Ok(q.to_vec());
+    }
+    let pose = robot.ee_pose(q) * metatamp_world::geometry::Iso3::translation(0.0, 0.0, offset);
+    let opts = IkOptions { max_restarts: 4, ..IkOptions::default() };
+    let q2 = {
+        let mut rng = ik_rng.lock().expect("ik rng lock");
+        robot.ik(&pose, &opts, Some(q), &mut rng)
+    };
+    let Some(q2) = q2 else {
+        return Err(format!("no IK solution {:.0} mm along the tool axis", offset.abs() * 1000.0));
+    };
+    if metatamp_plugin_api::distance(q, &q2) > 0.5 {
+        return Err("the straight leg needs a large joint motion (near a singularity)".into());
+    }
+    checker.set_state(world);
+    let mut leg = metatamp_plugin_api::Path::new(q.len());
+    leg.push(q);
+    leg.push(&q2);
+    metatamp_world::motion::validate_path(checker, &leg, fine).map_err(|v| format!("the straight leg collides: {v}"))?;
+    Ok(q2)
+}
+
 /// The scene object a collision body is, if it is one (resting or held).
 fn body_object(id: BodyId) -> Option<usize> {
     match id {
@@ -684,33 +722,8 @@ impl<'s, 'a> Run<'s, 'a> {
         Ok(false)
     }
 
-    /// The configuration `offset` metres along the tool axis from `q` (negative:
-    /// backwards), found by IK seeded at `q` only, with the straight joint-space
-    /// segment between them collision-free at `fine` resolution. `offset == 0`
-    /// returns `q`.
     fn straight_leg(&mut self, world: &WorldState, q: &[f64], offset: f64, fine: f64) -> Result<Vec<f64>, String> {
-        if offset == 0.0 {
-            return Ok(q.to_vec());
-        }
-        let robot = self.s.problem.scene.robot.clone();
-        let pose = robot.ee_pose(q) * metatamp_world::geometry::Iso3::translation(0.0, 0.0, offset);
-        let opts = IkOptions { max_restarts: 4, ..IkOptions::default() };
-        let mut rng = self.ik_rng.lock().expect("rng lock");
-        let Some(q2) = robot.ik(&pose, &opts, Some(q), &mut rng) else {
-            return Err(format!("no IK solution {:.0} mm along the tool axis", offset.abs() * 1000.0));
-        };
-        drop(rng);
-        if metatamp_plugin_api::distance(q, &q2) > 0.5 {
-            return Err("the straight leg needs a large joint motion (near a singularity)".into());
-        }
-        self.checker.set_state(world);
-        let mut leg = metatamp_plugin_api::Path::new(q.len());
-        leg.push(q);
-        leg.push(&q2);
-        if let Err(v) = metatamp_world::motion::validate_path(&mut self.checker, &leg, fine) {
-            return Err(format!("the straight leg collides: {v}"));
-        }
-        Ok(q2)
+        straight_leg(&self.s.problem.scene.robot, &mut self.checker, world, q, offset, fine, &self.ik_rng)
     }
 
     fn on_start_table(&self, ws: &WorldState, o: usize) -> bool {

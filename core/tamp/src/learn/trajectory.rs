@@ -201,32 +201,8 @@ fn motion_check(
     Ok(())
 }
 
-/// The configuration `offset` metres along the tool axis from `q` (IK seeded
-/// at `q` only), with the straight joint-space segment to it collision-free;
-/// the same rule as the search's approach and departure legs.
-#[allow(clippy::too_many_arguments)]
 fn straight_leg(problem: &Problem, checker: &mut CollisionChecker, world: &metatamp_world::scene::WorldState, q: &[f64], offset: f64, fine: f64, ik_rng: &Arc<Mutex<SeededRng>>) -> Result<Vec<f64>, String> {
-    if offset == 0.0 {
-        return Ok(q.to_vec());
-    }
-    let robot = &problem.scene.robot;
-    let pose = robot.ee_pose(q) * metatamp_world::geometry::Iso3::translation(0.0, 0.0, offset);
-    let opts = IkOptions { max_restarts: 4, ..IkOptions::default() };
-    let q2 = {
-        // Invariant: only this thread uses the IK generator.
-        let mut rng = ik_rng.lock().expect("ik rng lock");
-        robot.ik(&pose, &opts, Some(q), &mut rng)
-    };
-    let Some(q2) = q2 else { return Err(format!("no IK solution {:.0} mm along the tool axis", offset.abs() * 1000.0)) };
-    if metatamp_plugin_api::distance(q, &q2) > 0.5 {
-        return Err("the straight leg needs a large joint motion".into());
-    }
-    checker.set_state(world);
-    let mut leg = metatamp_plugin_api::Path::new(q.len());
-    leg.push(q);
-    leg.push(&q2);
-    metatamp_world::motion::validate_path(checker, &leg, fine).map_err(|v| format!("the straight leg collides: {v}"))?;
-    Ok(q2)
+    crate::search::straight_leg(&problem.scene.robot, checker, world, q, offset, fine, ik_rng)
 }
 
 /// `∂L_τ/∂y` for one step: what the network that chose θ_j must be told.
