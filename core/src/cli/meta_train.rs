@@ -195,6 +195,19 @@ fn write_curve(out: &Path, curve: &[CurvePoint]) -> anyhow::Result<()> {
         let tmp = path.with_extension("tmp");
         std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, &path)).with_context(|| format!("cannot write {}", path.display()))?;
     }
+    // The curve as a plot too (FILE.curve.svg / .png): final-task solve %
+    // against meta-training iteration, overall and per task.
+    let mut series = vec![("all final tasks".to_string(), curve.iter().map(|p| (p.iteration as f64, 100.0 * p.solve_rate)).collect::<Vec<_>>())];
+    if let Some(first) = curve.first() {
+        for (k, (task, _)) in first.per_task.iter().enumerate() {
+            let pts = curve.iter().filter_map(|p| p.per_task.get(k).map(|(_, r)| (p.iteration as f64, 100.0 * r))).collect();
+            series.push((task.clone(), pts));
+        }
+    }
+    let mut stem = out.as_os_str().to_owned();
+    stem.push(".curve");
+    metatamp::plot::learning_curve(Path::new(&stem), "Final-task solve % during meta-training", "meta-training iteration", "solve % (after adaptation)", &series)
+        .map_err(|e| anyhow::anyhow!("cannot plot the learning curve: {e}"))?;
     Ok(())
 }
 
