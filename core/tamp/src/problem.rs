@@ -60,7 +60,7 @@ fn get_f(m: &Map, k: &str) -> Option<f64> {
     v.as_float().ok().or_else(|| v.as_int().ok().map(|i| i as f64))
 }
 
-fn kind_from_map(domain: &Domain, m: &Map) -> Result<(String, ObjectKind, f64, f64), String> {
+fn kind_from_map(m: &Map) -> Result<(String, ObjectKind, f64, f64), String> {
     let name = m.get("name").and_then(|v| v.clone().into_immutable_string().ok()).ok_or("each object needs a `name` string")?;
     let kind = m.get("kind").and_then(|v| v.clone().into_immutable_string().ok()).ok_or_else(|| format!("object `{name}`: needs a `kind` string"))?;
     let need = |k: &str| get_f(m, k).ok_or_else(|| format!("object `{name}`: needs a number `{k}`"));
@@ -86,7 +86,6 @@ fn kind_from_map(domain: &Domain, m: &Map) -> Result<(String, ObjectKind, f64, f
         other => return Err(format!("object `{name}`: unknown kind `{other}` (cylinder, bowl, vase)")),
     };
     kind.validate(&name).map_err(|e| e.to_string())?;
-    let _ = domain;
     Ok((name.to_string(), kind, x, y))
 }
 
@@ -128,7 +127,7 @@ pub fn generate(domain: &Domain, task: &str, n: usize, seed: u64) -> Result<Prob
             let m = o.clone().try_cast::<Map>().ok_or_else(|| {
                 ScriptError::in_file(&domain.file, format!("`initial_state` must return an array of maps, found a {}", o.type_name()))
             })?;
-            let (name, kind, x, y) = kind_from_map(domain, &m).map_err(|e| ScriptError::in_file(&domain.file, format!("`initial_state`: {e}")))?;
+            let (name, kind, x, y) = kind_from_map(&m).map_err(|e| ScriptError::in_file(&domain.file, format!("`initial_state`: {e}")))?;
             if scene_objs.iter().any(|s: &SceneObject| s.name == name) {
                 return Err(ScriptError::in_file(&domain.file, format!("`initial_state`: two objects are named `{name}`")));
             }

@@ -116,15 +116,7 @@ impl StateView {
     /// Objects resting on table `name` (not held; bottom within 2 cm of the
     /// top; centre over the top).
     pub fn objects_on(&self, name: &str) -> Vec<usize> {
-        let Some(t) = self.scene.tables.iter().find(|t| t.name == name) else { return Vec::new() };
-        (0..self.scene.objects.len())
-            .filter(|&i| self.ws.held.map(|h| h.object) != Some(i))
-            .filter(|&i| {
-                let p = self.ws.object_poses[i].translation.vector;
-                let top = t.pose.translation.vector.z;
-                t.contains_footprint(&p.into(), 0.0) && (p.z - top).abs() < 0.02
-            })
-            .collect()
+        objects_on(&self.scene, &self.ws, name).collect()
     }
 
     pub fn held_offset(&self) -> Option<[f64; 3]> {
@@ -133,6 +125,20 @@ impl StateView {
             [t.x, t.y, t.z]
         })
     }
+}
+
+/// Objects resting on table `name` in `ws` (not held; bottom within 2 cm of
+/// the top; centre over the top). No allocation.
+pub fn objects_on<'a>(scene: &'a Scene, ws: &'a WorldState, name: &str) -> impl Iterator<Item = usize> + 'a {
+    let table = scene.tables.iter().find(|t| t.name == name);
+    (0..scene.objects.len()).filter(move |&i| {
+        let Some(t) = table else { return false };
+        if ws.held.map(|h| h.object) == Some(i) {
+            return false;
+        }
+        let p = ws.object_poses[i].translation.vector;
+        t.contains_footprint(&p.into(), 0.0) && (p.z - t.pose.translation.vector.z).abs() < 0.02
+    })
 }
 
 fn arr3(v: Vec3) -> Array {
@@ -219,6 +225,24 @@ pub struct WorldEdit {
 /// The script's handle on the world being changed by an `apply` function.
 #[derive(Clone)]
 pub struct ScriptWorld(pub Arc<Mutex<WorldEdit>>);
+
+/// The world's current view, borrowed under its lock (no copy per query).
+pub struct WorldView<'a>(std::sync::MutexGuard<'a, WorldEdit>);
+
+impl std::ops::Deref for WorldView<'_> {
+    type Target = StateView;
+    fn deref(&self) -> &StateView {
+        &self.0.view
+    }
+}
+
+fn world_view(w: &ScriptWorld) -> WorldView<'_> {
+    WorldView(w.0.lock().expect("world lock"))
+}
+
+fn state_view(s: &ScriptState) -> &StateView {
+    &s.0
+}
 
 /// The script's read-only state.
 #[derive(Clone)]
@@ -362,8 +386,8 @@ pub fn register(engine: &mut Engine) {
     engine.register_type_with_name::<ScriptWorld>("World");
     engine.register_type_with_name::<ScriptRng>("Rng");
 
-    view_fns!(engine, ScriptState, |s: &ScriptState| -> Arc<StateView> { s.0.clone() });
-    view_fns!(engine, ScriptWorld, |w: &ScriptWorld| -> Arc<StateView> { Arc::new(w.0.lock().expect("world lock").view.clone()) });
+    view_fns!(engine, ScriptState, state_view);
+    view_fns!(engine, ScriptWorld, world_view);
 
     engine.register_fn("move_to", |ctx: NativeCallContext, w: &mut ScriptWorld, th: Array| -> HostResult<bool> {
         let th = theta_arg(&ctx, &th, POSE_DIM)?;

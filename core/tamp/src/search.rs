@@ -19,7 +19,7 @@
 //! specializers searched over") is counted exactly as: skeletons tried + θ
 //! candidates tried (each specializer or sample evaluated at any step).
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, HashSet};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
@@ -379,6 +379,72 @@ pub fn motion_world(prev: &WorldState, next: &WorldState) -> WorldState {
     w
 }
 
+/// The motion of one step, planned: the end configuration checked, the
+/// straight departure/approach legs found, and the free motion between them
+/// asked of the planner. The planner's status is returned as it is (the
+/// caller decides what a failure means); only the checks before planning are
+/// errors.
+pub struct StepMotion {
+    /// Ends of the free-space motion (after the departure, before the approach).
+    pub q_from: Vec<f64>,
+    pub q_to: Vec<f64>,
+    pub outcome: metatamp_plugin_api::SolveOutcome,
+    /// Validity checks the planner used.
+    pub checks: u64,
+    pub planner_time_s: f64,
+}
+
+pub enum StepMotionError {
+    /// The end configuration collides.
+    EndPose(metatamp_world::collision::Collision),
+    /// A straight leg failed: "departure: ..." or "approach: ...".
+    Leg(String),
+}
+
+/// Plans step `j`'s motion from `start` to `target` in `world` (the motion
+/// world, see [`motion_world`]). Shared by the search and the learners.
+#[allow(clippy::too_many_arguments)]
+pub fn step_motion(
+    planner: &mut dyn MotionPlanner,
+    checker: &mut CollisionChecker,
+    robot: &metatamp_world::robot::Robot,
+    ik_rng: &std::sync::Mutex<SeededRng>,
+    cfg: &SearchConfig,
+    op: &crate::domain::OperatorDecl,
+    j: usize,
+    world: &WorldState,
+    start: &[f64],
+    target: &[f64],
+    deadline: Instant,
+    stop: Option<&AtomicBool>,
+) -> Result<StepMotion, StepMotionError> {
+    checker.set_state(world);
+    if let Some(c) = checker.first_collision(target) {
+        return Err(StepMotionError::EndPose(c));
+    }
+    // Straight retreat from the start and straight approach into the target
+    // along the tool axis, where the operator asks.
+    let fine = cfg.motion_resolution / cfg.recheck_refinement;
+    let depart = if j > 0 { op.depart } else { 0.0 };
+    let q_from = straight_leg(robot, checker, world, start, -depart, fine, ik_rng).map_err(|e| StepMotionError::Leg(format!("departure: {e}")))?;
+    let q_to = straight_leg(robot, checker, world, target, -op.approach, fine, ik_rng).map_err(|e| StepMotionError::Leg(format!("approach: {e}")))?;
+    checker.set_state(world);
+    let term = Termination {
+        time_limit: Some(deadline.saturating_duration_since(Instant::now())),
+        max_restarts: Some(cfg.motion_restarts),
+        max_iterations: Some(cfg.motion_iterations),
+        stop,
+    };
+    let t0 = Instant::now();
+    let (outcome, checks) = {
+        let mut space = ArmSpace::new(checker).with_resolution(cfg.motion_resolution);
+        let out = planner.solve(&mut space, &PlanningProblem { start: &q_from, goal: &q_to }, &term);
+        (out, space.checks())
+    };
+    planner.clear();
+    Ok(StepMotion { q_from, q_to, outcome, checks, planner_time_s: t0.elapsed().as_secs_f64() })
+}
+
 /// The configuration `offset` metres along the tool axis from `q` (negative:
 /// backwards), found by IK seeded at `q` (few restarts; a solution more than
 /// 0.5 rad away is refused, since the straight joint-space segment would not be
@@ -594,59 +660,39 @@ impl<'s, 'a> Run<'s, 'a> {
                     continue;
                 };
                 let motion_world = motion_world(&state.ws, &next.ws);
-                self.checker.set_state(&motion_world);
-                if let Some(c) = self.checker.first_collision(&target) {
-                    let (na, nb) = (self.checker.body_name(c.a), self.checker.body_name(c.b));
-                    for id in [c.a, c.b] {
-                        if let (Some(o), Some(t)) = (body_object(id), st.args.first())
-                            && Some(o) != manipulated && self.on_start_table(&state.ws, o) {
-                                self.record_obstruction(o, t, format!("{} end pose of {t} collides with it", op.name));
-                            }
+                let robot = self.s.problem.scene.robot.clone();
+                let planned = step_motion(
+                    self.s.planner, &mut self.checker, &robot, &self.ik_rng, self.s.config, op, j,
+                    &motion_world, &state.ws.q, &target, self.deadline, self.s.stop,
+                );
+                let StepMotion { q_from, q_to, mut outcome, checks, planner_time_s } = match planned {
+                    Ok(m) => m,
+                    Err(StepMotionError::EndPose(c)) => {
+                        let (na, nb) = (self.checker.body_name(c.a), self.checker.body_name(c.b));
+                        for id in [c.a, c.b] {
+                            if let (Some(o), Some(t)) = (body_object(id), st.args.first())
+                                && Some(o) != manipulated && self.on_start_table(&state.ws, o) {
+                                    self.record_obstruction(o, t, format!("{} end pose of {t} collides with it", op.name));
+                                }
+                        }
+                        // The state copy is for viewers; only taken when attempts are kept.
+                        if self.s.config.record_attempts {
+                            let world = Box::new(WorldState { q: target.clone(), ..motion_world.clone() });
+                            let reason = FailureReason::EndPoseCollision { body_a: na, body_b: nb, q: target.clone(), bodies: [c.a, c.b], world };
+                            self.fail(j, &op.name, &st.args, &cand.label, reason);
+                        }
+                        continue;
                     }
-                    // The state copy is for viewers; only taken when attempts are kept.
-                    if self.s.config.record_attempts {
-                        let world = Box::new(WorldState { q: target.clone(), ..motion_world.clone() });
-                        let reason = FailureReason::EndPoseCollision { body_a: na, body_b: nb, q: target.clone(), bodies: [c.a, c.b], world };
-                        self.fail(j, &op.name, &st.args, &cand.label, reason);
+                    Err(StepMotionError::Leg(detail)) => {
+                        self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Apply { detail });
+                        continue;
                     }
-                    continue;
-                }
-                // Straight retreat from the start and straight approach into
-                // the target along the tool axis, where the operator asks.
+                };
+                self.stats.validity_checks += checks;
+                self.stats.motion_calls += 1;
+                self.stats.motion_time_s += planner_time_s;
                 let fine = self.s.config.motion_resolution / self.s.config.recheck_refinement;
                 let depart = if j > 0 { op.depart } else { 0.0 };
-                let q_from = match self.straight_leg(&motion_world, &state.ws.q, -depart, fine) {
-                    Ok(q) => q,
-                    Err(detail) => {
-                        self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Apply { detail: format!("departure: {detail}") });
-                        continue;
-                    }
-                };
-                let q_to = match self.straight_leg(&motion_world, &target, -op.approach, fine) {
-                    Ok(q) => q,
-                    Err(detail) => {
-                        self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Apply { detail: format!("approach: {detail}") });
-                        continue;
-                    }
-                };
-                self.checker.set_state(&motion_world);
-                let remaining = self.deadline.saturating_duration_since(Instant::now());
-                let term = Termination {
-                    time_limit: Some(remaining),
-                    max_restarts: Some(self.s.config.motion_restarts),
-                    max_iterations: Some(self.s.config.motion_iterations),
-                    stop: self.s.stop,
-                };
-                let t0 = Instant::now();
-                let mut outcome = {
-                    let mut space = ArmSpace::new(&mut self.checker).with_resolution(self.s.config.motion_resolution);
-                    let out = self.s.planner.solve(&mut space, &PlanningProblem { start: &q_from, goal: &q_to }, &term);
-                    self.stats.validity_checks += space.checks();
-                    out
-                };
-                self.s.planner.clear();
-                self.stats.motion_calls += 1;
-                self.stats.motion_time_s += t0.elapsed().as_secs_f64();
                 if !outcome.status.is_solved() {
                     let mut blamed = Vec::new();
                     if outcome.status == PlannerStatus::Infeasible || outcome.status == PlannerStatus::Timeout {
@@ -722,13 +768,8 @@ impl<'s, 'a> Run<'s, 'a> {
         Ok(false)
     }
 
-    fn straight_leg(&mut self, world: &WorldState, q: &[f64], offset: f64, fine: f64) -> Result<Vec<f64>, String> {
-        straight_leg(&self.s.problem.scene.robot, &mut self.checker, world, q, offset, fine, &self.ik_rng)
-    }
-
     fn on_start_table(&self, ws: &WorldState, o: usize) -> bool {
-        let v = StateView::new(self.s.problem.scene.clone(), self.s.problem.names.clone(), ws.clone(), None);
-        v.objects_on("start").contains(&o)
+        crate::script_api::objects_on(&self.s.problem.scene, ws, "start").any(|i| i == o)
     }
 }
 
@@ -824,15 +865,4 @@ impl Searcher<'_> {
             unachievable_goal: None,
         })
     }
-}
-
-/// Counts per cause, for tables.
-pub fn cause_histogram(outcomes: &[SearchOutcome]) -> HashMap<String, usize> {
-    let mut m = HashMap::new();
-    for o in outcomes {
-        for a in &o.attempts {
-            *m.entry(a.reason.summary()).or_insert(0) += 1;
-        }
-    }
-    m
 }

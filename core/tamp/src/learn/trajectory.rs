@@ -35,10 +35,9 @@ use std::time::{Duration, Instant};
 
 use rhai::{Array, Dynamic};
 
-use metatamp_plugin_api::{MotionPlanner, PlanningProblem, Termination};
+use metatamp_plugin_api::MotionPlanner;
 use metatamp_world::SeededRng;
 use metatamp_world::collision::CollisionChecker;
-use metatamp_world::motion::ArmSpace;
 use metatamp_world::robot::IkOptions;
 
 use super::specializers::{SpecializerSet, args_array};
@@ -155,7 +154,8 @@ pub fn execute_assignment(
     Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: None, obstruction: None })
 }
 
-/// End configuration collision-free, straight legs, a motion plan.
+/// End configuration collision-free, straight legs, a motion plan: the
+/// search's own [`crate::search::step_motion`], with failures in words.
 #[allow(clippy::too_many_arguments)]
 fn motion_check(
     problem: &Problem,
@@ -170,39 +170,24 @@ fn motion_check(
     next: &StateView,
     target: Option<&[f64]>,
 ) -> Result<(), (String, Option<usize>)> {
+    use crate::search::{StepMotionError, step_motion};
     let Some(target) = target else { return Err((format!("motion operator `{}` did not call move_to", op.name), None)) };
-    let w = motion_world(&state.ws, &next.ws);
-    checker.set_state(&w);
-    if let Some(c) = checker.first_collision(target) {
-        let object = [c.a, c.b].into_iter().find_map(|b| match b {
-            metatamp_world::collision::BodyId::Object(o) => Some(o),
-            _ => None,
-        });
-        return Err((format!("end configuration: {} collides with {}", checker.body_name(c.a), checker.body_name(c.b)), object));
-    }
-    let fine = cfg.motion_resolution / cfg.recheck_refinement;
-    let depart = if j > 0 { op.depart } else { 0.0 };
-    let q_from = straight_leg(problem, checker, &w, &state.ws.q, -depart, fine, ik_rng).map_err(|e| (format!("departure: {e}"), None))?;
-    let q_to = straight_leg(problem, checker, &w, target, -op.approach, fine, ik_rng).map_err(|e| (format!("approach: {e}"), None))?;
-    checker.set_state(&w);
-    let remaining = deadline.saturating_duration_since(Instant::now());
-    if remaining == Duration::ZERO {
+    if deadline.saturating_duration_since(Instant::now()) == Duration::ZERO {
         return Err(("out of time".into(), None));
     }
-    let term = Termination { time_limit: Some(remaining), max_restarts: Some(cfg.motion_restarts), max_iterations: Some(cfg.motion_iterations), stop: None };
-    let out = {
-        let mut space = ArmSpace::new(checker).with_resolution(cfg.motion_resolution);
-        planner.solve(&mut space, &PlanningProblem { start: &q_from, goal: &q_to }, &term)
-    };
-    planner.clear();
-    if !out.status.is_solved() {
-        return Err((format!("no motion ({})", out.status), None));
+    let w = motion_world(&state.ws, &next.ws);
+    match step_motion(planner, checker, &problem.scene.robot, ik_rng, cfg, op, j, &w, &state.ws.q, target, deadline, None) {
+        Err(StepMotionError::EndPose(c)) => {
+            let object = [c.a, c.b].into_iter().find_map(|b| match b {
+                metatamp_world::collision::BodyId::Object(o) => Some(o),
+                _ => None,
+            });
+            Err((format!("end configuration: {} collides with {}", checker.body_name(c.a), checker.body_name(c.b)), object))
+        }
+        Err(StepMotionError::Leg(e)) => Err((e, None)),
+        Ok(m) if !m.outcome.status.is_solved() => Err((format!("no motion ({})", m.outcome.status), None)),
+        Ok(_) => Ok(()),
     }
-    Ok(())
-}
-
-fn straight_leg(problem: &Problem, checker: &mut CollisionChecker, world: &metatamp_world::scene::WorldState, q: &[f64], offset: f64, fine: f64, ik_rng: &Arc<Mutex<SeededRng>>) -> Result<Vec<f64>, String> {
-    crate::search::straight_leg(&problem.scene.robot, checker, world, q, offset, fine, ik_rng)
 }
 
 /// `∂L_τ/∂y` for one step: what the network that chose θ_j must be told.
