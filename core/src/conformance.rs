@@ -304,11 +304,7 @@ fn guarded(
     term: &Termination<'_>,
 ) -> Result<SolveOutcome, String> {
     catch_unwind(AssertUnwindSafe(|| planner.solve(si, &PlanningProblem { start, goal }, term))).map_err(|p| {
-        let msg = p
-            .downcast_ref::<String>()
-            .cloned()
-            .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-            .unwrap_or_else(|| "unknown panic".into());
+        let msg = metatamp_plugin_api::panic_message(&*p);
         format!("a panic unwound out of solve (it must be caught and reported as Crash): {msg}")
     })
 }

@@ -408,7 +408,8 @@ pub struct PlannerVTable {
     pub describe: unsafe extern "C" fn() -> *const c_char,
 }
 
-fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
+/// The message of a caught panic payload (`&str` or `String`).
+pub fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
     if let Some(s) = p.downcast_ref::<&str>() {
         (*s).to_string()
     } else if let Some(s) = p.downcast_ref::<String>() {

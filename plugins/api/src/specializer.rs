@@ -332,15 +332,7 @@ pub struct SpecializerBackendVTable {
     pub set_optimizer_state: unsafe extern "C" fn(handle: H, net: u64, s: *const f64, len: u64, err: E) -> u32,
 }
 
-fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
-    if let Some(s) = p.downcast_ref::<&str>() {
-        (*s).to_string()
-    } else if let Some(s) = p.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "unknown panic".to_string()
-    }
-}
+use crate::planner::panic_message;
 
 /// `usize` from a `u64` crossing the boundary (saturating: an index or length
 /// that does not fit is rejected later as out of range).
