@@ -21,7 +21,7 @@ const KNOWN_BACKENDS: &[(&str, &str)] = &[
     ("native", "build it with `cargo build -p metatamp-specializer-native`"),
     (
         "tch",
-        "the tch backend is not built (it needs libtorch and is not a default workspace member); see README for how to build it",
+        "the tch (libtorch) backend is not installed: it needs libtorch, so `cargo build --workspace` does not build it; run `bash tools/setup-libtorch.sh` (fetches libtorch 2.15 from PyPI, about 550 MB, and builds the plugin into target/debug and target/release), or add the directory holding `libmetatamp_specializer_tch.so` with `--plugin-dir DIR` or `METATAMP_PLUGIN_PATH`; see docs/tch.md",
     ),
 ];
 
