@@ -55,7 +55,7 @@ else
   # --target keeps it out of the system's site-packages; --no-deps avoids the
   # rest of the CUDA stack, which CPU use does not need.
   # shellcheck disable=SC2086
-  "$PYTHON" -m pip install --quiet --disable-pip-version-check --no-deps --upgrade \
+  "$PYTHON" -m pip install --quiet --disable-pip-version-check --root-user-action=ignore --no-deps --upgrade \
     --target "$DIR" $want >&2
   if [ ! -f "$LIBTORCH/lib/libtorch_cpu.so" ]; then
     echo "setup-libtorch: pip finished but $LIBTORCH/lib/libtorch_cpu.so is missing" >&2

@@ -1,20 +1,59 @@
 //! Native vs tch backend on the paper's network ([60 → 100, 50, 20 → 5]):
 //! forward at batch 1 (a specializer evaluated while planning) and 32, and a
 //! train step at batch 32 (zero_grad + forward + backward + Adam step), as
-//! medians in µs. Both backends are called in-process (as rlibs): the plugin
-//! boundary adds well under a microsecond per call.
+//! medians in µs. Both backends are opened from their plugin libraries and
+//! called through the C-ABI vtable, as the core calls them.
 //!
-//! Run: `bash tools/test-tch.sh --bench` or, with LIBTORCH set,
-//! `cargo bench --bench backends` in plugins/specializer-tch.
-//! Options (environment): BENCH_REPS (default 2000), BENCH_INPUTS (default 60).
+//! Run: `bash tools/test-tch.sh --bench`, or with LIBTORCH set,
+//! `cargo bench --bench backends` in plugins/specializer-tch after
+//! `cargo build --release -p metatamp-specializer-native` at the root.
+//! Environment: BENCH_REPS (default 2000), BENCH_INPUTS (default 60),
+//! BENCH_NATIVE / BENCH_TCH (library paths; default: the build outputs).
 
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
-use metatamp_plugin_api::{AdamConfig, NetSpec, SpecializerBackend};
-use metatamp_specializer_native::NativeBackend;
-use metatamp_specializer_tch::TchBackend;
+use metatamp_plugin_api::{
+    ABI_VERSION, AdamConfig, DECLARATION_SYMBOL, NetSpec, PluginBackend, PluginDeclaration, PluginKind,
+    SPECIALIZER_API_VERSION, SpecializerBackend, SpecializerBackendVTable,
+};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+/// Opens the specializer backend in the plugin library `path`.
+fn open(path: &Path) -> Box<dyn SpecializerBackend> {
+    // SAFETY: a benchmark over our own build outputs; the declaration is
+    // checked (ABI, kind, API version) before the vtable is used, and the
+    // library is leaked, so the vtable stays mapped for the whole run.
+    unsafe {
+        let lib = libloading::Library::new(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let lib: &'static libloading::Library = Box::leak(Box::new(lib));
+        let decl = lib
+            .get::<unsafe extern "C" fn() -> *const PluginDeclaration>(DECLARATION_SYMBOL)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()))();
+        let d = &*decl;
+        assert!(
+            d.abi_version == ABI_VERSION
+                && d.kind == PluginKind::SpecializerBackend as u32
+                && d.api_version == SPECIALIZER_API_VERSION,
+            "{}: not a specializer backend of this ABI/API version (rebuild it)",
+            path.display()
+        );
+        let vtable = &*(d.vtable as *const SpecializerBackendVTable);
+        Box::new(PluginBackend::create(vtable, Arc::new(())).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
+    }
+}
+
+/// `var`, else the first of `candidates` that exists.
+fn library(var: &str, candidates: &[PathBuf]) -> PathBuf {
+    if let Some(p) = std::env::var_os(var) {
+        return PathBuf::from(p);
+    }
+    candidates.iter().find(|p| p.is_file()).cloned().unwrap_or_else(|| {
+        panic!("no library at {candidates:?}; build it (see the header of benches/backends.rs) or set {var}")
+    })
+}
 
 fn env_usize(name: &str, default: usize) -> usize {
     std::env::var(name).ok().and_then(|v| v.parse().ok()).filter(|&v| v > 0).unwrap_or(default)
@@ -66,16 +105,27 @@ fn main() {
     // `cargo bench` passes `--bench`; nothing else to parse.
     let reps = env_usize("BENCH_REPS", 2000);
     let spec = NetSpec::paper(env_usize("BENCH_INPUTS", 60), 5);
-    let mut native = NativeBackend::new();
-    let mut tch = TchBackend::new();
+    // This binary is target/tch/<profile>/deps/backends-*; the root workspace's target is two levels up.
+    let exe = std::env::current_exe().expect("current_exe");
+    let profile_dir = exe.parent().and_then(Path::parent).expect("target/tch/<profile>/deps").to_path_buf();
+    let root_target = profile_dir.parent().and_then(Path::parent).expect("target/").to_path_buf();
+    let native_path = library(
+        "BENCH_NATIVE",
+        &["release", "debug"].map(|p| root_target.join(p).join("libmetatamp_specializer_native.so")),
+    );
+    let tch_path = library("BENCH_TCH", &[profile_dir.join("libmetatamp_specializer_tch.so")]);
+    let mut native = open(&native_path);
+    let mut tch = open(&tch_path);
     println!(
-        "network {:?} ({} parameters), {reps} repetitions, libtorch threads {}",
+        "network {:?} ({} parameters), {reps} repetitions\nnative: {}\ntch:    {} (METATAMP_TCH_THREADS={})",
         spec.widths(),
         spec.num_params(),
-        tch::get_num_threads()
+        native_path.display(),
+        tch_path.display(),
+        std::env::var("METATAMP_TCH_THREADS").unwrap_or_else(|_| "unset: 1 thread".into())
     );
-    let n = bench("native", &mut native, &spec, reps);
-    let t = bench("tch", &mut tch, &spec, reps);
+    let n = bench("native", native.as_mut(), &spec, reps);
+    let t = bench("tch", tch.as_mut(), &spec, reps);
     println!("{:<28} {:>12} {:>12} {:>8}", "operation (median µs)", "native", "tch", "tch/nat");
     for ((name, a), (_, b)) in n.iter().zip(&t) {
         let op = name.trim_start_matches("native ");
