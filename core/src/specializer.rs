@@ -21,7 +21,7 @@ const KNOWN_BACKENDS: &[(&str, &str)] = &[
     ("native", "build it with `cargo build -p metatamp-specializer-native`"),
     (
         "tch",
-        "the tch (libtorch) backend is not installed: it needs libtorch, so `cargo build --workspace` does not build it; run `bash tools/setup-libtorch.sh` (fetches libtorch 2.15 from PyPI, about 550 MB, and builds the plugin into target/debug and target/release), or add the directory holding `libmetatamp_specializer_tch.so` with `--plugin-dir DIR` or `METATAMP_PLUGIN_PATH`; see docs/tch.md",
+        "the tch backend is not built (it needs libtorch, so `cargo build --workspace` leaves it out): run `bash tools/setup-libtorch.sh`, which fetches libtorch 2.15 from PyPI (about 550 MB) and builds the plugin into target/debug and target/release, or add the directory holding `libmetatamp_specializer_tch.so` with `--plugin-dir DIR` or `METATAMP_PLUGIN_PATH`; docs/tch.md has the details (the README's build and test commands do not need it)",
     ),
 ];
 
