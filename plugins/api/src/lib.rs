@@ -19,6 +19,8 @@ pub mod planner;
 pub use planner::*;
 pub mod specializer;
 pub use specializer::*;
+pub mod learner;
+pub use learner::*;
 
 use std::ffi::{CStr, c_char};
 
@@ -31,6 +33,9 @@ pub const PLANNER_API_VERSION: u32 = 1;
 
 /// Version of the specializer-backend vtable semantics.
 pub const SPECIALIZER_API_VERSION: u32 = 1;
+
+/// Version of the learner vtable and services semantics.
+pub const LEARNER_API_VERSION: u32 = 1;
 
 /// The compiler that built this copy of the crate (recorded by build.rs).
 pub const RUSTC_VERSION: &str = env!("METATAMP_RUSTC_VERSION");

@@ -1,0 +1,127 @@
+//! Subset selection (SS) as a learner plugin: for each operator `a`, the
+//! size-`k` subset `ρ_a` of its networks such that the single-task 0-1 loss
+//! `L_S(∪_a ρ_a; D)` (the fraction of a batch of problems the search fails
+//! to solve) is least. The weights are not changed; the result is the
+//! networks left active.
+//!
+//! As in the paper's experiments the search is exhaustive over every
+//! combination of subsets across operators (with `k = 1` and the tabletop's
+//! 3·3·3·1 networks: 27 combinations); the core evaluates each with the real
+//! TAMP search restricted to the subset ([`LearnerServices::subset_loss`]).
+//! Ties — common before training, when every combination fails — are broken
+//! uniformly at random with the core's seeded RNG (reservoir sampling), so
+//! meta-training spreads its updates over the networks instead of always
+//! training the first.
+
+use metatamp_plugin_api::{LearnRequest, LearnRule, LearnStats, LearnerError, LearnerServices, ProblemSplit, export_learner};
+
+/// Plugin name, as given to `--learner`.
+pub const PLUGIN_NAME: &str = "ss";
+
+/// Combinations beyond which the exhaustive search is refused (the paper's
+/// tabletop has 27; a mistyped domain with many networks would run for days).
+pub const MAX_COMBINATIONS: u64 = 1 << 16;
+
+/// All size-`k` subsets of `0..n` as masks, in lexicographic order (all of
+/// `0..n` if `k >= n`).
+pub fn subsets(n: usize, k: usize) -> Vec<Vec<bool>> {
+    if k >= n {
+        return vec![vec![true; n]];
+    }
+    let mut out = Vec::new();
+    let mut idx: Vec<usize> = (0..k).collect();
+    loop {
+        let mut m = vec![false; n];
+        for &i in &idx {
+            m[i] = true;
+        }
+        out.push(m);
+        // Next combination in lexicographic order.
+        let mut i = k;
+        while i > 0 && idx[i - 1] == n - k + i - 1 {
+            i -= 1;
+        }
+        if i == 0 {
+            return out;
+        }
+        idx[i - 1] += 1;
+        for j in i..k {
+            idx[j] = idx[j - 1] + 1;
+        }
+    }
+}
+
+/// SS on a batch of `n_problems` training problems with subsets of size `k`;
+/// leaves the chosen subsets active.
+pub fn subset_select(s: &mut dyn LearnerServices, n_problems: u64, k: u64) -> Result<LearnStats, LearnerError> {
+    let k = usize::try_from(k.max(1)).unwrap_or(usize::MAX);
+    let problems = (0..n_problems.max(1)).map(|_| s.sample_problem(ProblemSplit::Train)).collect::<Result<Vec<_>, _>>()?;
+    let per_op: Vec<Vec<Vec<bool>>> = (0..s.num_operators()).map(|a| subsets(s.num_networks(a), k)).collect();
+    if let Some(a) = per_op.iter().position(|v| v.first().is_none_or(|m| m.is_empty())) {
+        return Err(LearnerError::new(format!("subset selection: operator {a} has no specializer networks")));
+    }
+    let total = per_op.iter().try_fold(1u64, |acc, v| acc.checked_mul(v.len() as u64)).filter(|t| *t <= MAX_COMBINATIONS).ok_or_else(|| {
+        LearnerError::new(format!(
+            "subset selection: more than {MAX_COMBINATIONS} combinations of size-{k} subsets ({} networks per operator); use fewer networks or a larger k",
+            per_op.iter().map(|v| v.first().map_or(0, Vec::len).to_string()).collect::<Vec<_>>().join("·")
+        ))
+    })?;
+    let mut best_loss = f64::INFINITY;
+    let mut best: Vec<usize> = vec![0; per_op.len()];
+    let mut ties = 0u64;
+    let mut choice = vec![0usize; per_op.len()];
+    for c in 0..total {
+        // Mixed-radix decoding of the combination index.
+        let mut r = c;
+        for (x, v) in choice.iter_mut().zip(&per_op) {
+            *x = (r % v.len() as u64) as usize;
+            r /= v.len() as u64;
+        }
+        for (a, &x) in choice.iter().enumerate() {
+            s.set_active(a, &per_op[a][x])?;
+        }
+        let l = s.subset_loss(&problems)?;
+        // Reservoir sampling over ties: uniform among the least-loss combinations.
+        if l < best_loss {
+            best_loss = l;
+            best.clone_from(&choice);
+            ties = 1;
+        } else if l == best_loss {
+            ties += 1;
+            if s.rng_below(ties) == 0 {
+                best.clone_from(&choice);
+            }
+        }
+    }
+    for (a, &x) in best.iter().enumerate() {
+        s.set_active(a, &per_op[a][x])?;
+    }
+    Ok(LearnStats { combinations: total, subset_loss: best_loss, ..LearnStats::default() })
+}
+
+/// The SS learner: stateless, each call is one subset selection.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct SubsetLearn;
+
+impl LearnRule for SubsetLearn {
+    fn name(&self) -> &str {
+        PLUGIN_NAME
+    }
+    fn learn(&mut self, services: &mut dyn LearnerServices, request: &LearnRequest) -> Result<LearnStats, LearnerError> {
+        subset_select(services, request.problems, request.subset_size)
+    }
+}
+
+export_learner!(SubsetLearn, name = "ss", description = "Subset selection: per operator, the size-k subset of specializers least in single-task loss L_S, exhaustive (Chitnis et al. 2019)");
+
+#[cfg(test)]
+mod tests {
+    use super::subsets;
+
+    #[test]
+    fn subsets_enumerates_combinations() {
+        assert_eq!(subsets(3, 1), vec![vec![true, false, false], vec![false, true, false], vec![false, false, true]]);
+        assert_eq!(subsets(4, 2).len(), 6);
+        assert_eq!(subsets(2, 5), vec![vec![true, true]]);
+    }
+}
