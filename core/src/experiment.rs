@@ -38,9 +38,14 @@ use rhai::{Array, Dynamic, Engine, EvalAltResult, FLOAT, INT, Map, NativeCallCon
 
 use metatamp_plugin_api::PlannerParams;
 use metatamp_script::{Limits, ScriptError, host_error, sandboxed_engine};
-use metatamp_tamp::eval::{EvalConfig, StrategySpec, evaluate};
+use metatamp_tamp::eval::{EvalConfig, EvalReport, StrategySpec, evaluate};
+use metatamp_tamp::learn::checkpoint::Checkpoint;
+use metatamp_tamp::learn::meta::{Learner, MetaState};
+use metatamp_tamp::learn::specializers::{SharedSpecializers, SpecializerSet};
 use metatamp_tamp::search::SearchConfig;
 use metatamp_tamp::{Domain, Split};
+
+use crate::training::{CurvePoint, Deployment, LearnSettings, TrainEvent, TrainSettings, adapt_copy, evaluate_adapted, init_specializers, iterations_to, meta_train};
 
 type HostResult<T> = Result<T, Box<EvalAltResult>>;
 
@@ -101,56 +106,33 @@ fn out_path(ctx: &NativeCallContext, exp: &ExperimentContext, name: &str) -> Hos
 }
 
 fn run_evaluate(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, m: &Map) -> HostResult<Map> {
-    let known = ["strategy", "objects", "problems", "timeout", "max_effort", "seed", "planner", "planner_params", "tasks", "samples_per_step", "label"];
-    for k in m.keys() {
-        if !known.contains(&k.as_str()) {
-            return Err(host_error(ctx, format!("evaluate: unknown option `{k}` (options: {})", known.join(", "))));
-        }
-    }
+    check_options(ctx, "evaluate", m, &["strategy", "specializers", "objects", "problems", "timeout", "max_effort", "seed", "planner", "planner_params", "tasks", "samples_per_step", "label"])?;
     let domain = d.0.clone();
+    let mut default_objects = 3;
     let strategy = match opt_s(ctx, m, "strategy", "handcrafted")?.as_str() {
         "random" => StrategySpec::Random { samples_per_step: opt_i(ctx, m, "samples_per_step", 3)?.max(1) as usize },
         "handcrafted" => StrategySpec::Handcrafted,
-        other => return Err(host_error(ctx, format!("evaluate: unknown strategy `{other}` (random, handcrafted)"))),
+        "learned" => {
+            let h = opt_specializers(ctx, m, "evaluate")?
+                .ok_or_else(|| host_error(ctx, "evaluate: strategy \"learned\" needs `specializers` (from meta_train(..).specializers, adapt, init_specializers or load_specializers)"))?;
+            default_objects = h.objects as i64;
+            StrategySpec::Learned { set: h.set.clone() }
+        }
+        other => return Err(host_error(ctx, format!("evaluate: unknown strategy `{other}` (random, handcrafted, learned)"))),
     };
-    let objects = opt_i(ctx, m, "objects", 3)?;
-    let problems = opt_i(ctx, m, "problems", 20)?;
-    if objects < 1 || problems < 1 {
-        return Err(host_error(ctx, "evaluate: `objects` and `problems` must be at least 1"));
+    if m.contains_key("specializers") && !matches!(strategy, StrategySpec::Learned { .. }) {
+        return Err(host_error(ctx, "evaluate: `specializers` is only used with strategy \"learned\""));
     }
-    let timeout = opt_f(ctx, m, "timeout", 30.0)?;
-    if !(timeout > 0.0 && timeout.is_finite()) {
-        return Err(host_error(ctx, "evaluate: `timeout` must be a positive number of seconds"));
+    let spec = eval_spec(ctx, exp, &domain, m, "evaluate", default_objects)?;
+    if let StrategySpec::Learned { .. } = &strategy {
+        if spec.cfg.n_objects as i64 != default_objects {
+            return Err(host_error(ctx, format!("evaluate: the specializers were built for {default_objects} objects, not {} (`objects`)", spec.cfg.n_objects)));
+        }
     }
-    let max_effort = match m.get("max_effort") {
-        None => None,
-        Some(_) => Some(opt_i(ctx, m, "max_effort", 0)?.max(1) as usize),
-    };
-    let tasks: Vec<String> = match m.get("tasks") {
-        None => domain.tasks_of(Split::Eval).map(|t| t.name.clone()).collect(),
-        Some(v) => v
-            .clone()
-            .try_cast::<Array>()
-            .ok_or_else(|| host_error(ctx, "evaluate: `tasks` must be an array of task names"))?
-            .into_iter()
-            .map(|t| t.into_immutable_string().map(|s| s.to_string()).map_err(|_| host_error(ctx, "evaluate: `tasks` must contain strings")))
-            .collect::<HostResult<_>>()?,
-    };
-    for t in &tasks {
-        domain.task(t).map_err(|e| host_error(ctx, e))?;
-    }
-    let seed = opt_i(ctx, m, "seed", exp.seed as i64)? as u64;
-    let planner = opt_s(ctx, m, "planner", "rrt-connect")?;
-    let params = PlannerParams::parse(&opt_s(ctx, m, "planner_params", "")?).map_err(|e| host_error(ctx, e))?;
+    let EvalSpec { cfg, planner, params, timeout, max_effort } = spec;
+    let objects = cfg.n_objects as INT;
+    let seed = cfg.seed;
     let label = opt_s(ctx, m, "label", strategy.label())?;
-    let cfg = EvalConfig {
-        tasks,
-        n_objects: objects as usize,
-        problems: problems as usize,
-        seed,
-        search: SearchConfig { timeout: Duration::from_secs_f64(timeout), max_effort, seed, ..SearchConfig::default() },
-        validation_refinement: 0.125,
-    };
     let dirs = exp.plugin_dirs.clone();
     // Fail fast on a wrong planner before starting the workers.
     crate::plugin::open_planner(&planner, &params, seed, &dirs).map_err(|e| host_error(ctx, e.to_string()))?;
@@ -168,9 +150,14 @@ fn run_evaluate(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHand
     };
     let report = evaluate(&domain, &cfg, &strategy, &planner, &make, &progress, None).map_err(|e| host_error(ctx, e))?;
     bar.finish_and_clear();
+    Ok(report_map(&label, objects, timeout, max_effort, &report))
+}
+
+/// An evaluation report as the script sees it.
+fn report_map(label: &str, objects: INT, timeout: f64, max_effort: Option<usize>, report: &EvalReport) -> Map {
     let mut out = Map::new();
     let f = |v: f64| Dynamic::from_float(v);
-    out.insert("label".into(), Dynamic::from(label));
+    out.insert("label".into(), Dynamic::from(label.to_string()));
     out.insert("strategy".into(), Dynamic::from(report.strategy.clone()));
     out.insert("objects".into(), Dynamic::from_int(objects));
     out.insert("solve_rate".into(), f(report.solve_rate));
@@ -186,7 +173,337 @@ fn run_evaluate(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHand
     out.insert("validator_rejections".into(), Dynamic::from_int(report.validator_rejections as INT));
     let times: Array = report.results.iter().map(|r| f(if r.valid { r.time_s } else { -1.0 })).collect();
     out.insert("times".into(), Dynamic::from_array(times));
+    out
+}
+
+/// Refuses options a function does not know (typos would otherwise be
+/// silently ignored and an experiment would run with defaults).
+fn check_options(ctx: &NativeCallContext, func: &str, m: &Map, known: &[&str]) -> HostResult<()> {
+    for k in m.keys() {
+        if !known.contains(&k.as_str()) {
+            return Err(host_error(ctx, format!("{func}: unknown option `{k}` (options: {})", known.join(", "))));
+        }
+    }
+    Ok(())
+}
+
+fn opt_strings(ctx: &NativeCallContext, m: &Map, k: &str) -> HostResult<Option<Vec<String>>> {
+    let Some(v) = m.get(k) else { return Ok(None) };
+    let a = v.clone().try_cast::<Array>().ok_or_else(|| host_error(ctx, format!("`{k}` must be an array of strings, got {}", v.type_name())))?;
+    a.into_iter()
+        .map(|t| t.into_immutable_string().map(|s| s.to_string()).map_err(|t| host_error(ctx, format!("`{k}` must contain strings, found {t}"))))
+        .collect::<HostResult<Vec<_>>>()
+        .map(Some)
+}
+
+fn opt_usize(ctx: &NativeCallContext, m: &Map, k: &str, default: usize, min: usize) -> HostResult<usize> {
+    let v = opt_i(ctx, m, k, default as i64)?;
+    if v < min as i64 {
+        return Err(host_error(ctx, format!("`{k}` must be at least {min}, got {v}")));
+    }
+    Ok(v as usize)
+}
+
+fn opt_specializers(ctx: &NativeCallContext, m: &Map, func: &str) -> HostResult<Option<SpecializersHandle>> {
+    match m.get("specializers") {
+        None => Ok(None),
+        Some(v) => v
+            .clone()
+            .try_cast::<SpecializersHandle>()
+            .map(Some)
+            .ok_or_else(|| host_error(ctx, format!("{func}: `specializers` must be a Specializers value (e.g. meta_train(..).specializers), got {}", v.type_name()))),
+    }
+}
+
+/// Learned specializers held by a script: `Σ(W)` plus what it was made for.
+#[derive(Clone)]
+pub struct SpecializersHandle {
+    pub set: SharedSpecializers,
+    /// The learner it was (meta-)trained with: the default for `adapt`.
+    pub learner: Learner,
+    pub objects: usize,
+    /// MetaLearn iterations behind it.
+    pub iteration: u64,
+}
+
+impl SpecializersHandle {
+    fn new(set: SpecializerSet, learner: Learner, iteration: u64) -> Self {
+        let objects = set.n_objects;
+        Self { set: SharedSpecializers::new(set), learner, objects, iteration }
+    }
+    /// A copy of the set (the handle's stays untouched).
+    fn copy(&self, ctx: &NativeCallContext) -> HostResult<SpecializerSet> {
+        let g = self.set.0.lock().map_err(|_| host_error(ctx, "the specializer set's lock is poisoned (a thread panicked)"))?;
+        g.try_clone().map_err(|e| host_error(ctx, e.to_string()))
+    }
+}
+
+/// The options of the learners (see [`LearnSettings`]), shared by
+/// `meta_train`, `adapt` and `adapt_and_evaluate`.
+const LEARN_OPTIONS: [&str; 11] = ["planner", "n_plans", "n_skeletons", "t0", "tau", "plan_timeout", "batch", "lr", "ss_batch", "ss_timeout", "ss_effort_per_object"];
+
+fn learn_settings(ctx: &NativeCallContext, m: &Map) -> HostResult<LearnSettings> {
+    let d = LearnSettings::default();
+    Ok(LearnSettings {
+        planner: opt_s(ctx, m, "planner", &d.planner)?,
+        n_plans: opt_usize(ctx, m, "n_plans", d.n_plans, 1)?,
+        n_skeletons: opt_usize(ctx, m, "n_skeletons", d.n_skeletons, 1)?,
+        t0: opt_f(ctx, m, "t0", d.t0)?,
+        tau: opt_f(ctx, m, "tau", d.tau)?,
+        plan_timeout: opt_f(ctx, m, "plan_timeout", d.plan_timeout)?,
+        batch: opt_usize(ctx, m, "batch", d.batch, 1)?,
+        lr: opt_f(ctx, m, "lr", d.lr)?,
+        ss_batch: opt_usize(ctx, m, "ss_batch", d.ss_batch, 1)?,
+        ss_timeout: opt_f(ctx, m, "ss_timeout", d.ss_timeout)?,
+        ss_effort_per_object: opt_usize(ctx, m, "ss_effort_per_object", d.ss_effort_per_object, 1)?,
+    })
+}
+
+fn opt_learner(ctx: &NativeCallContext, m: &Map, default: Learner) -> HostResult<Learner> {
+    match m.get("learner") {
+        None => Ok(default),
+        Some(_) => Learner::parse(&opt_s(ctx, m, "learner", "")?).map_err(|e| host_error(ctx, format!("`learner`: {e}"))),
+    }
+}
+
+/// An evaluation's problems and budget, from the options `evaluate` and
+/// `adapt_and_evaluate` share.
+struct EvalSpec {
+    cfg: EvalConfig,
+    planner: String,
+    params: PlannerParams,
+    timeout: f64,
+    max_effort: Option<usize>,
+}
+
+fn eval_spec(ctx: &NativeCallContext, exp: &ExperimentContext, domain: &Domain, m: &Map, func: &str, default_objects: i64) -> HostResult<EvalSpec> {
+    let objects = opt_i(ctx, m, "objects", default_objects)?;
+    let problems = opt_i(ctx, m, "problems", 20)?;
+    if objects < 1 || problems < 1 {
+        return Err(host_error(ctx, format!("{func}: `objects` and `problems` must be at least 1")));
+    }
+    let timeout = opt_f(ctx, m, "timeout", 30.0)?;
+    if !(timeout > 0.0 && timeout.is_finite()) {
+        return Err(host_error(ctx, format!("{func}: `timeout` must be a positive number of seconds")));
+    }
+    let max_effort = match m.get("max_effort") {
+        None => None,
+        Some(_) => Some(opt_i(ctx, m, "max_effort", 0)?.max(1) as usize),
+    };
+    let tasks = match opt_strings(ctx, m, "tasks")? {
+        None => domain.tasks_of(Split::Eval).map(|t| t.name.clone()).collect(),
+        Some(t) => t,
+    };
+    if tasks.is_empty() {
+        return Err(host_error(ctx, format!("{func}: `tasks` is empty")));
+    }
+    for t in &tasks {
+        domain.task(t).map_err(|e| host_error(ctx, e))?;
+    }
+    let seed = opt_i(ctx, m, "seed", exp.seed as i64)? as u64;
+    let planner = opt_s(ctx, m, "planner", "rrt-connect")?;
+    let params = PlannerParams::parse(&opt_s(ctx, m, "planner_params", "")?).map_err(|e| host_error(ctx, e))?;
+    let cfg = EvalConfig {
+        tasks,
+        n_objects: objects as usize,
+        problems: problems as usize,
+        seed,
+        search: SearchConfig { timeout: Duration::from_secs_f64(timeout), max_effort, seed, ..SearchConfig::default() },
+        validation_refinement: 0.125,
+    };
+    Ok(EvalSpec { cfg, planner, params, timeout, max_effort })
+}
+
+fn bar(exp: &ExperimentContext, len: u64, template: &str, prefix: String) -> ProgressBar {
+    let b = if exp.quiet { ProgressBar::hidden() } else { ProgressBar::new(len) };
+    b.set_style(ProgressStyle::with_template(template).expect("static template").progress_chars("=> "));
+    b.set_prefix(prefix);
+    b
+}
+
+const EVAL_BAR: &str = "{prefix:32} [{bar:30}] {pos}/{len} solved {msg} ({elapsed}, eta {eta})";
+
+fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, m: &Map) -> HostResult<Map> {
+    let mut known = vec![
+        "learner", "objects", "iters", "eval_every", "eval_problems", "eval_timeout", "eval_effort_per_object", "adapt_batches", "seed", "train_tasks", "backend",
+        "hidden", "inner_iters", "n_grad_est", "label", "checkpoint",
+    ];
+    known.extend(LEARN_OPTIONS);
+    check_options(ctx, "meta_train", m, &known)?;
+    let domain = d.0.clone();
+    let learner = opt_learner(ctx, m, Learner::Ad)?;
+    let hidden: Vec<usize> = match m.get("hidden") {
+        None => vec![100, 50, 20],
+        Some(v) => v
+            .clone()
+            .try_cast::<Array>()
+            .ok_or_else(|| host_error(ctx, format!("`hidden` must be an array of layer widths, got {}", v.type_name())))?
+            .into_iter()
+            .map(|w| w.as_int().ok().filter(|w| *w >= 1).map(|w| w as usize).ok_or_else(|| host_error(ctx, "`hidden`: each layer width must be an integer ≥ 1")))
+            .collect::<HostResult<_>>()?,
+    };
+    let settings = TrainSettings {
+        learner,
+        objects: opt_usize(ctx, m, "objects", 3, 1)?,
+        iters: opt_usize(ctx, m, "iters", 100, 0)? as u64,
+        eval_every: opt_usize(ctx, m, "eval_every", 0, 0)? as u64,
+        eval_problems: opt_usize(ctx, m, "eval_problems", 4, 1)?,
+        eval_timeout: opt_f(ctx, m, "eval_timeout", 10.0)?,
+        eval_effort_per_object: opt_usize(ctx, m, "eval_effort_per_object", 15, 0)?,
+        adapt_batches: opt_usize(ctx, m, "adapt_batches", 10, 0)?,
+        seed: opt_i(ctx, m, "seed", exp.seed as i64)? as u64,
+        train_tasks: opt_strings(ctx, m, "train_tasks")?,
+        inner_iters: opt_usize(ctx, m, "inner_iters", 3, 1)?,
+        n_grad_est: opt_usize(ctx, m, "n_grad_est", 2, 1)?,
+        learn: learn_settings(ctx, m)?,
+    };
+    let backend = opt_s(ctx, m, "backend", "native")?;
+    let label = opt_s(ctx, m, "label", &format!("{} {} obj", learner.name(), settings.objects))?;
+    let checkpoint = match m.get("checkpoint") {
+        None => None,
+        Some(_) => Some(out_path(ctx, exp, &opt_s(ctx, m, "checkpoint", "")?)?),
+    };
+    // Settings errors before the (slow) network setup.
+    settings.meta_config(&domain).map_err(|e| host_error(ctx, e.to_string()))?;
+    settings.eval_config(&domain).map_err(|e| host_error(ctx, e.to_string()))?;
+    let started = Instant::now();
+    let set = init_specializers(&domain, &backend, &hidden, settings.objects, settings.seed, &exp.plugin_dirs).map_err(|e| host_error(ctx, e.to_string()))?;
+    let mut state = MetaState { set, iteration: 0 };
+    let mut curve = Vec::new();
+    let b = bar(exp, settings.iters, "{prefix:24} [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})", format!("meta-train {label}"));
+    let mut last: Option<f64> = None;
+    let summary = meta_train(&domain, &settings, &mut state, &mut curve, &exp.plugin_dirs, None, &mut |ev| {
+        match ev {
+            TrainEvent::Iteration { state, stats, loss_ema } => {
+                b.set_position(state.iteration);
+                let solve = last.map_or("-".to_string(), |r| format!("{:.0} %", 100.0 * r));
+                b.set_message(format!("loss {loss_ema:.4} feasible {}/{} solve {solve}", stats.test_feasible, stats.test_plans));
+            }
+            TrainEvent::Evaluating { .. } => b.set_message("evaluating on the final tasks..."),
+            TrainEvent::Evaluated { point, .. } => last = Some(point.solve_rate),
+        }
+        Ok(())
+    })
+    .map_err(|e| host_error(ctx, format!("meta_train {label}: {e}")))?;
+    b.finish_and_clear();
+    let ck_path = match &checkpoint {
+        Some(p) => {
+            let json = serde_json::json!({ "learner": learner.name(), "learn": &settings.learn, "inner_iters": settings.inner_iters, "n_grad_est": settings.n_grad_est, "hidden": &hidden, "train_tasks": &settings.train_tasks });
+            Checkpoint::capture(&domain, &state.set, learner, state.iteration, json)
+                .map_err(|e| host_error(ctx, e.to_string()))?
+                .save(p)
+                .map_err(|e| host_error(ctx, e.to_string()))?;
+            Dynamic::from(p.display().to_string())
+        }
+        None => Dynamic::UNIT,
+    };
+    let f = Dynamic::from_float;
+    let mut out = Map::new();
+    let pts = |g: &dyn Fn(&CurvePoint) -> f64| -> Dynamic { Dynamic::from_array(curve.iter().map(|p| Dynamic::from_array(vec![Dynamic::from_int(p.iteration as INT), f(g(p))])).collect()) };
+    out.insert("label".into(), Dynamic::from(label));
+    out.insert("learner".into(), Dynamic::from(learner.name().to_string()));
+    out.insert("objects".into(), Dynamic::from_int(settings.objects as INT));
+    out.insert("iters".into(), Dynamic::from_int(state.iteration as INT));
+    out.insert("curve".into(), pts(&|p| 100.0 * p.solve_rate));
+    out.insert("loss_curve".into(), pts(&|p| p.train_loss));
+    out.insert("final_solve_rate".into(), f(curve.last().map_or(0.0, |p| p.solve_rate)));
+    out.insert("final_per_task".into(), Dynamic::from_map(curve.last().map_or_else(Map::new, |p| p.per_task.iter().map(|(t, r)| (t.as_str().into(), f(*r))).collect())));
+    out.insert("iters_to_50".into(), Dynamic::from_int(iterations_to(&curve, 0.5).map_or(-1, |i| i as INT)));
+    out.insert("train_time_s".into(), f(summary.train_time_s));
+    out.insert("eval_time_s".into(), f(summary.eval_time_s));
+    out.insert("wall_time_s".into(), f(started.elapsed().as_secs_f64()));
+    out.insert("checkpoint".into(), ck_path);
+    out.insert("specializers".into(), Dynamic::from(SpecializersHandle::new(state.set, learner, state.iteration)));
     Ok(out)
+}
+
+fn run_init_specializers(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, m: &Map) -> HostResult<SpecializersHandle> {
+    check_options(ctx, "init_specializers", m, &["objects", "backend", "hidden", "seed", "learner"])?;
+    let hidden: Vec<usize> = match m.get("hidden") {
+        None => vec![100, 50, 20],
+        Some(v) => v
+            .clone()
+            .try_cast::<Array>()
+            .ok_or_else(|| host_error(ctx, format!("`hidden` must be an array of layer widths, got {}", v.type_name())))?
+            .into_iter()
+            .map(|w| w.as_int().ok().filter(|w| *w >= 1).map(|w| w as usize).ok_or_else(|| host_error(ctx, "`hidden`: each layer width must be an integer ≥ 1")))
+            .collect::<HostResult<_>>()?,
+    };
+    let objects = opt_usize(ctx, m, "objects", 3, 1)?;
+    let seed = opt_i(ctx, m, "seed", exp.seed as i64)? as u64;
+    let backend = opt_s(ctx, m, "backend", "native")?;
+    let learner = opt_learner(ctx, m, Learner::Ad)?;
+    let set = init_specializers(&d.0, &backend, &hidden, objects, seed, &exp.plugin_dirs).map_err(|e| host_error(ctx, e.to_string()))?;
+    Ok(SpecializersHandle::new(set, learner, 0))
+}
+
+fn deployment(ctx: &NativeCallContext, exp: &ExperimentContext, h: &SpecializersHandle, m: &Map) -> HostResult<Deployment> {
+    Ok(Deployment {
+        learner: opt_learner(ctx, m, h.learner)?,
+        batches: opt_usize(ctx, m, "batches", 10, 0)?,
+        learn: learn_settings(ctx, m)?,
+        seed: opt_i(ctx, m, "seed", exp.seed as i64)? as u64,
+    })
+}
+
+fn run_adapt(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, h: &SpecializersHandle, m: &Map) -> HostResult<SpecializersHandle> {
+    let mut known = vec!["task", "learner", "batches", "seed"];
+    known.extend(LEARN_OPTIONS);
+    check_options(ctx, "adapt", m, &known)?;
+    let task = match m.get("task") {
+        Some(_) => opt_s(ctx, m, "task", "")?,
+        None => return Err(host_error(ctx, "adapt: `task` is required (a final task, e.g. tasks(domain, \"eval\")[0])")),
+    };
+    let deploy = deployment(ctx, exp, h, m)?;
+    let set = h.copy(ctx)?;
+    let (adapted, _) = adapt_copy(&d.0, &task, &set, &deploy, &exp.plugin_dirs).map_err(|e| host_error(ctx, format!("adapt to `{task}`: {e}")))?;
+    Ok(SpecializersHandle::new(adapted, deploy.learner, h.iteration))
+}
+
+fn run_adapt_and_evaluate(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, h: &SpecializersHandle, m: &Map) -> HostResult<Map> {
+    let mut known = vec!["learner", "batches", "objects", "problems", "timeout", "max_effort", "seed", "planner_params", "tasks", "label"];
+    known.extend(LEARN_OPTIONS);
+    check_options(ctx, "adapt_and_evaluate", m, &known)?;
+    let domain = d.0.clone();
+    let spec = eval_spec(ctx, exp, &domain, m, "adapt_and_evaluate", h.objects as i64)?;
+    if spec.cfg.n_objects != h.objects {
+        return Err(host_error(ctx, format!("adapt_and_evaluate: the specializers were built for {} objects, not {} (`objects`)", h.objects, spec.cfg.n_objects)));
+    }
+    let deploy = deployment(ctx, exp, h, m)?;
+    let label = opt_s(ctx, m, "label", &format!("learned {}", deploy.learner.name()))?;
+    let set = h.copy(ctx)?;
+    let b = bar(exp, spec.cfg.problems as u64, EVAL_BAR, format!("{label} {} obj", h.objects));
+    b.set_message("(adapting)");
+    let progress = |done: usize, solved: usize| {
+        b.set_position(done as u64);
+        b.set_message(solved.to_string());
+    };
+    let r = evaluate_adapted(&domain, &set, Some(&deploy), &spec.cfg, &spec.planner, &spec.params, &exp.plugin_dirs, &progress).map_err(|e| host_error(ctx, format!("adapt_and_evaluate {label}: {e}")))?;
+    b.finish_and_clear();
+    let mut out = report_map(&label, h.objects as INT, spec.timeout, spec.max_effort, &r.report);
+    out.insert("strategy".into(), Dynamic::from(format!("learned {}", deploy.learner.name())));
+    out.insert("per_task".into(), Dynamic::from_map(r.per_task.iter().map(|(t, v)| (t.as_str().into(), Dynamic::from_float(*v))).collect()));
+    out.insert("adapt_time_s".into(), Dynamic::from_float(r.adapt_time_s));
+    out.insert("batches".into(), Dynamic::from_int(deploy.batches as INT));
+    Ok(out)
+}
+
+fn run_load_specializers(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, path: &str) -> HostResult<SpecializersHandle> {
+    let p = Path::new(path);
+    let ck = Checkpoint::load(p).map_err(|e| host_error(ctx, e.to_string()))?;
+    let backend = crate::specializer::open_backend(&ck.backend, &exp.plugin_dirs).map_err(|e| host_error(ctx, format!("{path}: cannot open specializer backend `{}`: {e}", ck.backend)))?;
+    let set = ck.restore(p, &d.0, backend).map_err(|e| host_error(ctx, e.to_string()))?;
+    Ok(SpecializersHandle::new(set, ck.learner, ck.iteration))
+}
+
+fn run_save_specializers(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, h: &SpecializersHandle, name: &str) -> HostResult<String> {
+    let p = out_path(ctx, exp, name)?;
+    let set = h.copy(ctx)?;
+    Checkpoint::capture(&d.0, &set, h.learner, h.iteration, serde_json::json!({ "written_by": "experiment script" }))
+        .map_err(|e| host_error(ctx, e.to_string()))?
+        .save(&p)
+        .map_err(|e| host_error(ctx, e.to_string()))?;
+    Ok(p.display().to_string())
 }
 
 fn to_json(v: &Dynamic) -> serde_json::Value {
@@ -265,6 +582,27 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
     let e = exp.clone();
     engine.register_fn("evaluate", move |ctx: NativeCallContext, d: &mut DomainHandle, m: Map| -> HostResult<Map> {
         run_evaluate(&ctx, &e, d, &m)
+    });
+    engine.register_type_with_name::<SpecializersHandle>("Specializers");
+    engine.register_get("objects", |h: &mut SpecializersHandle| h.objects as INT);
+    engine.register_get("learner", |h: &mut SpecializersHandle| h.learner.name().to_string());
+    engine.register_get("iteration", |h: &mut SpecializersHandle| h.iteration as INT);
+    engine.register_fn("to_string", |h: &mut SpecializersHandle| format!("Specializers({}, {} objects, {} iterations)", h.learner.name(), h.objects, h.iteration));
+    let e = exp.clone();
+    engine.register_fn("meta_train", move |ctx: NativeCallContext, d: &mut DomainHandle, m: Map| -> HostResult<Map> { run_meta_train(&ctx, &e, d, &m) });
+    let e = exp.clone();
+    engine.register_fn("init_specializers", move |ctx: NativeCallContext, d: &mut DomainHandle, m: Map| -> HostResult<SpecializersHandle> { run_init_specializers(&ctx, &e, d, &m) });
+    let e = exp.clone();
+    engine.register_fn("adapt", move |ctx: NativeCallContext, d: &mut DomainHandle, h: SpecializersHandle, m: Map| -> HostResult<SpecializersHandle> { run_adapt(&ctx, &e, d, &h, &m) });
+    let e = exp.clone();
+    engine.register_fn("adapt_and_evaluate", move |ctx: NativeCallContext, d: &mut DomainHandle, h: SpecializersHandle, m: Map| -> HostResult<Map> {
+        run_adapt_and_evaluate(&ctx, &e, d, &h, &m)
+    });
+    let e = exp.clone();
+    engine.register_fn("load_specializers", move |ctx: NativeCallContext, d: &mut DomainHandle, path: &str| -> HostResult<SpecializersHandle> { run_load_specializers(&ctx, &e, d, path) });
+    let e = exp.clone();
+    engine.register_fn("save_specializers", move |ctx: NativeCallContext, d: &mut DomainHandle, h: SpecializersHandle, name: &str| -> HostResult<String> {
+        run_save_specializers(&ctx, &e, d, &h, name)
     });
     let e = exp.clone();
     engine.register_fn("write_text", move |ctx: NativeCallContext, name: &str, text: &str| -> HostResult<()> {

@@ -12,6 +12,7 @@ pub mod conformance;
 pub mod plot;
 pub mod plugin;
 pub mod specializer;
+pub mod training;
 
 pub use metatamp_plugin_api as plugin_api;
 pub use metatamp_symbolic as symbolic;

@@ -1,0 +1,463 @@
+//! Meta-training and deployment as a library: the driver behind
+//! `metatamp run` experiment scripts (and, later, `metatamp meta-train`).
+//!
+//! The learning rules live in `metatamp_tamp::learn`; this module strings
+//! them together the way an experiment needs them: build `Σ(W)`, run
+//! MetaLearn for a number of iterations with a periodic final-task
+//! evaluation (the learning curve), and *deploy*: for each final task adapt a
+//! copy of the specializers (AD: batches of the task's training data; SS: the
+//! subset on one batch), then plan with it on that task's test problems.
+//!
+//! Evaluations here use exactly the problems `metatamp_tamp::eval::evaluate`
+//! draws for the same tasks, count and seed (problem `i` is task
+//! `tasks[i % len]`, seed `seed * 1_000_003 + i`), so learned rows and
+//! baseline rows of a table are measured on the same instances.
+//!
+//! Nothing here prints: progress goes to callbacks, so a CLI or a script
+//! decides how to show it.
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use metatamp_plugin_api::specializer::AdamConfig;
+use metatamp_plugin_api::{MotionPlanner, PlannerParams};
+use metatamp_tamp::eval::{EvalConfig, EvalReport, ProblemResult, StrategySpec, run_one};
+use metatamp_tamp::learn::ad::AdConfig;
+use metatamp_tamp::learn::meta::{AdaptConfig, AdaptReport, Learner, MetaConfig, MetaIterStats, MetaState, adapt, meta_learn_iteration};
+use metatamp_tamp::learn::plan_t::PlanTConfig;
+use metatamp_tamp::learn::specializers::{SharedSpecializers, SpecializerSet};
+use metatamp_tamp::learn::subset::SubsetConfig;
+use metatamp_tamp::learn::LearnError;
+use metatamp_tamp::search::SearchConfig;
+use metatamp_tamp::{Domain, Split};
+
+/// Why training or a deployment evaluation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainingError {
+    #[error(transparent)]
+    Learn(#[from] LearnError),
+    #[error("cannot open {what}: {message}")]
+    Plugin { what: String, message: String },
+    #[error("{0}")]
+    Setup(String),
+    #[error("evaluation failed: {0}")]
+    Eval(String),
+}
+
+/// The learners' settings shared by meta-training and deployment (the CLI's
+/// `LearnArgs` without clap; same defaults).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct LearnSettings {
+    /// Motion planner plugin.
+    pub planner: String,
+    /// Plans PlanT draws per call (`n_plans`).
+    pub n_plans: usize,
+    /// Skeletons PlanT takes from the FF generator.
+    pub n_skeletons: usize,
+    /// PlanT's temperature `T(t) = T0 / (1 + t/τ)`.
+    pub t0: f64,
+    pub tau: f64,
+    /// PlanT's per-plan time limit, seconds.
+    pub plan_timeout: f64,
+    /// Samples per network per Adam step (the paper: 32).
+    pub batch: usize,
+    /// Adam learning rate (the paper: 1e-2, decaying 10% every 1000 steps).
+    pub lr: f64,
+    /// SS: problems per subset-selection batch.
+    pub ss_batch: usize,
+    /// SS: search time limit per problem and combination, seconds.
+    pub ss_timeout: f64,
+    /// SS: search-effort cap per problem and combination, × objects.
+    pub ss_effort_per_object: usize,
+}
+
+impl Default for LearnSettings {
+    fn default() -> Self {
+        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: 32, lr: 1e-2, ss_batch: 2, ss_timeout: 3.0, ss_effort_per_object: 5 }
+    }
+}
+
+impl LearnSettings {
+    pub fn ad(&self) -> Result<AdConfig, TrainingError> {
+        if !(self.plan_timeout > 0.0 && self.plan_timeout.is_finite()) {
+            return Err(TrainingError::Setup(format!("plan_timeout must be a positive number of seconds, got {}", self.plan_timeout)));
+        }
+        if self.n_plans == 0 || self.batch == 0 {
+            return Err(TrainingError::Setup("n_plans and batch must be at least 1".into()));
+        }
+        let d = PlanTConfig::default();
+        Ok(AdConfig {
+            plan_t: PlanTConfig {
+                n_plans: self.n_plans,
+                n_skeletons: self.n_skeletons.max(1),
+                t0: self.t0,
+                tau: self.tau,
+                exec: SearchConfig { timeout: Duration::from_secs_f64(self.plan_timeout), ..d.exec.clone() },
+                ..d
+            },
+            adam: AdamConfig { lr: self.lr, ..AdamConfig::default() },
+            batch: self.batch,
+        })
+    }
+
+    pub fn subset(&self, objects: usize) -> Result<SubsetConfig, TrainingError> {
+        if !(self.ss_timeout > 0.0 && self.ss_timeout.is_finite()) {
+            return Err(TrainingError::Setup(format!("ss_timeout must be a positive number of seconds, got {}", self.ss_timeout)));
+        }
+        Ok(SubsetConfig {
+            k: 1,
+            search: SearchConfig { timeout: Duration::from_secs_f64(self.ss_timeout), max_effort: Some(self.ss_effort_per_object.max(1) * objects), record_attempts: false, ..SearchConfig::default() },
+        })
+    }
+
+    fn open_planner(&self, seed: u64, plugin_dirs: &[PathBuf]) -> Result<Box<dyn MotionPlanner>, TrainingError> {
+        open_planner(&self.planner, &PlannerParams::default(), seed, plugin_dirs)
+    }
+}
+
+fn open_planner(name: &str, params: &PlannerParams, seed: u64, plugin_dirs: &[PathBuf]) -> Result<Box<dyn MotionPlanner>, TrainingError> {
+    crate::plugin::open_planner(name, params, seed, plugin_dirs).map_err(|e| TrainingError::Plugin { what: format!("motion planner `{name}`"), message: e.to_string() })
+}
+
+/// A freshly (randomly) initialised `Σ(W)` for `objects` objects: the
+/// networks' input width comes from the domain's features on a probe problem
+/// of the first training task.
+pub fn init_specializers(domain: &Domain, backend: &str, hidden: &[usize], objects: usize, seed: u64, plugin_dirs: &[PathBuf]) -> Result<SpecializerSet, TrainingError> {
+    let task = domain.tasks_of(Split::Train).next().ok_or_else(|| TrainingError::Setup(format!("{}: the domain declares no training tasks", domain.file)))?;
+    let probe = metatamp_tamp::generate(domain, &task.name, objects, 0).map_err(|e| TrainingError::Setup(e.to_string()))?;
+    let b = crate::specializer::open_backend(backend, plugin_dirs).map_err(|e| TrainingError::Plugin { what: format!("specializer backend `{backend}`"), message: e.to_string() })?;
+    Ok(SpecializerSet::new(domain, &probe, b, backend, hidden, seed)?)
+}
+
+/// How specializers are deployed on a final task.
+#[derive(Debug, Clone)]
+pub struct Deployment {
+    pub learner: Learner,
+    /// AD: batches of the final task's training data (the paper: 10). For
+    /// both learners 0 means no deployment learning at all (plan with `W`
+    /// as it is, every specializer active): the start of a final-task curve.
+    pub batches: usize,
+    pub learn: LearnSettings,
+    pub seed: u64,
+}
+
+impl Deployment {
+    fn config(&self, objects: usize) -> Result<AdaptConfig, TrainingError> {
+        Ok(AdaptConfig { learner: self.learner, batches: self.batches, ss_batch: self.learn.ss_batch.max(1), ad: self.learn.ad()?, subset: self.learn.subset(objects)?, seed: self.seed })
+    }
+}
+
+/// `set` adapted to `task` (a copy; `set` is unchanged).
+pub fn adapt_copy(domain: &Domain, task: &str, set: &SpecializerSet, deploy: &Deployment, plugin_dirs: &[PathBuf]) -> Result<(SpecializerSet, Option<AdaptReport>), TrainingError> {
+    domain.task(task).map_err(TrainingError::Setup)?;
+    let mut copy = set.try_clone()?;
+    if deploy.batches == 0 {
+        copy.activate_all();
+        return Ok((copy, None));
+    }
+    let cfg = deploy.config(copy.n_objects)?;
+    let mut planner = deploy.learn.open_planner(deploy.seed, plugin_dirs)?;
+    let r = adapt(domain, task, &mut copy, &cfg, planner.as_mut())?;
+    Ok((copy, Some(r)))
+}
+
+/// A deployment evaluation: the merged report over all final tasks and the
+/// solve rate of each.
+#[derive(Debug, Clone)]
+pub struct AdaptedEval {
+    pub report: EvalReport,
+    pub per_task: Vec<(String, f64)>,
+    /// Wall time of the adaptations (run in parallel over the tasks).
+    pub adapt_time_s: f64,
+}
+
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Solves problems `0..cfg.problems` of `cfg` in parallel, problem `i` with
+/// `strategies[i % strategies.len()]` (one strategy per task of `cfg.tasks`,
+/// in order): the same problems `evaluate` would draw.
+pub fn evaluate_per_task(
+    domain: &Domain,
+    cfg: &EvalConfig,
+    strategies: &[StrategySpec],
+    planner: &str,
+    params: &PlannerParams,
+    plugin_dirs: &[PathBuf],
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<EvalReport, TrainingError> {
+    if strategies.len() != cfg.tasks.len() || cfg.tasks.is_empty() {
+        return Err(TrainingError::Setup(format!("{} strategies for {} tasks (need one per task, at least one task)", strategies.len(), cfg.tasks.len())));
+    }
+    // Fail fast on a wrong planner before starting the workers.
+    open_planner(planner, params, cfg.seed, plugin_dirs)?;
+    let started = Instant::now();
+    let done = AtomicUsize::new(0);
+    let solved = AtomicUsize::new(0);
+    let pool: Mutex<Vec<Box<dyn MotionPlanner>>> = Mutex::new(Vec::new());
+    let results: Vec<Result<ProblemResult, TrainingError>> = (0..cfg.problems)
+        .into_par_iter()
+        .map(|i| {
+            // A poisoned pool only means another worker panicked; its planners are still whole.
+            let reused = pool.lock().unwrap_or_else(|p| p.into_inner()).pop();
+            let mut p = match reused {
+                Some(p) => p,
+                None => open_planner(planner, params, cfg.seed, plugin_dirs)?,
+            };
+            let (r, _) = run_one(domain, cfg, &strategies[i % strategies.len()], p.as_mut(), i, None);
+            pool.lock().unwrap_or_else(|p| p.into_inner()).push(p);
+            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+            let s = solved.fetch_add(usize::from(r.valid), Ordering::Relaxed) + usize::from(r.valid);
+            progress(d, s);
+            Ok(r)
+        })
+        .collect();
+    let results = results.into_iter().collect::<Result<Vec<_>, _>>()?;
+    let n = results.len().max(1) as f64;
+    let solved = results.iter().filter(|r| r.valid).count();
+    let mut times: Vec<f64> = results.iter().map(|r| r.time_s).collect();
+    Ok(EvalReport {
+        strategy: strategies[0].label().to_string(),
+        planner: planner.to_string(),
+        n_objects: cfg.n_objects,
+        tasks: cfg.tasks.clone(),
+        problems: results.len(),
+        solved,
+        solve_rate: solved as f64 / n,
+        search_effort: results.iter().map(|r| r.search_effort as f64).sum::<f64>() / n,
+        median_time_s: quantile(&mut times, 0.5),
+        p90_time_s: quantile(&mut times, 0.9),
+        mean_motion_calls: results.iter().map(|r| r.motion_calls as f64).sum::<f64>() / n,
+        validator_rejections: results.iter().filter(|r| r.solved && !r.valid).count(),
+        wall_time_s: started.elapsed().as_secs_f64(),
+        timeout_s: cfg.search.timeout.as_secs_f64(),
+        max_motion_calls: cfg.search.max_motion_calls,
+        results,
+    })
+}
+
+/// The paper's deployment protocol: for each task of `cfg.tasks` adapt a
+/// copy of `set` (in parallel over the tasks), then plan with each task's
+/// copy on that task's problems of `cfg`. `deploy = None` plans with `set`
+/// unchanged.
+pub fn evaluate_adapted(
+    domain: &Domain,
+    set: &SpecializerSet,
+    deploy: Option<&Deployment>,
+    cfg: &EvalConfig,
+    planner: &str,
+    params: &PlannerParams,
+    plugin_dirs: &[PathBuf],
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<AdaptedEval, TrainingError> {
+    let t0 = Instant::now();
+    let mut copies = Vec::with_capacity(cfg.tasks.len());
+    for task in &cfg.tasks {
+        domain.task(task).map_err(TrainingError::Setup)?;
+        copies.push(set.try_clone()?);
+    }
+    if let Some(d) = deploy.filter(|d| d.batches > 0) {
+        let acfg = d.config(set.n_objects)?;
+        copies.par_iter_mut().zip(cfg.tasks.par_iter()).try_for_each(|(copy, task)| -> Result<(), TrainingError> {
+            let mut p = d.learn.open_planner(d.seed, plugin_dirs)?;
+            adapt(domain, task, copy, &acfg, p.as_mut())?;
+            Ok(())
+        })?;
+    } else {
+        copies.iter_mut().for_each(SpecializerSet::activate_all);
+    }
+    let adapt_time_s = t0.elapsed().as_secs_f64();
+    let strategies: Vec<StrategySpec> = copies.into_iter().map(|c| StrategySpec::Learned { set: SharedSpecializers::new(c) }).collect();
+    let report = evaluate_per_task(domain, cfg, &strategies, planner, params, plugin_dirs, progress)?;
+    let per_task = cfg
+        .tasks
+        .iter()
+        .map(|t| {
+            let mine: Vec<&ProblemResult> = report.results.iter().filter(|r| &r.problem.task == t).collect();
+            (t.clone(), mine.iter().filter(|r| r.valid).count() as f64 / mine.len().max(1) as f64)
+        })
+        .collect();
+    Ok(AdaptedEval { report, per_task, adapt_time_s })
+}
+
+/// Meta-training settings (the CLI's `meta-train` options).
+#[derive(Debug, Clone)]
+pub struct TrainSettings {
+    pub learner: Learner,
+    pub objects: usize,
+    /// MetaLearn iterations in total (counting those of a resumed state).
+    pub iters: u64,
+    /// Evaluate on the final tasks every this many iterations (0: only at the end).
+    pub eval_every: u64,
+    /// Problems per final task in each evaluation.
+    pub eval_problems: usize,
+    /// Evaluation search time limit per problem, seconds.
+    pub eval_timeout: f64,
+    /// Evaluation search-effort cap, × objects (0: none).
+    pub eval_effort_per_object: usize,
+    /// Deployment batches in the curve's evaluations (see [`Deployment`]).
+    pub adapt_batches: usize,
+    pub seed: u64,
+    /// The training tasks MetaLearn samples from (`None`: all the domain's).
+    pub train_tasks: Option<Vec<String>>,
+    pub inner_iters: usize,
+    pub n_grad_est: usize,
+    pub learn: LearnSettings,
+}
+
+/// One point of the learning curve.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CurvePoint {
+    pub iteration: u64,
+    pub wall_s: f64,
+    /// Running mean (EMA 0.9) of L_τ of the test plans.
+    pub train_loss: f64,
+    /// Solve rate over the final tasks after deployment.
+    pub solve_rate: f64,
+    pub per_task: Vec<(String, f64)>,
+}
+
+/// What the observer of [`meta_train`] is told.
+pub enum TrainEvent<'a> {
+    /// After each MetaLearn iteration.
+    Iteration { state: &'a MetaState, stats: &'a MetaIterStats, loss_ema: f64 },
+    /// A curve evaluation starts.
+    Evaluating { iteration: u64 },
+    /// A curve evaluation ended.
+    Evaluated { state: &'a MetaState, point: &'a CurvePoint },
+}
+
+/// How a [`meta_train`] run went.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainSummary {
+    pub iterations: u64,
+    /// Wall time of MetaLearn alone (curve evaluations excluded).
+    pub train_time_s: f64,
+    pub eval_time_s: f64,
+    pub wall_time_s: f64,
+    /// Stopped by `stop` before `iters`.
+    pub interrupted: bool,
+}
+
+impl TrainSettings {
+    pub fn meta_config(&self, domain: &Domain) -> Result<MetaConfig, TrainingError> {
+        if self.objects == 0 {
+            return Err(TrainingError::Setup("objects must be at least 1".into()));
+        }
+        let mut cfg = MetaConfig::new(domain, self.learner, self.objects, self.seed);
+        if let Some(tasks) = &self.train_tasks {
+            if tasks.is_empty() {
+                return Err(TrainingError::Setup("train_tasks is empty: name at least one training task".into()));
+            }
+            for t in tasks {
+                domain.task(t).map_err(TrainingError::Setup)?;
+            }
+            cfg.train_tasks = tasks.clone();
+        }
+        cfg.inner_iters = self.inner_iters.max(1);
+        cfg.n_grad_est = self.n_grad_est.max(1);
+        cfg.ss_batch = self.learn.ss_batch.max(1);
+        cfg.ad = self.learn.ad()?;
+        cfg.subset = self.learn.subset(self.objects)?;
+        cfg.outer_adam = cfg.ad.adam;
+        Ok(cfg)
+    }
+
+    /// The curve evaluations' configuration: `eval_problems` per final task.
+    pub fn eval_config(&self, domain: &Domain) -> Result<EvalConfig, TrainingError> {
+        if !(self.eval_timeout > 0.0 && self.eval_timeout.is_finite()) {
+            return Err(TrainingError::Setup(format!("eval_timeout must be a positive number of seconds, got {}", self.eval_timeout)));
+        }
+        let tasks: Vec<String> = domain.tasks_of(Split::Eval).map(|t| t.name.clone()).collect();
+        Ok(EvalConfig {
+            problems: self.eval_problems.max(1) * tasks.len(),
+            tasks,
+            n_objects: self.objects,
+            seed: self.seed,
+            search: SearchConfig {
+                timeout: Duration::from_secs_f64(self.eval_timeout),
+                max_effort: (self.eval_effort_per_object > 0).then(|| self.eval_effort_per_object * self.objects),
+                record_attempts: false,
+                seed: self.seed,
+                ..SearchConfig::default()
+            },
+            validation_refinement: 0.125,
+        })
+    }
+
+    pub fn deployment(&self) -> Deployment {
+        Deployment { learner: self.learner, batches: self.adapt_batches, learn: self.learn.clone(), seed: self.seed }
+    }
+}
+
+/// MetaLearn from `state` up to `s.iters` iterations, evaluating on the
+/// final tasks every `s.eval_every` iterations and at the end (points are
+/// appended to `curve`). `observe` sees every iteration (to show progress or
+/// write checkpoints); an error from it ends the run. `stop` ends the run
+/// after the current iteration.
+pub fn meta_train(
+    domain: &Domain,
+    s: &TrainSettings,
+    state: &mut MetaState,
+    curve: &mut Vec<CurvePoint>,
+    plugin_dirs: &[PathBuf],
+    stop: Option<&AtomicBool>,
+    observe: &mut dyn FnMut(TrainEvent<'_>) -> Result<(), TrainingError>,
+) -> Result<TrainSummary, TrainingError> {
+    let cfg = s.meta_config(domain)?;
+    let eval_cfg = s.eval_config(domain)?;
+    let deploy = s.deployment();
+    let mut planner = s.learn.open_planner(s.seed, plugin_dirs)?;
+    let start = state.iteration;
+    let started = Instant::now();
+    let mut eval_s = 0.0;
+    let mut loss_ema = curve.last().map_or(f64::NAN, |p| p.train_loss);
+    let mut interrupted = false;
+    while state.iteration < s.iters {
+        if stop.is_some_and(|f| f.load(Ordering::SeqCst)) {
+            interrupted = true;
+            break;
+        }
+        let st = meta_learn_iteration(domain, &cfg, state, planner.as_mut())?;
+        if st.test_loss.is_finite() {
+            loss_ema = if loss_ema.is_finite() { 0.9 * loss_ema + 0.1 * st.test_loss } else { st.test_loss };
+        }
+        observe(TrainEvent::Iteration { state, stats: &st, loss_ema })?;
+        if (s.eval_every > 0 && state.iteration.is_multiple_of(s.eval_every)) || state.iteration == s.iters {
+            observe(TrainEvent::Evaluating { iteration: state.iteration })?;
+            let t = Instant::now();
+            let r = evaluate_adapted(domain, &state.set, Some(&deploy), &eval_cfg, &s.learn.planner, &PlannerParams::default(), plugin_dirs, &|_, _| {})?;
+            eval_s += t.elapsed().as_secs_f64();
+            let point = CurvePoint { iteration: state.iteration, wall_s: started.elapsed().as_secs_f64(), train_loss: loss_ema, solve_rate: r.report.solve_rate, per_task: r.per_task };
+            observe(TrainEvent::Evaluated { state, point: &point })?;
+            curve.push(point);
+        }
+    }
+    let wall = started.elapsed().as_secs_f64();
+    Ok(TrainSummary { iterations: state.iteration - start, train_time_s: wall - eval_s, eval_time_s: eval_s, wall_time_s: wall, interrupted })
+}
+
+/// The first evaluated iteration whose solve rate reached `threshold`
+/// (e.g. 0.5 for the paper's "iterations to 50 %").
+pub fn iterations_to(curve: &[CurvePoint], threshold: f64) -> Option<u64> {
+    curve.iter().find(|p| p.solve_rate >= threshold).map(|p| p.iteration)
+}
+
+/// The curve as CSV (`iteration,wall_s,train_loss,solve_rate`).
+pub fn curve_csv(curve: &[CurvePoint]) -> String {
+    let mut csv = String::from("iteration,wall_s,train_loss,solve_rate\n");
+    for p in curve {
+        csv.push_str(&format!("{},{:.1},{:.6},{:.4}\n", p.iteration, p.wall_s, p.train_loss, p.solve_rate));
+    }
+    csv
+}
