@@ -1,8 +1,9 @@
-// Test binaries link two plugin crates as rlibs (metatamp-rrt-connect and
+// Test and example binaries link two plugin crates as rlibs (metatamp-rrt-connect and
 // metatamp-specializer-native), and each exports the C symbol
 // `metatamp_plugin_declaration` for the plugin loader. Tests never call it,
 // so letting the linker keep one copy is harmless; the plugins themselves are
 // built and loaded as separate libraries, where the symbol is unique.
 fn main() {
     println!("cargo:rustc-link-arg-tests=-Wl,--allow-multiple-definition");
+    println!("cargo:rustc-link-arg-examples=-Wl,--allow-multiple-definition");
 }

@@ -86,6 +86,12 @@ pub struct OperatorDecl {
     pub learned_base: Option<String>,
     /// See `learned_base`; defaults to half the width of the bounds.
     pub learned_scale: Vec<f64>,
+    /// Initial spread of the networks' proposals: each fresh network's output
+    /// bias is drawn uniformly from `[-spread_k, spread_k]` per component
+    /// (seeded), so an operator's networks start at different θ and the
+    /// search has real alternatives to choose from. Defaults to 0 (every
+    /// network starts near `base`).
+    pub learned_spread: Vec<f64>,
     #[serde(skip)]
     pub pos: Position,
 }
@@ -369,14 +375,14 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
                     .to_string(),
             ),
         };
-        // learned: #{ count: 3, base: "fn", scale: [..] }
+        // learned: #{ count: 3, base: "fn", scale: [..], spread: [..] }
         let learned = match spec.get("learned") {
             None => Map::new(),
-            Some(m) => m.clone().try_cast::<Map>().ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned` must be a map #{{ count, base, scale }}")))?,
+            Some(m) => m.clone().try_cast::<Map>().ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned` must be a map #{{ count, base, scale, spread }}")))?,
         };
         for k in learned.keys() {
-            if !["count", "base", "scale"].contains(&k.as_str()) {
-                return Err(err_at(&ctx, format!("operator `{name}`: unknown field `learned.{k}` (fields: count, base, scale)")));
+            if !["count", "base", "scale", "spread"].contains(&k.as_str()) {
+                return Err(err_at(&ctx, format!("operator `{name}`: unknown field `learned.{k}` (fields: count, base, scale, spread)")));
             }
         }
         let learned_specializers = match learned.get("count") {
@@ -407,6 +413,19 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
                 sc
             }
         };
+        let learned_spread = match learned.get("spread") {
+            None => vec![0.0; pnames.len()],
+            Some(v) => {
+                let sp = floats(&ctx, "learned.spread", v)?;
+                if sp.len() != pnames.len() {
+                    return Err(err_at(&ctx, format!("operator `{name}`: `learned.spread` has {} values; the operator has {} parameters", sp.len(), pnames.len())));
+                }
+                if let Some(x) = sp.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+                    return Err(err_at(&ctx, format!("operator `{name}`: `learned.spread` values must be finite and >= 0, found {x}")));
+                }
+                sp
+            }
+        };
         b.operators.push(OperatorDecl {
             name: name.to_string(),
             args,
@@ -423,6 +442,7 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
             learned_specializers,
             learned_base,
             learned_scale,
+            learned_spread,
             pos: ctx.call_position(),
         });
         Ok(())

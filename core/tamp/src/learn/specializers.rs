@@ -36,13 +36,23 @@ pub const PAPER_HIDDEN: [usize; 3] = [100, 50, 20];
 /// plan executes, and `L_τ` has nothing to differentiate.
 pub const OUTPUT_INIT_SCALE: f64 = 0.1;
 
-/// Scales the output layer (the last `outputs · (h + 1)` values of the flat layout).
-fn shrink_output_layer(spec: &NetSpec, p: &mut [f64]) {
+/// Scales the output layer (the last `outputs · (h + 1)` values of the flat
+/// layout) and draws its bias from `±spread` (the operator's
+/// `learned.spread`, seeded by `seed`), so that sibling networks start at
+/// different proposals.
+fn init_output_layer(spec: &NetSpec, p: &mut [f64], spread: &[f64], seed: u64) {
     let w = spec.widths();
     let last = w[w.len() - 2] * w[w.len() - 1] + w[w.len() - 1];
     let n = p.len();
     for v in &mut p[n - last..] {
         *v *= OUTPUT_INIT_SCALE;
+    }
+    let bias = &mut p[n - spec.outputs..];
+    let mut rng = <metatamp_world::SeededRng as rand::SeedableRng>::seed_from_u64(mix_seed(seed, 0xb1a5, 0));
+    for (b, s) in bias.iter_mut().zip(spread) {
+        if *s > 0.0 {
+            *b += rand::RngExt::random_range(&mut rng, -*s..=*s);
+        }
     }
 }
 
@@ -58,6 +68,8 @@ pub struct SpecializerSet {
     active: Vec<Vec<bool>>,
     /// Network shape per operator.
     specs: Vec<NetSpec>,
+    /// `learned.spread` per operator (for re-initialisations).
+    spreads: Vec<Vec<f64>>,
     pub n_objects: usize,
     pub seed: u64,
     /// Networks re-initialised so far (each draws a fresh seed from it).
@@ -122,6 +134,7 @@ impl SpecializerSet {
             nets: Vec::new(),
             active: Vec::new(),
             specs: Vec::new(),
+            spreads: domain.operators.iter().map(|op| op.learned_spread.clone()).collect(),
             n_objects: probe.n_objects,
             seed,
             reinits: 0,
@@ -135,14 +148,15 @@ impl SpecializerSet {
             let spec = NetSpec { inputs, outputs: op.params.dim(), hidden: hidden.to_vec() };
             let mut ids = Vec::with_capacity(op.learned_specializers);
             for i in 0..op.learned_specializers {
+                let net_seed = mix_seed(seed, a as u64, i as u64);
                 let id = set
                     .backend
-                    .add_network(&spec, mix_seed(seed, a as u64, i as u64))
+                    .add_network(&spec, net_seed)
                     .map_err(backend_err(backend_name, format!("creating network {i} of operator `{}`", op.name)))?;
                 ids.push(id);
                 let mut p = vec![0.0; spec.num_params()];
                 set.backend.get_params(id, &mut p).map_err(backend_err(backend_name, "reading a fresh network"))?;
-                shrink_output_layer(&spec, &mut p);
+                init_output_layer(&spec, &mut p, &op.learned_spread, net_seed);
                 set.backend.set_params(id, &p).map_err(backend_err(backend_name, "writing a fresh network"))?;
             }
             set.active.push(vec![true; ids.len()]);
@@ -161,6 +175,7 @@ impl SpecializerSet {
             nets: self.nets.clone(),
             active: self.active.clone(),
             specs: self.specs.clone(),
+            spreads: self.spreads.clone(),
             n_objects: self.n_objects,
             seed: self.seed,
             reinits: self.reinits,
@@ -255,13 +270,12 @@ impl SpecializerSet {
     pub fn reinitialize(&mut self, a: usize, i: usize) -> Result<(), LearnError> {
         self.reinits += 1;
         let mut f = self.factory.clone_backend().map_err(backend_err(&self.backend_name, "cloning the empty backend"))?;
-        let id = f
-            .add_network(&self.specs[a], mix_seed(self.seed ^ 0x5ee_d1e5, self.reinits, (a * 64 + i) as u64))
-            .map_err(backend_err(&self.backend_name, "drawing a fresh network"))?;
+        let net_seed = mix_seed(self.seed ^ 0x5ee_d1e5, self.reinits, (a * 64 + i) as u64);
+        let id = f.add_network(&self.specs[a], net_seed).map_err(backend_err(&self.backend_name, "drawing a fresh network"))?;
         let n = f.num_params(id).map_err(backend_err(&self.backend_name, "reading the parameter count"))?;
         let mut p = vec![0.0; n];
         f.get_params(id, &mut p).map_err(backend_err(&self.backend_name, "reading a fresh network"))?;
-        shrink_output_layer(&self.specs[a], &mut p);
+        init_output_layer(&self.specs[a], &mut p, &self.spreads[a], net_seed);
         self.set_params(a, i, &p)?;
         self.set_optimizer_state(a, i, &vec![0.0; optimizer_state_len(n)])
     }
