@@ -9,6 +9,7 @@
 pub mod bench;
 pub mod experiment;
 pub mod conformance;
+pub mod learner;
 pub mod plot;
 pub mod plugin;
 pub mod specializer;

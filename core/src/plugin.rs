@@ -33,6 +33,7 @@ use metatamp_plugin_api::{
     PluginPlanner, PlannerParams, PlannerVTable, RUSTC_VERSION, cstr,
 };
 use metatamp_plugin_api::{PluginBackend, SPECIALIZER_API_VERSION, SpecializerBackend, SpecializerBackendVTable};
+use metatamp_plugin_api::{LEARNER_API_VERSION, LearnRule, LearnerVTable, PluginLearner};
 
 /// Environment variable holding extra plugin directories (colon-separated).
 pub const PLUGIN_PATH_ENV: &str = "METATAMP_PLUGIN_PATH";
@@ -330,14 +331,7 @@ pub fn load(file: &Path) -> Result<LoadedPlugin, PluginError> {
     let expected_api = match kind {
         PluginKind::MotionPlanner => PLANNER_API_VERSION,
         PluginKind::SpecializerBackend => SPECIALIZER_API_VERSION,
-        other => {
-            return Err(PluginError::UnsupportedKind {
-                file,
-                expected: PluginKind::MotionPlanner.as_str(),
-                found: other.as_str(),
-                rebuild,
-            });
-        }
+        PluginKind::Learner => LEARNER_API_VERSION,
     };
     if decl.api_version != expected_api {
         return Err(PluginError::ApiMismatch {
@@ -468,6 +462,29 @@ impl LoadedPlugin {
         // SAFETY: as above.
         let backend = unsafe { PluginBackend::create(vtable, keep_alive) }.map_err(|e| fail(one_paragraph(&e.message)))?;
         Ok(Box::new(backend))
+    }
+}
+
+impl LoadedPlugin {
+    /// Creates a learner (see `crate::learner`).
+    pub fn create_learner(&self) -> Result<Box<dyn LearnRule>, PluginError> {
+        let fail = |message: String| PluginError::CreateFailed {
+            plugin: self.meta.name.clone(),
+            file: self.path.clone(),
+            spec: self.meta.name.clone(),
+            message,
+        };
+        if self.meta.kind != PluginKind::Learner {
+            return Err(fail(format!("it is a {} plugin, not a learner", self.meta.kind.as_str())));
+        }
+        // SAFETY: `load` checked kind and API version, so `vtable` is a
+        // `LearnerVTable` in static data of `library`, which the Arc handed to
+        // the learner keeps loaded.
+        let vtable = unsafe { &*(self.vtable as *const LearnerVTable) };
+        let keep_alive: Arc<dyn std::any::Any + Send + Sync> = self.library.clone();
+        // SAFETY: as above.
+        let learner = unsafe { PluginLearner::create(&self.meta.name, vtable, keep_alive) }.map_err(|e| fail(one_paragraph(&e.message)))?;
+        Ok(Box::new(learner))
     }
 }
 

@@ -106,7 +106,7 @@ fn wrong_rustc_version() {
 }
 
 #[test]
-fn unknown_kind_null_declaration_and_unsupported_kind() {
+fn unknown_kind_null_declaration_and_a_learner_of_another_api() {
     let dir = tempfile::tempdir().unwrap();
     let f = fixture_as(dir.path(), "bad_kind");
     let e = load(&f).unwrap_err();
@@ -120,8 +120,9 @@ fn unknown_kind_null_declaration_and_unsupported_kind() {
 
     let f = fixture_as(dir.path(), "learner");
     let e = load(&f).unwrap_err();
-    assert!(matches!(e, PluginError::UnsupportedKind { found: "learner", .. }), "{e:?}");
-    assert_paragraph(&e, &f, &["expected a motion-planner plugin", "is a learner plugin", "cargo build"]);
+    assert!(matches!(e, PluginError::ApiMismatch { kind: "learner", .. }), "{e:?}");
+    let exp = format!("expected learner API version {}", metatamp_plugin_api::LEARNER_API_VERSION);
+    assert_paragraph(&e, &f, &[&exp, "found version", "cargo build"]);
 }
 
 #[test]

@@ -10,7 +10,7 @@ use clap::Args;
 
 use metatamp_tamp::Domain;
 use metatamp_tamp::learn::checkpoint::Checkpoint;
-use metatamp_tamp::learn::meta::{AdaptConfig, AdaptReport, adapt};
+use metatamp_tamp::learn::meta::{AdaptConfig, Learner, adapt};
 
 use super::Global;
 use super::meta_train::LearnArgs;
@@ -32,6 +32,10 @@ pub struct AdaptArgs {
     /// AD: batches of the task's training data (the paper: 10).
     #[arg(long, default_value_t = 10)]
     pub batches: usize,
+    /// Learner plugin (`ad`, `ss` or a library path; default: the learner
+    /// the checkpoint was trained with).
+    #[arg(long)]
+    pub learner: Option<String>,
     /// Specializer backend plugin (default: the one the checkpoint names).
     #[arg(long)]
     pub backend: Option<String>,
@@ -48,17 +52,19 @@ pub fn run(global: &Global, a: AdaptArgs) -> anyhow::Result<ExitCode> {
     let name = a.backend.clone().unwrap_or_else(|| ck.backend.clone());
     let backend = metatamp::specializer::open_backend(&name, &global.plugin_dirs).with_context(|| format!("cannot open specializer backend `{name}`"))?;
     let mut set = ck.restore(&a.specializers, &domain, backend)?;
-    let cfg = AdaptConfig { learner: ck.learner, batches: a.batches, ss_batch: a.learn.ss_batch, ad: a.learn.ad()?, subset: a.learn.subset(ck.n_objects)?, seed: a.seed };
+    let (mut rule, learner) = super::meta_train::open_learner(global, a.learner.as_deref().unwrap_or(ck.learner.name()))?;
+    let cfg = AdaptConfig { learner, batches: a.batches, ss_batch: a.learn.ss_batch, ad: a.learn.ad()?, subset: a.learn.subset(ck.n_objects)?, seed: a.seed };
     let mut planner = a.learn.open_planner(global, a.seed)?;
     let t0 = std::time::Instant::now();
-    let report = adapt(&domain, &a.task, &mut set, &cfg, planner.as_mut())?;
+    let report = adapt(&domain, &a.task, &mut set, &cfg, rule.as_mut(), planner.as_mut())?;
     let mut settings = ck.settings.clone();
     if let Some(m) = settings.as_object_mut() {
         m.insert("adapted_task".into(), serde_json::json!(a.task));
     }
     Checkpoint::capture(&domain, &set, ck.learner, ck.iteration, settings)?.save(&a.out)?;
-    match report {
-        AdaptReport::Ad(s) => println!(
+    let s = &report.stats;
+    match report.learner {
+        Learner::Ad => println!(
             "adapt ad on {}: {} AD-Learn iterations ({} feasible, {} partial, {} skipped), {} Adam steps, mean L_τ {:.4}, {:.1} s → {}",
             a.task,
             s.iterations,
@@ -70,14 +76,14 @@ pub fn run(global: &Global, a: AdaptArgs) -> anyhow::Result<ExitCode> {
             t0.elapsed().as_secs_f64(),
             a.out.display()
         ),
-        AdaptReport::Ss(r) => {
+        Learner::Ss => {
             let chosen: Vec<String> = domain
                 .operators
                 .iter()
-                .zip(&r.masks)
+                .zip(&report.masks)
                 .map(|(op, m)| format!("{}: net {}", op.name, m.iter().enumerate().filter(|(_, b)| **b).map(|(i, _)| i.to_string()).collect::<Vec<_>>().join("+")))
                 .collect();
-            println!("adapt ss on {}: {} combinations, L_S {:.2}; {} ({:.1} s) → {}", a.task, r.combinations, r.loss, chosen.join(", "), t0.elapsed().as_secs_f64(), a.out.display());
+            println!("adapt ss on {}: {} combinations, L_S {:.2}; {} ({:.1} s) → {}", a.task, s.combinations, s.subset_loss, chosen.join(", "), t0.elapsed().as_secs_f64(), a.out.display());
         }
     }
     Ok(ExitCode::SUCCESS)

@@ -15,7 +15,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
-use metatamp::plugin_api::{MotionPlanner, PlannerParams};
+use metatamp::plugin_api::{LearnRule, MotionPlanner, PlannerParams};
 use metatamp_tamp::Domain;
 use metatamp_tamp::Split;
 use metatamp_tamp::eval::{EvalConfig, StrategySpec, evaluate};
@@ -90,12 +90,22 @@ impl LearnArgs {
     }
 }
 
+/// Opens the learner plugin `spec` (`ad`, `ss`, or a library path) and the
+/// [`Learner`] name checkpoints record for it.
+pub fn open_learner(global: &Global, spec: &str) -> anyhow::Result<(Box<dyn LearnRule>, Learner)> {
+    let rule = metatamp::learner::open_learner(spec, &global.plugin_dirs).with_context(|| format!("--learner: cannot open learner `{spec}`"))?;
+    let learner = Learner::parse(rule.name()).map_err(|e| anyhow::anyhow!("--learner {spec}: the plugin declares learner `{}`, which checkpoints cannot record yet ({e})", rule.name()))?;
+    Ok((rule, learner))
+}
+
 #[derive(Debug, Args)]
 pub struct MetaTrainArgs {
     /// Domain script.
     #[arg(long, value_name = "FILE", default_value = "domains/tabletop.rhai")]
     pub domain: PathBuf,
-    /// Inner learner: `ad` (alternating descent) or `ss` (subset selection).
+    /// Inner learner plugin: `ad` (alternating descent) or `ss` (subset
+    /// selection), found as `libmetatamp_learner_<name>` on the plugin search
+    /// path, or the path of a learner library.
     #[arg(long, default_value = "ad")]
     pub learner: String,
     /// Number of objects (the networks' input width depends on it).
@@ -212,13 +222,15 @@ fn write_curve(out: &Path, curve: &[CurvePoint]) -> anyhow::Result<()> {
 }
 
 /// Deployment on each final task (a copy of the set adapted with the
-/// learner), then a seeded evaluation: the mean solve rate and per task.
+/// learner `rule`, named `learner`), then a seeded evaluation: the mean solve
+/// rate and per task.
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate_final_tasks(
     global: &Global,
     domain: &Domain,
     set: &SpecializerSet,
     learner: Learner,
+    rule: &mut dyn LearnRule,
     learn: &LearnArgs,
     adapt_batches: usize,
     objects: usize,
@@ -231,7 +243,7 @@ pub fn evaluate_final_tasks(
     for task in domain.tasks_of(Split::Eval).map(|t| t.name.clone()).collect::<Vec<_>>() {
         let mut copy = set.try_clone()?;
         let acfg = AdaptConfig { learner, batches: adapt_batches, ss_batch: learn.ss_batch, ad: learn.ad()?, subset: learn.subset(objects)?, seed };
-        adapt(domain, &task, &mut copy, &acfg, planner.as_mut())?;
+        adapt(domain, &task, &mut copy, &acfg, rule, planner.as_mut())?;
         let cfg = EvalConfig { tasks: vec![task.clone()], n_objects: objects, problems, seed, search: search.clone(), validation_refinement: 0.125 };
         let spec = StrategySpec::Learned { set: SharedSpecializers::new(copy) };
         let make = || metatamp::plugin::open_planner(&learn.planner, &PlannerParams::default(), seed, &global.plugin_dirs).map_err(|e| e.to_string());
@@ -243,7 +255,7 @@ pub fn evaluate_final_tasks(
 }
 
 pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
-    let learner = Learner::parse(&a.learner).map_err(|e| anyhow::anyhow!("--learner: {e}"))?;
+    let (mut rule, learner) = open_learner(global, &a.learner)?;
     anyhow::ensure!(a.objects >= 1, "--objects must be at least 1");
     anyhow::ensure!(a.eval_timeout > 0.0 && a.eval_timeout.is_finite(), "--eval-timeout must be positive");
     if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -307,7 +319,7 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
             interrupted = true;
             break;
         }
-        let s = meta_learn_iteration(&domain, &cfg, &mut state, planner.as_mut())?;
+        let s = meta_learn_iteration(&domain, &cfg, &mut state, rule.as_mut(), planner.as_mut())?;
         if s.test_loss.is_finite() {
             loss_ema = if loss_ema.is_finite() { 0.9 * loss_ema + 0.1 * s.test_loss } else { s.test_loss };
         }
@@ -322,7 +334,7 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         if (a.eval_every > 0 && state.iteration.is_multiple_of(a.eval_every)) || at_end {
             bar.set_message(format!("loss {loss_ema:.4}  evaluating on the final tasks..."));
             let t_eval = Instant::now();
-            let (rate, per_task) = evaluate_final_tasks(global, &domain, &state.set, learner, &a.learn, a.adapt_batches, a.objects, a.eval_problems, &eval_search, a.seed)?;
+            let (rate, per_task) = evaluate_final_tasks(global, &domain, &state.set, learner, rule.as_mut(), &a.learn, a.adapt_batches, a.objects, a.eval_problems, &eval_search, a.seed)?;
             eval_s += t_eval.elapsed().as_secs_f64();
             last_rate = Some(rate);
             curve.push(CurvePoint { iteration: state.iteration, wall_s: started.elapsed().as_secs_f64(), train_loss: loss_ema, solve_rate: rate, per_task });

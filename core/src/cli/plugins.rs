@@ -4,6 +4,7 @@ use std::process::ExitCode;
 
 use clap::Args;
 use metatamp::plugin::{PluginMeta, discover_in, search_path};
+use metatamp::plugin_api::PluginKind;
 
 use super::Global;
 
@@ -56,16 +57,17 @@ pub fn run(global: &Global, args: PluginsArgs) -> anyhow::Result<ExitCode> {
         println!("No plugins found. Build the workspace's plugins with `cargo build --workspace`.");
     } else {
         println!("Plugins:");
-        let mut seen: Vec<(&str, String)> = Vec::new();
+        let mut seen: Vec<(PluginKind, &str, String)> = Vec::new();
         for (i, m) in &good {
             let path = i.path.display().to_string();
-            // The loader takes the first file of a name; later ones are shadowed.
-            if let Some((_, first)) = seen.iter().find(|(n, _)| *n == m.name) {
+            // The loader takes the first file of a kind and name (a learner
+            // and a planner may share a name); later ones are shadowed.
+            if let Some((_, _, first)) = seen.iter().find(|(k, n, _)| *k == m.kind && *n == m.name) {
                 println!("  ({} {} at {path} is shadowed by {first})", m.kind.as_str(), m.name);
                 continue;
             }
             print_plugin(m, &path, !args.brief);
-            seen.push((&m.name, path));
+            seen.push((m.kind, &m.name, path));
         }
     }
     let broken: Vec<_> = infos.iter().filter_map(|i| i.result.as_ref().err().map(|e| (i, e))).collect();

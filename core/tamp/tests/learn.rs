@@ -12,14 +12,16 @@ use metatamp_plugin_api::specializer::AdamConfig;
 use metatamp_rrt_connect::RrtConnect;
 use metatamp_specializer_native::NativeBackend;
 use metatamp_tamp::eval::{EvalConfig, StrategySpec, evaluate};
-use metatamp_tamp::learn::ad::{AdConfig, TaskData, ad_learn};
+use metatamp_learner_ad::AdLearn;
+use metatamp_learner_ss::SubsetLearn;
+use metatamp_tamp::learn::ad::AdConfig;
 use metatamp_tamp::learn::checkpoint::Checkpoint;
 use metatamp_tamp::learn::meta::{AdaptConfig, Learner, MetaConfig, MetaState, adapt, meta_learn_iteration};
 use metatamp_tamp::learn::plan_t::{PlanTConfig, boltzmann, plan_t};
 use metatamp_tamp::learn::specializers::{LearnedStrategy, SharedSpecializers, SpecializerSet};
-use metatamp_tamp::learn::subset::{SubsetConfig, subset_select};
+use metatamp_tamp::learn::subset::SubsetConfig;
 use metatamp_tamp::learn::trajectory::{PlanTrace, accumulate_gradient, execute_assignment, trajectory_loss};
-use metatamp_tamp::learn::{GradBuffer, LearnError};
+use metatamp_tamp::learn::{CoreServices, GradBuffer, LearnError, LearnRequest, LearnRule};
 use metatamp_tamp::search::{SearchConfig, Searcher};
 use metatamp_tamp::skeleton::SkeletonGenerator;
 use metatamp_tamp::{Domain, Problem, generate};
@@ -175,7 +177,9 @@ fn plan_t_and_ad_learn_are_deterministic_and_move_only_used_networks() {
         let before = all_params(&s);
         let mut planner = RrtConnect::new(0);
         let mut rng = SeededRng::seed_from_u64(42);
-        let stats = ad_learn(&d, &TaskData::train("train_cyl_wide", 1), &mut s, 2, 1, &cfg, &mut planner, &mut rng).unwrap();
+        let (tasks, sub) = (["train_cyl_wide".to_string()], SubsetConfig::default());
+        let req = LearnRequest { iterations: 2, clock: 1, problems: 1, subset_size: 1 };
+        let stats = CoreServices::new(&d, &tasks, &mut s, &cfg, &sub, &mut planner, &mut rng).run(&mut AdLearn, &req).unwrap();
         let stepped: Vec<bool> = s.all_nets().into_iter().map(|(a, i)| s.steps_taken(a, i).unwrap() > 0).collect();
         (before, all_params(&s), stats, stepped)
     };
@@ -188,7 +192,7 @@ fn plan_t_and_ad_learn_are_deterministic_and_move_only_used_networks() {
     let moved = b1.iter().zip(&a1).filter(|(b, a)| b != a).count();
     assert!(stepped.iter().any(|s| *s) && moved >= 1, "nothing learned: {st1:?}");
     let unexplained = (0..b1.len()).filter(|&k| b1[k] != a1[k] && !stepped[k]).count();
-    assert!(unexplained <= st1.reinitialized, "{unexplained} networks changed without a step: {st1:?}");
+    assert!(unexplained as u64 <= st1.reinitialized, "{unexplained} networks changed without a step: {st1:?}");
     // PlanT itself is deterministic given its RNG.
     let p = generate(&d, "train_cyl_wide", 1, 9).unwrap();
     let mut l = Vec::new();
@@ -220,17 +224,17 @@ fn meta_learning_resumed_from_a_checkpoint_matches_the_uninterrupted_run() {
     let mut planner = RrtConnect::new(0);
     let mut full = MetaState { set: set(&d, 1, &[8], 7), iteration: 0 };
     for _ in 0..2 {
-        meta_learn_iteration(&d, &cfg, &mut full, &mut planner).unwrap();
+        meta_learn_iteration(&d, &cfg, &mut full, &mut AdLearn, &mut planner).unwrap();
     }
     let mut half = MetaState { set: set(&d, 1, &[8], 7), iteration: 0 };
-    meta_learn_iteration(&d, &cfg, &mut half, &mut planner).unwrap();
+    meta_learn_iteration(&d, &cfg, &mut half, &mut AdLearn, &mut planner).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("w.json");
     Checkpoint::capture(&d, &half.set, Learner::Ad, half.iteration, serde_json::json!({})).unwrap().save(&path).unwrap();
     drop(half);
     let ck = Checkpoint::load(&path).unwrap();
     let mut resumed = MetaState { set: ck.restore(&path, &d, Box::new(NativeBackend::new())).unwrap(), iteration: ck.iteration };
-    meta_learn_iteration(&d, &cfg, &mut resumed, &mut planner).unwrap();
+    meta_learn_iteration(&d, &cfg, &mut resumed, &mut AdLearn, &mut planner).unwrap();
     assert_eq!(all_params(&full.set), all_params(&resumed.set));
     for (a, i) in full.set.all_nets() {
         assert_eq!(full.set.optimizer_state(a, i).unwrap(), resumed.set.optimizer_state(a, i).unwrap());
@@ -288,12 +292,16 @@ fn subset_selection_picks_one_network_per_operator() {
     let p = generate(&d, "train_cyl_wide", 1, 1).unwrap();
     let cfg = SubsetConfig { search: SearchConfig { timeout: Duration::from_millis(500), max_effort: Some(6), record_attempts: false, ..SearchConfig::default() }, ..SubsetConfig::default() };
     let mut rng = SeededRng::seed_from_u64(0);
-    let r = subset_select(&d, std::slice::from_ref(&p), &mut s, &cfg, &mut RrtConnect::new(0), &mut rng).unwrap();
-    assert_eq!(r.combinations, 27);
-    for (a, m) in r.masks.iter().enumerate() {
+    let (tasks, ad) = (["train_cyl_wide".to_string()], AdConfig::default());
+    let req = LearnRequest { iterations: 0, clock: 0, problems: 1, subset_size: 1 };
+    let mut planner = RrtConnect::new(0);
+    let st = CoreServices::new(&d, &tasks, &mut s, &ad, &cfg, &mut planner, &mut rng).run(&mut SubsetLearn, &req).unwrap();
+    assert_eq!(st.combinations, 27);
+    let masks = s.masks().to_vec();
+    for (a, m) in masks.iter().enumerate() {
         assert_eq!(m.iter().filter(|b| **b).count(), 1, "operator {a}: {m:?}");
     }
-    assert!((0.0..=1.0).contains(&r.loss));
+    assert!((0.0..=1.0).contains(&st.subset_loss));
     // The search then only offers the chosen networks.
     let search = SearchConfig { timeout: Duration::from_millis(500), max_effort: Some(6), ..SearchConfig::default() };
     let mut planner = RrtConnect::new(0);
@@ -302,7 +310,7 @@ fn subset_selection_picks_one_network_per_operator() {
     for a in &out.attempts {
         let (op, _) = d.operator(&a.operator).unwrap();
         let i: usize = a.candidate.trim_start_matches("net ").parse().unwrap();
-        assert!(r.masks[op][i], "{} used net {i}", a.operator);
+        assert!(masks[op][i], "{} used net {i}", a.operator);
     }
 }
 
@@ -313,11 +321,15 @@ fn pipeline_meta_train_adapt_evaluate() -> Result<(), LearnError> {
         let cfg = meta_cfg(&d, learner);
         let mut planner = RrtConnect::new(0);
         let mut st = MetaState { set: set(&d, 1, &[8], 7), iteration: 0 };
-        let stats = meta_learn_iteration(&d, &cfg, &mut st, &mut planner)?;
+        let mut rule: Box<dyn LearnRule> = match learner {
+            Learner::Ad => Box::new(AdLearn),
+            Learner::Ss => Box::new(SubsetLearn),
+        };
+        let stats = meta_learn_iteration(&d, &cfg, &mut st, rule.as_mut(), &mut planner)?;
         assert_eq!(st.iteration, 1);
         assert!(stats.test_plans <= 1);
         let acfg = AdaptConfig { learner, batches: 1, ss_batch: 1, ad: AdConfig { batch: 4, ..cfg.ad.clone() }, subset: cfg.subset.clone(), seed: 1 };
-        adapt(&d, "eval_cyl_mid", &mut st.set, &acfg, &mut planner)?;
+        adapt(&d, "eval_cyl_mid", &mut st.set, &acfg, rule.as_mut(), &mut planner)?;
         if learner == Learner::Ss {
             assert!(st.set.masks().iter().all(|m| m.iter().filter(|b| **b).count() == 1));
         }
@@ -367,8 +379,7 @@ fn ad_learn_from_scratch_solves_one_object_problems() -> Result<(), LearnError> 
     let mut s = set(&d, 1, &metatamp_tamp::learn::specializers::PAPER_HIDDEN, 0);
     let before = solved(&s)?;
     let acfg = AdaptConfig { learner: Learner::Ad, batches: 100, ss_batch: 1, ad: AdConfig { batch: 4, ..AdConfig::default() }, subset: SubsetConfig::default(), seed: 0 };
-    let report = adapt(&d, "eval_cyl_mid", &mut s, &acfg, &mut RrtConnect::new(0))?;
-    let metatamp_tamp::learn::meta::AdaptReport::Ad(stats) = report else { panic!("AD adapt returned an SS report") };
+    let stats = adapt(&d, "eval_cyl_mid", &mut s, &acfg, &mut AdLearn, &mut RrtConnect::new(0))?.stats;
     assert!(stats.feasible >= 10, "{stats:?}");
     let after = solved(&s)?;
     assert!(after >= 3 && after > before, "solved {before}/10 before AD, {after}/10 after ({stats:?})");

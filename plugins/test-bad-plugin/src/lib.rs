@@ -13,7 +13,7 @@
 
 use std::ffi::{CStr, c_char, c_int, c_void};
 
-use metatamp_plugin_api::{ABI_VERSION, PLANNER_API_VERSION, PluginDeclaration, PluginKind, RUSTC_VERSION_C};
+use metatamp_plugin_api::{ABI_VERSION, LEARNER_API_VERSION, PLANNER_API_VERSION, PluginDeclaration, PluginKind, RUSTC_VERSION_C};
 
 /// A fake vtable address: no loader check may ever get far enough to use it.
 static NOT_A_VTABLE: u64 = 0;
@@ -36,7 +36,8 @@ static BAD_ABI: PluginDeclaration = decl(ABI_VERSION + 1000, PLANNER, PLANNER_AP
 static BAD_API: PluginDeclaration = decl(ABI_VERSION, PLANNER, PLANNER_API_VERSION + 1000, RUSTC_VERSION_C);
 static BAD_RUSTC: PluginDeclaration = decl(ABI_VERSION, PLANNER, PLANNER_API_VERSION, "rustc 0.0.0-fixture (not the compiler that built metatamp)\0");
 static BAD_KIND: PluginDeclaration = decl(ABI_VERSION, 77, PLANNER_API_VERSION, RUSTC_VERSION_C);
-static LEARNER: PluginDeclaration = decl(ABI_VERSION, PluginKind::Learner as u32, 1, RUSTC_VERSION_C);
+// A learner from a future learner API (learners load since API 1).
+static LEARNER: PluginDeclaration = decl(ABI_VERSION, PluginKind::Learner as u32, LEARNER_API_VERSION + 1000, RUSTC_VERSION_C);
 
 #[repr(C)]
 struct DlInfo {

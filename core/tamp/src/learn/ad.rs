@@ -1,9 +1,14 @@
-//! `AD-Learn(A, D, Σ(W), n_iters, n_plans)`: alternating descent.
+//! The core's half of `AD-Learn(A, D, Σ(W), n_iters, n_plans)` (alternating
+//! descent): the task data `D`, the settings, and the per-network gradient
+//! buffers. The rule itself
 //!
 //! ```text
 //! for t = 1..n_iters:
 //!     (I, G) ~ D;  π ← PlanT(A, I, G, Σ(W), t, n_plans);  W ← W − α ∇_W L_τ(W; I, G, π)
 //! ```
+//!
+//! is the learner plugin `plugins/learner-ad` (`ad_learn`), which reaches these
+//! through [`super::services::CoreServices`].
 //!
 //! Batches (the paper: 32): every step of the sampled plan gives one sample
 //! `(features, ∂L_τ/∂y)` for the network that chose it; each network has its
@@ -16,13 +21,12 @@
 
 use std::collections::BTreeMap;
 
-use rand::{RngExt, SeedableRng};
+use rand::RngExt;
 
-use metatamp_plugin_api::MotionPlanner;
 use metatamp_plugin_api::specializer::AdamConfig;
 use metatamp_world::SeededRng;
 
-use super::plan_t::{PlanTConfig, plan_t};
+use super::plan_t::PlanTConfig;
 use super::specializers::SpecializerSet;
 use super::trajectory::{StepGrad, accumulate_gradient};
 use super::LearnError;
@@ -120,60 +124,4 @@ impl GradBuffer {
         self.steps += 1;
         Ok(())
     }
-}
-
-/// What one `ad_learn` call did.
-#[derive(Debug, Clone, Default)]
-pub struct AdStats {
-    pub iterations: usize,
-    /// PlanT returned a motion-feasible plan.
-    pub feasible: usize,
-    /// PlanT returned only a prefix.
-    pub partial: usize,
-    /// PlanT returned nothing (iteration skipped).
-    pub skipped: usize,
-    /// Mean L_τ of the sampled plans.
-    pub mean_loss: f64,
-    pub adam_steps: usize,
-    pub reinitialized: usize,
-}
-
-/// `AD-Learn` for `n_iters` iterations; `t0` is the temperature clock's
-/// value at the first iteration (so annealing continues across calls).
-#[allow(clippy::too_many_arguments)]
-pub fn ad_learn(
-    domain: &Domain,
-    data: &TaskData,
-    set: &mut SpecializerSet,
-    n_iters: usize,
-    t0: u64,
-    cfg: &AdConfig,
-    planner: &mut dyn MotionPlanner,
-    rng: &mut SeededRng,
-) -> Result<AdStats, LearnError> {
-    let mut stats = AdStats::default();
-    let mut buf = GradBuffer::new();
-    let mut total = 0.0;
-    for k in 0..n_iters {
-        let problem = data.sample(domain, rng)?;
-        let mut prng = SeededRng::seed_from_u64(rng.random::<u64>());
-        stats.iterations += 1;
-        let Some(pi) = plan_t(domain, &problem, set, Some(t0 + k as u64), &cfg.plan_t, planner, &mut prng)? else {
-            stats.skipped += 1;
-            continue;
-        };
-        stats.reinitialized += pi.reinitialized;
-        if pi.complete {
-            stats.feasible += 1;
-        } else {
-            stats.partial += 1;
-        }
-        total += pi.loss.value;
-        buf.push(set, pi.loss.grads, cfg.batch, &cfg.adam)?;
-    }
-    buf.flush(set, &cfg.adam)?;
-    let used = stats.feasible + stats.partial;
-    stats.mean_loss = if used > 0 { total / used as f64 } else { f64::NAN };
-    stats.adam_steps = buf.steps;
-    Ok(stats)
 }

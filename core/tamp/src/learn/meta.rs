@@ -19,6 +19,10 @@
 //! PlanT for the gradient never re-initialises networks (that would change
 //! `W_j` under the estimate).
 //!
+//! `Learn` is a learner plugin ([`LearnRule`]: `plugins/learner-ad`,
+//! `plugins/learner-ss`) running on [`CoreServices`] over `W_j`; MetaLearn
+//! itself (the task draw, the copy, the outer step) stays here.
+//!
 //! Iteration `i`'s randomness comes from `mix_seed(seed, i, ·)`, so a run
 //! resumed from a checkpoint at iteration `i` continues exactly as the
 //! uninterrupted one.
@@ -27,18 +31,21 @@ use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use metatamp_plugin_api::MotionPlanner;
+use metatamp_plugin_api::learner::{LearnRequest, LearnRule, LearnStats};
 use metatamp_plugin_api::specializer::AdamConfig;
 use metatamp_world::SeededRng;
 
-use super::ad::{AdConfig, AdStats, TaskData, ad_learn};
+use super::ad::{AdConfig, TaskData};
 use super::plan_t::{PlanTConfig, plan_t};
+use super::services::CoreServices;
 use super::specializers::SpecializerSet;
-use super::subset::{SubsetConfig, SubsetReport, subset_select};
+use super::subset::SubsetConfig;
 use super::trajectory::accumulate_gradient;
 use super::{LearnError, mix_seed};
 use crate::domain::{Domain, Split};
 
-/// The single-task learner `Learn`.
+/// The single-task learner `Learn`, by name: what `--learner` and checkpoints
+/// record. The rule itself is a [`LearnRule`] (a learner plugin of this name).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Learner {
@@ -61,6 +68,17 @@ impl Learner {
             "ss" => Ok(Learner::Ss),
             other => Err(format!("unknown learner `{other}` (ad, ss)")),
         }
+    }
+    /// Every learner, for listings.
+    pub const ALL: [Learner; 2] = [Learner::Ad, Learner::Ss];
+}
+
+/// `rule` must be the learner `cfg` names (checkpoints record the name).
+fn check_rule(expected: Learner, rule: &dyn LearnRule) -> Result<(), LearnError> {
+    if rule.name() == expected.name() {
+        Ok(())
+    } else {
+        Err(LearnError::Setup(format!("the configuration asks for learner `{}` but was given learner `{}`; open the `{}` learner plugin", expected.name(), rule.name(), expected.name())))
     }
 }
 
@@ -123,11 +141,13 @@ pub struct MetaIterStats {
     pub inner_loss: Option<f64>,
 }
 
-/// One iteration of MetaLearn.
-pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaState, planner: &mut dyn MotionPlanner) -> Result<MetaIterStats, LearnError> {
+/// One iteration of MetaLearn with `learner` (the rule `cfg.learner` names)
+/// as `Learn`.
+pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaState, learner: &mut dyn LearnRule, planner: &mut dyn MotionPlanner) -> Result<MetaIterStats, LearnError> {
     if cfg.train_tasks.is_empty() {
         return Err(LearnError::Setup(format!("domain `{}` declares no training tasks", domain.name)));
     }
+    check_rule(cfg.learner, learner)?;
     let it = state.iteration;
     let mut rng = SeededRng::seed_from_u64(mix_seed(cfg.seed, it, 1));
     let task = cfg.train_tasks[rng.random_range(0..cfg.train_tasks.len())].clone();
@@ -135,18 +155,10 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
     wj.activate_all();
     wj.reset_optimizer()?;
     let mut stats = MetaIterStats { iteration: it, task: task.clone(), ..MetaIterStats::default() };
-    match cfg.learner {
-        Learner::Ad => {
-            let s = ad_learn(domain, &TaskData::train(&task, cfg.n_objects), &mut wj, cfg.inner_iters, it * cfg.inner_iters as u64, &cfg.ad, planner, &mut rng)?;
-            stats.inner_loss = Some(s.mean_loss);
-        }
-        Learner::Ss => {
-            let data = TaskData::train(&task, cfg.n_objects);
-            let batch = (0..cfg.ss_batch.max(1)).map(|_| data.sample(domain, &mut rng)).collect::<Result<Vec<_>, _>>()?;
-            let r = subset_select(domain, &batch, &mut wj, &cfg.subset, planner, &mut rng)?;
-            stats.subset_loss = Some(r.loss);
-        }
-    }
+    let request = LearnRequest { iterations: cfg.inner_iters as u64, clock: it * cfg.inner_iters as u64, problems: cfg.ss_batch.max(1) as u64, subset_size: cfg.subset.k.max(1) as u64 };
+    let inner = CoreServices::new(domain, std::slice::from_ref(&task), &mut wj, &cfg.ad, &cfg.subset, planner, &mut rng).run(learner, &request)?;
+    stats.inner_loss = (inner.iterations > 0).then_some(inner.mean_loss);
+    stats.subset_loss = (inner.combinations > 0).then_some(inner.subset_loss);
     // ∇_{W_j} L_{τ, D_j^test}(Σ(W_j)) by n_gradEst PlanT(.., ∞, ..) plans.
     let test = TaskData::test(&task, cfg.n_objects);
     let pt = PlanTConfig { max_reinit_rounds: 0, ..cfg.ad.plan_t.clone() };
@@ -204,28 +216,30 @@ pub struct AdaptConfig {
 
 /// What `adapt` did.
 #[derive(Debug, Clone)]
-pub enum AdaptReport {
-    Ad(AdStats),
-    Ss(SubsetReport),
+pub struct AdaptReport {
+    pub learner: Learner,
+    pub stats: LearnStats,
+    /// The active networks afterwards (SS: the chosen subset).
+    pub masks: Vec<Vec<bool>>,
 }
 
-/// `Learn(A, D_final^train, Σ(W))` in place on `set`.
-pub fn adapt(domain: &Domain, task: &str, set: &mut SpecializerSet, cfg: &AdaptConfig, planner: &mut dyn MotionPlanner) -> Result<AdaptReport, LearnError> {
+/// `Learn(A, D_final^train, Σ(W))` in place on `set`, with `learner` (the
+/// rule `cfg.learner` names).
+pub fn adapt(domain: &Domain, task: &str, set: &mut SpecializerSet, cfg: &AdaptConfig, learner: &mut dyn LearnRule, planner: &mut dyn MotionPlanner) -> Result<AdaptReport, LearnError> {
+    check_rule(cfg.learner, learner)?;
     let mut rng = SeededRng::seed_from_u64(mix_seed(cfg.seed, 0xada9, 0));
-    let data = TaskData::train(task, set.n_objects);
     set.activate_all();
-    match cfg.learner {
-        Learner::Ad => {
-            set.reset_optimizer()?;
-            // Plan length of the first problem (steps per AD-Learn iteration).
-            let probe = data.sample(domain, &mut rng.clone())?;
-            let len = crate::skeleton::SkeletonGenerator::new(domain, &probe)?.next_skeleton()?.map_or(1, |s| s.steps.len().max(1));
-            let iters = (cfg.batches * cfg.ad.batch).div_ceil(len);
-            Ok(AdaptReport::Ad(ad_learn(domain, &data, set, iters, 1, &cfg.ad, planner, &mut rng)?))
-        }
-        Learner::Ss => {
-            let batch = (0..cfg.ss_batch.max(1)).map(|_| data.sample(domain, &mut rng)).collect::<Result<Vec<_>, _>>()?;
-            Ok(AdaptReport::Ss(subset_select(domain, &batch, set, &cfg.subset, planner, &mut rng)?))
-        }
+    let mut iterations = 0;
+    if cfg.learner == Learner::Ad {
+        set.reset_optimizer()?;
+        // Plan length of the first problem (steps per AD-Learn iteration),
+        // drawn from a copy of the RNG so the learner sees the same stream.
+        let probe = TaskData::train(task, set.n_objects).sample(domain, &mut rng.clone())?;
+        let len = crate::skeleton::SkeletonGenerator::new(domain, &probe)?.next_skeleton()?.map_or(1, |s| s.steps.len().max(1));
+        iterations = (cfg.batches * cfg.ad.batch).div_ceil(len);
     }
+    let request = LearnRequest { iterations: iterations as u64, clock: 1, problems: cfg.ss_batch.max(1) as u64, subset_size: cfg.subset.k.max(1) as u64 };
+    let tasks = [task.to_string()];
+    let stats = CoreServices::new(domain, &tasks, set, &cfg.ad, &cfg.subset, planner, &mut rng).run(learner, &request)?;
+    Ok(AdaptReport { learner: cfg.learner, stats, masks: set.masks().to_vec() })
 }

@@ -7,8 +7,11 @@
 //! - [`trajectory`]: executing a plan skeleton with a fixed specializer
 //!   choice per step, and the trajectory loss `L_τ` with its exact gradient.
 //! - [`plan_t`]: `PlanT`, the annealed plan sampler.
-//! - [`ad`]: `AD-Learn` (alternating descent).
-//! - [`subset`]: subset selection (`SS`).
+//! - [`ad`]: the core's half of `AD-Learn`: task data, per-network gradient batches.
+//! - [`subset`]: the core's half of subset selection: the search-based `L_S`.
+//! - [`services`]: those planning services as the learner plugins see them;
+//!   the learning rules (`ad_learn`, `subset_select`) are the plugins
+//!   `plugins/learner-ad` and `plugins/learner-ss`.
 //! - [`meta`]: `MetaLearn` (first-order, MAML-like) and deployment (`adapt`).
 //! - [`checkpoint`]: versioned, atomically written training state.
 //!
@@ -20,16 +23,19 @@ pub mod ad;
 pub mod checkpoint;
 pub mod meta;
 pub mod plan_t;
+pub mod services;
 pub mod specializers;
 pub mod subset;
 pub mod trajectory;
 
-pub use ad::{AdConfig, GradBuffer, ad_learn};
+pub use ad::{AdConfig, GradBuffer, TaskData};
 pub use checkpoint::{Checkpoint, CheckpointError};
-pub use meta::{Learner, MetaConfig, MetaState, adapt, meta_learn_iteration};
+pub use meta::{AdaptConfig, AdaptReport, Learner, MetaConfig, MetaState, adapt, meta_learn_iteration};
+pub use metatamp_plugin_api::learner::{LearnRequest, LearnRule, LearnStats, LearnerError, LearnerServices};
+pub use services::CoreServices;
 pub use plan_t::{PlanTConfig, SampledPlan, plan_t, temperature};
 pub use specializers::{LearnedStrategy, SharedSpecializers, SpecializerSet};
-pub use subset::{SubsetConfig, subset_select};
+pub use subset::{SubsetConfig, zero_one_loss};
 pub use trajectory::{PlanTrace, StepGrad, TraceStep, TrajectoryLoss, execute_assignment, trajectory_loss};
 
 use metatamp_plugin_api::specializer::BackendError;
@@ -44,6 +50,10 @@ pub enum LearnError {
     Backend { backend: String, context: String, source: BackendError },
     #[error("{0}")]
     Setup(String),
+    /// The learner plugin gave up for a reason of its own (a failing
+    /// service's error is reported as that error instead).
+    #[error("learner `{learner}`: {message}")]
+    Learner { learner: String, message: String },
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
 }
