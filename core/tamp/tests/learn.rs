@@ -385,3 +385,35 @@ fn ad_learn_from_scratch_solves_one_object_problems() -> Result<(), LearnError> 
     assert!(after >= 3 && after > before, "solved {before}/10 before AD, {after}/10 after ({stats:?})");
     Ok(())
 }
+
+/// A rule that draws one problem and asks for plans of made-up ids.
+struct BadIds;
+
+impl LearnRule for BadIds {
+    fn name(&self) -> &str {
+        "bad-ids"
+    }
+    fn learn(&mut self, s: &mut dyn metatamp_tamp::learn::LearnerServices, _: &LearnRequest) -> Result<metatamp_tamp::learn::LearnStats, metatamp_tamp::learn::LearnerError> {
+        let p = s.sample_problem(metatamp_plugin_api::ProblemSplit::Train)?;
+        assert!(s.ad_accumulate(7).unwrap_err().message.contains("unknown plan id 7"));
+        s.plan_t(p + 5, None, 0)?;
+        unreachable!("plan_t accepted an unknown problem id")
+    }
+}
+
+#[test]
+fn learner_services_report_the_typed_error_behind_a_failure() {
+    let d = domain();
+    let mut s = set(&d, 1, &[4], 0);
+    let (ad, sub) = (AdConfig::default(), SubsetConfig::default());
+    let req = LearnRequest { iterations: 1, clock: 0, problems: 1, subset_size: 1 };
+    let mut rng = SeededRng::seed_from_u64(0);
+    let mut planner = RrtConnect::new(0);
+    // The learner's own refusal: named after the learner.
+    let e = CoreServices::new(&d, &["train_cyl_wide".to_string()], &mut s, &ad, &sub, &mut planner, &mut rng).run(&mut BadIds, &req).unwrap_err();
+    assert!(matches!(&e, LearnError::Learner { learner, message } if learner == "bad-ids" && message.contains("unknown problem id 5")), "{e:?}");
+    // A service's typed error (here the domain's: no such task) comes back as itself.
+    let e = CoreServices::new(&d, &["no_such_task".to_string()], &mut s, &ad, &sub, &mut planner, &mut rng).run(&mut AdLearn, &req).unwrap_err();
+    assert!(matches!(e, LearnError::Script(_)), "{e:?}");
+    assert!(e.to_string().contains("no_such_task"), "{e}");
+}
