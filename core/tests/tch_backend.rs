@@ -301,14 +301,24 @@ fn bad_calls_are_errors_not_panics() {
 
 #[test]
 fn asking_for_tch_where_it_is_not_installed_says_how_to_install_it() {
-    // A copy of the CLI in a directory of its own: its plugin search path
-    // (the executable's directory and parent) holds no tch plugin, as on a
-    // machine without libtorch.
+    // A copy of the CLI and of every other plugin in a directory of its own:
+    // its plugin search path (the executable's directory and parent) holds
+    // no tch plugin, as on a machine without libtorch.
     let dir = tempfile::tempdir().unwrap();
     let bin_dir = dir.path().join("bin");
     std::fs::create_dir(&bin_dir).unwrap();
     let exe = bin_dir.join("metatamp");
-    std::fs::copy(env!("CARGO_BIN_EXE_metatamp"), &exe).unwrap();
+    let built = Path::new(env!("CARGO_BIN_EXE_metatamp"));
+    std::fs::copy(built, &exe).unwrap();
+    let built_dir = built.parent().unwrap();
+    for d in [built_dir.join("deps"), built_dir.to_path_buf()] {
+        for f in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let name = f.file_name().to_string_lossy().into_owned();
+            if name.starts_with("libmetatamp_") && name.ends_with(".so") && !name.contains("_tch") {
+                std::fs::copy(f.path(), bin_dir.join(&name)).unwrap();
+            }
+        }
+    }
     let domain = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../domains/tabletop.rhai");
     let out = Command::new(&exe)
         .args(["meta-train", "--backend", "tch", "--iters", "1", "--quiet", "--domain"])

@@ -130,6 +130,27 @@ struct Net {
     delta: [Tensor; 2],
     /// `cap` ones, for the bias gradients (`gb += dzᵀ · 1`).
     ones: Tensor,
+    /// Views of the workspace per batch size, most recent last.
+    views: Vec<BatchViews>,
+}
+
+/// How many batch sizes keep their views (the planner uses 1, training 32).
+const VIEW_CACHE: usize = 4;
+
+/// Views of the workspace for one batch size, made once: each view is a
+/// libtorch allocation, and the hot calls would otherwise make a dozen each.
+#[derive(Debug)]
+struct BatchViews {
+    batch: usize,
+    /// `[batch, widths[l]]`: the first rows of `acts[l]`.
+    acts: Vec<Tensor>,
+    /// Layer `l`'s output gradient `[batch, widths[l + 1]]`, in
+    /// `delta[(layers - 1 - l) % 2]` (the output layer's in `delta[0]`), so
+    /// that backpropagating through layer `l` writes layer `l - 1`'s in the
+    /// other buffer; and its transpose.
+    dz: Vec<Tensor>,
+    dzt: Vec<Tensor>,
+    ones: Tensor,
 }
 
 fn i64s(v: usize) -> i64 {
@@ -202,6 +223,7 @@ impl Net {
             gb,
             fwd_batch: None,
             cap: 0,
+            views: Vec::new(),
         })
     }
 
@@ -224,7 +246,8 @@ impl Net {
         Ok(c)
     }
 
-    /// Grows the workspace to hold `batch` rows (once per new largest batch).
+    /// Grows the workspace to hold `batch` rows (once per new largest batch;
+    /// what the last forward remembered is dropped, the caller runs a new one).
     fn reserve(&mut self, batch: usize) -> Result<(), BackendError> {
         if batch <= self.cap {
             return Ok(());
@@ -233,7 +256,6 @@ impl Net {
         for &w in &self.widths {
             acts.push(Tensor::f_zeros([i64s(batch), i64s(w)], OPTS).map_err(torch("allocating activations"))?);
         }
-        // Keep what the last forward remembered (a larger batch replaces it anyway).
         let max_w = self.widths.iter().copied().max().unwrap_or(0);
         let delta = [
             Tensor::f_zeros([i64s(batch * max_w)], OPTS).map_err(torch("allocating deltas"))?,
@@ -243,13 +265,35 @@ impl Net {
         self.acts = acts;
         self.delta = delta;
         self.ones = ones;
+        self.views.clear();
         self.cap = batch;
         self.fwd_batch = None;
         Ok(())
     }
 
-    fn rows(t: &Tensor, batch: usize) -> Result<Tensor, BackendError> {
-        t.f_narrow(0, 0, i64s(batch)).map_err(torch("slicing a batch"))
+    /// Index in `views` of the workspace views for `batch` (made on first use).
+    fn views_for(&mut self, batch: usize) -> Result<usize, BackendError> {
+        if let Some(k) = self.views.iter().position(|v| v.batch == batch) {
+            return Ok(k);
+        }
+        let e = || torch("making batch views");
+        let b = i64s(batch);
+        let layers = self.widths.len() - 1;
+        let acts = self.acts.iter().map(|a| a.f_narrow(0, 0, b).map_err(e())).collect::<Result<Vec<_>, _>>()?;
+        let mut dz = Vec::with_capacity(layers);
+        let mut dzt = Vec::with_capacity(layers);
+        for l in 0..layers {
+            let wo = i64s(self.widths[l + 1]);
+            let d = self.delta[(layers - 1 - l) % 2].f_narrow(0, 0, b * wo).and_then(|t| t.f_view_([b, wo])).map_err(e())?;
+            dzt.push(d.f_tr().map_err(e())?);
+            dz.push(d);
+        }
+        let ones = self.ones.f_narrow(0, 0, b).map_err(e())?;
+        if self.views.len() == VIEW_CACHE {
+            self.views.remove(0);
+        }
+        self.views.push(BatchViews { batch, acts, dz, dzt, ones });
+        Ok(self.views.len() - 1)
     }
 
     fn forward(&mut self, inputs: &[f64], batch: usize, outputs: &mut [f64]) -> Result<(), BackendError> {
@@ -274,18 +318,18 @@ impl Net {
         self.reserve(batch)?;
         self.fwd_batch = None;
         write_into(&self.acts[0], inputs)?;
+        let k = self.views_for(batch)?;
+        let v = &self.views[k];
         let layers = self.widths.len() - 1;
-        let mut x = Self::rows(&self.acts[0], batch)?;
         for l in 0..layers {
-            let mut z = Self::rows(&self.acts[l + 1], batch)?;
-            // z = b + x · Wᵀ (the bias broadcast over rows).
-            self.b[l].f_addmm_out(&z, &x, &self.wt[l]).map(drop).map_err(torch("forward (addmm)"))?;
+            let (x, z) = (&v.acts[l], &v.acts[l + 1]);
+            // z = b + x · Wᵀ (the bias broadcast over rows), then ReLU in place.
+            self.b[l].f_addmm_out(z, x, &self.wt[l]).map(drop).map_err(torch("forward (addmm)"))?;
             if l + 1 < layers {
-                z.f_relu_().map(drop).map_err(torch("forward (relu)"))?;
+                z.f_relu_out(z).map(drop).map_err(torch("forward (relu)"))?;
             }
-            x = z;
         }
-        read_from(&x, outputs)?;
+        read_from(&v.acts[layers], outputs)?;
         self.fwd_batch = Some(batch);
         Ok(())
     }
@@ -304,30 +348,23 @@ impl Net {
                 grad_outputs.len()
             )));
         }
-        let e = || torch("backward");
-        let b = i64s(batch);
-        let ones = Self::rows(&self.ones, batch)?;
-        let (mut cur, mut next) = (0usize, 1usize);
-        write_into(&self.delta[cur], grad_outputs)?;
-        let layers = self.widths.len() - 1;
-        for l in (0..layers).rev() {
-            let (wi, wo) = (self.widths[l], self.widths[l + 1]);
-            let dz = self.delta[cur].f_narrow(0, 0, b * i64s(wo)).and_then(|t| t.f_view_([b, i64s(wo)])).map_err(e())?;
-            let dzt = dz.f_tr().map_err(e())?;
-            let x = Self::rows(&self.acts[l], batch)?;
+        let k = self.views_for(batch)?;
+        // The output layer's delta lives in delta[0] (see `BatchViews::dz`).
+        write_into(&self.delta[0], grad_outputs)?;
+        let v = &self.views[k];
+        for l in (0..self.widths.len() - 1).rev() {
             // gW (wo×wi) += dzᵀ · x; gb += dzᵀ · 1.
-            self.gw[l].f_addmm_(&dzt, &x).map(drop).map_err(torch("backward (weight gradient)"))?;
-            self.gb[l].f_addmv_(&dzt, &ones).map(drop).map_err(torch("backward (bias gradient)"))?;
+            self.gw[l].f_addmm_(&v.dzt[l], &v.acts[l]).map(drop).map_err(torch("backward (weight gradient)"))?;
+            self.gb[l].f_addmv_(&v.dzt[l], &v.ones).map(drop).map_err(torch("backward (bias gradient)"))?;
             if l == 0 {
                 break;
             }
-            let dx =
-                self.delta[next].f_narrow(0, 0, b * i64s(wi)).and_then(|t| t.f_view_([b, i64s(wi)])).map_err(e())?;
-            // dx = dz · W, then through layer l's ReLU: kept where its output was
-            // positive (hardshrink's backward with λ = 0 is exactly that mask).
-            dz.f_mm_out(&dx, &self.w[l]).map(drop).map_err(torch("backward (mm)"))?;
-            x.f_hardshrink_backward_grad_input(&dx, &dx, 0.0).map(drop).map_err(torch("backward (relu mask)"))?;
-            std::mem::swap(&mut cur, &mut next);
+            // dx = dz · W into the next delta (layer l-1's dz), then through
+            // layer l-1's ReLU: kept where its output (acts[l]) was positive;
+            // hardshrink's backward with λ = 0 is exactly that mask.
+            let dx = &v.dz[l - 1];
+            v.dz[l].f_mm_out(dx, &self.w[l]).map(drop).map_err(torch("backward (mm)"))?;
+            v.acts[l].f_hardshrink_backward_grad_input(dx, dx, 0.0).map(drop).map_err(torch("backward (relu mask)"))?;
         }
         Ok(())
     }
