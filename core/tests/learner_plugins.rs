@@ -126,7 +126,7 @@ fn a_learner_of_another_kind_than_the_configuration_is_refused() {
     let d = domain();
     let cfg = meta_cfg(&d, Learner::Ss, 0);
     let mut st = MetaState { set: set(&d, 0), iteration: 0 };
-    let e = meta_learn_iteration(&d, &cfg, &mut st, learner("ad").as_mut(), planner().as_mut()).err().expect("accepted ad for ss").to_string();
+    let e = meta_learn_iteration(&d, &cfg, &mut st, learner("ad").as_mut(), planner().as_mut()).expect_err("accepted ad for ss").to_string();
     assert!(e.contains("asks for learner `ss`") && e.contains("given learner `ad`"), "{e}");
     assert_eq!(st.iteration, 0);
 }

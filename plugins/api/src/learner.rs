@@ -662,7 +662,7 @@ mod tests {
             if self.fail_plan_t {
                 return Err(LearnerError::new("script error at tabletop.rhai:3:7"));
             }
-            Ok(clock.map(|t| PlanInfo { plan: problem * 100 + t, complete: seed % 2 == 0, steps: 4, loss: 0.5, scored: 2, reinitialized: 0 }))
+            Ok(clock.map(|t| PlanInfo { plan: problem * 100 + t, complete: seed.is_multiple_of(2), steps: 4, loss: 0.5, scored: 2, reinitialized: 0 }))
         }
         fn ad_accumulate(&mut self, plan: PlanId) -> Result<(), LearnerError> {
             self.accumulated.push(plan);
