@@ -37,6 +37,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rhai::{Array, Dynamic, Engine, EvalAltResult, FLOAT, INT, Map, NativeCallContext};
 
 use metatamp_plugin_api::PlannerParams;
+use metatamp_plugin_api::learner::LearnRule;
 use metatamp_script::{Limits, ScriptError, host_error, sandboxed_engine};
 use metatamp_tamp::eval::{EvalConfig, EvalReport, StrategySpec, evaluate};
 use metatamp_tamp::learn::checkpoint::Checkpoint;
@@ -45,7 +46,7 @@ use metatamp_tamp::learn::specializers::{SharedSpecializers, SpecializerSet};
 use metatamp_tamp::search::SearchConfig;
 use metatamp_tamp::{Domain, Split};
 
-use crate::training::{CurvePoint, Deployment, LearnSettings, TrainEvent, TrainSettings, adapt_copy, evaluate_adapted, init_specializers, iterations_to, meta_train};
+use crate::training::{CurvePoint, Deployment, LearnSettings, TrainEvent, TrainSettings, adapt_copy, adapt_for_tasks, evaluate_with, init_specializers, iterations_to, meta_train};
 
 type HostResult<T> = Result<T, Box<EvalAltResult>>;
 
@@ -372,7 +373,8 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
     let mut curve = Vec::new();
     let b = bar(exp, settings.iters, "{prefix:24} [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})", format!("meta-train {label}"));
     let mut last: Option<f64> = None;
-    let summary = meta_train(&domain, &settings, &mut state, &mut curve, &exp.plugin_dirs, None, &mut |ev| {
+    let open = rule_opener(exp);
+    let summary = meta_train(&domain, &settings, &mut state, &mut curve, &open, &exp.plugin_dirs, None, &mut |ev| {
         match ev {
             TrainEvent::Iteration { state, stats, loss_ema } => {
                 b.set_position(state.iteration);
@@ -456,12 +458,13 @@ fn run_adapt(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle,
     };
     let deploy = deployment(ctx, exp, h, m)?;
     let set = h.copy(ctx)?;
-    let (adapted, _) = adapt_copy(&d.0, &task, &set, &deploy, &exp.plugin_dirs).map_err(|e| host_error(ctx, format!("adapt to `{task}`: {e}")))?;
+    let open = rule_opener(exp);
+    let (adapted, _) = adapt_copy(&d.0, &task, &set, &deploy, &open, &exp.plugin_dirs).map_err(|e| host_error(ctx, format!("adapt to `{task}`: {e}")))?;
     Ok(SpecializersHandle::new(adapted, deploy.learner, h.iteration))
 }
 
-fn run_adapt_and_evaluate(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, h: &SpecializersHandle, m: &Map) -> HostResult<Map> {
-    let mut known = vec!["learner", "batches", "objects", "problems", "timeout", "max_effort", "seed", "planner_params", "tasks", "label"];
+fn run_adapt_and_evaluate(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, h: &SpecializersHandle, m: &Map) -> HostResult<Dynamic> {
+    let mut known = vec!["learner", "batches", "objects", "problems", "timeout", "max_effort", "seed", "planner_params", "tasks", "label", "budgets"];
     known.extend(LEARN_OPTIONS);
     check_options(ctx, "adapt_and_evaluate", m, &known)?;
     let domain = d.0.clone();
@@ -471,21 +474,65 @@ fn run_adapt_and_evaluate(ctx: &NativeCallContext, exp: &ExperimentContext, d: &
     }
     let deploy = deployment(ctx, exp, h, m)?;
     let label = opt_s(ctx, m, "label", &format!("learned {}", deploy.learner.name()))?;
-    let set = h.copy(ctx)?;
-    let b = bar(exp, spec.cfg.problems as u64, EVAL_BAR, format!("{label} {} obj", h.objects));
-    b.set_message("(adapting)");
-    let progress = |done: usize, solved: usize| {
-        b.set_position(done as u64);
-        b.set_message(solved.to_string());
+    // One adaptation, several budgets: `budgets: [#{ timeout, max_effort, label }, ..]`.
+    let budgets: Vec<(String, f64, Option<usize>)> = match m.get("budgets") {
+        None => vec![(label.clone(), spec.timeout, spec.max_effort)],
+        Some(v) => {
+            let arr = v.clone().try_cast::<Array>().ok_or_else(|| host_error(ctx, format!("adapt_and_evaluate: `budgets` must be an array of #{{ timeout, max_effort, label }} maps, got {}", v.type_name())))?;
+            let mut out = Vec::new();
+            for b in arr {
+                let bm = b.try_cast::<Map>().ok_or_else(|| host_error(ctx, "adapt_and_evaluate: each budget must be a map #{ timeout, max_effort, label }"))?;
+                check_options(ctx, "adapt_and_evaluate budget", &bm, &["timeout", "max_effort", "label"])?;
+                let t = opt_f(ctx, &bm, "timeout", spec.timeout)?;
+                if !(t > 0.0 && t.is_finite()) {
+                    return Err(host_error(ctx, "adapt_and_evaluate: a budget's `timeout` must be a positive number of seconds"));
+                }
+                let e = match bm.get("max_effort") {
+                    None => None,
+                    Some(_) => Some(opt_i(ctx, &bm, "max_effort", 0)?.max(1) as usize),
+                };
+                out.push((opt_s(ctx, &bm, "label", &label)?, t, e));
+            }
+            if out.is_empty() {
+                return Err(host_error(ctx, "adapt_and_evaluate: `budgets` is empty"));
+            }
+            out
+        }
     };
-    let r = evaluate_adapted(&domain, &set, Some(&deploy), &spec.cfg, &spec.planner, &spec.params, &exp.plugin_dirs, &progress).map_err(|e| host_error(ctx, format!("adapt_and_evaluate {label}: {e}")))?;
-    b.finish_and_clear();
-    let mut out = report_map(&label, h.objects as INT, spec.timeout, spec.max_effort, &r.report);
-    out.insert("strategy".into(), Dynamic::from(format!("learned {}", deploy.learner.name())));
-    out.insert("per_task".into(), Dynamic::from_map(r.per_task.iter().map(|(t, v)| (t.as_str().into(), Dynamic::from_float(*v))).collect()));
-    out.insert("adapt_time_s".into(), Dynamic::from_float(r.adapt_time_s));
-    out.insert("batches".into(), Dynamic::from_int(deploy.batches as INT));
-    Ok(out)
+    let set = h.copy(ctx)?;
+    let open = rule_opener(exp);
+    let (adapted, adapt_time_s) = adapt_for_tasks(&domain, &set, Some(&deploy), &open, &spec.cfg.tasks, &exp.plugin_dirs)
+        .map_err(|e| host_error(ctx, format!("adapt_and_evaluate {label}: {e}")))?;
+    let mut results = Array::new();
+    for (blabel, timeout, max_effort) in &budgets {
+        let mut cfg = spec.cfg.clone();
+        cfg.search.timeout = Duration::from_secs_f64(*timeout);
+        cfg.search.max_effort = *max_effort;
+        let b = bar(exp, cfg.problems as u64, EVAL_BAR, format!("{blabel} {} obj", h.objects));
+        let progress = |done: usize, solved: usize| {
+            b.set_position(done as u64);
+            b.set_message(solved.to_string());
+        };
+        let (report, per_task) = evaluate_with(&domain, &adapted, &cfg, &spec.planner, &spec.params, &exp.plugin_dirs, &progress).map_err(|e| host_error(ctx, format!("adapt_and_evaluate {blabel}: {e}")))?;
+        b.finish_and_clear();
+        let mut out = report_map(blabel, h.objects as INT, *timeout, *max_effort, &report);
+        out.insert("strategy".into(), Dynamic::from(format!("learned {}", deploy.learner.name())));
+        out.insert("per_task".into(), Dynamic::from_map(per_task.iter().map(|(t, v)| (t.as_str().into(), Dynamic::from_float(*v))).collect()));
+        out.insert("adapt_time_s".into(), Dynamic::from_float(adapt_time_s));
+        out.insert("batches".into(), Dynamic::from_int(deploy.batches as INT));
+        results.push(Dynamic::from_map(out));
+    }
+    if m.contains_key("budgets") {
+        Ok(Dynamic::from_array(results))
+    } else {
+        Ok(results.pop().unwrap_or(Dynamic::UNIT))
+    }
+}
+
+/// The learning rules, opened from the learner plugins on the search path.
+fn rule_opener(exp: &ExperimentContext) -> impl Fn(Learner) -> Result<Box<dyn LearnRule>, String> + Sync + use<> {
+    let dirs = exp.plugin_dirs.clone();
+    move |l: Learner| crate::learner::open_learner(l.name(), &dirs).map_err(|e| e.to_string())
 }
 
 fn run_load_specializers(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, path: &str) -> HostResult<SpecializersHandle> {
@@ -595,7 +642,7 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
     let e = exp.clone();
     engine.register_fn("adapt", move |ctx: NativeCallContext, d: &mut DomainHandle, h: SpecializersHandle, m: Map| -> HostResult<SpecializersHandle> { run_adapt(&ctx, &e, d, &h, &m) });
     let e = exp.clone();
-    engine.register_fn("adapt_and_evaluate", move |ctx: NativeCallContext, d: &mut DomainHandle, h: SpecializersHandle, m: Map| -> HostResult<Map> {
+    engine.register_fn("adapt_and_evaluate", move |ctx: NativeCallContext, d: &mut DomainHandle, h: SpecializersHandle, m: Map| -> HostResult<Dynamic> {
         run_adapt_and_evaluate(&ctx, &e, d, &h, &m)
     });
     let e = exp.clone();
@@ -631,6 +678,11 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
     engine.register_fn("plot_budget", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, series: Map| -> HostResult<()> {
         let stem = out_path(&ctx, &e, name)?;
         crate::plot::solve_vs_budget(&stem, title, xl, &series_arg(&ctx, &series)?).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
+    });
+    let e = exp.clone();
+    engine.register_fn("plot_budget_log", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, series: Map| -> HostResult<()> {
+        let stem = out_path(&ctx, &e, name)?;
+        crate::plot::solve_vs_budget_log(&stem, title, xl, &series_arg(&ctx, &series)?).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
     });
     let e = exp.clone();
     engine.register_fn("plot_histogram", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, values: Array, bins: INT| -> HostResult<()> {

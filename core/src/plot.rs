@@ -147,6 +147,8 @@ struct Chart<'a> {
     lines: &'a [(String, Vec<(f64, f64)>)],
     /// Histogram bars as (x0, x1, count).
     bars: &'a [(f64, f64, f64)],
+    /// The x values are log10 of the data: ticks are labelled 10^x.
+    x_log: bool,
 }
 
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(), String>
@@ -162,7 +164,7 @@ where
         .y_label_area_size(76)
         .build_cartesian_2d(Ticked(c.x.clone()), Ticked(c.y.clone()))
         .map_err(e)?;
-    let (xi, yi) = (c.x.integer, c.y.integer);
+    let (xi, yi, xlog) = (c.x.integer, c.y.integer, c.x_log);
     chart
         .configure_mesh()
         .x_desc(c.x_label)
@@ -170,7 +172,7 @@ where
         .label_style((FAMILY, 16))
         .axis_desc_style((FAMILY, 18))
         .bold_line_style(RGBColor(220, 220, 220))
-        .x_label_formatter(&|v| tick_label(*v, xi))
+        .x_label_formatter(&|v| if xlog { tick_label(10f64.powf(*v), false) } else { tick_label(*v, xi) })
         .y_label_formatter(&|v| tick_label(*v, yi))
         .draw()
         .map_err(e)?;
@@ -236,7 +238,7 @@ fn xy_axes(title: &str, series: &[(String, Vec<(f64, f64)>)], y_range: Option<(f
 /// Writes `path_stem.svg` and `path_stem.png`.
 pub fn learning_curve(path_stem: &Path, title: &str, x_label: &str, y_label: &str, series: &[(String, Vec<(f64, f64)>)]) -> Result<PlotFiles, PlotError> {
     let (x, y) = xy_axes(title, series, None)?;
-    write_both(path_stem, &Chart { title, x_label, y_label, x, y, lines: series, bars: &[] })
+    write_both(path_stem, &Chart { title, x_label, y_label, x, y, lines: series, bars: &[], x_log: false })
 }
 
 /// An anytime curve: solve rate (% of problems, 0–100) against the search
@@ -247,7 +249,22 @@ pub fn solve_vs_budget(path_stem: &Path, title: &str, budget_label: &str, series
     if y.lo >= 0.0 && y.hi <= 100.0 {
         y = Axis { lo: 0.0, hi: 100.0, ticks: (0..=10).map(|k| 10.0 * k as f64).collect(), integer: true };
     }
-    write_both(path_stem, &Chart { title, x_label: budget_label, y_label: "solved (%)", x, y, lines: series, bars: &[] })
+    write_both(path_stem, &Chart { title, x_label: budget_label, y_label: "solved (%)", x, y, lines: series, bars: &[], x_log: false })
+}
+
+/// An anytime curve over budgets spanning decades (e.g. 0.01 s to 30 s):
+/// solve % against the budget on a log10 x axis with a tick per decade.
+/// Non-positive budgets are left out.
+pub fn solve_vs_budget_log(path_stem: &Path, title: &str, budget_label: &str, series: &[(String, Vec<(f64, f64)>)]) -> Result<PlotFiles, PlotError> {
+    let logged: Vec<(String, Vec<(f64, f64)>)> = series.iter().map(|(n, p)| (n.clone(), p.iter().filter(|(x, _)| *x > 0.0).map(|&(x, y)| (x.log10(), y)).collect())).collect();
+    if finite_points(&logged).next().is_none() {
+        return Err(PlotError::NoData { title: title.into(), what: "no series has a positive, finite budget to draw".into() });
+    }
+    let (lo, hi) = finite_points(&logged).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (x, _)| (a.min(x), b.max(x)));
+    let (lo, hi) = (lo.floor(), hi.ceil().max(lo.floor() + 1.0));
+    let x = Axis { lo, hi, ticks: (0..=(hi - lo) as usize).map(|k| lo + k as f64).collect(), integer: true };
+    let y = Axis { lo: 0.0, hi: 100.0, ticks: (0..=10).map(|k| 10.0 * k as f64).collect(), integer: true };
+    write_both(path_stem, &Chart { title, x_label: budget_label, y_label: "solved (%)", x, y, lines: &logged, bars: &[], x_log: true })
 }
 
 /// A histogram of `values` (e.g. search effort per problem) in `bins` equal
@@ -283,7 +300,7 @@ pub fn histogram(path_stem: &Path, title: &str, x_label: &str, values: &[f64], b
     let max = counts.iter().copied().max().unwrap_or(1) as f64;
     // Headroom above the tallest bar.
     let y = nice_axis(0.0, (max * 1.1).ceil(), true);
-    write_both(path_stem, &Chart { title, x_label, y_label: "count", x, y, lines: &[], bars: &bars })
+    write_both(path_stem, &Chart { title, x_label, y_label: "count", x, y, lines: &[], bars: &bars, x_log: false })
 }
 
 #[cfg(test)]

@@ -24,6 +24,7 @@ use std::time::{Duration, Instant};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use metatamp_plugin_api::learner::LearnRule;
 use metatamp_plugin_api::specializer::AdamConfig;
 use metatamp_plugin_api::{MotionPlanner, PlannerParams};
 use metatamp_tamp::eval::{EvalConfig, EvalReport, ProblemResult, StrategySpec, run_one};
@@ -47,6 +48,14 @@ pub enum TrainingError {
     Setup(String),
     #[error("evaluation failed: {0}")]
     Eval(String),
+}
+
+/// Opens the learning rule (a learner plugin) a [`Learner`] names; called
+/// once per training run and once per adapted task (in parallel).
+pub type OpenRule<'a> = &'a (dyn Fn(Learner) -> Result<Box<dyn LearnRule>, String> + Sync);
+
+fn rule(open: OpenRule<'_>, learner: Learner) -> Result<Box<dyn LearnRule>, TrainingError> {
+    open(learner).map_err(|message| TrainingError::Plugin { what: format!("learner `{}`", learner.name()), message })
 }
 
 /// The learners' settings shared by meta-training and deployment (the CLI's
@@ -153,7 +162,7 @@ impl Deployment {
 }
 
 /// `set` adapted to `task` (a copy; `set` is unchanged).
-pub fn adapt_copy(domain: &Domain, task: &str, set: &SpecializerSet, deploy: &Deployment, plugin_dirs: &[PathBuf]) -> Result<(SpecializerSet, Option<AdaptReport>), TrainingError> {
+pub fn adapt_copy(domain: &Domain, task: &str, set: &SpecializerSet, deploy: &Deployment, open: OpenRule<'_>, plugin_dirs: &[PathBuf]) -> Result<(SpecializerSet, Option<AdaptReport>), TrainingError> {
     domain.task(task).map_err(TrainingError::Setup)?;
     let mut copy = set.try_clone()?;
     if deploy.batches == 0 {
@@ -162,7 +171,8 @@ pub fn adapt_copy(domain: &Domain, task: &str, set: &SpecializerSet, deploy: &De
     }
     let cfg = deploy.config(copy.n_objects)?;
     let mut planner = deploy.learn.open_planner(deploy.seed, plugin_dirs)?;
-    let r = adapt(domain, task, &mut copy, &cfg, planner.as_mut())?;
+    let mut r = rule(open, deploy.learner)?;
+    let r = adapt(domain, task, &mut copy, &cfg, r.as_mut(), planner.as_mut())?;
     Ok((copy, Some(r)))
 }
 
@@ -246,38 +256,49 @@ pub fn evaluate_per_task(
     })
 }
 
-/// The paper's deployment protocol: for each task of `cfg.tasks` adapt a
-/// copy of `set` (in parallel over the tasks), then plan with each task's
-/// copy on that task's problems of `cfg`. `deploy = None` plans with `set`
-/// unchanged.
-pub fn evaluate_adapted(
+/// One copy of `set` per task of `tasks`, adapted to it (in parallel over
+/// the tasks; `deploy = None` or 0 batches: unchanged, every network
+/// active), and the wall time that took.
+pub fn adapt_for_tasks(
     domain: &Domain,
     set: &SpecializerSet,
     deploy: Option<&Deployment>,
-    cfg: &EvalConfig,
-    planner: &str,
-    params: &PlannerParams,
+    open: OpenRule<'_>,
+    tasks: &[String],
     plugin_dirs: &[PathBuf],
-    progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<AdaptedEval, TrainingError> {
+) -> Result<(Vec<SpecializerSet>, f64), TrainingError> {
     let t0 = Instant::now();
-    let mut copies = Vec::with_capacity(cfg.tasks.len());
-    for task in &cfg.tasks {
+    let mut copies = Vec::with_capacity(tasks.len());
+    for task in tasks {
         domain.task(task).map_err(TrainingError::Setup)?;
         copies.push(set.try_clone()?);
     }
     if let Some(d) = deploy.filter(|d| d.batches > 0) {
         let acfg = d.config(set.n_objects)?;
-        copies.par_iter_mut().zip(cfg.tasks.par_iter()).try_for_each(|(copy, task)| -> Result<(), TrainingError> {
+        copies.par_iter_mut().zip(tasks.par_iter()).try_for_each(|(copy, task)| -> Result<(), TrainingError> {
             let mut p = d.learn.open_planner(d.seed, plugin_dirs)?;
-            adapt(domain, task, copy, &acfg, p.as_mut())?;
+            let mut r = rule(open, d.learner)?;
+            adapt(domain, task, copy, &acfg, r.as_mut(), p.as_mut())?;
             Ok(())
         })?;
     } else {
         copies.iter_mut().for_each(SpecializerSet::activate_all);
     }
-    let adapt_time_s = t0.elapsed().as_secs_f64();
-    let strategies: Vec<StrategySpec> = copies.into_iter().map(|c| StrategySpec::Learned { set: SharedSpecializers::new(c) }).collect();
+    Ok((copies, t0.elapsed().as_secs_f64()))
+}
+
+/// Plans with `adapted[k]` (see [`adapt_for_tasks`]) on the problems of
+/// task `cfg.tasks[k]`.
+pub fn evaluate_with(
+    domain: &Domain,
+    adapted: &[SpecializerSet],
+    cfg: &EvalConfig,
+    planner: &str,
+    params: &PlannerParams,
+    plugin_dirs: &[PathBuf],
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<(EvalReport, Vec<(String, f64)>), TrainingError> {
+    let strategies = adapted.iter().map(|c| Ok(StrategySpec::Learned { set: SharedSpecializers::new(c.try_clone()?) })).collect::<Result<Vec<_>, TrainingError>>()?;
     let report = evaluate_per_task(domain, cfg, &strategies, planner, params, plugin_dirs, progress)?;
     let per_task = cfg
         .tasks
@@ -287,6 +308,26 @@ pub fn evaluate_adapted(
             (t.clone(), mine.iter().filter(|r| r.valid).count() as f64 / mine.len().max(1) as f64)
         })
         .collect();
+    Ok((report, per_task))
+}
+
+/// The paper's deployment protocol: for each task of `cfg.tasks` adapt a
+/// copy of `set`, then plan with each task's copy on that task's problems of
+/// `cfg`. `deploy = None` plans with `set` unchanged.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_adapted(
+    domain: &Domain,
+    set: &SpecializerSet,
+    deploy: Option<&Deployment>,
+    open: OpenRule<'_>,
+    cfg: &EvalConfig,
+    planner: &str,
+    params: &PlannerParams,
+    plugin_dirs: &[PathBuf],
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<AdaptedEval, TrainingError> {
+    let (adapted, adapt_time_s) = adapt_for_tasks(domain, set, deploy, open, &cfg.tasks, plugin_dirs)?;
+    let (report, per_task) = evaluate_with(domain, &adapted, cfg, planner, params, plugin_dirs, progress)?;
     Ok(AdaptedEval { report, per_task, adapt_time_s })
 }
 
@@ -410,6 +451,7 @@ pub fn meta_train(
     s: &TrainSettings,
     state: &mut MetaState,
     curve: &mut Vec<CurvePoint>,
+    open: OpenRule<'_>,
     plugin_dirs: &[PathBuf],
     stop: Option<&AtomicBool>,
     observe: &mut dyn FnMut(TrainEvent<'_>) -> Result<(), TrainingError>,
@@ -418,6 +460,7 @@ pub fn meta_train(
     let eval_cfg = s.eval_config(domain)?;
     let deploy = s.deployment();
     let mut planner = s.learn.open_planner(s.seed, plugin_dirs)?;
+    let mut learner = rule(open, s.learner)?;
     let start = state.iteration;
     let started = Instant::now();
     let mut eval_s = 0.0;
@@ -428,7 +471,7 @@ pub fn meta_train(
             interrupted = true;
             break;
         }
-        let st = meta_learn_iteration(domain, &cfg, state, planner.as_mut())?;
+        let st = meta_learn_iteration(domain, &cfg, state, learner.as_mut(), planner.as_mut())?;
         if st.test_loss.is_finite() {
             loss_ema = if loss_ema.is_finite() { 0.9 * loss_ema + 0.1 * st.test_loss } else { st.test_loss };
         }
@@ -436,7 +479,7 @@ pub fn meta_train(
         if (s.eval_every > 0 && state.iteration.is_multiple_of(s.eval_every)) || state.iteration == s.iters {
             observe(TrainEvent::Evaluating { iteration: state.iteration })?;
             let t = Instant::now();
-            let r = evaluate_adapted(domain, &state.set, Some(&deploy), &eval_cfg, &s.learn.planner, &PlannerParams::default(), plugin_dirs, &|_, _| {})?;
+            let r = evaluate_adapted(domain, &state.set, Some(&deploy), open, &eval_cfg, &s.learn.planner, &PlannerParams::default(), plugin_dirs, &|_, _| {})?;
             eval_s += t.elapsed().as_secs_f64();
             let point = CurvePoint { iteration: state.iteration, wall_s: started.elapsed().as_secs_f64(), train_loss: loss_ema, solve_rate: r.report.solve_rate, per_task: r.per_task };
             observe(TrainEvent::Evaluated { state, point: &point })?;
