@@ -1,8 +1,8 @@
 //! The scripting frontend for experiments: `metatamp run SCRIPT`.
 //!
 //! An experiment is a short rhai script (see `scripts/`) that loads a domain,
-//! runs evaluations (and, where the learners are available, meta-training and
-//! adaptation) and writes tables, JSON and plots under an output folder. The
+//! runs evaluations, meta-training and adaptation, and writes tables, JSON and
+//! plots under an output folder. The
 //! script describes *what* to run; every evaluation runs natively, in
 //! parallel, with a progress bar.
 //!
@@ -20,11 +20,52 @@
 //!   output folder (names may not leave it).
 //! - `table_md(headers, rows)` → a Markdown table (floats with one decimal);
 //!   `fmt(x, decimals)` → a number as text.
+//! - `evaluate(domain, #{ strategy: "learned", specializers: S, .. })` plans
+//!   with learned specializers `S` as they are (no deployment learning);
+//!   `objects` defaults to, and must equal, the count `S` was built for.
+//!
+//! Learning (the paper's MetaLearn with AD or SS, `crate::training`):
+//! - `meta_train(domain, #{ learner: "ad"|"ss", objects, iters, eval_every,
+//!   eval_problems, eval_timeout, eval_effort_per_object, adapt_batches, seed,
+//!   train_tasks, backend, hidden, inner_iters, n_grad_est, label, checkpoint,
+//!   <learner options> })` → `#{ curve: [[iteration, solve %], ..],
+//!   loss_curve, final_solve_rate (0–1), final_per_task, iters_to_50 (first
+//!   evaluated iteration with ≥ 50 %, or -1), train_time_s (MetaLearn alone),
+//!   eval_time_s, wall_time_s, checkpoint (path or ()), specializers, label,
+//!   learner, objects, iters }`. `eval_problems` is per final task; the curve
+//!   evaluates with deployment (`adapt_batches`) under `eval_timeout` and an
+//!   effort cap of `eval_effort_per_object` × objects (0: none).
+//!   `checkpoint` is a file name under the output folder.
+//! - `init_specializers(domain, #{ objects, backend, hidden, seed, learner })`
+//!   → randomly initialised `Specializers`.
+//! - `adapt(domain, S, #{ task, learner, batches, seed, <learner options> })`
+//!   → a new `Specializers` adapted to `task` (`S` is unchanged). `batches`:
+//!   AD's batches of the task's training data (default 10); 0 = no learning.
+//!   `learner` defaults to the one `S` was trained with.
+//! - `adapt_and_evaluate(domain, S, #{ learner, batches, objects, problems,
+//!   timeout, max_effort, seed, tasks, planner_params, label, budgets,
+//!   <learner options> })`: the paper's deployment protocol — one adapted copy
+//!   per task, each planning on its task's problems (the very problems
+//!   `evaluate` draws for the same tasks/count/seed). Returns `evaluate`'s map
+//!   plus `per_task` and `adapt_time_s`; with `budgets: [#{ timeout,
+//!   max_effort, label }, ..]` an array of such maps from one adaptation.
+//! - `load_specializers(domain, path)`, `save_specializers(domain, S, name)`:
+//!   checkpoints (`metatamp adapt` / `eval --strategy learned` read them).
+//! - `Specializers` values have `objects`, `learner` and `iteration`.
+//! - Learner options (as `metatamp meta-train`): `planner, n_plans,
+//!   n_skeletons, t0, tau, plan_timeout, batch, lr, ss_batch, ss_timeout,
+//!   ss_effort_per_object`.
+//!
+//! Every option map is checked: an unknown name or a wrong type is an error
+//! at the call's `file:line:col`.
+//!
+//! Output:
 //! - `plan_view(domain, #{ task, objects, seed, strategy, timeout, max_effort,
 //!   planner, attempts }, "name.html")` → solves one problem and writes the
 //!   self-contained 3-D plan viewer page; returns `#{ solved, bytes, steps }`.
 //! - `plot_curve(name, title, x_label, y_label, #{ series: [[x, y], ...] })`,
 //!   `plot_budget(name, title, x_label, #{ series: [[budget, solve %], ...] })`,
+//!   `plot_budget_log(..)` (the same on a log10 budget axis),
 //!   `plot_histogram(name, title, x_label, values, bins)`: SVG + PNG plots.
 //! - `machine()` → a one-line description of this machine; `now()` → a UTC
 //!   timestamp; `elapsed()` → seconds since the script started.
@@ -125,10 +166,8 @@ fn run_evaluate(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHand
         return Err(host_error(ctx, "evaluate: `specializers` is only used with strategy \"learned\""));
     }
     let spec = eval_spec(ctx, exp, &domain, m, "evaluate", default_objects)?;
-    if let StrategySpec::Learned { .. } = &strategy {
-        if spec.cfg.n_objects as i64 != default_objects {
-            return Err(host_error(ctx, format!("evaluate: the specializers were built for {default_objects} objects, not {} (`objects`)", spec.cfg.n_objects)));
-        }
+    if matches!(strategy, StrategySpec::Learned { .. }) && spec.cfg.n_objects as i64 != default_objects {
+        return Err(host_error(ctx, format!("evaluate: the specializers were built for {default_objects} objects, not {} (`objects`)", spec.cfg.n_objects)));
     }
     let EvalSpec { cfg, planner, params, timeout, max_effort } = spec;
     let objects = cfg.n_objects as INT;
@@ -709,7 +748,10 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
     });
 }
 
-fn series_arg(ctx: &NativeCallContext, m: &Map) -> HostResult<Vec<(String, Vec<(f64, f64)>)>> {
+/// Named lines of `(x, y)` points, as the plot functions take them.
+type Series = Vec<(String, Vec<(f64, f64)>)>;
+
+fn series_arg(ctx: &NativeCallContext, m: &Map) -> HostResult<Series> {
     let mut out = Vec::new();
     for (name, pts) in m {
         let pts = pts.clone().try_cast::<Array>().ok_or_else(|| host_error(ctx, format!("series `{name}` must be an array of [x, y] pairs")))?;

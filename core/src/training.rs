@@ -446,6 +446,7 @@ impl TrainSettings {
 /// appended to `curve`). `observe` sees every iteration (to show progress or
 /// write checkpoints); an error from it ends the run. `stop` ends the run
 /// after the current iteration.
+#[allow(clippy::too_many_arguments)]
 pub fn meta_train(
     domain: &Domain,
     s: &TrainSettings,
