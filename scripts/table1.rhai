@@ -184,7 +184,7 @@ for series in [["meta-trained AD", handles["ad" + n3], "ad"], ["meta-trained SS"
     fig3l[series[0]] = pts;
     print(`  Figure 3 left, ${series[0]}: ${pts}`);
 }
-plot_curve("fig3_left", "Final-task learning curves, " + n3 + " objects (" + comp_label + ")",
+plot_percent("fig3_left", "Final-task learning curves, " + n3 + " objects (compute-comparable budget)",
            "batches of final-task training data", "final-task solve %", fig3l);
 
 // ---- Figure 3 right: AD trained on 2, 4 and 6 of the training tasks --------
@@ -204,7 +204,7 @@ for k in S.fig3_tasks {
 }
 let full6 = results.comp[n3.to_string()].ad[0];
 fig3r.push([train_tasks.len(), 100.0 * full6.solve_rate]);
-plot_curve("fig3_right", "Final-task solve % against training tasks, AD, " + n3 + " objects (" + comp_label + ")",
+plot_percent("fig3_right", "Training tasks withheld: AD, " + n3 + " objects (compute-comparable budget)",
            "training tasks", "final-task solve %", #{ "meta-learned AD": fig3r });
 
 // ---- Figure 2: final-task solve % against meta-training iteration ----------
@@ -223,7 +223,7 @@ for n in S.counts {
         fig2[learner.to_upper() + ", " + n + " obj"] = pts;
     }
 }
-plot_curve("fig2", "Final-task solve % during meta-training (" + comp_label + ", " + S.curve_problems + " problems per task)",
+plot_percent("fig2", "Final-task solve % during meta-training (compute-comparable budget)",
            "meta-training iteration", "final-task solve % (after deployment)", fig2);
 
 // ---- anytime: solve % against time budget, from the time-budget evaluations ----
@@ -233,7 +233,7 @@ for n in S.counts {
     let key = n.to_string();
     let series = #{};
     for sys in systems { series[system_name[sys]] = anytime(times_by[key][sys], grid); }
-    plot_budget_log("anytime_" + n + "obj", "Solve % against time budget, " + n + " objects (one evaluation at " + S.time_budget + " s)",
+    plot_budget_log("anytime_" + n + "obj", "Solve % against time budget, " + n + " objects",
                     "time budget per problem (s)", series);
 }
 

@@ -32,7 +32,8 @@
 //!   loss_curve, final_solve_rate (0–1), final_per_task, iters_to_50 (first
 //!   evaluated iteration with ≥ 50 %, or -1), train_time_s (MetaLearn alone),
 //!   eval_time_s, wall_time_s, checkpoint (path or ()), specializers, label,
-//!   learner, objects, iters }`. `eval_problems` is per final task; the curve
+//!   learner, objects, iters }`. `eval_problems` is per final task; with
+//!   `eval_every > 0` the curve starts at iteration 0 (before training); the curve
 //!   evaluates with deployment (`adapt_batches`) under `eval_timeout` and an
 //!   effort cap of `eval_effort_per_object` × objects (0: none).
 //!   `checkpoint` is a file name under the output folder.
@@ -66,6 +67,8 @@
 //! - `plot_curve(name, title, x_label, y_label, #{ series: [[x, y], ...] })`,
 //!   `plot_budget(name, title, x_label, #{ series: [[budget, solve %], ...] })`,
 //!   `plot_budget_log(..)` (the same on a log10 budget axis),
+//!   `plot_percent(name, title, x_label, y_label, #{ series })` (a curve with
+//!   a 0–100 % y axis),
 //!   `plot_histogram(name, title, x_label, values, bins)`: SVG + PNG plots.
 //! - `machine()` → a one-line description of this machine; `now()` → a UTC
 //!   timestamp; `elapsed()` → seconds since the script started.
@@ -717,6 +720,11 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
     engine.register_fn("plot_budget", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, series: Map| -> HostResult<()> {
         let stem = out_path(&ctx, &e, name)?;
         crate::plot::solve_vs_budget(&stem, title, xl, &series_arg(&ctx, &series)?).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
+    });
+    let e = exp.clone();
+    engine.register_fn("plot_percent", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, yl: &str, series: Map| -> HostResult<()> {
+        let stem = out_path(&ctx, &e, name)?;
+        crate::plot::percent_curve(&stem, title, xl, yl, &series_arg(&ctx, &series)?).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
     });
     let e = exp.clone();
     engine.register_fn("plot_budget_log", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, series: Map| -> HostResult<()> {

@@ -241,6 +241,17 @@ pub fn learning_curve(path_stem: &Path, title: &str, x_label: &str, y_label: &st
     write_both(path_stem, &Chart { title, x_label, y_label, x, y, lines: series, bars: &[], x_log: false })
 }
 
+/// A curve of percentages (e.g. solve % against meta-training iteration or
+/// adaptation batches): like [`learning_curve`], with the y axis fixed to
+/// 0–100 % so that flat or empty curves read as what they are.
+pub fn percent_curve(path_stem: &Path, title: &str, x_label: &str, y_label: &str, series: &[(String, Vec<(f64, f64)>)]) -> Result<PlotFiles, PlotError> {
+    let (x, mut y) = xy_axes(title, series, Some((0.0, 100.0)))?;
+    if y.lo >= 0.0 && y.hi <= 100.0 {
+        y = Axis { lo: 0.0, hi: 100.0, ticks: (0..=10).map(|k| 10.0 * k as f64).collect(), integer: true };
+    }
+    write_both(path_stem, &Chart { title, x_label, y_label, x, y, lines: series, bars: &[], x_log: false })
+}
+
 /// An anytime curve: solve rate (% of problems, 0–100) against the search
 /// budget (effort or seconds), one line per method.
 pub fn solve_vs_budget(path_stem: &Path, title: &str, budget_label: &str, series: &[(String, Vec<(f64, f64)>)]) -> Result<PlotFiles, PlotError> {

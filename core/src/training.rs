@@ -443,7 +443,8 @@ impl TrainSettings {
 
 /// MetaLearn from `state` up to `s.iters` iterations, evaluating on the
 /// final tasks every `s.eval_every` iterations and at the end (points are
-/// appended to `curve`). `observe` sees every iteration (to show progress or
+/// appended to `curve`; a fresh run with `eval_every > 0` also evaluates at
+/// iteration 0, before training). `observe` sees every iteration (to show progress or
 /// write checkpoints); an error from it ends the run. `stop` ends the run
 /// after the current iteration.
 #[allow(clippy::too_many_arguments)]
@@ -467,6 +468,20 @@ pub fn meta_train(
     let mut eval_s = 0.0;
     let mut loss_ema = curve.last().map_or(f64::NAN, |p| p.train_loss);
     let mut interrupted = false;
+    let evaluate_now = |state: &MetaState, curve: &mut Vec<CurvePoint>, loss_ema: f64, eval_s: &mut f64, observe: &mut dyn FnMut(TrainEvent<'_>) -> Result<(), TrainingError>| -> Result<(), TrainingError> {
+        observe(TrainEvent::Evaluating { iteration: state.iteration })?;
+        let t = Instant::now();
+        let r = evaluate_adapted(domain, &state.set, Some(&deploy), open, &eval_cfg, &s.learn.planner, &PlannerParams::default(), plugin_dirs, &|_, _| {})?;
+        *eval_s += t.elapsed().as_secs_f64();
+        let point = CurvePoint { iteration: state.iteration, wall_s: started.elapsed().as_secs_f64(), train_loss: loss_ema, solve_rate: r.report.solve_rate, per_task: r.per_task };
+        observe(TrainEvent::Evaluated { state, point: &point })?;
+        curve.push(point);
+        Ok(())
+    };
+    // A periodic curve starts before training (the paper's curves start at 0).
+    if s.eval_every > 0 && state.iteration == 0 && state.iteration < s.iters && curve.is_empty() {
+        evaluate_now(state, curve, loss_ema, &mut eval_s, observe)?;
+    }
     while state.iteration < s.iters {
         if stop.is_some_and(|f| f.load(Ordering::SeqCst)) {
             interrupted = true;
@@ -478,13 +493,7 @@ pub fn meta_train(
         }
         observe(TrainEvent::Iteration { state, stats: &st, loss_ema })?;
         if (s.eval_every > 0 && state.iteration.is_multiple_of(s.eval_every)) || state.iteration == s.iters {
-            observe(TrainEvent::Evaluating { iteration: state.iteration })?;
-            let t = Instant::now();
-            let r = evaluate_adapted(domain, &state.set, Some(&deploy), open, &eval_cfg, &s.learn.planner, &PlannerParams::default(), plugin_dirs, &|_, _| {})?;
-            eval_s += t.elapsed().as_secs_f64();
-            let point = CurvePoint { iteration: state.iteration, wall_s: started.elapsed().as_secs_f64(), train_loss: loss_ema, solve_rate: r.report.solve_rate, per_task: r.per_task };
-            observe(TrainEvent::Evaluated { state, point: &point })?;
-            curve.push(point);
+            evaluate_now(state, curve, loss_ema, &mut eval_s, observe)?;
         }
     }
     let wall = started.elapsed().as_secs_f64();

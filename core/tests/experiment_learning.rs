@@ -44,8 +44,8 @@ fn meta_train_adapt_and_evaluate_return_the_documented_fields() {
         for k in ["curve", "final_solve_rate", "iters_to_50", "train_time_s", "wall_time_s", "specializers", "checkpoint", "loss_curve", "final_per_task"] {{
             if !(k in r) {{ throw "meta_train result lacks " + k; }}
         }}
-        if r.curve.len() != 2 {{ throw "expected 2 curve points, got " + r.curve.len(); }}
-        if r.curve[1][0] != 2 {{ throw "last curve point at iteration " + r.curve[1][0]; }}
+        if r.curve.len() != 3 {{ throw "expected 3 curve points (iterations 0, 1, 2), got " + r.curve.len(); }}
+        if r.curve[0][0] != 0 || r.curve[2][0] != 2 {{ throw "curve iterations " + r.curve; }}
         if r.final_solve_rate < 0.0 || r.final_solve_rate > 1.0 {{ throw "solve rate out of range"; }}
         if r.iters_to_50 != -1 && r.iters_to_50 < 1 {{ throw "bad iters_to_50 " + r.iters_to_50; }}
         if r.train_time_s > r.wall_time_s {{ throw "training time exceeds wall time"; }}
