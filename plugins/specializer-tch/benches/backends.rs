@@ -1,7 +1,8 @@
 //! Native vs tch backend on the paper's network ([60 → 100, 50, 20 → 5]):
 //! forward at batch 1 (a specializer evaluated while planning) and 32, and a
 //! train step at batch 32 (zero_grad + forward + backward + Adam step), as
-//! medians in µs. Both backends are opened from their plugin libraries and
+//! medians in µs; for the breakdown also forward + backward at batch 32
+//! (named "backward") and the Adam step alone. Both backends are opened from their plugin libraries and
 //! called through the C-ABI vtable, as the core calls them.
 //!
 //! Run: `bash tools/test-tch.sh --bench`, or with LIBTORCH set,
@@ -89,6 +90,11 @@ fn bench(name: &str, b: &mut dyn SpecializerBackend, spec: &NetSpec, reps: usize
         time(reps, || b.forward(net, &x[..spec.inputs], 1, &mut y[..spec.outputs]).expect("forward")),
     ));
     out.push((format!("{name} forward batch 32"), time(reps, || b.forward(net, &x, 32, &mut y).expect("forward"))));
+    out.push((format!("{name} backward batch 32"), time(reps, || {
+        b.forward(net, &x, 32, &mut y).expect("forward");
+        b.backward(net, &gy).expect("backward");
+    })));
+    out.push((format!("{name} Adam step alone"), time(reps, || b.step(&[net], &adam).expect("step"))));
     out.push((
         format!("{name} train step batch 32"),
         time(reps, || {

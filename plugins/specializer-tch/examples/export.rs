@@ -7,13 +7,13 @@
 //! (in plugins/specializer-tch, LIBTORCH set; or `bash tools/test-tch.sh` first
 //! and use target/tch/release/examples/export).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use metatamp_plugin_api::{NetSpec, SpecializerBackend};
 use metatamp_specializer_tch::TchBackend;
 
-fn run(ck: &PathBuf, out: &PathBuf) -> Result<usize, String> {
+fn run(ck: &Path, out: &Path) -> Result<usize, String> {
     let text = std::fs::read_to_string(ck).map_err(|e| format!("{}: cannot read: {e}", ck.display()))?;
     let v: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| format!("{}: not a checkpoint (bad JSON: {e})", ck.display()))?;
