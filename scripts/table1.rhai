@@ -30,7 +30,7 @@ let S = if quick {
         iters: 300,              // meta-training iterations (paper: 10^4)
         eval_every: 50,          // Figure 2 points
         curve_problems: 2,       // per final task, per Figure 2 point
-        problems: 12,            // final-task test problems per row (paper: 50)
+        problems: 15,            // final-task test problems per row (paper: 50)
         time_budget: 5.0,        // the "paper budget" row's time limit (paper: 30 s)
         fig3_batches: [0, 2, 5, 10],
         fig3_problems: 6,
