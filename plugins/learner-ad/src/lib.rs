@@ -65,3 +65,74 @@ impl LearnRule for AdLearn {
 }
 
 export_learner!(AdLearn, name = "ad", description = "AD-Learn: alternating descent on the trajectory loss of PlanT samples (Chitnis et al. 2019)");
+
+#[cfg(test)]
+mod tests {
+    use metatamp_plugin_api::{PlanId, PlanInfo, ProblemId};
+
+    use super::*;
+
+    /// Services that record what the rule asked for; PlanT fails on odd
+    /// problems and returns a partial plan on every third one.
+    #[derive(Default)]
+    struct Record {
+        problems: u64,
+        clocks: Vec<Option<u64>>,
+        accumulated: Vec<PlanId>,
+        flushes: usize,
+    }
+
+    impl LearnerServices for Record {
+        fn num_operators(&self) -> usize {
+            1
+        }
+        fn num_networks(&self, _: usize) -> usize {
+            1
+        }
+        fn rng_u64(&mut self) -> u64 {
+            42
+        }
+        fn rng_below(&mut self, _: u64) -> u64 {
+            0
+        }
+        fn sample_problem(&mut self, split: ProblemSplit) -> Result<ProblemId, LearnerError> {
+            assert_eq!(split, ProblemSplit::Train, "AD-Learn draws from D^train");
+            self.problems += 1;
+            Ok(self.problems - 1)
+        }
+        fn plan_t(&mut self, problem: ProblemId, clock: Option<u64>, seed: u64) -> Result<Option<PlanInfo>, LearnerError> {
+            assert_eq!(seed, 42);
+            self.clocks.push(clock);
+            Ok((problem % 2 == 0).then_some(PlanInfo { plan: 100 + problem, complete: problem % 3 != 0, steps: 4, loss: problem as f64, scored: 1, reinitialized: 1 }))
+        }
+        fn ad_accumulate(&mut self, plan: PlanId) -> Result<(), LearnerError> {
+            assert_eq!(self.flushes, 0, "accumulated after the flush");
+            self.accumulated.push(plan);
+            Ok(())
+        }
+        fn ad_flush(&mut self) -> Result<u64, LearnerError> {
+            self.flushes += 1;
+            Ok(7)
+        }
+        fn set_active(&mut self, _: usize, _: &[bool]) -> Result<(), LearnerError> {
+            panic!("AD-Learn does not select subsets")
+        }
+        fn subset_loss(&mut self, _: &[ProblemId]) -> Result<f64, LearnerError> {
+            panic!("AD-Learn does not measure L_S")
+        }
+    }
+
+    #[test]
+    fn each_iteration_samples_plans_at_the_next_clock_and_steps_on_its_gradient() {
+        let mut s = Record::default();
+        let st = AdLearn.learn(&mut s, &LearnRequest { iterations: 5, clock: 10, problems: 0, subset_size: 1 }).unwrap();
+        assert_eq!(s.clocks, (10..15).map(Some).collect::<Vec<_>>());
+        // Problems 0, 2, 4 have plans (0 partial); 1, 3 are skipped.
+        assert_eq!(s.accumulated, vec![100, 102, 104]);
+        assert_eq!((st.iterations, st.feasible, st.partial, st.skipped, st.reinitialized), (5, 2, 1, 2, 3));
+        assert_eq!(st.mean_loss, 2.0);
+        assert_eq!((s.flushes, st.adam_steps), (1, 7));
+        let none = AdLearn.learn(&mut Record::default(), &LearnRequest { iterations: 0, clock: 0, problems: 0, subset_size: 1 }).unwrap();
+        assert!(none.mean_loss.is_nan() && none.iterations == 0);
+    }
+}

@@ -116,7 +116,91 @@ export_learner!(SubsetLearn, name = "ss", description = "Subset selection: per o
 
 #[cfg(test)]
 mod tests {
-    use super::subsets;
+    use metatamp_plugin_api::{PlanId, PlanInfo, ProblemId};
+
+    use super::*;
+
+    /// Operators with 3, 2 and 1 networks; `L_S` is 0 only when operator 0
+    /// uses `good` and operator 1 network 1, else 1 (so most combinations tie).
+    struct Toy {
+        good: Option<usize>,
+        active: Vec<Vec<bool>>,
+        draws: u64,
+        evaluated: usize,
+    }
+
+    impl Toy {
+        fn new(good: Option<usize>, draws: u64) -> Self {
+            Self { good, active: vec![vec![true; 3], vec![true; 2], vec![true]], draws, evaluated: 0 }
+        }
+    }
+
+    impl LearnerServices for Toy {
+        fn num_operators(&self) -> usize {
+            3
+        }
+        fn num_networks(&self, a: usize) -> usize {
+            [3, 2, 1][a]
+        }
+        fn rng_u64(&mut self) -> u64 {
+            unreachable!("SS draws ties with rng_below")
+        }
+        fn rng_below(&mut self, n: u64) -> u64 {
+            self.draws = self.draws.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (self.draws >> 33) % n
+        }
+        fn sample_problem(&mut self, split: ProblemSplit) -> Result<ProblemId, LearnerError> {
+            assert_eq!(split, ProblemSplit::Train);
+            Ok(0)
+        }
+        fn plan_t(&mut self, _: ProblemId, _: Option<u64>, _: u64) -> Result<Option<PlanInfo>, LearnerError> {
+            panic!("SS does not sample plans")
+        }
+        fn ad_accumulate(&mut self, _: PlanId) -> Result<(), LearnerError> {
+            panic!("SS takes no gradient steps")
+        }
+        fn ad_flush(&mut self) -> Result<u64, LearnerError> {
+            panic!("SS takes no gradient steps")
+        }
+        fn set_active(&mut self, a: usize, mask: &[bool]) -> Result<(), LearnerError> {
+            assert_eq!(mask.len(), self.num_networks(a));
+            self.active[a] = mask.to_vec();
+            Ok(())
+        }
+        fn subset_loss(&mut self, problems: &[ProblemId]) -> Result<f64, LearnerError> {
+            assert_eq!(problems.len(), 2);
+            self.evaluated += 1;
+            let best = self.good.is_some_and(|g| self.active[0][g]) && self.active[1][1];
+            Ok(if best { 0.0 } else { 1.0 })
+        }
+    }
+
+    fn chosen(t: &Toy) -> Vec<usize> {
+        t.active.iter().map(|m| m.iter().position(|x| *x).unwrap()).collect()
+    }
+
+    #[test]
+    fn the_least_loss_combination_is_chosen_after_trying_all() {
+        let req = LearnRequest { iterations: 0, clock: 0, problems: 2, subset_size: 1 };
+        let mut t = Toy::new(Some(2), 1);
+        let st = SubsetLearn.learn(&mut t, &req).unwrap();
+        assert_eq!((st.combinations, t.evaluated, st.subset_loss), (6, 6, 0.0));
+        assert_eq!(chosen(&t), vec![2, 1, 0]);
+        assert!(t.active.iter().all(|m| m.iter().filter(|x| **x).count() == 1));
+    }
+
+    #[test]
+    fn ties_are_broken_by_the_seeded_draws() {
+        let req = LearnRequest { iterations: 0, clock: 0, problems: 2, subset_size: 1 };
+        let pick = |draws| {
+            let mut t = Toy::new(None, draws);
+            SubsetLearn.learn(&mut t, &req).unwrap();
+            chosen(&t)
+        };
+        assert_eq!(pick(3), pick(3));
+        let all: std::collections::BTreeSet<Vec<usize>> = (0..20).map(pick).collect();
+        assert!(all.len() >= 3, "20 seeds chose only {all:?}");
+    }
 
     #[test]
     fn subsets_enumerates_combinations() {
