@@ -103,7 +103,7 @@ mod tests {
         fn plan_t(&mut self, problem: ProblemId, clock: Option<u64>, seed: u64) -> Result<Option<PlanInfo>, LearnerError> {
             assert_eq!(seed, 42);
             self.clocks.push(clock);
-            Ok((problem % 2 == 0).then_some(PlanInfo { plan: 100 + problem, complete: problem % 3 != 0, steps: 4, loss: problem as f64, scored: 1, reinitialized: 1 }))
+            Ok(problem.is_multiple_of(2).then_some(PlanInfo { plan: 100 + problem, complete: !problem.is_multiple_of(3), steps: 4, loss: problem as f64, scored: 1, reinitialized: 1 }))
         }
         fn ad_accumulate(&mut self, plan: PlanId) -> Result<(), LearnerError> {
             assert_eq!(self.flushes, 0, "accumulated after the flush");
