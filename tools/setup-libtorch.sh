@@ -23,7 +23,7 @@ cd "$(dirname "$0")/.."
 TORCH_VERSION=2.15.0
 CUDA_RUNTIME_VERSION=13.2.86
 CUPTI_VERSION=13.2.86
-DIR="${METATAMP_LIBTORCH_DIR:-$HOME/.cache/metatamp/libtorch}"
+DIR="${METATAMP_LIBTORCH_DIR:-${HOME:-/root}/.cache/metatamp/libtorch}"
 PYTHON="${PYTHON:-python3}"
 
 build=1
