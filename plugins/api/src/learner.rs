@@ -17,7 +17,7 @@
 //! crate as an rlib) or through the library boundary.
 //!
 //! Across the boundary the two traits become [`LearnerVTable`] (exported by
-//! the plugin with [`export_learner!`]) and [`LearnerServicesFfi`] (callbacks
+//! the plugin with [`export_learner!`](crate::export_learner)) and [`LearnerServicesFfi`] (callbacks
 //! into the core with an opaque context); every fallible call returns a
 //! status code with an error buffer, and panics are caught on both sides.
 

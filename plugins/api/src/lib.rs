@@ -14,6 +14,10 @@
 //!
 //! The Rust traits are the same on both sides; [`PluginPlanner`] (core side) and
 //! [`FfiSpace`] (plugin side) translate them to and from the C structs.
+//!
+//! The other kinds: specializer backends ([`specializer`]: the networks) and
+//! learners ([`learner`]: the single-task learning rule, calling back into the
+//! core's planning services through [`LearnerServicesFfi`]).
 
 pub mod planner;
 pub use planner::*;
