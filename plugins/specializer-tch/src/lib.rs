@@ -643,6 +643,11 @@ mod tests {
         assert_eq!(tensors["net0.layer2.bias"].size(), [3]);
         assert_eq!(tensors["net1.layer0.weight"].size(), [1, 2]);
         assert_eq!(tensors["net0.layer1.weight"].kind(), Kind::Double);
+        // The file holds what layer_tensors hands Rust users.
+        for (k, (w, bias)) in b.layer_tensors(0).unwrap().iter().enumerate() {
+            assert!(w.equal(&tensors[&format!("net0.layer{k}.weight")]));
+            assert!(bias.equal(&tensors[&format!("net0.layer{k}.bias")]));
+        }
         // The same function as nn.Sequential(Linear, ReLU, Linear, ReLU, Linear).
         let x = [0.3, -1.2, 0.8, 2.0, -0.5, 0.1, 0.9, -0.7];
         let xt = Tensor::from_slice(&x).view([2, 4]);
