@@ -69,8 +69,6 @@ impl Learner {
             other => Err(format!("unknown learner `{other}` (ad, ss)")),
         }
     }
-    /// Every learner, for listings.
-    pub const ALL: [Learner; 2] = [Learner::Ad, Learner::Ss];
 }
 
 /// `rule` must be the learner `cfg` names (checkpoints record the name).
