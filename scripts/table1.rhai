@@ -138,9 +138,10 @@ for s in S.seeds {
                 learner: learner, objects: n, iters: S.iters, eval_every: S.eval_every,
                 eval_problems: S.curve_problems, eval_timeout: comp_cap_s, eval_effort_per_object: comp_per_object,
                 adapt_batches: adapt_batches, seed: s, label: learner + " " + n + " obj seed " + s,
-                checkpoint: "checkpoints/" + learner + n + "-seed" + s + ".json",
+                checkpoint: "checkpoints/" + learner + n + "-seed" + s + ".json", reuse: true,
             });
-            print(`  ${n} obj meta-train ${learner} seed ${s}: ${t.iters} iterations, training ${fmt(t.train_time_s, 1)} s, wall ${fmt(t.wall_time_s, 1)} s, curve final ${fmt(100.0 * t.final_solve_rate, 0)} %, iters to 50 %: ${t.iters_to_50}`);
+            let again = if t.reused { " (reused from an earlier run of this script)" } else { "" };
+            print(`  ${n} obj meta-train ${learner} seed ${s}${again}: ${t.iters} iterations, training ${fmt(t.train_time_s, 1)} s, wall ${fmt(t.wall_time_s, 1)} s, curve final ${fmt(100.0 * t.final_solve_rate, 0)} %, iters to 50 %: ${t.iters_to_50}`);
             let bs = [];
             for b in budgets { bs.push(budget_opts(b, n)); }
             let rs = adapt_and_evaluate(d, t.specializers, #{ learner: learner, batches: adapt_batches, problems: S.problems, seed: s, budgets: bs });
@@ -154,7 +155,7 @@ for s in S.seeds {
             }
             runs.push(#{ learner: learner, objects: n, seed: s, iters: t.iters, curve: t.curve, loss_curve: t.loss_curve,
                          final_solve_rate: t.final_solve_rate, iters_to_50: t.iters_to_50, train_time_s: t.train_time_s,
-                         eval_time_s: t.eval_time_s, wall_time_s: t.wall_time_s, checkpoint: t.checkpoint });
+                         eval_time_s: t.eval_time_s, wall_time_s: t.wall_time_s, checkpoint: t.checkpoint, reused: t.reused });
             if s == S.seeds[0] { handles[learner + n] = t.specializers; }
         }
     }
@@ -194,12 +195,13 @@ for k in S.fig3_tasks {
     for i in 0..k { sub.push(train_tasks[i]); }
     let t = meta_train(d, #{ learner: "ad", objects: n3, iters: S.iters, eval_every: 0, eval_problems: S.curve_problems,
                              eval_timeout: comp_cap_s, eval_effort_per_object: comp_per_object, adapt_batches: adapt_batches,
-                             seed: s0, train_tasks: sub, label: "ad " + n3 + " obj, " + k + " tasks" });
+                             seed: s0, train_tasks: sub, label: "ad " + n3 + " obj, " + k + " tasks",
+                             checkpoint: "checkpoints/ad" + n3 + "-" + k + "tasks-seed" + s0 + ".json", reuse: true });
     let o = comp3; o.batches = adapt_batches; o.problems = S.problems; o.seed = s0;
     let r = adapt_and_evaluate(d, t.specializers, o);
     fig3r.push([k, 100.0 * r.solve_rate]);
     runs.push(#{ learner: "ad", objects: n3, seed: s0, train_tasks: sub, iters: t.iters, train_time_s: t.train_time_s,
-                 wall_time_s: t.wall_time_s, final_solve_rate: r.solve_rate });
+                 wall_time_s: t.wall_time_s, final_solve_rate: r.solve_rate, reused: t.reused });
     print(`  Figure 3 right, ${k} training tasks: ${fmt(100.0 * r.solve_rate, 0)} %`);
 }
 let full6 = results.comp[n3.to_string()].ad[0];
@@ -276,6 +278,7 @@ let wall_rows = [];
 for r in runs {
     let what = if "train_tasks" in r { "AD on " + r.train_tasks.len() + " training tasks (Figure 3 right)" } else { r.learner.to_upper() };
     let p = if "train_tasks" in r { "–" } else { paper_cell(paper[r.objects.to_string()][r.learner][3], 1) };
+    if r.reused { what += " (reused)"; }
     wall_rows.push([r.objects + " obj.", what, r.seed, r.iters, fmt(r.train_time_s, 1), fmt(r.train_time_s / 3600.0, 4), p, fmt(r.wall_time_s, 1)]);
 }
 
@@ -291,6 +294,7 @@ md += "## " + comp_label + "\n\n" + tables.comp + "\n";
 md += "The paper's numbers are for its 30 s timeout (on its slower implementation); the compute-comparable rows are the fair comparison of search effort.\n\n";
 md += "## Meta-training runs\n\n";
 md += table_md(["setting", "run", "seed", "iterations", "train time s", "train time h", "paper h", "wall time s (with curve evaluations)"], wall_rows);
+md += "\nA run marked (reused) was loaded from its checkpoint and summary in this output folder (same settings, domain and seed), with the times it took then; delete `checkpoints/` to train again.\n";
 md += "\nFigures: `fig2` (final-task solve % against meta-training iteration), `fig3_left` (final-task learning curves, " + n3 + " objects: batches " + S.fig3_batches + "), `fig3_right` (AD trained on " + S.fig3_tasks + " and " + train_tasks.len() + " training tasks), `anytime_<n>obj` (solve % against time budget, from the " + time_label + " rows). SVG and PNG each.\n";
 md += "\nFigure 3 left: " + fig3l + "\n\nFigure 3 right: " + fig3r + "\n";
 

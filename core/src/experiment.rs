@@ -36,7 +36,10 @@
 //!   `eval_every > 0` the curve starts at iteration 0 (before training); the curve
 //!   evaluates with deployment (`adapt_batches`) under `eval_timeout` and an
 //!   effort cap of `eval_effort_per_object` × objects (0: none).
-//!   `checkpoint` is a file name under the output folder.
+//!   `checkpoint` is a file name under the output folder (the run's summary
+//!   goes beside it as `NAME.run.json`); with `reuse: true` a finished run
+//!   with the same settings, domain and seed is loaded instead of trained
+//!   again (`reused` says which), so a long script can be restarted.
 //! - `init_specializers(domain, #{ objects, backend, hidden, seed, learner })`
 //!   → randomly initialised `Specializers`.
 //! - `adapt(domain, S, #{ task, learner, batches, seed, <learner options> })`
@@ -369,7 +372,7 @@ const EVAL_BAR: &str = "{prefix:32} [{bar:30}] {pos}/{len} solved {msg} ({elapse
 fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, m: &Map) -> HostResult<Map> {
     let mut known = vec![
         "learner", "objects", "iters", "eval_every", "eval_problems", "eval_timeout", "eval_effort_per_object", "adapt_batches", "seed", "train_tasks", "backend",
-        "hidden", "inner_iters", "n_grad_est", "label", "checkpoint",
+        "hidden", "inner_iters", "n_grad_est", "label", "checkpoint", "reuse",
     ];
     known.extend(LEARN_OPTIONS);
     check_options(ctx, "meta_train", m, &known)?;
@@ -409,6 +412,17 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
     // Settings errors before the (slow) network setup.
     settings.meta_config(&domain).map_err(|e| host_error(ctx, e.to_string()))?;
     settings.eval_config(&domain).map_err(|e| host_error(ctx, e.to_string()))?;
+    let reuse = m.get("reuse").map(|v| v.as_bool().map_err(|_| host_error(ctx, format!("`reuse` must be true or false, got {}", v.type_name())))).transpose()?.unwrap_or(false);
+    if reuse && checkpoint.is_none() {
+        return Err(host_error(ctx, "meta_train: `reuse` needs `checkpoint` (the finished run is found by its checkpoint)"));
+    }
+    // What must match for a finished run to stand in for this one.
+    let settings_key = format!("{settings:?} backend={backend} hidden={hidden:?} domain_hash={}", domain.source_hash);
+    if let (true, Some(ck)) = (reuse, &checkpoint) {
+        if let Some(out) = reuse_run(ctx, exp, &domain, ck, &settings_key)? {
+            return Ok(out);
+        }
+    }
     let started = Instant::now();
     let set = init_specializers(&domain, &backend, &hidden, settings.objects, settings.seed, &exp.plugin_dirs).map_err(|e| host_error(ctx, e.to_string()))?;
     let mut state = MetaState { set, iteration: 0 };
@@ -457,8 +471,64 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
     out.insert("eval_time_s".into(), f(summary.eval_time_s));
     out.insert("wall_time_s".into(), f(started.elapsed().as_secs_f64()));
     out.insert("checkpoint".into(), ck_path);
+    out.insert("reused".into(), Dynamic::FALSE);
+    if let Some(ck) = &checkpoint {
+        // The run's summary beside its checkpoint, for `reuse`.
+        let mut j = to_json(&Dynamic::from_map(out.clone()));
+        if let Some(o) = j.as_object_mut() {
+            o.insert("settings_key".into(), serde_json::json!(settings_key));
+        }
+        let p = run_summary_path(ck);
+        let text = serde_json::to_string_pretty(&j).map_err(|err| host_error(ctx, err.to_string()))?;
+        write_atomic(&p, text.as_bytes()).map_err(|err| host_error(ctx, format!("cannot write {}: {err}", p.display())))?;
+    }
     out.insert("specializers".into(), Dynamic::from(SpecializersHandle::new(state.set, learner, state.iteration)));
     Ok(out)
+}
+
+/// `CHECKPOINT.run.json`: a finished run's summary.
+fn run_summary_path(checkpoint: &Path) -> PathBuf {
+    let mut s = checkpoint.as_os_str().to_owned();
+    s.push(".run.json");
+    PathBuf::from(s)
+}
+
+/// A finished run with the same settings (its checkpoint and summary), or
+/// `None` when there is none to reuse (missing, other settings, unfinished).
+fn reuse_run(ctx: &NativeCallContext, exp: &ExperimentContext, domain: &Domain, checkpoint: &Path, settings_key: &str) -> HostResult<Option<Map>> {
+    let summary = run_summary_path(checkpoint);
+    let (Ok(text), true) = (std::fs::read_to_string(&summary), checkpoint.is_file()) else { return Ok(None) };
+    let Ok(j) = serde_json::from_str::<serde_json::Value>(&text) else {
+        log::warn!("{}: not a run summary; training again", summary.display());
+        return Ok(None);
+    };
+    if j.get("settings_key").and_then(|k| k.as_str()) != Some(settings_key) {
+        log::info!("{}: written with other settings; training again", summary.display());
+        return Ok(None);
+    }
+    let ck = Checkpoint::load(checkpoint).map_err(|e| host_error(ctx, e.to_string()))?;
+    let backend = crate::specializer::open_backend(&ck.backend, &exp.plugin_dirs).map_err(|e| host_error(ctx, format!("{}: cannot open specializer backend `{}`: {e}", checkpoint.display(), ck.backend)))?;
+    let set = ck.restore(checkpoint, domain, backend).map_err(|e| host_error(ctx, e.to_string()))?;
+    let mut out = from_json(&j).try_cast::<Map>().ok_or_else(|| host_error(ctx, format!("{}: a run summary must be a JSON object", summary.display())))?;
+    out.remove("settings_key");
+    out.insert("reused".into(), Dynamic::TRUE);
+    out.insert("specializers".into(), Dynamic::from(SpecializersHandle::new(set, ck.learner, ck.iteration)));
+    Ok(Some(out))
+}
+
+/// JSON as script values (integers stay integers).
+fn from_json(v: &serde_json::Value) -> Dynamic {
+    match v {
+        serde_json::Value::Null => Dynamic::UNIT,
+        serde_json::Value::Bool(b) => Dynamic::from_bool(*b),
+        serde_json::Value::Number(n) => match n.as_i64() {
+            Some(i) => Dynamic::from_int(i),
+            None => Dynamic::from_float(n.as_f64().unwrap_or(f64::NAN)),
+        },
+        serde_json::Value::String(s) => Dynamic::from(s.clone()),
+        serde_json::Value::Array(a) => Dynamic::from_array(a.iter().map(from_json).collect()),
+        serde_json::Value::Object(o) => Dynamic::from_map(o.iter().map(|(k, v)| (k.as_str().into(), from_json(v))).collect()),
+    }
 }
 
 fn run_init_specializers(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, m: &Map) -> HostResult<SpecializersHandle> {

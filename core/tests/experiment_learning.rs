@@ -52,6 +52,16 @@ fn meta_train_adapt_and_evaluate_return_the_documented_fields() {
         let s = r.specializers;
         if s.objects != 1 || s.learner != "ad" || s.iteration != 2 {{ throw "handle: " + s.to_string(); }}
 
+        if r.reused {{ throw "a first run cannot be reused"; }}
+        // The finished run stands in for an identical one...
+        opts.reuse = true;
+        let r2 = meta_train(d, opts);
+        if !r2.reused || r2.curve.len() != 3 || r2.iters_to_50 != r.iters_to_50 || r2.specializers.iteration != 2 {{ throw "reuse: " + r2; }}
+        // ...but not for other settings.
+        opts.iters = 1;
+        let r3 = meta_train(d, opts);
+        if r3.reused || r3.iters != 1 {{ throw "reused a run with other settings"; }}
+
         let t = tasks(d, "eval")[0];
         let a = adapt(d, s, #{{ task: t, batches: 1, hidden_unused_check: 0 }});
     "#
@@ -104,6 +114,7 @@ fn learning_api_mistakes_are_positioned_errors() {
         ("meta_train(d, #{ objects: 1, iters: \"many\" });", "`iters` must be an integer"),
         ("meta_train(d, #{ objects: 1, learner: \"sgd\" });", "unknown learner `sgd`"),
         ("meta_train(d, #{ objects: 1, train_tasks: [\"nope\"] });", "no task `nope`"),
+        ("meta_train(d, #{ objects: 1, reuse: true });", "`reuse` needs `checkpoint`"),
         ("evaluate(d, #{ strategy: \"learned\", problems: 1 });", "needs `specializers`"),
         ("evaluate(d, #{ strategy: \"learned\", specializers: 3, problems: 1 });", "must be a Specializers value"),
         ("let s = init_specializers(d, #{ objects: 1, hidden: [8] });\nevaluate(d, #{ strategy: \"learned\", specializers: s, objects: 2 });", "built for 1 objects, not 2"),
