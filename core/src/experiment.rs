@@ -418,10 +418,10 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
     }
     // What must match for a finished run to stand in for this one.
     let settings_key = format!("{settings:?} backend={backend} hidden={hidden:?} domain_hash={}", domain.source_hash);
-    if let (true, Some(ck)) = (reuse, &checkpoint) {
-        if let Some(out) = reuse_run(ctx, exp, &domain, ck, &settings_key)? {
-            return Ok(out);
-        }
+    if let (true, Some(ck)) = (reuse, &checkpoint)
+        && let Some(out) = reuse_run(ctx, exp, &domain, ck, &settings_key)?
+    {
+        return Ok(out);
     }
     let started = Instant::now();
     let set = init_specializers(&domain, &backend, &hidden, settings.objects, settings.seed, &exp.plugin_dirs).map_err(|e| host_error(ctx, e.to_string()))?;
