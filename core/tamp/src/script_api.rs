@@ -380,6 +380,70 @@ macro_rules! view_fns {
     }};
 }
 
+/// Clearances beyond this (m) are not resolved by [`arm_clearance`]: no
+/// penalty, no slope, and no finite differences spent on them.
+pub const CLEARANCE_CUTOFF: f64 = 0.05;
+
+/// The script's `s.arm_clearance(θ, skip)`: the smallest signed distance (m,
+/// negative when penetrating, capped at [`CLEARANCE_CUTOFF`]) between the arm
+/// (with the held object) at the configuration that puts the tool at θ and
+/// everything else but object `skip` (the one about to be grasped), with its
+/// gradient with respect to θ as a dual number. This is what lets a predicate
+/// loss see collisions of the end configuration, which no script geometry
+/// can model faithfully (links 5 and 6 swing with the wrist).
+///
+/// The configuration is the state's own when its tool is at θ (the step's IK
+/// solution, so the loss scores the configuration that was executed), else an
+/// IK solution seeded from it (restarts seeded from θ's bits: deterministic).
+/// The slope is by forward differences through IK: each θ_k is nudged by
+/// 1e-4, re-solved locally from that configuration (no restarts, so the same
+/// branch), and the clearance re-measured; a nudge IK cannot follow
+/// contributes no slope. Unreachable θ gives the cutoff (no penalty: reach is
+/// the predicates' business).
+pub fn arm_clearance(view: &StateView, th: &[Dual], skip: Option<usize>) -> Result<Dual, String> {
+    use metatamp_world::collision::CollisionChecker;
+    let vals: Vec<f64> = th.iter().map(|d| d.v).collect();
+    let target = pose_from_theta(&vals);
+    let robot = &view.scene.robot;
+    let mut checker = CollisionChecker::new(&view.scene).map_err(|e| format!("cannot build the collision world: {e}"))?;
+    checker.set_state(&view.ws);
+    let at_theta = (view.ee.translation.vector - target.translation.vector).norm() < 1e-4 && view.ee.rotation.angle_to(&target.rotation) < 1e-3;
+    let seed = vals.iter().fold(0x00c1_ea7a_u64, |h, v| (h ^ v.to_bits()).wrapping_mul(0x0000_0100_0000_01b3));
+    let mut rng = SeededRng::seed_from_u64(seed);
+    let q0 = if at_theta {
+        view.ws.q.clone()
+    } else {
+        match robot.ik(&target, &IkOptions { max_restarts: 3, ..IkOptions::default() }, Some(&view.ws.q), &mut rng) {
+            Some(q) => q,
+            None => return Ok(Dual::constant(CLEARANCE_CUTOFF)),
+        }
+    };
+    let c0 = checker.clearance_excluding(&q0, skip, CLEARANCE_CUTOFF);
+    if !(c0 < CLEARANCE_CUTOFF) {
+        return Ok(Dual::constant(CLEARANCE_CUTOFF));
+    }
+    const H: f64 = 1e-4;
+    let local = IkOptions { max_restarts: 0, max_iterations: 30, ..IkOptions::default() };
+    let mut out = Dual::constant(c0);
+    out.n = th.iter().map(|d| d.n).max().unwrap_or(0);
+    for k in 0..vals.len() {
+        if th[k].grad().iter().all(|g| *g == 0.0) {
+            continue;
+        }
+        let mut v = vals.clone();
+        v[k] += H;
+        let Some(qk) = robot.ik(&pose_from_theta(&v), &local, Some(&q0), &mut rng) else { continue };
+        let slope = (checker.clearance_excluding(&qk, skip, 1.0) - c0) / H;
+        if !slope.is_finite() {
+            continue;
+        }
+        for (o, dk) in out.d.iter_mut().zip(th[k].d.iter()) {
+            *o += slope * dk;
+        }
+    }
+    Ok(out)
+}
+
 /// Registers State, World, Rng and the pose helpers on a domain engine.
 pub fn register(engine: &mut Engine) {
     engine.register_type_with_name::<ScriptState>("State");
@@ -388,6 +452,11 @@ pub fn register(engine: &mut Engine) {
 
     view_fns!(engine, ScriptState, state_view);
     view_fns!(engine, ScriptWorld, world_view);
+    engine.register_fn("arm_clearance", |ctx: NativeCallContext, s: &mut ScriptState, th: Array, skip: &str| -> HostResult<Dual> {
+        let th = duals_arg(&ctx, &th)?;
+        let skip = if skip.is_empty() { None } else { Some(s.0.object(&ctx, skip)?) };
+        arm_clearance(&s.0, &th, skip).map_err(|e| host_error(&ctx, format!("arm_clearance: {e}")))
+    });
 
     engine.register_fn("move_to", |ctx: NativeCallContext, w: &mut ScriptWorld, th: Array| -> HostResult<bool> {
         let th = theta_arg(&ctx, &th, POSE_DIM)?;

@@ -739,6 +739,31 @@ impl CollisionChecker {
         best
     }
 
+    /// The smallest signed distance at `q` over every checked pair that does
+    /// not involve object `skip` (free or held), capped at `cutoff`: what a
+    /// loss needs to keep the arm clear of everything but the object it is
+    /// about to grasp. The held object's pairs count without the contact
+    /// tolerance. `NAN` for a `q` of the wrong length.
+    pub fn clearance_excluding(&mut self, q: &[f64], skip: Option<usize>, cutoff: f64) -> f64 {
+        if q.len() != self.robot.dof() {
+            return f64::NAN;
+        }
+        self.pose_arm(q);
+        let skip = skip.and_then(|o| self.body_index(BodyId::Object(o)));
+        let mut best = cutoff;
+        self.for_each_pair(|a, b, _| {
+            if Some(a) == skip || Some(b) == skip {
+                return None::<()>;
+            }
+            let (ba, bb) = (&self.bodies[a], &self.bodies[b]);
+            if box_gap(&ba.min, &ba.max, &bb.min, &bb.max) < best {
+                best = best.min(self.body_distance(a, b, best));
+            }
+            None
+        });
+        best
+    }
+
     /// World-frame bounding box (min, max) of a body at the last posed
     /// configuration, for viewers and diagnostics.
     pub fn body_aabb(&self, id: BodyId) -> Option<(Vec3, Vec3)> {

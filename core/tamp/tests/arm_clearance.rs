@@ -1,0 +1,58 @@
+//! `arm_clearance(θ, skip)`: the arm's signed clearance at the configuration
+//! reaching θ, with its slope through IK (what lets a predicate loss see the
+//! end configuration's collisions).
+
+use std::path::PathBuf;
+
+use metatamp_script::seed_duals;
+use metatamp_tamp::script_api::{CLEARANCE_CUTOFF, arm_clearance};
+use metatamp_tamp::{Domain, generate};
+
+fn domain() -> Domain {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
+    Domain::load(&p).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn clearance_is_negative_in_a_neighbour_capped_when_free_and_its_slope_points_out() {
+    let d = domain();
+    let mut checked = 0;
+    for seed in 0..12 {
+        let p = generate(&d, "eval_cyl_mid", 3, seed).unwrap();
+        let view = p.view();
+        let o = &p.scene.objects;
+        let (a, b) = (view.object_pose(0).translation.vector, view.object_pose(1).translation.vector);
+        // Approaching object 1 horizontally from the robot's side with its
+        // axis 2.5 cm off centre across the fingers: a finger cuts into it
+        // (on centre it would be a clean grasp: the fingers are 6 cm apart).
+        let h = 0.5 * o[1].kind.height();
+        let yaw = b.y.atan2(b.x);
+        let inside = [b.x - 0.025 * -yaw.sin(), b.y - 0.025 * yaw.cos(), b.z + h, yaw, 0.0];
+        let centred = [b.x, b.y, b.z + h, yaw, 0.0];
+        let clean = arm_clearance(&view, &seed_duals(&centred).unwrap(), Some(0)).unwrap();
+        let c = arm_clearance(&view, &seed_duals(&inside).unwrap(), Some(0)).unwrap();
+        if c.v >= CLEARANCE_CUTOFF {
+            continue; // unreachable from here: nothing to check on this arrangement
+        }
+        assert!(c.v < 0.0, "seed {seed}: a finger inside object 1 must penetrate, clearance {}", c.v);
+        assert!(clean.v > c.v, "seed {seed}: the centred grasp must be clearer ({} vs {})", clean.v, c.v);
+        // The slope is a real derivative: a small step along it raises the clearance.
+        let g = c.grad().to_vec();
+        let norm = g.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if norm > 1e-6 {
+            let step: Vec<f64> = inside.iter().zip(&g).map(|(t, gk)| t + 2e-3 * gk / norm).collect();
+            let c2 = arm_clearance(&view, &seed_duals(&step).unwrap(), Some(0)).unwrap();
+            assert!(c2.v > c.v, "seed {seed}: stepping along the gradient must raise the clearance ({} -> {})", c.v, c2.v);
+        }
+        // Far above the start table, nothing is near: the cutoff, with no slope.
+        let high = [a.x, a.y, a.z + 0.45, a.y.atan2(a.x), 1.2];
+        let free = arm_clearance(&view, &seed_duals(&high).unwrap(), None).unwrap();
+        if free.v >= CLEARANCE_CUTOFF {
+            assert!(free.grad().iter().all(|x| *x == 0.0));
+        }
+        // Deterministic.
+        assert_eq!(arm_clearance(&view, &seed_duals(&inside).unwrap(), Some(0)).unwrap(), c);
+        checked += 1;
+    }
+    assert!(checked >= 3, "only {checked} arrangements had a reachable pose inside object 1");
+}
