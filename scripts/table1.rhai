@@ -245,6 +245,7 @@ let header = ["setting", "system", "solve % (ours)", "solve % (paper)", "train i
 let csv = "budget,objects,system,seeds,solve_pct_mean,solve_pct_sd,solve_pct_paper,iters_to_50_mean,iters_to_50_reached,iters_to_50_paper,search_effort_mean,search_effort_sd,search_effort_paper,train_hours_mean,train_hours_paper,median_time_s\n";
 let tables = #{};
 let json_rows = [];
+let stop_rows = [];
 for b in budgets {
     let rows = [];
     for n in S.counts {
@@ -266,6 +267,7 @@ for b in budgets {
             csv += b.key + "," + n + "," + sys + "," + rs.len() + "," + num(mean(solve), 2) + "," + num(sd(solve), 2) + "," + num(p[0], 0) + ","
                  + num(mean(i50), 0) + "," + i50.len() + "," + num(p[1], 0) + "," + num(mean(effort), 2) + "," + num(sd(effort), 2) + "," + num(p[2], 1) + ","
                  + num(mean(hours), 5) + "," + num(p[3], 1) + "," + num(mean(med), 4) + "\n";
+            stop_rows.push([b.key, n + " obj.", system_name[sys], rs[0].stop_reasons.to_string()]);
             let jr = #{ budget: b.label, budget_key: b.key, objects: n, system: sys, paper: p, runs: [] };
             for r in rs { let c = r; c.times = (); jr.runs.push(c); }
             json_rows.push(jr);
@@ -292,6 +294,9 @@ md += "Each cell: ours, then the paper's number in the next column.\n\n";
 md += "## " + time_label + "\n\n" + tables.time + "\n";
 md += "## " + comp_label + "\n\n" + tables.comp + "\n";
 md += "The paper's numbers are for its 30 s timeout (on its slower implementation); the compute-comparable rows are the fair comparison of search effort.\n\n";
+md += "## How the searches ended (first seed)\n\n";
+md += "`time` = " + time_label + "; `comp` = " + comp_label + ". Solved; EffortBudget / Timeout: the budget ran out; NoMoreSkeletons / SkeletonLimit: every skeleton was tried with every candidate.\n\n";
+md += table_md(["budget", "setting", "system", "stop reasons"], stop_rows) + "\n";
 md += "## Meta-training runs\n\n";
 md += table_md(["setting", "run", "seed", "iterations", "train time s", "train time h", "paper h", "wall time s (with curve evaluations)"], wall_rows);
 md += "\nA run marked (reused) was loaded from its checkpoint and summary in this output folder (same settings, domain and seed), with the times it took then; delete `checkpoints/` to train again.\n";

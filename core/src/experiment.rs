@@ -14,8 +14,9 @@
 //! - `evaluate(domain, #{ strategy, objects, problems, timeout, max_effort,
 //!   seed, planner, planner_params, tasks, samples_per_step })` → a map with
 //!   `solve_rate, solved, problems, search_effort, median_time_s, p90_time_s,
-//!   mean_motion_calls, wall_time_s, validator_rejections` and `times` (each
-//!   problem's time, or -1 when unsolved, for anytime curves).
+//!   mean_motion_calls, wall_time_s, validator_rejections`, `stop_reasons`
+//!   (why the searches ended, counted) and `times` (each problem's time, or
+//!   -1 when unsolved, for anytime curves).
 //! - `write_text(name, text)`, `write_json(name, value)`: files under the
 //!   output folder (names may not leave it).
 //! - `table_md(headers, rows)` → a Markdown table (floats with one decimal);
@@ -219,6 +220,18 @@ fn report_map(label: &str, objects: INT, timeout: f64, max_effort: Option<usize>
     out.insert("validator_rejections".into(), Dynamic::from_int(report.validator_rejections as INT));
     let times: Array = report.results.iter().map(|r| f(if r.valid { r.time_s } else { -1.0 })).collect();
     out.insert("times".into(), Dynamic::from_array(times));
+    // Why each search ended, counted (e.g. #{ Solved: 7, NoMoreSkeletons: 5 }).
+    let mut stops = Map::new();
+    for r in &report.results {
+        let k = match (&r.stop, &r.error) {
+            (_, Some(_)) => "Error".to_string(),
+            (Some(s), None) => format!("{s:?}"),
+            (None, None) => "Unknown".to_string(),
+        };
+        let n = stops.get(k.as_str()).and_then(|v| v.as_int().ok()).unwrap_or(0);
+        stops.insert(k.into(), Dynamic::from_int(n + 1));
+    }
+    out.insert("stop_reasons".into(), Dynamic::from_map(stops));
     out
 }
 

@@ -83,7 +83,7 @@ fn meta_train_adapt_and_evaluate_return_the_documented_fields() {
         let e = evaluate(d, #{{ strategy: "learned", specializers: a, tasks: [t], problems: 1, timeout: 2.0, max_effort: 4 }});
         if e.problems != 1 || e.objects != 1 {{ throw "evaluate learned: " + e.problems + " problems, " + e.objects + " objects"; }}
         let ae = adapt_and_evaluate(d, s, #{{ batches: 0, problems: 3, timeout: 2.0, max_effort: 4 }});
-        for k in ["solve_rate", "search_effort", "times", "per_task", "adapt_time_s"] {{
+        for k in ["solve_rate", "search_effort", "times", "per_task", "adapt_time_s", "stop_reasons"] {{
             if !(k in ae) {{ throw "adapt_and_evaluate result lacks " + k; }}
         }}
         if ae.times.len() != 3 || ae.per_task.len() != 3 {{ throw "3 problems over 3 final tasks expected"; }}
