@@ -330,4 +330,21 @@ mod tests {
         assert_eq!(tick_label(0.25, false), "0.25");
         assert_eq!(tick_label(3.0, true), "3");
     }
+
+    #[test]
+    fn log_budget_plots_need_positive_budgets() {
+        let dir = std::env::temp_dir().join(format!("metatamp-plot-log-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let stem = dir.join("anytime");
+        let ok = vec![("a".to_string(), vec![(0.01, 0.0), (0.5, 40.0), (30.0, 90.0)])];
+        let files = solve_vs_budget_log(&stem, "t", "budget (s)", &ok).expect("plot");
+        assert!(std::fs::metadata(&files.svg).map(|m| m.len()).unwrap_or(0) > 500);
+        // The SVG labels decades as budgets, not as their logarithms.
+        let svg = std::fs::read_to_string(&files.svg).expect("svg");
+        let label = |t: &str| svg.lines().any(|l| l.trim() == t);
+        assert!(label("0.01") && label("0.1") && label("10") && !label("-2"), "decade labels missing");
+        let bad = vec![("a".to_string(), vec![(0.0, 10.0), (-1.0, 20.0)])];
+        assert!(matches!(solve_vs_budget_log(&stem, "t", "budget (s)", &bad), Err(PlotError::NoData { .. })));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
