@@ -44,6 +44,7 @@ fn main() {
     let mut hist: BTreeMap<String, usize> = BTreeMap::new();
     let (mut feas, mut part, mut loss, mut used) = (0, 0, 0.0, 0);
     let t0 = Instant::now();
+    let eval_every: usize = std::env::var("DIAG_EVAL_EVERY").ok().and_then(|s| s.parse().ok()).unwrap_or(200);
     let report = |set: &SpecializerSet, it: usize| {
         let shared = SharedSpecializers::new(set.try_clone().unwrap());
         let ecfg = EvalConfig {
@@ -85,7 +86,7 @@ fn main() {
             used += 1;
             buf.push(&mut set, pi.loss.grads, cfg.batch, &cfg.adam).unwrap();
         }
-        if (k + 1) % 50 == 0 {
+        if (k + 1) % 50 == 0 && ((k + 1) % eval_every == 0 || eval_every <= 1000) {
             println!("it {}: feasible {feas} partial {part} mean loss {:.4}  ({:.1} s)", k + 1, loss / used.max(1) as f64, t0.elapsed().as_secs_f64());
             let mut v: Vec<_> = hist.iter().collect();
             v.sort_by(|a, b| b.1.cmp(a.1));
@@ -97,7 +98,7 @@ fn main() {
             part = 0;
             loss = 0.0;
             used = 0;
-            if (k + 1) % 200 == 0 {
+            if (k + 1) % eval_every == 0 {
                 report(&set, k + 1);
             }
         }

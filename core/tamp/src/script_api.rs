@@ -74,12 +74,25 @@ pub struct StateView {
     pub ee: Iso3,
     /// θ of the tool when the held object was grasped.
     pub grasp_theta: Option<[f64; POSE_DIM]>,
+    /// The object the last step released, if that was the last thing the
+    /// hand did: its grasp offset and grasp θ, so a loss scoring the release
+    /// can still write the object's pose as a function of the place θ.
+    pub released: Option<Released>,
+}
+
+/// See [`StateView::released`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Released {
+    pub object: usize,
+    /// The object's bottom centre in the tool frame while it was held.
+    pub offset: [f64; 3],
+    pub grasp_theta: [f64; POSE_DIM],
 }
 
 impl StateView {
     pub fn new(scene: Arc<Scene>, names: Arc<HashMap<String, usize>>, ws: WorldState, grasp_theta: Option<[f64; POSE_DIM]>) -> Self {
         let ee = scene.robot.ee_pose(&ws.q);
-        Self { scene, names, ws, ee, grasp_theta }
+        Self { scene, names, ws, ee, grasp_theta, released: None }
     }
 
     fn object(&self, ctx: &NativeCallContext, name: &str) -> HostResult<usize> {
@@ -342,6 +355,16 @@ macro_rules! view_fns {
             let h = v.ws.held.ok_or_else(|| host_error(&ctx, "held_object_pos_now(): nothing is held"))?;
             Ok(arr3(v.object_pose(h.object).translation.vector))
         });
+        $engine.register_fn("released", move |s: &mut $ty| -> String {
+            let v = get(s);
+            v.released.map(|r| v.scene.objects[r.object].name.clone()).unwrap_or_default()
+        });
+        $engine.register_fn("released_offset", move |ctx: NativeCallContext, s: &mut $ty| -> HostResult<Array> {
+            get(s).released.map(|r| arr(&r.offset)).ok_or_else(|| host_error(&ctx, "released_offset(): the last step released nothing"))
+        });
+        $engine.register_fn("released_grasp_pose", move |ctx: NativeCallContext, s: &mut $ty| -> HostResult<Array> {
+            get(s).released.map(|r| arr(&r.grasp_theta)).ok_or_else(|| host_error(&ctx, "released_grasp_pose(): the last step released nothing"))
+        });
         $engine.register_fn("grasp_pose", move |ctx: NativeCallContext, s: &mut $ty, o: &str| -> HostResult<Array> {
             let v = get(s);
             let i = v.object(&ctx, o)?;
@@ -478,6 +501,7 @@ pub fn register(engine: &mut Engine) {
             Some(q) => {
                 e.view.ws.q = q.clone();
                 e.view.ee = robot.ee_pose(&q);
+                e.view.released = None;
                 e.record.target_q = Some(q);
                 Ok(true)
             }
@@ -524,6 +548,7 @@ pub fn register(engine: &mut Engine) {
         let robot = e.view.scene.robot.clone();
         e.view.ws.grasp(&robot, i);
         e.view.grasp_theta = Some(theta_from_pose(&e.view.ee));
+        e.view.released = None;
         e.record.attached = Some(i);
         Ok(())
     });
@@ -536,8 +561,11 @@ pub fn register(engine: &mut Engine) {
             return false;
         };
         let robot = e.view.scene.robot.clone();
+        let offset = e.view.held_offset().unwrap_or([0.0; 3]);
+        let grasp_theta = e.view.grasp_theta.unwrap_or_else(|| theta_from_pose(&e.view.ee));
         e.view.ws.release(&robot);
         e.view.grasp_theta = None;
+        e.view.released = Some(Released { object: h.object, offset, grasp_theta });
         e.record.released = Some(h.object);
         // Settle onto the table below if the object is within 1.5 cm of its top.
         let p = e.view.ws.object_poses[h.object].translation.vector;

@@ -56,3 +56,48 @@ fn clearance_is_negative_in_a_neighbour_capped_when_free_and_its_slope_points_ou
     }
     assert!(checked >= 3, "only {checked} arrangements had a reachable pose inside object 1");
 }
+
+/// A release remembers the object's grasp offset and grasp θ (so the place
+/// loss can still write the object's pose as a function of θ); the next move
+/// or grasp forgets it.
+#[test]
+fn release_records_what_the_place_loss_needs_until_the_next_move() {
+    use std::sync::{Arc, Mutex};
+
+    use rand::SeedableRng;
+    use rhai::{Array, Dynamic};
+
+    use metatamp_tamp::script_api::{ApplyRecord, MoveMode, ScriptWorld, WorldEdit};
+    use metatamp_world::SeededRng;
+    use metatamp_world::robot::IkOptions;
+
+    let d = domain();
+    let p = generate(&d, "eval_cyl_mid", 1, 3).unwrap();
+    let o = p.scene.objects[0].name.clone();
+    let c = p.view().object_pose(0).translation.vector;
+    let h = p.scene.objects[0].kind.height();
+    let yaw = c.y.atan2(c.x);
+    let world = ScriptWorld(Arc::new(Mutex::new(WorldEdit {
+        view: p.view(),
+        mode: MoveMode::Solve { ik: IkOptions::default(), rng: Arc::new(Mutex::new(SeededRng::seed_from_u64(1))) },
+        record: ApplyRecord::default(),
+    })));
+    let th = |v: [f64; 5]| -> Array { v.iter().map(|x| Dynamic::from_float(*x)).collect() };
+    let args: Array = vec![Dynamic::from(o.clone())];
+    let grasp = [c.x, c.y, c.z + 0.5 * h, yaw, 0.0];
+    assert!(d.call::<bool>("apply_move", (world.clone(), args.clone(), th(grasp))).unwrap());
+    let lift = [c.x, c.y, c.z + 0.5 * h + 0.005, yaw, 0.0];
+    assert!(d.call::<bool>("apply_grasp", (world.clone(), args.clone(), th(lift))).unwrap(), "the side grasp should be legal and reachable");
+    let offset = world.0.lock().unwrap().view.held_offset().unwrap();
+    assert!(world.0.lock().unwrap().view.released.is_none());
+    // Put it back down where it was (5 mm up is within the settling band).
+    assert!(d.call::<bool>("apply_place", (world.clone(), args.clone(), th(lift))).unwrap());
+    let r = world.0.lock().unwrap().view.released.expect("a release is recorded");
+    assert_eq!(r.object, 0);
+    assert_eq!(r.offset, offset);
+    assert!((r.grasp_theta[2] - grasp[2]).abs() < 1e-3 && (r.grasp_theta[3] - yaw).abs() < 1e-3, "{:?}", r.grasp_theta);
+    // The next move forgets it.
+    let up = [c.x, c.y, c.z + 0.5 * h + 0.1, yaw, 0.0];
+    assert!(d.call::<bool>("apply_move", (world.clone(), args, th(up))).unwrap());
+    assert!(world.0.lock().unwrap().view.released.is_none());
+}
