@@ -66,6 +66,15 @@ else
 fi
 
 if [ "$build" = 1 ]; then
+  # torch-sys compiles a C++ shim (tools/setup.sh installs g++ too, but this
+  # script may run first).
+  if ! command -v g++ >/dev/null 2>&1; then
+    SUDO=""
+    if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+    log "installing g++ (torch-sys compiles C++)"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq g++ >/dev/null
+  fi
   # Its own workspace and target dir (torch-sys cannot build without
   # libtorch, so the root workspace leaves this crate out); release, since
   # the C++ shim of torch-sys is compiled once per profile (~5 min).
