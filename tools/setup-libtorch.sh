@@ -46,8 +46,8 @@ want="torch==$TORCH_VERSION nvidia-cuda-runtime==$CUDA_RUNTIME_VERSION nvidia-cu
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -f "$LIBTORCH/lib/libtorch_cpu.so" ]; then
   log "libtorch $TORCH_VERSION already installed in $DIR"
 else
-  if ! command -v "$PYTHON" >/dev/null 2>&1; then
-    echo "setup-libtorch: needs $PYTHON with pip to fetch the torch wheel (apt-get install python3-pip)" >&2
+  if ! "$PYTHON" -m pip --version >/dev/null 2>&1; then
+    echo "setup-libtorch: needs $PYTHON with pip to fetch the torch wheel from PyPI (apt-get install python3-pip, or set PYTHON)" >&2
     exit 1
   fi
   log "installing $want into $DIR (about 550 MB; a few minutes)"
