@@ -467,6 +467,48 @@ pub fn arm_clearance(view: &StateView, th: &[Dual], skip: Option<usize>) -> Resu
     Ok(out)
 }
 
+/// The script's `s.reach_error(θ)`: 0 when IK reaches θ from the state's
+/// configuration (with a few seeded restarts), else how far the tool stays
+/// from θ where the descent from the state's configuration stalls (position
+/// error in m plus 0.1 m per radian of orientation error), with its slope:
+/// at the stall point the error is locally least over the configuration, so
+/// its derivative with respect to θ is the partial one at that configuration
+/// (forward differences on θ, no IK). This gives a loss something to descend
+/// on when θ is out of reach, where the arm's clearance is undefined.
+pub fn reach_error(view: &StateView, th: &[Dual]) -> Dual {
+    use metatamp_world::robot::IkSolver;
+    let vals: Vec<f64> = th.iter().map(|d| d.v).collect();
+    let target = pose_from_theta(&vals);
+    let robot = &view.scene.robot;
+    let seed = vals.iter().fold(0x7eac_4e44_u64, |h, v| (h ^ v.to_bits()).wrapping_mul(0x0000_0100_0000_01b3));
+    let mut rng = SeededRng::seed_from_u64(seed);
+    let mut solver = IkSolver::new(robot);
+    if solver.solve(robot, &target, &IkOptions { max_restarts: 3, ..IkOptions::default() }, Some(&view.ws.q), &mut rng).is_some() {
+        return Dual::constant(0.0);
+    }
+    let _ = solver.solve(robot, &target, &IkOptions { max_restarts: 0, max_iterations: 200, ..IkOptions::default() }, Some(&view.ws.q), &mut rng);
+    let reached = robot.ee_pose(solver.configuration());
+    let error = |v: &[f64]| {
+        let t = pose_from_theta(v);
+        (t.translation.vector - reached.translation.vector).norm() + 0.1 * t.rotation.angle_to(&reached.rotation)
+    };
+    let e0 = error(&vals);
+    let mut out = Dual::constant(e0);
+    out.n = th.iter().map(|d| d.n).max().unwrap_or(0);
+    const H: f64 = 1e-6;
+    for k in 0..vals.len() {
+        let mut v = vals.clone();
+        v[k] += H;
+        let slope = (error(&v) - e0) / H;
+        if slope.is_finite() {
+            for (o, dk) in out.d.iter_mut().zip(th[k].d.iter()) {
+                *o += slope * dk;
+            }
+        }
+    }
+    out
+}
+
 /// Registers State, World, Rng and the pose helpers on a domain engine.
 pub fn register(engine: &mut Engine) {
     engine.register_type_with_name::<ScriptState>("State");
@@ -479,6 +521,10 @@ pub fn register(engine: &mut Engine) {
         let th = duals_arg(&ctx, &th)?;
         let skip = if skip.is_empty() { None } else { Some(s.0.object(&ctx, skip)?) };
         arm_clearance(&s.0, &th, skip).map_err(|e| host_error(&ctx, format!("arm_clearance: {e}")))
+    });
+    engine.register_fn("reach_error", |ctx: NativeCallContext, s: &mut ScriptState, th: Array| -> HostResult<Dual> {
+        let th = duals_arg(&ctx, &th)?;
+        Ok(reach_error(&s.0, &th))
     });
 
     engine.register_fn("move_to", |ctx: NativeCallContext, w: &mut ScriptWorld, th: Array| -> HostResult<bool> {

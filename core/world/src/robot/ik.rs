@@ -147,6 +147,14 @@ impl IkSolver {
         None
     }
 
+    /// The configuration the last [`solve`](Self::solve) ended at: the
+    /// solution after a success, the last attempt's stall point after a
+    /// failure (with no restarts and a seed, the nearest the descent from the
+    /// seed could get: what a reachability loss measures).
+    pub fn configuration(&self) -> &[f64] {
+        &self.q
+    }
+
     /// One damped-least-squares descent from `self.q`; true on convergence.
     fn descend(&mut self, robot: &Robot, target: &Iso3, opts: &IkOptions) -> bool {
         let lambda2 = opts.damping * opts.damping;
