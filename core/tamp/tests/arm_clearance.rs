@@ -101,3 +101,27 @@ fn release_records_what_the_place_loss_needs_until_the_next_move() {
     assert!(d.call::<bool>("apply_move", (world.clone(), args, th(up))).unwrap());
     assert!(world.0.lock().unwrap().view.released.is_none());
 }
+
+/// `reach_error`: 0 where IK reaches θ; out of reach, positive with a slope
+/// that leads back towards the workspace.
+#[test]
+fn reach_error_is_zero_in_reach_and_descends_towards_it() {
+    use metatamp_tamp::script_api::reach_error;
+    let d = domain();
+    let p = generate(&d, "eval_cyl_mid", 1, 0).unwrap();
+    let view = p.view();
+    let c = view.object_pose(0).translation.vector;
+    let yaw = c.y.atan2(c.x);
+    let near = [c.x, c.y, c.z + 0.1, yaw, 0.0];
+    assert_eq!(reach_error(&view, &seed_duals(&near).unwrap()).v, 0.0);
+    let mut far = [2.0 * c.x, 2.0 * c.y, c.z + 0.1, yaw, 0.0];
+    let e = reach_error(&view, &seed_duals(&far).unwrap());
+    assert!(e.v > 0.1, "a pose 1.3 m out must be out of reach: {}", e.v);
+    let g = e.grad().to_vec();
+    for (t, gk) in far.iter_mut().zip(&g) {
+        *t -= 0.05 * gk;
+    }
+    let e2 = reach_error(&view, &seed_duals(&far).unwrap());
+    assert!(e2.v < e.v, "a step against the slope must get closer ({} -> {})", e.v, e2.v);
+    assert_eq!(reach_error(&view, &seed_duals(&far).unwrap()), e2, "deterministic");
+}
