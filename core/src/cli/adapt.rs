@@ -51,7 +51,7 @@ pub fn run(global: &Global, a: AdaptArgs) -> anyhow::Result<ExitCode> {
     let ck = Checkpoint::load(&a.specializers)?;
     let name = a.backend.clone().unwrap_or_else(|| ck.backend.clone());
     let backend = metatamp::specializer::open_backend(&name, &global.plugin_dirs).with_context(|| format!("cannot open specializer backend `{name}`"))?;
-    let mut set = ck.restore(&a.specializers, &domain, backend)?;
+    let mut set = ck.restore_as(&a.specializers, &domain, backend, &name)?;
     let (mut rule, learner) = super::meta_train::open_learner(global, a.learner.as_deref().unwrap_or(ck.learner.name()))?;
     let cfg = AdaptConfig { learner, batches: a.batches, ss_batch: a.learn.ss_batch, ad: a.learn.ad()?, subset: a.learn.subset(ck.n_objects)?, seed: a.seed };
     let mut planner = a.learn.open_planner(global, a.seed)?;

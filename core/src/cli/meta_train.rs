@@ -269,7 +269,7 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
             anyhow::ensure!(ck.learner == learner, "{}: written by meta-train --learner {}, not {}", path.display(), ck.learner.name(), learner.name());
             anyhow::ensure!(ck.n_objects == a.objects, "{}: trained at {} objects, not {} (--objects)", path.display(), ck.n_objects, a.objects);
             anyhow::ensure!(ck.seed == a.seed, "{}: written with --seed {}; resume with the same seed to continue the same run", path.display(), ck.seed);
-            (ck.restore(path, &domain, backend)?, ck.iteration)
+            (ck.restore_as(path, &domain, backend, &a.backend)?, ck.iteration)
         }
         None => {
             let task = domain.tasks_of(Split::Train).next().ok_or_else(|| anyhow::anyhow!("{}: the domain declares no training tasks", domain.file))?;

@@ -43,6 +43,8 @@ fn main() {
     let mut buf = GradBuffer::new();
     let mut hist: BTreeMap<String, usize> = BTreeMap::new();
     let (mut feas, mut part, mut loss, mut used) = (0, 0, 0.0, 0);
+    // Plans by the number of steps executed before the first failure.
+    let mut reached = vec![0usize; 4 * n + 1];
     let t0 = Instant::now();
     let eval_every: usize = std::env::var("DIAG_EVAL_EVERY").ok().and_then(|s| s.parse().ok()).unwrap_or(200);
     let report = |set: &SpecializerSet, it: usize| {
@@ -70,7 +72,7 @@ fn main() {
             } else {
                 part += 1;
                 if let Some((j, why)) = &pi.trace.failure {
-                    let w: String = why.chars().take(140).collect();
+                    let w: String = why.split('[').next().unwrap_or("").chars().take(110).collect();
                     *hist.entry(format!("step {j}: {w}")).or_default() += 1;
                     if std::env::var("DIAG_DETAIL").is_ok() && k > iters / 2 {
                         let st = pi.trace.steps.last().unwrap();
@@ -84,13 +86,18 @@ fn main() {
             }
             loss += pi.loss.value;
             used += 1;
+            let executed = pi.trace.steps.len() - usize::from(pi.trace.failure.is_some());
+            let last = reached.len() - 1;
+            reached[executed.min(last)] += 1;
             buf.push(&mut set, pi.loss.grads, cfg.batch, &cfg.adam).unwrap();
         }
         if (k + 1) % 50 == 0 && ((k + 1) % eval_every == 0 || eval_every <= 1000) {
             println!("it {}: feasible {feas} partial {part} mean loss {:.4}  ({:.1} s)", k + 1, loss / used.max(1) as f64, t0.elapsed().as_secs_f64());
+            println!("    steps executed: {reached:?}");
+            reached.iter_mut().for_each(|r| *r = 0);
             let mut v: Vec<_> = hist.iter().collect();
             v.sort_by(|a, b| b.1.cmp(a.1));
-            for (w, c) in v.iter().take(6) {
+            for (w, c) in v.iter().take(12) {
                 println!("    {c:4}  {w}");
             }
             hist.clear();
@@ -100,6 +107,10 @@ fn main() {
             used = 0;
             if (k + 1) % eval_every == 0 {
                 report(&set, k + 1);
+                if let Ok(path) = std::env::var("DIAG_SAVE") {
+                    let ck = metatamp_tamp::learn::checkpoint::Checkpoint::capture(&d, &set, metatamp_tamp::learn::meta::Learner::Ad, (k + 1) as u64, serde_json::json!({"diag": task})).unwrap();
+                    ck.save(std::path::Path::new(&path)).unwrap();
+                }
             }
         }
     }

@@ -119,9 +119,18 @@ impl Checkpoint {
         serde_json::from_value(v).map_err(|e| refuse(format!("malformed checkpoint: {e}")))
     }
 
-    /// Rebuilds the specializer set in `backend` for `domain`, refusing a
-    /// checkpoint of another domain or with other shapes.
+    /// Rebuilds the specializer set in `backend` (the backend the checkpoint
+    /// names) for `domain`, refusing a checkpoint of another domain or with
+    /// other shapes.
     pub fn restore(&self, path: &Path, domain: &Domain, backend: Box<dyn SpecializerBackend>) -> Result<SpecializerSet, LearnError> {
+        let name = self.backend.clone();
+        self.restore_as(path, domain, backend, &name)
+    }
+
+    /// [`restore`](Self::restore) into a backend of another kind (weights move
+    /// between backends through the documented layout); the set, and any
+    /// checkpoint written from it, is named after `backend_name`.
+    pub fn restore_as(&self, path: &Path, domain: &Domain, backend: Box<dyn SpecializerBackend>, backend_name: &str) -> Result<SpecializerSet, LearnError> {
         let refuse = |reason: String| LearnError::Checkpoint(CheckpointError::Refused { path: path.to_path_buf(), reason });
         if self.domain_hash != domain.source_hash {
             return Err(refuse(format!(
@@ -132,7 +141,7 @@ impl Checkpoint {
         let hidden = self.networks.first().map(|n| n.hidden.clone()).ok_or_else(|| refuse("holds no networks".into()))?;
         let task = domain.tasks.first().ok_or_else(|| refuse("the domain declares no tasks".into()))?;
         let probe = generate(domain, &task.name, self.n_objects, 0)?;
-        let mut set = SpecializerSet::new(domain, &probe, backend, &self.backend, &hidden, self.seed)?;
+        let mut set = SpecializerSet::new(domain, &probe, backend, backend_name, &hidden, self.seed)?;
         let expected = set.all_nets();
         if expected.len() != self.networks.len() {
             return Err(refuse(format!("holds {} networks; the domain has {} learned specializers", self.networks.len(), expected.len())));
