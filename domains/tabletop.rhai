@@ -76,7 +76,7 @@ operator("grasp", #{
     motion: true,
     specializers: ["lift_short", "lift_medium", "lift_high"],
     sampler: "sample_lift",
-    learned: #{ count: 3, base: "base_here", scale: [0.03, 0.03, 0.2, 0.2, 0.2] },
+    learned: #{ count: 3, base: "base_lift", scale: [0.03, 0.03, 0.2, 0.2, 0.2] },
 });
 
 operator("moveToPlace", #{
@@ -89,7 +89,7 @@ operator("moveToPlace", #{
     motion: true,
     specializers: ["above_goal_front", "above_goal_middle", "above_goal_back"],
     sampler: "sample_above_goal",
-    learned: #{ count: 3, base: "base_above_goal", scale: [0.2, 0.2, 0.1, 3.1416, 0.3] },
+    learned: #{ count: 3, base: "base_above_goal", scale: [0.2, 0.2, 0.1, 1.0, 0.3] },
 });
 
 operator("place", #{
@@ -102,7 +102,7 @@ operator("place", #{
     motion: true,
     specializers: ["lower_onto_table"],
     sampler: "sample_lower",
-    learned: #{ count: 1, base: "base_here", scale: [0.03, 0.03, 0.12, 0.2, 0.2] },
+    learned: #{ count: 1, base: "base_lower", scale: [0.03, 0.03, 0.12, 0.2, 0.2] },
 });
 
 // ---------------------------------------------------------------- constants
@@ -113,6 +113,9 @@ const PLACE_HOVER_MAX = 0.08;
 const EDGE_MARGIN = 0.02;     // placed objects keep 2 cm from the table edge
 const CLEARANCE = 0.02;       // and 2 cm from each other
 const PI = 3.14159265358979;
+const FINGER_GAP = 0.06;      // between the fingers' inner faces (the URDF's gripper)
+const ARM_CLEARANCE = 0.008;
+const APPROACH = 0.05;        // moveToGrasp's straight approach (its `approach`)  // the arm keeps 8 mm from everything at grasp, lift and place poses
 
 // ---------------------------------------------------------------- world changes
 // apply(world, args, θ) -> true if the step is kinematically possible. The
@@ -133,21 +136,31 @@ fn apply_place(w, args, th) {
     w.release()
 }
 
+fn pen(v) { let h = hinge(v) * 100.0; h + h * h }
 // ---------------------------------------------------------------- predicate losses
 // Written on dual numbers: th[i] carries dθ/dθ_i, so the engine gets exact
 // gradients. `s` is the resulting world state (read-only, plain floats).
 
-// Grasp legality as a smooth loss; zero exactly when `grasp_legal` holds.
+// Grasp legality as a smooth loss; zero only when `grasp_legal` holds, the
+// fingers clear the object and the arm at that pose clears everything else.
 fn loss_at_grasp(th, s, args) {
     let o = args[0];
     let p = s.object_pos(o);
     let d = s.object_dims(o);
-    if s.object_kind(o) == "cylinder" {
-        // side grasp: grasp point on the axis, between 25% and 80% of the height
-        let off = dist2(th[0] - p[0], th[1] - p[1]);
+    let legal = if s.object_kind(o) == "cylinder" {
+        // side grasp: the axis between the fingers (they close along
+        // (-sin yaw, cos yaw), their inner faces FINGER_GAP / 2 from the tool
+        // point), centred along the approach, between 25% and 80% of the
+        // height, horizontal approach
+        let dx = p[0] - th[0];
+        let dy = p[1] - th[1];
+        let along = dx * cos(th[3]) + dy * sin(th[3]);
+        let across = dy * cos(th[3]) - dx * sin(th[3]);
+        let room = max(FINGER_GAP / 2.0 - d.radius - 0.001, 0.0005);
         let z = th[2] - p[2];
-        sq(hinge(off - 0.01)) + sq(hinge(0.25 * d.height - z)) + sq(hinge(z - 0.8 * d.height))
-            + sq(hinge(abs(th[4]) - 0.1))
+        pen(abs(across) - room) + pen(abs(along) - 0.009)
+            + pen(0.25 * d.height - z) + pen(z - 0.8 * d.height)
+            + pen(abs(th[4]) - 0.1)
     } else {
         // top grasp on the lip: grasp point on the rim circle, fingers radial
         let r = s.lip_radius(o);
@@ -156,9 +169,19 @@ fn loss_at_grasp(th, s, args) {
         let along = atan2(th[1] - p[1], th[0] - p[0]);
         // fingers close along (-sin yaw, cos yaw); radial means yaw = along ± π/2
         let mis = abs(cos(th[3] - along));
-        sq(hinge(abs(off - r) - 0.01)) + sq(hinge(abs(z) - 0.015)) + sq(hinge(abs(th[4] - PI / 2.0) - 0.1))
-            + sq(hinge(mis - 0.1))
-    }
+        pen(abs(off - r) - 0.01) + pen(abs(z) - 0.015) + pen(abs(th[4] - PI / 2.0) - 0.1)
+            + pen(mis - 0.1)
+    };
+    // ... and where the straight approach starts (APPROACH back along the axis)
+    let back = backed_off(th, APPROACH);
+    legal + pen(ARM_CLEARANCE - s.arm_clearance(th, o)) + pen(ARM_CLEARANCE - s.arm_clearance(back, o))
+        + pen(s.reach_error(th)) + pen(s.reach_error(back))
+}
+
+// θ moved `dist` back along its approach axis.
+fn backed_off(th, dist) {
+    let c = cos(th[4]);
+    [th[0] - dist * cos(th[3]) * c, th[1] - dist * sin(th[3]) * c, th[2] + dist * sin(th[4]), th[3], th[4]]
 }
 
 // After grasp: the lift pose keeps the grasp orientation and position in x/y,
@@ -166,9 +189,10 @@ fn loss_at_grasp(th, s, args) {
 fn loss_holding(th, s, args) {
     let g = s.grasp_pose(args[0]); // the ee pose θ at which ?o was grasped
     let dz = th[2] - g[2];
-    sq(hinge(abs(th[0] - g[0]) - 0.01)) + sq(hinge(abs(th[1] - g[1]) - 0.01))
-        + sq(hinge(LIFT_MIN - dz)) + sq(hinge(dz - LIFT_MAX))
-        + sq(hinge(abs(angle_diff(th[3], g[3])) - 0.05)) + sq(hinge(abs(th[4] - g[4]) - 0.05))
+    pen((abs(th[0] - g[0]) - 0.01)) + pen((abs(th[1] - g[1]) - 0.01))
+        + pen((LIFT_MIN - dz)) + pen((dz - LIFT_MAX))
+        + pen((abs(angle_diff(th[3], g[3])) - 0.05)) + pen((abs(th[4] - g[4]) - 0.05))
+        + pen(ARM_CLEARANCE - s.arm_clearance(th, "")) + pen(s.reach_error(th))
 }
 
 // Above the goal table: the held object (θ composed with the grasp offset)
@@ -179,7 +203,8 @@ fn loss_at_place(th, s, args) {
     let t = s.table("goal");
     let rad = s.object_radius(o);
     let h = q[2] - t.z;
-    placement_loss(s, o, q, rad, t) + sq(hinge(PLACE_HOVER_MIN - h)) + sq(hinge(h - PLACE_HOVER_MAX))
+    placement_loss(s, o, q, rad, t) + pen((PLACE_HOVER_MIN - h)) + pen((h - PLACE_HOVER_MAX))
+        + pen(ARM_CLEARANCE - s.arm_clearance(th, "")) + pen(s.reach_error(th))
 }
 
 // On the goal table: the object rests on it (bottom within 1.5 cm above the
@@ -187,10 +212,22 @@ fn loss_at_place(th, s, args) {
 fn loss_on_table(th, s, args) {
     let o = args[0];
     let t = s.table(args[1]);
-    let q = if s.held() == o { held_object_pos(s, o, th) } else { lift3(s.object_pos(o)) };
     let rad = s.object_radius(o);
+    if s.held() != o && s.released() != o {
+        // resting where it is (a goal check): on the top, inside, clear
+        let q = lift3(s.object_pos(o));
+        return placement_loss(s, o, q, rad, t) + pen(abs(q[2] - t.z - 0.0075) - 0.0075);
+    }
+    // where the place θ puts the object, held or just released from θ (the
+    // release settles it onto the table, but θ decides its height then)
+    let q = if s.held() == o { held_object_pos(s, o, th) } else { tool_point(th, s.released_offset()) };
+    let g = if s.held() == o { s.grasp_pose(o) } else { s.released_grasp_pose() };
+    let tilt = abs(th[4] - g[4]);
     let h = q[2] - t.z;
-    placement_loss(s, o, q, rad, t) + sq(hinge(abs(h - 0.0075) - 0.0075))
+    // the bottom 2..12 mm above the top at release, its tilted rim clear of
+    // it; the arm clear of everything but the object and in reach
+    placement_loss(s, o, q, rad, t) + pen(abs(h - 0.007) - 0.005) + pen(0.002 + rad * tilt - h)
+        + pen(ARM_CLEARANCE - s.arm_clearance(th, o)) + pen(s.reach_error(th))
 }
 
 // Inside the table's edges (in its own frame: local x radial, local y along
@@ -201,12 +238,12 @@ fn placement_loss(s, o, q, rad, t) {
     let dy = q[1] - t.y;
     let lx = t.c * dx + t.s * dy;
     let ly = t.c * dy - t.s * dx;
-    let loss = sq(hinge(abs(lx) + m - t.hx)) + sq(hinge(abs(ly) + m - t.hy));
+    let loss = pen((abs(lx) + m - t.hx)) + pen((abs(ly) + m - t.hy));
     for other in s.objects_on(t.name) {
         if other != o {
             let p = s.object_pos(other);
             let need = rad + s.object_radius(other) + CLEARANCE;
-            loss += sq(hinge(need - dist2(q[0] - p[0], q[1] - p[1])));
+            loss += pen((need - dist2(q[0] - p[0], q[1] - p[1])));
         }
     }
     loss
@@ -328,6 +365,14 @@ fn base_grasp(s, args, step) {
     [p[0], p[1], p[2] + 0.5 * s.object_dims(args[0]).height, atan2(p[1], p[0]), 0.0]
 }
 fn base_here(s, args, step) { s.ee_theta() }
+// straight up by the middle of the lift range
+fn base_lift(s, args, step) { let e = s.ee_theta(); [e[0], e[1], e[2] + 0.5 * (LIFT_MIN + LIFT_MAX), e[3], e[4]] }
+// straight down until the held object's bottom is 7 mm above the goal table
+fn base_lower(s, args, step) {
+    let e = s.ee_theta();
+    let q = s.held_object_pos_now();
+    [e[0], e[1], e[2] - (q[2] - s.table("goal").z) + 0.007, e[3], e[4]]
+}
 fn base_above_goal(s, args, step) {
     let t = s.table("goal");
     let e = s.ee_theta();
@@ -344,7 +389,54 @@ fn features(s, args, step) {
     f += s.object_features(args[0]);      // the argument object first
     for o in s.objects() { f += s.object_features(o); }
     f += [s.held_index() * 1.0];
+    f += neighbour_sectors(s, args[0]);
+    f += goal_occupancy(s);
     f
+}
+
+// How crowded each of 8 directions around ?o is (1: touching, 0: nothing
+// within 15 cm), sector 0 facing the robot's base: what decides which side a
+// hand can come from.
+fn neighbour_sectors(s, o) {
+    let p = s.object_pos(o);
+    let b = s.base_position();
+    let toward = atan2(b[1] - p[1], b[0] - p[0]);
+    let occ = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    for other in s.objects() {
+        if other == o || other == s.held() { continue; }
+        let q = s.object_pos(other);
+        if abs(q[2] - p[2]) > 0.05 { continue; }     // on another table
+        let gap = sqrt((q[0] - p[0]) * (q[0] - p[0]) + (q[1] - p[1]) * (q[1] - p[1])) - s.object_radius(o) - s.object_radius(other);
+        if gap > 0.15 { continue; }
+        let a = wrap(atan2(q[1] - p[1], q[0] - p[0]) - toward);
+        let k = ((a + PI) / (PI / 4.0) + 0.5).floor().to_int() % 8;
+        let v = 1.0 - max(gap, 0.0) / 0.15;
+        if v > occ[k] { occ[k] = v; }
+    }
+    occ
+}
+
+// The goal table as a 3 x 4 grid (radial x sideways): 1 where a placed
+// object's centre is within a cell's reach, 0 where the cell is free.
+fn goal_occupancy(s) {
+    let t = s.table("goal");
+    let occ = [];
+    for i in 0..3 {
+        for j in 0..4 {
+            let lx = -t.hx + (i.to_float() + 0.5) * (2.0 * t.hx / 3.0);
+            let ly = -t.hy + (j.to_float() + 0.5) * (2.0 * t.hy / 4.0);
+            let c = s.table_point("goal", lx, ly);
+            let v = 0.0;
+            for o in s.objects_on("goal") {
+                let q = s.object_pos(o);
+                let d = sqrt((q[0] - c[0]) * (q[0] - c[0]) + (q[1] - c[1]) * (q[1] - c[1]));
+                let w = max(0.0, 1.0 - d / 0.1);
+                if w > v { v = w; }
+            }
+            occ.push(v);
+        }
+    }
+    occ
 }
 
 // ---------------------------------------------------------------- tasks

@@ -147,9 +147,11 @@ pub fn validate_plan(domain: &Domain, problem: &Problem, plan: &SolvedPlan, reso
         state = next;
     }
     if errors.is_empty() {
-        let zero = vec![0.0; crate::script_api::POSE_DIM];
+        // A goal's loss is read at the hand's final pose (θ of the state):
+        // a loss that scores the last release from θ then sees that release.
+        let here = crate::script_api::theta_from_pose(&state.ee);
         for g in &problem.goal {
-            match effect_loss(domain, &g.predicate, &g.args, &state, &zero) {
+            match effect_loss(domain, &g.predicate, &g.args, &state, &here) {
                 Ok(Some(l)) if l > effect_tolerance => errors.push(format!("goal {g} not achieved in the final world state: loss {l:.3e}")),
                 Ok(_) => {}
                 Err(e) => errors.push(format!("goal {g}: {e}")),

@@ -33,6 +33,28 @@ fn domain() -> Domain {
     Domain::load(&p).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// The tabletop domain with only script-written losses and the plainest
+/// references: the native clearance/reach queries replaced by constants (their
+/// slopes are themselves finite differences, which an exact-gradient check
+/// cannot hold to 1e-4), and the lift/place references at the current pose,
+/// so untrained networks violate effects and there is something to learn.
+fn script_loss_domain() -> Domain {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
+    let src = std::fs::read_to_string(&p).unwrap();
+    for needle in ["s.arm_clearance(th, o)", "s.arm_clearance(back, o)", "s.arm_clearance(th, \"\")", "s.reach_error(th)", "s.reach_error(back)", "base: \"base_lift\"", "base: \"base_lower\""] {
+        assert!(src.contains(needle), "the test expects `{needle}` in domains/tabletop.rhai");
+    }
+    let src = src
+        .replace("s.arm_clearance(th, o)", "dual(1.0)")
+        .replace("s.arm_clearance(back, o)", "dual(1.0)")
+        .replace("s.arm_clearance(th, \"\")", "dual(1.0)")
+        .replace("s.reach_error(th)", "dual(0.0)")
+        .replace("s.reach_error(back)", "dual(0.0)")
+        .replace("base: \"base_lift\"", "base: \"base_here\"")
+        .replace("base: \"base_lower\"", "base: \"base_here\"");
+    Domain::load_str(&src, "tabletop_script_losses.rhai", p.parent().unwrap()).unwrap_or_else(|e| panic!("{e}"))
+}
+
 fn set(d: &Domain, n: usize, hidden: &[usize], seed: u64) -> SpecializerSet {
     let probe = generate(d, "train_cyl_wide", n, 0).unwrap_or_else(|e| panic!("{e}"));
     SpecializerSet::new(d, &probe, Box::new(NativeBackend::new()), "native", hidden, seed).unwrap_or_else(|e| panic!("{e}"))
@@ -73,7 +95,7 @@ fn some_trace(d: &Domain, s: &mut SpecializerSet, task: &str, n: usize) -> (Prob
 
 #[test]
 fn trajectory_loss_gradient_matches_finite_differences() {
-    let d = domain();
+    let d = script_loss_domain();
     let mut s = set(&d, 1, &[4], 3);
     let (_, trace) = some_trace(&d, &mut s, "train_cyl_wide", 1);
     assert!(trace.steps.len() >= 2, "need a trace of at least two steps, got {}: {:?}", trace.steps.len(), trace.failure);
@@ -110,7 +132,7 @@ fn trajectory_loss_gradient_matches_finite_differences() {
 
 #[test]
 fn descent_on_a_fixed_plan_reduces_the_trajectory_loss() {
-    let d = domain();
+    let d = script_loss_domain();
     let mut s = set(&d, 1, &[16], 5);
     let (_, trace) = some_trace(&d, &mut s, "train_cyl_wide", 1);
     let l0 = trajectory_loss(&d, &mut s, &trace).unwrap().value;
@@ -360,7 +382,7 @@ fn pipeline_meta_train_adapt_evaluate() -> Result<(), LearnError> {
 /// problems the untrained ones do not.
 #[test]
 fn ad_learn_from_scratch_solves_one_object_problems() -> Result<(), LearnError> {
-    let d = domain();
+    let d = script_loss_domain();
     let ecfg = EvalConfig {
         tasks: vec!["eval_cyl_mid".into()],
         n_objects: 1,
