@@ -28,31 +28,12 @@ use metatamp_tamp::{Domain, Problem, generate};
 use metatamp_world::SeededRng;
 use metatamp_world::collision::CollisionChecker;
 
+mod common;
+use common::script_loss_domain;
+
 fn domain() -> Domain {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
     Domain::load(&p).unwrap_or_else(|e| panic!("{e}"))
-}
-
-/// The tabletop domain with only script-written losses and the plainest
-/// references: the native clearance/reach queries replaced by constants (their
-/// slopes are themselves finite differences, which an exact-gradient check
-/// cannot hold to 1e-4), and the lift/place references at the current pose,
-/// so untrained networks violate effects and there is something to learn.
-fn script_loss_domain() -> Domain {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
-    let src = std::fs::read_to_string(&p).unwrap();
-    for needle in ["s.arm_clearance(th, o)", "s.arm_clearance(back, o)", "s.arm_clearance(th, \"\")", "s.reach_error(th)", "s.reach_error(back)", "base: \"base_lift\"", "base: \"base_lower\""] {
-        assert!(src.contains(needle), "the test expects `{needle}` in domains/tabletop.rhai");
-    }
-    let src = src
-        .replace("s.arm_clearance(th, o)", "dual(1.0)")
-        .replace("s.arm_clearance(back, o)", "dual(1.0)")
-        .replace("s.arm_clearance(th, \"\")", "dual(1.0)")
-        .replace("s.reach_error(th)", "dual(0.0)")
-        .replace("s.reach_error(back)", "dual(0.0)")
-        .replace("base: \"base_lift\"", "base: \"base_here\"")
-        .replace("base: \"base_lower\"", "base: \"base_here\"");
-    Domain::load_str(&src, "tabletop_script_losses.rhai", p.parent().unwrap()).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn set(d: &Domain, n: usize, hidden: &[usize], seed: u64) -> SpecializerSet {

@@ -7,6 +7,8 @@ use std::time::Duration;
 use metatamp_rrt_connect::RrtConnect;
 use metatamp_tamp::{Domain, Handcrafted, RandomSampler, SearchConfig, Searcher, generate, validate_plan};
 
+mod common;
+
 fn domain() -> Domain {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
     match Domain::load(&p) {
@@ -84,7 +86,8 @@ fn predicate_loss_gradients_match_central_finite_differences() {
     use metatamp_tamp::script_api::{ScriptState, StateView, theta_from_pose};
     use rand::{RngExt, SeedableRng};
     use rhai::{Array, Dynamic};
-    let d = domain();
+    // Exact (dual-number) gradients: the script-written losses only.
+    let d = common::script_loss_domain();
     let (p, plan) = solved_plan(&d, "eval_mix_all", 3);
     let mut rng = metatamp_world::SeededRng::seed_from_u64(5);
     let mut grasp_theta = None;
