@@ -136,6 +136,10 @@ fn apply_place(w, args, th) {
     w.release()
 }
 
+// Every violation v (m or rad) costs pen(v): zero when v <= 0, then linear
+// plus quadratic in centimetres (centiradians), so a millimetre still has a
+// clear slope next to errors of decimetres (as a squared hinge in metres, a
+// finger 2 mm into an object would cost 4e-6).
 fn pen(v) { let h = hinge(v) * 100.0; h + h * h }
 // ---------------------------------------------------------------- predicate losses
 // Written on dual numbers: th[i] carries dθ/dθ_i, so the engine gets exact

@@ -28,6 +28,9 @@ fn main() {
     let seed: u64 = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(0);
     let p = std::env::var("DIAG_DOMAIN").map(PathBuf::from).unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai"));
     let d = Domain::load(&p).unwrap_or_else(|e| panic!("{e}"));
+    // DIAG_EVAL_DOMAIN: evaluate with another script of the same operators and
+    // features (e.g. train against tightened losses, accept at nominal ones).
+    let eval_domain = std::env::var("DIAG_EVAL_DOMAIN").ok().map(|p| Domain::load(std::path::Path::new(&p)).unwrap_or_else(|e| panic!("{e}")));
     let probe = generate(&d, &task, n, 0).unwrap();
     let mut set = SpecializerSet::new(&d, &probe, Box::new(NativeBackend::new()), "native", &PAPER_HIDDEN, seed).unwrap();
     let mut cfg = AdConfig::default();
@@ -57,7 +60,7 @@ fn main() {
             search: SearchConfig { timeout: Duration::from_secs(10), max_effort: Some(15 * n), record_attempts: false, ..SearchConfig::default() },
             validation_refinement: 0.125,
         };
-        let r = evaluate(&d, &ecfg, &StrategySpec::Learned { set: shared }, "rrt-connect", &|| Ok(Box::new(RrtConnect::new(7)) as Box<_>), &|_, _| {}, None).unwrap();
+        let r = evaluate(eval_domain.as_ref().unwrap_or(&d), &ecfg, &StrategySpec::Learned { set: shared }, "rrt-connect", &|| Ok(Box::new(RrtConnect::new(7)) as Box<_>), &|_, _| {}, None).unwrap();
         let solved = r.solved;
         println!("  [it {it}] learned eval: {solved}/10 solved");
     };
