@@ -139,8 +139,14 @@ fn apply_place(w, args, th) {
 // Every violation v (m or rad) costs pen(v): zero when v <= 0, then linear
 // plus quadratic in centimetres (centiradians), so a millimetre still has a
 // clear slope next to errors of decimetres (as a squared hinge in metres, a
-// finger 2 mm into an object would cost 4e-6).
-fn pen(v) { let h = hinge(v) * 100.0; h + h * h }
+// finger 2 mm into an object would cost 4e-6). While the learners score L_τ
+// (`training()`), every constraint is tightened by TRAINING_MARGIN, so learned
+// θ land strictly inside what the search accepts.
+const TRAINING_MARGIN = 0.002;  // m or rad
+fn pen(v) {
+    let h = hinge(if training() { v + TRAINING_MARGIN } else { v }) * 100.0;
+    h + h * h
+}
 // ---------------------------------------------------------------- predicate losses
 // Written on dual numbers: th[i] carries dθ/dθ_i, so the engine gets exact
 // gradients. `s` is the resulting world state (read-only, plain floats).

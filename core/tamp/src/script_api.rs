@@ -509,6 +509,35 @@ pub fn reach_error(view: &StateView, th: &[Dual]) -> Dual {
     out
 }
 
+thread_local! {
+    /// True while this thread scores a trajectory loss (see [`while_training`]).
+    static TRAINING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f` with the script's `training()` returning true: the learners score
+/// `L_τ` inside it, the search and the validator never do. A domain can so
+/// train its specializers against tightened constraints (a margin) that the
+/// search then accepts at their nominal values: gradient descent on a hinge
+/// approaches the feasible set from outside, and without a margin learned θ
+/// end just short of it (measured: single-task AD on eval_cyl_mid, 3 objects,
+/// 0–1/10 solved under the compute-comparable budget without, 6–7/10 with a
+/// 2 mm margin).
+pub fn while_training<R>(f: impl FnOnce() -> R) -> R {
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            TRAINING.with(|t| t.set(self.0));
+        }
+    }
+    let _restore = Restore(TRAINING.with(|t| t.replace(true)));
+    f()
+}
+
+/// See [`while_training`].
+pub fn is_training() -> bool {
+    TRAINING.with(|t| t.get())
+}
+
 /// Registers State, World, Rng and the pose helpers on a domain engine.
 pub fn register(engine: &mut Engine) {
     engine.register_type_with_name::<ScriptState>("State");
@@ -517,6 +546,7 @@ pub fn register(engine: &mut Engine) {
 
     view_fns!(engine, ScriptState, state_view);
     view_fns!(engine, ScriptWorld, world_view);
+    engine.register_fn("training", is_training);
     engine.register_fn("arm_clearance", |ctx: NativeCallContext, s: &mut ScriptState, th: Array, skip: &str| -> HostResult<Dual> {
         let th = duals_arg(&ctx, &th)?;
         let skip = if skip.is_empty() { None } else { Some(s.0.object(&ctx, skip)?) };

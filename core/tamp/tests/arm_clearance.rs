@@ -125,3 +125,21 @@ fn reach_error_is_zero_in_reach_and_descends_towards_it() {
     assert!(e2.v < e.v, "a step against the slope must get closer ({} -> {})", e.v, e2.v);
     assert_eq!(reach_error(&view, &seed_duals(&far).unwrap()), e2, "deterministic");
 }
+
+/// `training()` is true only while a learner scores `L_τ`: the tabletop's
+/// penalties then tighten every constraint by its TRAINING_MARGIN.
+#[test]
+fn training_margin_applies_only_while_scoring_the_trajectory_loss() {
+    use metatamp_tamp::script_api::{is_training, while_training};
+    let d = domain();
+    let pen = |v: f64| d.call::<f64>("pen", (v,)).unwrap_or_else(|e| panic!("{e}"));
+    assert!(!is_training());
+    assert_eq!(pen(-0.001), 0.0, "1 mm inside a constraint: no penalty for the search");
+    let inside = while_training(|| pen(-0.001));
+    assert!(inside > 0.1, "1 mm inside but within the 2 mm margin: penalised while training ({inside})");
+    assert_eq!(while_training(|| pen(-0.003)), 0.0, "3 mm inside: no penalty either way");
+    assert!(!is_training(), "the flag is restored");
+    let nested = while_training(|| while_training(|| 1) + usize::from(is_training()));
+    assert_eq!(nested, 2);
+    assert!(!is_training());
+}

@@ -221,7 +221,9 @@ pub fn trajectory_loss(domain: &Domain, set: &mut SpecializerSet, trace: &PlanTr
             let Some(p) = domain.predicate(&phi.predicate) else { continue };
             let Some(loss_fn) = &p.loss_fn else { continue };
             let a: Array = phi.args.iter().map(|x| Dynamic::from(x.clone())).collect();
-            let (v, dv) = match metatamp_script::eval_loss(&domain.engine, &domain.ast, loss_fn, (ScriptState(Arc::new(s.post.clone())), a), &theta) {
+            // Scored with the script's `training()` true (a domain may tighten its constraints).
+            let scored = crate::script_api::while_training(|| metatamp_script::eval_loss(&domain.engine, &domain.ast, loss_fn, (ScriptState(Arc::new(s.post.clone())), a), &theta));
+            let (v, dv) = match scored {
                 Ok(r) => r,
                 // A refused step's state is the one before it: a loss that
                 // reads the step's result (e.g. the grasp pose) cannot apply.
