@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 use metatamp_plugin_api::{LearnRule, PluginKind};
 
-use crate::plugin::{LoadedPlugin, PLUGIN_PATH_ENV, PluginError, PluginMeta, discover_in, load, search_path};
+use crate::plugin::{LoadedPlugin, NamedLookup, PLUGIN_PATH_ENV, PluginError, PluginMeta, find_named, load};
 
 /// Learners the workspace builds, with their crates.
 pub const KNOWN_LEARNERS: &[(&str, &str)] = &[("ad", "metatamp-learner-ad"), ("ss", "metatamp-learner-ss")];
@@ -65,29 +65,10 @@ pub fn find_learner_plugin(spec: &str, extra_dirs: &[PathBuf]) -> Result<LoadedP
         return if p.meta.kind == PluginKind::Learner { Ok(p) } else { Err(wrong_kind(&p.path, &p.meta)) };
     }
     let name = spec;
-    let dirs = search_path(extra_dirs);
-    let is_learner = |m: &PluginMeta| m.kind == PluginKind::Learner && m.name == name;
-    let mut named_error = None;
-    for dir in &dirs {
-        let file = dir.path.join(library_file_name(name));
-        if !file.is_file() {
-            continue;
-        }
-        match load(&file) {
-            Ok(p) if is_learner(&p.meta) => return Ok(p),
-            Ok(_) => {}
-            Err(e) => {
-                named_error.get_or_insert(e);
-            }
-        }
-    }
-    let infos = discover_in(&dirs);
-    if let Some(info) = infos.iter().find(|i| i.meta().is_some_and(is_learner)) {
-        return Ok(load(&info.path)?);
-    }
-    if let Some(e) = named_error {
-        return Err(e.into());
-    }
+    let (dirs, infos) = match find_named(PluginKind::Learner, name, &library_file_name(name), extra_dirs)? {
+        NamedLookup::Found(p) => return Ok(p),
+        NamedLookup::Missing { dirs, infos } => (dirs, infos),
+    };
     if let Some((i, m)) = infos.iter().find_map(|i| i.meta().filter(|m| m.name == name).map(|m| (i, m))) {
         return Err(wrong_kind(&i.path, m));
     }

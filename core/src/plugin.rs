@@ -636,3 +636,43 @@ mod tests {
         assert!(matches!(parse_planner_spec("a:b:c"), Err(PluginError::BadSpec { .. })));
     }
 }
+
+/// What [`find_named`] found.
+pub enum NamedLookup {
+    Found(LoadedPlugin),
+    /// No plugin of that kind and name: the directories searched and every
+    /// plugin in them, for the caller's "not found" message.
+    Missing { dirs: Vec<SearchDir>, infos: Vec<PluginInfo> },
+}
+
+/// Finds plugin `name` of `kind` on [`search_path`]`(extra_dirs)`: first the
+/// library called `file_name` in each directory (the crate's conventional
+/// name), then every library on the path. A broken library file of that name
+/// gives its own load error (more useful than "not found"), unless another
+/// file provides the plugin.
+pub fn find_named(kind: PluginKind, name: &str, file_name: &str, extra_dirs: &[PathBuf]) -> Result<NamedLookup, PluginError> {
+    let dirs = search_path(extra_dirs);
+    let wanted = |m: &PluginMeta| m.kind == kind && m.name == name;
+    let mut named_error = None;
+    for dir in &dirs {
+        let file = dir.path.join(file_name);
+        if !file.is_file() {
+            continue;
+        }
+        match load(&file) {
+            Ok(p) if wanted(&p.meta) => return Ok(NamedLookup::Found(p)),
+            Ok(_) => {}
+            Err(e) => {
+                named_error.get_or_insert(e);
+            }
+        }
+    }
+    let infos = discover_in(&dirs);
+    if let Some(info) = infos.iter().find(|i| i.meta().is_some_and(wanted)) {
+        return load(&info.path).map(NamedLookup::Found);
+    }
+    match named_error {
+        Some(e) => Err(e),
+        None => Ok(NamedLookup::Missing { dirs, infos }),
+    }
+}

@@ -11,7 +11,7 @@ use std::path::PathBuf;
 
 use metatamp_plugin_api::{PluginKind, SpecializerBackend};
 
-use crate::plugin::{LoadedPlugin, PluginError, PluginMeta, discover_in, load, search_path};
+use crate::plugin::{LoadedPlugin, NamedLookup, PluginError, find_named};
 
 /// The backend the workspace always builds.
 pub const DEFAULT_BACKEND: &str = "native";
@@ -38,29 +38,10 @@ fn library_file_name(name: &str) -> String {
 /// [`search_path`]`(extra_dirs)`. A broken library file named after the
 /// backend gives its own load error (more useful than "not found").
 pub fn find_backend_plugin(name: &str, extra_dirs: &[PathBuf]) -> Result<LoadedPlugin, PluginError> {
-    let dirs = search_path(extra_dirs);
-    let is_backend = |m: &PluginMeta| m.kind == PluginKind::SpecializerBackend && m.name == name;
-    let mut named_error = None;
-    for dir in &dirs {
-        let file = dir.path.join(library_file_name(name));
-        if !file.is_file() {
-            continue;
-        }
-        match load(&file) {
-            Ok(p) if is_backend(&p.meta) => return Ok(p),
-            Ok(_) => {}
-            Err(e) => {
-                named_error.get_or_insert(e);
-            }
-        }
-    }
-    let infos = discover_in(&dirs);
-    if let Some(info) = infos.iter().find(|i| i.meta().is_some_and(is_backend)) {
-        return load(&info.path);
-    }
-    if let Some(e) = named_error {
-        return Err(e);
-    }
+    let (dirs, infos) = match find_named(PluginKind::SpecializerBackend, name, &library_file_name(name), extra_dirs)? {
+        NamedLookup::Found(p) => return Ok(p),
+        NamedLookup::Missing { dirs, infos } => (dirs, infos),
+    };
     let mut names: Vec<String> = Vec::new();
     for m in infos.iter().filter_map(|i| i.meta()) {
         if m.kind == PluginKind::SpecializerBackend && !names.contains(&m.name) {
