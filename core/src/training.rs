@@ -186,14 +186,6 @@ pub struct AdaptedEval {
     pub adapt_time_s: f64,
 }
 
-fn quantile(v: &mut [f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[((v.len() - 1) as f64 * q).round() as usize]
-}
-
 /// Solves problems `0..cfg.problems` of `cfg` in parallel, problem `i` with
 /// `strategies[i % strategies.len()]` (one strategy per task of `cfg.tasks`,
 /// in order): the same problems `evaluate` would draw.
@@ -233,27 +225,7 @@ pub fn evaluate_per_task(
         })
         .collect();
     let results = results.into_iter().collect::<Result<Vec<_>, _>>()?;
-    let n = results.len().max(1) as f64;
-    let solved = results.iter().filter(|r| r.valid).count();
-    let mut times: Vec<f64> = results.iter().map(|r| r.time_s).collect();
-    Ok(EvalReport {
-        strategy: strategies[0].label().to_string(),
-        planner: planner.to_string(),
-        n_objects: cfg.n_objects,
-        tasks: cfg.tasks.clone(),
-        problems: results.len(),
-        solved,
-        solve_rate: solved as f64 / n,
-        search_effort: results.iter().map(|r| r.search_effort as f64).sum::<f64>() / n,
-        median_time_s: quantile(&mut times, 0.5),
-        p90_time_s: quantile(&mut times, 0.9),
-        mean_motion_calls: results.iter().map(|r| r.motion_calls as f64).sum::<f64>() / n,
-        validator_rejections: results.iter().filter(|r| r.solved && !r.valid).count(),
-        wall_time_s: started.elapsed().as_secs_f64(),
-        timeout_s: cfg.search.timeout.as_secs_f64(),
-        max_motion_calls: cfg.search.max_motion_calls,
-        results,
-    })
+    Ok(EvalReport::summarize(strategies[0].label().to_string(), planner, cfg, results, started))
 }
 
 /// One copy of `set` per task of `tasks`, adapted to it (in parallel over

@@ -101,6 +101,33 @@ pub struct EvalReport {
     pub results: Vec<ProblemResult>,
 }
 
+impl EvalReport {
+    /// The report over `results` of one evaluation that began at `started`.
+    pub fn summarize(strategy: String, planner: &str, cfg: &EvalConfig, results: Vec<ProblemResult>, started: Instant) -> EvalReport {
+        let n = results.len().max(1) as f64;
+        let solved = results.iter().filter(|r| r.valid).count();
+        let mut times: Vec<f64> = results.iter().map(|r| r.time_s).collect();
+        EvalReport {
+            strategy,
+            planner: planner.to_string(),
+            n_objects: cfg.n_objects,
+            tasks: cfg.tasks.clone(),
+            problems: results.len(),
+            solved,
+            solve_rate: solved as f64 / n,
+            search_effort: results.iter().map(|r| r.search_effort as f64).sum::<f64>() / n,
+            median_time_s: quantile(&mut times, 0.5),
+            p90_time_s: quantile(&mut times, 0.9),
+            mean_motion_calls: results.iter().map(|r| r.motion_calls as f64).sum::<f64>() / n,
+            validator_rejections: results.iter().filter(|r| r.solved && !r.valid).count(),
+            wall_time_s: started.elapsed().as_secs_f64(),
+            timeout_s: cfg.search.timeout.as_secs_f64(),
+            max_motion_calls: cfg.search.max_motion_calls,
+            results,
+        }
+    }
+}
+
 fn quantile(v: &mut [f64], q: f64) -> f64 {
     if v.is_empty() {
         return 0.0;
@@ -213,25 +240,5 @@ pub fn evaluate(
     if let Some(e) = first_error.into_inner().expect("error slot") {
         return Err(e);
     }
-    let n = results.len().max(1) as f64;
-    let solved = results.iter().filter(|r| r.valid).count();
-    let mut times: Vec<f64> = results.iter().map(|r| r.time_s).collect();
-    Ok(EvalReport {
-        strategy: strategy.label().to_string(),
-        planner: planner_name.to_string(),
-        n_objects: cfg.n_objects,
-        tasks: cfg.tasks.clone(),
-        problems: results.len(),
-        solved,
-        solve_rate: solved as f64 / n,
-        search_effort: results.iter().map(|r| r.search_effort as f64).sum::<f64>() / n,
-        median_time_s: quantile(&mut times, 0.5),
-        p90_time_s: quantile(&mut times, 0.9),
-        mean_motion_calls: results.iter().map(|r| r.motion_calls as f64).sum::<f64>() / n,
-        validator_rejections: results.iter().filter(|r| r.solved && !r.valid).count(),
-        wall_time_s: started.elapsed().as_secs_f64(),
-        timeout_s: cfg.search.timeout.as_secs_f64(),
-        max_motion_calls: cfg.search.max_motion_calls,
-        results,
-    })
+    Ok(EvalReport::summarize(strategy.label().to_string(), planner_name, cfg, results, started))
 }
