@@ -61,8 +61,10 @@ operator("moveToGrasp", #{
     approach: 0.05,    // come straight in along the approach axis
     specializers: ["grasp_front", "grasp_left", "grasp_right"],
     sampler: "sample_grasp",
-    // learned: θ = base + scale ⊙ network output (three networks, as in the paper)
-    learned: #{ count: 3, base: "base_grasp", scale: [0.06, 0.06, 0.12, 3.1416, 1.6] },
+    // learned: θ = base + scale ⊙ network output (three networks, as in the
+    // paper); network i corrects the i-th hand-crafted rule (see "learned
+    // specializers' output" below)
+    learned: #{ count: 3, base: ["grasp_front", "grasp_left", "grasp_right"], scale: [0.06, 0.06, 0.12, 3.1416, 1.6], init_scale: 0.0, bound: true },
 });
 
 operator("grasp", #{
@@ -76,7 +78,7 @@ operator("grasp", #{
     motion: true,
     specializers: ["lift_short", "lift_medium", "lift_high"],
     sampler: "sample_lift",
-    learned: #{ count: 3, base: "base_lift", scale: [0.03, 0.03, 0.2, 0.2, 0.2] },
+    learned: #{ count: 3, base: ["lift_short", "lift_medium", "lift_high"], scale: [0.03, 0.03, 0.2, 0.2, 0.2], init_scale: 0.0, bound: true },
 });
 
 operator("moveToPlace", #{
@@ -89,7 +91,7 @@ operator("moveToPlace", #{
     motion: true,
     specializers: ["above_goal_front", "above_goal_middle", "above_goal_back"],
     sampler: "sample_above_goal",
-    learned: #{ count: 3, base: "base_above_goal", scale: [0.2, 0.2, 0.1, 1.0, 0.3] },
+    learned: #{ count: 3, base: ["next_slot_0", "next_slot_1", "next_slot_2"], scale: [0.2, 0.2, 0.1, 1.0, 0.3], init_scale: 0.0, bound: true },
 });
 
 operator("place", #{
@@ -102,7 +104,7 @@ operator("place", #{
     motion: true,
     specializers: ["lower_onto_table"],
     sampler: "sample_lower",
-    learned: #{ count: 1, base: "base_lower", scale: [0.03, 0.03, 0.12, 0.2, 0.2] },
+    learned: #{ count: 1, base: "base_lower", scale: [0.03, 0.03, 0.12, 0.2, 0.2], init_scale: 0.0, bound: true },
 });
 
 // ---------------------------------------------------------------- constants
@@ -114,8 +116,8 @@ const EDGE_MARGIN = 0.02;     // placed objects keep 2 cm from the table edge
 const CLEARANCE = 0.02;       // and 2 cm from each other
 const PI = 3.14159265358979;
 const FINGER_GAP = 0.06;      // between the fingers' inner faces (the URDF's gripper)
-const ARM_CLEARANCE = 0.008;
-const APPROACH = 0.05;        // moveToGrasp's straight approach (its `approach`)  // the arm keeps 8 mm from everything at grasp, lift and place poses
+const ARM_CLEARANCE = 0.008;  // the arm keeps 8 mm from everything at grasp, lift and place poses
+const APPROACH = 0.05;        // moveToGrasp's straight approach (its `approach`)
 
 // ---------------------------------------------------------------- world changes
 // apply(world, args, θ) -> true if the step is kinematically possible. The
@@ -235,7 +237,10 @@ fn loss_on_table(th, s, args) {
     let tilt = abs(th[4] - g[4]);
     let h = q[2] - t.z;
     // the bottom 2..12 mm above the top at release, its tilted rim clear of
-    // it; the arm clear of everything but the object and in reach
+    // it; the arm clear of everything but the object and in reach. (Not
+    // here: that the next moveToGrasp can back off DEPART along the tool
+    // axis. `reach_error` at the backed-off pose rejected departures that
+    // succeed: hand-crafted 6/15 -> 3/15 solved on eval_cyl_mid.)
     placement_loss(s, o, q, rad, t) + pen(abs(h - 0.007) - 0.005) + pen(0.002 + rad * tilt - h)
         + pen(ARM_CLEARANCE - s.arm_clearance(th, o)) + pen(s.reach_error(th))
 }
@@ -300,22 +305,21 @@ fn lift_by(s, dz) {
     [e[0], e[1], e[2] + dz, e[3], e[4]]
 }
 
-fn above_goal_front(s, args, step) { above_goal_slot(s, args[0], -1.0) }
-fn above_goal_middle(s, args, step) { above_goal_slot(s, args[0], 0.0) }
-fn above_goal_back(s, args, step) { above_goal_slot(s, args[0], 1.0) }
+fn above_goal_front(s, args, step) { above_goal_slot(s, args[0], s.objects_on("goal").len(), -1.0) }
+fn above_goal_middle(s, args, step) { above_goal_slot(s, args[0], s.objects_on("goal").len(), 0.0) }
+fn above_goal_back(s, args, step) { above_goal_slot(s, args[0], s.objects_on("goal").len(), 1.0) }
 
 // A human's task-agnostic placing rule: fill the goal table in rows from the
 // FRONT (nearest the robot) to the back, the k-th object into the k-th free
 // slot of a fixed grid, shifted sideways by `shift` (in quarter slots). It
 // does not know the objects' sizes nor that the front rows block the way to
 // the back: exactly the weakness of the paper's hand-crafted specializers.
-fn above_goal_slot(s, o, shift) {
+fn above_goal_slot(s, o, k, shift) {
     let t = s.table("goal");
     let pitch = 0.11;
     let m = EDGE_MARGIN + 0.036;     // slots sized for objects up to 3.6 cm radius
     let nx = ((2.0 * (t.hx - m)) / pitch).floor().to_int() + 1;
     let ny = ((2.0 * (t.hy - m)) / pitch).floor().to_int() + 1;
-    let k = s.objects_on("goal").len();
     let row = (k / ny) % nx;
     let col = k % ny;
     let lx = -t.hx + m + row.to_float() * pitch;
@@ -368,8 +372,21 @@ fn sample_above_goal(s, args, rng) {
 fn sample_lower(s, args, rng) { lower_onto_table(s, args, 0) }
 
 // ---------------------------------------------------------------- learned specializers' output
-// θ = base(state, args, step) + scale ⊙ y: the networks learn corrections
-// around a reference the script names (no knowledge of legal grasps in it).
+// θ = base(state, args, step) + scale ⊙ y. Each network learns a correction
+// (zero at first: `init_scale: 0`) to one of the task-agnostic rules above, so
+// an untrained set proposes what the hand-crafted specializers do and
+// learning starts from a set that solves some problems (PlanT then has plans to
+// score). What the rules do not know (which side of a crowded object is free,
+// which lift the carry needs, where on the goal table the next object fits
+// and stays reachable) is what the networks learn. moveToPlace's networks
+// start at the next three free slots (the hand-crafted rule shifts one slot by
+// a centimetre); place starts 7 mm above the table. The domain's earlier
+// parametrisation, around one kind-blind reference per operator, is kept as
+// `base_grasp` / `base_lift` / `base_above_goal` (measured at 3 objects: no
+// learned solve after 8000 MetaLearn iterations; docs/results.md).
+fn next_slot_0(s, args, step) { above_goal_slot(s, args[0], s.objects_on("goal").len(), 0.0) }
+fn next_slot_1(s, args, step) { above_goal_slot(s, args[0], s.objects_on("goal").len() + 1, 0.0) }
+fn next_slot_2(s, args, step) { above_goal_slot(s, args[0], s.objects_on("goal").len() + 2, 0.0) }
 fn base_grasp(s, args, step) {
     let p = s.object_pos(args[0]);
     [p[0], p[1], p[2] + 0.5 * s.object_dims(args[0]).height, atan2(p[1], p[0]), 0.0]

@@ -81,9 +81,11 @@ pub struct OperatorDecl {
     /// for `place`); defaults to the number of hand-crafted ones.
     pub learned_specializers: usize,
     /// Output parametrisation of learned specializers: θ = base(state, args,
-    /// step) + scale ⊙ y, with y the network's output. `None`: base is the
-    /// middle of the parameter bounds.
-    pub learned_base: Option<String>,
+    /// step) + scale ⊙ y, with y the network's output. One function for every
+    /// network, or one per network (`learned.base: ["f0", "f1", ...]`, network
+    /// i uses entry i mod the length, so re-initialised networks cycle through
+    /// them). Empty: base is the middle of the parameter bounds.
+    pub learned_base: Vec<String>,
     /// See `learned_base`; defaults to half the width of the bounds.
     pub learned_scale: Vec<f64>,
     /// Initial spread of the networks' proposals: each fresh network's output
@@ -92,6 +94,13 @@ pub struct OperatorDecl {
     /// search has real alternatives to choose from. Defaults to 0 (every
     /// network starts near `base`).
     pub learned_spread: Vec<f64>,
+    /// `learned.init_scale`: the factor on a fresh network's output-layer
+    /// weights (default `OUTPUT_INIT_SCALE`, 0.1); 0 starts every network
+    /// exactly at its base (its bias then comes from `spread` alone).
+    pub learned_init_scale: f64,
+    /// `learned.bound`: θ = base + scale ⊙ tanh(y) instead of base + scale ⊙ y,
+    /// so a network's correction never exceeds `scale` (default false).
+    pub learned_bound: bool,
     #[serde(skip)]
     pub pos: Position,
 }
@@ -381,8 +390,8 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
             Some(m) => m.clone().try_cast::<Map>().ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned` must be a map #{{ count, base, scale, spread }}")))?,
         };
         for k in learned.keys() {
-            if !["count", "base", "scale", "spread"].contains(&k.as_str()) {
-                return Err(err_at(&ctx, format!("operator `{name}`: unknown field `learned.{k}` (fields: count, base, scale, spread)")));
+            if !["count", "base", "scale", "spread", "init_scale", "bound"].contains(&k.as_str()) {
+                return Err(err_at(&ctx, format!("operator `{name}`: unknown field `learned.{k}` (fields: count, base, scale, spread, init_scale, bound)")));
             }
         }
         let learned_specializers = match learned.get("count") {
@@ -395,13 +404,23 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
                 as usize,
         };
         let learned_base = match learned.get("base") {
-            None => None,
-            Some(b) => Some(
-                b.clone()
-                    .into_immutable_string()
-                    .map_err(|_| err_at(&ctx, format!("operator `{name}`: `learned.base` must be a function name (string)")))?
-                    .to_string(),
-            ),
+            None => Vec::new(),
+            Some(b) => {
+                let bad = || err_at(&ctx, format!("operator `{name}`: `learned.base` must be a function name (string) or an array of them, one per network"));
+                let names: Vec<String> = if b.is_array() {
+                    let arr = b.clone().into_array().map_err(|_| bad())?;
+                    arr.into_iter().map(|v| v.into_immutable_string().map(|s| s.to_string()).map_err(|_| bad())).collect::<Result<_, _>>()?
+                } else {
+                    vec![b.clone().into_immutable_string().map_err(|_| bad())?.to_string()]
+                };
+                if names.is_empty() {
+                    return Err(err_at(&ctx, format!("operator `{name}`: `learned.base` is an empty array")));
+                }
+                if names.len() > 1 && names.len() != learned_specializers {
+                    return Err(err_at(&ctx, format!("operator `{name}`: `learned.base` names {} functions; give one, or one per network (`learned.count` is {learned_specializers})", names.len())));
+                }
+                names
+            }
         };
         let learned_scale = match learned.get("scale") {
             None => lower.iter().zip(&upper).map(|(l, u)| 0.5 * (u - l)).collect(),
@@ -426,6 +445,19 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
                 sp
             }
         };
+        let learned_init_scale = match learned.get("init_scale") {
+            None => crate::learn::specializers::OUTPUT_INIT_SCALE,
+            Some(v) => v
+                .as_float()
+                .ok()
+                .or_else(|| v.as_int().ok().map(|i| i as f64))
+                .filter(|x| x.is_finite() && *x >= 0.0)
+                .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned.init_scale` must be a number >= 0")))?,
+        };
+        let learned_bound = match learned.get("bound") {
+            None => false,
+            Some(v) => v.as_bool().map_err(|_| err_at(&ctx, format!("operator `{name}`: `learned.bound` must be true or false")))?,
+        };
         b.operators.push(OperatorDecl {
             name: name.to_string(),
             args,
@@ -443,6 +475,8 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
             learned_base,
             learned_scale,
             learned_spread,
+            learned_init_scale,
+            learned_bound,
             pos: ctx.call_position(),
         });
         Ok(())
@@ -612,10 +646,11 @@ impl Domain {
                     return Err(self.err(op.pos, format!("operator `{}`: specializer {} (`fn {s}(state, args, step)`)", op.name, describe_fn(s, 3))));
                 }
             }
-            if let Some(b) = &op.learned_base
-                && !has_fn(b, 3) {
+            for b in &op.learned_base {
+                if !has_fn(b, 3) {
                     return Err(self.err(op.pos, format!("operator `{}`: learned.base {} (`fn {b}(state, args, step)`)", op.name, describe_fn(b, 3))));
                 }
+            }
             if let Some(s) = &op.sampler
                 && !has_fn(s, 3) {
                     return Err(self.err(op.pos, format!("operator `{}`: sampler {} (`fn {s}(state, args, rng)`)", op.name, describe_fn(s, 3))));

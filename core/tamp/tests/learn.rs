@@ -173,7 +173,9 @@ fn boltzmann_anneals_to_the_best_plan() {
 
 #[test]
 fn plan_t_and_ad_learn_are_deterministic_and_move_only_used_networks() {
-    let d = domain();
+    // Kind-blind references: the tabletop's own bases are the hand-crafted
+    // rules, whose plans at one object often have zero loss (nothing to learn).
+    let d = script_loss_domain();
     let cfg = AdConfig { plan_t: small_plan_t(), batch: 8, ..AdConfig::default() };
     let run = || {
         let mut s = set(&d, 1, &[8], 11);

@@ -29,7 +29,8 @@ use crate::search::{Candidate, StepContext, ThetaSourceKind, ThetaStrategy};
 /// The paper's hidden layers.
 pub const PAPER_HIDDEN: [usize; 3] = [100, 50, 20];
 
-/// The output layer's initial weights are the backend's times this, so that
+/// The default of `learned.init_scale`: the output layer's initial weights are
+/// the backend's times this, so that
 /// untrained networks propose θ near the script's reference (`base`): with
 /// full-size outputs (|y| ~ 1 on θ scales of centimetres and radians) almost
 /// every first grasp pose puts a finger through the object, no step of any
@@ -40,12 +41,12 @@ pub const OUTPUT_INIT_SCALE: f64 = 0.1;
 /// layout) and draws its bias from `±spread` (the operator's
 /// `learned.spread`, seeded by `seed`), so that sibling networks start at
 /// different proposals.
-fn init_output_layer(spec: &NetSpec, p: &mut [f64], spread: &[f64], seed: u64) {
+fn init_output_layer(spec: &NetSpec, p: &mut [f64], init_scale: f64, spread: &[f64], seed: u64) {
     let w = spec.widths();
     let last = w[w.len() - 2] * w[w.len() - 1] + w[w.len() - 1];
     let n = p.len();
     for v in &mut p[n - last..] {
-        *v *= OUTPUT_INIT_SCALE;
+        *v *= init_scale;
     }
     let bias = &mut p[n - spec.outputs..];
     let mut rng = <metatamp_world::SeededRng as rand::SeedableRng>::seed_from_u64(mix_seed(seed, 0xb1a5, 0));
@@ -70,6 +71,8 @@ pub struct SpecializerSet {
     specs: Vec<NetSpec>,
     /// `learned.spread` per operator (for re-initialisations).
     spreads: Vec<Vec<f64>>,
+    /// `learned.init_scale` per operator.
+    init_scales: Vec<f64>,
     pub n_objects: usize,
     pub seed: u64,
     /// Networks re-initialised so far (each draws a fresh seed from it).
@@ -135,6 +138,7 @@ impl SpecializerSet {
             active: Vec::new(),
             specs: Vec::new(),
             spreads: domain.operators.iter().map(|op| op.learned_spread.clone()).collect(),
+            init_scales: domain.operators.iter().map(|op| op.learned_init_scale).collect(),
             n_objects: probe.n_objects,
             seed,
             reinits: 0,
@@ -156,7 +160,7 @@ impl SpecializerSet {
                 ids.push(id);
                 let mut p = vec![0.0; spec.num_params()];
                 set.backend.get_params(id, &mut p).map_err(backend_err(backend_name, "reading a fresh network"))?;
-                init_output_layer(&spec, &mut p, &op.learned_spread, net_seed);
+                init_output_layer(&spec, &mut p, op.learned_init_scale, &op.learned_spread, net_seed);
                 set.backend.set_params(id, &p).map_err(backend_err(backend_name, "writing a fresh network"))?;
             }
             set.active.push(vec![true; ids.len()]);
@@ -176,6 +180,7 @@ impl SpecializerSet {
             active: self.active.clone(),
             specs: self.specs.clone(),
             spreads: self.spreads.clone(),
+            init_scales: self.init_scales.clone(),
             n_objects: self.n_objects,
             seed: self.seed,
             reinits: self.reinits,
@@ -275,7 +280,7 @@ impl SpecializerSet {
         let n = f.num_params(id).map_err(backend_err(&self.backend_name, "reading the parameter count"))?;
         let mut p = vec![0.0; n];
         f.get_params(id, &mut p).map_err(backend_err(&self.backend_name, "reading a fresh network"))?;
-        init_output_layer(&self.specs[a], &mut p, &self.spreads[a], net_seed);
+        init_output_layer(&self.specs[a], &mut p, self.init_scales[a], &self.spreads[a], net_seed);
         self.set_params(a, i, &p)?;
         self.set_optimizer_state(a, i, &vec![0.0; optimizer_state_len(n)])
     }
@@ -299,10 +304,12 @@ impl SpecializerSet {
         Ok(x)
     }
 
-    /// `base(state, args, step)`: the script's reference θ, or the middle of the bounds.
-    pub fn base(&self, domain: &Domain, a: usize, state: &StateView, args: &[String], step: usize) -> Result<Vec<f64>, ScriptError> {
+    /// `base(state, args, step)` of network `i` of operator `a`: the script's
+    /// reference θ (`learned.base`, entry i mod its length), or the middle of
+    /// the bounds.
+    pub fn base(&self, domain: &Domain, a: usize, i: usize, state: &StateView, args: &[String], step: usize) -> Result<Vec<f64>, ScriptError> {
         let op = &domain.operators[a];
-        match &op.learned_base {
+        match op.learned_base.get(i % op.learned_base.len().max(1)) {
             Some(f) => {
                 let v: Dynamic = domain.call(f, (ScriptState(Arc::new(state.clone())), args_array(args), step as INT))?;
                 theta_from_dynamic(domain, f, v, op.params.dim())
@@ -319,19 +326,29 @@ impl SpecializerSet {
         Ok(y)
     }
 
-    /// θ = clamp(base + scale ⊙ y) for σ_a^i at a step.
+    /// θ = clamp(base + scale ⊙ y) for σ_a^i at a step (with `learned.bound`,
+    /// clamp(base + scale ⊙ tanh y)).
     pub fn theta_from(&mut self, domain: &Domain, a: usize, i: usize, x: &[f64], base: &[f64]) -> Result<Vec<f64>, LearnError> {
+        Ok(self.theta_and_slope(domain, a, i, x, base)?.0)
+    }
+
+    /// θ as in [`Self::theta_from`] and ∂θ_k/∂y_k (the clamp passed straight
+    /// through): `scale`, or `scale · (1 - tanh² y)` with `learned.bound`.
+    pub fn theta_and_slope(&mut self, domain: &Domain, a: usize, i: usize, x: &[f64], base: &[f64]) -> Result<(Vec<f64>, Vec<f64>), LearnError> {
         let y = self.forward(a, i, x)?;
         let op = &domain.operators[a];
         let mut th = Vec::with_capacity(y.len());
+        let mut slope = Vec::with_capacity(y.len());
         for k in 0..y.len() {
-            let v = base[k] + op.learned_scale[k] * y[k];
+            let (u, du) = if op.learned_bound { let t = y[k].tanh(); (t, 1.0 - t * t) } else { (y[k], 1.0) };
+            let v = base[k] + op.learned_scale[k] * u;
             if !v.is_finite() {
                 return Err(LearnError::Setup(format!("network {i} of operator `{}` produced a non-finite θ[{k}] (diverged weights?)", op.name)));
             }
             th.push(v.clamp(op.params.lower[k], op.params.upper[k]));
+            slope.push(op.learned_scale[k] * du);
         }
-        Ok(th)
+        Ok((th, slope))
     }
 }
 
@@ -360,10 +377,15 @@ impl ThetaStrategy for LearnedStrategy<'_> {
 fn learned_candidates(set: &mut SpecializerSet, ctx: &StepContext<'_>) -> Result<Vec<Candidate>, ScriptError> {
     let a = ctx.operator;
     let x = set.features(ctx.domain, a, ctx.state, ctx.args, ctx.step)?;
-    let base = set.base(ctx.domain, a, ctx.state, ctx.args, ctx.step)?;
+    // One base for all networks (the common case) is computed once.
+    let shared = if ctx.domain.operators[a].learned_base.len() <= 1 { Some(set.base(ctx.domain, a, 0, ctx.state, ctx.args, ctx.step)?) } else { None };
     set.active_indices(a)
         .into_iter()
         .map(|i| {
+            let base = match &shared {
+                Some(b) => b.clone(),
+                None => set.base(ctx.domain, a, i, ctx.state, ctx.args, ctx.step)?,
+            };
             let theta = set.theta_from(ctx.domain, a, i, &x, &base).map_err(|e| to_script(ctx.domain, e))?;
             Ok(Candidate { source: ThetaSourceKind::Learned(i), label: format!("net {i}"), theta })
         })

@@ -117,7 +117,7 @@ pub fn execute_assignment(
         let op = &domain.operators[a];
         let net = assignment[j];
         let features = set.features(domain, a, &state, &st.args, j)?;
-        let base = set.base(domain, a, &state, &st.args, j)?;
+        let base = set.base(domain, a, net, &state, &st.args, j)?;
         let theta = set.theta_from(domain, a, net, &features, &base)?;
         let edit = WorldEdit {
             view: state.clone(),
@@ -213,8 +213,7 @@ pub fn trajectory_loss(domain: &Domain, set: &mut SpecializerSet, trace: &PlanTr
     let mut per_step = Vec::with_capacity(trace.steps.len());
     let mut grads = Vec::with_capacity(trace.steps.len());
     for s in &trace.steps {
-        let op = &domain.operators[s.operator];
-        let theta = set.theta_from(domain, s.operator, s.net, &s.features, &s.base)?;
+        let (theta, slope) = set.theta_and_slope(domain, s.operator, s.net, &s.features, &s.base)?;
         let mut l = 0.0;
         let mut g = vec![0.0; theta.len()];
         for phi in &s.add {
@@ -235,8 +234,8 @@ pub fn trajectory_loss(domain: &Domain, set: &mut SpecializerSet, trace: &PlanTr
                 *gk += dk;
             }
         }
-        // θ = clamp(base + scale ⊙ y): ∂θ/∂y = scale (clamp passed straight through).
-        let grad_y: Vec<f64> = g.iter().zip(&op.learned_scale).map(|(gk, sk)| gk * sk).collect();
+        // θ = clamp(base + scale ⊙ y) (or ⊙ tanh y): ∂θ/∂y from theta_and_slope.
+        let grad_y: Vec<f64> = g.iter().zip(&slope).map(|(gk, sk)| gk * sk).collect();
         value += l;
         per_step.push(l);
         grads.push(StepGrad { operator: s.operator, net: s.net, features: s.features.clone(), grad_y });
