@@ -75,7 +75,8 @@ pub struct LearnSettings {
     pub plan_timeout: f64,
     /// Samples per network per Adam step (the paper: 32).
     pub batch: usize,
-    /// Adam learning rate (the paper: 1e-2, decaying 10% every 1000 steps).
+    /// Adam learning rate, decaying 10% every 1000 steps (the paper: 1e-2;
+    /// default [`DEFAULT_LR`]).
     pub lr: f64,
     /// SS: problems per subset-selection batch.
     pub ss_batch: usize,
@@ -85,9 +86,19 @@ pub struct LearnSettings {
     pub ss_effort_per_object: usize,
 }
 
+/// The default Adam learning rate: 1e-4, not the paper's 1e-2. Adam's first
+/// steps move every weight by about the learning rate whatever its gradient,
+/// and MetaLearn steps a network on nearly every iteration (from n_gradEst
+/// test plans), so at 1e-2 a few hundred iterations throw the tabletop's
+/// zero-initialised residual networks far off their hand-crafted bases.
+/// Measured at 3 objects, raw meta-trained sets on 15 problems of each final
+/// task (cylinders / bowls / mixed; untrained 6 / 15 / 13): lr 3e-4 after
+/// 1480 iterations 4 / 15 / 10; lr 1e-4 after ~2000 iterations 12 / 15 / 15.
+pub const DEFAULT_LR: f64 = 1e-4;
+
 impl Default for LearnSettings {
     fn default() -> Self {
-        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: 32, lr: 1e-2, ss_batch: 2, ss_timeout: 3.0, ss_effort_per_object: 5 }
+        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: 32, lr: DEFAULT_LR, ss_batch: 2, ss_timeout: 3.0, ss_effort_per_object: 5 }
     }
 }
 
@@ -157,7 +168,7 @@ pub struct Deployment {
 
 impl Deployment {
     fn config(&self, objects: usize) -> Result<AdaptConfig, TrainingError> {
-        Ok(AdaptConfig { learner: self.learner, batches: self.batches, ss_batch: self.learn.ss_batch.max(1), ad: self.learn.ad()?, subset: self.learn.subset(objects)?, seed: self.seed })
+        Ok(AdaptConfig { learner: self.learner, batches: self.batches, ss_batch: self.learn.ss_batch.max(1), ad: self.learn.ad()?, subset: self.learn.subset(objects)?, seed: self.seed, reset_optimizer: false })
     }
 }
 

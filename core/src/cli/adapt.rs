@@ -41,6 +41,9 @@ pub struct AdaptArgs {
     pub backend: Option<String>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// AD: start from fresh Adam moments instead of the meta-trained ones.
+    #[arg(long)]
+    pub reset_optimizer: bool,
     #[command(flatten)]
     pub learn: LearnArgs,
 }
@@ -53,7 +56,13 @@ pub fn run(global: &Global, a: AdaptArgs) -> anyhow::Result<ExitCode> {
     let backend = metatamp::specializer::open_backend(&name, &global.plugin_dirs).with_context(|| format!("cannot open specializer backend `{name}`"))?;
     let mut set = ck.restore_as(&a.specializers, &domain, backend, &name)?;
     let (mut rule, learner) = super::meta_train::open_learner(global, a.learner.as_deref().unwrap_or(ck.learner.name()))?;
-    let cfg = AdaptConfig { learner, batches: a.batches, ss_batch: a.learn.ss_batch, ad: a.learn.ad()?, subset: a.learn.subset(ck.n_objects)?, seed: a.seed };
+    // Deployment steps at the rate the specializers were trained with unless told.
+    let mut learn = a.learn.clone();
+    if learn.lr.is_none() {
+        learn.lr = ck.settings.get("learn").and_then(|l| l.get("lr")).and_then(|v| v.as_f64());
+    }
+    let a = AdaptArgs { learn, ..a };
+    let cfg = AdaptConfig { learner, batches: a.batches, ss_batch: a.learn.ss_batch, ad: a.learn.ad()?, subset: a.learn.subset(ck.n_objects)?, seed: a.seed, reset_optimizer: a.reset_optimizer };
     let mut planner = a.learn.open_planner(global, a.seed)?;
     let t0 = std::time::Instant::now();
     let report = adapt(&domain, &a.task, &mut set, &cfg, rule.as_mut(), planner.as_mut())?;

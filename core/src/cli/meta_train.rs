@@ -53,9 +53,11 @@ pub struct LearnArgs {
     /// Samples per network per Adam step (the paper: 32).
     #[arg(long, default_value_t = 32)]
     pub batch: usize,
-    /// Adam learning rate (the paper: 1e-2, decaying 10% every 1000 steps).
-    #[arg(long, default_value_t = 1e-2)]
-    pub lr: f64,
+    /// Adam learning rate, decaying 10% every 1000 steps (the paper: 1e-2;
+    /// default 1e-4, see `training::DEFAULT_LR`; `adapt`: the rate the
+    /// checkpoint was trained with).
+    #[arg(long)]
+    pub lr: Option<f64>,
     /// SS: problems per subset-selection batch.
     #[arg(long, default_value_t = 2)]
     pub ss_batch: usize,
@@ -71,10 +73,13 @@ impl LearnArgs {
     pub fn ad(&self) -> anyhow::Result<AdConfig> {
         anyhow::ensure!(self.plan_timeout > 0.0 && self.plan_timeout.is_finite(), "--plan-timeout must be positive");
         anyhow::ensure!(self.n_plans >= 1 && self.batch >= 1, "--n-plans and --batch must be at least 1");
+        if let Some(lr) = self.lr {
+            anyhow::ensure!(lr > 0.0 && lr.is_finite(), "--lr must be a positive number, got {lr}");
+        }
         let d = PlanTConfig::default();
         Ok(AdConfig {
             plan_t: PlanTConfig { n_plans: self.n_plans, n_skeletons: self.n_skeletons.max(1), t0: self.t0, tau: self.tau, exec: SearchConfig { timeout: Duration::from_secs_f64(self.plan_timeout), ..d.exec.clone() }, ..d },
-            adam: metatamp::plugin_api::specializer::AdamConfig { lr: self.lr, ..Default::default() },
+            adam: metatamp::plugin_api::specializer::AdamConfig { lr: self.lr.unwrap_or(metatamp::training::DEFAULT_LR), ..Default::default() },
             batch: self.batch,
         })
     }
@@ -242,7 +247,7 @@ pub fn evaluate_final_tasks(
     let mut planner = learn.open_planner(global, seed)?;
     for task in domain.tasks_of(Split::Eval).map(|t| t.name.clone()).collect::<Vec<_>>() {
         let mut copy = set.try_clone()?;
-        let acfg = AdaptConfig { learner, batches: adapt_batches, ss_batch: learn.ss_batch, ad: learn.ad()?, subset: learn.subset(objects)?, seed };
+        let acfg = AdaptConfig { learner, batches: adapt_batches, ss_batch: learn.ss_batch, ad: learn.ad()?, subset: learn.subset(objects)?, seed, reset_optimizer: false };
         adapt(domain, &task, &mut copy, &acfg, rule, planner.as_mut())?;
         let cfg = EvalConfig { tasks: vec![task.clone()], n_objects: objects, problems, seed, search: search.clone(), validation_refinement: 0.125 };
         let spec = StrategySpec::Learned { set: SharedSpecializers::new(copy) };
@@ -291,7 +296,9 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         seed: a.seed,
         ..SearchConfig::default()
     };
-    let settings = serde_json::json!({ "learner": learner.name(), "learn": &a.learn, "inner_iters": cfg.inner_iters, "n_grad_est": cfg.n_grad_est, "hidden": &a.hidden });
+    // The effective learning rate is recorded (adapt defaults to it).
+    let learn = LearnArgs { lr: Some(a.learn.lr.unwrap_or(metatamp::training::DEFAULT_LR)), ..a.learn.clone() };
+    let settings = serde_json::json!({ "learner": learner.name(), "learn": &learn, "inner_iters": cfg.inner_iters, "n_grad_est": cfg.n_grad_est, "hidden": &a.hidden });
     let mut curve: Vec<CurvePoint> = match &a.resume {
         Some(_) => std::fs::read_to_string(curve_path(&a.out, "json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default(),
         None => Vec::new(),

@@ -333,7 +333,7 @@ fn pipeline_meta_train_adapt_evaluate() -> Result<(), LearnError> {
         let stats = meta_learn_iteration(&d, &cfg, &mut st, rule.as_mut(), &mut planner)?;
         assert_eq!(st.iteration, 1);
         assert!(stats.test_plans <= 1);
-        let acfg = AdaptConfig { learner, batches: 1, ss_batch: 1, ad: AdConfig { batch: 4, ..cfg.ad.clone() }, subset: cfg.subset.clone(), seed: 1 };
+        let acfg = AdaptConfig { learner, batches: 1, ss_batch: 1, ad: AdConfig { batch: 4, ..cfg.ad.clone() }, subset: cfg.subset.clone(), seed: 1, reset_optimizer: false };
         adapt(&d, "eval_cyl_mid", &mut st.set, &acfg, rule.as_mut(), &mut planner)?;
         if learner == Learner::Ss {
             assert!(st.set.masks().iter().all(|m| m.iter().filter(|b| **b).count() == 1));
@@ -383,7 +383,7 @@ fn ad_learn_from_scratch_solves_one_object_problems() -> Result<(), LearnError> 
     };
     let mut s = set(&d, 1, &metatamp_tamp::learn::specializers::PAPER_HIDDEN, 0);
     let before = solved(&s)?;
-    let acfg = AdaptConfig { learner: Learner::Ad, batches: 100, ss_batch: 1, ad: AdConfig { batch: 4, ..AdConfig::default() }, subset: SubsetConfig::default(), seed: 0 };
+    let acfg = AdaptConfig { learner: Learner::Ad, batches: 100, ss_batch: 1, ad: AdConfig { batch: 4, ..AdConfig::default() }, subset: SubsetConfig::default(), seed: 0, reset_optimizer: true };
     let stats = adapt(&d, "eval_cyl_mid", &mut s, &acfg, &mut AdLearn, &mut RrtConnect::new(0))?.stats;
     assert!(stats.feasible >= 10, "{stats:?}");
     let after = solved(&s)?;

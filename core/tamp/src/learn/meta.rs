@@ -210,6 +210,14 @@ pub struct AdaptConfig {
     pub ad: AdConfig,
     pub subset: SubsetConfig,
     pub seed: u64,
+    /// AD: start deployment with fresh Adam moments instead of the ones
+    /// meta-training left (default false). Fresh moments make Adam's first
+    /// steps move every weight by about the learning rate whatever its
+    /// gradient; on the tabletop's bounded residual networks that undid
+    /// meta-training (measured, 2000 MetaLearn iterations at lr 1e-4, 15
+    /// problems: eval_cyl_mid 12/15 before deployment, 4/15 after it with
+    /// fresh moments, 12/15 with the kept ones).
+    pub reset_optimizer: bool,
 }
 
 /// What `adapt` did.
@@ -229,7 +237,9 @@ pub fn adapt(domain: &Domain, task: &str, set: &mut SpecializerSet, cfg: &AdaptC
     set.activate_all();
     let mut iterations = 0;
     if cfg.learner == Learner::Ad {
-        set.reset_optimizer()?;
+        if cfg.reset_optimizer {
+            set.reset_optimizer()?;
+        }
         // Plan length of the first problem (steps per AD-Learn iteration),
         // drawn from a copy of the RNG so the learner sees the same stream.
         let probe = TaskData::train(task, set.n_objects).sample(domain, &mut rng.clone())?;
