@@ -4,7 +4,11 @@
 //   metatamp run scripts/table1.rhai                  # quick: <= 10 min on 2 cores
 //   metatamp run scripts/table1.rhai --profile full   # the paper's settings (days)
 //
-// Rows: 3, 5, 7 objects x {random, hand-crafted, meta-learned AD, meta-learned SS}.
+// Rows: 3, 5, 7 objects x {random, hand-crafted, untrained set, meta-learned AD,
+// meta-learned SS}. The tabletop's networks are bounded corrections to the
+// hand-crafted rules (ARCHITECTURE.md): the "untrained set" row (the same
+// networks before any meta-training, deployed as AD) is what those rules give
+// by themselves, so the learned rows are credited only with what they add.
 // Protocol (the paper's): meta-train on the 6 training tasks; at deployment, for
 // each of the 3 evaluation tasks AD optimises a copy on 10 batches of that task's
 // training data and SS chooses one specializer per operator on one batch; then
@@ -27,7 +31,8 @@ let S = if quick {
     #{
         counts: [3, 5],
         seeds: [seed()],
-        iters: 300,              // meta-training iterations (paper: 10^4)
+        iters: 300,              // AD meta-training iterations (paper: 10^4)
+        ss_iters: 100,           // SS meta-training iterations (SS scores 27 subsets per iteration: ~10x slower here)
         eval_every: 50,          // Figure 2 points
         curve_problems: 2,       // per final task, per Figure 2 point
         problems: 15,            // final-task test problems per row (paper: 50)
@@ -41,6 +46,7 @@ let S = if quick {
         counts: [3, 5, 7],
         seeds: [seed(), seed() + 1, seed() + 2],
         iters: 10000,
+        ss_iters: 10000,
         eval_every: 500,
         curve_problems: 4,
         problems: 50,
@@ -60,12 +66,12 @@ let comp_label = "compute-comparable: search effort <= " + comp_per_object + " p
 
 // ---- the paper's Table 1 (solve %, train iters to 50 %, search effort, train hours) ----
 let paper = #{
-    "3": #{ random: [24, (), 52.2, ()], handcrafted: [68, (), 12.1, ()], ad: [100, 500, 2.5, 4.3], ss: [100, 500, 2.0, 0.6] },
-    "5": #{ random: [14, (), 81.3, ()], handcrafted: [44, (), 34.3, ()], ad: [88, 2100, 8.6, 7.4], ss: [72, 6800, 4.1, 1.5] },
-    "7": #{ random: [0, (), (), ()], handcrafted: [18, (), 64.0, ()], ad: [76, 5100, 18.3, 12.3], ss: [54, 9200, 7.8, 2.1] },
+    "3": #{ random: [24, (), 52.2, ()], handcrafted: [68, (), 12.1, ()], untrained: [(), (), (), ()], ad: [100, 500, 2.5, 4.3], ss: [100, 500, 2.0, 0.6] },
+    "5": #{ random: [14, (), 81.3, ()], handcrafted: [44, (), 34.3, ()], untrained: [(), (), (), ()], ad: [88, 2100, 8.6, 7.4], ss: [72, 6800, 4.1, 1.5] },
+    "7": #{ random: [0, (), (), ()], handcrafted: [18, (), 64.0, ()], untrained: [(), (), (), ()], ad: [76, 5100, 18.3, 12.3], ss: [54, 9200, 7.8, 2.1] },
 };
-let systems = ["random", "handcrafted", "ad", "ss"];
-let system_name = #{ random: "Baseline: Random", handcrafted: "Baseline: Hand-crafted", ad: "Meta-learning: AD", ss: "Meta-learning: SS" };
+let systems = ["random", "handcrafted", "untrained", "ad", "ss"];
+let system_name = #{ random: "Baseline: Random", handcrafted: "Baseline: Hand-crafted", untrained: "Untrained set (iteration 0)", ad: "Meta-learning: AD", ss: "Meta-learning: SS" };
 
 // ---- helpers ----------------------------------------------------------------
 fn mean(v) { if v.len() == 0 { return (); } let s = 0.0; for x in v { s += x; } s / v.len() }
@@ -120,7 +126,7 @@ let handles = #{};             // trained specializers of the first seed, by "ad
 for s in S.seeds {
     for n in S.counts {
         let key = n.to_string();
-        for b in budgets { if !(key in results[b.key]) { results[b.key][key] = #{ random: [], handcrafted: [], ad: [], ss: [] }; } }
+        for b in budgets { if !(key in results[b.key]) { results[b.key][key] = #{ random: [], handcrafted: [], untrained: [], ad: [], ss: [] }; } }
         // Baselines: the same problems as the learned rows.
         for sys in ["random", "handcrafted"] {
             for b in budgets {
@@ -132,10 +138,24 @@ for s in S.seeds {
                 if b.key == "time" && s == S.seeds[0] { if !(key in times_by) { times_by[key] = #{}; } times_by[key][sys] = r.times; }
             }
         }
+        // The networks before meta-training, deployed as AD (what the rules they
+        // correct give by themselves).
+        {
+            let bs = [];
+            for b in budgets { bs.push(budget_opts(b, n)); }
+            let u = init_specializers(d, #{ objects: n, seed: s });
+            let rs = adapt_and_evaluate(d, u, #{ learner: "ad", batches: adapt_batches, problems: S.problems, seed: s, budgets: bs });
+            for i in 0..budgets.len() {
+                results[budgets[i].key][key].untrained.push(rs[i]);
+                print(`  ${n} obj untrained [${budgets[i].key}] seed ${s}: ${rs[i].solved}/${rs[i].problems} solved, effort ${fmt(rs[i].search_effort, 1)}`);
+                if budgets[i].key == "time" && s == S.seeds[0] { times_by[key].untrained = rs[i].times; }
+            }
+        }
         // Meta-learning: train, then deploy per final task under both budgets.
         for learner in ["ad", "ss"] {
+            let iters = if learner == "ss" { S.ss_iters } else { S.iters };
             let t = meta_train(d, #{
-                learner: learner, objects: n, iters: S.iters, eval_every: S.eval_every,
+                learner: learner, objects: n, iters: iters, eval_every: S.eval_every,
                 eval_problems: S.curve_problems, eval_timeout: comp_cap_s, eval_effort_per_object: comp_per_object,
                 adapt_batches: adapt_batches, seed: s, label: learner + " " + n + " obj seed " + s,
                 checkpoint: "checkpoints/" + learner + n + "-seed" + s + ".json", reuse: true,
@@ -168,7 +188,7 @@ let s0 = S.seeds[0];
 let comp3 = budget_opts(budgets[1], n3);
 let fig3l = #{};
 let random_init = init_specializers(d, #{ objects: n3, seed: s0 + 1000 });
-for series in [["meta-trained AD", handles["ad" + n3], "ad"], ["meta-trained SS", handles["ss" + n3], "ss"], ["randomly initialised AD", random_init, "ad"]] {
+for series in [["meta-trained AD", handles["ad" + n3], "ad"], ["meta-trained SS", handles["ss" + n3], "ss"], ["untrained set, AD", random_init, "ad"]] {
     let pts = [];
     let ss_after = ();
     for k in S.fig3_batches {
@@ -259,7 +279,7 @@ for b in budgets {
                 if "train_time_s" in r { hours.push(r.train_time_s / 3600.0); if r.iters_to_50 >= 0 { i50.push(flt(r.iters_to_50)); } }
             }
             let learned = sys == "ad" || sys == "ss";
-            let i50_cell = if !learned { "N/A" } else if i50.len() == 0 { "not reached in " + S.iters }
+            let i50_cell = if !learned { "N/A" } else if i50.len() == 0 { "not reached in " + (if sys == "ss" { S.ss_iters } else { S.iters }) }
                            else { cell(i50, 0) + (if i50.len() < rs.len() { " (" + i50.len() + "/" + rs.len() + " seeds)" } else { "" }) };
             let hours_cell = if learned { cell(hours, 4) } else { "N/A" };
             rows.push([n + " obj.", system_name[sys], cell(solve, 1), paper_cell(p[0], 0), i50_cell, paper_cell(p[1], 0),
@@ -286,7 +306,7 @@ for r in runs {
 
 let md = "# Table 1, reproduced\n\n";
 md += "Profile **" + profile() + "**; seeds " + S.seeds + " (" + S.seeds.len() + " per cell; cells are mean ± sample sd over seeds when there are several); ";
-md += S.iters + " meta-training iterations (paper: 10^4); " + S.problems + " final-task test problems per row (paper: 50) over the 3 evaluation tasks; planner rrt-connect; backend native.\n\n";
+md += S.iters + " AD and " + S.ss_iters + " SS meta-training iterations (paper: 10^4); " + S.problems + " final-task test problems per row (paper: 50) over the 3 evaluation tasks; planner rrt-connect; backend native.\n\n";
 md += "Machine: " + machine() + ". Finished " + now() + "; total wall time " + fmt(elapsed(), 0) + " s (" + fmt(elapsed() / 60.0, 1) + " min).\n\n";
 md += "Deployment (as the paper): AD optimises a copy on " + adapt_batches + " batches of each final task's training data, SS chooses k = 1 specializer per operator on one batch; baselines and learned rows are solved on the same problem instances. ";
 md += "Train iterations to 50 % come from the Figure 2 curve (evaluated every " + S.eval_every + " iterations on " + S.curve_problems + " problems per final task under the compute-comparable budget). Search effort = skeletons + specializers (θ candidates) tried, mean over all problems. Train time excludes the curve evaluations.\n\n";
