@@ -32,7 +32,8 @@ let S = if quick {
         counts: [3, 5],
         seeds: [seed()],
         iters: 300,              // AD meta-training iterations (paper: 10^4)
-        ss_iters: 100,           // SS meta-training iterations (SS scores 27 subsets per iteration: ~10x slower here)
+        ss_iters: 30,            // SS meta-training iterations (SS scores 27 subsets per iteration: 1-2 s each here)
+        fig3r_iters: 100,        // Figure 3 right's AD runs on 2 and 4 training tasks
         eval_every: 50,          // Figure 2 points
         curve_problems: 2,       // per final task, per Figure 2 point
         problems: 15,            // final-task test problems per row (paper: 50)
@@ -47,6 +48,7 @@ let S = if quick {
         seeds: [seed(), seed() + 1, seed() + 2],
         iters: 10000,
         ss_iters: 10000,
+        fig3r_iters: 10000,
         eval_every: 500,
         curve_problems: 4,
         problems: 50,
@@ -213,7 +215,7 @@ let fig3r = [];
 for k in S.fig3_tasks {
     let sub = [];
     for i in 0..k { sub.push(train_tasks[i]); }
-    let t = meta_train(d, #{ learner: "ad", objects: n3, iters: S.iters, eval_every: 0, eval_problems: S.curve_problems,
+    let t = meta_train(d, #{ learner: "ad", objects: n3, iters: S.fig3r_iters, eval_every: 0, eval_problems: S.curve_problems,
                              eval_timeout: comp_cap_s, eval_effort_per_object: comp_per_object, adapt_batches: adapt_batches,
                              seed: s0, train_tasks: sub, label: "ad " + n3 + " obj, " + k + " tasks",
                              checkpoint: "checkpoints/ad" + n3 + "-" + k + "tasks-seed" + s0 + ".json", reuse: true });
