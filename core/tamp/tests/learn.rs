@@ -422,3 +422,41 @@ fn learner_services_report_the_typed_error_behind_a_failure() {
     assert!(matches!(e, LearnError::Script(_)), "{e:?}");
     assert!(e.to_string().contains("no_such_task"), "{e}");
 }
+
+/// AD deployment continues from the Adam moments training left (their step
+/// count goes on from where it was) unless `reset_optimizer` asks for fresh
+/// ones; both are deterministic.
+#[test]
+fn deployment_keeps_the_trained_adam_moments_unless_told_to_reset() -> Result<(), LearnError> {
+    let d = script_loss_domain();
+    let ad = AdConfig { plan_t: small_plan_t(), batch: 4, ..AdConfig::default() };
+    // A set whose networks have taken Adam steps: 20 AD-Learn iterations.
+    let mut trained = set(&d, 1, &[8], 5);
+    {
+        let mut planner = RrtConnect::new(0);
+        let mut rng = SeededRng::seed_from_u64(5);
+        let tasks = ["train_cyl_wide".to_string()];
+        let req = LearnRequest { iterations: 20, clock: 1, problems: 1, subset_size: 1 };
+        CoreServices::new(&d, &tasks, &mut trained, &ad, &SubsetConfig::default(), &mut planner, &mut rng).run(&mut AdLearn, &req)?;
+    }
+    let steps = |s: &SpecializerSet| -> Vec<f64> { s.all_nets().into_iter().map(|(a, i)| s.optimizer_state(a, i).unwrap()[0]).collect() };
+    let before = steps(&trained);
+    assert!(before.iter().any(|t| *t > 0.0), "training took no Adam step: {before:?}");
+    let deploy = |reset: bool| -> Result<SpecializerSet, LearnError> {
+        let mut s = trained.try_clone()?;
+        let acfg = AdaptConfig { learner: Learner::Ad, batches: 2, ss_batch: 1, ad: ad.clone(), subset: SubsetConfig::default(), seed: 1, reset_optimizer: reset };
+        adapt(&d, "eval_cyl_mid", &mut s, &acfg, &mut AdLearn, &mut RrtConnect::new(0))?;
+        Ok(s)
+    };
+    let (kept, fresh) = (deploy(false)?, deploy(true)?);
+    let (tk, tf) = (steps(&kept), steps(&fresh));
+    for k in 0..before.len().min(tk.len()) {
+        assert!(tk[k] >= before[k], "network {k}: kept moments restarted ({} -> {})", before[k], tk[k]);
+    }
+    // With fresh moments a network's count is only its deployment steps.
+    assert!(tk.iter().zip(&tf).any(|(k, f)| k > f), "kept {tk:?} vs fresh {tf:?}");
+    assert!(tk.iter().sum::<f64>() > tf.iter().sum::<f64>());
+    let all = |s: &SpecializerSet| -> Vec<Vec<f64>> { s.all_nets().into_iter().map(|(a, i)| s.params(a, i).unwrap()).collect() };
+    assert_eq!(all(&kept), all(&deploy(false)?), "same seed, same deployment");
+    Ok(())
+}
