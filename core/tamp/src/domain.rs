@@ -387,7 +387,7 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
         // learned: #{ count: 3, base: "fn", scale: [..], spread: [..] }
         let learned = match spec.get("learned") {
             None => Map::new(),
-            Some(m) => m.clone().try_cast::<Map>().ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned` must be a map #{{ count, base, scale, spread }}")))?,
+            Some(m) => m.clone().try_cast::<Map>().ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned` must be a map #{{ count, base, scale, spread, init_scale, bound }}")))?,
         };
         for k in learned.keys() {
             if !["count", "base", "scale", "spread", "init_scale", "bound"].contains(&k.as_str()) {
