@@ -61,9 +61,8 @@ pub fn run(global: &Global, a: AdaptArgs) -> anyhow::Result<ExitCode> {
     if learn.lr.is_none() {
         learn.lr = ck.settings.get("learn").and_then(|l| l.get("lr")).and_then(|v| v.as_f64());
     }
-    let a = AdaptArgs { learn, ..a };
-    let cfg = AdaptConfig { learner, batches: a.batches, ss_batch: a.learn.ss_batch, ad: a.learn.ad()?, subset: a.learn.subset(ck.n_objects)?, seed: a.seed, reset_optimizer: a.reset_optimizer };
-    let mut planner = a.learn.open_planner(global, a.seed)?;
+    let cfg = AdaptConfig { learner, batches: a.batches, ss_batch: learn.ss_batch, ad: learn.ad()?, subset: learn.subset(ck.n_objects)?, seed: a.seed, reset_optimizer: a.reset_optimizer };
+    let mut planner = learn.open_planner(global, a.seed)?;
     let t0 = std::time::Instant::now();
     let report = adapt(&domain, &a.task, &mut set, &cfg, rule.as_mut(), planner.as_mut())?;
     let mut settings = ck.settings.clone();

@@ -190,21 +190,18 @@ fn strings(ctx: &NativeCallContext, what: &str, v: &Dynamic) -> HostResult<Vec<S
         .collect()
 }
 
+/// A script number (float or integer literal) as f64.
+fn number(v: &Dynamic) -> Option<f64> {
+    v.as_float().ok().or_else(|| v.as_int().ok().map(|i| i as f64))
+}
+
 fn floats(ctx: &NativeCallContext, what: &str, v: &Dynamic) -> HostResult<Vec<f64>> {
     let arr = v
         .clone()
         .try_cast::<Array>()
         .ok_or_else(|| err_at(ctx, format!("`{what}` must be an array of numbers, got {}", v.type_name())))?;
     arr.into_iter()
-        .map(|x| {
-            if let Some(f) = x.clone().try_cast::<f64>() {
-                Ok(f)
-            } else if let Some(i) = x.clone().try_cast::<i64>() {
-                Ok(i as f64)
-            } else {
-                Err(err_at(ctx, format!("`{what}` must contain only numbers, found a {}", x.type_name())))
-            }
-        })
+        .map(|x| number(&x).ok_or_else(|| err_at(ctx, format!("`{what}` must contain only numbers, found a {}", x.type_name()))))
         .collect()
 }
 
@@ -363,8 +360,8 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
             match spec.get(key) {
                 None => Ok(0.0),
                 Some(v) => {
-                    let x = v.as_float().ok().or_else(|| v.as_int().ok().map(|i| i as f64));
-                    x.filter(|x| x.is_finite() && *x >= 0.0 && *x <= 0.5)
+                    number(v)
+                        .filter(|x| x.is_finite() && *x >= 0.0 && *x <= 0.5)
                         .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `{key}` must be a length in metres between 0 and 0.5")))
                 }
             }
@@ -447,10 +444,7 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
         };
         let learned_init_scale = match learned.get("init_scale") {
             None => crate::learn::specializers::OUTPUT_INIT_SCALE,
-            Some(v) => v
-                .as_float()
-                .ok()
-                .or_else(|| v.as_int().ok().map(|i| i as f64))
+            Some(v) => number(v)
                 .filter(|x| x.is_finite() && *x >= 0.0)
                 .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned.init_scale` must be a number >= 0")))?,
         };

@@ -41,19 +41,33 @@ pub const OUTPUT_INIT_SCALE: f64 = 0.1;
 /// layout) and draws its bias from `±spread` (the operator's
 /// `learned.spread`, seeded by `seed`), so that sibling networks start at
 /// different proposals.
-fn init_output_layer(spec: &NetSpec, p: &mut [f64], init_scale: f64, spread: &[f64], seed: u64) {
+fn init_output_layer(spec: &NetSpec, p: &mut [f64], init: &OutputInit, seed: u64) {
     let w = spec.widths();
     let last = w[w.len() - 2] * w[w.len() - 1] + w[w.len() - 1];
     let n = p.len();
     for v in &mut p[n - last..] {
-        *v *= init_scale;
+        *v *= init.scale;
     }
     let bias = &mut p[n - spec.outputs..];
     let mut rng = <metatamp_world::SeededRng as rand::SeedableRng>::seed_from_u64(mix_seed(seed, 0xb1a5, 0));
-    for (b, s) in bias.iter_mut().zip(spread) {
+    for (b, s) in bias.iter_mut().zip(&init.spread) {
         if *s > 0.0 {
             *b += rand::RngExt::random_range(&mut rng, -*s..=*s);
         }
+    }
+}
+
+/// How a fresh network's output layer starts: an operator's
+/// `learned.init_scale` and `learned.spread`.
+#[derive(Debug, Clone)]
+struct OutputInit {
+    scale: f64,
+    spread: Vec<f64>,
+}
+
+impl OutputInit {
+    fn of(op: &crate::domain::OperatorDecl) -> Self {
+        Self { scale: op.learned_init_scale, spread: op.learned_spread.clone() }
     }
 }
 
@@ -69,10 +83,8 @@ pub struct SpecializerSet {
     active: Vec<Vec<bool>>,
     /// Network shape per operator.
     specs: Vec<NetSpec>,
-    /// `learned.spread` per operator (for re-initialisations).
-    spreads: Vec<Vec<f64>>,
-    /// `learned.init_scale` per operator.
-    init_scales: Vec<f64>,
+    /// Output-layer initialisation per operator (for re-initialisations).
+    inits: Vec<OutputInit>,
     pub n_objects: usize,
     pub seed: u64,
     /// Networks re-initialised so far (each draws a fresh seed from it).
@@ -137,8 +149,7 @@ impl SpecializerSet {
             nets: Vec::new(),
             active: Vec::new(),
             specs: Vec::new(),
-            spreads: domain.operators.iter().map(|op| op.learned_spread.clone()).collect(),
-            init_scales: domain.operators.iter().map(|op| op.learned_init_scale).collect(),
+            inits: domain.operators.iter().map(OutputInit::of).collect(),
             n_objects: probe.n_objects,
             seed,
             reinits: 0,
@@ -160,7 +171,7 @@ impl SpecializerSet {
                 ids.push(id);
                 let mut p = vec![0.0; spec.num_params()];
                 set.backend.get_params(id, &mut p).map_err(backend_err(backend_name, "reading a fresh network"))?;
-                init_output_layer(&spec, &mut p, op.learned_init_scale, &op.learned_spread, net_seed);
+                init_output_layer(&spec, &mut p, &OutputInit::of(op), net_seed);
                 set.backend.set_params(id, &p).map_err(backend_err(backend_name, "writing a fresh network"))?;
             }
             set.active.push(vec![true; ids.len()]);
@@ -179,8 +190,7 @@ impl SpecializerSet {
             nets: self.nets.clone(),
             active: self.active.clone(),
             specs: self.specs.clone(),
-            spreads: self.spreads.clone(),
-            init_scales: self.init_scales.clone(),
+            inits: self.inits.clone(),
             n_objects: self.n_objects,
             seed: self.seed,
             reinits: self.reinits,
@@ -280,7 +290,7 @@ impl SpecializerSet {
         let n = f.num_params(id).map_err(backend_err(&self.backend_name, "reading the parameter count"))?;
         let mut p = vec![0.0; n];
         f.get_params(id, &mut p).map_err(backend_err(&self.backend_name, "reading a fresh network"))?;
-        init_output_layer(&self.specs[a], &mut p, self.init_scales[a], &self.spreads[a], net_seed);
+        init_output_layer(&self.specs[a], &mut p, &self.inits[a], net_seed);
         self.set_params(a, i, &p)?;
         self.set_optimizer_state(a, i, &vec![0.0; optimizer_state_len(n)])
     }
@@ -329,16 +339,21 @@ impl SpecializerSet {
     /// θ = clamp(base + scale ⊙ y) for σ_a^i at a step (with `learned.bound`,
     /// clamp(base + scale ⊙ tanh y)).
     pub fn theta_from(&mut self, domain: &Domain, a: usize, i: usize, x: &[f64], base: &[f64]) -> Result<Vec<f64>, LearnError> {
-        Ok(self.theta_and_slope(domain, a, i, x, base)?.0)
+        self.theta_into(domain, a, i, x, base, None)
     }
 
     /// θ as in [`Self::theta_from`] and ∂θ_k/∂y_k (the clamp passed straight
     /// through): `scale`, or `scale · (1 - tanh² y)` with `learned.bound`.
     pub fn theta_and_slope(&mut self, domain: &Domain, a: usize, i: usize, x: &[f64], base: &[f64]) -> Result<(Vec<f64>, Vec<f64>), LearnError> {
+        let mut slope = Vec::new();
+        let th = self.theta_into(domain, a, i, x, base, Some(&mut slope))?;
+        Ok((th, slope))
+    }
+
+    fn theta_into(&mut self, domain: &Domain, a: usize, i: usize, x: &[f64], base: &[f64], mut slope: Option<&mut Vec<f64>>) -> Result<Vec<f64>, LearnError> {
         let y = self.forward(a, i, x)?;
         let op = &domain.operators[a];
         let mut th = Vec::with_capacity(y.len());
-        let mut slope = Vec::with_capacity(y.len());
         for k in 0..y.len() {
             let (u, du) = if op.learned_bound { let t = y[k].tanh(); (t, 1.0 - t * t) } else { (y[k], 1.0) };
             let v = base[k] + op.learned_scale[k] * u;
@@ -346,9 +361,11 @@ impl SpecializerSet {
                 return Err(LearnError::Setup(format!("network {i} of operator `{}` produced a non-finite θ[{k}] (diverged weights?)", op.name)));
             }
             th.push(v.clamp(op.params.lower[k], op.params.upper[k]));
-            slope.push(op.learned_scale[k] * du);
+            if let Some(s) = slope.as_deref_mut() {
+                s.push(op.learned_scale[k] * du);
+            }
         }
-        Ok((th, slope))
+        Ok(th)
     }
 }
 
@@ -377,19 +394,21 @@ impl ThetaStrategy for LearnedStrategy<'_> {
 fn learned_candidates(set: &mut SpecializerSet, ctx: &StepContext<'_>) -> Result<Vec<Candidate>, ScriptError> {
     let a = ctx.operator;
     let x = set.features(ctx.domain, a, ctx.state, ctx.args, ctx.step)?;
-    // One base for all networks (the common case) is computed once.
-    let shared = if ctx.domain.operators[a].learned_base.len() <= 1 { Some(set.base(ctx.domain, a, 0, ctx.state, ctx.args, ctx.step)?) } else { None };
-    set.active_indices(a)
-        .into_iter()
-        .map(|i| {
-            let base = match &shared {
-                Some(b) => b.clone(),
-                None => set.base(ctx.domain, a, i, ctx.state, ctx.args, ctx.step)?,
-            };
-            let theta = set.theta_from(ctx.domain, a, i, &x, &base).map_err(|e| to_script(ctx.domain, e))?;
-            Ok(Candidate { source: ThetaSourceKind::Learned(i), label: format!("net {i}"), theta })
-        })
-        .collect()
+    // Each base at most once (network i uses entry i mod their number), and
+    // only for active networks (SS keeps one per operator).
+    let n_bases = ctx.domain.operators[a].learned_base.len().max(1);
+    let mut bases: Vec<Option<Vec<f64>>> = vec![None; n_bases];
+    let mut out = Vec::new();
+    for i in set.active_indices(a) {
+        let k = i % n_bases;
+        if bases[k].is_none() {
+            bases[k] = Some(set.base(ctx.domain, a, k, ctx.state, ctx.args, ctx.step)?);
+        }
+        let base = bases[k].as_deref().expect("filled above");
+        let theta = set.theta_from(ctx.domain, a, i, &x, base).map_err(|e| to_script(ctx.domain, e))?;
+        out.push(Candidate { source: ThetaSourceKind::Learned(i), label: format!("net {i}"), theta });
+    }
+    Ok(out)
 }
 
 /// A specializer set shared by parallel evaluations: each problem gets its
