@@ -310,23 +310,68 @@ fn above_goal_middle(s, args, step) { above_goal_slot(s, args[0], s.objects_on("
 fn above_goal_back(s, args, step) { above_goal_slot(s, args[0], s.objects_on("goal").len(), 1.0) }
 
 // A human's task-agnostic placing rule: fill the goal table in rows from the
-// FRONT (nearest the robot) to the back, the k-th object into the k-th free
-// slot of a fixed grid, shifted sideways by `shift` (in quarter slots). It
-// does not know the objects' sizes nor that the front rows block the way to
-// the back: exactly the weakness of the paper's hand-crafted specializers.
+// FRONT (nearest the robot) to the back, the k-th object into the k-th slot
+// of the fixed grid below, shifted sideways by `shift` (in centimetres). It
+// counts the objects placed but does not look where they are, does not know
+// the objects' sizes, nor that the front rows block the way to the back:
+// exactly the weakness of the paper's hand-crafted specializers.
 fn above_goal_slot(s, o, k, shift) {
+    let g = goal_grid(s);
+    let row = (k / g.cols) % g.rows;
+    let col = k % g.cols;
+    let c = goal_grid_local(s, g, row, col);
+    above_goal_at(s, s.table_point("goal", c[0], c[1] + shift * 0.01))
+}
+
+// The goal table's slot grid: rows 9.4 cm apart from front to back (two
+// objects of up to 3.6 cm radius with CLEARANCE between them), three columns
+// spread over the width, EDGE_MARGIN inside the edges: 9 slots, room for the
+// paper's 7 objects. (A denser 4-column grid leaves the fingers of a lip
+// grasp no room between bowls: measured, the untrained learned set solved
+// 11/30 vs 23/30 at 5 objects.)
+fn goal_grid(s) {
     let t = s.table("goal");
-    let pitch = 0.11;
-    let m = EDGE_MARGIN + 0.036;     // slots sized for objects up to 3.6 cm radius
-    let nx = ((2.0 * (t.hx - m)) / pitch).floor().to_int() + 1;
-    let ny = ((2.0 * (t.hy - m)) / pitch).floor().to_int() + 1;
-    let row = (k / ny) % nx;
-    let col = k % ny;
-    let lx = -t.hx + m + row.to_float() * pitch;
-    let ly = -t.hy + m + col.to_float() * pitch + shift * 0.01;
-    let p = s.table_point("goal", lx, ly);
+    let m = EDGE_MARGIN + 0.036;
+    let pitch = 0.094;
+    #{ rows: ((2.0 * (t.hx - m)) / pitch + 1e-6).floor().to_int() + 1, cols: 3,
+       x0: -t.hx + m, y0: -t.hy + m, dx: pitch, dy: t.hy - m }
+}
+fn goal_grid_local(s, g, row, col) { [g.x0 + row.to_float() * g.dx, g.y0 + col.to_float() * g.dy] }
+
+// The k-th FREE slot of the grid (no object on the goal table within
+// CLEARANCE of an object of ?o's radius there), rows from the BACK: what the
+// learned moveToPlace networks start from (see "learned specializers'
+// output"). Falls back to the front corner when fewer than k + 1 are free.
+fn goal_free_slot(s, o, k) {
+    let g = goal_grid(s);
+    let rad = s.object_radius(o);
+    let placed = s.objects_on("goal");
+    let found = 0;
+    for i in 0..g.rows {
+        for col in 0..g.cols {
+            let c = goal_grid_local(s, g, g.rows - 1 - i, col);
+            let p = s.table_point("goal", c[0], c[1]);
+            let free = true;
+            for other in placed {
+                if other == o { continue; }
+                let q = s.object_pos(other);
+                if dist2(q[0] - p[0], q[1] - p[1]) < rad + s.object_radius(other) + CLEARANCE { free = false; break; }
+            }
+            if free {
+                if found == k { return above_goal_at(s, p); }
+                found += 1;
+            }
+        }
+    }
+    let c = goal_grid_local(s, g, 0, 0);
+    above_goal_at(s, s.table_point("goal", c[0], c[1]))
+}
+
+// The hand above table point `p`, facing it from the robot (radially
+// outward), the held object's bottom 5 cm above the table.
+fn above_goal_at(s, p) {
+    let t = s.table("goal");
     let e = s.ee_theta();
-    // turn the hand to face the slot from the robot (radially outward)
     hand_for_object_at(s, atan2(p[1], p[0]), e[4], [p[0], p[1], t.z + 0.05])
 }
 
@@ -379,14 +424,20 @@ fn sample_lower(s, args, rng) { lower_onto_table(s, args, 0) }
 // score). What the rules do not know (which side of a crowded object is free,
 // which lift the carry needs, where on the goal table the next object fits
 // and stays reachable) is what the networks learn. moveToPlace's networks
-// start at the next three free slots (the hand-crafted rule shifts one slot by
-// a centimetre); place starts 7 mm above the table. The domain's earlier
+// start at the first three FREE slots counted from the back of the table
+// (`goal_free_slot`), where the hand-crafted rule fills slots by count from
+// the front and its three variants differ by a centimetre. So the place
+// ORDER is in the parametrisation, not learned: L_τ has no term for a later
+// step being blocked (PlanT scores only plans whose motions exist), so no
+// learner of the paper's family is told that front-first placing blocks the
+// back. The untrained set (the "iteration 0" rows) shows what this base is
+// worth on its own. place starts 7 mm above the table. The domain's earlier
 // parametrisation, around one kind-blind reference per operator, is kept as
 // `base_grasp` / `base_lift` / `base_above_goal` (measured at 3 objects: no
 // learned solve after 8000 MetaLearn iterations; docs/results.md).
-fn next_slot_0(s, args, step) { above_goal_slot(s, args[0], s.objects_on("goal").len(), 0.0) }
-fn next_slot_1(s, args, step) { above_goal_slot(s, args[0], s.objects_on("goal").len() + 1, 0.0) }
-fn next_slot_2(s, args, step) { above_goal_slot(s, args[0], s.objects_on("goal").len() + 2, 0.0) }
+fn next_slot_0(s, args, step) { goal_free_slot(s, args[0], 0) }
+fn next_slot_1(s, args, step) { goal_free_slot(s, args[0], 1) }
+fn next_slot_2(s, args, step) { goal_free_slot(s, args[0], 2) }
 fn base_grasp(s, args, step) {
     let p = s.object_pos(args[0]);
     [p[0], p[1], p[2] + 0.5 * s.object_dims(args[0]).height, atan2(p[1], p[0]), 0.0]
