@@ -58,7 +58,7 @@
 //!   checkpoints (`metatamp adapt` / `eval --strategy learned` read them).
 //! - `Specializers` values have `objects`, `learner` and `iteration`.
 //! - Learner options (as `metatamp meta-train`): `planner, n_plans,
-//!   n_skeletons, t0, tau, plan_timeout, batch, lr, ss_batch, ss_timeout,
+//!   n_skeletons, t0, tau, plan_timeout, batch, lr, failure_weight, partial_plans, ss_batch, ss_timeout,
 //!   ss_effort_per_object`.
 //!
 //! Every option map is checked: an unknown name or a wrong type is an error
@@ -120,6 +120,13 @@ fn opt_f(ctx: &NativeCallContext, m: &Map, k: &str, default: f64) -> HostResult<
             .ok()
             .or_else(|| v.as_int().ok().map(|i| i as f64))
             .ok_or_else(|| host_error(ctx, format!("`{k}` must be a number, got {}", v.type_name()))),
+    }
+}
+
+fn opt_b(ctx: &NativeCallContext, m: &Map, k: &str, default: bool) -> HostResult<bool> {
+    match m.get(k) {
+        None => Ok(default),
+        Some(v) => v.as_bool().map_err(|_| host_error(ctx, format!("`{k}` must be true or false, got {}", v.type_name()))),
     }
 }
 
@@ -299,7 +306,7 @@ impl SpecializersHandle {
 
 /// The options of the learners (see [`LearnSettings`]), shared by
 /// `meta_train`, `adapt` and `adapt_and_evaluate`.
-const LEARN_OPTIONS: [&str; 11] = ["planner", "n_plans", "n_skeletons", "t0", "tau", "plan_timeout", "batch", "lr", "ss_batch", "ss_timeout", "ss_effort_per_object"];
+const LEARN_OPTIONS: [&str; 13] = ["planner", "n_plans", "n_skeletons", "t0", "tau", "plan_timeout", "batch", "lr", "failure_weight", "partial_plans", "ss_batch", "ss_timeout", "ss_effort_per_object"];
 
 fn learn_settings(ctx: &NativeCallContext, m: &Map) -> HostResult<LearnSettings> {
     let d = LearnSettings::default();
@@ -312,6 +319,8 @@ fn learn_settings(ctx: &NativeCallContext, m: &Map) -> HostResult<LearnSettings>
         plan_timeout: opt_f(ctx, m, "plan_timeout", d.plan_timeout)?,
         batch: opt_usize(ctx, m, "batch", d.batch, 1)?,
         lr: opt_f(ctx, m, "lr", d.lr)?,
+        failure_weight: opt_f(ctx, m, "failure_weight", d.failure_weight)?,
+        partial_plans: opt_b(ctx, m, "partial_plans", d.partial_plans)?,
         ss_batch: opt_usize(ctx, m, "ss_batch", d.ss_batch, 1)?,
         ss_timeout: opt_f(ctx, m, "ss_timeout", d.ss_timeout)?,
         ss_effort_per_object: opt_usize(ctx, m, "ss_effort_per_object", d.ss_effort_per_object, 1)?,

@@ -78,6 +78,13 @@ pub struct LearnSettings {
     /// Adam learning rate, decaying 10% every 1000 steps (the paper: 1e-2;
     /// default [`DEFAULT_LR`]).
     pub lr: f64,
+    /// PlanT's failure lessons (`PlanTConfig::failure_weight`; 0: the
+    /// paper's PlanT; default [`DEFAULT_FAILURE_WEIGHT`]).
+    pub failure_weight: f64,
+    /// PlanT with no feasible plan returns the longest executed prefix
+    /// (true) or nothing (false, the default, as the paper; see
+    /// `PlanTConfig::partial_plans`).
+    pub partial_plans: bool,
     /// SS: problems per subset-selection batch.
     pub ss_batch: usize,
     /// SS: search time limit per problem and combination, seconds.
@@ -96,9 +103,12 @@ pub struct LearnSettings {
 /// 1480 iterations 4 / 15 / 10; lr 1e-4 after ~2000 iterations 12 / 15 / 15.
 pub const DEFAULT_LR: f64 = 1e-4;
 
+/// The default weight of PlanT's failure lessons: 0, the paper's PlanT.
+pub const DEFAULT_FAILURE_WEIGHT: f64 = 0.0;
+
 impl Default for LearnSettings {
     fn default() -> Self {
-        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: 32, lr: DEFAULT_LR, ss_batch: 2, ss_timeout: 3.0, ss_effort_per_object: 5 }
+        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: 32, lr: DEFAULT_LR, failure_weight: DEFAULT_FAILURE_WEIGHT, partial_plans: false, ss_batch: 2, ss_timeout: 3.0, ss_effort_per_object: 5 }
     }
 }
 
@@ -110,6 +120,9 @@ impl LearnSettings {
         if self.n_plans == 0 || self.batch == 0 {
             return Err(TrainingError::Setup("n_plans and batch must be at least 1".into()));
         }
+        if !(self.failure_weight >= 0.0 && self.failure_weight.is_finite()) {
+            return Err(TrainingError::Setup(format!("failure_weight must be a number >= 0, got {}", self.failure_weight)));
+        }
         let d = PlanTConfig::default();
         Ok(AdConfig {
             plan_t: PlanTConfig {
@@ -117,6 +130,8 @@ impl LearnSettings {
                 n_skeletons: self.n_skeletons.max(1),
                 t0: self.t0,
                 tau: self.tau,
+                failure_weight: self.failure_weight,
+                partial_plans: self.partial_plans,
                 exec: SearchConfig { timeout: Duration::from_secs_f64(self.plan_timeout), ..d.exec.clone() },
                 ..d
             },

@@ -68,9 +68,12 @@ fn meta_cfg(d: &Domain, learner: Learner, seed: u64) -> MetaConfig {
     c.inner_iters = 2;
     c.n_grad_est = 1;
     c.ss_batch = 1;
+    // Untrained kind-blind networks hardly ever draw a feasible plan: learn
+    // from PlanT's longest executed prefixes, so two iterations move weights.
     let plan_t = PlanTConfig {
         n_plans: 2,
         n_skeletons: 1,
+        partial_plans: true,
         exec: SearchConfig { timeout: Duration::from_secs(3), motion_restarts: 1, motion_iterations: 600, ..PlanTConfig::default().exec },
         ..PlanTConfig::default()
     };

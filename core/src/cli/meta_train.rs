@@ -58,6 +58,16 @@ pub struct LearnArgs {
     /// checkpoint was trained with).
     #[arg(long)]
     pub lr: Option<f64>,
+    /// PlanT's failure lessons: weight of the failing steps of infeasible
+    /// drawn plans in the gradient (0: the paper's PlanT; see
+    /// `learn::plan_t`; `adapt`: the weight the checkpoint was trained with).
+    #[arg(long)]
+    pub failure_weight: Option<f64>,
+    /// PlanT with no feasible plan returns the longest executed prefix to
+    /// learn from (true) or nothing (false, as the paper; the default);
+    /// `adapt`: as the checkpoint was trained.
+    #[arg(long)]
+    pub partial_plans: Option<bool>,
     /// SS: problems per subset-selection batch.
     #[arg(long, default_value_t = 2)]
     pub ss_batch: usize,
@@ -76,9 +86,11 @@ impl LearnArgs {
         if let Some(lr) = self.lr {
             anyhow::ensure!(lr > 0.0 && lr.is_finite(), "--lr must be a positive number, got {lr}");
         }
+        let failure_weight = self.failure_weight.unwrap_or(metatamp::training::DEFAULT_FAILURE_WEIGHT);
+        anyhow::ensure!(failure_weight >= 0.0 && failure_weight.is_finite(), "--failure-weight must be a number >= 0, got {failure_weight}");
         let d = PlanTConfig::default();
         Ok(AdConfig {
-            plan_t: PlanTConfig { n_plans: self.n_plans, n_skeletons: self.n_skeletons.max(1), t0: self.t0, tau: self.tau, exec: SearchConfig { timeout: Duration::from_secs_f64(self.plan_timeout), ..d.exec.clone() }, ..d },
+            plan_t: PlanTConfig { n_plans: self.n_plans, n_skeletons: self.n_skeletons.max(1), t0: self.t0, tau: self.tau, failure_weight, partial_plans: self.partial_plans.unwrap_or(false), exec: SearchConfig { timeout: Duration::from_secs_f64(self.plan_timeout), ..d.exec.clone() }, ..d },
             adam: metatamp::plugin_api::specializer::AdamConfig { lr: self.lr.unwrap_or(metatamp::training::DEFAULT_LR), ..Default::default() },
             batch: self.batch,
         })
@@ -296,8 +308,13 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         seed: a.seed,
         ..SearchConfig::default()
     };
-    // The effective learning rate is recorded (adapt defaults to it).
-    let learn = LearnArgs { lr: Some(a.learn.lr.unwrap_or(metatamp::training::DEFAULT_LR)), ..a.learn.clone() };
+    // The effective learning rate and failure weight are recorded (adapt defaults to them).
+    let learn = LearnArgs {
+        lr: Some(a.learn.lr.unwrap_or(metatamp::training::DEFAULT_LR)),
+        failure_weight: Some(a.learn.failure_weight.unwrap_or(metatamp::training::DEFAULT_FAILURE_WEIGHT)),
+        partial_plans: Some(a.learn.partial_plans.unwrap_or(false)),
+        ..a.learn.clone()
+    };
     let settings = serde_json::json!({ "learner": learner.name(), "learn": &learn, "inner_iters": cfg.inner_iters, "n_grad_est": cfg.n_grad_est, "hidden": &a.hidden });
     let mut curve: Vec<CurvePoint> = match &a.resume {
         Some(_) => std::fs::read_to_string(curve_path(&a.out, "json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default(),

@@ -41,10 +41,14 @@ fn set(d: &Domain, n: usize, hidden: &[usize], seed: u64) -> SpecializerSet {
     SpecializerSet::new(d, &probe, Box::new(NativeBackend::new()), "native", hidden, seed).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// Small PlanT settings. These tests train networks from scratch on the
+/// kind-blind references, whose first plans are hardly ever feasible, so
+/// they learn from PlanT's longest executed prefixes (`partial_plans`).
 fn small_plan_t() -> PlanTConfig {
     PlanTConfig {
         n_plans: 2,
         n_skeletons: 1,
+        partial_plans: true,
         exec: SearchConfig { timeout: Duration::from_secs(3), motion_restarts: 1, motion_iterations: 600, ..PlanTConfig::default().exec },
         ..PlanTConfig::default()
     }
@@ -383,7 +387,7 @@ fn ad_learn_from_scratch_solves_one_object_problems() -> Result<(), LearnError> 
     };
     let mut s = set(&d, 1, &metatamp_tamp::learn::specializers::PAPER_HIDDEN, 0);
     let before = solved(&s)?;
-    let acfg = AdaptConfig { learner: Learner::Ad, batches: 100, ss_batch: 1, ad: AdConfig { batch: 4, ..AdConfig::default() }, subset: SubsetConfig::default(), seed: 0, reset_optimizer: true };
+    let acfg = AdaptConfig { learner: Learner::Ad, batches: 100, ss_batch: 1, ad: AdConfig { batch: 4, plan_t: PlanTConfig { partial_plans: true, ..PlanTConfig::default() }, ..AdConfig::default() }, subset: SubsetConfig::default(), seed: 0, reset_optimizer: true };
     let stats = adapt(&d, "eval_cyl_mid", &mut s, &acfg, &mut AdLearn, &mut RrtConnect::new(0))?.stats;
     assert!(stats.feasible >= 10, "{stats:?}");
     let after = solved(&s)?;
@@ -459,4 +463,46 @@ fn deployment_keeps_the_trained_adam_moments_unless_told_to_reset() -> Result<()
     let all = |s: &SpecializerSet| -> Vec<Vec<f64>> { s.all_nets().into_iter().map(|(a, i)| s.params(a, i).unwrap()).collect() };
     assert_eq!(all(&kept), all(&deploy(false)?), "same seed, same deployment");
     Ok(())
+}
+
+#[test]
+fn failure_lessons_add_the_failing_steps_gradient_and_leave_the_plan_alone() {
+    // Three cylinders: of the plans PlanT draws, some fail (an arm in a
+    // neighbour, no motion) and some are feasible.
+    let d = domain();
+    let draw = |p: &Problem, w: f64| {
+        let mut s = set(&d, 3, &[8], 11);
+        let cfg = PlanTConfig { n_plans: 4, max_reinit_rounds: 0, failure_weight: w, ..small_plan_t() };
+        let mut rng = SeededRng::seed_from_u64(3);
+        plan_t(&d, p, &mut s, Some(0), &cfg, &mut RrtConnect::new(0), &mut rng).unwrap()
+    };
+    let mut checked = false;
+    for seed in 0..12 {
+        let p = generate(&d, "eval_cyl_mid", 3, seed).unwrap();
+        let (Some(paper), Some(one), Some(two)) = (draw(&p, 0.0), draw(&p, 1.0), draw(&p, 2.0)) else { continue };
+        assert_eq!(paper.lessons, 0, "weight 0 is the paper's PlanT");
+        assert_eq!(paper.loss.grads.len(), paper.trace.steps.len());
+        if !one.complete || one.lessons == 0 {
+            continue;
+        }
+        // The returned plan and its score do not depend on the weight ...
+        assert_eq!((one.loss.value, one.scored), (paper.loss.value, paper.scored));
+        assert_eq!(one.trace.steps.iter().map(|s| s.net).collect::<Vec<_>>(), paper.trace.steps.iter().map(|s| s.net).collect::<Vec<_>>());
+        let n = one.trace.steps.len();
+        assert_eq!(one.loss.grads.len(), n + one.lessons);
+        for (a, b) in one.loss.grads[..n].iter().zip(&paper.loss.grads) {
+            assert_eq!(a.grad_y, b.grad_y);
+        }
+        // ... the lessons are the failing steps' gradients, scaled by it.
+        assert_eq!(two.lessons, one.lessons);
+        for (g1, g2) in one.loss.grads[n..].iter().zip(&two.loss.grads[n..]) {
+            assert!(g1.grad_y.iter().any(|v| *v != 0.0), "a lesson without gradient: {:?}", g1.grad_y);
+            for (x1, x2) in g1.grad_y.iter().zip(&g2.grad_y) {
+                assert!((2.0 * x1 - x2).abs() <= 1e-12 * x2.abs().max(1.0), "{x1} vs {x2}");
+            }
+        }
+        checked = true;
+        break;
+    }
+    assert!(checked, "no 3-cylinder problem among 12 drew both a feasible plan and a failing one");
 }

@@ -117,9 +117,9 @@ fn page_is_self_contained_and_follows_the_plan() {
 #[test]
 fn failed_attempts_name_the_colliding_bodies() {
     let d = domain();
-    let (p, out) = solve(&d, 5, 2);
+    let (p, out) = solve(&d, 5, 9);
     let collisions: Vec<_> = out.attempts.iter().filter(|a| matches!(a.reason, FailureReason::EndPoseCollision { .. })).collect();
-    assert!(!collisions.is_empty(), "the 5-object seed-2 search had no end-pose collision to show");
+    assert!(!collisions.is_empty(), "the 5-object seed-9 search had no end-pose collision to show");
     let (html, st) = plan_html(&p, out.plan.as_ref(), Some(&out.attempts), "attempts").unwrap();
     assert_eq!(st.attempts_shown, collisions.len().min(metatamp_tamp::view::MAX_ATTEMPTS));
     let data = page_data(&html);

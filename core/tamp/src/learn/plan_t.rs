@@ -22,7 +22,19 @@
 //! again. If still none is feasible, the plan whose executed prefix is
 //! longest (then least loss) is returned, marked incomplete: its prefix's
 //! `L_τ` still carries gradient (e.g. an illegal grasp pose is penalised by
-//! `AtGrasp`'s loss before the grasp itself fails).
+//! `AtGrasp`'s loss before the grasp itself fails). `PlanTConfig::partial_plans`
+//! false returns nothing instead (the paper's PlanT returns only scored plans).
+//!
+//! Failure lessons (an extension; `PlanTConfig::failure_weight`, 0 = the
+//! paper): the paper scores only motion-feasible plans, so when some drawn
+//! plan is feasible, a network whose θ put the arm into a neighbour on
+//! another plan is told nothing — and on a crowded table that is most of
+//! what goes wrong. With `failure_weight = w > 0`, the failing step of every
+//! infeasible plan drawn in the round that returned a feasible one adds
+//! `w · ∂L/∂y` of its own effects' losses (evaluated, as for a partial plan,
+//! in the state its `apply` produced, where e.g. `AtGrasp`'s clearance term
+//! measures the collision) to the returned plan's gradient. The returned
+//! plan and its score are unchanged; only the gradient grows.
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -34,7 +46,7 @@ use metatamp_world::SeededRng;
 use metatamp_world::collision::CollisionChecker;
 
 use super::specializers::SpecializerSet;
-use super::trajectory::{PlanTrace, TrajectoryLoss, execute_assignment, trajectory_loss};
+use super::trajectory::{PlanTrace, StepGrad, TrajectoryLoss, execute_assignment, step_loss, trajectory_loss};
 use super::LearnError;
 use crate::domain::Domain;
 use crate::problem::Problem;
@@ -51,6 +63,16 @@ pub struct PlanTConfig {
     /// Iterations for the temperature to halve (τ).
     pub tau: f64,
     pub max_reinit_rounds: usize,
+    /// With no feasible plan, return the longest executed prefix (true) or
+    /// nothing (false, the default, as the paper). Measured on the tabletop
+    /// (AD, 1500 MetaLearn iterations, 150 final-task problems): 5 objects
+    /// 76.7 % without prefixes, 70.7 % with them (after 2000); 7 objects
+    /// 48.0 % vs 30.7 %: on crowded tables most draws fail, and the prefixes'
+    /// failing steps (often with no legal θ nearby) pulled the networks off
+    /// legal poses (AtGrasp / AtPlace not achieved).
+    pub partial_plans: bool,
+    /// Weight of the failure lessons (module docs); 0 gives the paper's PlanT.
+    pub failure_weight: f64,
     /// Execution limits: `timeout` per plan, motion allotment, IK restarts.
     pub exec: SearchConfig,
 }
@@ -63,6 +85,8 @@ impl Default for PlanTConfig {
             t0: 1.0,
             tau: 100.0,
             max_reinit_rounds: 2,
+            partial_plans: false,
+            failure_weight: 0.0,
             exec: SearchConfig { timeout: std::time::Duration::from_secs(5), motion_restarts: 1, motion_iterations: 1000, ik: crate::search::IkOptionsConfig { max_restarts: 10 }, ..SearchConfig::default() },
         }
     }
@@ -86,6 +110,9 @@ pub struct SampledPlan {
     pub scored: usize,
     /// Networks re-initialised in this call.
     pub reinitialized: usize,
+    /// Failing steps of infeasible plans whose gradient was added
+    /// (`PlanTConfig::failure_weight`).
+    pub lessons: usize,
 }
 
 /// Samples index `i` with probability `∝ exp(score_i / T)` (`T = 0`: argmax,
@@ -151,6 +178,7 @@ pub fn plan_t(
     let mut partial: Vec<PlanTrace> = Vec::new();
     for round in 0..=cfg.max_reinit_rounds {
         let mut feasible: Vec<(PlanTrace, TrajectoryLoss)> = Vec::new();
+        let mut lessons: Vec<StepGrad> = Vec::new();
         let mut blame: BTreeMap<(usize, usize), usize> = BTreeMap::new();
         for i in 0..cfg.n_plans.max(1) {
             let pool = skeletons.len().min(cfg.n_skeletons.max(1));
@@ -171,6 +199,13 @@ pub fn plan_t(
             } else {
                 if let Some((j, _)) = &trace.failure {
                     *blame.entry((sk.steps[*j].operator, assignment[*j])).or_default() += 1;
+                    if let Some(last) = trace.steps.last().filter(|l| cfg.failure_weight > 0.0 && l.step == *j) {
+                        let (_, mut g) = step_loss(domain, set, last)?;
+                        if g.grad_y.iter().any(|v| *v != 0.0) {
+                            g.grad_y.iter_mut().for_each(|v| *v *= cfg.failure_weight);
+                            lessons.push(g);
+                        }
+                    }
                 }
                 if let Some((b, target)) = trace.obstruction.as_ref().filter(|_| domain.predicate("Obstructs").is_some()) {
                     let blocker = problem.scene.objects[*b].name.clone();
@@ -189,8 +224,10 @@ pub fn plan_t(
             let scores: Vec<f64> = feasible.iter().map(|(_, l)| -l.value).collect();
             let k = boltzmann(&scores, temperature(cfg, t), rng);
             let scored = feasible.len();
-            let (trace, loss) = feasible.swap_remove(k);
-            return Ok(Some(SampledPlan { trace, loss, complete: true, scored, reinitialized }));
+            let (trace, mut loss) = feasible.swap_remove(k);
+            let lessons_added = lessons.len();
+            loss.grads.append(&mut lessons);
+            return Ok(Some(SampledPlan { trace, loss, complete: true, scored, reinitialized, lessons: lessons_added }));
         }
         if round == cfg.max_reinit_rounds {
             break;
@@ -214,6 +251,9 @@ pub fn plan_t(
         partial.clear();
     }
     // No feasible plan: the longest executed prefix, then the least loss.
+    if !cfg.partial_plans {
+        return Ok(None);
+    }
     let mut best: Option<(PlanTrace, TrajectoryLoss)> = None;
     for trace in partial {
         if trace.steps.is_empty() {
@@ -228,5 +268,5 @@ pub fn plan_t(
             best = Some((trace, loss));
         }
     }
-    Ok(best.map(|(trace, loss)| SampledPlan { trace, loss, complete: false, scored: 0, reinitialized }))
+    Ok(best.map(|(trace, loss)| SampledPlan { trace, loss, complete: false, scored: 0, reinitialized, lessons: 0 }))
 }

@@ -213,34 +213,41 @@ pub fn trajectory_loss(domain: &Domain, set: &mut SpecializerSet, trace: &PlanTr
     let mut per_step = Vec::with_capacity(trace.steps.len());
     let mut grads = Vec::with_capacity(trace.steps.len());
     for s in &trace.steps {
-        let (theta, slope) = set.theta_and_slope(domain, s.operator, s.net, &s.features, &s.base)?;
-        let mut l = 0.0;
-        let mut g = vec![0.0; theta.len()];
-        for phi in &s.add {
-            let Some(p) = domain.predicate(&phi.predicate) else { continue };
-            let Some(loss_fn) = &p.loss_fn else { continue };
-            let a: Array = phi.args.iter().map(|x| Dynamic::from(x.clone())).collect();
-            // Scored with the script's `training()` true (a domain may tighten its constraints).
-            let scored = crate::script_api::while_training(|| metatamp_script::eval_loss(&domain.engine, &domain.ast, loss_fn, (ScriptState(Arc::new(s.post.clone())), a), &theta));
-            let (v, dv) = match scored {
-                Ok(r) => r,
-                // A refused step's state is the one before it: a loss that
-                // reads the step's result (e.g. the grasp pose) cannot apply.
-                Err(_) if s.refused => continue,
-                Err(e) => return Err(e.into()),
-            };
-            l += v;
-            for (gk, dk) in g.iter_mut().zip(&dv) {
-                *gk += dk;
-            }
-        }
-        // θ = clamp(base + scale ⊙ y) (or ⊙ tanh y): ∂θ/∂y from theta_and_slope.
-        let grad_y: Vec<f64> = g.iter().zip(&slope).map(|(gk, sk)| gk * sk).collect();
+        let (l, g) = step_loss(domain, set, s)?;
         value += l;
         per_step.push(l);
-        grads.push(StepGrad { operator: s.operator, net: s.net, features: s.features.clone(), grad_y });
+        grads.push(g);
     }
     Ok(TrajectoryLoss { value, per_step, grads })
+}
+
+/// One step's term of `L_τ`, `Σ_{φ ∈ eff⁺(a_j)} L_{p(φ)}(ō_j, θ_j, s_j)`, and
+/// its gradient with respect to the network output `y_j`.
+pub fn step_loss(domain: &Domain, set: &mut SpecializerSet, s: &TraceStep) -> Result<(f64, StepGrad), LearnError> {
+    let (theta, slope) = set.theta_and_slope(domain, s.operator, s.net, &s.features, &s.base)?;
+    let mut l = 0.0;
+    let mut g = vec![0.0; theta.len()];
+    for phi in &s.add {
+        let Some(p) = domain.predicate(&phi.predicate) else { continue };
+        let Some(loss_fn) = &p.loss_fn else { continue };
+        let a: Array = phi.args.iter().map(|x| Dynamic::from(x.clone())).collect();
+        // Scored with the script's `training()` true (a domain may tighten its constraints).
+        let scored = crate::script_api::while_training(|| metatamp_script::eval_loss(&domain.engine, &domain.ast, loss_fn, (ScriptState(Arc::new(s.post.clone())), a), &theta));
+        let (v, dv) = match scored {
+            Ok(r) => r,
+            // A refused step's state is the one before it: a loss that
+            // reads the step's result (e.g. the grasp pose) cannot apply.
+            Err(_) if s.refused => continue,
+            Err(e) => return Err(e.into()),
+        };
+        l += v;
+        for (gk, dk) in g.iter_mut().zip(&dv) {
+            *gk += dk;
+        }
+    }
+    // θ = clamp(base + scale ⊙ y) (or ⊙ tanh y): ∂θ/∂y from theta_and_slope.
+    let grad_y: Vec<f64> = g.iter().zip(&slope).map(|(gk, sk)| gk * sk).collect();
+    Ok((l, StepGrad { operator: s.operator, net: s.net, features: s.features.clone(), grad_y }))
 }
 
 /// Adds `weight · ∇_W` of the given step gradients to the backend's gradient
