@@ -6,7 +6,8 @@
 //
 // Rows: 3, 5, 7 objects x {random, hand-crafted, untrained set, meta-learned AD,
 // meta-learned SS}. The tabletop's networks are bounded corrections to the
-// hand-crafted rules (ARCHITECTURE.md): the "untrained set" row (the same
+// hand-crafted rules, moveToPlace's to the first free goal slots from the back
+// (ARCHITECTURE.md): the "untrained set" row (the same
 // networks before any meta-training, deployed as AD) is what those rules give
 // by themselves, so the learned rows are credited only with what they add.
 // Protocol (the paper's): meta-train on the 6 training tasks; at deployment, for
