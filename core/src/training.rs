@@ -78,8 +78,8 @@ pub struct LearnSettings {
     /// Adam learning rate, decaying 10% every 1000 steps (the paper: 1e-2;
     /// default [`DEFAULT_LR`]).
     pub lr: f64,
-    /// PlanT's failure lessons (`PlanTConfig::failure_weight`; 0: the
-    /// paper's PlanT; default [`DEFAULT_FAILURE_WEIGHT`]).
+    /// PlanT's failure lessons (`PlanTConfig::failure_weight`; 0, the
+    /// default: the paper's PlanT).
     pub failure_weight: f64,
     /// PlanT with no feasible plan returns the longest executed prefix
     /// (true) or nothing (false, the default, as the paper; see
@@ -103,12 +103,10 @@ pub struct LearnSettings {
 /// 1480 iterations 4 / 15 / 10; lr 1e-4 after ~2000 iterations 12 / 15 / 15.
 pub const DEFAULT_LR: f64 = 1e-4;
 
-/// The default weight of PlanT's failure lessons: 0, the paper's PlanT.
-pub const DEFAULT_FAILURE_WEIGHT: f64 = 0.0;
-
 impl Default for LearnSettings {
     fn default() -> Self {
-        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: 32, lr: DEFAULT_LR, failure_weight: DEFAULT_FAILURE_WEIGHT, partial_plans: false, ss_batch: 2, ss_timeout: 3.0, ss_effort_per_object: 5 }
+        let pt = PlanTConfig::default();
+        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: 32, lr: DEFAULT_LR, failure_weight: pt.failure_weight, partial_plans: pt.partial_plans, ss_batch: 2, ss_timeout: 3.0, ss_effort_per_object: 5 }
     }
 }
 

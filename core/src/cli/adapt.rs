@@ -56,18 +56,12 @@ pub fn run(global: &Global, a: AdaptArgs) -> anyhow::Result<ExitCode> {
     let backend = metatamp::specializer::open_backend(&name, &global.plugin_dirs).with_context(|| format!("cannot open specializer backend `{name}`"))?;
     let mut set = ck.restore_as(&a.specializers, &domain, backend, &name)?;
     let (mut rule, learner) = super::meta_train::open_learner(global, a.learner.as_deref().unwrap_or(ck.learner.name()))?;
-    // Deployment steps at the rate the specializers were trained with unless told.
+    // Deployment uses the learning settings the specializers were trained with unless told.
     let mut learn = a.learn.clone();
-    let recorded = |key: &str| ck.settings.get("learn").and_then(|l| l.get(key)).and_then(|v| v.as_f64());
-    if learn.lr.is_none() {
-        learn.lr = recorded("lr");
-    }
-    if learn.failure_weight.is_none() {
-        learn.failure_weight = recorded("failure_weight");
-    }
-    if learn.partial_plans.is_none() {
-        learn.partial_plans = ck.settings.get("learn").and_then(|l| l.get("partial_plans")).and_then(|v| v.as_bool());
-    }
+    let recorded = |key: &str| ck.settings.get("learn").and_then(|l| l.get(key));
+    learn.lr = learn.lr.or_else(|| recorded("lr").and_then(|v| v.as_f64()));
+    learn.failure_weight = learn.failure_weight.or_else(|| recorded("failure_weight").and_then(|v| v.as_f64()));
+    learn.partial_plans = learn.partial_plans.or_else(|| recorded("partial_plans").and_then(|v| v.as_bool()));
     let cfg = AdaptConfig { learner, batches: a.batches, ss_batch: learn.ss_batch, ad: learn.ad()?, subset: learn.subset(ck.n_objects)?, seed: a.seed, reset_optimizer: a.reset_optimizer };
     let mut planner = learn.open_planner(global, a.seed)?;
     let t0 = std::time::Instant::now();

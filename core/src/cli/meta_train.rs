@@ -86,11 +86,11 @@ impl LearnArgs {
         if let Some(lr) = self.lr {
             anyhow::ensure!(lr > 0.0 && lr.is_finite(), "--lr must be a positive number, got {lr}");
         }
-        let failure_weight = self.failure_weight.unwrap_or(metatamp::training::DEFAULT_FAILURE_WEIGHT);
-        anyhow::ensure!(failure_weight >= 0.0 && failure_weight.is_finite(), "--failure-weight must be a number >= 0, got {failure_weight}");
         let d = PlanTConfig::default();
+        let failure_weight = self.failure_weight.unwrap_or(d.failure_weight);
+        anyhow::ensure!(failure_weight >= 0.0 && failure_weight.is_finite(), "--failure-weight must be a number >= 0, got {failure_weight}");
         Ok(AdConfig {
-            plan_t: PlanTConfig { n_plans: self.n_plans, n_skeletons: self.n_skeletons.max(1), t0: self.t0, tau: self.tau, failure_weight, partial_plans: self.partial_plans.unwrap_or(false), exec: SearchConfig { timeout: Duration::from_secs_f64(self.plan_timeout), ..d.exec.clone() }, ..d },
+            plan_t: PlanTConfig { n_plans: self.n_plans, n_skeletons: self.n_skeletons.max(1), t0: self.t0, tau: self.tau, failure_weight, partial_plans: self.partial_plans.unwrap_or(d.partial_plans), exec: SearchConfig { timeout: Duration::from_secs_f64(self.plan_timeout), ..d.exec.clone() }, ..d },
             adam: metatamp::plugin_api::specializer::AdamConfig { lr: self.lr.unwrap_or(metatamp::training::DEFAULT_LR), ..Default::default() },
             batch: self.batch,
         })
@@ -308,11 +308,11 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         seed: a.seed,
         ..SearchConfig::default()
     };
-    // The effective learning rate and failure weight are recorded (adapt defaults to them).
+    // The effective learning settings are recorded (adapt defaults to them).
     let learn = LearnArgs {
-        lr: Some(a.learn.lr.unwrap_or(metatamp::training::DEFAULT_LR)),
-        failure_weight: Some(a.learn.failure_weight.unwrap_or(metatamp::training::DEFAULT_FAILURE_WEIGHT)),
-        partial_plans: Some(a.learn.partial_plans.unwrap_or(false)),
+        lr: Some(cfg.ad.adam.lr),
+        failure_weight: Some(cfg.ad.plan_t.failure_weight),
+        partial_plans: Some(cfg.ad.plan_t.partial_plans),
         ..a.learn.clone()
     };
     let settings = serde_json::json!({ "learner": learner.name(), "learn": &learn, "inner_iters": cfg.inner_iters, "n_grad_est": cfg.n_grad_est, "hidden": &a.hidden });
