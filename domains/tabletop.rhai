@@ -319,8 +319,7 @@ fn above_goal_slot(s, o, k, shift) {
     let g = goal_grid(s);
     let row = (k / g.cols) % g.rows;
     let col = k % g.cols;
-    let c = goal_grid_local(s, g, row, col);
-    above_goal_at(s, s.table_point("goal", c[0], c[1] + shift * 0.01))
+    above_goal_at(s, goal_slot_point(s, g, row, col, shift * 0.01))
 }
 
 // The goal table's slot grid: rows 9.4 cm apart from front to back (two
@@ -336,7 +335,8 @@ fn goal_grid(s) {
     #{ rows: ((2.0 * (t.hx - m)) / pitch + 1e-6).floor().to_int() + 1, cols: 3,
        x0: -t.hx + m, y0: -t.hy + m, dx: pitch, dy: t.hy - m }
 }
-fn goal_grid_local(s, g, row, col) { [g.x0 + row.to_float() * g.dx, g.y0 + col.to_float() * g.dy] }
+// Slot (row, col) of grid `g` in world coordinates, moved `dy` sideways.
+fn goal_slot_point(s, g, row, col, dy) { s.table_point("goal", g.x0 + row.to_float() * g.dx, g.y0 + col.to_float() * g.dy + dy) }
 
 // The k-th FREE slot of the grid (no object on the goal table within
 // CLEARANCE of an object of ?o's radius there), rows from the BACK: what the
@@ -349,8 +349,7 @@ fn goal_free_slot(s, o, k) {
     let found = 0;
     for i in 0..g.rows {
         for col in 0..g.cols {
-            let c = goal_grid_local(s, g, g.rows - 1 - i, col);
-            let p = s.table_point("goal", c[0], c[1]);
+            let p = goal_slot_point(s, g, g.rows - 1 - i, col, 0.0);
             let free = true;
             for other in placed {
                 if other == o { continue; }
@@ -363,8 +362,7 @@ fn goal_free_slot(s, o, k) {
             }
         }
     }
-    let c = goal_grid_local(s, g, 0, 0);
-    above_goal_at(s, s.table_point("goal", c[0], c[1]))
+    above_goal_at(s, goal_slot_point(s, g, 0, 0, 0.0))
 }
 
 // The hand above table point `p`, facing it from the robot (radially

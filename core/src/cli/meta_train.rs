@@ -22,7 +22,6 @@ use metatamp_tamp::eval::{EvalConfig, StrategySpec, evaluate};
 use metatamp_tamp::learn::ad::AdConfig;
 use metatamp_tamp::learn::checkpoint::Checkpoint;
 use metatamp_tamp::learn::meta::{AdaptConfig, Learner, MetaConfig, MetaState, adapt, meta_learn_iteration};
-use metatamp_tamp::learn::plan_t::PlanTConfig;
 use metatamp_tamp::learn::specializers::{SharedSpecializers, SpecializerSet};
 use metatamp_tamp::learn::subset::SubsetConfig;
 use metatamp_tamp::search::SearchConfig;
@@ -86,21 +85,32 @@ impl LearnArgs {
         if let Some(lr) = self.lr {
             anyhow::ensure!(lr > 0.0 && lr.is_finite(), "--lr must be a positive number, got {lr}");
         }
-        let d = PlanTConfig::default();
-        let failure_weight = self.failure_weight.unwrap_or(d.failure_weight);
-        anyhow::ensure!(failure_weight >= 0.0 && failure_weight.is_finite(), "--failure-weight must be a number >= 0, got {failure_weight}");
-        Ok(AdConfig {
-            plan_t: PlanTConfig { n_plans: self.n_plans, n_skeletons: self.n_skeletons.max(1), t0: self.t0, tau: self.tau, failure_weight, partial_plans: self.partial_plans.unwrap_or(d.partial_plans), exec: SearchConfig { timeout: Duration::from_secs_f64(self.plan_timeout), ..d.exec.clone() }, ..d },
-            adam: metatamp::plugin_api::specializer::AdamConfig { lr: self.lr.unwrap_or(metatamp::training::DEFAULT_LR), ..Default::default() },
-            batch: self.batch,
-        })
+        let settings = self.settings();
+        anyhow::ensure!(settings.failure_weight >= 0.0 && settings.failure_weight.is_finite(), "--failure-weight must be a number >= 0, got {}", settings.failure_weight);
+        Ok(settings.ad()?)
     }
     pub fn subset(&self, objects: usize) -> anyhow::Result<SubsetConfig> {
         anyhow::ensure!(self.ss_timeout > 0.0 && self.ss_timeout.is_finite(), "--ss-timeout must be positive");
-        Ok(SubsetConfig {
-            k: 1,
-            search: SearchConfig { timeout: Duration::from_secs_f64(self.ss_timeout), max_effort: Some(self.ss_effort_per_object.max(1) * objects), record_attempts: false, ..SearchConfig::default() },
-        })
+        Ok(self.settings().subset(objects)?)
+    }
+    /// The flags as the library's settings, unset options at their defaults.
+    fn settings(&self) -> metatamp::training::LearnSettings {
+        let d = metatamp::training::LearnSettings::default();
+        metatamp::training::LearnSettings {
+            planner: self.planner.clone(),
+            n_plans: self.n_plans,
+            n_skeletons: self.n_skeletons,
+            t0: self.t0,
+            tau: self.tau,
+            plan_timeout: self.plan_timeout,
+            batch: self.batch,
+            lr: self.lr.unwrap_or(d.lr),
+            failure_weight: self.failure_weight.unwrap_or(d.failure_weight),
+            partial_plans: self.partial_plans.unwrap_or(d.partial_plans),
+            ss_batch: self.ss_batch,
+            ss_timeout: self.ss_timeout,
+            ss_effort_per_object: self.ss_effort_per_object,
+        }
     }
     pub fn open_planner(&self, global: &Global, seed: u64) -> anyhow::Result<Box<dyn MotionPlanner>> {
         metatamp::plugin::open_planner(&self.planner, &PlannerParams::default(), seed, &global.plugin_dirs).with_context(|| format!("cannot open motion planner `{}`", self.planner))
