@@ -13,7 +13,8 @@
 //! - `tasks(domain, "eval"|"train")` → task names.
 //! - `evaluate(domain, #{ strategy, objects, problems, timeout, max_effort,
 //!   seed, planner, planner_params, tasks, samples_per_step })` → a map with
-//!   `solve_rate, solved, problems, search_effort, median_time_s, p90_time_s,
+//!   `solve_rate, solved, problems, search_effort, paper_effort,
+//!   first_place_back, side_grasps_away (shares, () when none), median_time_s, p90_time_s,
 //!   mean_motion_calls, wall_time_s, validator_rejections`, `stop_reasons`
 //!   (why the searches ended, counted) and `times` (each problem's time, or
 //!   -1 when unsolved, for anytime curves).
@@ -218,6 +219,12 @@ fn report_map(label: &str, objects: INT, timeout: f64, max_effort: Option<usize>
     out.insert("solved".into(), Dynamic::from_int(report.solved as INT));
     out.insert("problems".into(), Dynamic::from_int(report.problems as INT));
     out.insert("search_effort".into(), f(report.search_effort));
+    out.insert("paper_effort".into(), f(report.paper_effort));
+    let share = |(a, b): (usize, usize)| if b > 0 { f(a as f64 / b as f64) } else { Dynamic::UNIT };
+    out.insert("first_place_back".into(), share(report.first_place_back));
+    out.insert("first_place_back_n".into(), Dynamic::from_int(report.first_place_back.1 as INT));
+    out.insert("side_grasps_away".into(), share(report.side_grasps_away));
+    out.insert("side_grasps_n".into(), Dynamic::from_int(report.side_grasps_away.1 as INT));
     out.insert("median_time_s".into(), f(report.median_time_s));
     out.insert("p90_time_s".into(), f(report.p90_time_s));
     out.insert("mean_motion_calls".into(), f(report.mean_motion_calls));

@@ -73,10 +73,10 @@ pub struct LearnSettings {
     pub tau: f64,
     /// PlanT's per-plan time limit, seconds.
     pub plan_timeout: f64,
-    /// Samples per network per Adam step (the paper: 32).
+    /// Samples per network per Adam step (the paper: 32; default [`DEFAULT_BATCH`]).
     pub batch: usize,
-    /// Adam learning rate, decaying 10% every 1000 steps (the paper: 1e-2;
-    /// default [`DEFAULT_LR`]).
+    /// Adam learning rate, decaying 10% every 1000 steps (the paper's 1e-2,
+    /// [`DEFAULT_LR`]).
     pub lr: f64,
     /// PlanT's failure lessons (`PlanTConfig::failure_weight`; 0, the
     /// default: the paper's PlanT).
@@ -93,20 +93,24 @@ pub struct LearnSettings {
     pub ss_effort_per_object: usize,
 }
 
-/// The default Adam learning rate: 1e-4, not the paper's 1e-2. Adam's first
-/// steps move every weight by about the learning rate whatever its gradient,
-/// and MetaLearn steps a network on nearly every iteration (from n_gradEst
-/// test plans), so at 1e-2 a few hundred iterations throw the tabletop's
-/// zero-initialised residual networks far off their hand-crafted bases.
-/// Measured at 3 objects, raw meta-trained sets on 15 problems of each final
-/// task (cylinders / bowls / mixed; untrained 6 / 15 / 13): lr 3e-4 after
-/// 1480 iterations 4 / 15 / 10; lr 1e-4 after ~2000 iterations 12 / 15 / 15.
-pub const DEFAULT_LR: f64 = 1e-4;
+/// The default Adam learning rate: the paper's 1e-2 (decaying 10 % every
+/// 1000 steps). The earlier 1e-4 was tuned for zero-initialised residual
+/// networks on hand-crafted bases; the paper-form networks start at random
+/// and must travel (docs/results.md has the measurements).
+pub const DEFAULT_LR: f64 = 1e-2;
+/// The default per-network batch: 8 step samples per Adam step (the paper:
+/// 32). With the tabletop's 3 networks per operator a 3-object plan gives a
+/// network about 4 samples, so MetaLearn's 3 inner AD-Learn iterations step
+/// each network once or twice instead of flushing a quarter-full buffer.
+pub const DEFAULT_BATCH: usize = 8;
+/// The default SS batch: L_S over 16 problems (the paper's batches), so that
+/// L_S takes 17 values and ties are rare.
+pub const DEFAULT_SS_BATCH: usize = 16;
 
 impl Default for LearnSettings {
     fn default() -> Self {
         let pt = PlanTConfig::default();
-        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: 32, lr: DEFAULT_LR, failure_weight: pt.failure_weight, partial_plans: pt.partial_plans, ss_batch: 2, ss_timeout: 3.0, ss_effort_per_object: 5 }
+        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: DEFAULT_BATCH, lr: DEFAULT_LR, failure_weight: pt.failure_weight, partial_plans: pt.partial_plans, ss_batch: DEFAULT_SS_BATCH, ss_timeout: 3.0, ss_effort_per_object: 5 }
     }
 }
 
@@ -181,7 +185,7 @@ pub struct Deployment {
 
 impl Deployment {
     fn config(&self, objects: usize) -> Result<AdaptConfig, TrainingError> {
-        Ok(AdaptConfig { learner: self.learner, batches: self.batches, ss_batch: self.learn.ss_batch.max(1), ad: self.learn.ad()?, subset: self.learn.subset(objects)?, seed: self.seed, reset_optimizer: false })
+        Ok(AdaptConfig { learner: self.learner, batches: self.batches, ss_batch: self.learn.ss_batch.max(1), ad: self.learn.ad()?, subset: self.learn.subset(objects)?, seed: self.seed, keep_optimizer: false })
     }
 }
 

@@ -41,9 +41,10 @@ pub struct AdaptArgs {
     pub backend: Option<String>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// AD: start from fresh Adam moments instead of the meta-trained ones.
+    /// AD: continue from the meta-trained Adam moments instead of fresh
+    /// ones (fresh, as MetaLearn's inner loop, by default).
     #[arg(long)]
-    pub reset_optimizer: bool,
+    pub keep_optimizer: bool,
     #[command(flatten)]
     pub learn: LearnArgs,
 }
@@ -62,7 +63,7 @@ pub fn run(global: &Global, a: AdaptArgs) -> anyhow::Result<ExitCode> {
     learn.lr = learn.lr.or_else(|| recorded("lr").and_then(|v| v.as_f64()));
     learn.failure_weight = learn.failure_weight.or_else(|| recorded("failure_weight").and_then(|v| v.as_f64()));
     learn.partial_plans = learn.partial_plans.or_else(|| recorded("partial_plans").and_then(|v| v.as_bool()));
-    let cfg = AdaptConfig { learner, batches: a.batches, ss_batch: learn.ss_batch, ad: learn.ad()?, subset: learn.subset(ck.n_objects)?, seed: a.seed, reset_optimizer: a.reset_optimizer };
+    let cfg = AdaptConfig { learner, batches: a.batches, ss_batch: learn.settings().ss_batch, ad: learn.ad()?, subset: learn.subset(ck.n_objects)?, seed: a.seed, keep_optimizer: a.keep_optimizer };
     let mut planner = learn.open_planner(global, a.seed)?;
     let t0 = std::time::Instant::now();
     let report = adapt(&domain, &a.task, &mut set, &cfg, rule.as_mut(), planner.as_mut())?;

@@ -36,17 +36,21 @@ pub struct EvalArgs {
 
 pub fn print_report(r: &EvalReport) {
     println!(
-        "{:<12} {:>4} obj  solved {:>3}/{:<3} ({:5.1} %)  effort {:7.1}  time median {:6.2} s  p90 {:6.2} s  motion calls {:6.1}",
+        "{:<12} {:>4} obj  solved {:>3}/{:<3} ({:5.1} % ± {:4.1})  effort {:7.1} (paper's measure {:6.1})  time median {:6.2} s  p90 {:6.2} s  motion calls {:6.1}",
         r.strategy,
         r.n_objects,
         r.solved,
         r.problems,
         100.0 * r.solve_rate,
+        100.0 * (r.solve_rate * (1.0 - r.solve_rate) / r.problems.max(1) as f64).sqrt(),
         r.search_effort,
+        r.paper_effort,
         r.median_time_s,
         r.p90_time_s,
         r.mean_motion_calls
     );
+    let share = |(a, b): (usize, usize)| if b > 0 { format!("{:.0} % of {b}", 100.0 * a as f64 / b as f64) } else { "none".into() };
+    println!("             strategies: first placement in the back half {}; side grasps away from the nearest neighbour {}", share(r.first_place_back), share(r.side_grasps_away));
     if r.validator_rejections > 0 {
         println!("WARNING: {} plan(s) found by the search were refused by the validator (not counted as solved)", r.validator_rejections);
     }

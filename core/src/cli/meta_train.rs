@@ -49,11 +49,12 @@ pub struct LearnArgs {
     /// PlanT's per-plan time limit, seconds.
     #[arg(long, default_value_t = 5.0)]
     pub plan_timeout: f64,
-    /// Samples per network per Adam step (the paper: 32).
-    #[arg(long, default_value_t = 32)]
-    pub batch: usize,
-    /// Adam learning rate, decaying 10% every 1000 steps (the paper: 1e-2;
-    /// default 1e-4, see `training::DEFAULT_LR`; `adapt`: the rate the
+    /// Samples per network per Adam step (the paper: 32; default 8, see
+    /// `training::DEFAULT_BATCH`).
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Adam learning rate, decaying 10% every 1000 steps (default the
+    /// paper's 1e-2, `training::DEFAULT_LR`; `adapt`: the rate the
     /// checkpoint was trained with).
     #[arg(long)]
     pub lr: Option<f64>,
@@ -67,9 +68,10 @@ pub struct LearnArgs {
     /// `adapt`: as the checkpoint was trained.
     #[arg(long)]
     pub partial_plans: Option<bool>,
-    /// SS: problems per subset-selection batch.
-    #[arg(long, default_value_t = 2)]
-    pub ss_batch: usize,
+    /// SS: problems per subset-selection batch (default 16,
+    /// `training::DEFAULT_SS_BATCH`).
+    #[arg(long)]
+    pub ss_batch: Option<usize>,
     /// SS: search time limit per problem and combination, seconds.
     #[arg(long, default_value_t = 3.0)]
     pub ss_timeout: f64,
@@ -81,7 +83,7 @@ pub struct LearnArgs {
 impl LearnArgs {
     pub fn ad(&self) -> anyhow::Result<AdConfig> {
         anyhow::ensure!(self.plan_timeout > 0.0 && self.plan_timeout.is_finite(), "--plan-timeout must be positive");
-        anyhow::ensure!(self.n_plans >= 1 && self.batch >= 1, "--n-plans and --batch must be at least 1");
+        anyhow::ensure!(self.n_plans >= 1 && self.batch != Some(0), "--n-plans and --batch must be at least 1");
         if let Some(lr) = self.lr {
             anyhow::ensure!(lr > 0.0 && lr.is_finite(), "--lr must be a positive number, got {lr}");
         }
@@ -94,7 +96,7 @@ impl LearnArgs {
         Ok(self.settings().subset(objects)?)
     }
     /// The flags as the library's settings, unset options at their defaults.
-    fn settings(&self) -> metatamp::training::LearnSettings {
+    pub fn settings(&self) -> metatamp::training::LearnSettings {
         let d = metatamp::training::LearnSettings::default();
         metatamp::training::LearnSettings {
             planner: self.planner.clone(),
@@ -103,11 +105,11 @@ impl LearnArgs {
             t0: self.t0,
             tau: self.tau,
             plan_timeout: self.plan_timeout,
-            batch: self.batch,
+            batch: self.batch.unwrap_or(d.batch),
             lr: self.lr.unwrap_or(d.lr),
             failure_weight: self.failure_weight.unwrap_or(d.failure_weight),
             partial_plans: self.partial_plans.unwrap_or(d.partial_plans),
-            ss_batch: self.ss_batch,
+            ss_batch: self.ss_batch.unwrap_or(d.ss_batch),
             ss_timeout: self.ss_timeout,
             ss_effort_per_object: self.ss_effort_per_object,
         }
@@ -269,7 +271,7 @@ pub fn evaluate_final_tasks(
     let mut planner = learn.open_planner(global, seed)?;
     for task in domain.tasks_of(Split::Eval).map(|t| t.name.clone()).collect::<Vec<_>>() {
         let mut copy = set.try_clone()?;
-        let acfg = AdaptConfig { learner, batches: adapt_batches, ss_batch: learn.ss_batch, ad: learn.ad()?, subset: learn.subset(objects)?, seed, reset_optimizer: false };
+        let acfg = AdaptConfig { learner, batches: adapt_batches, ss_batch: learn.settings().ss_batch, ad: learn.ad()?, subset: learn.subset(objects)?, seed, keep_optimizer: false };
         adapt(domain, &task, &mut copy, &acfg, rule, planner.as_mut())?;
         let cfg = EvalConfig { tasks: vec![task.clone()], n_objects: objects, problems, seed, search: search.clone(), validation_refinement: 0.125 };
         let spec = StrategySpec::Learned { set: SharedSpecializers::new(copy) };
@@ -307,7 +309,7 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
     let mut cfg = MetaConfig::new(&domain, learner, a.objects, a.seed);
     cfg.inner_iters = a.inner_iters.max(1);
     cfg.n_grad_est = a.n_grad_est.max(1);
-    cfg.ss_batch = a.learn.ss_batch.max(1);
+    cfg.ss_batch = a.learn.settings().ss_batch.max(1);
     cfg.ad = a.learn.ad()?;
     cfg.subset = a.learn.subset(a.objects)?;
     cfg.outer_adam = cfg.ad.adam;

@@ -679,10 +679,62 @@ impl Domain {
     }
 
     /// Calls a script function without re-running the script's top level.
+    /// Runs operator `a`'s `apply(world, args, θ)` on a copy of `state`:
+    /// whether the step is kinematically possible, the resulting state, and
+    /// what `apply` did. The one place rhai values are made for `apply`.
+    pub fn apply(
+        &self,
+        a: usize,
+        state: &crate::script_api::StateView,
+        args: &[String],
+        theta: &[f64],
+        mode: crate::script_api::MoveMode,
+    ) -> Result<(bool, crate::script_api::StateView, crate::script_api::ApplyRecord), ScriptError> {
+        use crate::script_api::{ApplyRecord, ScriptWorld, WorldEdit};
+        let op = &self.operators[a];
+        let world = ScriptWorld(Arc::new(Mutex::new(WorldEdit { view: state.clone(), mode, record: ApplyRecord::default() })));
+        let ok = self.call::<bool>(&op.apply_fn, (world.clone(), args_array(args), theta_array(theta)))?;
+        // Invariant: the script finished, nobody else holds the lock.
+        let e = world.0.lock().expect("world lock");
+        Ok((ok, e.view.clone(), e.record.clone()))
+    }
+
+    /// `L_p(θ, state, args)` of predicate `pred` (`None`: the predicate has
+    /// no loss, so it holds by definition).
+    pub fn effect_loss(&self, pred: &str, args: &[String], state: &crate::script_api::StateView, theta: &[f64]) -> Result<Option<f64>, ScriptError> {
+        Ok(self.effect_loss_grad(pred, args, state, theta)?.map(|(v, _)| v))
+    }
+
+    /// [`Self::effect_loss`] with its exact gradient in θ.
+    pub fn effect_loss_grad(&self, pred: &str, args: &[String], state: &crate::script_api::StateView, theta: &[f64]) -> Result<Option<(f64, Vec<f64>)>, ScriptError> {
+        let Some(p) = self.predicate(pred) else { return Ok(None) };
+        let Some(loss) = &p.loss_fn else { return Ok(None) };
+        let s = crate::script_api::ScriptState(Arc::new(state.clone()));
+        metatamp_script::eval_loss(&self.engine, &self.ast, loss, (s, args_array(args)), theta).map(Some)
+    }
+
+    /// θ from the script function `f(state, args, x)` (a specializer with
+    /// `x` the step index, a sampler with `x` its RNG, a learned base).
+    pub fn theta_fn(&self, a: usize, f: &str, state: &crate::script_api::StateView, args: &[String], x: Dynamic) -> Result<Vec<f64>, ScriptError> {
+        let s = crate::script_api::ScriptState(Arc::new(state.clone()));
+        let v: Dynamic = self.call(f, (s, args_array(args), x))?;
+        crate::problem::theta_from_dynamic(self, f, v, self.operators[a].params.dim())
+    }
+
     pub fn call<T: rhai::Variant + Clone>(&self, name: &str, args: impl rhai::FuncArgs) -> Result<T, ScriptError> {
         let mut scope = Scope::new();
         self.engine
             .call_fn_with_options::<T>(CallFnOptions::new().eval_ast(false).rewind_scope(true), &mut scope, &self.ast, name, args)
             .map_err(|e| ScriptError::from_eval(&self.engine, &e, &self.file))
     }
+}
+
+/// Step arguments as script values.
+pub fn args_array(args: &[String]) -> Array {
+    args.iter().map(|a| Dynamic::from(a.clone())).collect()
+}
+
+/// θ as a script array of floats.
+pub fn theta_array(theta: &[f64]) -> Array {
+    theta.iter().map(|x| Dynamic::from_float(*x)).collect()
 }

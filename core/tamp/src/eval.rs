@@ -71,9 +71,14 @@ pub struct ProblemResult {
     pub stop: Option<StopReason>,
     pub time_s: f64,
     pub search_effort: usize,
+    /// Skeletons + alternative specializers searched over (the paper's words,
+    /// [`crate::search::SearchStats::paper_effort`]).
+    pub paper_effort: usize,
     pub skeletons: usize,
     pub motion_calls: u64,
     pub plan_steps: usize,
+    /// What the solved plan did ([`Strategies`]).
+    pub strategies: Option<Strategies>,
     pub error: Option<String>,
     pub validation_errors: Vec<String>,
 }
@@ -88,8 +93,18 @@ pub struct EvalReport {
     /// Solved with a plan the validator accepted.
     pub solved: usize,
     pub solve_rate: f64,
-    /// Mean over all problems of skeletons + specializers searched over.
+    /// Mean over all problems of skeletons + θ candidates tried.
     pub search_effort: f64,
+    /// Mean over all problems of skeletons + alternative specializers
+    /// searched over (the paper's measure).
+    pub paper_effort: f64,
+    /// Solved plans whose first placement is in the back half of the goal
+    /// table, and how many solved plans placed anything.
+    pub first_place_back: (usize, usize),
+    /// Side grasps (approach within 0.3 rad of horizontal) whose hand came
+    /// from the side away from the object's nearest neighbour, and all side
+    /// grasps, over the solved plans.
+    pub side_grasps_away: (usize, usize),
     pub median_time_s: f64,
     pub p90_time_s: f64,
     pub mean_motion_calls: f64,
@@ -116,6 +131,9 @@ impl EvalReport {
             solved,
             solve_rate: solved as f64 / n,
             search_effort: results.iter().map(|r| r.search_effort as f64).sum::<f64>() / n,
+            paper_effort: results.iter().map(|r| r.paper_effort as f64).sum::<f64>() / n,
+            first_place_back: results.iter().filter(|r| r.valid).filter_map(|r| r.strategies.as_ref()?.first_place_back).fold((0, 0), |(b, t), x| (b + usize::from(x), t + 1)),
+            side_grasps_away: results.iter().filter(|r| r.valid).filter_map(|r| r.strategies.as_ref()).fold((0, 0), |(a, t), x| (a + x.side_grasps_away, t + x.side_grasps)),
             median_time_s: quantile(&mut times, 0.5),
             p90_time_s: quantile(&mut times, 0.9),
             mean_motion_calls: results.iter().map(|r| r.motion_calls as f64).sum::<f64>() / n,
@@ -125,6 +143,57 @@ impl EvalReport {
             max_motion_calls: cfg.search.max_motion_calls,
             results,
         }
+    }
+}
+
+/// The general strategies the paper says learned specializers discover, read
+/// off one solved plan: where the first object was placed (back half of the
+/// `goal` table: local +x, away from the robot), and for each side grasp
+/// whether the hand came from the side away from the object's nearest
+/// neighbour on its table.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Strategies {
+    /// `None`: the plan placed nothing on a table named `goal`.
+    pub first_place_back: Option<bool>,
+    pub side_grasps: usize,
+    pub side_grasps_away: usize,
+}
+
+impl Strategies {
+    pub fn of(problem: &crate::Problem, plan: &crate::search::SolvedPlan) -> Self {
+        use crate::script_api::{objects_on, theta_from_pose};
+        let scene = &problem.scene;
+        let goal = scene.tables.iter().find(|t| t.name == "goal");
+        let mut out = Strategies { first_place_back: None, side_grasps: 0, side_grasps_away: 0 };
+        for w in plan.states.windows(2) {
+            let (before, after) = (&w[0], &w[1]);
+            if out.first_place_back.is_none()
+                && let Some(t) = goal
+                && let Some(o) = objects_on(scene, after, "goal").find(|o| !objects_on(scene, before, "goal").any(|b| b == *o))
+            {
+                let local = t.pose.inverse() * after.object_poses[o].translation.vector;
+                out.first_place_back = Some(local.x > 0.0);
+            }
+            if let (None, Some(h)) = (before.held, after.held) {
+                // The hand's pose at the grasp is the configuration before the lift.
+                let th = theta_from_pose(&scene.robot.ee_pose(&before.q));
+                if th[4].abs() > 0.3 {
+                    continue;
+                }
+                let p = before.object_poses[h.object].translation.vector;
+                let nearest = (0..scene.objects.len())
+                    .filter(|&i| i != h.object && (before.object_poses[i].translation.vector.z - p.z).abs() < 0.02)
+                    .map(|i| before.object_poses[i].translation.vector - p)
+                    .min_by(|a, b| a.xy().norm().total_cmp(&b.xy().norm()));
+                if let Some(n) = nearest {
+                    out.side_grasps += 1;
+                    // The hand sits at −approach from the object.
+                    let hand_side = -(th[3].cos() * n.x + th[3].sin() * n.y);
+                    out.side_grasps_away += usize::from(hand_side < 0.0);
+                }
+            }
+        }
+        out
     }
 }
 
@@ -156,9 +225,11 @@ pub fn run_one(
         stop: None,
         time_s: 0.0,
         search_effort: 0,
+        paper_effort: 0,
         skeletons: 0,
         motion_calls: 0,
         plan_steps: 0,
+        strategies: None,
         error: Some(e),
         validation_errors: Vec::new(),
     };
@@ -188,9 +259,11 @@ pub fn run_one(
         stop: Some(out.stop),
         time_s: out.stats.time_s,
         search_effort: out.stats.search_effort(),
+        paper_effort: out.stats.paper_effort(),
         skeletons: out.stats.skeletons,
         motion_calls: out.stats.motion_calls,
         plan_steps: out.plan.as_ref().map_or(0, |p| p.steps.len()),
+        strategies: out.plan.as_ref().filter(|_| valid).map(|p| Strategies::of(&problem, p)),
         error: None,
         validation_errors: verrs,
     };

@@ -8,6 +8,8 @@
 //! - [`problem`]: problem instances drawn from a task.
 //! - [`skeleton`]: the bridge to the FF task planner (plan skeletons).
 //! - [`search`]: the TAMP search, the baselines' θ strategies, search effort.
+//! - [`step`]: the one operator-step executor (search, PlanT, validator) and
+//!   the infeasibility policy.
 //! - [`validate`]: the independent plan validator.
 //! - [`eval`]: seeded parallel evaluation (solve %, search effort, times).
 
@@ -19,6 +21,7 @@ pub mod problem;
 pub mod script_api;
 pub mod search;
 pub mod skeleton;
+pub mod step;
 pub mod validate;
 pub mod view;
 

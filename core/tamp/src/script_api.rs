@@ -208,6 +208,24 @@ pub fn grasp_legal(kind: &ObjectKind, object: &Iso3, tool: &Iso3) -> bool {
     }
 }
 
+/// Height of the floor (m): the tables are solid blocks from it to their tops.
+pub const FLOOR_Z: f64 = metatamp_world::scene::TABLE_TOP_Z - metatamp_world::scene::TABLE_HEIGHT;
+
+/// Where a released object comes to rest: upright on the highest table top
+/// under its bottom centre that is not above it (1 cm of slack for an object
+/// released just into the top), else on the floor. Its yaw is kept.
+pub fn drop_pose(scene: &Scene, pose: &Iso3) -> Iso3 {
+    let p = pose.translation.vector;
+    let top = scene
+        .tables
+        .iter()
+        .filter(|t| t.contains_footprint(&p.into(), 0.0) && p.z >= t.pose.translation.vector.z - 0.01)
+        .map(|t| t.pose.translation.vector.z)
+        .fold(None, |m: Option<f64>, z| Some(m.map_or(z, |m| m.max(z))));
+    let (_, _, yaw) = pose.rotation.euler_angles();
+    Iso3::new(Vec3::new(p.x, p.y, top.unwrap_or(FLOOR_Z)), Vec3::new(0.0, 0.0, yaw))
+}
+
 /// How `World.move_to` finds configurations.
 #[derive(Clone)]
 pub enum MoveMode {
@@ -595,25 +613,12 @@ pub fn register(engine: &mut Engine) {
             }
         }
     });
+    // A pure query: an illegal grasp is not a refusal (the paper's execution
+    // semantics: the gripper then closes on nothing).
     engine.register_fn("grasp_legal", |ctx: NativeCallContext, w: &mut ScriptWorld, o: &str| -> HostResult<bool> {
-        let mut e = w.0.lock().expect("world lock");
+        let e = w.0.lock().expect("world lock");
         let i = e.view.object(&ctx, o)?;
-        let ok = e.view.ws.held.is_none() && grasp_legal(&e.view.scene.objects[i].kind, &e.view.object_pose(i), &e.view.ee);
-        if !ok && e.record.failure.is_none() {
-            e.record.failure = Some(if e.view.ws.held.is_some() {
-                format!("cannot grasp `{o}`: the hand is not empty")
-            } else {
-{
-                    let t = theta_from_pose(&e.view.ee);
-                    let p = e.view.object_pose(i).translation.vector;
-                    format!(
-                        "illegal grasp of `{o}`: hand at [{:.3}, {:.3}, {:.3}, yaw {:.2}, pitch {:.2}] is not a legal grasp of a {} at [{:.3}, {:.3}, {:.3}]",
-                        t[0], t[1], t[2], t[3], t[4], e.view.scene.objects[i].kind.kind_name(), p.x, p.y, p.z
-                    )
-                }
-            });
-        }
-        Ok(ok)
+        Ok(e.view.ws.held.is_none() && grasp_legal(&e.view.scene.objects[i].kind, &e.view.object_pose(i), &e.view.ee))
     });
     engine.register_fn("attach", |ctx: NativeCallContext, w: &mut ScriptWorld, o: &str| -> HostResult<()> {
         let mut e = w.0.lock().expect("world lock");
@@ -628,13 +633,16 @@ pub fn register(engine: &mut Engine) {
         e.record.attached = Some(i);
         Ok(())
     });
+    // Opens the gripper, as a simulator would: with nothing held nothing
+    // happens; a held object drops where the scene puts it (upright onto the
+    // top of the table under its centre, else to the floor). Always true:
+    // whether the object rests where the step wanted is the effects' losses'
+    // business.
     engine.register_fn("release", |w: &mut ScriptWorld| -> bool {
         let mut e = w.0.lock().expect("world lock");
         let Some(h) = e.view.ws.held else {
-            if e.record.failure.is_none() {
-                e.record.failure = Some("release(): nothing is held".into());
-            }
-            return false;
+            e.view.released = None;
+            return true;
         };
         let robot = e.view.scene.robot.clone();
         let offset = e.view.held_offset().unwrap_or([0.0; 3]);
@@ -643,29 +651,8 @@ pub fn register(engine: &mut Engine) {
         e.view.grasp_theta = None;
         e.view.released = Some(Released { object: h.object, offset, grasp_theta });
         e.record.released = Some(h.object);
-        // Settle onto the table below if the object is within 1.5 cm of its top.
-        let p = e.view.ws.object_poses[h.object].translation.vector;
-        let r = e.view.scene.objects[h.object].kind.footprint_radius();
-        let below = e.view.scene.tables.iter().find(|t| {
-            let top = t.pose.translation.vector.z;
-            t.contains_footprint(&p.into(), r) && p.z >= top - 1e-6 && p.z - top <= 0.015
-        });
-        match below {
-            Some(t) => {
-                let top = t.pose.translation.vector.z;
-                e.view.ws.object_poses[h.object].translation.vector.z = top;
-                true
-            }
-            None => {
-                if e.record.failure.is_none() {
-                    e.record.failure = Some(format!(
-                        "released `{}` at [{:.3}, {:.3}, {:.3}], not resting on a table",
-                        e.view.scene.objects[h.object].name, p.x, p.y, p.z
-                    ));
-                }
-                false
-            }
-        }
+        e.view.ws.object_poses[h.object] = drop_pose(&e.view.scene, &e.view.ws.object_poses[h.object]);
+        true
     });
 
     engine.register_fn("uniform", |ctx: NativeCallContext, r: &mut ScriptRng, a: Dynamic, b: Dynamic| -> HostResult<FLOAT> {

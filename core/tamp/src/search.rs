@@ -19,27 +19,25 @@
 //! specializers searched over") is counted exactly as: skeletons tried + θ
 //! candidates tried (each specializer or sample evaluated at any step).
 
-use std::collections::{BTreeMap, HashSet};
-use std::sync::Arc;
+use std::collections::BTreeMap;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
-use rhai::{Array, Dynamic, INT};
+use rhai::{Dynamic, INT};
 use serde::Serialize;
 
-use metatamp_plugin_api::{MotionPlanner, PlannerStatus, PlanningProblem, Termination};
+use metatamp_plugin_api::MotionPlanner;
 use metatamp_script::ScriptError;
-use metatamp_world::collision::{BodyId, CollisionChecker};
-use metatamp_world::motion::ArmSpace;
-use metatamp_world::robot::IkOptions;
+use metatamp_world::collision::BodyId;
 use metatamp_world::scene::WorldState;
-use metatamp_world::SeededRng;
 
 use crate::atoms::GroundAtom;
 use crate::domain::Domain;
-use crate::problem::{Problem, theta_from_dynamic};
-use crate::script_api::{ApplyRecord, MoveMode, ScriptRng, ScriptState, ScriptWorld, StateView, WorldEdit};
+use crate::problem::Problem;
+use crate::script_api::{ScriptRng, StateView};
 use crate::skeleton::{Skeleton, SkeletonGenerator};
+pub use crate::step::motion_world;
+use crate::step::{Obstructions, StepExecutor, StepMode, StepSpec};
 
 /// Where a step's θ comes from.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -89,18 +87,12 @@ impl ThetaStrategy for Handcrafted {
     }
     fn candidates(&mut self, ctx: &StepContext<'_>) -> Result<Vec<Candidate>, ScriptError> {
         let op = &ctx.domain.operators[ctx.operator];
-        let args: Array = ctx.args.iter().map(|a| Dynamic::from(a.clone())).collect();
-        let state = ScriptState(Arc::new(ctx.state.clone()));
         op.specializers
             .iter()
             .enumerate()
             .map(|(i, f)| {
-                let v: Dynamic = ctx.domain.call(f, (state.clone(), args.clone(), ctx.step as INT))?;
-                Ok(Candidate {
-                    source: ThetaSourceKind::Specializer(i),
-                    label: f.clone(),
-                    theta: theta_from_dynamic(ctx.domain, f, v, op.params.dim())?,
-                })
+                let theta = ctx.domain.theta_fn(ctx.operator, f, ctx.state, ctx.args, Dynamic::from(ctx.step as INT))?;
+                Ok(Candidate { source: ThetaSourceKind::Specializer(i), label: f.clone(), theta })
             })
             .collect()
     }
@@ -131,12 +123,10 @@ impl ThetaStrategy for RandomSampler {
         let Some(f) = &op.sampler else {
             return Err(ScriptError::at(&ctx.domain.file, op.pos, format!("operator `{}` has no `sampler`, needed by the random strategy", op.name)));
         };
-        let args: Array = ctx.args.iter().map(|a| Dynamic::from(a.clone())).collect();
-        let state = ScriptState(Arc::new(ctx.state.clone()));
         (0..self.samples_per_step)
             .map(|k| {
-                let v: Dynamic = ctx.domain.call(f, (state.clone(), args.clone(), self.rng.clone()))?;
-                Ok(Candidate { source: ThetaSourceKind::Sample(k), label: format!("sample {k}"), theta: theta_from_dynamic(ctx.domain, f, v, op.params.dim())? })
+                let theta = ctx.domain.theta_fn(ctx.operator, f, ctx.state, ctx.args, Dynamic::from(self.rng.clone()))?;
+                Ok(Candidate { source: ThetaSourceKind::Sample(k), label: format!("sample {k}"), theta })
             })
             .collect()
     }
@@ -299,6 +289,9 @@ pub enum StopReason {
 pub struct SearchStats {
     pub skeletons: usize,
     pub candidates: usize,
+    /// Search nodes expanded: steps at which candidates were offered (each
+    /// node's first candidate is its default, the rest are alternatives).
+    pub nodes: usize,
     pub motion_calls: u64,
     pub motion_time_s: f64,
     pub validity_checks: u64,
@@ -308,9 +301,19 @@ pub struct SearchStats {
 }
 
 impl SearchStats {
-    /// The paper's search effort: skeletons + specializers searched over.
+    /// Search effort in this implementation's units: skeletons tried + θ
+    /// candidates tried at any step (a solved plan of n steps costs at least
+    /// 1 + n). The compute-comparable budget caps this.
     pub fn search_effort(&self) -> usize {
         self.skeletons + self.candidates
+    }
+
+    /// Search effort in the paper's words, "the number of plan skeletons and
+    /// specializers searched over": skeletons tried + alternative
+    /// specializers tried (candidates beyond each node's first). A plan found
+    /// on the first skeleton with every first choice costs 1.
+    pub fn paper_effort(&self) -> usize {
+        self.skeletons + self.candidates.saturating_sub(self.nodes)
     }
 }
 
@@ -354,245 +357,47 @@ pub struct Searcher<'a> {
 }
 
 struct Run<'s, 'a> {
-    s: &'s mut Searcher<'a>,
-    checker: CollisionChecker,
+    planner: &'s mut dyn MotionPlanner,
+    strategy: &'s mut dyn ThetaStrategy,
+    exec: StepExecutor<'a>,
     started: Instant,
-    deadline: Instant,
     stats: SearchStats,
     attempts: Vec<Attempt>,
     new_fluents: Vec<(GroundAtom, String)>,
-    known_fluents: HashSet<GroundAtom>,
-    ik_rng: Arc<std::sync::Mutex<SeededRng>>,
+    obstructions: Obstructions,
     skeleton_index: usize,
     out_of_budget: Option<StopReason>,
 }
 
-/// The world a step's motion moves through: the arm carries whatever is held
-/// after the step (grasp attaches, then lifts) or, failing that, before it
-/// (place lowers, then releases).
-pub fn motion_world(prev: &WorldState, next: &WorldState) -> WorldState {
-    let mut w = next.clone();
-    if w.held.is_none() {
-        w.held = prev.held;
-    }
-    w.q = prev.q.clone();
-    w
-}
-
-/// The motion of one step, planned: the end configuration checked, the
-/// straight departure/approach legs found, and the free motion between them
-/// asked of the planner. The planner's status is returned as it is (the
-/// caller decides what a failure means); only the checks before planning are
-/// errors.
-pub struct StepMotion {
-    /// Ends of the free-space motion (after the departure, before the approach).
-    pub q_from: Vec<f64>,
-    pub q_to: Vec<f64>,
-    pub outcome: metatamp_plugin_api::SolveOutcome,
-    /// Validity checks the planner used.
-    pub checks: u64,
-    pub planner_time_s: f64,
-}
-
-pub enum StepMotionError {
-    /// The end configuration collides.
-    EndPose(metatamp_world::collision::Collision),
-    /// A straight leg failed: "departure: ..." or "approach: ...".
-    Leg(String),
-}
-
-/// Plans step `j`'s motion from `start` to `target` in `world` (the motion
-/// world, see [`motion_world`]). Shared by the search and the learners.
-#[allow(clippy::too_many_arguments)]
-pub fn step_motion(
-    planner: &mut dyn MotionPlanner,
-    checker: &mut CollisionChecker,
-    robot: &metatamp_world::robot::Robot,
-    ik_rng: &std::sync::Mutex<SeededRng>,
-    cfg: &SearchConfig,
-    op: &crate::domain::OperatorDecl,
-    j: usize,
-    world: &WorldState,
-    start: &[f64],
-    target: &[f64],
-    deadline: Instant,
-    stop: Option<&AtomicBool>,
-) -> Result<StepMotion, StepMotionError> {
-    checker.set_state(world);
-    if let Some(c) = checker.first_collision(target) {
-        return Err(StepMotionError::EndPose(c));
-    }
-    // Straight retreat from the start and straight approach into the target
-    // along the tool axis, where the operator asks.
-    let fine = cfg.motion_resolution / cfg.recheck_refinement;
-    let depart = if j > 0 { op.depart } else { 0.0 };
-    let q_from = straight_leg(robot, checker, world, start, -depart, fine, ik_rng).map_err(|e| StepMotionError::Leg(format!("departure: {e}")))?;
-    let q_to = straight_leg(robot, checker, world, target, -op.approach, fine, ik_rng).map_err(|e| StepMotionError::Leg(format!("approach: {e}")))?;
-    checker.set_state(world);
-    let term = Termination {
-        time_limit: Some(deadline.saturating_duration_since(Instant::now())),
-        max_restarts: Some(cfg.motion_restarts),
-        max_iterations: Some(cfg.motion_iterations),
-        stop,
-    };
-    let t0 = Instant::now();
-    let (outcome, checks) = {
-        let mut space = ArmSpace::new(checker).with_resolution(cfg.motion_resolution);
-        let out = planner.solve(&mut space, &PlanningProblem { start: &q_from, goal: &q_to }, &term);
-        (out, space.checks())
-    };
-    planner.clear();
-    Ok(StepMotion { q_from, q_to, outcome, checks, planner_time_s: t0.elapsed().as_secs_f64() })
-}
-
-/// The configuration `offset` metres along the tool axis from `q` (negative:
-/// backwards), found by IK seeded at `q` (few restarts; a solution more than
-/// 0.5 rad away is refused, since the straight joint-space segment would not be
-/// a straight tool motion), with that segment collision-free at `fine`
-/// resolution in `world`. `offset == 0` returns `q`. Shared by the search's
-/// approach/departure legs and the learners' plan execution.
-pub fn straight_leg(
-    robot: &metatamp_world::robot::Robot,
-    checker: &mut CollisionChecker,
-    world: &WorldState,
-    q: &[f64],
-    offset: f64,
-    fine: f64,
-    ik_rng: &std::sync::Mutex<SeededRng>,
-) -> Result<Vec<f64>, String> {
-    if offset == 0.0 {
-        return Ok(q.to_vec());
-    }
-    let pose = robot.ee_pose(q) * metatamp_world::geometry::Iso3::translation(0.0, 0.0, offset);
-    let opts = IkOptions { max_restarts: 4, ..IkOptions::default() };
-    let q2 = {
-        let mut rng = ik_rng.lock().expect("ik rng lock");
-        robot.ik(&pose, &opts, Some(q), &mut rng)
-    };
-    let Some(q2) = q2 else {
-        return Err(format!("no IK solution {:.0} mm along the tool axis", offset.abs() * 1000.0));
-    };
-    if metatamp_plugin_api::distance(q, &q2) > 0.5 {
-        return Err("the straight leg needs a large joint motion (near a singularity)".into());
-    }
-    checker.set_state(world);
-    let mut leg = metatamp_plugin_api::Path::new(q.len());
-    leg.push(q);
-    leg.push(&q2);
-    metatamp_world::motion::validate_path(checker, &leg, fine).map_err(|v| format!("the straight leg collides: {v}"))?;
-    Ok(q2)
-}
-
-/// The scene object a collision body is, if it is one (resting or held).
-fn body_object(id: BodyId) -> Option<usize> {
-    match id {
-        BodyId::Object(o) | BodyId::Held(o) => Some(o),
-        _ => None,
-    }
-}
-
-/// Result of evaluating a positive effect's predicate loss (`None`: the
-/// predicate has no loss, so it holds by definition).
-pub fn effect_loss(domain: &Domain, fluent_pred: &str, args: &[String], state: &StateView, theta: &[f64]) -> Result<Option<f64>, ScriptError> {
-    let Some(p) = domain.predicate(fluent_pred) else { return Ok(None) };
-    let Some(loss) = &p.loss_fn else { return Ok(None) };
-    let a: Array = args.iter().map(|x| Dynamic::from(x.clone())).collect();
-    let (v, _) = metatamp_script::eval_loss(&domain.engine, &domain.ast, loss, (ScriptState(Arc::new(state.clone())), a), theta)?;
-    Ok(Some(v))
-}
-
-impl<'s, 'a> Run<'s, 'a> {
+impl Run<'_, '_> {
     fn budget_exhausted(&mut self) -> bool {
         if self.out_of_budget.is_some() {
             return true;
         }
-        if Instant::now() >= self.deadline || self.s.stop.is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed)) {
+        let config = self.exec.config;
+        if Instant::now() >= self.exec.deadline || self.exec.stop.is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed)) {
             self.out_of_budget = Some(StopReason::Timeout);
             return true;
         }
-        if let Some(m) = self.s.config.max_motion_calls
-            && self.stats.motion_calls >= m {
-                self.out_of_budget = Some(StopReason::MotionBudget);
-                return true;
-            }
-        if let Some(m) = self.s.config.max_effort
-            && self.stats.search_effort() >= m {
-                self.out_of_budget = Some(StopReason::EffortBudget);
-                return true;
-            }
+        if let Some(m) = config.max_motion_calls
+            && self.stats.motion_calls >= m
+        {
+            self.out_of_budget = Some(StopReason::MotionBudget);
+            return true;
+        }
+        if let Some(m) = config.max_effort
+            && self.stats.search_effort() >= m
+        {
+            self.out_of_budget = Some(StopReason::EffortBudget);
+            return true;
+        }
         false
     }
 
     fn fail(&mut self, step: usize, op: &str, args: &[String], candidate: &str, reason: FailureReason) {
-        if self.s.config.record_attempts {
-            self.attempts.push(Attempt {
-                skeleton: self.skeleton_index,
-                step,
-                operator: op.to_string(),
-                args: args.to_vec(),
-                candidate: candidate.to_string(),
-                reason,
-            });
+        if self.exec.config.record_attempts {
+            self.attempts.push(Attempt { skeleton: self.skeleton_index, step, operator: op.to_string(), args: args.to_vec(), candidate: candidate.to_string(), reason });
         }
-    }
-
-    /// Movable objects (still on the start table, not the manipulated one) that
-    /// the straight line between two configurations passes through.
-    fn blame_straight_line(&mut self, world: &WorldState, a: &[f64], b: &[f64], manipulated: Option<usize>) -> Vec<usize> {
-        self.checker.set_state(world);
-        let n = ((metatamp_plugin_api::distance(a, b) / self.s.config.motion_resolution).ceil() as usize).max(1);
-        let mut q = vec![0.0; a.len()];
-        let mut hit = Vec::new();
-        for i in 0..=n {
-            metatamp_plugin_api::interpolate(a, b, i as f64 / n as f64, &mut q);
-            if let Some(c) = self.checker.first_collision(&q) {
-                for id in [c.a, c.b] {
-                    if let Some(o) = body_object(id)
-                        && Some(o) != manipulated && !hit.contains(&o) && world.held.map(|h| h.object) != Some(o) {
-                            hit.push(o);
-                        }
-                }
-            }
-        }
-        hit
-    }
-
-    /// Records `Obstructs(blocker, target)` unless it would close a cycle of
-    /// obstructions (a ↦ b ↦ ... ↦ a makes the task unsolvable symbolically;
-    /// the geometric search then has to find another way instead).
-    fn record_obstruction(&mut self, blocker: usize, target: &str, why: String) {
-        if self.s.domain.predicate("Obstructs").is_none() {
-            return;
-        }
-        let b = self.s.problem.scene.objects[blocker].name.clone();
-        if b == target || self.obstructs_path(target, &b) {
-            return;
-        }
-        let atom = GroundAtom { predicate: "Obstructs".into(), args: vec![b, target.to_string()] };
-        if self.known_fluents.insert(atom.clone()) {
-            self.new_fluents.push((atom, why));
-        }
-    }
-
-    /// Is there a chain Obstructs(from, x1), Obstructs(x1, x2), ..., Obstructs(xk, to)?
-    fn obstructs_path(&self, from: &str, to: &str) -> bool {
-        let mut stack = vec![from.to_string()];
-        let mut seen = HashSet::new();
-        while let Some(x) = stack.pop() {
-            if x == to {
-                return true;
-            }
-            if !seen.insert(x.clone()) {
-                continue;
-            }
-            for f in &self.known_fluents {
-                if f.args.first() == Some(&x)
-                    && let Some(y) = f.args.get(1) {
-                        stack.push(y.clone());
-                    }
-            }
-        }
-        false
     }
 
     /// Depth-first search over the candidates of steps `j..`.
@@ -600,166 +405,57 @@ impl<'s, 'a> Run<'s, 'a> {
         if j == sk.steps.len() {
             return Ok(true);
         }
+        let domain = self.exec.domain;
         let st = &sk.steps[j];
-        let op = &self.s.domain.operators[st.operator];
-        let ctx = StepContext { domain: self.s.domain, operator: st.operator, args: &st.args, step: j, state };
-        let cands = match self.s.strategy.candidates(&ctx) {
+        let op = &domain.operators[st.operator];
+        let ctx = StepContext { domain, operator: st.operator, args: &st.args, step: j, state };
+        let cands = match self.strategy.candidates(&ctx) {
             Ok(c) => c,
             Err(e) => {
                 self.fail(j, &op.name, &st.args, "(strategy)", FailureReason::Script { message: e.to_string() });
                 return Ok(false);
             }
         };
-        let manipulated = st.args.first().and_then(|a| self.s.problem.names.get(a).copied());
+        if !cands.is_empty() {
+            self.stats.nodes += 1;
+        }
+        let spec = StepSpec { index: j, operator: st.operator, args: &st.args, add: &st.add };
         for cand in cands {
             if self.budget_exhausted() {
                 return Ok(false);
             }
             self.stats.candidates += 1;
-            if let Some(i) = (0..cand.theta.len()).find(|&i| !(op.params.lower[i]..=op.params.upper[i]).contains(&cand.theta[i])) {
-                let detail = format!(
-                    "θ out of bounds: {} = {:.4} is outside [{}, {}]",
-                    op.params.names[i], cand.theta[i], op.params.lower[i], op.params.upper[i]
-                );
-                self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Apply { detail });
-                continue;
-            }
-            // 1. apply: the script changes the world (IK, attach, release).
-            let edit = WorldEdit {
-                view: state.clone(),
-                mode: MoveMode::Solve { ik: IkOptions { max_restarts: self.s.config.ik.max_restarts, ..IkOptions::default() }, rng: self.ik_rng.clone() },
-                record: ApplyRecord::default(),
-            };
-            let world = ScriptWorld(Arc::new(std::sync::Mutex::new(edit)));
-            let args: Array = st.args.iter().map(|a| Dynamic::from(a.clone())).collect();
-            let theta_arr: Array = cand.theta.iter().map(|x| Dynamic::from_float(*x)).collect();
-            let ok = match self.s.domain.call::<bool>(&op.apply_fn, (world.clone(), args, theta_arr)) {
-                Ok(b) => b,
-                Err(e) => {
-                    self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Script { message: e.to_string() });
+            let done = self.exec.execute(Some(&mut *self.planner), StepMode::Search, spec, state, &cand.theta, &mut self.stats);
+            let next = match done {
+                Ok(e) => e,
+                Err(f) => {
+                    if let Some(target) = st.args.first() {
+                        for &b in &f.blockers {
+                            let blocker = &self.exec.problem.scene.objects[b].name;
+                            if let Some(atom) = self.obstructions.add(domain, blocker, target) {
+                                let why = match &f.reason {
+                                    FailureReason::EndPoseCollision { .. } => format!("{} end pose of {target} collides with it", op.name),
+                                    _ => format!("{} motion for {target} was blocked by it", op.name),
+                                };
+                                self.new_fluents.push((atom, why));
+                            }
+                        }
+                    }
+                    self.fail(j, &op.name, &st.args, &cand.label, f.reason);
                     continue;
                 }
             };
-            let (next, record) = {
-                let e = world.0.lock().expect("world lock");
-                (e.view.clone(), e.record.clone())
-            };
-            if !ok {
-                let detail = record.failure.clone().unwrap_or_else(|| format!("`{}` returned false", op.apply_fn));
-                if detail.starts_with("IK") {
-                    self.stats.ik_failures += 1;
-                }
-                self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Apply { detail });
-                continue;
-            }
-            // 2. motion: end pose valid, then a collision-free path.
-            let mut path = None;
-            if op.motion {
-                let Some(target) = record.target_q.clone() else {
-                    self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Apply { detail: format!("motion operator `{}` did not call move_to", op.name) });
-                    continue;
-                };
-                let motion_world = motion_world(&state.ws, &next.ws);
-                let robot = self.s.problem.scene.robot.clone();
-                let planned = step_motion(
-                    self.s.planner, &mut self.checker, &robot, &self.ik_rng, self.s.config, op, j,
-                    &motion_world, &state.ws.q, &target, self.deadline, self.s.stop,
-                );
-                let StepMotion { q_from, q_to, mut outcome, checks, planner_time_s } = match planned {
-                    Ok(m) => m,
-                    Err(StepMotionError::EndPose(c)) => {
-                        let (na, nb) = (self.checker.body_name(c.a), self.checker.body_name(c.b));
-                        for id in [c.a, c.b] {
-                            if let (Some(o), Some(t)) = (body_object(id), st.args.first())
-                                && Some(o) != manipulated && self.on_start_table(&state.ws, o) {
-                                    self.record_obstruction(o, t, format!("{} end pose of {t} collides with it", op.name));
-                                }
-                        }
-                        // The state copy is for viewers; only taken when attempts are kept.
-                        if self.s.config.record_attempts {
-                            let world = Box::new(WorldState { q: target.clone(), ..motion_world.clone() });
-                            let reason = FailureReason::EndPoseCollision { body_a: na, body_b: nb, q: target.clone(), bodies: [c.a, c.b], world };
-                            self.fail(j, &op.name, &st.args, &cand.label, reason);
-                        }
-                        continue;
-                    }
-                    Err(StepMotionError::Leg(detail)) => {
-                        self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Apply { detail });
-                        continue;
-                    }
-                };
-                self.stats.validity_checks += checks;
-                self.stats.motion_calls += 1;
-                self.stats.motion_time_s += planner_time_s;
-                let fine = self.s.config.motion_resolution / self.s.config.recheck_refinement;
-                let depart = if j > 0 { op.depart } else { 0.0 };
-                if !outcome.status.is_solved() {
-                    let mut blamed = Vec::new();
-                    if outcome.status == PlannerStatus::Infeasible || outcome.status == PlannerStatus::Timeout {
-                        let hit = self.blame_straight_line(&motion_world, &q_from, &q_to, manipulated);
-                        for o in hit {
-                            blamed.push(self.s.problem.scene.objects[o].name.clone());
-                            if let Some(t) = st.args.first()
-                                && self.on_start_table(&state.ws, o) {
-                                    self.record_obstruction(o, t, format!("{} motion for {t} was blocked by it", op.name));
-                                }
-                        }
-                    }
-                    self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Motion { status: outcome.status.to_string(), blamed });
-                    continue;
-                }
-                // Full path: start → (retreat) → free motion → (approach) → target.
-                let mut full = metatamp_plugin_api::Path::new(target.len());
-                if depart > 0.0 {
-                    full.push(&state.ws.q);
-                }
-                for q in outcome.path.states() {
-                    full.push(q);
-                }
-                if op.approach > 0.0 {
-                    full.push(&target);
-                }
-                outcome.path = full;
-                // Discrete checking can step over a thin contact: re-check the
-                // found path at a finer resolution before accepting it (the
-                // validator re-checks at a finer one still).
-                self.checker.set_state(&motion_world);
-                if let Err(v) = metatamp_world::motion::validate_path(&mut self.checker, &outcome.path, fine) {
-                    self.fail(j, &op.name, &st.args, &cand.label, FailureReason::Motion { status: format!("path grazes an obstacle between checked states ({v})"), blamed: Vec::new() });
-                    continue;
-                }
-                path = Some(outcome.path.states().map(|s| s.to_vec()).collect::<Vec<_>>());
-            }
-            // 3. every positive effect's predicate loss is zero in the resulting state.
-            let mut effect_failed = None;
-            for fluent in &st.add {
-                match effect_loss(self.s.domain, &fluent.predicate, &fluent.args, &next, &cand.theta) {
-                    Ok(Some(l)) if l > self.s.config.effect_tolerance => {
-                        effect_failed = Some(FailureReason::EffectLoss { fluent: fluent.to_string(), loss: l });
-                        break;
-                    }
-                    Ok(_) => {}
-                    Err(e) => {
-                        effect_failed = Some(FailureReason::Script { message: e.to_string() });
-                        break;
-                    }
-                }
-            }
-            if let Some(r) = effect_failed {
-                self.fail(j, &op.name, &st.args, &cand.label, r);
-                continue;
-            }
             steps.push(PlanStep {
                 operator: op.name.clone(),
                 args: st.args.clone(),
                 source: cand.source.clone(),
                 label: cand.label.clone(),
                 theta: cand.theta.clone(),
-                q: next.ws.q.clone(),
-                path,
+                q: next.next.ws.q.clone(),
+                path: next.path,
             });
-            states.push(next.ws.clone());
-            if self.dfs(sk, j + 1, &next, steps, states)? {
+            states.push(next.next.ws.clone());
+            if self.dfs(sk, j + 1, &next.next, steps, states)? {
                 return Ok(true);
             }
             steps.pop();
@@ -767,20 +463,14 @@ impl<'s, 'a> Run<'s, 'a> {
         }
         Ok(false)
     }
-
-    fn on_start_table(&self, ws: &WorldState, o: usize) -> bool {
-        crate::script_api::objects_on(&self.s.problem.scene, ws, "start").any(|i| i == o)
-    }
 }
 
 impl Searcher<'_> {
     /// Runs `Plan` on the problem.
     pub fn run(&mut self) -> Result<SearchOutcome, ScriptError> {
-        let checker = CollisionChecker::new(&self.problem.scene)
-            .map_err(|e| ScriptError::in_file(&self.domain.file, format!("cannot build the collision world: {e}")))?;
         let started = Instant::now();
-        let seed = self.config.seed;
-        let timeout = self.config.timeout;
+        let mut exec = StepExecutor::new(self.domain, self.problem, self.config, self.config.seed ^ 0x1357_9bdf, started + self.config.timeout)?;
+        exec.stop = self.stop;
         let mut skeletons = SkeletonGenerator::new(self.domain, self.problem)?;
         if let Some(g) = skeletons.unachievable_goal() {
             return Ok(SearchOutcome {
@@ -792,17 +482,15 @@ impl Searcher<'_> {
                 unachievable_goal: Some(g),
             });
         }
-        use rand::SeedableRng;
         let mut run = Run {
-            s: self,
-            checker,
+            planner: &mut *self.planner,
+            strategy: &mut *self.strategy,
+            exec,
             started,
-            deadline: started + timeout,
             stats: SearchStats::default(),
             attempts: Vec::new(),
             new_fluents: Vec::new(),
-            known_fluents: HashSet::new(),
-            ik_rng: Arc::new(std::sync::Mutex::new(SeededRng::seed_from_u64(seed ^ 0x1357_9bdf))),
+            obstructions: Obstructions::default(),
             skeleton_index: 0,
             out_of_budget: None,
         };
@@ -812,17 +500,17 @@ impl Searcher<'_> {
             if run.budget_exhausted() {
                 break run.out_of_budget.unwrap_or(StopReason::Timeout);
             }
-            if run.stats.skeletons >= run.s.config.max_skeletons {
+            if run.stats.skeletons >= run.exec.config.max_skeletons {
                 break StopReason::SkeletonLimit;
             }
             let sk = match skeletons.next_skeleton()? {
                 Some(sk) => sk,
                 // A stochastic strategy offers new θ on every pass: start the
                 // skeletons over (with the infeasibility fluents found so far).
-                None if run.s.strategy.is_stochastic() && run.stats.skeletons > last_restart_at => {
+                None if run.strategy.is_stochastic() && run.stats.skeletons > last_restart_at => {
                     last_restart_at = run.stats.skeletons;
-                    skeletons = SkeletonGenerator::new(run.s.domain, run.s.problem)?;
-                    let facts: Vec<GroundAtom> = run.known_fluents.iter().cloned().collect();
+                    skeletons = SkeletonGenerator::new(self.domain, self.problem)?;
+                    let facts = run.obstructions.facts();
                     if !facts.is_empty() {
                         skeletons.add_init_facts(&facts)?;
                     }
@@ -832,9 +520,9 @@ impl Searcher<'_> {
             };
             run.skeleton_index = run.stats.skeletons;
             run.stats.skeletons += 1;
-            let view = run.s.problem.view();
+            let view = self.problem.view();
             let mut steps = Vec::new();
-            let mut states = vec![run.s.problem.init.clone()];
+            let mut states = vec![self.problem.init.clone()];
             if run.dfs(&sk, 0, &view, &mut steps, &mut states)? {
                 run.stats.time_s = run.started.elapsed().as_secs_f64();
                 fluents_log.extend(run.new_fluents.drain(..).map(|(a, w)| (a.to_string(), w)));
@@ -856,13 +544,6 @@ impl Searcher<'_> {
         };
         run.stats.time_s = run.started.elapsed().as_secs_f64();
         fluents_log.extend(run.new_fluents.drain(..).map(|(a, w)| (a.to_string(), w)));
-        Ok(SearchOutcome {
-            stop,
-            plan: None,
-            stats: run.stats,
-            attempts: run.attempts,
-            infeasibility_fluents: fluents_log,
-            unachievable_goal: None,
-        })
+        Ok(SearchOutcome { stop, plan: None, stats: run.stats, attempts: run.attempts, infeasibility_fluents: fluents_log, unachievable_goal: None })
     }
 }

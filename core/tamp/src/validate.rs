@@ -10,20 +10,15 @@
 //! - each positive effect's predicate loss zero in the resulting world state,
 //!   and each goal fluent's loss zero in the final state.
 
-use std::sync::{Arc, Mutex};
+use std::time::Instant;
 
-use rhai::{Array, Dynamic};
 use serde::Serialize;
-
-use metatamp_plugin_api::Path as MotionPath;
-use metatamp_world::collision::CollisionChecker;
-use metatamp_world::motion::validate_path;
 
 use crate::domain::Domain;
 use crate::problem::Problem;
-use crate::script_api::{ApplyRecord, MoveMode, ScriptWorld, WorldEdit};
-use crate::search::{SolvedPlan, effect_loss, motion_world};
+use crate::search::{SearchConfig, SearchStats, SolvedPlan};
 use crate::skeleton::SymbolicReplay;
+use crate::step::{StepExecutor, StepMode, StepSpec};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct ValidationReport {
@@ -62,96 +57,61 @@ pub fn validate_plan(domain: &Domain, problem: &Problem, plan: &SolvedPlan, reso
         Err(e) => errors.push(format!("cannot ground the problem: {e}")),
     }
 
-    // Geometric replay.
-    let mut checker = match CollisionChecker::new(&problem.scene) {
-        Ok(c) => c,
+    // Geometric replay: the one step executor in replay mode, with a
+    // fresh collision checker.
+    let config = SearchConfig { effect_tolerance, ..SearchConfig::default() };
+    let mut exec = match StepExecutor::new(domain, problem, &config, problem.seed, Instant::now()) {
+        Ok(e) => e,
         Err(e) => {
-            errors.push(format!("cannot build the collision world: {e}"));
+            errors.push(e.to_string());
             return ValidationReport { valid: false, resolution, motions_checked, effects_checked, errors };
         }
     };
+    let mut stats = SearchStats::default();
     let mut state = problem.view();
     for (j, s) in plan.steps.iter().enumerate() {
         let here = format!("step {} {}({})", j + 1, s.operator, s.args.join(", "));
-        let Some((_, op)) = domain.operator(&s.operator) else {
+        let Some((a, op)) = domain.operator(&s.operator) else {
             errors.push(format!("{here}: unknown operator"));
             break;
         };
-        if s.theta.len() != op.params.dim() {
-            errors.push(format!("{here}: θ has {} values, the operator {}", s.theta.len(), op.params.dim()));
-            break;
-        }
-        for (i, v) in s.theta.iter().enumerate() {
-            if *v < op.params.lower[i] - 1e-9 || *v > op.params.upper[i] + 1e-9 {
-                errors.push(format!("{here}: θ[{i}] = {v} is outside [{}, {}]", op.params.lower[i], op.params.upper[i]));
+        let add: Vec<crate::atoms::GroundAtom> = op
+            .add
+            .iter()
+            .filter_map(|l| match l {
+                crate::atoms::LiftedLiteral::Pos(atom) => {
+                    Some(crate::atoms::GroundAtom { predicate: atom.predicate.clone(), args: crate::skeleton::substitute(&atom.args, &op.args, &s.args) })
+                }
+                _ => None,
+            })
+            .collect();
+        let mode = StepMode::Replay { q: &s.q, path: s.path.as_deref(), resolution, tolerance: POSE_TOLERANCE };
+        let spec = StepSpec { index: j, operator: a, args: &s.args, add: &add };
+        match exec.execute(None, mode, spec, &state, &s.theta, &mut stats) {
+            Ok(done) => {
+                motions_checked += usize::from(op.motion);
+                effects_checked += done.effects_checked;
+                state = done.next;
             }
-        }
-        let edit = WorldEdit {
-            view: state.clone(),
-            mode: MoveMode::Replay { q: Some(s.q.clone()), tolerance: POSE_TOLERANCE },
-            record: ApplyRecord::default(),
-        };
-        let world = ScriptWorld(Arc::new(Mutex::new(edit)));
-        let args: Array = s.args.iter().map(|a| Dynamic::from(a.clone())).collect();
-        let theta: Array = s.theta.iter().map(|x| Dynamic::from_float(*x)).collect();
-        match domain.call::<bool>(&op.apply_fn, (world.clone(), args, theta)) {
-            Ok(true) => {}
-            Ok(false) => {
-                let e = world.0.lock().expect("world lock");
-                errors.push(format!("{here}: replay refused: {}", e.record.failure.clone().unwrap_or_default()));
+            Err(f) => {
+                let why = match f.reason {
+                    crate::search::FailureReason::EffectLoss { fluent, loss } => format!("effect {fluent} not achieved: loss {loss:.3e}"),
+                    r @ crate::search::FailureReason::Script { .. } => r.summary(),
+                    crate::search::FailureReason::Apply { detail } => detail,
+                    crate::search::FailureReason::Motion { status, .. } => status,
+                    r => r.summary(),
+                };
+                errors.push(format!("{here}: {why}"));
                 break;
             }
-            Err(e) => {
-                errors.push(format!("{here}: {e}"));
-                break;
-            }
         }
-        let next = world.0.lock().expect("world lock").view.clone();
-        if op.motion {
-            match &s.path {
-                None => errors.push(format!("{here}: motion step without a path")),
-                Some(p) => {
-                    let close = |a: &[f64], b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
-                    if p.first().is_none_or(|q| !close(q, &state.ws.q)) {
-                        errors.push(format!("{here}: the motion does not start at the previous configuration"));
-                    }
-                    if p.last().is_none_or(|q| !close(q, &s.q)) {
-                        errors.push(format!("{here}: the motion does not end at the step's configuration"));
-                    }
-                    let mut path = MotionPath::new(s.q.len());
-                    for q in p {
-                        path.push(q);
-                    }
-                    let w = motion_world(&state.ws, &next.ws);
-                    checker.set_state(&w);
-                    if let Err(v) = validate_path(&mut checker, &path, resolution) {
-                        errors.push(format!("{here}: motion not collision-free: {v}"));
-                    }
-                    motions_checked += 1;
-                }
-            }
-        }
-        for a in &op.add {
-            if let crate::atoms::LiftedLiteral::Pos(atom) = a {
-                let args = crate::skeleton::substitute(&atom.args, &op.args, &s.args);
-                match effect_loss(domain, &atom.predicate, &args, &next, &s.theta) {
-                    Ok(Some(l)) if l > effect_tolerance => {
-                        errors.push(format!("{here}: effect {}({}) not achieved: loss {l:.3e}", atom.predicate, args.join(", ")))
-                    }
-                    Ok(Some(_)) => effects_checked += 1,
-                    Ok(None) => {}
-                    Err(e) => errors.push(format!("{here}: {e}")),
-                }
-            }
-        }
-        state = next;
     }
     if errors.is_empty() {
         // A goal's loss is read at the hand's final pose (θ of the state):
         // a loss that scores the last release from θ then sees that release.
         let here = crate::script_api::theta_from_pose(&state.ee);
         for g in &problem.goal {
-            match effect_loss(domain, &g.predicate, &g.args, &state, &here) {
+            match domain.effect_loss(&g.predicate, &g.args, &state, &here) {
                 Ok(Some(l)) if l > effect_tolerance => errors.push(format!("goal {g} not achieved in the final world state: loss {l:.3e}")),
                 Ok(_) => {}
                 Err(e) => errors.push(format!("goal {g}: {e}")),

@@ -2,7 +2,6 @@
 
 use std::path::PathBuf;
 
-use metatamp_tamp::search::effect_loss;
 use metatamp_tamp::{Domain, generate};
 
 fn tabletop_src() -> String {
@@ -72,7 +71,7 @@ fn a_loss_returning_nan_is_an_error_with_its_position() {
     let src = tabletop_src().replacen("fn loss_on_table(th, s, args) {", "fn loss_on_table(th, s, args) {\n    return th[0] * 0.0 / 0.0;", 1);
     let d = load(&src).expect("still loads: NaN is only seen when the loss runs");
     let p = generate(&d, "eval_cyl_mid", 2, 1).expect("problem");
-    let e = effect_loss(&d, "OnTable", &["cylinder_0".into(), "start".into()], &p.view(), &[0.4, -0.4, 0.1, 0.0, 0.0]).unwrap_err().to_string();
+    let e = d.effect_loss("OnTable", &["cylinder_0".into(), "start".into()], &p.view(), &[0.4, -0.4, 0.1, 0.0, 0.0]).unwrap_err().to_string();
     assert!(e.contains("NaN") && e.contains("loss_on_table"), "{e}");
     assert!(e.starts_with("bad.rhai:"), "{e}");
 }

@@ -24,9 +24,9 @@ use metatamp_tamp::learn::trajectory::{PlanTrace, accumulate_gradient, execute_a
 use metatamp_tamp::learn::{CoreServices, GradBuffer, LearnError, LearnRequest, LearnRule};
 use metatamp_tamp::search::{SearchConfig, Searcher};
 use metatamp_tamp::skeleton::SkeletonGenerator;
+use metatamp_tamp::step::StepExecutor;
 use metatamp_tamp::{Domain, Problem, generate};
 use metatamp_world::SeededRng;
-use metatamp_world::collision::CollisionChecker;
 
 mod common;
 use common::script_loss_domain;
@@ -67,10 +67,9 @@ fn some_trace(d: &Domain, s: &mut SpecializerSet, task: &str, n: usize) -> (Prob
         let sk = SkeletonGenerator::new(d, &p).unwrap().next_skeleton().unwrap().unwrap();
         let assignment = vec![0; sk.steps.len()];
         let mut planner = RrtConnect::new(seed);
-        let mut checker = CollisionChecker::new(&p.scene).unwrap();
-        let ik = std::sync::Arc::new(std::sync::Mutex::new(SeededRng::seed_from_u64(seed)));
         let cfg = small_plan_t().exec;
-        let t = execute_assignment(d, &p, s, &sk, &assignment, &mut planner, &mut checker, &cfg, &ik).unwrap();
+        let mut exec = StepExecutor::new(d, &p, &cfg, seed, std::time::Instant::now()).unwrap();
+        let t = execute_assignment(&mut exec, s, &sk, &assignment, &mut planner).unwrap();
         if best.as_ref().is_none_or(|(_, b)| t.steps.len() > b.steps.len()) {
             best = Some((p, t));
         }
@@ -337,7 +336,7 @@ fn pipeline_meta_train_adapt_evaluate() -> Result<(), LearnError> {
         let stats = meta_learn_iteration(&d, &cfg, &mut st, rule.as_mut(), &mut planner)?;
         assert_eq!(st.iteration, 1);
         assert!(stats.test_plans <= 1);
-        let acfg = AdaptConfig { learner, batches: 1, ss_batch: 1, ad: AdConfig { batch: 4, ..cfg.ad.clone() }, subset: cfg.subset.clone(), seed: 1, reset_optimizer: false };
+        let acfg = AdaptConfig { learner, batches: 1, ss_batch: 1, ad: AdConfig { batch: 4, ..cfg.ad.clone() }, subset: cfg.subset.clone(), seed: 1, keep_optimizer: false };
         adapt(&d, "eval_cyl_mid", &mut st.set, &acfg, rule.as_mut(), &mut planner)?;
         if learner == Learner::Ss {
             assert!(st.set.masks().iter().all(|m| m.iter().filter(|b| **b).count() == 1));
@@ -387,7 +386,7 @@ fn ad_learn_from_scratch_solves_one_object_problems() -> Result<(), LearnError> 
     };
     let mut s = set(&d, 1, &metatamp_tamp::learn::specializers::PAPER_HIDDEN, 0);
     let before = solved(&s)?;
-    let acfg = AdaptConfig { learner: Learner::Ad, batches: 100, ss_batch: 1, ad: AdConfig { batch: 4, plan_t: PlanTConfig { partial_plans: true, ..PlanTConfig::default() }, ..AdConfig::default() }, subset: SubsetConfig::default(), seed: 0, reset_optimizer: true };
+    let acfg = AdaptConfig { learner: Learner::Ad, batches: 100, ss_batch: 1, ad: AdConfig { batch: 4, plan_t: PlanTConfig { partial_plans: true, ..PlanTConfig::default() }, ..AdConfig::default() }, subset: SubsetConfig::default(), seed: 0, keep_optimizer: false };
     let stats = adapt(&d, "eval_cyl_mid", &mut s, &acfg, &mut AdLearn, &mut RrtConnect::new(0))?.stats;
     assert!(stats.feasible >= 10, "{stats:?}");
     let after = solved(&s)?;
@@ -448,7 +447,7 @@ fn deployment_keeps_the_trained_adam_moments_unless_told_to_reset() -> Result<()
     assert!(before.iter().any(|t| *t > 0.0), "training took no Adam step: {before:?}");
     let deploy = |reset: bool| -> Result<SpecializerSet, LearnError> {
         let mut s = trained.try_clone()?;
-        let acfg = AdaptConfig { learner: Learner::Ad, batches: 2, ss_batch: 1, ad: ad.clone(), subset: SubsetConfig::default(), seed: 1, reset_optimizer: reset };
+        let acfg = AdaptConfig { learner: Learner::Ad, batches: 2, ss_batch: 1, ad: ad.clone(), subset: SubsetConfig::default(), seed: 1, keep_optimizer: !reset };
         adapt(&d, "eval_cyl_mid", &mut s, &acfg, &mut AdLearn, &mut RrtConnect::new(0))?;
         Ok(s)
     };

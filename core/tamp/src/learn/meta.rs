@@ -15,7 +15,7 @@
 //! touched networks' parameters and outer optimiser state are replaced by
 //! `W`'s, the backend steps them, and they are copied back into `W`. Only the
 //! networks the test plans used are stepped; with SS those are exactly the
-//! chosen subset's. Each inner `Learn` starts from fresh Adam state.
+//! chosen subset's. Each inner `Learn` starts from fresh Adam state, as deployment does.
 //! PlanT for the gradient never re-initialises networks (that would change
 //! `W_j` under the estimate).
 //!
@@ -106,7 +106,7 @@ impl MetaConfig {
             n_objects,
             seed,
             inner_iters: 3,
-            ss_batch: 2,
+            ss_batch: 16,
             n_grad_est: 2,
             ad: AdConfig::default(),
             subset: SubsetConfig::default(),
@@ -201,23 +201,20 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
 #[derive(Debug, Clone)]
 pub struct AdaptConfig {
     pub learner: Learner,
-    /// AD: batches of the final task's training data (the paper: 10), as
-    /// `batches · batch` step samples, i.e. `⌈batches · batch / plan length⌉`
-    /// AD-Learn iterations.
+    /// AD: batches of the final task's training data (the paper: 10): enough
+    /// AD-Learn iterations that every network fills about `batches` buffers
+    /// of `batch` step samples, i.e. takes about `batches` Adam steps.
     pub batches: usize,
     /// SS: problems in the one batch (the paper: one batch).
     pub ss_batch: usize,
     pub ad: AdConfig,
     pub subset: SubsetConfig,
     pub seed: u64,
-    /// AD: start deployment with fresh Adam moments instead of the ones
-    /// meta-training left (default false). Fresh moments make Adam's first
-    /// steps move every weight by about the learning rate whatever its
-    /// gradient; on the tabletop's bounded residual networks that undid
-    /// meta-training (measured, 2000 MetaLearn iterations at lr 1e-4, 15
-    /// problems: eval_cyl_mid 12/15 before deployment, 4/15 after it with
-    /// fresh moments, 12/15 with the kept ones).
-    pub reset_optimizer: bool,
+    /// AD: continue from the Adam moments meta-training left instead of
+    /// fresh ones (default false: deployment is a fresh single-task learner,
+    /// exactly as MetaLearn's inner `Learn`, which starts each task from
+    /// fresh moments: one treatment of Adam state in both).
+    pub keep_optimizer: bool,
 }
 
 /// What `adapt` did.
@@ -237,14 +234,18 @@ pub fn adapt(domain: &Domain, task: &str, set: &mut SpecializerSet, cfg: &AdaptC
     set.activate_all();
     let mut iterations = 0;
     if cfg.learner == Learner::Ad {
-        if cfg.reset_optimizer {
+        if !cfg.keep_optimizer {
             set.reset_optimizer()?;
         }
-        // Plan length of the first problem (steps per AD-Learn iteration),
-        // drawn from a copy of the RNG so the learner sees the same stream.
+        // `batches` full buffers for every network: a plan of `len` steps
+        // gives each of an operator's networks about len / (operators ·
+        // networks) samples, so ⌈batches · batch · networks / len⌉ AD-Learn
+        // iterations (drawn from a copy of the RNG so the learner sees the
+        // same stream).
         let probe = TaskData::train(task, set.n_objects).sample(domain, &mut rng.clone())?;
         let len = crate::skeleton::SkeletonGenerator::new(domain, &probe)?.next_skeleton()?.map_or(1, |s| s.steps.len().max(1));
-        iterations = (cfg.batches * cfg.ad.batch).div_ceil(len);
+        let nets = set.all_nets().len();
+        iterations = (cfg.batches * cfg.ad.batch * nets).div_ceil(len);
     }
     let request = LearnRequest { iterations: iterations as u64, clock: 1, problems: cfg.ss_batch.max(1) as u64, subset_size: cfg.subset.k.max(1) as u64 };
     let tasks = [task.to_string()];

@@ -37,13 +37,11 @@
 //! plan and its score are unchanged; only the gradient grows.
 
 use std::collections::BTreeMap;
-use std::sync::{Arc, Mutex};
 
-use rand::{RngExt, SeedableRng};
+use rand::RngExt;
 
 use metatamp_plugin_api::MotionPlanner;
 use metatamp_world::SeededRng;
-use metatamp_world::collision::CollisionChecker;
 
 use super::specializers::SpecializerSet;
 use super::trajectory::{PlanTrace, StepGrad, TrajectoryLoss, execute_assignment, step_loss, trajectory_loss};
@@ -52,6 +50,7 @@ use crate::domain::Domain;
 use crate::problem::Problem;
 use crate::search::SearchConfig;
 use crate::skeleton::SkeletonGenerator;
+use crate::step::{Obstructions, StepExecutor};
 
 #[derive(Debug, Clone)]
 pub struct PlanTConfig {
@@ -134,22 +133,6 @@ pub fn boltzmann(scores: &[f64], temperature: f64, rng: &mut SeededRng) -> usize
     best
 }
 
-/// Is there a chain of `Obstructs` from `from` to `to`? (Adding
-/// `Obstructs(to, from)` would then close a cycle.)
-fn reaches(edges: &[(String, String)], from: &str, to: &str) -> bool {
-    let mut stack = vec![from.to_string()];
-    let mut seen = std::collections::HashSet::new();
-    while let Some(x) = stack.pop() {
-        if x == to {
-            return true;
-        }
-        if seen.insert(x.clone()) {
-            stack.extend(edges.iter().filter(|(a, _)| *a == x).map(|(_, b)| b.clone()));
-        }
-    }
-    false
-}
-
 /// `PlanT`; `None` when the problem has no skeleton or no step of any drawn
 /// plan could be executed.
 pub fn plan_t(
@@ -170,10 +153,10 @@ pub fn plan_t(
         Some(s) => skeletons.push(s),
         None => return Ok(None),
     }
-    let mut obstructs: Vec<(String, String)> = Vec::new();
-    let mut checker = CollisionChecker::new(&problem.scene).map_err(|e| LearnError::Setup(format!("cannot build the collision world: {e}")))?;
+    let mut obstructions = Obstructions::default();
     planner.set_seed(rng.random::<u64>());
-    let ik_rng = Arc::new(Mutex::new(SeededRng::seed_from_u64(rng.random::<u64>())));
+    let ik_seed = rng.random::<u64>();
+    let mut exec = StepExecutor::new(domain, problem, &cfg.exec, ik_seed, std::time::Instant::now())?;
     let mut reinitialized = 0;
     let mut partial: Vec<PlanTrace> = Vec::new();
     for round in 0..=cfg.max_reinit_rounds {
@@ -192,7 +175,7 @@ pub fn plan_t(
                     act[rng.random_range(0..act.len())]
                 })
                 .collect();
-            let trace = execute_assignment(domain, problem, set, sk, &assignment, planner, &mut checker, &cfg.exec, &ik_rng)?;
+            let trace = execute_assignment(&mut exec, set, sk, &assignment, planner)?;
             if trace.complete() {
                 let loss = trajectory_loss(domain, set, &trace)?;
                 feasible.push((trace, loss));
@@ -207,14 +190,12 @@ pub fn plan_t(
                         }
                     }
                 }
-                if let Some((b, target)) = trace.obstruction.as_ref().filter(|_| domain.predicate("Obstructs").is_some()) {
-                    let blocker = problem.scene.objects[*b].name.clone();
-                    if !obstructs.iter().any(|(x, y)| x == &blocker && y == target) && !reaches(&obstructs, target, &blocker) {
-                        obstructs.push((blocker.clone(), target.clone()));
-                        generator.add_init_facts(&[crate::atoms::GroundAtom { predicate: "Obstructs".into(), args: vec![blocker, target.clone()] }])?;
-                        if let Some(s) = generator.next_skeleton()? {
-                            skeletons.push(s);
-                        }
+                if let Some((b, target)) = trace.obstruction.as_ref()
+                    && let Some(atom) = obstructions.add(domain, &problem.scene.objects[*b].name, target)
+                {
+                    generator.add_init_facts(&[atom])?;
+                    if let Some(s) = generator.next_skeleton()? {
+                        skeletons.push(s);
                     }
                 }
                 partial.push(trace);
@@ -269,4 +250,52 @@ pub fn plan_t(
         }
     }
     Ok(best.map(|(trace, loss)| SampledPlan { trace, loss, complete: false, scored: 0, reinitialized, lessons: 0 }))
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+
+    use super::*;
+
+    /// The stated schedule: T(t) = T0 / (1 + t/τ), halving at t = τ, and
+    /// T = 0 (argmax) at the paper's t = ∞.
+    #[test]
+    fn temperature_follows_the_stated_schedule() {
+        let cfg = PlanTConfig { t0: 2.0, tau: 100.0, ..PlanTConfig::default() };
+        assert_eq!(temperature(&cfg, Some(0)), 2.0);
+        assert_eq!(temperature(&cfg, Some(100)), 1.0);
+        assert_eq!(temperature(&cfg, Some(300)), 0.5);
+        assert_eq!(temperature(&cfg, None), 0.0);
+        let mut last = f64::INFINITY;
+        for t in (0..5000).step_by(250) {
+            let v = temperature(&cfg, Some(t));
+            assert!(v < last && v > 0.0);
+            last = v;
+        }
+    }
+
+    /// At T = 0 the least loss is drawn; at a high temperature every plan is
+    /// drawn about equally often; at T ≈ the score gap, in between.
+    #[test]
+    fn boltzmann_sampling_matches_the_temperature() {
+        let scores = [-3.0, -1.0, -2.0];
+        let mut rng = SeededRng::seed_from_u64(7);
+        assert!((0..50).all(|_| boltzmann(&scores, 0.0, &mut rng) == 1));
+        let count = |t: f64, rng: &mut SeededRng| {
+            let mut c = [0usize; 3];
+            for _ in 0..6000 {
+                c[boltzmann(&scores, t, rng)] += 1;
+            }
+            c
+        };
+        let hot = count(1e6, &mut rng);
+        assert!(hot.iter().all(|&n| (1700..2300).contains(&n)), "{hot:?}");
+        let warm = count(1.0, &mut rng);
+        // p ∝ e^-2, e^0, e^-1 = 0.090, 0.665, 0.245
+        let expect = [0.090, 0.665, 0.245];
+        for (n, p) in warm.iter().zip(expect) {
+            assert!((*n as f64 / 6000.0 - p).abs() < 0.03, "{warm:?}");
+        }
+    }
 }

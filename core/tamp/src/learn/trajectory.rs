@@ -5,23 +5,17 @@
 //! ```
 //!
 //! [`execute_assignment`] runs a skeleton forward with network `assignment[j]`
-//! at step `j`: `apply` (IK), the end configuration collision-free, a motion
-//! plan from the previous configuration. Unlike the search it does not require
-//! the effects' losses to be zero (that is what `L_τ` scores), and to be cheap
-//! (the paper allows a crude feasibility check) it uses the smaller motion
-//! allotment it is given and skips the search's fine re-check of found paths;
-//! like the search it retreats and approaches along the tool axis (an
-//! operator's `depart` / `approach`), since the free motion into a grasp
-//! pose is otherwise hardly ever found. It stops at the first step that
-//! cannot be executed and returns the executed prefix (including that step
-//! when only its motion failed: its `apply` produced a state, in which its
-//! effects' losses are defined). When `apply` itself refuses (an illegal
-//! grasp, a release above the table, IK), the step is kept as `refused` with
-//! its effects' losses evaluated in the state *before* it, where they are
-//! still functions of θ_j (a held object's height above the goal table, a
-//! grasp pose's distance from the lip); an effect whose loss needs the
-//! step's result and errors there is skipped. Without this, a network whose
-//! θ makes `apply` refuse never gets a gradient.
+//! at step `j`, each step through the one step executor
+//! ([`crate::step::StepExecutor`], [`StepMode::Score`]): the paper's
+//! execution semantics — every operator executes whatever θ it is given, as
+//! a simulator would (a grasp that does not enclose the object closes on
+//! nothing, a release drops the object where the scene puts it), and the
+//! effects are *measured* by `L_τ`, not required. Only IK and motion
+//! feasibility (end pose, straight legs, a motion plan with the smaller
+//! allotment it is given; no fine re-check) stop a plan. It returns the
+//! executed prefix, including the failing step: with its resulting state when
+//! only its motion failed, or (`refused`) with the state before it when IK
+//! failed.
 //!
 //! [`trajectory_loss`] recomputes each θ_j from the current weights on the
 //! recorded features, evaluates every positive effect's predicate loss in the
@@ -30,24 +24,18 @@
 //! paper, the plan structure (skeleton, states) is held fixed.
 
 use std::collections::BTreeMap;
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
-
-use rhai::{Array, Dynamic};
+use std::time::Instant;
 
 use metatamp_plugin_api::MotionPlanner;
-use metatamp_world::SeededRng;
-use metatamp_world::collision::CollisionChecker;
-use metatamp_world::robot::IkOptions;
 
-use super::specializers::{SpecializerSet, args_array};
+use super::specializers::SpecializerSet;
 use super::LearnError;
 use crate::atoms::GroundAtom;
 use crate::domain::Domain;
-use crate::problem::Problem;
-use crate::script_api::{ApplyRecord, MoveMode, ScriptState, ScriptWorld, StateView, WorldEdit};
-use crate::search::{SearchConfig, motion_world};
+use crate::script_api::StateView;
+use crate::search::SearchStats;
 use crate::skeleton::Skeleton;
+use crate::step::{StepExecutor, StepMode, StepSpec};
 
 /// One executed step.
 #[derive(Clone)]
@@ -95,23 +83,22 @@ impl PlanTrace {
     }
 }
 
-/// Runs `skeleton` with network `assignment[j]` of its operator at step `j`.
-#[allow(clippy::too_many_arguments)]
+/// Runs `skeleton` with network `assignment[j]` of its operator at step `j`,
+/// each step through the one step executor in [`StepMode::Score`]: every
+/// operator executes whatever θ it is given (a grasp that encloses nothing
+/// closes on nothing), and only IK and motion feasibility stop the plan.
 pub fn execute_assignment(
-    domain: &Domain,
-    problem: &Problem,
+    exec: &mut StepExecutor<'_>,
     set: &mut SpecializerSet,
     skeleton: &Skeleton,
     assignment: &[usize],
     planner: &mut dyn MotionPlanner,
-    checker: &mut CollisionChecker,
-    cfg: &SearchConfig,
-    ik_rng: &Arc<Mutex<SeededRng>>,
 ) -> Result<PlanTrace, LearnError> {
-    let deadline = Instant::now() + cfg.timeout;
-    let mut state = problem.view();
+    let domain = exec.domain;
+    exec.deadline = Instant::now() + exec.config.timeout;
+    let mut state = exec.problem.view();
     let mut steps = Vec::with_capacity(skeleton.steps.len());
-    let fail = |steps: Vec<TraceStep>, j: usize, why: String| Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, why)), obstruction: None });
+    let mut stats = SearchStats::default();
     for (j, st) in skeleton.steps.iter().enumerate() {
         let a = st.operator;
         let op = &domain.operators[a];
@@ -119,75 +106,32 @@ pub fn execute_assignment(
         let features = set.features(domain, a, &state, &st.args, j)?;
         let base = set.base(domain, a, net, &state, &st.args, j)?;
         let theta = set.theta_from(domain, a, net, &features, &base)?;
-        let edit = WorldEdit {
-            view: state.clone(),
-            mode: MoveMode::Solve { ik: IkOptions { max_restarts: cfg.ik.max_restarts, ..IkOptions::default() }, rng: ik_rng.clone() },
-            record: ApplyRecord::default(),
-        };
-        let world = ScriptWorld(Arc::new(Mutex::new(edit)));
-        let theta_arr: Array = theta.iter().map(|x| Dynamic::from_float(*x)).collect();
-        let ok = domain.call::<bool>(&op.apply_fn, (world.clone(), args_array(&st.args), theta_arr))?;
-        let (next, record) = {
-            // Invariant: the script finished, nobody else holds the lock.
-            let e = world.0.lock().expect("world lock");
-            (e.view.clone(), e.record.clone())
-        };
-        if !ok {
-            let why = record.failure.unwrap_or_else(|| format!("`{}` returned false", op.apply_fn));
-            let q = state.ws.q.clone();
-            steps.push(TraceStep { operator: a, args: st.args.clone(), step: j, net, features, base, theta, q, post: state.clone(), add: st.add.clone(), refused: true });
-            return fail(steps, j, format!("{}: {why}", op.name));
+        let spec = StepSpec { index: j, operator: a, args: &st.args, add: &st.add };
+        match exec.execute(Some(&mut *planner), StepMode::Score, spec, &state, &theta, &mut stats) {
+            Ok(done) => {
+                let q = done.next.ws.q.clone();
+                steps.push(TraceStep { operator: a, args: st.args.clone(), step: j, net, features, base, theta, q, post: done.next.clone(), add: st.add.clone(), refused: false });
+                state = done.next;
+            }
+            Err(f) => {
+                if let Some(e) = f.error {
+                    return Err(e.into());
+                }
+                let why = format!("{}: {}", op.name, f.reason.summary());
+                // A step whose apply ran keeps its resulting state (its
+                // effects' losses are defined there); a refused one (IK) is
+                // kept with the state before it.
+                let (post, refused) = match f.next {
+                    Some(n) => (n, false),
+                    None => (state.clone(), true),
+                };
+                steps.push(TraceStep { operator: a, args: st.args.clone(), step: j, net, features, base, theta, q: post.ws.q.clone(), post, add: st.add.clone(), refused });
+                let obstruction = f.blockers.first().copied().zip(st.args.first().cloned());
+                return Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, why)), obstruction });
+            }
         }
-        let motion = if op.motion { motion_check(problem, planner, checker, cfg, ik_rng, deadline, op, j, &state, &next, record.target_q.as_deref()) } else { Ok(()) };
-        // The step's apply succeeded, so its resulting state exists and its
-        // effects' losses are defined: a step that fails only on motion stays
-        // in the trace (it is the last one) so `L_τ` still teaches its network.
-        steps.push(TraceStep { operator: a, args: st.args.clone(), step: j, net, features, base, theta, q: next.ws.q.clone(), post: next.clone(), add: st.add.clone(), refused: false });
-        if let Err((why, blocker)) = motion {
-            let manipulated = st.args.first().and_then(|x| problem.names.get(x).copied());
-            let on_start = state.objects_on("start");
-            let obstruction = blocker.filter(|b| Some(*b) != manipulated && on_start.contains(b)).zip(st.args.first().cloned());
-            return Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, format!("{}: {why}", op.name))), obstruction });
-        }
-        state = next;
     }
     Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: None, obstruction: None })
-}
-
-/// End configuration collision-free, straight legs, a motion plan: the
-/// search's own [`crate::search::step_motion`], with failures in words.
-#[allow(clippy::too_many_arguments)]
-fn motion_check(
-    problem: &Problem,
-    planner: &mut dyn MotionPlanner,
-    checker: &mut CollisionChecker,
-    cfg: &SearchConfig,
-    ik_rng: &Arc<Mutex<SeededRng>>,
-    deadline: Instant,
-    op: &crate::domain::OperatorDecl,
-    j: usize,
-    state: &StateView,
-    next: &StateView,
-    target: Option<&[f64]>,
-) -> Result<(), (String, Option<usize>)> {
-    use crate::search::{StepMotionError, step_motion};
-    let Some(target) = target else { return Err((format!("motion operator `{}` did not call move_to", op.name), None)) };
-    if deadline.saturating_duration_since(Instant::now()) == Duration::ZERO {
-        return Err(("out of time".into(), None));
-    }
-    let w = motion_world(&state.ws, &next.ws);
-    match step_motion(planner, checker, &problem.scene.robot, ik_rng, cfg, op, j, &w, &state.ws.q, target, deadline, None) {
-        Err(StepMotionError::EndPose(c)) => {
-            let object = [c.a, c.b].into_iter().find_map(|b| match b {
-                metatamp_world::collision::BodyId::Object(o) => Some(o),
-                _ => None,
-            });
-            Err((format!("end configuration: {} collides with {}", checker.body_name(c.a), checker.body_name(c.b)), object))
-        }
-        Err(StepMotionError::Leg(e)) => Err((e, None)),
-        Ok(m) if !m.outcome.status.is_solved() => Err((format!("no motion ({})", m.outcome.status), None)),
-        Ok(_) => Ok(()),
-    }
 }
 
 /// `∂L_τ/∂y` for one step: what the network that chose θ_j must be told.
@@ -228,13 +172,11 @@ pub fn step_loss(domain: &Domain, set: &mut SpecializerSet, s: &TraceStep) -> Re
     let mut l = 0.0;
     let mut g = vec![0.0; theta.len()];
     for phi in &s.add {
-        let Some(p) = domain.predicate(&phi.predicate) else { continue };
-        let Some(loss_fn) = &p.loss_fn else { continue };
-        let a: Array = phi.args.iter().map(|x| Dynamic::from(x.clone())).collect();
         // Scored with the script's `training()` true (a domain may tighten its constraints).
-        let scored = crate::script_api::while_training(|| metatamp_script::eval_loss(&domain.engine, &domain.ast, loss_fn, (ScriptState(Arc::new(s.post.clone())), a), &theta));
+        let scored = crate::script_api::while_training(|| domain.effect_loss_grad(&phi.predicate, &phi.args, &s.post, &theta));
         let (v, dv) = match scored {
-            Ok(r) => r,
+            Ok(Some(r)) => r,
+            Ok(None) => continue,
             // A refused step's state is the one before it: a loss that
             // reads the step's result (e.g. the grasp pose) cannot apply.
             Err(_) if s.refused => continue,

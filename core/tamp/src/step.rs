@@ -1,0 +1,463 @@
+//! One operator step, executed in one place for the search, PlanT and the
+//! validator:
+//!
+//! ```text
+//! θ inside the operator's bounds?
+//! apply(world, ō, θ)                 script: IK to the pose, attach / release
+//! end configuration collision-free?  native         ┐
+//! straight departure / approach legs native         │ motion operators
+//! motion plan c_{j-1} → c_j          planner plugin │ (Replay: the recorded
+//! path re-checked at a finer step    native         ┘  path, re-checked)
+//! every positive effect's L_p ≤ tol  script predicate losses (Search, Replay)
+//! ```
+//!
+//! The three [`StepMode`]s differ only where the paper's algorithms differ:
+//! the search (`Plan`) accepts a step only when its effects hold; `PlanT`
+//! scores a plan whose motions exist whatever its effects' losses (that is
+//! what `L_τ` measures), and skips the fine re-check (the paper's crude
+//! feasibility check); the validator replays a recorded configuration and
+//! path instead of solving.
+//!
+//! The one infeasibility policy ([`Obstructions`]) lives here too: a motion
+//! failure caused by a movable object `b` still on the start table while
+//! handling `o` (`b` in the colliding end configuration, or on the straight
+//! line of a motion the planner could not find) yields `Obstructs(b, o)`,
+//! unless that closes a cycle of obstructions.
+
+use std::collections::HashSet;
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use metatamp_plugin_api::{MotionPlanner, PlannerStatus, PlanningProblem, Termination};
+use metatamp_script::ScriptError;
+use metatamp_world::SeededRng;
+use metatamp_world::collision::{BodyId, CollisionChecker};
+use metatamp_world::geometry::Iso3;
+use metatamp_world::motion::{ArmSpace, validate_path};
+use metatamp_world::robot::{IkOptions, Robot};
+use metatamp_world::scene::WorldState;
+
+use crate::atoms::GroundAtom;
+use crate::domain::{Domain, OperatorDecl};
+use crate::problem::Problem;
+use crate::script_api::{MoveMode, StateView};
+use crate::search::{FailureReason, SearchConfig, SearchStats};
+
+/// How a step is executed (module docs).
+#[derive(Debug, Clone, Copy)]
+pub enum StepMode<'r> {
+    /// `Plan`: IK solved, motion planned and re-checked at
+    /// `motion_resolution / recheck_refinement`, every positive effect's loss
+    /// at most `effect_tolerance`.
+    Search,
+    /// `PlanT`: IK solved, motion planned (no fine re-check), effects not
+    /// required.
+    Score,
+    /// The validator: the recorded configuration `q` must reach θ's pose
+    /// (within `tolerance`), the recorded `path` must start and end where it
+    /// must and is re-checked at `resolution`; effects as in `Search`.
+    Replay { q: &'r [f64], path: Option<&'r [Vec<f64>]>, resolution: f64, tolerance: f64 },
+}
+
+/// One step of a plan skeleton, ground.
+#[derive(Debug, Clone, Copy)]
+pub struct StepSpec<'s> {
+    /// Index `j` in the plan.
+    pub index: usize,
+    pub operator: usize,
+    pub args: &'s [String],
+    /// Positive effects (ground).
+    pub add: &'s [GroundAtom],
+}
+
+/// A step that executed.
+#[derive(Clone)]
+pub struct Executed {
+    /// The resulting world state `s_j`.
+    pub next: StateView,
+    /// The motion from the previous configuration (motion operators).
+    pub path: Option<Vec<Vec<f64>>>,
+    /// Effects whose loss was evaluated (Search, Replay).
+    pub effects_checked: usize,
+}
+
+/// A step that did not execute, or whose effects do not hold.
+pub struct StepFailure {
+    pub reason: FailureReason,
+    /// The state `apply` produced, when it ran (its effects' losses are
+    /// defined there even if the motion failed).
+    pub next: Option<StateView>,
+    /// Movable objects on the start table (not the manipulated one) that
+    /// caused the failure: candidates for `Obstructs(b, o)`.
+    pub blockers: Vec<usize>,
+    /// The script error behind a `FailureReason::Script`, typed.
+    pub error: Option<ScriptError>,
+}
+
+impl StepFailure {
+    fn new(reason: FailureReason) -> Self {
+        Self { reason, next: None, blockers: Vec::new(), error: None }
+    }
+    fn script(e: ScriptError, next: Option<&StateView>) -> Self {
+        Self { reason: FailureReason::Script { message: e.to_string() }, next: next.cloned(), blockers: Vec::new(), error: Some(e) }
+    }
+}
+
+/// The world a step's motion moves through: the arm carries whatever is held
+/// after the step (grasp attaches, then lifts) or, failing that, before it
+/// (place lowers, then releases).
+pub fn motion_world(prev: &WorldState, next: &WorldState) -> WorldState {
+    let mut w = next.clone();
+    if w.held.is_none() {
+        w.held = prev.held;
+    }
+    w.q = prev.q.clone();
+    w
+}
+
+/// Executes operator steps of one problem (module docs). Owns the collision
+/// world and the IK randomness of the run it serves.
+pub struct StepExecutor<'a> {
+    pub domain: &'a Domain,
+    pub problem: &'a Problem,
+    pub config: &'a SearchConfig,
+    pub checker: CollisionChecker,
+    pub ik_rng: Arc<Mutex<SeededRng>>,
+    pub deadline: Instant,
+    pub stop: Option<&'a AtomicBool>,
+}
+
+impl<'a> StepExecutor<'a> {
+    pub fn new(domain: &'a Domain, problem: &'a Problem, config: &'a SearchConfig, ik_seed: u64, deadline: Instant) -> Result<Self, ScriptError> {
+        use rand::SeedableRng;
+        let checker = CollisionChecker::new(&problem.scene).map_err(|e| ScriptError::in_file(&domain.file, format!("cannot build the collision world: {e}")))?;
+        Ok(Self { domain, problem, config, checker, ik_rng: Arc::new(Mutex::new(SeededRng::seed_from_u64(ik_seed))), deadline, stop: None })
+    }
+
+    /// Is object `o` resting on the start table in `ws`?
+    fn on_start_table(&self, ws: &WorldState, o: usize) -> bool {
+        crate::script_api::objects_on(&self.problem.scene, ws, "start").any(|i| i == o)
+    }
+
+    /// Executes `step` with θ from `state`. `planner` is needed for motion
+    /// operators in Search and Score modes.
+    pub fn execute(
+        &mut self,
+        planner: Option<&mut dyn MotionPlanner>,
+        mode: StepMode<'_>,
+        step: StepSpec<'_>,
+        state: &StateView,
+        theta: &[f64],
+        stats: &mut SearchStats,
+    ) -> Result<Executed, StepFailure> {
+        let domain = self.domain;
+        let op = &domain.operators[step.operator];
+        if theta.len() != op.params.dim() {
+            return Err(StepFailure::new(FailureReason::Apply { detail: format!("θ has {} values, the operator {}", theta.len(), op.params.dim()) }));
+        }
+        if let Some(i) = (0..theta.len()).find(|&i| !(op.params.lower[i] - 1e-9..=op.params.upper[i] + 1e-9).contains(&theta[i])) {
+            let detail = format!("θ out of bounds: {} = {:.4} is outside [{}, {}]", op.params.names[i], theta[i], op.params.lower[i], op.params.upper[i]);
+            return Err(StepFailure::new(FailureReason::Apply { detail }));
+        }
+        // 1. apply: the script changes the world (IK, attach, release).
+        let move_mode = match mode {
+            StepMode::Replay { q, tolerance, .. } => MoveMode::Replay { q: Some(q.to_vec()), tolerance },
+            _ => MoveMode::Solve { ik: IkOptions { max_restarts: self.config.ik.max_restarts, ..IkOptions::default() }, rng: self.ik_rng.clone() },
+        };
+        let (ok, next, record) = match domain.apply(step.operator, state, step.args, theta, move_mode) {
+            Ok(r) => r,
+            Err(e) => return Err(StepFailure::script(e, None)),
+        };
+        if !ok {
+            let why = record.failure.unwrap_or_else(|| format!("`{}` returned false", op.apply_fn));
+            if why.starts_with("IK") {
+                stats.ik_failures += 1;
+            }
+            let detail = if matches!(mode, StepMode::Replay { .. }) { format!("replay refused: {why}") } else { why };
+            return Err(StepFailure::new(FailureReason::Apply { detail }));
+        }
+        let with_next = |reason: FailureReason, blockers: Vec<usize>, next: &StateView| StepFailure { reason, next: Some(next.clone()), blockers, error: None };
+        // 2. motion.
+        let mut path = None;
+        if op.motion {
+            let world = motion_world(&state.ws, &next.ws);
+            let manipulated = step.args.first().and_then(|a| self.problem.names.get(a).copied());
+            match mode {
+                StepMode::Replay { path: recorded, resolution, .. } => {
+                    let Some(p) = recorded else {
+                        return Err(with_next(FailureReason::Motion { status: "motion step without a path".into(), blamed: Vec::new() }, Vec::new(), &next));
+                    };
+                    let close = |a: &[f64], b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
+                    if p.first().is_none_or(|q| !close(q, &state.ws.q)) {
+                        return Err(with_next(FailureReason::Motion { status: "the motion does not start at the previous configuration".into(), blamed: Vec::new() }, Vec::new(), &next));
+                    }
+                    if p.last().is_none_or(|q| !close(q, &next.ws.q)) {
+                        return Err(with_next(FailureReason::Motion { status: "the motion does not end at the step's configuration".into(), blamed: Vec::new() }, Vec::new(), &next));
+                    }
+                    let mut mp = metatamp_plugin_api::Path::new(next.ws.q.len());
+                    for q in p {
+                        mp.push(q);
+                    }
+                    self.checker.set_state(&world);
+                    if let Err(v) = validate_path(&mut self.checker, &mp, resolution) {
+                        return Err(with_next(FailureReason::Motion { status: format!("motion not collision-free: {v}"), blamed: Vec::new() }, Vec::new(), &next));
+                    }
+                    path = Some(p.to_vec());
+                }
+                StepMode::Search | StepMode::Score => {
+                    let Some(target) = record.target_q.clone() else {
+                        return Err(with_next(FailureReason::Apply { detail: format!("motion operator `{}` did not call move_to", op.name) }, Vec::new(), &next));
+                    };
+                    let Some(planner) = planner else {
+                        return Err(with_next(FailureReason::Apply { detail: "no motion planner was given for a motion step".into() }, Vec::new(), &next));
+                    };
+                    let robot = self.problem.scene.robot.clone();
+                    let planned = step_motion(planner, &mut self.checker, &robot, &self.ik_rng, self.config, op, step.index, &world, &state.ws.q, &target, self.deadline, self.stop);
+                    let m = match planned {
+                        Ok(m) => m,
+                        Err(StepMotionError::EndPose(c)) => {
+                            let blockers: Vec<usize> = [c.a, c.b]
+                                .into_iter()
+                                .filter_map(body_object)
+                                .filter(|&o| Some(o) != manipulated && self.on_start_table(&state.ws, o))
+                                .collect();
+                            let (body_a, body_b) = (self.checker.body_name(c.a), self.checker.body_name(c.b));
+                            let world = Box::new(WorldState { q: target.clone(), ..world.clone() });
+                            let reason = FailureReason::EndPoseCollision { body_a, body_b, q: target, bodies: [c.a, c.b], world };
+                            return Err(with_next(reason, blockers, &next));
+                        }
+                        Err(StepMotionError::Leg(detail)) => return Err(with_next(FailureReason::Apply { detail }, Vec::new(), &next)),
+                    };
+                    stats.validity_checks += m.checks;
+                    stats.motion_calls += 1;
+                    stats.motion_time_s += m.planner_time_s;
+                    let StepMotion { q_from, q_to, outcome, .. } = m;
+                    if !outcome.status.is_solved() {
+                        let mut blockers = Vec::new();
+                        if outcome.status == PlannerStatus::Infeasible || outcome.status == PlannerStatus::Timeout {
+                            for o in self.straight_line_objects(&world, &q_from, &q_to, manipulated) {
+                                if self.on_start_table(&state.ws, o) {
+                                    blockers.push(o);
+                                }
+                            }
+                        }
+                        let blamed = blockers.iter().map(|&o| self.problem.scene.objects[o].name.clone()).collect();
+                        return Err(with_next(FailureReason::Motion { status: outcome.status.to_string(), blamed }, blockers, &next));
+                    }
+                    // Full path: start → (retreat) → free motion → (approach) → target.
+                    let depart = if step.index > 0 { op.depart } else { 0.0 };
+                    let mut full = metatamp_plugin_api::Path::new(target.len());
+                    if depart > 0.0 {
+                        full.push(&state.ws.q);
+                    }
+                    for q in outcome.path.states() {
+                        full.push(q);
+                    }
+                    if op.approach > 0.0 {
+                        full.push(&target);
+                    }
+                    if matches!(mode, StepMode::Search) {
+                        // Discrete checking can step over a thin contact:
+                        // re-check at a finer resolution (the validator
+                        // re-checks at a finer one still).
+                        let fine = self.config.motion_resolution / self.config.recheck_refinement;
+                        self.checker.set_state(&world);
+                        if let Err(v) = validate_path(&mut self.checker, &full, fine) {
+                            let status = format!("path grazes an obstacle between checked states ({v})");
+                            return Err(with_next(FailureReason::Motion { status, blamed: Vec::new() }, Vec::new(), &next));
+                        }
+                    }
+                    path = Some(full.states().map(|s| s.to_vec()).collect());
+                }
+            }
+        }
+        // 3. every positive effect's predicate loss is zero in the resulting state.
+        let mut effects_checked = 0;
+        if !matches!(mode, StepMode::Score) {
+            for fluent in step.add {
+                match domain.effect_loss(&fluent.predicate, &fluent.args, &next, theta) {
+                    Ok(Some(l)) if l > self.config.effect_tolerance => {
+                        return Err(with_next(FailureReason::EffectLoss { fluent: fluent.to_string(), loss: l }, Vec::new(), &next));
+                    }
+                    Ok(Some(_)) => effects_checked += 1,
+                    Ok(None) => {}
+                    Err(e) => return Err(StepFailure::script(e, Some(&next))),
+                }
+            }
+        }
+        Ok(Executed { next, path, effects_checked })
+    }
+
+    /// Movable objects (not held, not the manipulated one) that the straight
+    /// line between two configurations passes through.
+    fn straight_line_objects(&mut self, world: &WorldState, a: &[f64], b: &[f64], manipulated: Option<usize>) -> Vec<usize> {
+        self.checker.set_state(world);
+        let n = ((metatamp_plugin_api::distance(a, b) / self.config.motion_resolution).ceil() as usize).max(1);
+        let mut q = vec![0.0; a.len()];
+        let mut hit = Vec::new();
+        for i in 0..=n {
+            metatamp_plugin_api::interpolate(a, b, i as f64 / n as f64, &mut q);
+            if let Some(c) = self.checker.first_collision(&q) {
+                for o in [c.a, c.b].into_iter().filter_map(body_object) {
+                    if Some(o) != manipulated && !hit.contains(&o) && world.held.map(|h| h.object) != Some(o) {
+                        hit.push(o);
+                    }
+                }
+            }
+        }
+        hit
+    }
+}
+
+/// The infeasibility fluents of one run (module docs): the one policy for
+/// the search and PlanT.
+#[derive(Debug, Default)]
+pub struct Obstructions {
+    known: HashSet<GroundAtom>,
+}
+
+/// The infeasibility predicate a domain declares to receive motion failures.
+pub const INFEASIBILITY_PREDICATE: &str = "Obstructs";
+
+impl Obstructions {
+    /// `Obstructs(blocker, target)` if the domain declares the predicate, it
+    /// is new and it closes no cycle (a ↦ b ↦ … ↦ a makes the task
+    /// unsolvable symbolically; the geometric search has to find another way).
+    pub fn add(&mut self, domain: &Domain, blocker: &str, target: &str) -> Option<GroundAtom> {
+        domain.predicate(INFEASIBILITY_PREDICATE)?;
+        if blocker == target || self.chain(target, blocker) {
+            return None;
+        }
+        let atom = GroundAtom { predicate: INFEASIBILITY_PREDICATE.into(), args: vec![blocker.to_string(), target.to_string()] };
+        self.known.insert(atom.clone()).then_some(atom)
+    }
+
+    /// Every fluent added so far.
+    pub fn facts(&self) -> Vec<GroundAtom> {
+        let mut v: Vec<GroundAtom> = self.known.iter().cloned().collect();
+        v.sort_by_key(|a| a.to_string());
+        v
+    }
+
+    /// Is there a chain Obstructs(from, x1), …, Obstructs(xk, to)?
+    fn chain(&self, from: &str, to: &str) -> bool {
+        let mut stack = vec![from.to_string()];
+        let mut seen = HashSet::new();
+        while let Some(x) = stack.pop() {
+            if x == to {
+                return true;
+            }
+            if !seen.insert(x.clone()) {
+                continue;
+            }
+            for f in &self.known {
+                if f.args.first() == Some(&x)
+                    && let Some(y) = f.args.get(1)
+                {
+                    stack.push(y.clone());
+                }
+            }
+        }
+        false
+    }
+}
+
+/// The motion of one step, planned: the end configuration checked, the
+/// straight departure/approach legs found, and the free motion between them
+/// asked of the planner.
+pub struct StepMotion {
+    /// Ends of the free-space motion (after the departure, before the approach).
+    pub q_from: Vec<f64>,
+    pub q_to: Vec<f64>,
+    pub outcome: metatamp_plugin_api::SolveOutcome,
+    /// Validity checks the planner used.
+    pub checks: u64,
+    pub planner_time_s: f64,
+}
+
+pub enum StepMotionError {
+    /// The end configuration collides.
+    EndPose(metatamp_world::collision::Collision),
+    /// A straight leg failed: "departure: ..." or "approach: ...".
+    Leg(String),
+}
+
+/// Plans step `j`'s motion from `start` to `target` in `world` (the motion
+/// world, see [`motion_world`]).
+#[allow(clippy::too_many_arguments)]
+fn step_motion(
+    planner: &mut dyn MotionPlanner,
+    checker: &mut CollisionChecker,
+    robot: &Robot,
+    ik_rng: &Mutex<SeededRng>,
+    cfg: &SearchConfig,
+    op: &OperatorDecl,
+    j: usize,
+    world: &WorldState,
+    start: &[f64],
+    target: &[f64],
+    deadline: Instant,
+    stop: Option<&AtomicBool>,
+) -> Result<StepMotion, StepMotionError> {
+    checker.set_state(world);
+    if let Some(c) = checker.first_collision(target) {
+        return Err(StepMotionError::EndPose(c));
+    }
+    let fine = cfg.motion_resolution / cfg.recheck_refinement;
+    let depart = if j > 0 { op.depart } else { 0.0 };
+    let q_from = straight_leg(robot, checker, world, start, -depart, fine, ik_rng).map_err(|e| StepMotionError::Leg(format!("departure: {e}")))?;
+    let q_to = straight_leg(robot, checker, world, target, -op.approach, fine, ik_rng).map_err(|e| StepMotionError::Leg(format!("approach: {e}")))?;
+    checker.set_state(world);
+    let term = Termination {
+        time_limit: Some(deadline.saturating_duration_since(Instant::now())),
+        max_restarts: Some(cfg.motion_restarts),
+        max_iterations: Some(cfg.motion_iterations),
+        stop,
+    };
+    let t0 = Instant::now();
+    let (outcome, checks) = {
+        let mut space = ArmSpace::new(checker).with_resolution(cfg.motion_resolution);
+        let out = planner.solve(&mut space, &PlanningProblem { start: &q_from, goal: &q_to }, &term);
+        (out, space.checks())
+    };
+    planner.clear();
+    Ok(StepMotion { q_from, q_to, outcome, checks, planner_time_s: t0.elapsed().as_secs_f64() })
+}
+
+/// The configuration `offset` metres along the tool axis from `q` (negative:
+/// backwards), found by IK seeded at `q` (few restarts; a solution more than
+/// 0.5 rad away is refused, since the straight joint-space segment would not be
+/// a straight tool motion), with that segment collision-free at `fine`
+/// resolution in `world`. `offset == 0` returns `q`.
+fn straight_leg(robot: &Robot, checker: &mut CollisionChecker, world: &WorldState, q: &[f64], offset: f64, fine: f64, ik_rng: &Mutex<SeededRng>) -> Result<Vec<f64>, String> {
+    if offset == 0.0 {
+        return Ok(q.to_vec());
+    }
+    let pose = robot.ee_pose(q) * Iso3::translation(0.0, 0.0, offset);
+    let opts = IkOptions { max_restarts: 4, ..IkOptions::default() };
+    let q2 = {
+        let mut rng = ik_rng.lock().expect("ik rng lock");
+        robot.ik(&pose, &opts, Some(q), &mut rng)
+    };
+    let Some(q2) = q2 else {
+        return Err(format!("no IK solution {:.0} mm along the tool axis", offset.abs() * 1000.0));
+    };
+    if metatamp_plugin_api::distance(q, &q2) > 0.5 {
+        return Err("the straight leg needs a large joint motion (near a singularity)".into());
+    }
+    checker.set_state(world);
+    let mut leg = metatamp_plugin_api::Path::new(q.len());
+    leg.push(q);
+    leg.push(&q2);
+    validate_path(checker, &leg, fine).map_err(|v| format!("the straight leg collides: {v}"))?;
+    Ok(q2)
+}
+
+/// The scene object a collision body is, if it is one (resting or held).
+fn body_object(id: BodyId) -> Option<usize> {
+    match id {
+        BodyId::Object(o) | BodyId::Held(o) => Some(o),
+        _ => None,
+    }
+}
