@@ -198,6 +198,16 @@ pub struct CurvePoint {
     /// Solve rate over the final tasks after deployment (`adapt`).
     pub solve_rate: f64,
     pub per_task: Vec<(String, f64)>,
+    /// Since the previous point: the share of MetaLearn's test PlanT calls
+    /// that returned a plan, and that returned one whose L_τ has a nonzero
+    /// gradient.
+    #[serde(default)]
+    pub plan_share: f64,
+    #[serde(default)]
+    pub grad_share: f64,
+    /// Problems per final task in the evaluation (for binomial errors).
+    #[serde(default)]
+    pub problems: usize,
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -226,9 +236,11 @@ fn curve_path(out: &Path, ext: &str) -> PathBuf {
 }
 
 fn write_curve(out: &Path, curve: &[CurvePoint]) -> anyhow::Result<()> {
-    let mut csv = String::from("iteration,wall_s,train_loss,solve_rate\n");
+    let mut csv = String::from("iteration,wall_s,train_loss,solve_rate,solve_se,plan_share,grad_share\n");
     for p in curve {
-        csv.push_str(&format!("{},{:.1},{:.6},{:.4}\n", p.iteration, p.wall_s, p.train_loss, p.solve_rate));
+        let n = (p.problems * p.per_task.len()).max(1) as f64;
+        let se = (p.solve_rate * (1.0 - p.solve_rate) / n).sqrt();
+        csv.push_str(&format!("{},{:.1},{:.6},{:.4},{:.4},{:.3},{:.3}\n", p.iteration, p.wall_s, p.train_loss, p.solve_rate, se, p.plan_share, p.grad_share));
     }
     for (path, text) in [(curve_path(out, "csv"), csv), (curve_path(out, "json"), serde_json::to_string_pretty(curve)?)] {
         let tmp = path.with_extension("tmp");
@@ -350,20 +362,42 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
     };
     let mut interrupted = false;
     let mut eval_s = 0.0;
+    let (mut calls, mut planned, mut with_grad) = (0usize, 0usize, 0usize);
+    // SS: how often the least-L_S subset was unique.
+    let (mut selections, mut unique) = (0usize, 0usize);
+    // Figure 2 starts at iteration 0: the networks before meta-training.
+    if a.eval_every > 0 && curve.is_empty() {
+        bar.set_message("evaluating the untrained set on the final tasks...");
+        let t_eval = Instant::now();
+        let (rate, per_task) = evaluate_final_tasks(global, &domain, &state.set, learner, rule.as_mut(), &a.learn, a.adapt_batches, a.objects, a.eval_problems, &eval_search, a.seed)?;
+        eval_s += t_eval.elapsed().as_secs_f64();
+        last_rate = Some(rate);
+        curve.push(CurvePoint { iteration: state.iteration, wall_s: started.elapsed().as_secs_f64(), train_loss: f64::NAN, solve_rate: rate, per_task, plan_share: 0.0, grad_share: 0.0, problems: a.eval_problems });
+        write_curve(&a.out, &curve)?;
+    }
     while state.iteration < a.iters {
         if STOP.load(Ordering::SeqCst) {
             interrupted = true;
             break;
         }
         let s = meta_learn_iteration(&domain, &cfg, &mut state, rule.as_mut(), planner.as_mut())?;
+        calls += cfg.n_grad_est;
+        planned += s.test_plans;
+        with_grad += s.test_with_gradient;
+        if let Some(t) = s.subset_ties {
+            selections += 1;
+            unique += usize::from(t == 1);
+        }
         if s.test_loss.is_finite() {
             loss_ema = if loss_ema.is_finite() { 0.9 * loss_ema + 0.1 * s.test_loss } else { s.test_loss };
         }
         bar.set_position(state.iteration);
+        let ss = if selections > 0 { format!("  unique subset {unique}/{selections}") } else { String::new() };
         bar.set_message(format!(
-            "loss {loss_ema:.4}  feasible {}/{}  solve {}",
+            "loss {loss_ema:.4}  feasible {}/{}  with gradient {:.0} %{ss}  solve {}",
             s.test_feasible,
             s.test_plans,
+            100.0 * with_grad as f64 / calls.max(1) as f64,
             last_rate.map_or("-".to_string(), |r| format!("{:.0} %", 100.0 * r))
         ));
         let at_end = state.iteration == a.iters;
@@ -373,7 +407,9 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
             let (rate, per_task) = evaluate_final_tasks(global, &domain, &state.set, learner, rule.as_mut(), &a.learn, a.adapt_batches, a.objects, a.eval_problems, &eval_search, a.seed)?;
             eval_s += t_eval.elapsed().as_secs_f64();
             last_rate = Some(rate);
-            curve.push(CurvePoint { iteration: state.iteration, wall_s: started.elapsed().as_secs_f64(), train_loss: loss_ema, solve_rate: rate, per_task });
+            let share = |k: usize| k as f64 / calls.max(1) as f64;
+            curve.push(CurvePoint { iteration: state.iteration, wall_s: started.elapsed().as_secs_f64(), train_loss: loss_ema, solve_rate: rate, per_task, plan_share: share(planned), grad_share: share(with_grad), problems: a.eval_problems });
+            (calls, planned, with_grad) = (0, 0, 0);
             write_curve(&a.out, &curve)?;
         }
         if state.iteration.is_multiple_of(a.checkpoint_every.max(1)) || at_end {
@@ -390,6 +426,9 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         done as f64 / (secs - eval_s).max(1e-9),
         a.out.display()
     );
+    if selections > 0 {
+        println!("subset selection: the least-L_S subset was unique in {unique} of {selections} selections");
+    }
     if let Some(p) = curve.last() {
         println!("final-task solve rate {:.1} % at iteration {} ({})", 100.0 * p.solve_rate, p.iteration, p.per_task.iter().map(|(t, r)| format!("{t} {:.0} %", 100.0 * r)).collect::<Vec<_>>().join(", "));
     }

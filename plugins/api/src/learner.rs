@@ -115,6 +115,9 @@ pub struct LearnStats {
     pub combinations: u64,
     /// SS: `L_S` of the chosen subset (NaN: none chosen).
     pub subset_loss: f64,
+    /// SS: combinations that tied at the least `L_S` (1: the best subset
+    /// was unique).
+    pub ties: u64,
 }
 
 impl Default for LearnStats {
@@ -129,6 +132,7 @@ impl Default for LearnStats {
             reinitialized: 0,
             combinations: 0,
             subset_loss: f64::NAN,
+            ties: 0,
         }
     }
 }

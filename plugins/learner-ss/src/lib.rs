@@ -96,7 +96,7 @@ pub fn subset_select(s: &mut dyn LearnerServices, n_problems: u64, k: u64) -> Re
     for (a, &x) in best.iter().enumerate() {
         s.set_active(a, &per_op[a][x])?;
     }
-    Ok(LearnStats { combinations: total, subset_loss: best_loss, ..LearnStats::default() })
+    Ok(LearnStats { combinations: total, subset_loss: best_loss, ties, ..LearnStats::default() })
 }
 
 /// The SS learner: stateless, each call is one subset selection.

@@ -130,11 +130,15 @@ pub struct MetaIterStats {
     pub test_loss: f64,
     /// Test plans that were motion-feasible.
     pub test_feasible: usize,
+    /// Test plans whose L_τ had a nonzero gradient (something to learn).
+    pub test_with_gradient: usize,
     pub test_plans: usize,
     /// Networks the outer step moved.
     pub stepped: usize,
     /// SS: L_S of the chosen subset on the train batch.
     pub subset_loss: Option<f64>,
+    /// SS: combinations tied at that least L_S (1: unique).
+    pub subset_ties: Option<u64>,
     /// AD: mean inner L_τ.
     pub inner_loss: Option<f64>,
 }
@@ -157,6 +161,7 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
     let inner = CoreServices::new(domain, std::slice::from_ref(&task), &mut wj, &cfg.ad, &cfg.subset, planner, &mut rng).run(learner, &request)?;
     stats.inner_loss = (inner.iterations > 0).then_some(inner.mean_loss);
     stats.subset_loss = (inner.combinations > 0).then_some(inner.subset_loss);
+    stats.subset_ties = (inner.combinations > 0).then_some(inner.ties);
     // ∇_{W_j} L_{τ, D_j^test}(Σ(W_j)) by n_gradEst PlanT(.., ∞, ..) plans.
     let test = TaskData::test(&task, cfg.n_objects);
     let pt = PlanTConfig { max_reinit_rounds: 0, ..cfg.ad.plan_t.clone() };
@@ -169,6 +174,7 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
         let Some(pi) = plan_t(domain, &problem, &mut wj, None, &pt, planner, &mut prng)? else { continue };
         stats.test_plans += 1;
         stats.test_feasible += usize::from(pi.complete);
+        stats.test_with_gradient += usize::from(pi.loss.grads.iter().any(|g| g.grad_y.iter().any(|v| *v != 0.0)));
         total += pi.loss.value;
         for n in accumulate_gradient(&mut wj, &pi.loss.grads, 1.0 / cfg.n_grad_est.max(1) as f64)? {
             if !touched.contains(&n) {
