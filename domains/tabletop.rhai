@@ -12,6 +12,18 @@
 // horizontally, pitch π/2 straight down; the fingers close horizontally,
 // perpendicular to the approach's yaw.
 //
+// Execution semantics (the paper's, "Learning Specializers"): every operator
+// executes whatever θ it is given, as a simulator would. `apply` returns false
+// ONLY when `move_to` fails (IK unreachable); a grasp at a pose that does not
+// enclose the object closes on nothing and the lift goes on; a release leaves
+// the object where physics puts it (upright on the table top under its centre,
+// or on the floor). Whether the effects hold is MEASURED in the resulting state
+// by the predicate losses below, which are defined in every state a plan can
+// reach (nothing held, wrong object held, object fallen or elsewhere, object
+// just released or not), zero exactly when the fluent holds and with a nonzero
+// slope in θ wherever positive. The search still accepts a step only when its
+// effect losses are 0.
+//
 // The paper's difficulties are all here:
 // - grasps depend on geometry: cylinders only from the side (pitch ≈ 0, between
 //   25% and 80% of their height), bowls and vases only from above on their lip
@@ -20,7 +32,9 @@
 //   it was grasped (the place pose is the object's target pose composed with the
 //   grasp offset), and the lift pose must follow the grasp pose;
 // - placing the first objects at the front of the goal table (nearest the robot)
-//   blocks reaching the back: the hand-crafted place specializers do exactly that.
+//   can block reaching the back: the hand-crafted place rules try a free spot in
+//   the front, middle and back thirds in that order; learning must find which
+//   order and which grasp side a task needs.
 //
 // Tasks: 6 training tasks and 3 evaluation tasks over the three object types
 // (see `task(...)` at the bottom); each task is a distribution over initial
@@ -61,10 +75,10 @@ operator("moveToGrasp", #{
     approach: 0.05,    // come straight in along the approach axis
     specializers: ["grasp_front", "grasp_left", "grasp_right"],
     sampler: "sample_grasp",
-    // learned: θ = base + scale ⊙ network output (three networks, as in the
-    // paper); network i corrects the i-th hand-crafted rule (see "learned
-    // specializers' output" below)
-    learned: #{ count: 3, base: ["grasp_front", "grasp_left", "grasp_right"], scale: [0.06, 0.06, 0.12, 3.1416, 1.6], init_scale: 0.0, bound: true },
+    // learned (the paper's form, see "learned specializers' output" below):
+    // θ = frame + scale ⊙ tanh(network output), one kind-blind frame for all
+    // three networks, randomly initialised
+    learned: #{ count: 3, base: "frame_grasp", scale: [0.08, 0.08, 0.13, 3.1416, 0.95], init_scale: 1.0, bound: true },
 });
 
 operator("grasp", #{
@@ -78,7 +92,7 @@ operator("grasp", #{
     motion: true,
     specializers: ["lift_short", "lift_medium", "lift_high"],
     sampler: "sample_lift",
-    learned: #{ count: 3, base: ["lift_short", "lift_medium", "lift_high"], scale: [0.03, 0.03, 0.2, 0.2, 0.2], init_scale: 0.0, bound: true },
+    learned: #{ count: 3, base: "frame_lift", scale: [0.04, 0.04, 0.075, 0.3, 0.3], init_scale: 1.0, bound: true },
 });
 
 operator("moveToPlace", #{
@@ -91,7 +105,7 @@ operator("moveToPlace", #{
     motion: true,
     specializers: ["above_goal_front", "above_goal_middle", "above_goal_back"],
     sampler: "sample_above_goal",
-    learned: #{ count: 3, base: ["next_slot_0", "next_slot_1", "next_slot_2"], scale: [0.2, 0.2, 0.1, 1.0, 0.3], init_scale: 0.0, bound: true },
+    learned: #{ count: 3, base: "frame_above_goal", scale: [0.32, 0.32, 0.035, 3.1416, 0.3], init_scale: 1.0, bound: true },
 });
 
 operator("place", #{
@@ -104,7 +118,7 @@ operator("place", #{
     motion: true,
     specializers: ["lower_onto_table"],
     sampler: "sample_lower",
-    learned: #{ count: 1, base: "base_lower", scale: [0.03, 0.03, 0.12, 0.2, 0.2], init_scale: 0.0, bound: true },
+    learned: #{ count: 1, base: "frame_lower", scale: [0.03, 0.03, 0.045, 0.2, 0.2], init_scale: 1.0, bound: true },
 });
 
 // ---------------------------------------------------------------- constants
@@ -118,37 +132,58 @@ const PI = 3.14159265358979;
 const FINGER_GAP = 0.06;      // between the fingers' inner faces (the URDF's gripper)
 const ARM_CLEARANCE = 0.008;  // the arm keeps 8 mm from everything at grasp, lift and place poses
 const APPROACH = 0.05;        // moveToGrasp's straight approach (its `approach`)
+const GRASP_Z_MID = 0.125;    // legal grasp heights lie 0..0.25 m above the object's bottom (a tall vase's lip)
+const PLACE_DROP_MID = 0.045; // place lowers the hand by 0.01..0.08 m
+const PLACE_HOVER = 0.05;     // the hand-crafted moveToPlace hovers the object 5 cm above the table
+const PLACE_HEIGHT = 0.007;   // place releases the object's bottom 7 mm above the table
+const PLACE_SLACK = 0.005;    // the hand-crafted place spots keep 5 mm inside the edge margin and clearance
 
 // ---------------------------------------------------------------- world changes
-// apply(world, args, θ) -> true if the step is kinematically possible. The
-// engine motion-plans from the previous configuration to the new one natively.
+// apply(world, args, θ) -> false only if `move_to` fails (IK unreachable):
+// every other θ is executed as a simulator would, and the effect losses judge
+// the result. The engine motion-plans from the previous configuration to the
+// new one natively.
 fn apply_move(w, args, th) {
     w.move_to(th)
 }
 
+// Close the gripper: it takes ?o if the hand encloses it (`grasp_legal`, a
+// pure query), else it closes on nothing; then lift to θ either way.
 fn apply_grasp(w, args, th) {
     let o = args[0];
-    if !w.grasp_legal(o) { return false; }
-    w.attach(o);
+    if w.held() == "" && w.grasp_legal(o) { w.attach(o); }
     w.move_to(th)
 }
 
+// Lower to θ, then open the gripper: the engine's `release()` drops whatever
+// is held where physics puts it (onto the table top under its centre,
+// upright, or to the floor) and does nothing when the hand is empty.
 fn apply_place(w, args, th) {
     if !w.move_to(th) { return false; }
-    w.release()
+    w.release();
+    true
 }
 
 // Every violation v (m or rad) costs pen(v): zero when v <= 0, then linear
 // plus quadratic in centimetres (centiradians), so a millimetre still has a
 // clear slope next to errors of decimetres (as a squared hinge in metres, a
 // finger 2 mm into an object would cost 4e-6). While the learners score L_τ
-// (`training()`), every constraint is tightened by TRAINING_MARGIN, so learned
-// θ land strictly inside what the search accepts.
+// (`training()`), a constraint whose quantity has a slope in θ at its
+// boundary (distances, heights, angles, the arm's clearance) is tightened by
+// TRAINING_MARGIN, so learned θ land strictly inside what the search accepts.
+// The margin is NOT applied (`pen0`) where the quantity is 0 with zero slope
+// when satisfied (`reach_error`: 0 wherever IK reaches θ) nor to the resting
+// check of an object the step did not touch (constant in θ): there a margin
+// is a constant band (0.24 per term) with no gradient, which a correct plan
+// could never bring to 0.
 const TRAINING_MARGIN = 0.002;  // m or rad
-fn pen(v) {
-    let h = hinge(if training() { v + TRAINING_MARGIN } else { v }) * 100.0;
+fn margin() { if training() { TRAINING_MARGIN } else { 0.0 } }
+fn pen_m(v, m) {
+    let h = hinge(v + m) * 100.0;
     h + h * h
 }
+fn pen(v) { pen_m(v, margin()) }
+fn pen0(v) { pen_m(v, 0.0) }
 // ---------------------------------------------------------------- predicate losses
 // Written on dual numbers: th[i] carries dθ/dθ_i, so the engine gets exact
 // gradients. `s` is the resulting world state (read-only, plain floats).
@@ -170,7 +205,9 @@ fn loss_at_grasp(th, s, args) {
         let across = dy * cos(th[3]) - dx * sin(th[3]);
         let room = max(FINGER_GAP / 2.0 - d.radius - 0.001, 0.0005);
         let z = th[2] - p[2];
-        pen(abs(across) - room) + pen(abs(along) - 0.009)
+        // (the margin on `across` is at most half its room: a wide cylinder
+        // leaves the fingers 1 mm, and a full margin would forbid every grasp)
+        pen_m(abs(across) - room, min(margin(), 0.5 * room)) + pen(abs(along) - 0.009)
             + pen(0.25 * d.height - z) + pen(z - 0.8 * d.height)
             + pen(abs(th[4]) - 0.1)
     } else {
@@ -187,7 +224,7 @@ fn loss_at_grasp(th, s, args) {
     // ... and where the straight approach starts (APPROACH back along the axis)
     let back = backed_off(th, APPROACH);
     legal + pen(ARM_CLEARANCE - s.arm_clearance(th, o)) + pen(ARM_CLEARANCE - s.arm_clearance(back, o))
-        + pen(s.reach_error(th)) + pen(s.reach_error(back))
+        + pen0(s.reach_error(th)) + pen0(s.reach_error(back))
 }
 
 // θ moved `dist` back along its approach axis.
@@ -196,42 +233,63 @@ fn backed_off(th, dist) {
     [th[0] - dist * cos(th[3]) * c, th[1] - dist * sin(th[3]) * c, th[2] + dist * sin(th[4]), th[3], th[4]]
 }
 
-// After grasp: the lift pose keeps the grasp orientation and position in x/y,
-// and raises the hand by LIFT_MIN..LIFT_MAX.
+// Distance (m) from the tool point at θ to the middle of ?o (wherever ?o is):
+// the slope a loss gives when the hand does not have ?o at all.
+fn away(th, s, o) {
+    let p = s.object_pos(o);
+    let c = p[2] + 0.5 * s.object_dims(o).height;
+    sqrt(sq(th[0] - p[0]) + sq(th[1] - p[1]) + sq(th[2] - c) + 1e-12)
+}
+
+// After grasp: ?o is held, and the lift pose keeps the grasp orientation and
+// position in x/y and raises the hand by LIFT_MIN..LIFT_MAX. If the gripper
+// closed on nothing (or ?o is not the object held): 1 plus the distance of
+// the lift θ's tool point from ?o, so the loss is positive with a slope.
 fn loss_holding(th, s, args) {
+    if s.held() != args[0] { return 1.0 + away(th, s, args[0]); }
     let g = s.grasp_pose(args[0]); // the ee pose θ at which ?o was grasped
     let dz = th[2] - g[2];
     pen((abs(th[0] - g[0]) - 0.01)) + pen((abs(th[1] - g[1]) - 0.01))
         + pen((LIFT_MIN - dz)) + pen((dz - LIFT_MAX))
         + pen((abs(angle_diff(th[3], g[3])) - 0.05)) + pen((abs(th[4] - g[4]) - 0.05))
-        + pen(ARM_CLEARANCE - s.arm_clearance(th, "")) + pen(s.reach_error(th))
+        + pen(ARM_CLEARANCE - s.arm_clearance(th, "")) + pen0(s.reach_error(th))
 }
 
 // Above the goal table: the held object (θ composed with the grasp offset)
-// hovers above the table, inside its edges, clear of placed objects.
+// hovers above the table, inside its edges, clear of placed objects. If ?o
+// is not held: 1 plus the distance of the tool point at θ from ?o.
 fn loss_at_place(th, s, args) {
     let o = args[0];
+    if s.held() != o { return 1.0 + away(th, s, o); }
     let q = held_object_pos(s, o, th);
     let t = s.table("goal");
     let rad = s.object_radius(o);
     let h = q[2] - t.z;
-    placement_loss(s, o, q, rad, t) + pen((PLACE_HOVER_MIN - h)) + pen((h - PLACE_HOVER_MAX))
-        + pen(ARM_CLEARANCE - s.arm_clearance(th, "")) + pen(s.reach_error(th))
+    placement_loss(s, o, q, rad, t, margin()) + pen((PLACE_HOVER_MIN - h)) + pen((h - PLACE_HOVER_MAX))
+        + pen(ARM_CLEARANCE - s.arm_clearance(th, "")) + pen0(s.reach_error(th))
 }
 
-// On the goal table: the object rests on it (bottom within 1.5 cm above the
+// On the table: the object rests on it (bottom within 1.5 cm above the
 // top), inside its edges, clear of other objects.
 fn loss_on_table(th, s, args) {
     let o = args[0];
     let t = s.table(args[1]);
     let rad = s.object_radius(o);
     if s.held() != o && s.released() != o {
-        // resting where it is (a goal check): on the top, inside, clear
+        // resting where it is (a goal check, or a step that did not release
+        // ?o): on the top, inside, clear — constant in θ, so no margin; when
+        // it fails, a small term with a slope in θ (the tool point's distance
+        // from ?o) is added, so the loss is never a flat positive band, and an
+        // object resting correctly still gives exactly 0
         let q = lift3(s.object_pos(o));
-        return placement_loss(s, o, q, rad, t) + pen(abs(q[2] - t.z - 0.0075) - 0.0075);
+        let rest = placement_loss(s, o, q, rad, t, 0.0) + pen0(abs(q[2] - t.z - 0.0075) - 0.0075);
+        if rest > 0.0 { return rest + 0.1 * (1.0 + away(th, s, o)); }
+        return rest;
     }
     // where the place θ puts the object, held or just released from θ (the
-    // release settles it onto the table, but θ decides its height then)
+    // release drops it where physics puts it, but θ decided where and from
+    // what height it was let go: a release off the table or from too high
+    // is a failed placement with a slope toward a good one)
     let q = if s.held() == o { held_object_pos(s, o, th) } else { tool_point(th, s.released_offset()) };
     let g = if s.held() == o { s.grasp_pose(o) } else { s.released_grasp_pose() };
     let tilt = abs(th[4] - g[4]);
@@ -241,24 +299,25 @@ fn loss_on_table(th, s, args) {
     // here: that the next moveToGrasp can back off DEPART along the tool
     // axis. `reach_error` at the backed-off pose rejected departures that
     // succeed: hand-crafted 6/15 -> 3/15 solved on eval_cyl_mid.)
-    placement_loss(s, o, q, rad, t) + pen(abs(h - 0.007) - 0.005) + pen(0.002 + rad * tilt - h)
-        + pen(ARM_CLEARANCE - s.arm_clearance(th, o)) + pen(s.reach_error(th))
+    placement_loss(s, o, q, rad, t, margin()) + pen(abs(h - 0.007) - 0.005) + pen(0.002 + rad * tilt - h)
+        + pen(ARM_CLEARANCE - s.arm_clearance(th, o)) + pen0(s.reach_error(th))
 }
 
 // Inside the table's edges (in its own frame: local x radial, local y along
-// the front edge) and clear of the objects already on it.
-fn placement_loss(s, o, q, rad, t) {
+// the front edge) and clear of the objects already on it; `mg` is the
+// training margin to apply (0 for the resting check).
+fn placement_loss(s, o, q, rad, t, mg) {
     let m = EDGE_MARGIN + rad;
     let dx = q[0] - t.x;
     let dy = q[1] - t.y;
     let lx = t.c * dx + t.s * dy;
     let ly = t.c * dy - t.s * dx;
-    let loss = pen((abs(lx) + m - t.hx)) + pen((abs(ly) + m - t.hy));
+    let loss = pen_m(abs(lx) + m - t.hx, mg) + pen_m(abs(ly) + m - t.hy, mg);
     for other in s.objects_on(t.name) {
         if other != o {
             let p = s.object_pos(other);
             let need = rad + s.object_radius(other) + CLEARANCE;
-            loss += pen((need - dist2(q[0] - p[0], q[1] - p[1])));
+            loss += pen_m(need - dist2(q[0] - p[0], q[1] - p[1]), mg);
         }
     }
     loss
@@ -276,8 +335,13 @@ fn angle_diff(a, b) { atan2(sin(a - b), cos(a - b)) }
 fn wrap(a) { atan2(sin(a), cos(a)) }   // an angle into [-π, π]
 
 // ---------------------------------------------------------------- hand-crafted specializers
-// σ(state, args, step) -> θ. Task-agnostic, as in the paper: they know the
-// grasp rules but not the task's geometry or the arrangement.
+// σ(state, args, step) -> θ. The fair baseline: task-agnostic rules a careful
+// domain author writes in an afternoon, with genuinely distinct variants,
+// tried in the order listed. They know the grasp rules and the tables, look
+// at the objects already placed, and are not tuned against any task.
+// moveToGrasp: three grasp sides — from the robot's side, and rotated about
+// the object by 0.9 rad (52°) to the left and to the right (bowls and vases:
+// the near, left and right points of the lip).
 fn grasp_front(s, args, step) { grasp_from(s, args[0], 0.0) }
 fn grasp_left(s, args, step) { grasp_from(s, args[0], 0.9) }
 fn grasp_right(s, args, step) { grasp_from(s, args[0], -0.9) }
@@ -286,8 +350,10 @@ fn grasp_right(s, args, step) { grasp_from(s, args[0], -0.9) }
 fn grasp_from(s, o, turn) {
     let p = s.object_pos(o);
     let d = s.object_dims(o);
-    let toward = wrap(atan2(p[1], p[0]) + turn); // direction from the robot to the object
+    let b = s.base_position();
+    let toward = wrap(atan2(p[1] - b[1], p[0] - b[0]) + turn); // direction from the robot to the object
     if s.object_kind(o) == "cylinder" {
+        // side grasp at half height, approaching horizontally
         [p[0], p[1], p[2] + 0.5 * d.height, toward, 0.0]
     } else {
         // the near point of the lip, fingers radial
@@ -297,6 +363,7 @@ fn grasp_from(s, o, turn) {
     }
 }
 
+// grasp: close and lift straight up by 8, 12 or 18 cm (inside LIFT_MIN..LIFT_MAX).
 fn lift_short(s, args, step) { lift_by(s, 0.08) }
 fn lift_medium(s, args, step) { lift_by(s, 0.12) }
 fn lift_high(s, args, step) { lift_by(s, 0.18) }
@@ -305,84 +372,80 @@ fn lift_by(s, dz) {
     [e[0], e[1], e[2] + dz, e[3], e[4]]
 }
 
-fn above_goal_front(s, args, step) { above_goal_slot(s, args[0], s.objects_on("goal").len(), -1.0) }
-fn above_goal_middle(s, args, step) { above_goal_slot(s, args[0], s.objects_on("goal").len(), 0.0) }
-fn above_goal_back(s, args, step) { above_goal_slot(s, args[0], s.objects_on("goal").len(), 1.0) }
+// moveToPlace: a free spot in the FRONT, MIDDLE or BACK third of the goal
+// table (local x, radial from the robot), the held object PLACE_HOVER above it.
+fn above_goal_front(s, args, step) { above_goal_at(s, args[0], free_spot(s, args[0], 0)) }
+fn above_goal_middle(s, args, step) { above_goal_at(s, args[0], free_spot(s, args[0], 1)) }
+fn above_goal_back(s, args, step) { above_goal_at(s, args[0], free_spot(s, args[0], 2)) }
 
-// A human's task-agnostic placing rule: fill the goal table in rows from the
-// FRONT (nearest the robot) to the back, the k-th object into the k-th slot
-// of the fixed grid below, shifted sideways by `shift` (in centimetres). It
-// counts the objects placed but does not look where they are, does not know
-// the objects' sizes, nor that the front rows block the way to the back:
-// exactly the weakness of the paper's hand-crafted specializers.
-fn above_goal_slot(s, o, k, shift) {
-    let g = goal_grid(s);
-    let row = (k / g.cols) % g.rows;
-    let col = k % g.cols;
-    above_goal_at(s, goal_slot_point(s, g, row, col, shift * 0.01))
-}
-
-// The goal table's slot grid: rows 9.4 cm apart from front to back (two
-// objects of up to 3.6 cm radius with CLEARANCE between them), three columns
-// spread over the width, EDGE_MARGIN inside the edges: 9 slots, room for the
-// paper's 7 objects. (A denser 4-column grid leaves the fingers of a lip
-// grasp no room between bowls: measured, the untrained learned set solved
-// 11/30 vs 23/30 at 5 objects.)
-fn goal_grid(s) {
+// The first spot of third `k` (0 front, 1 middle, 2 back) of the goal table,
+// on a 1 cm grid searched from the third's centre line outward (sideways
+// first), where an object of ?o's radius keeps EDGE_MARGIN + PLACE_SLACK from
+// the edges and CLEARANCE + PLACE_SLACK from every object already on the
+// table. If no spot of the third is free, the least crowded one (the largest
+// worst gap to a neighbour).
+fn free_spot(s, o, k) {
     let t = s.table("goal");
-    let m = EDGE_MARGIN + 0.036;
-    let pitch = 0.094;
-    #{ rows: ((2.0 * (t.hx - m)) / pitch + 1e-6).floor().to_int() + 1, cols: 3,
-       x0: -t.hx + m, y0: -t.hy + m, dx: pitch, dy: t.hy - m }
-}
-// Slot (row, col) of grid `g` in world coordinates, moved `dy` sideways.
-fn goal_slot_point(s, g, row, col, dy) { s.table_point("goal", g.x0 + row.to_float() * g.dx, g.y0 + col.to_float() * g.dy + dy) }
-
-// The k-th FREE slot of the grid (no object on the goal table within
-// CLEARANCE of an object of ?o's radius there), rows from the BACK: what the
-// learned moveToPlace networks start from (see "learned specializers'
-// output"). Falls back to the front corner when fewer than k + 1 are free.
-fn goal_free_slot(s, o, k) {
-    let g = goal_grid(s);
     let rad = s.object_radius(o);
-    let placed = s.objects_on("goal");
-    let found = 0;
-    for i in 0..g.rows {
-        for col in 0..g.cols {
-            let p = goal_slot_point(s, g, g.rows - 1 - i, col, 0.0);
-            let free = true;
+    let m = EDGE_MARGIN + PLACE_SLACK + rad;
+    let third = 2.0 * t.hx / 3.0;
+    let x_lo = max(-t.hx + k.to_float() * third, -t.hx + m);
+    let x_hi = min(-t.hx + (k + 1).to_float() * third, t.hx - m);
+    if x_lo > x_hi {
+        // the third is narrower than the object needs: its edge nearest the middle
+        let x = if k == 0 { x_hi } else { x_lo };
+        x_lo = x;
+        x_hi = x;
+    }
+    let xc = 0.5 * (x_lo + x_hi);
+    let nx = ((0.5 * (x_hi - x_lo)) / 0.01 + 1e-9).floor().to_int();
+    let ny = ((t.hy - m) / 0.01 + 1e-9).floor().to_int();
+    let placed = [];
+    for other in s.objects_on("goal") { if other != o { placed.push(other); } }
+    let best = s.table_point("goal", xc, 0.0);
+    let best_gap = -1e9;
+    for j in 0..(2 * ny + 1) {
+        let ly = if j % 2 == 0 { (j / 2).to_float() * 0.01 } else { -((j + 1) / 2).to_float() * 0.01 };
+        for i in 0..(2 * nx + 1) {
+            let lx = xc + (if i % 2 == 0 { (i / 2).to_float() } else { -((i + 1) / 2).to_float() }) * 0.01;
+            let p = s.table_point("goal", lx, ly);
+            let gap = 1e9;
             for other in placed {
-                if other == o { continue; }
                 let q = s.object_pos(other);
-                if dist2(q[0] - p[0], q[1] - p[1]) < rad + s.object_radius(other) + CLEARANCE { free = false; break; }
+                let g = sqrt(sq(q[0] - p[0]) + sq(q[1] - p[1])) - (rad + s.object_radius(other) + CLEARANCE + PLACE_SLACK);
+                if g < gap { gap = g; }
             }
-            if free {
-                if found == k { return above_goal_at(s, p); }
-                found += 1;
-            }
+            if gap >= 0.0 { return p; }
+            if gap > best_gap { best_gap = gap; best = p; }
         }
     }
-    above_goal_at(s, goal_slot_point(s, g, 0, 0, 0.0))
+    best
 }
 
-// The hand above table point `p`, facing it from the robot (radially
-// outward), the held object's bottom 5 cm above the table.
-fn above_goal_at(s, p) {
+// The hand above table point `p`, facing it from the robot, at the current
+// pitch, the held object's bottom PLACE_HOVER above the table.
+fn above_goal_at(s, o, p) {
     let t = s.table("goal");
-    let e = s.ee_theta();
-    hand_for_object_at(s, atan2(p[1], p[0]), e[4], [p[0], p[1], t.z + 0.05])
+    let b = s.base_position();
+    hand_for_object_at(s, o, atan2(p[1] - b[1], p[0] - b[0]), s.ee_theta()[4], [p[0], p[1], t.z + PLACE_HOVER])
 }
 
+// place: lower straight down until the held object's bottom is PLACE_HEIGHT
+// (7 mm) above the goal table. (Holding nothing: down by PLACE_HOVER.)
 fn lower_onto_table(s, args, step) {
     let e = s.ee_theta();
+    if s.held() != args[0] { return [e[0], e[1], e[2] - PLACE_HOVER, e[3], e[4]]; }
     let q = s.held_object_pos_now();
     let t = s.table("goal");
-    [e[0], e[1], e[2] - (q[2] - t.z) + 0.004, e[3], e[4]]
+    [e[0], e[1], e[2] - (q[2] - t.z) + PLACE_HEIGHT, e[3], e[4]]
 }
 
 // The hand pose with the given yaw and pitch that puts the held object's
-// bottom centre at `target` (the object hangs at the grasp offset).
-fn hand_for_object_at(s, yaw, pitch, target) {
+// bottom centre at `target` (the object hangs at the grasp offset). If ?o is
+// not held (a grasp closed on nothing), the hand's own tool point goes 10 cm
+// above `target`: any sensible pose, the plan's losses already say it failed.
+fn hand_for_object_at(s, o, yaw, pitch, target) {
+    if s.held() != o { return [target[0], target[1], target[2] + 0.1, yaw, pitch]; }
     let r = pose_point([0.0, 0.0, 0.0, yaw, pitch], s.held_offset());
     [target[0] - r[0], target[1] - r[1], target[2] - r[2], yaw, pitch]
 }
@@ -409,50 +472,53 @@ fn sample_above_goal(s, args, rng) {
     let t = s.table("goal");
     let p = s.table_point("goal", rng.uniform(-t.hx, t.hx), rng.uniform(-t.hy, t.hy));
     let e = s.ee_theta();
-    hand_for_object_at(s, rng.uniform(-PI, PI), e[4], [p[0], p[1], t.z + rng.uniform(PLACE_HOVER_MIN, PLACE_HOVER_MAX)])
+    hand_for_object_at(s, args[0], rng.uniform(-PI, PI), e[4], [p[0], p[1], t.z + rng.uniform(PLACE_HOVER_MIN, PLACE_HOVER_MAX)])
 }
 
 fn sample_lower(s, args, rng) { lower_onto_table(s, args, 0) }
 
 // ---------------------------------------------------------------- learned specializers' output
-// θ = base(state, args, step) + scale ⊙ y. Each network learns a correction
-// (zero at first: `init_scale: 0`) to one of the task-agnostic rules above, so
-// an untrained set proposes what the hand-crafted specializers do and
-// learning starts from a set that solves some problems (PlanT then has plans to
-// score). What the rules do not know (which side of a crowded object is free,
-// which lift the carry needs, where on the goal table the next object fits
-// and stays reachable) is what the networks learn. moveToPlace's networks
-// start at the first three FREE slots counted from the back of the table
-// (`goal_free_slot`), where the hand-crafted rule fills slots by count from
-// the front and its three variants differ by a centimetre. So the place
-// ORDER is in the parametrisation, not learned: L_τ has no term for a later
-// step being blocked (PlanT scores only plans whose motions exist), so no
-// learner of the paper's family is told that front-first placing blocks the
-// back. The untrained set (the "iteration 0" rows) shows what this base is
-// worth on its own. place starts 7 mm above the table. The domain's earlier
-// parametrisation, around one kind-blind reference per operator, is kept as
-// `base_grasp` / `base_lift` / `base_above_goal` (measured at 3 objects: no
-// learned solve after 8000 MetaLearn iterations; docs/results.md).
-fn next_slot_0(s, args, step) { goal_free_slot(s, args[0], 0) }
-fn next_slot_1(s, args, step) { goal_free_slot(s, args[0], 1) }
-fn next_slot_2(s, args, step) { goal_free_slot(s, args[0], 2) }
-fn base_grasp(s, args, step) {
+// The paper's form: each network maps the features to θ normalised to a box,
+// θ = frame(state, args, step) + scale ⊙ tanh(y) (`bound: true`; the engine
+// then clamps θ to the operator's bounds). One kind-blind frame per operator,
+// shared by all its networks; no hand-crafted rule is a base, and every frame
+// uses only what the hand-crafted rules also know. Networks start at random
+// (`init_scale: 1`, seeded per network), so siblings propose different θ from
+// the first iteration. `scale` is the half-width of a box that holds every
+// legal θ of the operator for every object kind:
+// - moveToGrasp, `frame_grasp`: ?o's bottom centre, yaw from the robot's base
+//   toward ?o, pitch π/4; ± [8 cm, 8 cm, 27 cm, π, 0.95]: side grasps of
+//   cylinders (on the axis, 25–80 % of heights up to 26 cm, pitch 0) and lip
+//   grasps of bowls and vases (radius ≤ 3.6 cm from the centre, at the lip up
+//   to 24 cm high, pitch π/2, any yaw).
+// - grasp, `frame_here`: the hand where it is; ± [4 cm, 4 cm, 25 cm, 0.3, 0.3]
+//   (the lift raises 6–20 cm and keeps x, y within 1 cm).
+// - moveToPlace, `frame_above_goal`: the hand that puts the held object's
+//   bottom PLACE_HOVER above the goal table's centre, facing it from the
+//   robot, at the current pitch; ± [32 cm, 32 cm, 6 cm, π, 0.3]: the whole
+//   table top (its corners are 25 cm from the centre in x and y, plus a lip
+//   grasp's offset swinging with the yaw), the 2–8 cm hover range, and any
+//   yaw (measured: legal carry poses over the table, IK-reachable with
+//   AtPlace 0, come within 0.1 rad of the opposite yaw).
+// - place, `frame_here`: the hand where it is; ± [3 cm, 3 cm, 10 cm, 0.2, 0.2]
+//   (lowering from a 2–8 cm hover to 2–12 mm above the table).
+// The residual form (a network correcting one hand-crafted rule,
+// `base: [rule, ...]` with `init_scale: 0`) is still accepted by the engine
+// as an ablation; it is not this domain's default.
+fn frame_grasp(s, args, step) {
     let p = s.object_pos(args[0]);
-    [p[0], p[1], p[2] + 0.5 * s.object_dims(args[0]).height, atan2(p[1], p[0]), 0.0]
+    let b = s.base_position();
+    [p[0], p[1], p[2] + GRASP_Z_MID, atan2(p[1] - b[1], p[0] - b[0]), PI / 4.0]
 }
-fn base_here(s, args, step) { s.ee_theta() }
-// straight up by the middle of the lift range
-fn base_lift(s, args, step) { let e = s.ee_theta(); [e[0], e[1], e[2] + 0.5 * (LIFT_MIN + LIFT_MAX), e[3], e[4]] }
-// straight down until the held object's bottom is 7 mm above the goal table
-fn base_lower(s, args, step) {
-    let e = s.ee_theta();
-    let q = s.held_object_pos_now();
-    [e[0], e[1], e[2] - (q[2] - s.table("goal").z) + 0.007, e[3], e[4]]
-}
-fn base_above_goal(s, args, step) {
+fn frame_here(s, args, step) { s.ee_theta() }
+// the hand raised by the middle of the lift range / lowered by the middle of
+// the place drop (boxes of legal θ: both directions of z are never legal)
+fn frame_lift(s, args, step) { let e = s.ee_theta(); [e[0], e[1], e[2] + 0.5 * (LIFT_MIN + LIFT_MAX), e[3], e[4]] }
+fn frame_lower(s, args, step) { let e = s.ee_theta(); [e[0], e[1], e[2] - PLACE_DROP_MID, e[3], e[4]] }
+fn frame_above_goal(s, args, step) {
     let t = s.table("goal");
-    let e = s.ee_theta();
-    [t.x, t.y, t.z + 0.15, atan2(t.y, t.x), e[4]]
+    let b = s.base_position();
+    hand_for_object_at(s, args[0], atan2(t.y - b[1], t.x - b[0]), s.ee_theta()[4], [t.x, t.y, t.z + PLACE_HOVER])
 }
 
 // ---------------------------------------------------------------- learned specializers' input

@@ -5,11 +5,12 @@
 //   metatamp run scripts/table1.rhai --profile full   # the paper's settings (days)
 //
 // Rows: 3, 5, 7 objects x {random, hand-crafted, untrained set, meta-learned AD,
-// meta-learned SS}. The tabletop's networks are bounded corrections to the
-// hand-crafted rules, moveToPlace's to the first free goal slots from the back
-// (ARCHITECTURE.md): the "untrained set" row (the same
-// networks before any meta-training, deployed as AD) is what those rules give
-// by themselves, so the learned rows are credited only with what they add.
+// meta-learned SS}. The tabletop's networks are the paper's form (one
+// kind-blind frame per operator, random initialisation; ARCHITECTURE.md): the
+// "untrained set" row (the same networks before any meta-training, deployed
+// as AD) is iteration 0, so the learned rows are credited only with what
+// meta-training adds. Search effort is given in this project's units and in
+// the paper's words (skeletons + alternative specializers searched over).
 // Protocol (the paper's): meta-train on the 6 training tasks; at deployment, for
 // each of the 3 evaluation tasks AD optimises a copy on 10 batches of that task's
 // training data and SS chooses one specializer per operator on one batch; then
@@ -33,7 +34,8 @@ let S = if quick {
         counts: [3, 5],
         seeds: [seed()],
         iters: 300,              // AD meta-training iterations (paper: 10^4)
-        ss_iters: 30,            // SS meta-training iterations (SS scores 27 subsets per iteration: 1-2 s each here)
+        ss_iters: 30,            // SS meta-training iterations (SS scores 27 subsets per iteration)
+        ss_batch: 4,             // SS: problems per L_S batch (full profile and default: 16)
         fig3r_iters: 100,        // Figure 3 right's AD runs on 2 and 4 training tasks
         eval_every: 50,          // Figure 2 points
         curve_problems: 2,       // per final task, per Figure 2 point
@@ -49,6 +51,7 @@ let S = if quick {
         seeds: [seed(), seed() + 1, seed() + 2],
         iters: 10000,
         ss_iters: 10000,
+        ss_batch: 16,
         fig3r_iters: 10000,
         eval_every: 500,
         curve_problems: 4,
@@ -162,12 +165,13 @@ for s in S.seeds {
                 eval_problems: S.curve_problems, eval_timeout: comp_cap_s, eval_effort_per_object: comp_per_object,
                 adapt_batches: adapt_batches, seed: s, label: learner + " " + n + " obj seed " + s,
                 checkpoint: "checkpoints/" + learner + n + "-seed" + s + ".json", reuse: true,
+                ss_batch: S.ss_batch,
             });
             let again = if t.reused { " (reused from an earlier run of this script)" } else { "" };
             print(`  ${n} obj meta-train ${learner} seed ${s}${again}: ${t.iters} iterations, training ${fmt(t.train_time_s, 1)} s, wall ${fmt(t.wall_time_s, 1)} s, curve final ${fmt(100.0 * t.final_solve_rate, 0)} %, iters to 50 %: ${t.iters_to_50}`);
             let bs = [];
             for b in budgets { bs.push(budget_opts(b, n)); }
-            let rs = adapt_and_evaluate(d, t.specializers, #{ learner: learner, batches: adapt_batches, problems: S.problems, seed: s, budgets: bs });
+            let rs = adapt_and_evaluate(d, t.specializers, #{ learner: learner, batches: adapt_batches, problems: S.problems, seed: s, budgets: bs, ss_batch: S.ss_batch });
             for i in 0..budgets.len() {
                 let r = rs[i];
                 r.train_time_s = t.train_time_s;
@@ -264,7 +268,7 @@ for n in S.counts {
 
 // ---- the table ------------------------------------------------------------
 let header = ["setting", "system", "solve % (ours)", "solve % (paper)", "train iters to 50 % (ours)", "(paper)",
-              "search effort (ours)", "(paper)", "train time h (ours)", "(paper)"];
+              "search effort (ours)", "paper's measure (ours)", "(paper)", "train time h (ours)", "(paper)"];
 let csv = "budget,objects,system,seeds,solve_pct_mean,solve_pct_sd,solve_pct_paper,iters_to_50_mean,iters_to_50_reached,iters_to_50_paper,search_effort_mean,search_effort_sd,search_effort_paper,train_hours_mean,train_hours_paper,median_time_s\n";
 let tables = #{};
 let json_rows = [];
@@ -276,9 +280,9 @@ for b in budgets {
         for sys in systems {
             let rs = results[b.key][key][sys];
             let p = paper[key][sys];
-            let solve = []; let effort = []; let hours = []; let i50 = []; let med = [];
+            let solve = []; let effort = []; let peffort = []; let hours = []; let i50 = []; let med = [];
             for r in rs {
-                solve.push(100.0 * r.solve_rate); effort.push(r.search_effort); med.push(r.median_time_s);
+                solve.push(100.0 * r.solve_rate); effort.push(r.search_effort); peffort.push(r.paper_effort); med.push(r.median_time_s);
                 if "train_time_s" in r { hours.push(r.train_time_s / 3600.0); if r.iters_to_50 >= 0 { i50.push(flt(r.iters_to_50)); } }
             }
             let learned = sys == "ad" || sys == "ss";
@@ -286,7 +290,7 @@ for b in budgets {
                            else { cell(i50, 0) + (if i50.len() < rs.len() { " (" + i50.len() + "/" + rs.len() + " seeds)" } else { "" }) };
             let hours_cell = if learned { cell(hours, 4) } else { "N/A" };
             rows.push([n + " obj.", system_name[sys], cell(solve, 1), paper_cell(p[0], 0), i50_cell, paper_cell(p[1], 0),
-                       cell(effort, 1), paper_cell(p[2], 1), hours_cell, paper_cell(p[3], 1)]);
+                       cell(effort, 1), cell(peffort, 1), paper_cell(p[2], 1), hours_cell, paper_cell(p[3], 1)]);
             csv += b.key + "," + n + "," + sys + "," + rs.len() + "," + num(mean(solve), 2) + "," + num(sd(solve), 2) + "," + num(p[0], 0) + ","
                  + num(mean(i50), 0) + "," + i50.len() + "," + num(p[1], 0) + "," + num(mean(effort), 2) + "," + num(sd(effort), 2) + "," + num(p[2], 1) + ","
                  + num(mean(hours), 5) + "," + num(p[3], 1) + "," + num(mean(med), 4) + "\n";
@@ -312,7 +316,7 @@ md += "Profile **" + profile() + "**; seeds " + S.seeds + " (" + S.seeds.len() +
 md += S.iters + " AD and " + S.ss_iters + " SS meta-training iterations (paper: 10^4); " + S.problems + " final-task test problems per row (paper: 50) over the 3 evaluation tasks; planner rrt-connect; backend native.\n\n";
 md += "Machine: " + machine() + ". Finished " + now() + "; total wall time " + fmt(elapsed(), 0) + " s (" + fmt(elapsed() / 60.0, 1) + " min).\n\n";
 md += "Deployment (as the paper): AD optimises a copy on " + adapt_batches + " batches of each final task's training data, SS chooses k = 1 specializer per operator on one batch; baselines and learned rows are solved on the same problem instances. ";
-md += "Train iterations to 50 % come from the Figure 2 curve (evaluated every " + S.eval_every + " iterations on " + S.curve_problems + " problems per final task under the compute-comparable budget). Search effort = skeletons + specializers (θ candidates) tried, mean over all problems. Train time excludes the curve evaluations.\n\n";
+md += "Train iterations to 50 % come from the Figure 2 curve (evaluated every " + S.eval_every + " iterations on " + S.curve_problems + " problems per final task under the compute-comparable budget). Search effort = skeletons + θ candidates tried (this project's units); the paper's measure = skeletons + alternative specializers tried (candidates beyond the first at each search node); both means over all problems. Train time excludes the curve evaluations.\n\n";
 md += "Each cell: ours, then the paper's number in the next column.\n\n";
 md += "## " + time_label + "\n\n" + tables.time + "\n";
 md += "## " + comp_label + "\n\n" + tables.comp + "\n";

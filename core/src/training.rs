@@ -93,19 +93,7 @@ pub struct LearnSettings {
     pub ss_effort_per_object: usize,
 }
 
-/// The default Adam learning rate: the paper's 1e-2 (decaying 10 % every
-/// 1000 steps). The earlier 1e-4 was tuned for zero-initialised residual
-/// networks on hand-crafted bases; the paper-form networks start at random
-/// and must travel (docs/results.md has the measurements).
-pub const DEFAULT_LR: f64 = 1e-2;
-/// The default per-network batch: 8 step samples per Adam step (the paper:
-/// 32). With the tabletop's 3 networks per operator a 3-object plan gives a
-/// network about 4 samples, so MetaLearn's 3 inner AD-Learn iterations step
-/// each network once or twice instead of flushing a quarter-full buffer.
-pub const DEFAULT_BATCH: usize = 8;
-/// The default SS batch: L_S over 16 problems (the paper's batches), so that
-/// L_S takes 17 values and ties are rare.
-pub const DEFAULT_SS_BATCH: usize = 16;
+pub use metatamp_tamp::learn::ad::{DEFAULT_BATCH, DEFAULT_LR, DEFAULT_SS_BATCH};
 
 impl Default for LearnSettings {
     fn default() -> Self {

@@ -29,23 +29,11 @@ fn domain_path() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../domains/tabletop.rhai")
 }
 
-/// The tabletop domain with its networks around one kind-blind reference per
-/// operator and the default output scale (its own bases are the hand-crafted
-/// rules, zero-initialised: at one object two MetaLearn iterations of those
-/// often see zero loss, and the comparison would be of unmoved weights).
+/// The tabletop domain as shipped: the paper-form networks (one kind-blind
+/// frame per operator, random initialisation), so two MetaLearn iterations
+/// move the weights.
 fn domain() -> Domain {
-    let p = domain_path();
-    let mut src = std::fs::read_to_string(&p).unwrap();
-    for (from, to) in [
-        (r#"base: ["grasp_front", "grasp_left", "grasp_right"]"#, r#"base: "base_grasp""#),
-        (r#"base: ["lift_short", "lift_medium", "lift_high"]"#, r#"base: "base_lift""#),
-        (r#"base: ["next_slot_0", "next_slot_1", "next_slot_2"]"#, r#"base: "base_above_goal""#),
-        (", init_scale: 0.0", ""),
-    ] {
-        assert!(src.contains(from), "the test expects `{from}` in domains/tabletop.rhai");
-        src = src.replace(from, to);
-    }
-    Domain::load_str(&src, "tabletop_kind_blind.rhai", p.parent().unwrap()).unwrap_or_else(|e| panic!("{e}"))
+    Domain::load(&domain_path()).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn set(d: &Domain, seed: u64) -> SpecializerSet {

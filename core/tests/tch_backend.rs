@@ -160,13 +160,10 @@ fn same_weights_and_data_give_the_same_five_adam_steps() {
     assert!(grad(&*t, 0).iter().all(|&g| g == 0.0));
 }
 
-/// The tabletop domain with the default output-layer scale (its own networks
-/// start with a zero output layer, whose outputs would all be 0 here).
+/// The tabletop domain as shipped (random initialisation: nonzero outputs).
 fn domain() -> Domain {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../domains/tabletop.rhai");
-    let src = std::fs::read_to_string(&p).unwrap();
-    assert!(src.contains(", init_scale: 0.0"), "the test expects `init_scale: 0.0` in domains/tabletop.rhai");
-    Domain::load_str(&src.replace(", init_scale: 0.0", ""), "tabletop.rhai", p.parent().unwrap()).unwrap_or_else(|e| panic!("{e}"))
+    Domain::load(&p).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn new_set(d: &Domain, backend: Box<dyn SpecializerBackend>, name: &str, seed: u64) -> SpecializerSet {

@@ -64,8 +64,9 @@ pub struct LearnArgs {
     #[arg(long)]
     pub failure_weight: Option<f64>,
     /// PlanT with no feasible plan returns the longest executed prefix to
-    /// learn from (true) or nothing (false, as the paper; the default);
-    /// `adapt`: as the checkpoint was trained.
+    /// learn from (true, the default: see `PlanTConfig::partial_plans`) or
+    /// nothing (false, the paper's PlanT); `adapt`: as the checkpoint was
+    /// trained.
     #[arg(long)]
     pub partial_plans: Option<bool>,
     /// SS: problems per subset-selection batch (default 16,

@@ -37,6 +37,9 @@ fn main() {
     if let Some(b) = std::env::var("DIAG_BATCH").ok().and_then(|s| s.parse().ok()) {
         cfg.batch = b;
     }
+    if std::env::var("DIAG_PARTIAL").is_ok() {
+        cfg.plan_t.partial_plans = true;
+    }
     if let Some(lr) = std::env::var("DIAG_LR").ok().and_then(|s| s.parse().ok()) {
         cfg.adam.lr = lr;
     }
@@ -48,6 +51,8 @@ fn main() {
     let (mut feas, mut part, mut loss, mut used) = (0, 0, 0.0, 0);
     // Plans by the number of steps executed before the first failure.
     let mut reached = vec![0usize; 4 * n + 1];
+    // Mean L_τ term by step index (feasible plans).
+    let mut by_step = vec![(0.0f64, 0usize); 4 * n];
     let t0 = Instant::now();
     let eval_every: usize = std::env::var("DIAG_EVAL_EVERY").ok().and_then(|s| s.parse().ok()).unwrap_or(200);
     let report = |set: &SpecializerSet, it: usize| {
@@ -89,6 +94,12 @@ fn main() {
             }
             loss += pi.loss.value;
             used += 1;
+            for (j, l) in pi.loss.per_step.iter().enumerate() {
+                if let Some(b) = by_step.get_mut(j) {
+                    b.0 += l;
+                    b.1 += 1;
+                }
+            }
             let executed = pi.trace.steps.len() - usize::from(pi.trace.failure.is_some());
             let last = reached.len() - 1;
             reached[executed.min(last)] += 1;
@@ -97,6 +108,8 @@ fn main() {
         if (k + 1) % 50 == 0 && ((k + 1) % eval_every == 0 || eval_every <= 1000) {
             println!("it {}: feasible {feas} partial {part} mean loss {:.4}  ({:.1} s)", k + 1, loss / used.max(1) as f64, t0.elapsed().as_secs_f64());
             println!("    steps executed: {reached:?}");
+            println!("    mean loss by step: {:?}", by_step.iter().map(|(l, c)| format!("{:.2}", l / (*c).max(1) as f64)).collect::<Vec<_>>());
+            by_step.iter_mut().for_each(|b| *b = (0.0, 0));
             reached.iter_mut().for_each(|r| *r = 0);
             let mut v: Vec<_> = hist.iter().collect();
             v.sort_by(|a, b| b.1.cmp(a.1));

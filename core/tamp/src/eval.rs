@@ -171,7 +171,7 @@ impl Strategies {
                 && let Some(t) = goal
                 && let Some(o) = objects_on(scene, after, "goal").find(|o| !objects_on(scene, before, "goal").any(|b| b == *o))
             {
-                let local = t.pose.inverse() * after.object_poses[o].translation.vector;
+                let local = t.pose.inverse_transform_point(&after.object_poses[o].translation.vector.into());
                 out.first_place_back = Some(local.x > 0.0);
             }
             if let (None, Some(h)) = (before.held, after.held) {

@@ -80,8 +80,15 @@ fn some_trace(d: &Domain, s: &mut SpecializerSet, task: &str, n: usize) -> (Prob
 #[test]
 fn trajectory_loss_gradient_matches_finite_differences() {
     let d = script_loss_domain();
-    let mut s = set(&d, 1, &[4], 3);
-    let (_, trace) = some_trace(&d, &mut s, "train_cyl_wide", 1);
+    // Random networks: the first set whose trace executes two steps or more.
+    let (mut s, trace) = (0..20)
+        .map(|seed| {
+            let mut s = set(&d, 1, &[4], seed);
+            let (_, t) = some_trace(&d, &mut s, "train_cyl_wide", 1);
+            (s, t)
+        })
+        .find(|(_, t)| t.steps.len() >= 2)
+        .expect("no set of 20 executed two steps");
     assert!(trace.steps.len() >= 2, "need a trace of at least two steps, got {}: {:?}", trace.steps.len(), trace.failure);
     let loss = trajectory_loss(&d, &mut s, &trace).unwrap();
     assert!(loss.value > 0.0, "untrained networks should violate some effect (loss {})", loss.value);
@@ -362,9 +369,9 @@ fn pipeline_meta_train_adapt_evaluate() -> Result<(), LearnError> {
     Ok(())
 }
 
-/// Learning works end to end where the geometry allows: single-task AD from
-/// randomly initialised paper-sized networks on one-object problems yields
-/// motion-feasible plans, and the adapted specializers solve (validated)
+/// Learning works end to end: single-task AD from the paper-form networks
+/// (random initialisation, paper-sized) on one-object problems, with the
+/// paper's execution semantics, learns specializers that solve (validated)
 /// problems the untrained ones do not.
 #[test]
 fn ad_learn_from_scratch_solves_one_object_problems() -> Result<(), LearnError> {
@@ -386,7 +393,9 @@ fn ad_learn_from_scratch_solves_one_object_problems() -> Result<(), LearnError> 
     };
     let mut s = set(&d, 1, &metatamp_tamp::learn::specializers::PAPER_HIDDEN, 0);
     let before = solved(&s)?;
-    let acfg = AdaptConfig { learner: Learner::Ad, batches: 100, ss_batch: 1, ad: AdConfig { batch: 4, plan_t: PlanTConfig { partial_plans: true, ..PlanTConfig::default() }, ..AdConfig::default() }, subset: SubsetConfig::default(), seed: 0, keep_optimizer: false };
+    // About 1200 AD-Learn iterations (480 batches · 1 sample · 10 networks / 4
+    // steps) with the defaults: batch 1, lr 1e-3, partial plans.
+    let acfg = AdaptConfig { learner: Learner::Ad, batches: 480, ss_batch: 1, ad: AdConfig::default(), subset: SubsetConfig::default(), seed: 0, keep_optimizer: false };
     let stats = adapt(&d, "eval_cyl_mid", &mut s, &acfg, &mut AdLearn, &mut RrtConnect::new(0))?.stats;
     assert!(stats.feasible >= 10, "{stats:?}");
     let after = solved(&s)?;
@@ -467,8 +476,9 @@ fn deployment_keeps_the_trained_adam_moments_unless_told_to_reset() -> Result<()
 #[test]
 fn failure_lessons_add_the_failing_steps_gradient_and_leave_the_plan_alone() {
     // Three cylinders: of the plans PlanT draws, some fail (an arm in a
-    // neighbour, no motion) and some are feasible.
-    let d = domain();
+    // neighbour, no motion) and some are feasible (the residual form starts
+    // on the hand-crafted rules, so some plans are feasible untrained).
+    let d = common::residual_domain();
     let draw = |p: &Problem, w: f64| {
         let mut s = set(&d, 3, &[8], 11);
         let cfg = PlanTConfig { n_plans: 4, max_reinit_rounds: 0, failure_weight: w, ..small_plan_t() };

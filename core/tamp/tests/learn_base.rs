@@ -16,12 +16,16 @@ fn tabletop() -> (String, PathBuf) {
     (std::fs::read_to_string(&p).unwrap(), p.parent().unwrap().to_path_buf())
 }
 
+/// moveToGrasp's learned map as shipped (the paper's form: one frame).
+const SHIPPED: &str = r#"learned: #{ count: 3, base: "frame_grasp", scale: [0.08, 0.08, 0.13, 3.1416, 0.95], init_scale: 1.0, bound: true },"#;
+/// The residual form (an option, reported as its own ablation): network i
+/// corrects hand-crafted rule i, starting exactly on it.
 const GRASP: &str = r#"learned: #{ count: 3, base: ["grasp_front", "grasp_left", "grasp_right"], scale: [0.06, 0.06, 0.12, 3.1416, 1.6], init_scale: 0.0, bound: true },"#;
 
 fn with_grasp_learned(map: &str) -> Result<Domain, metatamp_script::ScriptError> {
     let (src, dir) = tabletop();
-    assert!(src.contains(GRASP), "the test expects moveToGrasp's learned map in domains/tabletop.rhai");
-    Domain::load_str(&src.replacen(GRASP, map, 1), "tabletop_base.rhai", Path::new(&dir))
+    assert!(src.contains(SHIPPED), "the test expects moveToGrasp's learned map in domains/tabletop.rhai");
+    Domain::load_str(&src.replacen(SHIPPED, map, 1), "tabletop_base.rhai", Path::new(&dir))
 }
 
 /// (learned θ of each network, hand-crafted θ of each specializer) at the
@@ -40,8 +44,7 @@ fn first_grasp(d: &Domain, task: &str, seed: u64) -> (Vec<Vec<f64>>, Vec<Vec<f64
 
 #[test]
 fn untrained_networks_with_zero_init_scale_propose_their_own_base() {
-    let (src, dir) = tabletop();
-    let d = Domain::load_str(&src, "tabletop.rhai", Path::new(&dir)).unwrap_or_else(|e| panic!("{e}"));
+    let d = with_grasp_learned(GRASP).unwrap_or_else(|e| panic!("{e}"));
     for (task, seed) in [("eval_cyl_mid", 0), ("eval_bowl_large", 1), ("train_mix_bv", 2)] {
         let (learned, hand) = first_grasp(&d, task, seed);
         assert_eq!(learned.len(), 3);

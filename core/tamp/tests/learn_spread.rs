@@ -14,12 +14,12 @@ fn tabletop_src() -> (String, PathBuf) {
 }
 
 /// The tabletop domain with moveToGrasp's networks around one reference
-/// (`base_grasp`, the default output scale) and `extra` fields.
+/// (`frame_grasp`, the default output scale) and `extra` fields.
 fn with_grasp_spread(extra: &str) -> Result<Domain, metatamp_script::ScriptError> {
     let (src, dir) = tabletop_src();
-    let old = r#"learned: #{ count: 3, base: ["grasp_front", "grasp_left", "grasp_right"], scale: [0.06, 0.06, 0.12, 3.1416, 1.6], init_scale: 0.0, bound: true },"#;
+    let old = r#"learned: #{ count: 3, base: "frame_grasp", scale: [0.08, 0.08, 0.13, 3.1416, 0.95], init_scale: 1.0, bound: true },"#;
     assert!(src.contains(old), "the test expects moveToGrasp's learned map in domains/tabletop.rhai");
-    let new = format!(r#"learned: #{{ count: 3, base: "base_grasp", scale: [0.06, 0.06, 0.12, 3.1416, 1.6]{extra} }},"#);
+    let new = format!(r#"learned: #{{ count: 3, base: "frame_grasp", scale: [0.06, 0.06, 0.12, 3.1416, 1.6]{extra} }},"#);
     Domain::load_str(&src.replacen(old, &new, 1), "tabletop_spread.rhai", Path::new(&dir))
 }
 

@@ -188,7 +188,10 @@ fn plan_page_renders_in_headless_chromium() {
         let shot = dir.path().join("attempt.png");
         run_chromium(&bin, profile.path(), &url("attempt=1"), &format!("--screenshot={}", shot.display()));
         let (_, _, px) = rgb(&shot);
-        let red = (0..CANVAS.1).flat_map(|y| (0..CANVAS.0).map(move |x| y * WINDOW.0 + x)).filter(|&i| px[i][0] > 150 && px[i][1] < 60 && px[i][2] < 60).count();
-        assert!(red > 200, "the failed attempt's bodies are not drawn in red ({red} red pixels)");
+        let reds = |px: &[[u8; 3]]| (0..CANVAS.1).flat_map(|y| (0..CANVAS.0).map(move |x| y * WINDOW.0 + x)).filter(|&i| px[i][0] > 150 && px[i][1] < 60 && px[i][2] < 60).count();
+        // Red where the plan view has (almost) none: how many pixels depends
+        // on how deep the first failed attempt's bodies overlap.
+        let (red, plain) = (reds(&px), reds(&shots[0].0));
+        assert!(red > 100 && red > 10 * plain.max(1), "the failed attempt's bodies are not drawn in red ({red} red pixels, {plain} in the plan view)");
     }
 }

@@ -106,7 +106,7 @@ impl MetaConfig {
             n_objects,
             seed,
             inner_iters: 3,
-            ss_batch: 16,
+            ss_batch: super::ad::DEFAULT_SS_BATCH,
             n_grad_est: 2,
             ad: AdConfig::default(),
             subset: SubsetConfig::default(),

@@ -62,13 +62,17 @@ pub struct PlanTConfig {
     /// Iterations for the temperature to halve (τ).
     pub tau: f64,
     pub max_reinit_rounds: usize,
-    /// With no feasible plan, return the longest executed prefix (true) or
-    /// nothing (false, the default, as the paper). Measured on the tabletop
-    /// (AD, 1500 MetaLearn iterations, 150 final-task problems): 5 objects
-    /// 76.7 % without prefixes, 70.7 % with them (after 2000); 7 objects
-    /// 48.0 % vs 30.7 %: on crowded tables most draws fail, and the prefixes'
-    /// failing steps (often with no legal θ nearby) pulled the networks off
-    /// legal poses (AtGrasp / AtPlace not achieved).
+    /// With no feasible plan, return the longest executed prefix (true, the
+    /// default) or nothing (false, the paper). A departure: the paper-form
+    /// networks start at random, and at 3 objects not one of their 12-step
+    /// plans is motion-feasible, so the paper's PlanT returns nothing to learn
+    /// from (measured: MetaLearn AD at 3 objects, 750 iterations, 4 % of test
+    /// PlanT calls returned a plan, solve 0 %; single-task AD, 1500
+    /// iterations: 0 feasible plans after iteration 1350). The prefix's
+    /// failing step is kept with the state its `apply` produced, so its
+    /// effects' losses (e.g. the arm's clearance at a colliding end pose)
+    /// carry the gradient. `--partial-plans false` is the paper's PlanT
+    /// (its ablation row in docs/results.md).
     pub partial_plans: bool,
     /// Weight of the failure lessons (module docs); 0 gives the paper's PlanT.
     pub failure_weight: f64,
@@ -84,7 +88,7 @@ impl Default for PlanTConfig {
             t0: 1.0,
             tau: 100.0,
             max_reinit_rounds: 2,
-            partial_plans: false,
+            partial_plans: true,
             failure_weight: 0.0,
             exec: SearchConfig { timeout: std::time::Duration::from_secs(5), motion_restarts: 1, motion_iterations: 1000, ik: crate::search::IkOptionsConfig { max_restarts: 10 }, ..SearchConfig::default() },
         }

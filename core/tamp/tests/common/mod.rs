@@ -8,9 +8,8 @@ use metatamp_tamp::Domain;
 /// The tabletop domain with only script-written losses and the plainest
 /// references: the native clearance/reach queries replaced by constants (their
 /// slopes are themselves finite differences, which an exact-gradient check
-/// cannot hold to 1e-4; `tests/arm_clearance.rs` tests them), and the
-/// references of the kind-blind parametrisation (one per operator; lift and
-/// place at the current pose) with the default output-layer scale, so
+/// cannot hold to 1e-4; `tests/arm_clearance.rs` tests them). The learned
+/// specializers are the shipped paper-form ones (random initialisation), so
 /// untrained networks violate effects and every layer has a gradient.
 pub fn script_loss_domain() -> Domain {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
@@ -21,17 +20,46 @@ pub fn script_loss_domain() -> Domain {
         ("s.arm_clearance(th, \"\")", "dual(1.0)"),
         ("s.reach_error(th)", "dual(0.0)"),
         ("s.reach_error(back)", "dual(0.0)"),
-        ("base: [\"grasp_front\", \"grasp_left\", \"grasp_right\"]", "base: \"base_grasp\""),
-        ("base: [\"lift_short\", \"lift_medium\", \"lift_high\"]", "base: \"base_here\""),
-        ("base: [\"next_slot_0\", \"next_slot_1\", \"next_slot_2\"]", "base: \"base_above_goal\""),
-        ("base: \"base_lower\"", "base: \"base_here\""),
     ];
     let mut src = src;
     for (from, to) in swaps {
         assert!(src.contains(from), "the test expects `{from}` in domains/tabletop.rhai");
         src = src.replace(from, to);
     }
-    let src = src.replace(", init_scale: 0.0", "");  // (`bound` stays: the check covers the tanh)
     assert!(!src.contains("arm_clearance(") && !src.contains("reach_error("), "a native query was left in the script-loss domain");
     Domain::load_str(&src, "tabletop_script_losses.rhai", p.parent().unwrap()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The learned maps of the residual form (an option, and the ablation of the
+/// paper's form): network i of an operator corrects its i-th hand-crafted
+/// rule and starts exactly on it (`init_scale: 0`).
+pub const RESIDUAL_LEARNED: [(&str, &str); 4] = [
+    (
+        r#"learned: #{ count: 3, base: "frame_grasp", scale: [0.08, 0.08, 0.13, 3.1416, 0.95], init_scale: 1.0, bound: true },"#,
+        r#"learned: #{ count: 3, base: ["grasp_front", "grasp_left", "grasp_right"], scale: [0.06, 0.06, 0.12, 3.1416, 1.6], init_scale: 0.0, bound: true },"#,
+    ),
+    (
+        r#"learned: #{ count: 3, base: "frame_lift", scale: [0.04, 0.04, 0.075, 0.3, 0.3], init_scale: 1.0, bound: true },"#,
+        r#"learned: #{ count: 3, base: ["lift_short", "lift_medium", "lift_high"], scale: [0.03, 0.03, 0.2, 0.2, 0.2], init_scale: 0.0, bound: true },"#,
+    ),
+    (
+        r#"learned: #{ count: 3, base: "frame_above_goal", scale: [0.32, 0.32, 0.035, 3.1416, 0.3], init_scale: 1.0, bound: true },"#,
+        r#"learned: #{ count: 3, base: ["above_goal_front", "above_goal_middle", "above_goal_back"], scale: [0.2, 0.2, 0.1, 1.0, 0.3], init_scale: 0.0, bound: true },"#,
+    ),
+    (
+        r#"learned: #{ count: 1, base: "frame_lower", scale: [0.03, 0.03, 0.045, 0.2, 0.2], init_scale: 1.0, bound: true },"#,
+        r#"learned: #{ count: 1, base: "lower_onto_table", scale: [0.03, 0.03, 0.12, 0.2, 0.2], init_scale: 0.0, bound: true },"#,
+    ),
+];
+
+/// The tabletop domain with the residual learned maps ([`RESIDUAL_LEARNED`]).
+#[allow(dead_code)]
+pub fn residual_domain() -> Domain {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
+    let mut src = std::fs::read_to_string(&p).unwrap();
+    for (from, to) in RESIDUAL_LEARNED {
+        assert!(src.contains(from), "the test expects `{from}` in domains/tabletop.rhai");
+        src = src.replace(from, to);
+    }
+    Domain::load_str(&src, "tabletop_residual.rhai", p.parent().unwrap()).unwrap_or_else(|e| panic!("{e}"))
 }
