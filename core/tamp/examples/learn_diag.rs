@@ -37,6 +37,9 @@ fn main() {
     if let Some(b) = std::env::var("DIAG_BATCH").ok().and_then(|s| s.parse().ok()) {
         cfg.batch = b;
     }
+    if let Some(n) = std::env::var("DIAG_NPLANS").ok().and_then(|s| s.parse().ok()) {
+        cfg.plan_t.n_plans = n;
+    }
     if std::env::var("DIAG_PARTIAL").is_ok() {
         cfg.plan_t.partial_plans = true;
     }
