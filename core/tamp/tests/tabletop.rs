@@ -48,23 +48,29 @@ fn handcrafted_solves_and_validates() {
             solved += 1;
         }
     }
-    assert!(solved >= 1, "the hand-crafted baseline solved none of 4 two-object problems");
+    // Measured: the fair hand-crafted rules solve all four (docs/results.md).
+    assert_eq!(solved, 4, "the hand-crafted baseline solved {solved} of 4 two-cylinder problems");
 }
 
 #[test]
-fn random_sampler_runs() {
+fn random_sampler_solves_and_validates() {
     let d = domain();
-    let p = generate(&d, "eval_mix_all", 2, 7).unwrap_or_else(|e| panic!("{e}"));
-    let mut planner = RrtConnect::new(7);
-    let mut strategy = RandomSampler::new(4, 7);
-    let config = SearchConfig { timeout: Duration::from_secs(10), seed: 7, ..SearchConfig::default() };
-    let mut s = Searcher { domain: &d, problem: &p, planner: &mut planner, strategy: &mut strategy, config: &config, stop: None };
-    let out = s.run().unwrap_or_else(|e| panic!("{e}"));
-    eprintln!("random: {:?} {:?}", out.stop, out.stats);
-    if let Some(plan) = &out.plan {
-        let report = validate_plan(&d, &p, plan, config.motion_resolution / 8.0, 1e-9);
-        assert!(report.valid, "{:?}", report.errors);
+    let mut solved = 0;
+    for seed in [7, 8, 9] {
+        let p = generate(&d, "eval_mix_all", 2, seed).unwrap_or_else(|e| panic!("{e}"));
+        let mut planner = RrtConnect::new(seed);
+        let mut strategy = RandomSampler::new(4, seed);
+        let config = SearchConfig { timeout: Duration::from_secs(10), seed, ..SearchConfig::default() };
+        let mut s = Searcher { domain: &d, problem: &p, planner: &mut planner, strategy: &mut strategy, config: &config, stop: None };
+        let out = s.run().unwrap_or_else(|e| panic!("{e}"));
+        eprintln!("random seed {seed}: {:?} {:?}", out.stop, out.stats);
+        if let Some(plan) = &out.plan {
+            let report = validate_plan(&d, &p, plan, config.motion_resolution / 8.0, 1e-9);
+            assert!(report.valid, "{:?}", report.errors);
+            solved += 1;
+        }
     }
+    assert!(solved >= 2, "the random sampler solved {solved} of 3 two-object problems in 10 s each");
 }
 
 fn solved_plan(d: &Domain, task: &str, n: usize) -> (metatamp_tamp::Problem, metatamp_tamp::search::SolvedPlan) {
