@@ -468,13 +468,18 @@ pub fn run_conformance(make: &dyn Fn(u64) -> Box<dyn MotionPlanner>) -> Vec<Case
     }));
 
     out.push(case("same_seed_same_path", || {
+        // Determinism is promised for runs that no time limit cuts short: a
+        // planner that splits its time over its restarts (OMPL) gets 20 s
+        // per attempt here, so a loaded machine (measured: 4 jobs on 2
+        // cores) cannot turn a 1 s attempt into a timeout and another path.
+        let term = Termination { time_limit: Some(Duration::from_secs(60)), max_restarts: Some(3), max_iterations: None, stop: None };
         let solve = |seed: u64, reseed: Option<u64>| {
             let mut w = BoxWorld::wall_with_gap();
             let mut p = make(seed);
             if let Some(s) = reseed {
                 p.set_seed(s);
             }
-            guarded(p.as_mut(), &mut w, &START_2D, &GOAL_2D, &feasible_term())
+            guarded(p.as_mut(), &mut w, &START_2D, &GOAL_2D, &term)
         };
         let (a, b, c) = match (solve(42, None), solve(42, None), solve(5, Some(42))) {
             (Ok(a), Ok(b), Ok(c)) => (a, b, c),
