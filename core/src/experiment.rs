@@ -467,7 +467,7 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
                 b.set_message(format!("loss {loss_ema:.4} feasible {}/{} solve {solve}", stats.test_feasible, stats.test_plans));
             }
             TrainEvent::Evaluating { .. } => b.set_message("evaluating on the final tasks..."),
-            TrainEvent::Evaluated { point, .. } => last = Some(point.solve_rate),
+            TrainEvent::Evaluated { curve, .. } => last = curve.last().map(|p| p.solve_rate),
         }
         Ok(())
     })

@@ -349,11 +349,34 @@ pub struct TrainSettings {
 pub struct CurvePoint {
     pub iteration: u64,
     pub wall_s: f64,
-    /// Running mean (EMA 0.9) of L_τ of the test plans.
+    /// Running mean (EMA 0.9) of L_τ of the test plans (NaN before any;
+    /// JSON writes NaN as null, which reads back as NaN).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub train_loss: f64,
     /// Solve rate over the final tasks after deployment.
     pub solve_rate: f64,
     pub per_task: Vec<(String, f64)>,
+    /// Since the previous point: the share of MetaLearn's test PlanT calls
+    /// that returned a plan, and that returned one whose L_τ has a nonzero
+    /// gradient.
+    #[serde(default)]
+    pub plan_share: f64,
+    #[serde(default)]
+    pub grad_share: f64,
+    /// Problems in the evaluation (for binomial errors).
+    #[serde(default)]
+    pub problems: usize,
+}
+
+fn f64_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+impl CurvePoint {
+    /// The binomial standard error of `solve_rate`.
+    pub fn solve_se(&self) -> f64 {
+        (self.solve_rate * (1.0 - self.solve_rate) / self.problems.max(1) as f64).sqrt()
+    }
 }
 
 /// What the observer of [`meta_train`] is told.
@@ -362,8 +385,8 @@ pub enum TrainEvent<'a> {
     Iteration { state: &'a MetaState, stats: &'a MetaIterStats, loss_ema: f64 },
     /// A curve evaluation starts.
     Evaluating { iteration: u64 },
-    /// A curve evaluation ended.
-    Evaluated { state: &'a MetaState, point: &'a CurvePoint },
+    /// A curve evaluation ended; its point is the curve's last.
+    Evaluated { state: &'a MetaState, curve: &'a [CurvePoint] },
 }
 
 /// How a [`meta_train`] run went.
@@ -456,19 +479,32 @@ pub fn meta_train(
     let mut eval_s = 0.0;
     let mut loss_ema = curve.last().map_or(f64::NAN, |p| p.train_loss);
     let mut interrupted = false;
-    let evaluate_now = |state: &MetaState, curve: &mut Vec<CurvePoint>, loss_ema: f64, eval_s: &mut f64, observe: &mut dyn FnMut(TrainEvent<'_>) -> Result<(), TrainingError>| -> Result<(), TrainingError> {
+    // Test PlanT calls since the last point: (calls, with a plan, with a gradient).
+    let mut calls = (0usize, 0usize, 0usize);
+    let evaluate_now = |state: &MetaState, curve: &mut Vec<CurvePoint>, loss_ema: f64, calls: &mut (usize, usize, usize), eval_s: &mut f64, observe: &mut dyn FnMut(TrainEvent<'_>) -> Result<(), TrainingError>| -> Result<(), TrainingError> {
         observe(TrainEvent::Evaluating { iteration: state.iteration })?;
         let t = Instant::now();
         let r = evaluate_adapted(domain, &state.set, Some(&deploy), open, &eval_cfg, &s.learn.planner, &PlannerParams::default(), plugin_dirs, &|_, _| {})?;
         *eval_s += t.elapsed().as_secs_f64();
-        let point = CurvePoint { iteration: state.iteration, wall_s: started.elapsed().as_secs_f64(), train_loss: loss_ema, solve_rate: r.report.solve_rate, per_task: r.per_task };
-        observe(TrainEvent::Evaluated { state, point: &point })?;
+        let share = |k: usize| k as f64 / calls.0.max(1) as f64;
+        let point = CurvePoint {
+            iteration: state.iteration,
+            wall_s: started.elapsed().as_secs_f64(),
+            train_loss: loss_ema,
+            solve_rate: r.report.solve_rate,
+            per_task: r.per_task,
+            plan_share: share(calls.1),
+            grad_share: share(calls.2),
+            problems: r.report.problems,
+        };
+        *calls = (0, 0, 0);
         curve.push(point);
+        observe(TrainEvent::Evaluated { state, curve })?;
         Ok(())
     };
     // A periodic curve starts before training (the paper's curves start at 0).
     if s.eval_every > 0 && state.iteration == 0 && state.iteration < s.iters && curve.is_empty() {
-        evaluate_now(state, curve, loss_ema, &mut eval_s, observe)?;
+        evaluate_now(state, curve, loss_ema, &mut calls, &mut eval_s, observe)?;
     }
     while state.iteration < s.iters {
         if stop.is_some_and(|f| f.load(Ordering::SeqCst)) {
@@ -476,12 +512,15 @@ pub fn meta_train(
             break;
         }
         let st = meta_learn_iteration(domain, &cfg, state, learner.as_mut(), planner.as_mut())?;
+        calls.0 += cfg.n_grad_est.max(1);
+        calls.1 += st.test_plans;
+        calls.2 += st.test_with_gradient;
         if st.test_loss.is_finite() {
             loss_ema = if loss_ema.is_finite() { 0.9 * loss_ema + 0.1 * st.test_loss } else { st.test_loss };
         }
         observe(TrainEvent::Iteration { state, stats: &st, loss_ema })?;
         if (s.eval_every > 0 && state.iteration.is_multiple_of(s.eval_every)) || state.iteration == s.iters {
-            evaluate_now(state, curve, loss_ema, &mut eval_s, observe)?;
+            evaluate_now(state, curve, loss_ema, &mut calls, &mut eval_s, observe)?;
         }
     }
     let wall = started.elapsed().as_secs_f64();
@@ -494,11 +533,28 @@ pub fn iterations_to(curve: &[CurvePoint], threshold: f64) -> Option<u64> {
     curve.iter().find(|p| p.solve_rate >= threshold).map(|p| p.iteration)
 }
 
-/// The curve as CSV (`iteration,wall_s,train_loss,solve_rate`).
+/// The curve as CSV (`iteration,wall_s,train_loss,solve_rate,solve_se,plan_share,grad_share`).
 pub fn curve_csv(curve: &[CurvePoint]) -> String {
-    let mut csv = String::from("iteration,wall_s,train_loss,solve_rate\n");
+    let mut csv = String::from("iteration,wall_s,train_loss,solve_rate,solve_se,plan_share,grad_share\n");
     for p in curve {
-        csv.push_str(&format!("{},{:.1},{:.6},{:.4}\n", p.iteration, p.wall_s, p.train_loss, p.solve_rate));
+        csv.push_str(&format!("{},{:.1},{:.6},{:.4},{:.4},{:.3},{:.3}\n", p.iteration, p.wall_s, p.train_loss, p.solve_rate, p.solve_se(), p.plan_share, p.grad_share));
     }
     csv
+}
+
+#[cfg(test)]
+mod curve_tests {
+    use super::*;
+
+    /// A curve whose first point has no loss yet (iteration 0) reads back:
+    /// JSON writes NaN as null, and a resumed run must keep its points.
+    #[test]
+    fn a_curve_with_nan_losses_round_trips() {
+        let p = CurvePoint { iteration: 0, wall_s: 1.0, train_loss: f64::NAN, solve_rate: 0.5, per_task: vec![("t".into(), 0.5)], plan_share: 0.0, grad_share: 0.0, problems: 4 };
+        let text = serde_json::to_string(&vec![p.clone(), CurvePoint { iteration: 10, train_loss: 2.0, ..p }]).unwrap();
+        let back: Vec<CurvePoint> = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.len(), 2);
+        assert!(back[0].train_loss.is_nan() && back[1].train_loss == 2.0);
+        assert!((back[0].solve_se() - 0.25).abs() < 1e-12);
+    }
 }

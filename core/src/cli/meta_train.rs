@@ -8,7 +8,6 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Args;
@@ -16,15 +15,14 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use metatamp::plugin_api::{LearnRule, MotionPlanner, PlannerParams};
+use metatamp::training::{CurvePoint, TrainEvent, TrainSettings, TrainingError, meta_train};
 use metatamp_tamp::Domain;
 use metatamp_tamp::Split;
-use metatamp_tamp::eval::{EvalConfig, StrategySpec, evaluate};
 use metatamp_tamp::learn::ad::AdConfig;
 use metatamp_tamp::learn::checkpoint::Checkpoint;
-use metatamp_tamp::learn::meta::{AdaptConfig, Learner, MetaConfig, MetaState, adapt, meta_learn_iteration};
-use metatamp_tamp::learn::specializers::{SharedSpecializers, SpecializerSet};
+use metatamp_tamp::learn::meta::{Learner, MetaState};
+use metatamp_tamp::learn::specializers::SpecializerSet;
 use metatamp_tamp::learn::subset::SubsetConfig;
-use metatamp_tamp::search::SearchConfig;
 
 use super::Global;
 
@@ -189,28 +187,6 @@ pub struct MetaTrainArgs {
     pub learn: LearnArgs,
 }
 
-/// One point of the learning curve.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct CurvePoint {
-    pub iteration: u64,
-    pub wall_s: f64,
-    /// Mean L_τ of the last iterations' test plans.
-    pub train_loss: f64,
-    /// Solve rate over the final tasks after deployment (`adapt`).
-    pub solve_rate: f64,
-    pub per_task: Vec<(String, f64)>,
-    /// Since the previous point: the share of MetaLearn's test PlanT calls
-    /// that returned a plan, and that returned one whose L_τ has a nonzero
-    /// gradient.
-    #[serde(default)]
-    pub plan_share: f64,
-    #[serde(default)]
-    pub grad_share: f64,
-    /// Problems per final task in the evaluation (for binomial errors).
-    #[serde(default)]
-    pub problems: usize,
-}
-
 static STOP: AtomicBool = AtomicBool::new(false);
 
 extern "C" fn on_sigint(_: libc::c_int) {
@@ -237,12 +213,7 @@ fn curve_path(out: &Path, ext: &str) -> PathBuf {
 }
 
 fn write_curve(out: &Path, curve: &[CurvePoint]) -> anyhow::Result<()> {
-    let mut csv = String::from("iteration,wall_s,train_loss,solve_rate,solve_se,plan_share,grad_share\n");
-    for p in curve {
-        let n = (p.problems * p.per_task.len()).max(1) as f64;
-        let se = (p.solve_rate * (1.0 - p.solve_rate) / n).sqrt();
-        csv.push_str(&format!("{},{:.1},{:.6},{:.4},{:.4},{:.3},{:.3}\n", p.iteration, p.wall_s, p.train_loss, p.solve_rate, se, p.plan_share, p.grad_share));
-    }
+    let csv = metatamp::training::curve_csv(curve);
     for (path, text) in [(curve_path(out, "csv"), csv), (curve_path(out, "json"), serde_json::to_string_pretty(curve)?)] {
         let tmp = path.with_extension("tmp");
         std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, &path)).with_context(|| format!("cannot write {}", path.display()))?;
@@ -263,41 +234,8 @@ fn write_curve(out: &Path, curve: &[CurvePoint]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Deployment on each final task (a copy of the set adapted with the
-/// learner `rule`, named `learner`), then a seeded evaluation: the mean solve
-/// rate and per task.
-#[allow(clippy::too_many_arguments)]
-pub fn evaluate_final_tasks(
-    global: &Global,
-    domain: &Domain,
-    set: &SpecializerSet,
-    learner: Learner,
-    rule: &mut dyn LearnRule,
-    learn: &LearnArgs,
-    adapt_batches: usize,
-    objects: usize,
-    problems: usize,
-    search: &SearchConfig,
-    seed: u64,
-) -> anyhow::Result<(f64, Vec<(String, f64)>)> {
-    let mut per_task = Vec::new();
-    let mut planner = learn.open_planner(global, seed)?;
-    for task in domain.tasks_of(Split::Eval).map(|t| t.name.clone()).collect::<Vec<_>>() {
-        let mut copy = set.try_clone()?;
-        let acfg = AdaptConfig { learner, batches: adapt_batches, ss_batch: learn.settings().ss_batch, ad: learn.ad()?, subset: learn.subset(objects)?, seed, keep_optimizer: false };
-        adapt(domain, &task, &mut copy, &acfg, rule, planner.as_mut())?;
-        let cfg = EvalConfig { tasks: vec![task.clone()], n_objects: objects, problems, seed, search: search.clone(), validation_refinement: 0.125 };
-        let spec = StrategySpec::Learned { set: SharedSpecializers::new(copy) };
-        let make = || metatamp::plugin::open_planner(&learn.planner, &PlannerParams::default(), seed, &global.plugin_dirs).map_err(|e| e.to_string());
-        let r = evaluate(domain, &cfg, &spec, &learn.planner, &make, &|_, _| {}, None).map_err(|e| anyhow::anyhow!(e))?;
-        per_task.push((task, r.solve_rate));
-    }
-    let mean = per_task.iter().map(|(_, r)| r).sum::<f64>() / per_task.len().max(1) as f64;
-    Ok((mean, per_task))
-}
-
 pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
-    let (mut rule, learner) = open_learner(global, &a.learner)?;
+    let (_, learner) = open_learner(global, &a.learner)?;
     anyhow::ensure!(a.objects >= 1, "--objects must be at least 1");
     anyhow::ensure!(a.eval_timeout > 0.0 && a.eval_timeout.is_finite(), "--eval-timeout must be positive");
     if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -319,20 +257,24 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
             (SpecializerSet::new(&domain, &probe, backend, &a.backend, &a.hidden, a.seed)?, 0)
         }
     };
-    let mut cfg = MetaConfig::new(&domain, learner, a.objects, a.seed);
-    cfg.inner_iters = a.inner_iters.max(1);
-    cfg.n_grad_est = a.n_grad_est.max(1);
-    cfg.ss_batch = a.learn.settings().ss_batch.max(1);
-    cfg.ad = a.learn.ad()?;
-    cfg.subset = a.learn.subset(a.objects)?;
-    cfg.outer_adam = cfg.ad.adam;
-    let eval_search = SearchConfig {
-        timeout: Duration::from_secs_f64(a.eval_timeout),
-        max_effort: Some(a.eval_effort_per_object.max(1) * a.objects),
-        record_attempts: false,
+    let settings = TrainSettings {
+        learner,
+        objects: a.objects,
+        iters: a.iters,
+        eval_every: a.eval_every,
+        eval_problems: a.eval_problems,
+        eval_timeout: a.eval_timeout,
+        eval_effort_per_object: a.eval_effort_per_object.max(1),
+        adapt_batches: a.adapt_batches,
         seed: a.seed,
-        ..SearchConfig::default()
+        train_tasks: None,
+        inner_iters: a.inner_iters,
+        n_grad_est: a.n_grad_est,
+        learn: a.learn.settings(),
     };
+    // Fail fast on bad settings, before any iteration.
+    let cfg = settings.meta_config(&domain)?;
+    settings.eval_config(&domain)?;
     // The effective learning settings are recorded (adapt defaults to them).
     let learn = LearnArgs {
         lr: Some(cfg.ad.adam.lr),
@@ -340,91 +282,69 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         partial_plans: Some(cfg.ad.plan_t.partial_plans),
         ..a.learn.clone()
     };
-    let settings = serde_json::json!({ "learner": learner.name(), "learn": &learn, "inner_iters": cfg.inner_iters, "n_grad_est": cfg.n_grad_est, "hidden": &a.hidden });
+    let recorded = serde_json::json!({ "learner": learner.name(), "learn": &learn, "inner_iters": cfg.inner_iters, "n_grad_est": cfg.n_grad_est, "hidden": &a.hidden });
     let mut curve: Vec<CurvePoint> = match &a.resume {
         Some(_) => std::fs::read_to_string(curve_path(&a.out, "json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default(),
         None => Vec::new(),
     };
     curve.retain(|p| p.iteration <= start);
     let mut state = MetaState { set, iteration: start };
-    let mut planner = a.learn.open_planner(global, a.seed)?;
     install_sigint();
 
     let bar = if a.quiet { ProgressBar::hidden() } else { ProgressBar::new(a.iters) };
     bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})").expect("static template").progress_chars("=> "));
     bar.set_prefix(format!("meta-train {} {} obj", learner.name(), a.objects));
     bar.set_position(start);
-    let started = Instant::now();
-    let mut loss_ema = f64::NAN;
-    let mut last_rate = curve.last().map(|p| p.solve_rate);
     let save = |state: &MetaState| -> anyhow::Result<()> {
-        Checkpoint::capture(&domain, &state.set, learner, state.iteration, settings.clone())?.save(&a.out)?;
+        Checkpoint::capture(&domain, &state.set, learner, state.iteration, recorded.clone())?.save(&a.out)?;
         Ok(())
     };
-    let mut interrupted = false;
-    let mut eval_s = 0.0;
-    let (mut calls, mut planned, mut with_grad) = (0usize, 0usize, 0usize);
+    let mut last_rate = curve.last().map(|p| p.solve_rate);
+    let (mut calls, mut with_grad) = (0usize, 0usize);
     // SS: how often the least-L_S subset was unique.
     let (mut selections, mut unique) = (0usize, 0usize);
-    // Figure 2 starts at iteration 0: the networks before meta-training.
-    if a.eval_every > 0 && curve.is_empty() {
-        bar.set_message("evaluating the untrained set on the final tasks...");
-        let t_eval = Instant::now();
-        let (rate, per_task) = evaluate_final_tasks(global, &domain, &state.set, learner, rule.as_mut(), &a.learn, a.adapt_batches, a.objects, a.eval_problems, &eval_search, a.seed)?;
-        eval_s += t_eval.elapsed().as_secs_f64();
-        last_rate = Some(rate);
-        curve.push(CurvePoint { iteration: state.iteration, wall_s: started.elapsed().as_secs_f64(), train_loss: f64::NAN, solve_rate: rate, per_task, plan_share: 0.0, grad_share: 0.0, problems: a.eval_problems });
-        write_curve(&a.out, &curve)?;
-    }
-    while state.iteration < a.iters {
-        if STOP.load(Ordering::SeqCst) {
-            interrupted = true;
-            break;
+    // The learner plugin named on the command line (a name or a path).
+    let open = |_: Learner| metatamp::learner::open_learner(&a.learner, &global.plugin_dirs).map_err(|e| e.to_string());
+    let summary = meta_train(&domain, &settings, &mut state, &mut curve, &open, &global.plugin_dirs, Some(&STOP), &mut |ev| {
+        match ev {
+            TrainEvent::Iteration { state, stats: s, loss_ema } => {
+                calls += cfg.n_grad_est;
+                with_grad += s.test_with_gradient;
+                if let Some(t) = s.subset_ties {
+                    selections += 1;
+                    unique += usize::from(t == 1);
+                }
+                bar.set_position(state.iteration);
+                let ss = if selections > 0 { format!("  unique subset {unique}/{selections}") } else { String::new() };
+                bar.set_message(format!(
+                    "loss {loss_ema:.4}  feasible {}/{}  with gradient {:.0} %{ss}  solve {}",
+                    s.test_feasible,
+                    s.test_plans,
+                    100.0 * with_grad as f64 / calls.max(1) as f64,
+                    last_rate.map_or("-".to_string(), |r| format!("{:.0} %", 100.0 * r))
+                ));
+                if state.iteration.is_multiple_of(a.checkpoint_every.max(1)) {
+                    save(state).map_err(|e| TrainingError::Setup(format!("{e:#}")))?;
+                }
+            }
+            TrainEvent::Evaluating { iteration } => bar.set_message(format!("evaluating on the final tasks at iteration {iteration}...")),
+            TrainEvent::Evaluated { curve, .. } => {
+                last_rate = curve.last().map(|p| p.solve_rate);
+                write_curve(&a.out, curve).map_err(|e| TrainingError::Setup(format!("{e:#}")))?;
+            }
         }
-        let s = meta_learn_iteration(&domain, &cfg, &mut state, rule.as_mut(), planner.as_mut())?;
-        calls += cfg.n_grad_est;
-        planned += s.test_plans;
-        with_grad += s.test_with_gradient;
-        if let Some(t) = s.subset_ties {
-            selections += 1;
-            unique += usize::from(t == 1);
-        }
-        if s.test_loss.is_finite() {
-            loss_ema = if loss_ema.is_finite() { 0.9 * loss_ema + 0.1 * s.test_loss } else { s.test_loss };
-        }
-        bar.set_position(state.iteration);
-        let ss = if selections > 0 { format!("  unique subset {unique}/{selections}") } else { String::new() };
-        bar.set_message(format!(
-            "loss {loss_ema:.4}  feasible {}/{}  with gradient {:.0} %{ss}  solve {}",
-            s.test_feasible,
-            s.test_plans,
-            100.0 * with_grad as f64 / calls.max(1) as f64,
-            last_rate.map_or("-".to_string(), |r| format!("{:.0} %", 100.0 * r))
-        ));
-        let at_end = state.iteration == a.iters;
-        if (a.eval_every > 0 && state.iteration.is_multiple_of(a.eval_every)) || at_end {
-            bar.set_message(format!("loss {loss_ema:.4}  evaluating on the final tasks..."));
-            let t_eval = Instant::now();
-            let (rate, per_task) = evaluate_final_tasks(global, &domain, &state.set, learner, rule.as_mut(), &a.learn, a.adapt_batches, a.objects, a.eval_problems, &eval_search, a.seed)?;
-            eval_s += t_eval.elapsed().as_secs_f64();
-            last_rate = Some(rate);
-            let share = |k: usize| k as f64 / calls.max(1) as f64;
-            curve.push(CurvePoint { iteration: state.iteration, wall_s: started.elapsed().as_secs_f64(), train_loss: loss_ema, solve_rate: rate, per_task, plan_share: share(planned), grad_share: share(with_grad), problems: a.eval_problems });
-            (calls, planned, with_grad) = (0, 0, 0);
-            write_curve(&a.out, &curve)?;
-        }
-        if state.iteration.is_multiple_of(a.checkpoint_every.max(1)) || at_end {
-            save(&state)?;
-        }
-    }
+        Ok(())
+    })?;
+    let interrupted = summary.interrupted;
     save(&state)?;
     bar.finish_and_clear();
-    let done = state.iteration - start;
-    let secs = started.elapsed().as_secs_f64();
+    let done = summary.iterations;
     println!(
-        "meta-train {}: {done} iterations in {secs:.1} s, {eval_s:.1} s of it evaluating ({:.3} training it/s), checkpoint {}",
+        "meta-train {}: {done} iterations in {:.1} s, {:.1} s of it evaluating ({:.3} training it/s), checkpoint {}",
         learner.name(),
-        done as f64 / (secs - eval_s).max(1e-9),
+        summary.wall_time_s,
+        summary.eval_time_s,
+        done as f64 / summary.train_time_s.max(1e-9),
         a.out.display()
     );
     if selections > 0 {
