@@ -47,12 +47,12 @@ pub struct LearnArgs {
     /// PlanT's per-plan time limit, seconds.
     #[arg(long, default_value_t = 5.0)]
     pub plan_timeout: f64,
-    /// Samples per network per Adam step (the paper: 32; default 8, see
+    /// Samples per network per Adam step (the paper: 32; default 1, see
     /// `training::DEFAULT_BATCH`).
     #[arg(long)]
     pub batch: Option<usize>,
-    /// Adam learning rate, decaying 10% every 1000 steps (default the
-    /// paper's 1e-2, `training::DEFAULT_LR`; `adapt`: the rate the
+    /// Adam learning rate, decaying 10% every 1000 steps (default 1e-3, see
+    /// `training::DEFAULT_LR`; the paper: 1e-2; `adapt`: the rate the
     /// checkpoint was trained with).
     #[arg(long)]
     pub lr: Option<f64>,

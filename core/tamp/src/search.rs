@@ -215,7 +215,8 @@ pub enum FailureReason {
     /// The `apply` function refused (IK unreachable, illegal grasp, ...).
     Apply { detail: String },
     /// The end configuration collides. `q` is that configuration; `bodies`
-    /// and `world` (the state the check ran in) let viewers draw it.
+    /// and `world` (the state the check ran in, kept only when the search
+    /// records attempts) let viewers draw it.
     EndPoseCollision {
         body_a: String,
         body_b: String,
@@ -223,7 +224,7 @@ pub enum FailureReason {
         #[serde(skip)]
         bodies: [BodyId; 2],
         #[serde(skip)]
-        world: Box<WorldState>,
+        world: Option<Box<WorldState>>,
     },
     /// The motion planner did not find a path.
     Motion { status: String, blamed: Vec<String> },

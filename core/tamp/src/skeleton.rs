@@ -117,6 +117,17 @@ pub fn substitute(terms: &[Term], vars: &[(String, String)], args: &[String]) ->
 }
 
 /// Successive distinct skeletons from the FF plan generator.
+/// The positive effects of operator `op` applied to `args`, ground.
+pub fn positive_effects(op: &crate::domain::OperatorDecl, args: &[String]) -> Vec<GroundAtom> {
+    op.add
+        .iter()
+        .filter_map(|l| match l {
+            LiftedLiteral::Pos(a) => Some(GroundAtom { predicate: a.predicate.clone(), args: substitute(&a.args, &op.args, args) }),
+            _ => None,
+        })
+        .collect()
+}
+
 pub struct SkeletonGenerator<'d> {
     domain: &'d Domain,
     inner: sym::PlanGenerator,
@@ -141,15 +152,7 @@ impl<'d> SkeletonGenerator<'d> {
             .steps
             .iter()
             .map(|s| {
-                let op = &self.domain.operators[s.operator];
-                let add = op
-                    .add
-                    .iter()
-                    .filter_map(|l| match l {
-                        LiftedLiteral::Pos(a) => Some(GroundAtom { predicate: a.predicate.clone(), args: substitute(&a.args, &op.args, &s.arg_names) }),
-                        _ => None,
-                    })
-                    .collect();
+                let add = positive_effects(&self.domain.operators[s.operator], &s.arg_names);
                 SkeletonStep { operator: s.operator, args: s.arg_names.clone(), add }
             })
             .collect();

@@ -99,8 +99,8 @@ impl StepFailure {
     fn new(reason: FailureReason) -> Self {
         Self { reason, next: None, blockers: Vec::new(), error: None }
     }
-    fn script(e: ScriptError, next: Option<&StateView>) -> Self {
-        Self { reason: FailureReason::Script { message: e.to_string() }, next: next.cloned(), blockers: Vec::new(), error: Some(e) }
+    fn script(e: ScriptError, next: Option<StateView>) -> Self {
+        Self { reason: FailureReason::Script { message: e.to_string() }, next, blockers: Vec::new(), error: Some(e) }
     }
 }
 
@@ -177,7 +177,8 @@ impl<'a> StepExecutor<'a> {
             let detail = if matches!(mode, StepMode::Replay { .. }) { format!("replay refused: {why}") } else { why };
             return Err(StepFailure::new(FailureReason::Apply { detail }));
         }
-        let with_next = |reason: FailureReason, blockers: Vec<usize>, next: &StateView| StepFailure { reason, next: Some(next.clone()), blockers, error: None };
+        // A failure after `apply` ran hands its state on (moved, not copied).
+        let with_next = |reason: FailureReason, blockers: Vec<usize>, next: StateView| StepFailure { reason, next: Some(next), blockers, error: None };
         // 2. motion.
         let mut path = None;
         if op.motion {
@@ -186,14 +187,14 @@ impl<'a> StepExecutor<'a> {
             match mode {
                 StepMode::Replay { path: recorded, resolution, .. } => {
                     let Some(p) = recorded else {
-                        return Err(with_next(FailureReason::Motion { status: "motion step without a path".into(), blamed: Vec::new() }, Vec::new(), &next));
+                        return Err(with_next(FailureReason::Motion { status: "motion step without a path".into(), blamed: Vec::new() }, Vec::new(), next));
                     };
                     let close = |a: &[f64], b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
                     if p.first().is_none_or(|q| !close(q, &state.ws.q)) {
-                        return Err(with_next(FailureReason::Motion { status: "the motion does not start at the previous configuration".into(), blamed: Vec::new() }, Vec::new(), &next));
+                        return Err(with_next(FailureReason::Motion { status: "the motion does not start at the previous configuration".into(), blamed: Vec::new() }, Vec::new(), next));
                     }
                     if p.last().is_none_or(|q| !close(q, &next.ws.q)) {
-                        return Err(with_next(FailureReason::Motion { status: "the motion does not end at the step's configuration".into(), blamed: Vec::new() }, Vec::new(), &next));
+                        return Err(with_next(FailureReason::Motion { status: "the motion does not end at the step's configuration".into(), blamed: Vec::new() }, Vec::new(), next));
                     }
                     let mut mp = metatamp_plugin_api::Path::new(next.ws.q.len());
                     for q in p {
@@ -201,16 +202,16 @@ impl<'a> StepExecutor<'a> {
                     }
                     self.checker.set_state(&world);
                     if let Err(v) = validate_path(&mut self.checker, &mp, resolution) {
-                        return Err(with_next(FailureReason::Motion { status: format!("motion not collision-free: {v}"), blamed: Vec::new() }, Vec::new(), &next));
+                        return Err(with_next(FailureReason::Motion { status: format!("motion not collision-free: {v}"), blamed: Vec::new() }, Vec::new(), next));
                     }
                     path = Some(p.to_vec());
                 }
                 StepMode::Search | StepMode::Score => {
                     let Some(target) = record.target_q.clone() else {
-                        return Err(with_next(FailureReason::Apply { detail: format!("motion operator `{}` did not call move_to", op.name) }, Vec::new(), &next));
+                        return Err(with_next(FailureReason::Apply { detail: format!("motion operator `{}` did not call move_to", op.name) }, Vec::new(), next));
                     };
                     let Some(planner) = planner else {
-                        return Err(with_next(FailureReason::Apply { detail: "no motion planner was given for a motion step".into() }, Vec::new(), &next));
+                        return Err(with_next(FailureReason::Apply { detail: "no motion planner was given for a motion step".into() }, Vec::new(), next));
                     };
                     let robot = self.problem.scene.robot.clone();
                     let planned = step_motion(planner, &mut self.checker, &robot, &self.ik_rng, self.config, op, step.index, &world, &state.ws.q, &target, self.deadline, self.stop);
@@ -223,11 +224,12 @@ impl<'a> StepExecutor<'a> {
                                 .filter(|&o| Some(o) != manipulated && self.on_start_table(&state.ws, o))
                                 .collect();
                             let (body_a, body_b) = (self.checker.body_name(c.a), self.checker.body_name(c.b));
-                            let world = Box::new(WorldState { q: target.clone(), ..world.clone() });
+                            // The state copy is for viewers: only taken when attempts are kept.
+                            let world = self.config.record_attempts.then(|| Box::new(WorldState { q: target.clone(), ..world.clone() }));
                             let reason = FailureReason::EndPoseCollision { body_a, body_b, q: target, bodies: [c.a, c.b], world };
-                            return Err(with_next(reason, blockers, &next));
+                            return Err(with_next(reason, blockers, next));
                         }
-                        Err(StepMotionError::Leg(detail)) => return Err(with_next(FailureReason::Apply { detail }, Vec::new(), &next)),
+                        Err(StepMotionError::Leg(detail)) => return Err(with_next(FailureReason::Apply { detail }, Vec::new(), next)),
                     };
                     stats.validity_checks += m.checks;
                     stats.motion_calls += 1;
@@ -243,7 +245,7 @@ impl<'a> StepExecutor<'a> {
                             }
                         }
                         let blamed = blockers.iter().map(|&o| self.problem.scene.objects[o].name.clone()).collect();
-                        return Err(with_next(FailureReason::Motion { status: outcome.status.to_string(), blamed }, blockers, &next));
+                        return Err(with_next(FailureReason::Motion { status: outcome.status.to_string(), blamed }, blockers, next));
                     }
                     // Full path: start → (retreat) → free motion → (approach) → target.
                     let depart = if step.index > 0 { op.depart } else { 0.0 };
@@ -265,7 +267,7 @@ impl<'a> StepExecutor<'a> {
                         self.checker.set_state(&world);
                         if let Err(v) = validate_path(&mut self.checker, &full, fine) {
                             let status = format!("path grazes an obstacle between checked states ({v})");
-                            return Err(with_next(FailureReason::Motion { status, blamed: Vec::new() }, Vec::new(), &next));
+                            return Err(with_next(FailureReason::Motion { status, blamed: Vec::new() }, Vec::new(), next));
                         }
                     }
                     path = Some(full.states().map(|s| s.to_vec()).collect());
@@ -278,11 +280,11 @@ impl<'a> StepExecutor<'a> {
             for fluent in step.add {
                 match domain.effect_loss(&fluent.predicate, &fluent.args, &next, theta) {
                     Ok(Some(l)) if l > self.config.effect_tolerance => {
-                        return Err(with_next(FailureReason::EffectLoss { fluent: fluent.to_string(), loss: l }, Vec::new(), &next));
+                        return Err(with_next(FailureReason::EffectLoss { fluent: fluent.to_string(), loss: l }, Vec::new(), next));
                     }
                     Ok(Some(_)) => effects_checked += 1,
                     Ok(None) => {}
-                    Err(e) => return Err(StepFailure::script(e, Some(&next))),
+                    Err(e) => return Err(StepFailure::script(e, Some(next))),
                 }
             }
         }

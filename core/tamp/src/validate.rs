@@ -75,16 +75,7 @@ pub fn validate_plan(domain: &Domain, problem: &Problem, plan: &SolvedPlan, reso
             errors.push(format!("{here}: unknown operator"));
             break;
         };
-        let add: Vec<crate::atoms::GroundAtom> = op
-            .add
-            .iter()
-            .filter_map(|l| match l {
-                crate::atoms::LiftedLiteral::Pos(atom) => {
-                    Some(crate::atoms::GroundAtom { predicate: atom.predicate.clone(), args: crate::skeleton::substitute(&atom.args, &op.args, &s.args) })
-                }
-                _ => None,
-            })
-            .collect();
+        let add = crate::skeleton::positive_effects(op, &s.args);
         let mode = StepMode::Replay { q: &s.q, path: s.path.as_deref(), resolution, tolerance: POSE_TOLERANCE };
         let spec = StepSpec { index: j, operator: a, args: &s.args, add: &add };
         match exec.execute(None, mode, spec, &state, &s.theta, &mut stats) {

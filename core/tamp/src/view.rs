@@ -638,7 +638,7 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
         if shown.len() >= MAX_ATTEMPTS {
             break;
         }
-        if let FailureReason::EndPoseCollision { body_a, body_b, bodies: ids, world, .. } = &a.reason {
+        if let FailureReason::EndPoseCollision { body_a, body_b, bodies: ids, world: Some(world), .. } = &a.reason {
             if world.q.len() != robot.dof() || world.object_poses.len() != scene.objects.len() {
                 continue;
             }

@@ -16,11 +16,13 @@ fn tabletop() -> (String, PathBuf) {
     (std::fs::read_to_string(&p).unwrap(), p.parent().unwrap().to_path_buf())
 }
 
+mod common;
+
 /// moveToGrasp's learned map as shipped (the paper's form: one frame).
-const SHIPPED: &str = r#"learned: #{ count: 3, base: "frame_grasp", scale: [0.08, 0.08, 0.13, 3.1416, 0.95], init_scale: 1.0, bound: true },"#;
+const SHIPPED: &str = common::RESIDUAL_LEARNED[0].0;
 /// The residual form (an option, reported as its own ablation): network i
 /// corrects hand-crafted rule i, starting exactly on it.
-const GRASP: &str = r#"learned: #{ count: 3, base: ["grasp_front", "grasp_left", "grasp_right"], scale: [0.06, 0.06, 0.12, 3.1416, 1.6], init_scale: 0.0, bound: true },"#;
+const GRASP: &str = common::RESIDUAL_LEARNED[0].1;
 
 fn with_grasp_learned(map: &str) -> Result<Domain, metatamp_script::ScriptError> {
     let (src, dir) = tabletop();

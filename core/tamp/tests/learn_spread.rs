@@ -8,6 +8,8 @@ use metatamp_tamp::learn::specializers::{LearnedStrategy, SpecializerSet};
 use metatamp_tamp::search::{StepContext, ThetaStrategy};
 use metatamp_tamp::{Domain, generate};
 
+mod common;
+
 fn tabletop_src() -> (String, PathBuf) {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
     (std::fs::read_to_string(&p).unwrap(), p.parent().unwrap().to_path_buf())
@@ -17,7 +19,7 @@ fn tabletop_src() -> (String, PathBuf) {
 /// (`frame_grasp`, the default output scale) and `extra` fields.
 fn with_grasp_spread(extra: &str) -> Result<Domain, metatamp_script::ScriptError> {
     let (src, dir) = tabletop_src();
-    let old = r#"learned: #{ count: 3, base: "frame_grasp", scale: [0.08, 0.08, 0.13, 3.1416, 0.95], init_scale: 1.0, bound: true },"#;
+    let old = common::RESIDUAL_LEARNED[0].0;
     assert!(src.contains(old), "the test expects moveToGrasp's learned map in domains/tabletop.rhai");
     let new = format!(r#"learned: #{{ count: 3, base: "frame_grasp", scale: [0.06, 0.06, 0.12, 3.1416, 1.6]{extra} }},"#);
     Domain::load_str(&src.replacen(old, &new, 1), "tabletop_spread.rhai", Path::new(&dir))

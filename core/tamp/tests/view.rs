@@ -128,7 +128,7 @@ fn failed_attempts_name_the_colliding_bodies() {
     let robot = &p.scene.robot;
     let mut links = vec![Iso3::identity(); robot.links().len()];
     for (a, shown) in collisions.iter().zip(data["attempts"].as_array().unwrap()) {
-        let FailureReason::EndPoseCollision { body_a, body_b, q, world, .. } = &a.reason else { unreachable!() };
+        let FailureReason::EndPoseCollision { body_a, body_b, q, world: Some(world), .. } = &a.reason else { panic!("an end-pose collision recorded without its world") };
         assert_eq!(&world.q, q);
         // The red bodies are the ones the collision names ("held object x" is object x).
         let red: Vec<&str> = shown["red"].as_array().unwrap().iter().map(|i| bodies[i.as_u64().unwrap() as usize]["name"].as_str().unwrap()).collect();

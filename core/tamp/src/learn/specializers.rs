@@ -22,7 +22,7 @@ use metatamp_script::ScriptError;
 
 use super::{LearnError, mix_seed};
 use crate::domain::Domain;
-use crate::problem::{Problem, theta_from_dynamic};
+use crate::problem::Problem;
 use crate::script_api::{ScriptState, StateView};
 use crate::search::{Candidate, StepContext, ThetaSourceKind, ThetaStrategy};
 
@@ -320,10 +320,7 @@ impl SpecializerSet {
     pub fn base(&self, domain: &Domain, a: usize, i: usize, state: &StateView, args: &[String], step: usize) -> Result<Vec<f64>, ScriptError> {
         let op = &domain.operators[a];
         match op.learned_base.get(i % op.learned_base.len().max(1)) {
-            Some(f) => {
-                let v: Dynamic = domain.call(f, (ScriptState(Arc::new(state.clone())), args_array(args), step as INT))?;
-                theta_from_dynamic(domain, f, v, op.params.dim())
-            }
+            Some(f) => domain.theta_fn(a, f, state, args, Dynamic::from(step as INT)),
             None => Ok(op.params.lower.iter().zip(&op.params.upper).map(|(l, u)| 0.5 * (l + u)).collect()),
         }
     }

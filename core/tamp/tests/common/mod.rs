@@ -11,6 +11,7 @@ use metatamp_tamp::Domain;
 /// cannot hold to 1e-4; `tests/arm_clearance.rs` tests them). The learned
 /// specializers are the shipped paper-form ones (random initialisation), so
 /// untrained networks violate effects and every layer has a gradient.
+#[allow(dead_code)]
 pub fn script_loss_domain() -> Domain {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
     let src = std::fs::read_to_string(&p).unwrap();
@@ -30,9 +31,10 @@ pub fn script_loss_domain() -> Domain {
     Domain::load_str(&src, "tabletop_script_losses.rhai", p.parent().unwrap()).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// The learned maps of the residual form (an option, and the ablation of the
-/// paper's form): network i of an operator corrects its i-th hand-crafted
-/// rule and starts exactly on it (`init_scale: 0`).
+/// The learned maps of `domains/tabletop.rhai` as shipped (the paper's form),
+/// each with its residual form (an option, and the ablation of the paper's
+/// form): network i of an operator corrects its i-th hand-crafted rule and
+/// starts exactly on it (`init_scale: 0`).
 pub const RESIDUAL_LEARNED: [(&str, &str); 4] = [
     (
         r#"learned: #{ count: 3, base: "frame_grasp", scale: [0.08, 0.08, 0.13, 3.1416, 0.95], init_scale: 1.0, bound: true },"#,
