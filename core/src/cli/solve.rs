@@ -66,6 +66,11 @@ pub struct SolveArgs {
     /// RRT-Connect restarts before a motion is judged infeasible.
     #[arg(long, default_value_t = 2)]
     pub motion_restarts: u64,
+    /// IK spends its restarts on an arm configuration clear of itself when
+    /// the first solution folds the arm into itself (`false`: the first
+    /// solution, whatever it hits).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, value_name = "BOOL")]
+    pub ik_avoid_self_collision: bool,
 }
 
 impl SolveArgs {
@@ -115,6 +120,7 @@ impl SolveArgs {
             motion_resolution: self.resolution,
             motion_restarts: self.motion_restarts,
             seed: self.seed,
+            ik: metatamp_tamp::search::IkOptionsConfig { avoid_self_collision: self.ik_avoid_self_collision, ..SearchConfig::default().ik },
             ..SearchConfig::default()
         })
     }

@@ -31,7 +31,11 @@ fn main() {
     // DIAG_EVAL_DOMAIN: evaluate with another script of the same operators and
     // features (e.g. train against tightened losses, accept at nominal ones).
     let eval_domain = std::env::var("DIAG_EVAL_DOMAIN").ok().map(|p| Domain::load(std::path::Path::new(&p)).unwrap_or_else(|e| panic!("{e}")));
-    let probe = generate(&d, &task, n, 0).unwrap();
+    // TASK may list several training tasks (comma-separated): multi-task
+    // AD-Learn; DIAG_EVAL_TASKS (comma-separated) then names what to evaluate.
+    let train_tasks: Vec<String> = task.split(',').map(str::to_string).collect();
+    let eval_tasks: Vec<String> = std::env::var("DIAG_EVAL_TASKS").map(|s| s.split(',').map(str::to_string).collect()).unwrap_or_else(|_| train_tasks.clone());
+    let probe = generate(&d, &train_tasks[0], n, 0).unwrap();
     let mut set = SpecializerSet::new(&d, &probe, Box::new(NativeBackend::new()), "native", &PAPER_HIDDEN, seed).unwrap();
     let mut cfg = AdConfig::default();
     if let Some(b) = std::env::var("DIAG_BATCH").ok().and_then(|s| s.parse().ok()) {
@@ -46,7 +50,10 @@ fn main() {
     if let Some(lr) = std::env::var("DIAG_LR").ok().and_then(|s| s.parse().ok()) {
         cfg.adam.lr = lr;
     }
-    let data = TaskData::train(&task, n);
+    if std::env::var("DIAG_IK_FIRST").is_ok() {
+        cfg.plan_t.exec.ik.avoid_self_collision = false;
+    }
+    let data = TaskData { tasks: train_tasks.clone(), n_objects: n, test: false };
     let mut rng = SeededRng::seed_from_u64(seed);
     let mut planner = RrtConnect::new(seed);
     let mut buf = GradBuffer::new();
@@ -59,18 +66,20 @@ fn main() {
     let t0 = Instant::now();
     let eval_every: usize = std::env::var("DIAG_EVAL_EVERY").ok().and_then(|s| s.parse().ok()).unwrap_or(200);
     let report = |set: &SpecializerSet, it: usize| {
+        for et in &eval_tasks {
         let shared = SharedSpecializers::new(set.try_clone().unwrap());
         let ecfg = EvalConfig {
-            tasks: vec![task.clone()],
+            tasks: vec![et.clone()],
             n_objects: n,
             problems: 10,
             seed: 1000,
-            search: SearchConfig { timeout: Duration::from_secs(10), max_effort: Some(15 * n), record_attempts: false, ..SearchConfig::default() },
+            search: SearchConfig { timeout: Duration::from_secs(10), max_effort: Some(15 * n), record_attempts: false, ik: metatamp_tamp::search::IkOptionsConfig { avoid_self_collision: std::env::var("DIAG_IK_FIRST").is_err(), ..SearchConfig::default().ik }, ..SearchConfig::default() },
             validation_refinement: 0.125,
         };
         let r = evaluate(eval_domain.as_ref().unwrap_or(&d), &ecfg, &StrategySpec::Learned { set: shared }, "rrt-connect", &|| Ok(Box::new(RrtConnect::new(7)) as Box<_>), &|_, _| {}, None).unwrap();
         let solved = r.solved;
-        println!("  [it {it}] learned eval: {solved}/10 solved");
+        println!("  [it {it}] learned eval {et}: {solved}/10 solved");
+        }
     };
     report(&set, 0);
     for k in 0..iters {

@@ -229,8 +229,10 @@ pub fn drop_pose(scene: &Scene, pose: &Iso3) -> Iso3 {
 /// How `World.move_to` finds configurations.
 #[derive(Clone)]
 pub enum MoveMode {
-    /// Solve IK, seeded from the current configuration, then random restarts.
-    Solve { ik: IkOptions, rng: Arc<Mutex<SeededRng>> },
+    /// Solve IK, seeded from the current configuration, then random restarts;
+    /// with `self_check`, restarts continue past a solution whose links
+    /// collide with each other ([`IkSolver::solve_preferring`](metatamp_world::robot::IkSolver::solve_preferring)).
+    Solve { ik: IkOptions, rng: Arc<Mutex<SeededRng>>, self_check: Option<Arc<Mutex<metatamp_world::collision::CollisionChecker>>> },
     /// Replay a recorded configuration (the validator): check that its tool
     /// pose matches θ instead of solving.
     Replay { q: Option<Vec<f64>>, tolerance: f64 },
@@ -581,9 +583,18 @@ pub fn register(engine: &mut Engine) {
         let target = pose_from_theta(&th);
         let robot = e.view.scene.robot.clone();
         let q = match &e.mode {
-            MoveMode::Solve { ik, rng } => {
+            MoveMode::Solve { ik, rng, self_check } => {
                 let mut rng = rng.lock().expect("rng lock");
-                robot.ik(&target, ik, Some(&e.view.ws.q), &mut rng)
+                match self_check {
+                    None => robot.ik(&target, ik, Some(&e.view.ws.q), &mut rng),
+                    Some(checker) => {
+                        let mut checker = checker.lock().expect("checker lock");
+                        let mut solver = metatamp_world::robot::IkSolver::new(&robot);
+                        solver
+                            .solve_preferring(&robot, &target, ik, Some(&e.view.ws.q), &mut rng, &mut |q| checker.self_collision(q).is_none())
+                            .map(<[f64]>::to_vec)
+                    }
+                }
             }
             MoveMode::Replay { q, tolerance } => q.clone().filter(|q| {
                 let p = robot.ee_pose(q);

@@ -165,6 +165,13 @@ pub struct SearchConfig {
 #[derive(Debug, Clone, Serialize)]
 pub struct IkOptionsConfig {
     pub max_restarts: usize,
+    /// Spend the restarts on a configuration whose links clear each other
+    /// when the first solution folds the arm into itself (default true): a
+    /// 7-DOF arm reaches most tool poses in several ways, and a solver that
+    /// returns the first self-colliding one rejects poses the robot can take
+    /// (measured in docs/results.md, "IK that avoids self-collision").
+    /// False: the first solution, as before.
+    pub avoid_self_collision: bool,
 }
 
 impl Default for SearchConfig {
@@ -179,7 +186,7 @@ impl Default for SearchConfig {
             motion_iterations: 1500,
             effect_tolerance: 1e-9,
             recheck_refinement: 4.0,
-            ik: IkOptionsConfig { max_restarts: 20 },
+            ik: IkOptionsConfig { max_restarts: 20, avoid_self_collision: true },
             seed: 0,
             record_attempts: true,
         }

@@ -124,6 +124,10 @@ pub struct StepExecutor<'a> {
     pub config: &'a SearchConfig,
     pub checker: CollisionChecker,
     pub ik_rng: Arc<Mutex<SeededRng>>,
+    /// The arm's self-collision test for IK (`config.ik.avoid_self_collision`):
+    /// a copy of the collision world, since `apply` runs while `checker`
+    /// holds another state.
+    pub self_check: Option<Arc<Mutex<CollisionChecker>>>,
     pub deadline: Instant,
     pub stop: Option<&'a AtomicBool>,
 }
@@ -132,7 +136,8 @@ impl<'a> StepExecutor<'a> {
     pub fn new(domain: &'a Domain, problem: &'a Problem, config: &'a SearchConfig, ik_seed: u64, deadline: Instant) -> Result<Self, ScriptError> {
         use rand::SeedableRng;
         let checker = CollisionChecker::new(&problem.scene).map_err(|e| ScriptError::in_file(&domain.file, format!("cannot build the collision world: {e}")))?;
-        Ok(Self { domain, problem, config, checker, ik_rng: Arc::new(Mutex::new(SeededRng::seed_from_u64(ik_seed))), deadline, stop: None })
+        let self_check = config.ik.avoid_self_collision.then(|| Arc::new(Mutex::new(checker.clone())));
+        Ok(Self { domain, problem, config, checker, ik_rng: Arc::new(Mutex::new(SeededRng::seed_from_u64(ik_seed))), self_check, deadline, stop: None })
     }
 
     /// Is object `o` resting on the start table in `ws`?
@@ -163,7 +168,7 @@ impl<'a> StepExecutor<'a> {
         // 1. apply: the script changes the world (IK, attach, release).
         let move_mode = match mode {
             StepMode::Replay { q, tolerance, .. } => MoveMode::Replay { q: Some(q.to_vec()), tolerance },
-            _ => MoveMode::Solve { ik: IkOptions { max_restarts: self.config.ik.max_restarts, ..IkOptions::default() }, rng: self.ik_rng.clone() },
+            _ => MoveMode::Solve { ik: IkOptions { max_restarts: self.config.ik.max_restarts, ..IkOptions::default() }, rng: self.ik_rng.clone(), self_check: self.self_check.clone() },
         };
         let (ok, next, record) = match domain.apply(step.operator, state, step.args, theta, move_mode) {
             Ok(r) => r,

@@ -79,7 +79,7 @@ fn release_records_what_the_place_loss_needs_until_the_next_move() {
     let yaw = c.y.atan2(c.x);
     let world = ScriptWorld(Arc::new(Mutex::new(WorldEdit {
         view: p.view(),
-        mode: MoveMode::Solve { ik: IkOptions::default(), rng: Arc::new(Mutex::new(SeededRng::seed_from_u64(1))) },
+        mode: MoveMode::Solve { ik: IkOptions::default(), rng: Arc::new(Mutex::new(SeededRng::seed_from_u64(1))), self_check: None },
         record: ApplyRecord::default(),
     })));
     let th = |v: [f64; 5]| -> Array { v.iter().map(|x| Dynamic::from_float(*x)).collect() };

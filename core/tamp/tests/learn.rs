@@ -515,3 +515,49 @@ fn failure_lessons_add_the_failing_steps_gradient_and_leave_the_plan_alone() {
     }
     assert!(checked, "no 3-cylinder problem among 12 drew both a feasible plan and a failing one");
 }
+
+/// Resetting Adam's moments (MetaLearn's inner `Learn`, deployment) does not
+/// make a trained network look fresh: PlanT's "randomly initialize more
+/// specializers" may re-draw only networks that never stepped (measured
+/// before the fix: MetaLearn AD at 1 object, 1500 iterations, solve 0 %, every
+/// network's θ unreachable, because each inner loop re-drew trained networks).
+/// A copy's re-draws replay on the original with the same seeds.
+#[test]
+fn reset_moments_keep_trained_networks_from_being_redrawn() -> Result<(), LearnError> {
+    let d = domain();
+    let mut s = set(&d, 1, &[8], 3);
+    let nets = s.all_nets();
+    let (a, i) = nets[0];
+    let (b, j) = nets[1];
+    // Step network (a, i) once.
+    let x = vec![0.1; s.spec(a).inputs];
+    let mut y = vec![0.0; s.spec(a).outputs];
+    let id = s.net_id(a, i);
+    s.backend_mut().zero_grad();
+    s.backend_mut().forward(id, &x, 1, &mut y).unwrap();
+    s.backend_mut().backward(id, &vec![1.0; y.len()]).unwrap();
+    s.backend_mut().step(&[id], &AdamConfig::default()).unwrap();
+    assert!(s.ever_trained(a, i)? && !s.ever_trained(b, j)?);
+    s.reset_optimizer()?;
+    assert_eq!(s.steps_taken(a, i)?, 0);
+    assert!(s.ever_trained(a, i)?, "a reset of the moments forgot that the network was trained");
+    assert!(!s.ever_trained(b, j)?);
+    // The record survives a checkpoint.
+    let ck = Checkpoint::capture(&d, &s, Learner::Ad, 0, serde_json::Value::Null)?;
+    let dir = std::env::temp_dir().join(format!("metatamp-trained-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("ck.json");
+    ck.save(&path).unwrap();
+    let back = Checkpoint::load(&path).unwrap().restore(&path, &d, Box::new(NativeBackend::new())).unwrap();
+    assert!(back.ever_trained(a, i)? && !back.ever_trained(b, j)?);
+    // Replaying a copy's re-draws gives the original the same networks.
+    let mut copy = s.try_clone()?;
+    copy.reinitialize(b, j)?;
+    copy.reinitialize(a, i)?;
+    assert!(!copy.ever_trained(a, i)?);
+    assert_eq!(s.replay_reinitializations(&copy)?, 2);
+    assert_eq!(all_params(&s), all_params(&copy));
+    assert_eq!(s.replay_reinitializations(&copy)?, 0, "replayed twice");
+    std::fs::remove_dir_all(&dir).ok();
+    Ok(())
+}

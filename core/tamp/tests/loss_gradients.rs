@@ -88,7 +88,7 @@ fn apply(d: &Domain, view: &StateView, op: &str, args: &[String], theta: &[f64],
     let (_, o) = d.operator(op).unwrap();
     let edit = WorldEdit {
         view: view.clone(),
-        mode: MoveMode::Solve { ik: IkOptions { max_restarts: restarts, ..IkOptions::default() }, rng: Arc::new(Mutex::new(SeededRng::seed_from_u64(seed))) },
+        mode: MoveMode::Solve { ik: IkOptions { max_restarts: restarts, ..IkOptions::default() }, rng: Arc::new(Mutex::new(SeededRng::seed_from_u64(seed))), self_check: None },
         record: ApplyRecord::default(),
     };
     let world = ScriptWorld(Arc::new(Mutex::new(edit)));

@@ -523,6 +523,22 @@ impl CollisionChecker {
         Some(Collision { a: self.body_id(self.colliders[ci].body), b: self.body_id(self.colliders[cj].body), depth })
     }
 
+    /// The first pair of the arm's own links that collide at `q` (the
+    /// world's tables and objects, and the held object, are not looked at):
+    /// what inverse kinematics can avoid by choosing another configuration
+    /// for the same tool pose. `None` when the arm is clear of itself or `q`
+    /// has the wrong length.
+    pub fn self_collision(&mut self, q: &[f64]) -> Option<Collision> {
+        self.checks += 1;
+        if q.len() != self.robot.dof() {
+            return None;
+        }
+        self.pose_arm(q);
+        let (ci, cj) = self.self_pairs.iter().find_map(|&(i, j)| self.bodies_hit(i, j, 0.0))?;
+        let depth = (-self.collider_distance(ci, cj)).max(0.0);
+        Some(Collision { a: self.body_id(self.colliders[ci].body), b: self.body_id(self.colliders[cj].body), depth })
+    }
+
     /// Why `q` is invalid (limits first, then the first collision), or `None`
     /// if it is valid.
     pub fn why_invalid(&mut self, q: &[f64]) -> Option<Invalidity> {

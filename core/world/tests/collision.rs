@@ -448,3 +448,44 @@ fn native_capsule_distance_agrees_with_parry() {
     }
     assert!(compared.0 > 50 && compared.1 > 50, "both cases covered: {compared:?}");
 }
+
+/// IK that prefers a self-clear arm: seeded at a configuration that folds
+/// the arm into itself, plain IK returns that configuration (the first
+/// attempt converges at once), while `solve_preferring` with the self-collision
+/// test spends its restarts on another configuration that reaches the same
+/// tool pose with the links clear of each other. With every solution
+/// rejected it falls back to the first, so no reachable pose is lost.
+#[test]
+fn ik_prefers_a_configuration_clear_of_itself() {
+    use metatamp_world::robot::IkSolver;
+    use rand::RngExt;
+    let (scene, mut checker) = setup_empty();
+    let robot = scene.robot.clone();
+    let mut rng = SeededRng::seed_from_u64(11);
+    let opts = IkOptions { max_restarts: 30, ..IkOptions::default() };
+    let mut found = 0;
+    for _ in 0..2000 {
+        let q: Vec<f64> = robot.lower_limits().iter().zip(robot.upper_limits()).map(|(&lo, &hi)| rng.random_range(lo..=hi)).collect();
+        let Some(c) = checker.self_collision(&q) else { continue };
+        assert!(matches!((c.a, c.b), (BodyId::Link(_), BodyId::Link(_))), "{c:?}");
+        let target = robot.ee_pose(&q);
+        let plain = robot.ik(&target, &opts, Some(&q), &mut SeededRng::seed_from_u64(1)).unwrap();
+        assert!(checker.self_collision(&plain).is_some(), "the seeded attempt converges where it starts");
+        let mut solver = IkSolver::new(&robot);
+        let Some(clear) = solver.solve_preferring(&robot, &target, &opts, Some(&q), &mut SeededRng::seed_from_u64(1), &mut |x| checker.clone().self_collision(x).is_none()).map(<[f64]>::to_vec) else {
+            panic!("a reachable pose became unreachable");
+        };
+        let reached = robot.ee_pose(&clear);
+        assert!((reached.translation.vector - target.translation.vector).norm() < 1e-3);
+        if checker.self_collision(&clear).is_none() {
+            found += 1;
+        }
+        // Rejecting everything falls back to the first solution.
+        let first = solver.solve_preferring(&robot, &target, &opts, Some(&q), &mut SeededRng::seed_from_u64(1), &mut |_| false).map(<[f64]>::to_vec);
+        assert_eq!(first.as_deref(), Some(&plain[..]));
+        if found >= 3 {
+            break;
+        }
+    }
+    assert!(found >= 3, "only {found} self-colliding poses had a self-clear configuration");
+}

@@ -41,6 +41,10 @@ pub struct NetCheckpoint {
     pub params: Vec<f64>,
     /// `[t, m.., v..]`.
     pub optimizer: Vec<f64>,
+    /// Trained since drawn, even if `optimizer` was reset since (older
+    /// checkpoints: false; a nonzero `t` also counts).
+    #[serde(default)]
+    pub trained: bool,
 }
 
 /// A serialized specializer set plus the training counters.
@@ -78,6 +82,7 @@ impl Checkpoint {
                 active: set.active(a)[i],
                 params: set.params(a, i)?,
                 optimizer: set.optimizer_state(a, i)?,
+                trained: set.ever_trained(a, i)?,
             });
         }
         Ok(Checkpoint {
@@ -161,6 +166,7 @@ impl Checkpoint {
             }
             set.set_params(a, i, &n.params).map_err(|e| refuse(format!("network {opname}[{i}]: {e}")))?;
             set.set_optimizer_state(a, i, &n.optimizer).map_err(|e| refuse(format!("network {opname}[{i}] optimiser state: {e}")))?;
+            set.mark_trained(a, i, n.trained);
             masks[a][i] = n.active;
         }
         for (a, m) in masks.iter().enumerate() {

@@ -141,6 +141,8 @@ pub struct MetaIterStats {
     pub subset_ties: Option<u64>,
     /// AD: mean inner L_τ.
     pub inner_loss: Option<f64>,
+    /// Networks the inner `Learn` re-initialised (replayed on `W`).
+    pub reinitialized: usize,
 }
 
 /// One iteration of MetaLearn with `learner` (the rule `cfg.learner` names)
@@ -162,6 +164,8 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
     stats.inner_loss = (inner.iterations > 0).then_some(inner.mean_loss);
     stats.subset_loss = (inner.combinations > 0).then_some(inner.subset_loss);
     stats.subset_ties = (inner.combinations > 0).then_some(inner.ties);
+    // Networks the inner PlanT re-drew on W_j are re-drawn on W (same seeds).
+    stats.reinitialized = state.set.replay_reinitializations(&wj)?;
     // ∇_{W_j} L_{τ, D_j^test}(Σ(W_j)) by n_gradEst PlanT(.., ∞, ..) plans.
     let test = TaskData::test(&task, cfg.n_objects);
     let pt = PlanTConfig { max_reinit_rounds: 0, ..cfg.ad.plan_t.clone() };

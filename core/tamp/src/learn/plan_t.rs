@@ -90,7 +90,7 @@ impl Default for PlanTConfig {
             max_reinit_rounds: 2,
             partial_plans: true,
             failure_weight: 0.0,
-            exec: SearchConfig { timeout: std::time::Duration::from_secs(5), motion_restarts: 1, motion_iterations: 1000, ik: crate::search::IkOptionsConfig { max_restarts: 10 }, ..SearchConfig::default() },
+            exec: SearchConfig { timeout: std::time::Duration::from_secs(5), motion_restarts: 1, motion_iterations: 1000, ik: crate::search::IkOptionsConfig { max_restarts: 10, avoid_self_collision: true }, ..SearchConfig::default() },
         }
     }
 }
@@ -222,7 +222,7 @@ pub fn plan_t(
         ranked.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
         let mut done = false;
         for ((a, i), _) in ranked {
-            if set.steps_taken(a, i)? == 0 {
+            if !set.ever_trained(a, i)? {
                 set.reinitialize(a, i)?;
                 reinitialized += 1;
                 done = true;

@@ -89,6 +89,13 @@ pub struct SpecializerSet {
     pub seed: u64,
     /// Networks re-initialised so far (each draws a fresh seed from it).
     pub reinits: u64,
+    /// `trained[a][i]`: σ_a^i took an optimiser step since it was drawn,
+    /// even if its Adam state was reset since (see [`Self::ever_trained`]).
+    trained: Vec<Vec<bool>>,
+    /// Re-initialisations in this set's life, as (counter after it, a, i),
+    /// so that a copy's draws can be replayed on the original
+    /// ([`Self::replay_reinitializations`]).
+    reinit_log: Vec<(u64, usize, usize)>,
 }
 
 impl std::fmt::Debug for SpecializerSet {
@@ -153,6 +160,8 @@ impl SpecializerSet {
             n_objects: probe.n_objects,
             seed,
             reinits: 0,
+            trained: Vec::new(),
+            reinit_log: Vec::new(),
         };
         let view = probe.view();
         let objects: Vec<String> = probe.scene.objects.iter().map(|o| o.name.clone()).collect();
@@ -175,6 +184,7 @@ impl SpecializerSet {
                 set.backend.set_params(id, &p).map_err(backend_err(backend_name, "writing a fresh network"))?;
             }
             set.active.push(vec![true; ids.len()]);
+            set.trained.push(vec![false; ids.len()]);
             set.nets.push(ids);
             set.specs.push(spec);
         }
@@ -194,6 +204,8 @@ impl SpecializerSet {
             n_objects: self.n_objects,
             seed: self.seed,
             reinits: self.reinits,
+            trained: self.trained.clone(),
+            reinit_log: self.reinit_log.clone(),
         })
     }
 
@@ -267,16 +279,51 @@ impl SpecializerSet {
         self.backend.set_optimizer_state(id, s).map_err(backend_err(&self.backend_name, "writing optimiser state"))
     }
     /// Forgets every network's Adam state (a fresh single-task learner).
+    /// Fresh Adam state for every network. A network that had stepped stays
+    /// [`ever_trained`](Self::ever_trained): PlanT must not mistake it for a
+    /// fresh draw and re-initialise it (MetaLearn's inner `Learn` and
+    /// deployment both start from reset moments).
     pub fn reset_optimizer(&mut self) -> Result<(), LearnError> {
         for (a, i) in self.all_nets() {
+            if self.steps_taken(a, i)? > 0 {
+                self.trained[a][i] = true;
+            }
             let n = self.backend.num_params(self.nets[a][i]).map_err(backend_err(&self.backend_name, "reading the parameter count"))?;
             self.set_optimizer_state(a, i, &vec![0.0; optimizer_state_len(n)])?;
         }
         Ok(())
     }
-    /// Adam steps network (a, i) has taken.
+    /// Adam steps network (a, i) has taken since its optimiser state was
+    /// last reset.
     pub fn steps_taken(&self, a: usize, i: usize) -> Result<u64, LearnError> {
         Ok(self.optimizer_state(a, i)?.first().copied().unwrap_or(0.0) as u64)
+    }
+
+    /// Has σ_a^i ever been trained (stepped) since it was drawn? Only a
+    /// network that has not may be re-initialised by PlanT.
+    pub fn ever_trained(&self, a: usize, i: usize) -> Result<bool, LearnError> {
+        Ok(self.trained[a][i] || self.steps_taken(a, i)? > 0)
+    }
+
+    /// Records whether σ_a^i was trained (a checkpoint's record).
+    pub fn mark_trained(&mut self, a: usize, i: usize, trained: bool) {
+        self.trained[a][i] = trained;
+    }
+
+    /// Repeats on `self` the re-initialisations `copy` (a
+    /// [`try_clone`](Self::try_clone) of `self`, or of a state of it with the
+    /// same counter) made after its counter passed `self.reinits`: the same
+    /// seeds, so the same fresh networks. MetaLearn uses it so that a network
+    /// the inner `Learn` re-drew on `W_j` is re-drawn on `W` too before the
+    /// outer step (otherwise `W` would take a gradient computed at another
+    /// network).
+    pub fn replay_reinitializations(&mut self, copy: &SpecializerSet) -> Result<usize, LearnError> {
+        let start = self.reinits;
+        let todo: Vec<(usize, usize)> = copy.reinit_log.iter().filter(|(c, _, _)| *c > start).map(|&(_, a, i)| (a, i)).collect();
+        for &(a, i) in &todo {
+            self.reinitialize(a, i)?;
+        }
+        Ok(todo.len())
     }
 
     /// Replaces σ_a^i by a fresh random network (seeded from the set's seed
@@ -292,6 +339,8 @@ impl SpecializerSet {
         f.get_params(id, &mut p).map_err(backend_err(&self.backend_name, "reading a fresh network"))?;
         init_output_layer(&self.specs[a], &mut p, &self.inits[a], net_seed);
         self.set_params(a, i, &p)?;
+        self.trained[a][i] = false;
+        self.reinit_log.push((self.reinits, a, i));
         self.set_optimizer_state(a, i, &vec![0.0; optimizer_state_len(n)])
     }
 

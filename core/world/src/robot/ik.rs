@@ -63,6 +63,9 @@ pub struct IkSolver {
     q: Vec<f64>,
     dq: Vec<f64>,
     stats: IkStats,
+    /// The first converged solution `accept` rejected (see
+    /// [`IkSolver::solve_preferring`]); empty when there is none.
+    fallback: Vec<f64>,
 }
 
 /// What the last [`IkSolver::solve`] call did (for benchmarks and tuning).
@@ -81,6 +84,7 @@ impl IkSolver {
             q: vec![0.0; robot.dof()],
             dq: vec![0.0; robot.dof()],
             stats: IkStats::default(),
+            fallback: Vec::with_capacity(robot.dof()),
         }
     }
 
@@ -105,11 +109,31 @@ impl IkSolver {
         seed: Option<&[f64]>,
         rng: &mut SeededRng,
     ) -> Option<&[f64]> {
+        self.solve_preferring(robot, target, opts, seed, rng, &mut |_| true)
+    }
+
+    /// [`solve`](Self::solve), but a converged attempt that `accept` rejects
+    /// (e.g. one whose links collide with each other: the same tool pose has
+    /// other arm configurations) does not end the search: the remaining
+    /// restarts look for one it accepts. If none is accepted, the first
+    /// converged solution is returned, so a filter never turns a reachable
+    /// pose into an unreachable one; the caller's own checks then report why
+    /// it is unusable. With `accept` always true this is `solve`, bit for bit.
+    pub fn solve_preferring(
+        &mut self,
+        robot: &Robot,
+        target: &Iso3,
+        opts: &IkOptions,
+        seed: Option<&[f64]>,
+        rng: &mut SeededRng,
+        accept: &mut dyn FnMut(&[f64]) -> bool,
+    ) -> Option<&[f64]> {
         let n = robot.dof();
         if self.q.len() != n {
             *self = IkSolver::new(robot);
         }
         self.stats = IkStats::default();
+        self.fallback.clear();
         let finite = target
             .translation
             .vector
@@ -141,10 +165,19 @@ impl IkSolver {
                 }
             }
             if self.descend(robot, target, opts) {
-                return Some(&self.q);
+                if accept(&self.q) {
+                    return Some(&self.q);
+                }
+                if self.fallback.is_empty() {
+                    self.fallback.extend_from_slice(&self.q);
+                }
             }
         }
-        None
+        if self.fallback.is_empty() {
+            return None;
+        }
+        self.q.copy_from_slice(&self.fallback);
+        Some(&self.q)
     }
 
     /// The configuration the last [`solve`](Self::solve) ended at: the
