@@ -59,7 +59,7 @@
 //!   checkpoints (`metatamp adapt` / `eval --strategy learned` read them).
 //! - `Specializers` values have `objects`, `learner` and `iteration`.
 //! - Learner options (as `metatamp meta-train`): `planner, n_plans,
-//!   n_skeletons, t0, tau, plan_timeout, batch, lr, failure_weight, partial_plans, ss_batch, ss_timeout,
+//!   n_skeletons, t0, tau, plan_timeout, batch, lr, failure_weight, partial_plans, per_step, ss_batch, ss_timeout,
 //!   ss_effort_per_object`.
 //!
 //! Every option map is checked: an unknown name or a wrong type is an error
@@ -313,7 +313,7 @@ impl SpecializersHandle {
 
 /// The options of the learners (see [`LearnSettings`]), shared by
 /// `meta_train`, `adapt` and `adapt_and_evaluate`.
-const LEARN_OPTIONS: [&str; 13] = ["planner", "n_plans", "n_skeletons", "t0", "tau", "plan_timeout", "batch", "lr", "failure_weight", "partial_plans", "ss_batch", "ss_timeout", "ss_effort_per_object"];
+const LEARN_OPTIONS: [&str; 14] = ["planner", "n_plans", "n_skeletons", "t0", "tau", "plan_timeout", "batch", "lr", "failure_weight", "partial_plans", "per_step", "ss_batch", "ss_timeout", "ss_effort_per_object"];
 
 fn learn_settings(ctx: &NativeCallContext, m: &Map) -> HostResult<LearnSettings> {
     let d = LearnSettings::default();
@@ -328,6 +328,7 @@ fn learn_settings(ctx: &NativeCallContext, m: &Map) -> HostResult<LearnSettings>
         lr: opt_f(ctx, m, "lr", d.lr)?,
         failure_weight: opt_f(ctx, m, "failure_weight", d.failure_weight)?,
         partial_plans: opt_b(ctx, m, "partial_plans", d.partial_plans)?,
+        per_step: opt_b(ctx, m, "per_step", d.per_step)?,
         ss_batch: opt_usize(ctx, m, "ss_batch", d.ss_batch, 1)?,
         ss_timeout: opt_f(ctx, m, "ss_timeout", d.ss_timeout)?,
         ss_effort_per_object: opt_usize(ctx, m, "ss_effort_per_object", d.ss_effort_per_object, 1)?,

@@ -85,6 +85,10 @@ pub struct LearnSettings {
     /// (true) or nothing (false, the default, as the paper; see
     /// `PlanTConfig::partial_plans`).
     pub partial_plans: bool,
+    /// PlanT chooses each step's network by its effects' loss
+    /// (`PlanTConfig::per_step`; false, the default: uniform assignments).
+    #[serde(default)]
+    pub per_step: bool,
     /// SS: problems per subset-selection batch.
     pub ss_batch: usize,
     /// SS: search time limit per problem and combination, seconds.
@@ -98,7 +102,7 @@ pub use metatamp_tamp::learn::ad::{DEFAULT_BATCH, DEFAULT_LR, DEFAULT_SS_BATCH};
 impl Default for LearnSettings {
     fn default() -> Self {
         let pt = PlanTConfig::default();
-        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: DEFAULT_BATCH, lr: DEFAULT_LR, failure_weight: pt.failure_weight, partial_plans: pt.partial_plans, ss_batch: DEFAULT_SS_BATCH, ss_timeout: 3.0, ss_effort_per_object: 5 }
+        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: DEFAULT_BATCH, lr: DEFAULT_LR, failure_weight: pt.failure_weight, partial_plans: pt.partial_plans, per_step: pt.per_step, ss_batch: DEFAULT_SS_BATCH, ss_timeout: 3.0, ss_effort_per_object: 5 }
     }
 }
 
@@ -122,6 +126,7 @@ impl LearnSettings {
                 tau: self.tau,
                 failure_weight: self.failure_weight,
                 partial_plans: self.partial_plans,
+                per_step: self.per_step,
                 exec: SearchConfig { timeout: Duration::from_secs_f64(self.plan_timeout), ..d.exec.clone() },
                 ..d
             },

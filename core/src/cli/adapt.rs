@@ -63,6 +63,7 @@ pub fn run(global: &Global, a: AdaptArgs) -> anyhow::Result<ExitCode> {
     learn.lr = learn.lr.or_else(|| recorded("lr").and_then(|v| v.as_f64()));
     learn.failure_weight = learn.failure_weight.or_else(|| recorded("failure_weight").and_then(|v| v.as_f64()));
     learn.partial_plans = learn.partial_plans.or_else(|| recorded("partial_plans").and_then(|v| v.as_bool()));
+    learn.per_step = learn.per_step.or_else(|| recorded("per_step").and_then(|v| v.as_bool()));
     let cfg = AdaptConfig { learner, batches: a.batches, ss_batch: learn.settings().ss_batch, ad: learn.ad()?, subset: learn.subset(ck.n_objects)?, seed: a.seed, keep_optimizer: a.keep_optimizer };
     let mut planner = learn.open_planner(global, a.seed)?;
     let t0 = std::time::Instant::now();

@@ -67,6 +67,12 @@ pub struct LearnArgs {
     /// trained.
     #[arg(long)]
     pub partial_plans: Option<bool>,
+    /// PlanT chooses each step's network by its own effects' loss among
+    /// the operator's networks (true) instead of uniform random assignments
+    /// (false, the default; see `PlanTConfig::per_step`); `adapt`: as the
+    /// checkpoint was trained.
+    #[arg(long, value_name = "BOOL")]
+    pub per_step: Option<bool>,
     /// SS: problems per subset-selection batch (default 16,
     /// `training::DEFAULT_SS_BATCH`).
     #[arg(long)]
@@ -108,6 +114,7 @@ impl LearnArgs {
             lr: self.lr.unwrap_or(d.lr),
             failure_weight: self.failure_weight.unwrap_or(d.failure_weight),
             partial_plans: self.partial_plans.unwrap_or(d.partial_plans),
+            per_step: self.per_step.unwrap_or(d.per_step),
             ss_batch: self.ss_batch.unwrap_or(d.ss_batch),
             ss_timeout: self.ss_timeout,
             ss_effort_per_object: self.ss_effort_per_object,
@@ -280,6 +287,7 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         lr: Some(cfg.ad.adam.lr),
         failure_weight: Some(cfg.ad.plan_t.failure_weight),
         partial_plans: Some(cfg.ad.plan_t.partial_plans),
+        per_step: Some(cfg.ad.plan_t.per_step),
         ..a.learn.clone()
     };
     let recorded = serde_json::json!({ "learner": learner.name(), "learn": &learn, "inner_iters": cfg.inner_iters, "n_grad_est": cfg.n_grad_est, "hidden": &a.hidden });

@@ -50,6 +50,9 @@ fn main() {
     if let Some(lr) = std::env::var("DIAG_LR").ok().and_then(|s| s.parse().ok()) {
         cfg.adam.lr = lr;
     }
+    if std::env::var("DIAG_PER_STEP").is_ok() {
+        cfg.plan_t.per_step = true;
+    }
     if std::env::var("DIAG_IK_FIRST").is_ok() {
         cfg.plan_t.exec.ik.avoid_self_collision = false;
     }

@@ -561,3 +561,45 @@ fn reset_moments_keep_trained_networks_from_being_redrawn() -> Result<(), LearnE
     std::fs::remove_dir_all(&dir).ok();
     Ok(())
 }
+
+/// PlanT's per-step choice (`PlanTConfig::per_step`): at T = 0 the network
+/// kept at step 0 is the one whose proposal, executed from the initial
+/// state, has the least effects' loss among its motion-feasible siblings,
+/// and the same seed gives the same plan.
+#[test]
+fn per_step_choice_keeps_the_least_loss_proposal() {
+    use metatamp_tamp::learn::trajectory::{execute_per_step, step_loss};
+    let d = script_loss_domain();
+    let p = generate(&d, "train_cyl_wide", 1, 4).unwrap();
+    let sk = SkeletonGenerator::new(&d, &p).unwrap().next_skeleton().unwrap().unwrap();
+    let cfg = small_plan_t().exec;
+    let run = |s: &mut SpecializerSet| {
+        let mut exec = StepExecutor::new(&d, &p, &cfg, 3, std::time::Instant::now()).unwrap();
+        execute_per_step(&mut exec, s, &sk, 0.0, &mut SeededRng::seed_from_u64(8), &mut RrtConnect::new(1)).unwrap()
+    };
+    let mut s = set(&d, 1, &[8], 21);
+    let trace = run(&mut s);
+    assert!(!trace.steps.is_empty());
+    let chosen = trace.steps[0].net;
+    // Every sibling's proposal at step 0, executed alone.
+    let a = sk.steps[0].operator;
+    let mut losses = Vec::new();
+    for net in s.active_indices(a) {
+        let mut assignment = vec![0; sk.steps.len()];
+        assignment[0] = net;
+        let mut one = sk.clone();
+        one.steps.truncate(1);
+        let mut exec = StepExecutor::new(&d, &p, &cfg, 3, std::time::Instant::now()).unwrap();
+        let t = execute_assignment(&mut exec, &mut s, &one, &assignment[..1], &mut RrtConnect::new(1)).unwrap();
+        if t.complete() {
+            losses.push((net, step_loss(&d, &mut s, &t.steps[0]).unwrap().0));
+        }
+    }
+    assert!(s.active_indices(a).len() >= 2, "the operator needs siblings for a choice");
+    if let Some(best) = losses.iter().map(|(_, l)| *l).reduce(f64::min) {
+        let mine = losses.iter().find(|(n, _)| *n == chosen).map(|(_, l)| *l);
+        assert_eq!(mine, Some(best), "chose net {chosen}, losses {losses:?}");
+    }
+    let again = run(&mut s);
+    assert_eq!(trace.steps.iter().map(|t| t.net).collect::<Vec<_>>(), again.steps.iter().map(|t| t.net).collect::<Vec<_>>());
+}

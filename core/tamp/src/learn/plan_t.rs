@@ -44,7 +44,7 @@ use metatamp_plugin_api::MotionPlanner;
 use metatamp_world::SeededRng;
 
 use super::specializers::SpecializerSet;
-use super::trajectory::{PlanTrace, StepGrad, TrajectoryLoss, execute_assignment, step_loss, trajectory_loss};
+use super::trajectory::{PlanTrace, StepGrad, TrajectoryLoss, execute_assignment, execute_per_step, step_loss, trajectory_loss};
 use super::LearnError;
 use crate::domain::Domain;
 use crate::problem::Problem;
@@ -76,6 +76,12 @@ pub struct PlanTConfig {
     pub partial_plans: bool,
     /// Weight of the failure lessons (module docs); 0 gives the paper's PlanT.
     pub failure_weight: f64,
+    /// Choose each step's network by its own effects' loss
+    /// ([`execute_per_step`]: every active network proposes, the proposals'
+    /// losses decide by the same Boltzmann rule) instead of drawing a whole
+    /// assignment uniformly (false, the default). One such plan per round
+    /// and skeleton in the pool replaces the `n_plans` uniform draws.
+    pub per_step: bool,
     /// Execution limits: `timeout` per plan, motion allotment, IK restarts.
     pub exec: SearchConfig,
 }
@@ -90,6 +96,7 @@ impl Default for PlanTConfig {
             max_reinit_rounds: 2,
             partial_plans: true,
             failure_weight: 0.0,
+            per_step: false,
             exec: SearchConfig { timeout: std::time::Duration::from_secs(5), motion_restarts: 1, motion_iterations: 1000, ik: crate::search::IkOptionsConfig { max_restarts: 10, avoid_self_collision: true }, ..SearchConfig::default() },
         }
     }
@@ -167,19 +174,25 @@ pub fn plan_t(
         let mut feasible: Vec<(PlanTrace, TrajectoryLoss)> = Vec::new();
         let mut lessons: Vec<StepGrad> = Vec::new();
         let mut blame: BTreeMap<(usize, usize), usize> = BTreeMap::new();
-        for i in 0..cfg.n_plans.max(1) {
+        let draws = if cfg.per_step { skeletons.len().min(cfg.n_skeletons.max(1)) } else { cfg.n_plans.max(1) };
+        for i in 0..draws {
             let pool = skeletons.len().min(cfg.n_skeletons.max(1));
             let sk = skeletons[skeletons.len() - 1 - i % pool].clone();
             let sk = &sk;
-            let assignment: Vec<usize> = sk
-                .steps
-                .iter()
-                .map(|st| {
-                    let act = set.active_indices(st.operator);
-                    act[rng.random_range(0..act.len())]
-                })
-                .collect();
-            let trace = execute_assignment(&mut exec, set, sk, &assignment, planner)?;
+            let trace = if cfg.per_step {
+                execute_per_step(&mut exec, set, sk, temperature(cfg, t), rng, planner)?
+            } else {
+                let assignment: Vec<usize> = sk
+                    .steps
+                    .iter()
+                    .map(|st| {
+                        let act = set.active_indices(st.operator);
+                        act[rng.random_range(0..act.len())]
+                    })
+                    .collect();
+                execute_assignment(&mut exec, set, sk, &assignment, planner)?
+            };
+            let assignment: Vec<usize> = trace.steps.iter().map(|s| s.net).collect();
             if trace.complete() {
                 let loss = trajectory_loss(domain, set, &trace)?;
                 feasible.push((trace, loss));

@@ -134,6 +134,89 @@ pub fn execute_assignment(
     Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: None, obstruction: None })
 }
 
+/// Runs `skeleton` choosing the network at each step by its own effects'
+/// loss (PlanT's `Assignment::PerStep`): at step `j` every active network of
+/// the operator proposes θ from the same state, each proposal is executed
+/// ([`StepMode::Score`]) and scored by `Σ_{φ ∈ eff⁺} L_φ` in its resulting
+/// state, and one of the motion-feasible proposals is drawn with probability
+/// `∝ exp(−L / T)` (`T = 0`: the least loss, first on ties); the plan goes on
+/// from its state. When no proposal is motion-feasible the plan stops there
+/// with the one whose `apply` ran and whose loss is least (its effects'
+/// losses carry the gradient, as for a partial plan). This is the search's
+/// own order — every specializer of a step before the next step — with the
+/// losses as the guide, so each network is trained on the states where it is
+/// the best of its siblings and the siblings can specialise (e.g. side grasps
+/// of cylinders, lip grasps of bowls); a uniform draw per step gives every
+/// network the average of all of them.
+pub fn execute_per_step(
+    exec: &mut StepExecutor<'_>,
+    set: &mut SpecializerSet,
+    skeleton: &Skeleton,
+    temperature: f64,
+    rng: &mut metatamp_world::SeededRng,
+    planner: &mut dyn MotionPlanner,
+) -> Result<PlanTrace, LearnError> {
+    let domain = exec.domain;
+    exec.deadline = Instant::now() + exec.config.timeout;
+    let mut state = exec.problem.view();
+    let mut steps = Vec::with_capacity(skeleton.steps.len());
+    let mut stats = SearchStats::default();
+    for (j, st) in skeleton.steps.iter().enumerate() {
+        let a = st.operator;
+        let op = &domain.operators[a];
+        let features = set.features(domain, a, &state, &st.args, j)?;
+        let spec = StepSpec { index: j, operator: a, args: &st.args, add: &st.add };
+        // (step, loss) of the feasible proposals; the least-loss failure.
+        let mut feasible: Vec<(TraceStep, f64)> = Vec::new();
+        let mut failed: Option<(TraceStep, f64, String, Option<(usize, String)>)> = None;
+        for net in set.active_indices(a) {
+            let base = set.base(domain, a, net, &state, &st.args, j)?;
+            let theta = set.theta_from(domain, a, net, &features, &base)?;
+            match exec.execute(Some(&mut *planner), StepMode::Score, spec, &state, &theta, &mut stats) {
+                Ok(done) => {
+                    let step = TraceStep { operator: a, args: st.args.clone(), step: j, net, features: features.clone(), base, theta, q: done.next.ws.q.clone(), post: done.next, add: st.add.clone(), refused: false };
+                    let (l, _) = step_loss(domain, set, &step)?;
+                    feasible.push((step, l));
+                }
+                Err(f) => {
+                    if let Some(e) = f.error {
+                        return Err(e.into());
+                    }
+                    let why = format!("{}: {}", op.name, f.reason.summary());
+                    let (post, refused) = match f.next {
+                        Some(n) => (n, false),
+                        None => (state.clone(), true),
+                    };
+                    let step = TraceStep { operator: a, args: st.args.clone(), step: j, net, features: features.clone(), base, theta, q: post.ws.q.clone(), post, add: st.add.clone(), refused };
+                    let (l, _) = step_loss(domain, set, &step)?;
+                    // A proposal whose apply ran beats a refused one, then the least loss.
+                    let better = match &failed {
+                        None => true,
+                        Some((b, bl, _, _)) => (b.refused && !refused) || (b.refused == refused && l < *bl),
+                    };
+                    if better {
+                        let obstruction = f.blockers.first().copied().zip(st.args.first().cloned());
+                        failed = Some((step, l, why, obstruction));
+                    }
+                }
+            }
+        }
+        if feasible.is_empty() {
+            let Some((step, _, why, obstruction)) = failed else {
+                return Err(LearnError::Setup(format!("operator `{}` has no active network", op.name)));
+            };
+            steps.push(step);
+            return Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, why)), obstruction });
+        }
+        let scores: Vec<f64> = feasible.iter().map(|(_, l)| -l).collect();
+        let k = super::plan_t::boltzmann(&scores, temperature, rng);
+        let (step, _) = feasible.swap_remove(k);
+        state = step.post.clone();
+        steps.push(step);
+    }
+    Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: None, obstruction: None })
+}
+
 /// `∂L_τ/∂y` for one step: what the network that chose θ_j must be told.
 #[derive(Debug, Clone)]
 pub struct StepGrad {
