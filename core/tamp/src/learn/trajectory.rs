@@ -83,6 +83,54 @@ impl PlanTrace {
     }
 }
 
+/// One network's proposal at a step, executed: the step (with its
+/// resulting state, or the state before it when `apply` refused) and, if
+/// it did not execute, why and which movable object blocked it.
+struct Proposal {
+    step: TraceStep,
+    failure: Option<(String, Option<(usize, String)>)>,
+}
+
+/// Executes network `net`'s θ for step `j` of `skeleton` from `state`
+/// through the step executor in [`StepMode::Score`]. A step whose apply ran
+/// keeps its resulting state (its effects' losses are defined there); a
+/// refused one (IK) is kept with the state before it.
+#[allow(clippy::too_many_arguments)]
+fn propose(
+    exec: &mut StepExecutor<'_>,
+    set: &mut SpecializerSet,
+    planner: &mut dyn MotionPlanner,
+    skeleton: &Skeleton,
+    j: usize,
+    net: usize,
+    state: &StateView,
+    features: Vec<f64>,
+    stats: &mut SearchStats,
+) -> Result<Proposal, LearnError> {
+    let domain = exec.domain;
+    let st = &skeleton.steps[j];
+    let a = st.operator;
+    let base = set.base(domain, a, net, state, &st.args, j)?;
+    let theta = set.theta_from(domain, a, net, &features, &base)?;
+    let spec = StepSpec { index: j, operator: a, args: &st.args, add: &st.add };
+    let step = |post: StateView, refused: bool, features, base, theta| TraceStep { operator: a, args: st.args.clone(), step: j, net, features, base, theta, q: post.ws.q.clone(), post, add: st.add.clone(), refused };
+    match exec.execute(Some(planner), StepMode::Score, spec, state, &theta, stats) {
+        Ok(done) => Ok(Proposal { step: step(done.next, false, features, base, theta), failure: None }),
+        Err(f) => {
+            if let Some(e) = f.error {
+                return Err(e.into());
+            }
+            let why = format!("{}: {}", domain.operators[a].name, f.reason.summary());
+            let obstruction = f.blockers.first().copied().zip(st.args.first().cloned());
+            let (post, refused) = match f.next {
+                Some(n) => (n, false),
+                None => (state.clone(), true),
+            };
+            Ok(Proposal { step: step(post, refused, features, base, theta), failure: Some((why, obstruction)) })
+        }
+    }
+}
+
 /// Runs `skeleton` with network `assignment[j]` of its operator at step `j`,
 /// each step through the one step executor in [`StepMode::Score`]: every
 /// operator executes whatever θ it is given (a grasp that encloses nothing
@@ -100,42 +148,20 @@ pub fn execute_assignment(
     let mut steps = Vec::with_capacity(skeleton.steps.len());
     let mut stats = SearchStats::default();
     for (j, st) in skeleton.steps.iter().enumerate() {
-        let a = st.operator;
-        let op = &domain.operators[a];
-        let net = assignment[j];
-        let features = set.features(domain, a, &state, &st.args, j)?;
-        let base = set.base(domain, a, net, &state, &st.args, j)?;
-        let theta = set.theta_from(domain, a, net, &features, &base)?;
-        let spec = StepSpec { index: j, operator: a, args: &st.args, add: &st.add };
-        match exec.execute(Some(&mut *planner), StepMode::Score, spec, &state, &theta, &mut stats) {
-            Ok(done) => {
-                let q = done.next.ws.q.clone();
-                steps.push(TraceStep { operator: a, args: st.args.clone(), step: j, net, features, base, theta, q, post: done.next.clone(), add: st.add.clone(), refused: false });
-                state = done.next;
-            }
-            Err(f) => {
-                if let Some(e) = f.error {
-                    return Err(e.into());
-                }
-                let why = format!("{}: {}", op.name, f.reason.summary());
-                // A step whose apply ran keeps its resulting state (its
-                // effects' losses are defined there); a refused one (IK) is
-                // kept with the state before it.
-                let (post, refused) = match f.next {
-                    Some(n) => (n, false),
-                    None => (state.clone(), true),
-                };
-                steps.push(TraceStep { operator: a, args: st.args.clone(), step: j, net, features, base, theta, q: post.ws.q.clone(), post, add: st.add.clone(), refused });
-                let obstruction = f.blockers.first().copied().zip(st.args.first().cloned());
-                return Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, why)), obstruction });
-            }
+        let features = set.features(domain, st.operator, &state, &st.args, j)?;
+        let p = propose(exec, set, planner, skeleton, j, assignment[j], &state, features, &mut stats)?;
+        if let Some((why, obstruction)) = p.failure {
+            steps.push(p.step);
+            return Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, why)), obstruction });
         }
+        state = p.step.post.clone();
+        steps.push(p.step);
     }
     Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: None, obstruction: None })
 }
 
 /// Runs `skeleton` choosing the network at each step by its own effects'
-/// loss (PlanT's `Assignment::PerStep`): at step `j` every active network of
+/// loss (`PlanTConfig::per_step`): at step `j` every active network of
 /// the operator proposes θ from the same state, each proposal is executed
 /// ([`StepMode::Score`]) and scored by `Σ_{φ ∈ eff⁺} L_φ` in its resulting
 /// state, and one of the motion-feasible proposals is drawn with probability
@@ -162,48 +188,34 @@ pub fn execute_per_step(
     let mut steps = Vec::with_capacity(skeleton.steps.len());
     let mut stats = SearchStats::default();
     for (j, st) in skeleton.steps.iter().enumerate() {
-        let a = st.operator;
-        let op = &domain.operators[a];
-        let features = set.features(domain, a, &state, &st.args, j)?;
-        let spec = StepSpec { index: j, operator: a, args: &st.args, add: &st.add };
-        // (step, loss) of the feasible proposals; the least-loss failure.
+        let features = set.features(domain, st.operator, &state, &st.args, j)?;
         let mut feasible: Vec<(TraceStep, f64)> = Vec::new();
-        let mut failed: Option<(TraceStep, f64, String, Option<(usize, String)>)> = None;
-        for net in set.active_indices(a) {
-            let base = set.base(domain, a, net, &state, &st.args, j)?;
-            let theta = set.theta_from(domain, a, net, &features, &base)?;
-            match exec.execute(Some(&mut *planner), StepMode::Score, spec, &state, &theta, &mut stats) {
-                Ok(done) => {
-                    let step = TraceStep { operator: a, args: st.args.clone(), step: j, net, features: features.clone(), base, theta, q: done.next.ws.q.clone(), post: done.next, add: st.add.clone(), refused: false };
-                    let (l, _) = step_loss(domain, set, &step)?;
-                    feasible.push((step, l));
-                }
-                Err(f) => {
-                    if let Some(e) = f.error {
-                        return Err(e.into());
-                    }
-                    let why = format!("{}: {}", op.name, f.reason.summary());
-                    let (post, refused) = match f.next {
-                        Some(n) => (n, false),
-                        None => (state.clone(), true),
-                    };
-                    let step = TraceStep { operator: a, args: st.args.clone(), step: j, net, features: features.clone(), base, theta, q: post.ws.q.clone(), post, add: st.add.clone(), refused };
-                    let (l, _) = step_loss(domain, set, &step)?;
-                    // A proposal whose apply ran beats a refused one, then the least loss.
-                    let better = match &failed {
-                        None => true,
-                        Some((b, bl, _, _)) => (b.refused && !refused) || (b.refused == refused && l < *bl),
-                    };
-                    if better {
-                        let obstruction = f.blockers.first().copied().zip(st.args.first().cloned());
-                        failed = Some((step, l, why, obstruction));
-                    }
-                }
+        let mut failed: Vec<Proposal> = Vec::new();
+        for net in set.active_indices(st.operator) {
+            let p = propose(exec, set, planner, skeleton, j, net, &state, features.clone(), &mut stats)?;
+            if p.failure.is_some() {
+                failed.push(p);
+            } else {
+                let (l, _) = step_loss(domain, set, &p.step)?;
+                feasible.push((p.step, l));
             }
         }
         if feasible.is_empty() {
-            let Some((step, _, why, obstruction)) = failed else {
-                return Err(LearnError::Setup(format!("operator `{}` has no active network", op.name)));
+            // A proposal whose apply ran beats a refused one, then the least
+            // loss (first on ties); losses only now, when one is needed.
+            let mut best: Option<(Proposal, f64)> = None;
+            for p in failed {
+                let (l, _) = step_loss(domain, set, &p.step)?;
+                let better = match &best {
+                    None => true,
+                    Some((b, bl)) => (b.step.refused && !p.step.refused) || (b.step.refused == p.step.refused && l < *bl),
+                };
+                if better {
+                    best = Some((p, l));
+                }
+            }
+            let Some((Proposal { step, failure: Some((why, obstruction)) }, _)) = best else {
+                return Err(LearnError::Setup(format!("operator `{}` has no active network", domain.operators[st.operator].name)));
             };
             steps.push(step);
             return Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, why)), obstruction });
