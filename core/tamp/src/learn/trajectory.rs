@@ -131,6 +131,34 @@ fn propose(
     }
 }
 
+/// The plan driver both assignments share: runs `skeleton` from the
+/// problem's initial state, asking `choose` for step `j`'s executed
+/// proposal (given the state and the step's features), and stops at the
+/// first proposal that did not execute.
+fn run_plan(
+    exec: &mut StepExecutor<'_>,
+    set: &mut SpecializerSet,
+    skeleton: &Skeleton,
+    planner: &mut dyn MotionPlanner,
+    mut choose: impl FnMut(&mut StepExecutor<'_>, &mut SpecializerSet, &mut dyn MotionPlanner, usize, &StateView, Vec<f64>, &mut SearchStats) -> Result<Proposal, LearnError>,
+) -> Result<PlanTrace, LearnError> {
+    exec.deadline = Instant::now() + exec.config.timeout;
+    let mut state = exec.problem.view();
+    let mut steps = Vec::with_capacity(skeleton.steps.len());
+    let mut stats = SearchStats::default();
+    for (j, st) in skeleton.steps.iter().enumerate() {
+        let features = set.features(exec.domain, st.operator, &state, &st.args, j)?;
+        let p = choose(exec, set, planner, j, &state, features, &mut stats)?;
+        if let Some((why, obstruction)) = p.failure {
+            steps.push(p.step);
+            return Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, why)), obstruction });
+        }
+        state = p.step.post.clone();
+        steps.push(p.step);
+    }
+    Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: None, obstruction: None })
+}
+
 /// Runs `skeleton` with network `assignment[j]` of its operator at step `j`,
 /// each step through the one step executor in [`StepMode::Score`]: every
 /// operator executes whatever θ it is given (a grasp that encloses nothing
@@ -142,22 +170,7 @@ pub fn execute_assignment(
     assignment: &[usize],
     planner: &mut dyn MotionPlanner,
 ) -> Result<PlanTrace, LearnError> {
-    let domain = exec.domain;
-    exec.deadline = Instant::now() + exec.config.timeout;
-    let mut state = exec.problem.view();
-    let mut steps = Vec::with_capacity(skeleton.steps.len());
-    let mut stats = SearchStats::default();
-    for (j, st) in skeleton.steps.iter().enumerate() {
-        let features = set.features(domain, st.operator, &state, &st.args, j)?;
-        let p = propose(exec, set, planner, skeleton, j, assignment[j], &state, features, &mut stats)?;
-        if let Some((why, obstruction)) = p.failure {
-            steps.push(p.step);
-            return Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, why)), obstruction });
-        }
-        state = p.step.post.clone();
-        steps.push(p.step);
-    }
-    Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: None, obstruction: None })
+    run_plan(exec, set, skeleton, planner, |exec, set, planner, j, state, features, stats| propose(exec, set, planner, skeleton, j, assignment[j], state, features, stats))
 }
 
 /// Runs `skeleton` choosing the network at each step by its own effects'
@@ -183,50 +196,39 @@ pub fn execute_per_step(
     planner: &mut dyn MotionPlanner,
 ) -> Result<PlanTrace, LearnError> {
     let domain = exec.domain;
-    exec.deadline = Instant::now() + exec.config.timeout;
-    let mut state = exec.problem.view();
-    let mut steps = Vec::with_capacity(skeleton.steps.len());
-    let mut stats = SearchStats::default();
-    for (j, st) in skeleton.steps.iter().enumerate() {
-        let features = set.features(domain, st.operator, &state, &st.args, j)?;
-        let mut feasible: Vec<(TraceStep, f64)> = Vec::new();
+    run_plan(exec, set, skeleton, planner, |exec, set, planner, j, state, features, stats| {
+        let a = skeleton.steps[j].operator;
+        let mut feasible: Vec<(Proposal, f64)> = Vec::new();
         let mut failed: Vec<Proposal> = Vec::new();
-        for net in set.active_indices(st.operator) {
-            let p = propose(exec, set, planner, skeleton, j, net, &state, features.clone(), &mut stats)?;
+        for net in set.active_indices(a) {
+            let p = propose(exec, set, planner, skeleton, j, net, state, features.clone(), stats)?;
             if p.failure.is_some() {
                 failed.push(p);
             } else {
                 let (l, _) = step_loss(domain, set, &p.step)?;
-                feasible.push((p.step, l));
+                feasible.push((p, l));
             }
         }
-        if feasible.is_empty() {
-            // A proposal whose apply ran beats a refused one, then the least
-            // loss (first on ties); losses only now, when one is needed.
-            let mut best: Option<(Proposal, f64)> = None;
-            for p in failed {
-                let (l, _) = step_loss(domain, set, &p.step)?;
-                let better = match &best {
-                    None => true,
-                    Some((b, bl)) => (b.step.refused && !p.step.refused) || (b.step.refused == p.step.refused && l < *bl),
-                };
-                if better {
-                    best = Some((p, l));
-                }
-            }
-            let Some((Proposal { step, failure: Some((why, obstruction)) }, _)) = best else {
-                return Err(LearnError::Setup(format!("operator `{}` has no active network", domain.operators[st.operator].name)));
+        if !feasible.is_empty() {
+            let scores: Vec<f64> = feasible.iter().map(|(_, l)| -l).collect();
+            let k = super::plan_t::boltzmann(&scores, temperature, rng);
+            return Ok(feasible.swap_remove(k).0);
+        }
+        // A proposal whose apply ran beats a refused one, then the least
+        // loss (first on ties); losses only now, when one is needed.
+        let mut best: Option<(Proposal, f64)> = None;
+        for p in failed {
+            let (l, _) = step_loss(domain, set, &p.step)?;
+            let better = match &best {
+                None => true,
+                Some((b, bl)) => (b.step.refused && !p.step.refused) || (b.step.refused == p.step.refused && l < *bl),
             };
-            steps.push(step);
-            return Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: Some((j, why)), obstruction });
+            if better {
+                best = Some((p, l));
+            }
         }
-        let scores: Vec<f64> = feasible.iter().map(|(_, l)| -l).collect();
-        let k = super::plan_t::boltzmann(&scores, temperature, rng);
-        let (step, _) = feasible.swap_remove(k);
-        state = step.post.clone();
-        steps.push(step);
-    }
-    Ok(PlanTrace { steps, skeleton_len: skeleton.steps.len(), failure: None, obstruction: None })
+        best.map(|(p, _)| p).ok_or_else(|| LearnError::Setup(format!("operator `{}` has no active network", domain.operators[a].name)))
+    })
 }
 
 /// `∂L_τ/∂y` for one step: what the network that chose θ_j must be told.
