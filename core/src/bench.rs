@@ -101,8 +101,8 @@ impl BenchConfig {
         if self.queries == 0 {
             return bad("queries", "must be at least 1".into());
         }
-        if !(self.time_limit_s.is_finite() && self.time_limit_s > 0.0) {
-            return bad("time-limit", format!("must be a positive number of seconds, got {}", self.time_limit_s));
+        if let Err(e) = metatamp_tamp::search::time_limit(self.time_limit_s, "--time-limit") {
+            return bad("time-limit", e);
         }
         if !(self.resolution.is_finite() && self.resolution > 0.0) {
             return bad("resolution", format!("must be a positive joint-space distance, got {}", self.resolution));

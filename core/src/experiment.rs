@@ -80,7 +80,7 @@
 
 use std::path::{Component, Path, PathBuf};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use rhai::{Array, Dynamic, Engine, EvalAltResult, FLOAT, INT, Map, NativeCallContext};
@@ -359,9 +359,7 @@ fn eval_spec(ctx: &NativeCallContext, exp: &ExperimentContext, domain: &Domain, 
         return Err(host_error(ctx, format!("{func}: `objects` and `problems` must be at least 1")));
     }
     let timeout = opt_f(ctx, m, "timeout", 30.0)?;
-    if !(timeout > 0.0 && timeout.is_finite()) {
-        return Err(host_error(ctx, format!("{func}: `timeout` must be a positive number of seconds")));
-    }
+    let timeout_d = metatamp_tamp::search::time_limit(timeout, "`timeout`").map_err(|e| host_error(ctx, format!("{func}: {e}")))?;
     let max_effort = match m.get("max_effort") {
         None => None,
         Some(_) => Some(opt_i(ctx, m, "max_effort", 0)?.max(1) as usize),
@@ -384,7 +382,7 @@ fn eval_spec(ctx: &NativeCallContext, exp: &ExperimentContext, domain: &Domain, 
         n_objects: objects as usize,
         problems: problems as usize,
         seed,
-        search: SearchConfig { timeout: Duration::from_secs_f64(timeout), max_effort, seed, ..SearchConfig::default() },
+        search: SearchConfig { timeout: timeout_d, max_effort, seed, ..SearchConfig::default() },
         validation_refinement: 0.125,
     };
     Ok(EvalSpec { cfg, planner, params, timeout, max_effort })
@@ -454,11 +452,28 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
         return Ok(out);
     }
     let started = Instant::now();
-    let set = init_specializers(&domain, &backend, &hidden, settings.objects, settings.seed, &exp.plugin_dirs).map_err(|e| host_error(ctx, e.to_string()))?;
-    let mut state = MetaState { set, iteration: 0 };
-    let mut curve = Vec::new();
+    let ck_json = || serde_json::json!({ "learner": learner.name(), "learn": &settings.learn, "inner_iters": settings.inner_iters, "n_grad_est": settings.n_grad_est, "hidden": &hidden, "train_tasks": &settings.train_tasks });
+    // An unfinished run of these settings (killed or interrupted) goes on
+    // from its last progress checkpoint; see `Progress`.
+    let resumed = match &checkpoint {
+        Some(ck) => Progress::load(ck, &domain, &settings_key, &exp.plugin_dirs).map_err(|e| host_error(ctx, e))?,
+        None => None,
+    };
+    let (mut state, mut curve, before) = match resumed {
+        Some((state, p)) => {
+            log::info!("meta_train {label}: resuming at iteration {} of {}", state.iteration, settings.iters);
+            (state, p.curve, (p.train_time_s, p.eval_time_s, p.wall_time_s))
+        }
+        None => {
+            let set = init_specializers(&domain, &backend, &hidden, settings.objects, settings.seed, &exp.plugin_dirs).map_err(|e| host_error(ctx, e.to_string()))?;
+            (MetaState { set, iteration: 0 }, Vec::new(), (0.0, 0.0, 0.0))
+        }
+    };
     let b = bar(exp, settings.iters, "{prefix:24} [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})", format!("meta-train {label}"));
-    let mut last: Option<f64> = None;
+    b.set_position(state.iteration);
+    let mut last: Option<f64> = curve.last().map(|p| p.solve_rate);
+    // Evaluation time in this session, for the progress record.
+    let (mut eval_started, mut eval_here) = (Instant::now(), 0.0);
     let open = rule_opener(exp);
     let summary = meta_train(&domain, &settings, &mut state, &mut curve, &open, &exp.plugin_dirs, None, &mut |ev| {
         match ev {
@@ -467,17 +482,41 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
                 let solve = last.map_or("-".to_string(), |r| format!("{:.0} %", 100.0 * r));
                 b.set_message(format!("loss {loss_ema:.4} feasible {}/{} solve {solve}", stats.test_feasible, stats.test_plans));
             }
-            TrainEvent::Evaluating { .. } => b.set_message("evaluating on the final tasks..."),
-            TrainEvent::Evaluated { curve, .. } => last = curve.last().map(|p| p.solve_rate),
+            TrainEvent::Evaluating { .. } => {
+                eval_started = Instant::now();
+                b.set_message("evaluating on the final tasks...");
+            }
+            TrainEvent::Evaluated { state, curve } => {
+                eval_here += eval_started.elapsed().as_secs_f64();
+                last = curve.last().map(|p| p.solve_rate);
+                // Right after an evaluation the run's whole state is the set,
+                // the iteration and the curve (the loss average is the last
+                // point's; the PlanT call counters were just reset).
+                if let Some(ck) = checkpoint.as_ref().filter(|_| state.iteration < settings.iters) {
+                    let p = Progress {
+                        settings_key: settings_key.clone(),
+                        iteration: state.iteration,
+                        curve: curve.to_vec(),
+                        train_time_s: before.0 + started.elapsed().as_secs_f64() - eval_here,
+                        eval_time_s: before.1 + eval_here,
+                        wall_time_s: before.2 + started.elapsed().as_secs_f64(),
+                    };
+                    p.save(ck, &domain, state, learner, ck_json()).map_err(crate::training::TrainingError::Setup)?;
+                }
+            }
         }
         Ok(())
     })
     .map_err(|e| host_error(ctx, format!("meta_train {label}: {e}")))?;
     b.finish_and_clear();
+    let summary = crate::training::TrainSummary {
+        train_time_s: before.0 + summary.train_time_s,
+        eval_time_s: before.1 + summary.eval_time_s,
+        ..summary
+    };
     let ck_path = match &checkpoint {
         Some(p) => {
-            let json = serde_json::json!({ "learner": learner.name(), "learn": &settings.learn, "inner_iters": settings.inner_iters, "n_grad_est": settings.n_grad_est, "hidden": &hidden, "train_tasks": &settings.train_tasks });
-            Checkpoint::capture(&domain, &state.set, learner, state.iteration, json)
+            Checkpoint::capture(&domain, &state.set, learner, state.iteration, ck_json())
                 .map_err(|e| host_error(ctx, e.to_string()))?
                 .save(p)
                 .map_err(|e| host_error(ctx, e.to_string()))?;
@@ -499,7 +538,7 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
     out.insert("iters_to_50".into(), Dynamic::from_int(iterations_to(&curve, 0.5).map_or(-1, |i| i as INT)));
     out.insert("train_time_s".into(), f(summary.train_time_s));
     out.insert("eval_time_s".into(), f(summary.eval_time_s));
-    out.insert("wall_time_s".into(), f(started.elapsed().as_secs_f64()));
+    out.insert("wall_time_s".into(), f(before.2 + started.elapsed().as_secs_f64()));
     out.insert("checkpoint".into(), ck_path);
     out.insert("reused".into(), Dynamic::FALSE);
     if let Some(ck) = &checkpoint {
@@ -511,9 +550,81 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
         let p = run_summary_path(ck);
         let text = serde_json::to_string_pretty(&j).map_err(|err| host_error(ctx, err.to_string()))?;
         write_atomic(&p, text.as_bytes()).map_err(|err| host_error(ctx, format!("cannot write {}: {err}", p.display())))?;
+        Progress::remove(ck);
     }
     out.insert("specializers".into(), Dynamic::from(SpecializersHandle::new(state.set, learner, state.iteration)));
     Ok(out)
+}
+
+/// An unfinished `meta_train` run, saved after each of its evaluations:
+/// `CHECKPOINT.progress` (the set, as a [`Checkpoint`]) and
+/// `CHECKPOINT.progress.json` (this). Both are written atomically, the
+/// checkpoint first; they are used only when the settings and the iteration
+/// agree, and removed when the run finishes. Resuming from one gives the run
+/// an uninterrupted one would have had (MetaLearn seeds each iteration by its
+/// index; the test `a_killed_experiment_resumes_to_the_same_results`).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct Progress {
+    settings_key: String,
+    iteration: u64,
+    curve: Vec<CurvePoint>,
+    /// Time spent before the last resume (training, evaluating, in all).
+    train_time_s: f64,
+    eval_time_s: f64,
+    wall_time_s: f64,
+}
+
+impl Progress {
+    fn paths(checkpoint: &Path) -> (PathBuf, PathBuf) {
+        let with = |ext: &str| {
+            let mut s = checkpoint.as_os_str().to_owned();
+            s.push(ext);
+            PathBuf::from(s)
+        };
+        (with(".progress"), with(".progress.json"))
+    }
+
+    fn save(&self, checkpoint: &Path, domain: &Domain, state: &MetaState, learner: Learner, meta: serde_json::Value) -> Result<(), String> {
+        let (ck, run) = Self::paths(checkpoint);
+        if let Some(dir) = ck.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        }
+        Checkpoint::capture(domain, &state.set, learner, state.iteration, meta).map_err(|e| e.to_string())?.save(&ck).map_err(|e| e.to_string())?;
+        let text = serde_json::to_string(self).map_err(|e| e.to_string())?;
+        write_atomic(&run, text.as_bytes()).map_err(|e| format!("cannot write {}: {e}", run.display()))
+    }
+
+    /// The saved state when there is one for `settings_key`; `Ok(None)`
+    /// (with a log line) when there is none or it belongs to other settings.
+    fn load(checkpoint: &Path, domain: &Domain, settings_key: &str, plugin_dirs: &[PathBuf]) -> Result<Option<(MetaState, Progress)>, String> {
+        let (ck, run) = Self::paths(checkpoint);
+        let Ok(text) = std::fs::read_to_string(&run) else { return Ok(None) };
+        let p: Progress = match serde_json::from_str(&text) {
+            Ok(p) => p,
+            Err(e) => {
+                log::warn!("{}: not a progress record ({e}); training from the start", run.display());
+                return Ok(None);
+            }
+        };
+        if p.settings_key != settings_key {
+            log::info!("{}: written with other settings; training from the start", run.display());
+            return Ok(None);
+        }
+        let saved = Checkpoint::load(&ck).map_err(|e| e.to_string())?;
+        if saved.iteration != p.iteration {
+            log::warn!("{}: at iteration {}, its record at {}; training from the start", ck.display(), saved.iteration, p.iteration);
+            return Ok(None);
+        }
+        let backend = crate::specializer::open_backend(&saved.backend, plugin_dirs).map_err(|e| format!("{}: cannot open specializer backend `{}`: {e}", ck.display(), saved.backend))?;
+        let set = saved.restore(&ck, domain, backend).map_err(|e| e.to_string())?;
+        Ok(Some((MetaState { set, iteration: p.iteration }, p)))
+    }
+
+    fn remove(checkpoint: &Path) {
+        let (ck, run) = Self::paths(checkpoint);
+        let _ = std::fs::remove_file(run);
+        let _ = std::fs::remove_file(ck);
+    }
 }
 
 /// `CHECKPOINT.run.json`: a finished run's summary.
@@ -626,9 +737,7 @@ fn run_adapt_and_evaluate(ctx: &NativeCallContext, exp: &ExperimentContext, d: &
                 let bm = b.try_cast::<Map>().ok_or_else(|| host_error(ctx, "adapt_and_evaluate: each budget must be a map #{ timeout, max_effort, label }"))?;
                 check_options(ctx, "adapt_and_evaluate budget", &bm, &["timeout", "max_effort", "label"])?;
                 let t = opt_f(ctx, &bm, "timeout", spec.timeout)?;
-                if !(t > 0.0 && t.is_finite()) {
-                    return Err(host_error(ctx, "adapt_and_evaluate: a budget's `timeout` must be a positive number of seconds"));
-                }
+                metatamp_tamp::search::time_limit(t, "a budget's `timeout`").map_err(|e| host_error(ctx, format!("adapt_and_evaluate: {e}")))?;
                 let e = match bm.get("max_effort") {
                     None => None,
                     Some(_) => Some(opt_i(ctx, &bm, "max_effort", 0)?.max(1) as usize),
@@ -648,7 +757,7 @@ fn run_adapt_and_evaluate(ctx: &NativeCallContext, exp: &ExperimentContext, d: &
     let mut results = Array::new();
     for (blabel, timeout, max_effort) in &budgets {
         let mut cfg = spec.cfg.clone();
-        cfg.search.timeout = Duration::from_secs_f64(*timeout);
+        cfg.search.timeout = metatamp_tamp::search::time_limit(*timeout, "a budget's `timeout`").map_err(|e| host_error(ctx, e))?;
         cfg.search.max_effort = *max_effort;
         let b = bar(exp, cfg.problems as u64, EVAL_BAR, format!("{blabel} {} obj", h.objects));
         let progress = |done: usize, solved: usize| {
@@ -892,7 +1001,7 @@ fn run_plan_view(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHan
         Some(_) => Some(opt_i(ctx, m, "max_effort", 0)?.max(1) as usize),
     };
     let config = SearchConfig {
-        timeout: Duration::from_secs_f64(opt_f(ctx, m, "timeout", 30.0)?.max(0.01)),
+        timeout: metatamp_tamp::search::time_limit(opt_f(ctx, m, "timeout", 30.0)?.max(0.01), "`timeout`").map_err(|e| host_error(ctx, e))?,
         max_effort,
         seed,
         ..SearchConfig::default()

@@ -57,6 +57,14 @@ pub enum DirOrigin {
 }
 
 impl DirOrigin {
+    /// Named by the user (`--plugin-dir`, `METATAMP_PLUGIN_PATH`), not found
+    /// next to the executable.
+    pub fn user_named(self) -> bool {
+        matches!(self, DirOrigin::Flag | DirOrigin::Env)
+    }
+}
+
+impl DirOrigin {
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Flag => "--plugin-dir",
@@ -564,11 +572,13 @@ pub fn find_planner_plugin(name: &str, extra_dirs: &[PathBuf]) -> Result<LoadedP
         if !file.is_file() {
             continue;
         }
-        if let Ok(p) = load(&file)
-            && p.meta.kind == PluginKind::MotionPlanner
-            && p.meta.name == name
-        {
-            return Ok(p);
+        match load(&file) {
+            Ok(p) if p.meta.kind == PluginKind::MotionPlanner && p.meta.name == name => return Ok(p),
+            Ok(_) => {}
+            // A broken file of that name in a folder the user named is the
+            // one they meant: its error, not a bundled copy run silently.
+            Err(e) if dir.origin.user_named() => return Err(e),
+            Err(_) => {}
         }
     }
     let infos = discover_in(&dirs);
@@ -662,6 +672,8 @@ pub fn find_named(kind: PluginKind, name: &str, file_name: &str, extra_dirs: &[P
         match load(&file) {
             Ok(p) if wanted(&p.meta) => return Ok(NamedLookup::Found(p)),
             Ok(_) => {}
+            // As in `find_planner_plugin`: a user-named folder's broken file wins.
+            Err(e) if dir.origin.user_named() => return Err(e),
             Err(e) => {
                 named_error.get_or_insert(e);
             }

@@ -19,7 +19,7 @@
 use std::path::PathBuf;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -108,11 +108,19 @@ impl Default for LearnSettings {
 
 impl LearnSettings {
     pub fn ad(&self) -> Result<AdConfig, TrainingError> {
-        if !(self.plan_timeout > 0.0 && self.plan_timeout.is_finite()) {
-            return Err(TrainingError::Setup(format!("plan_timeout must be a positive number of seconds, got {}", self.plan_timeout)));
-        }
+        let plan_timeout = metatamp_tamp::search::time_limit(self.plan_timeout, "plan_timeout").map_err(TrainingError::Setup)?;
         if self.n_plans == 0 || self.batch == 0 {
             return Err(TrainingError::Setup("n_plans and batch must be at least 1".into()));
+        }
+        // T(t) = T0 / (1 + t/τ): a temperature is positive, and τ = 0 divides by zero.
+        if !(self.t0 > 0.0 && self.t0.is_finite()) {
+            return Err(TrainingError::Setup(format!("t0 (PlanT's initial temperature) must be a positive number, got {}", metatamp_tamp::search::show_number(self.t0))));
+        }
+        if !(self.tau > 0.0 && self.tau.is_finite()) {
+            return Err(TrainingError::Setup(format!("tau (PlanT's temperature time constant, iterations) must be a positive number, got {}", metatamp_tamp::search::show_number(self.tau))));
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return Err(TrainingError::Setup(format!("lr (the Adam learning rate) must be a positive number, got {}", metatamp_tamp::search::show_number(self.lr))));
         }
         if !(self.failure_weight >= 0.0 && self.failure_weight.is_finite()) {
             return Err(TrainingError::Setup(format!("failure_weight must be a number >= 0, got {}", self.failure_weight)));
@@ -127,7 +135,7 @@ impl LearnSettings {
                 failure_weight: self.failure_weight,
                 partial_plans: self.partial_plans,
                 per_step: self.per_step,
-                exec: SearchConfig { timeout: Duration::from_secs_f64(self.plan_timeout), ..d.exec.clone() },
+                exec: SearchConfig { timeout: plan_timeout, ..d.exec.clone() },
                 ..d
             },
             adam: AdamConfig { lr: self.lr, ..AdamConfig::default() },
@@ -136,12 +144,10 @@ impl LearnSettings {
     }
 
     pub fn subset(&self, objects: usize) -> Result<SubsetConfig, TrainingError> {
-        if !(self.ss_timeout > 0.0 && self.ss_timeout.is_finite()) {
-            return Err(TrainingError::Setup(format!("ss_timeout must be a positive number of seconds, got {}", self.ss_timeout)));
-        }
+        let ss_timeout = metatamp_tamp::search::time_limit(self.ss_timeout, "ss_timeout").map_err(TrainingError::Setup)?;
         Ok(SubsetConfig {
             k: 1,
-            search: SearchConfig { timeout: Duration::from_secs_f64(self.ss_timeout), max_effort: Some(self.ss_effort_per_object.max(1) * objects), record_attempts: false, ..SearchConfig::default() },
+            search: SearchConfig { timeout: ss_timeout, max_effort: Some(self.ss_effort_per_object.max(1) * objects), record_attempts: false, ..SearchConfig::default() },
         })
     }
 
@@ -421,8 +427,11 @@ impl TrainSettings {
             }
             cfg.train_tasks = tasks.clone();
         }
-        cfg.inner_iters = self.inner_iters.max(1);
-        cfg.n_grad_est = self.n_grad_est.max(1);
+        if self.inner_iters == 0 || self.n_grad_est == 0 {
+            return Err(TrainingError::Setup(format!("inner_iters and n_grad_est must be at least 1, got {} and {}", self.inner_iters, self.n_grad_est)));
+        }
+        cfg.inner_iters = self.inner_iters;
+        cfg.n_grad_est = self.n_grad_est;
         cfg.ss_batch = self.learn.ss_batch.max(1);
         cfg.ad = self.learn.ad()?;
         cfg.subset = self.learn.subset(self.objects)?;
@@ -432,9 +441,7 @@ impl TrainSettings {
 
     /// The curve evaluations' configuration: `eval_problems` per final task.
     pub fn eval_config(&self, domain: &Domain) -> Result<EvalConfig, TrainingError> {
-        if !(self.eval_timeout > 0.0 && self.eval_timeout.is_finite()) {
-            return Err(TrainingError::Setup(format!("eval_timeout must be a positive number of seconds, got {}", self.eval_timeout)));
-        }
+        let eval_timeout = metatamp_tamp::search::time_limit(self.eval_timeout, "eval_timeout").map_err(TrainingError::Setup)?;
         let tasks: Vec<String> = domain.tasks_of(Split::Eval).map(|t| t.name.clone()).collect();
         Ok(EvalConfig {
             problems: self.eval_problems.max(1) * tasks.len(),
@@ -442,7 +449,7 @@ impl TrainSettings {
             n_objects: self.objects,
             seed: self.seed,
             search: SearchConfig {
-                timeout: Duration::from_secs_f64(self.eval_timeout),
+                timeout: eval_timeout,
                 max_effort: (self.eval_effort_per_object > 0).then(|| self.eval_effort_per_object * self.objects),
                 record_attempts: false,
                 seed: self.seed,
@@ -489,6 +496,7 @@ pub fn meta_train(
     let evaluate_now = |state: &MetaState, curve: &mut Vec<CurvePoint>, loss_ema: f64, calls: &mut (usize, usize, usize), eval_s: &mut f64, observe: &mut dyn FnMut(TrainEvent<'_>) -> Result<(), TrainingError>| -> Result<(), TrainingError> {
         observe(TrainEvent::Evaluating { iteration: state.iteration })?;
         let t = Instant::now();
+        let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Evaluation);
         let r = evaluate_adapted(domain, &state.set, Some(&deploy), open, &eval_cfg, &s.learn.planner, &PlannerParams::default(), plugin_dirs, &|_, _| {})?;
         *eval_s += t.elapsed().as_secs_f64();
         let share = |k: usize| k as f64 / calls.0.max(1) as f64;

@@ -248,3 +248,94 @@ fn the_cli_lists_learners_and_refuses_unknown_ones_in_one_paragraph() {
     assert!(msg.contains("no learner plugin named `maml`") && msg.contains("`ad` (") && msg.contains("`ss` ("), "{msg}");
     assert!(!dir.path().join("x.json").exists(), "a checkpoint was written for an unknown learner");
 }
+
+/// `bench learn` runs meta-train through this binary and a "baseline" (here
+/// the same binary) with the same flags, and reports it/s, the ratio, the
+/// phase split and allocations, in the table and the JSON.
+#[test]
+fn bench_learn_prints_throughput_phases_and_the_baseline_ratio() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("bench.json");
+    let domain = domain_path();
+    let me = env!("CARGO_BIN_EXE_metatamp");
+    let mut args = vec!["bench", "learn", "--learners", "ad,ss", "--objects", "1", "--iters", "2", "--ss-iters", "1", "--baseline", me, "--json", json.to_str().unwrap()];
+    let extra = format!(
+        "--domain={} --hidden=8 --inner-iters=1 --n-grad-est=1 --n-plans=1 --plan-timeout=1 --batch=4 --adapt-batches=1 --eval-timeout=1 \
+         --eval-effort-per-object=2 --ss-batch=2 --ss-timeout=0.3 --ss-effort-per-object=2",
+        domain.display()
+    );
+    let extra: Vec<String> = extra.split_whitespace().map(|f| format!("--extra={f}")).collect();
+    args.extend(extra.iter().map(String::as_str));
+    let o = metatamp(&args);
+    let (stdout, stderr) = text(&o);
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    for s in ["| learner | objects | iterations | it/s | baseline it/s | ratio | allocations / it |", "| ad | 1 | 2 |", "| ss | 1 | 1 |", "collision checks", "script calls"] {
+        assert!(stdout.contains(s), "`{s}` missing:\n{stdout}");
+    }
+    let cells: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(cells.as_array().unwrap().len(), 2);
+    for c in cells.as_array().unwrap() {
+        assert!(c["it_per_s"].as_f64().unwrap() > 0.0 && c["baseline_it_per_s"].as_f64().unwrap() > 0.0, "{c}");
+        let p = &c["profile"];
+        assert!(p["allocations_per_iteration"].as_f64().unwrap() > 0.0, "{p}");
+        let phases: f64 = p["phase_s"].as_object().unwrap().values().map(|v| v.as_f64().unwrap()).sum();
+        assert!(phases > 0.0 && p["phase_s"]["script calls"].as_f64().unwrap() > 0.0, "{p}");
+    }
+    // A missing baseline is refused before anything runs.
+    let o = metatamp(&["bench", "learn", "--baseline", "/nonexistent/metatamp"]);
+    assert!(!o.status.success() && text(&o).1.contains("--baseline /nonexistent/metatamp: no such file"), "{:?}", text(&o));
+}
+
+/// A `metatamp run` killed with SIGKILL in the middle of a meta-training run
+/// and started again with the same command resumes that run from its last
+/// progress checkpoint and ends with the results of an uninterrupted run.
+#[test]
+fn a_killed_experiment_resumes_to_the_same_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let script = dir.path().join("exp.rhai");
+    std::fs::write(
+        &script,
+        r#"
+let d = load_domain("domains/tabletop.rhai");
+let r = meta_train(d, #{ learner: "ad", objects: 1, iters: 12, eval_every: 1, eval_problems: 1, eval_timeout: 2.0, eval_effort_per_object: 4,
+    adapt_batches: 1, hidden: [8], inner_iters: 1, n_grad_est: 1, n_plans: 1, n_skeletons: 1, plan_timeout: 2.0,
+    checkpoint: "k.json", reuse: true });
+write_json("result.json", #{ curve: r.curve, loss_curve: r.loss_curve, iters: r.iters, final_solve_rate: r.final_solve_rate });
+"#,
+    )
+    .unwrap();
+    let run = |out: &Path| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_metatamp"));
+        c.current_dir(&root).args(["run", script.to_str().unwrap(), "--quiet", "--out", out.to_str().unwrap()]).env_remove("RUST_LOG");
+        c
+    };
+    let whole = dir.path().join("whole");
+    let o = run(&whole).output().unwrap();
+    assert!(!whole.join("k.json.progress.json").exists(), "a finished run leaves no progress record");
+    assert!(o.status.success(), "{:?}", text(&o));
+    let killed = dir.path().join("killed");
+    let mut child = run(&killed).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let progress = killed.join("k.json.progress.json");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
+    let at = loop {
+        if let Some(it) = std::fs::read_to_string(&progress).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()).and_then(|v| v["iteration"].as_u64()).filter(|i| *i >= 2) {
+            break it;
+        }
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before it could be killed");
+        assert!(std::time::Instant::now() < deadline, "no progress checkpoint within 600 s");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    // The run may have gone on a little between the read and the kill.
+    let at = serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(&progress).unwrap()).unwrap()["iteration"].as_u64().unwrap_or(at);
+    assert!(!killed.join("result.json").exists() && at < 12, "killed at {at}, before the end");
+    let o = run(&killed).arg("-v").output().unwrap();
+    assert!(o.status.success(), "{:?}", text(&o));
+    assert!(text(&o).1.contains(&format!("resuming at iteration {at} of 12")), "the second run did not resume from iteration {at}: {:?}", text(&o));
+    let read = |d: &Path| std::fs::read_to_string(d.join("result.json")).unwrap();
+    assert_eq!(read(&whole), read(&killed), "resumed from iteration {at}");
+    assert!(!progress.exists() && killed.join("k.json").is_file(), "the progress files go when the run finishes");
+    assert_eq!(std::fs::read(whole.join("k.json")).unwrap(), std::fs::read(killed.join("k.json")).unwrap(), "same weights, bit for bit");
+}

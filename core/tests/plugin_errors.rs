@@ -197,3 +197,16 @@ fn bad_parameters_variants_and_specs_are_reported() {
     let Err(e) = open_planner(":RRTConnect", &PlannerParams::default(), 0, &[]) else { panic!() };
     assert!(matches!(e, PluginError::BadSpec { .. }), "{e:?}");
 }
+
+/// A broken `rrt-connect` in a folder the user named is reported, not
+/// silently replaced by the bundled `rrt-connect` next to the executable.
+#[test]
+fn a_broken_plugin_in_a_named_folder_is_not_shadowed_by_the_bundled_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = fixture_as(dir.path(), &format!("{}metatamp_rrt_connect", std::env::consts::DLL_PREFIX));
+    assert!(open_planner("rrt-connect", &PlannerParams::default(), 0, &[]).is_ok(), "the bundled planner opens");
+    let Err(e) = open_planner("rrt-connect", &PlannerParams::default(), 0, &[dir.path().to_path_buf()]) else {
+        panic!("the bundled planner ran instead of the broken file in --plugin-dir")
+    };
+    assert_paragraph(&e, &f, &["expected", "found"]);
+}

@@ -62,6 +62,36 @@ impl Default for Limits {
     }
 }
 
+/// What a script stopped by its host's cancel flag reports.
+pub(crate) const CANCELLED: &str = "cancelled";
+/// What a script stopped at its run's deadline reports.
+pub(crate) const DEADLINE_PASSED: &str = "deadline";
+
+thread_local! {
+    static DEADLINE: std::cell::Cell<Option<std::time::Instant>> = const { std::cell::Cell::new(None) };
+}
+
+/// Scripts run on this thread while the guard lives stop at `deadline`
+/// (at most 1024 operations late) with "the run's time limit passed".
+/// Guards nest: the earliest deadline wins, and dropping one restores the
+/// one before.
+pub struct DeadlineGuard(Option<std::time::Instant>);
+
+impl DeadlineGuard {
+    pub fn set(deadline: std::time::Instant) -> DeadlineGuard {
+        let before = DEADLINE.with(|d| d.get());
+        let now = before.map_or(deadline, |b| b.min(deadline));
+        DEADLINE.with(|d| d.set(Some(now)));
+        DeadlineGuard(before)
+    }
+}
+
+impl Drop for DeadlineGuard {
+    fn drop(&mut self) {
+        DEADLINE.with(|d| d.set(self.0));
+    }
+}
+
 /// Imports deeper than this are refused (they would also exhaust the native stack,
 /// since each nested import compiles and runs another module).
 const MAX_IMPORT_NESTING: usize = 8;
@@ -82,15 +112,19 @@ pub fn sandboxed_engine(limits: &Limits, root_dir: Option<&Path>) -> Engine {
     engine.set_max_array_size(limits.max_array_size);
     engine.set_max_map_size(limits.max_map_size);
     engine.set_max_modules(limits.max_modules);
-    if let Some(flag) = limits.cancel.clone() {
-        engine.on_progress(move |_ops| {
-            if flag.load(Ordering::Relaxed) {
-                Some("cancelled".into())
-            } else {
-                None
-            }
-        });
-    }
+    // The operation limit does not bound wall time (one operation can
+    // allocate a large array), so every 1024 operations the script also
+    // stops at this thread's deadline ([`DeadlineGuard`]) and at the cancel flag.
+    let flag = limits.cancel.clone();
+    engine.on_progress(move |ops| {
+        if flag.as_ref().is_some_and(|f| f.load(Ordering::Relaxed)) {
+            return Some(CANCELLED.into());
+        }
+        if ops % 1024 == 0 && DEADLINE.with(|d| d.get().is_some_and(|t| std::time::Instant::now() >= t)) {
+            return Some(DEADLINE_PASSED.into());
+        }
+        None
+    });
 
     engine.on_print(|text| log::info!(target: "metatamp::script", "{text}"));
     engine.on_debug(|text, source, pos| {

@@ -138,6 +138,9 @@ fn root_message(engine: &Engine, err: &EvalAltResult) -> String {
              (raise Limits::max_call_levels if the recursion is intended)",
             engine.max_call_levels()
         ),
+        EvalAltResult::ErrorTerminated(token, _) if token.clone().into_string().is_ok_and(|s| s == crate::engine::DEADLINE_PASSED) => {
+            "script stopped: the run's time limit passed while it ran".to_string()
+        }
         EvalAltResult::ErrorTerminated(_, _) => {
             "script cancelled by the host (external stop request)".to_string()
         }

@@ -35,7 +35,7 @@ pub mod geometry;
 mod loss;
 
 pub use dual::{DVec3, Dual, MAX_DUAL_DIM, TooManyParameters, register_dual_api, seed_duals};
-pub use engine::{Limits, RootedModuleResolver, compile_file, compile_str, sandboxed_engine};
+pub use engine::{DeadlineGuard, Limits, RootedModuleResolver, compile_file, compile_str, sandboxed_engine};
 pub use error::{ScriptError, host_error};
 pub use geometry::register_geometry_api;
 pub use loss::eval_loss;

@@ -50,6 +50,7 @@ pub struct AdaptArgs {
 }
 
 pub fn run(global: &Global, a: AdaptArgs) -> anyhow::Result<ExitCode> {
+    super::check_outputs(&[("--out", a.out.as_path())], &[("--domain", a.domain.as_path()), ("--specializers", a.specializers.as_path())])?;
     let domain = Domain::load(&a.domain).map_err(|e| anyhow::anyhow!("{e}"))?;
     domain.task(&a.task).map_err(|e| anyhow::anyhow!(e))?;
     let ck = Checkpoint::load(&a.specializers)?;

@@ -1,6 +1,7 @@
 //! `metatamp bench`: benchmarks that print a table (and optionally write JSON).
 //! `bench motion` runs seeded reach queries through one or more motion
 //! planners side by side; see [`metatamp::bench`] for what is measured and how.
+//! `bench learn` (in `bench_learn.rs`) measures MetaLearn training throughput.
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -26,6 +27,10 @@ pub enum BenchCommand {
     /// unreachable and disconnected-by-construction), planners side by side,
     /// plus FK / collision-check / IK micro-measurements.
     Motion(MotionArgs),
+    /// MetaLearn training it/s per learner and object count, the time split
+    /// by phase and allocations per iteration; `--baseline BIN` runs another
+    /// binary (the previous commit's) with the same flags beside it.
+    Learn(super::bench_learn::LearnArgs),
 }
 
 #[derive(Debug, Args)]
@@ -89,6 +94,7 @@ pub fn planner_params(planners: &[String], values: &[String]) -> anyhow::Result<
 pub fn run(global: &Global, b: BenchArgs) -> anyhow::Result<ExitCode> {
     match b.which {
         BenchCommand::Motion(a) => run_motion(global, a),
+        BenchCommand::Learn(a) => super::bench_learn::run(global, a),
     }
 }
 

@@ -56,7 +56,12 @@ pub fn print_report(r: &EvalReport) {
     }
 }
 
+/// The most worker threads `eval` starts.
+pub const MAX_THREADS: usize = 256;
+
 pub fn run(global: &Global, a: EvalArgs) -> anyhow::Result<ExitCode> {
+    let outputs: Vec<(&str, &std::path::Path)> = a.json.iter().map(|p| ("--json", p.as_path())).collect();
+    super::check_outputs(&outputs, &a.solve.inputs())?;
     let domain = a.solve.load_domain()?;
     let strategy = a.solve.strategy(global)?;
     let search = a.solve.search_config()?;
@@ -65,6 +70,9 @@ pub fn run(global: &Global, a: EvalArgs) -> anyhow::Result<ExitCode> {
         domain.task(t).map_err(|e| anyhow::anyhow!(e))?;
     }
     anyhow::ensure!(a.problems >= 1, "--problems must be at least 1");
+    if let Some(t) = a.threads {
+        anyhow::ensure!((1..=MAX_THREADS).contains(&t), "--threads {t}: give 1 to {MAX_THREADS} (this machine has {} cores)", std::thread::available_parallelism().map_or(1, |n| n.get()));
+    }
     // Fail fast on a wrong planner name or parameter.
     drop(a.solve.open_planner(global)?);
     let cfg = EvalConfig { tasks, n_objects: a.solve.objects, problems: a.problems, seed: a.solve.seed, search, validation_refinement: 0.125 };
@@ -86,7 +94,21 @@ pub fn run(global: &Global, a: EvalArgs) -> anyhow::Result<ExitCode> {
     bar.finish_and_clear();
     print_report(&report);
     if let Some(path) = &a.json {
-        std::fs::write(path, serde_json::to_string_pretty(&report)?).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+        super::write_output(path, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    }
+    // A problem that could not be run (a script error, a problem the domain
+    // cannot generate) is not a search failure: say so and exit non-zero.
+    let errors: Vec<&metatamp_tamp::eval::ProblemResult> = report.results.iter().filter(|r| r.error.is_some()).collect();
+    if let Some(first) = errors.first() {
+        anyhow::bail!(
+            "{} of {} problems could not be run (not counted as search failures; each problem's `error` is in --json): problem {} of task {} (seed {}): {}",
+            errors.len(),
+            report.results.len(),
+            report.results.iter().position(|r| std::ptr::eq(r, *first)).map_or(0, |i| i + 1),
+            first.problem.task,
+            first.problem.seed,
+            first.error.as_deref().unwrap_or("")
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

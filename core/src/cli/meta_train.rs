@@ -155,6 +155,10 @@ pub struct MetaTrainArgs {
     /// Continue from a checkpoint written by meta-train.
     #[arg(long, value_name = "FILE")]
     pub resume: Option<PathBuf>,
+    /// Replace an existing `--out` checkpoint when not resuming from it
+    /// (without it, an existing checkpoint is never overwritten by a new run).
+    #[arg(long)]
+    pub force: bool,
     /// Evaluate on the final tasks every M iterations (0: only at the end).
     #[arg(long, default_value_t = 0)]
     pub eval_every: u64,
@@ -243,10 +247,14 @@ fn write_curve(out: &Path, curve: &[CurvePoint]) -> anyhow::Result<()> {
 
 pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
     let (_, learner) = open_learner(global, &a.learner)?;
-    anyhow::ensure!(a.objects >= 1, "--objects must be at least 1");
+    metatamp_tamp::problem::check_object_count(a.objects).map_err(|e| anyhow::anyhow!("--objects: {e}"))?;
     anyhow::ensure!(a.eval_timeout > 0.0 && a.eval_timeout.is_finite(), "--eval-timeout must be positive");
-    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        anyhow::ensure!(dir.is_dir(), "--out {}: directory {} does not exist", a.out.display(), dir.display());
+    super::check_outputs(&[("--out", a.out.as_path())], &[("--domain", a.domain.as_path())])?;
+    if a.resume.is_none() && a.out.exists() && !a.force {
+        anyhow::bail!(
+            "--out {} exists; a new run would replace it. Continue it with --resume {0}, write elsewhere, or pass --force to replace it",
+            a.out.display()
+        );
     }
     let domain = Domain::load(&a.domain).map_err(|e| anyhow::anyhow!("{e}"))?;
     let backend = metatamp::specializer::open_backend(&a.backend, &global.plugin_dirs).with_context(|| format!("cannot open specializer backend `{}`", a.backend))?;
@@ -313,6 +321,14 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
     let (mut selections, mut unique) = (0usize, 0usize);
     // The learner plugin named on the command line (a name or a path).
     let open = |_: Learner| metatamp::learner::open_learner(&a.learner, &global.plugin_dirs).map_err(|e| e.to_string());
+    // `METATAMP_PROFILE=FILE`: time per phase and allocations, written to
+    // FILE at the end (what `metatamp bench learn` reads).
+    let profile_out = std::env::var_os("METATAMP_PROFILE").map(PathBuf::from);
+    let allocs_before = metatamp_world::profile::ALLOCATIONS.load(std::sync::atomic::Ordering::Relaxed);
+    if profile_out.is_some() {
+        metatamp_world::profile::reset();
+        metatamp_world::profile::set_enabled(true);
+    }
     let summary = meta_train(&domain, &settings, &mut state, &mut curve, &open, &global.plugin_dirs, Some(&STOP), &mut |ev| {
         match ev {
             TrainEvent::Iteration { state, stats: s, loss_ema } => {
@@ -344,6 +360,25 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         Ok(())
     })?;
     let interrupted = summary.interrupted;
+    if let Some(path) = &profile_out {
+        use metatamp_world::profile;
+        profile::set_enabled(false);
+        let allocations = profile::ALLOCATIONS.load(std::sync::atomic::Ordering::Relaxed) - allocs_before - profile::evaluation_allocations();
+        let phases: serde_json::Map<String, serde_json::Value> = profile::Phase::ALL.iter().zip(profile::totals()).map(|(p, t)| (p.name().to_string(), t.into())).collect();
+        let report = serde_json::json!({
+            "learner": learner.name(),
+            "objects": a.objects,
+            "iterations": summary.iterations,
+            "train_time_s": summary.train_time_s,
+            "eval_time_s": summary.eval_time_s,
+            "training_it_per_s": summary.iterations as f64 / summary.train_time_s.max(1e-9),
+            "threads": rayon::current_num_threads(),
+            "phase_s": phases,
+            "allocations": allocations,
+            "allocations_per_iteration": allocations as f64 / summary.iterations.max(1) as f64,
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&report)?).with_context(|| format!("METATAMP_PROFILE: cannot write {}", path.display()))?;
+    }
     save(&state)?;
     bar.finish_and_clear();
     let done = summary.iterations;

@@ -8,6 +8,7 @@ use clap::{Args, Parser, Subcommand};
 
 pub mod adapt;
 pub mod bench;
+pub mod bench_learn;
 pub mod conformance;
 pub mod eval;
 pub mod meta_train;
@@ -89,4 +90,40 @@ pub fn init_logging(verbose: u8) {
 /// Joins lines into one paragraph.
 pub fn one_paragraph(s: &str) -> String {
     s.lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(" ")
+}
+
+/// Checks the command's output files before any work starts: each output's
+/// folder exists, no output is a folder, and no output names one of the
+/// inputs (the same file, however spelt), so a typo cannot destroy a domain
+/// script or a trained checkpoint. `outputs` and `inputs` pair a flag with
+/// its path.
+pub fn check_outputs(outputs: &[(&str, &std::path::Path)], inputs: &[(&str, &std::path::Path)]) -> anyhow::Result<()> {
+    use std::path::{Path, PathBuf};
+    // The file's absolute identity: canonical when it exists, else its
+    // canonical folder joined with its name.
+    fn identity(p: &Path) -> Option<PathBuf> {
+        if let Ok(c) = p.canonicalize() {
+            return Some(c);
+        }
+        let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        Some(dir.canonicalize().ok()?.join(p.file_name()?))
+    }
+    for (flag, out) in outputs {
+        let dir = out.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        anyhow::ensure!(dir.is_dir(), "{flag} {}: folder {} does not exist", out.display(), dir.display());
+        anyhow::ensure!(!out.is_dir(), "{flag} {}: is a folder; give a file name", out.display());
+        let Some(o) = identity(out) else { continue };
+        for (in_flag, input) in inputs {
+            if identity(input).is_some_and(|i| i == o) {
+                anyhow::bail!("{flag} {} is the {in_flag} input; refusing to overwrite it (write the output elsewhere)", out.display());
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Writes an output file atomically (a temporary file beside it, then a
+/// rename), so an interrupted write never leaves half a file.
+pub fn write_output(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> {
+    metatamp::experiment::write_atomic(path, bytes).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))
 }

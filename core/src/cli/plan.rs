@@ -92,6 +92,8 @@ fn stop_words(s: StopReason) -> &'static str {
 }
 
 pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
+    let outputs: Vec<(&str, &std::path::Path)> = a.json.iter().map(|p| ("--json", p.as_path())).chain(a.view.iter().map(|p| ("--view", p.as_path()))).collect();
+    super::check_outputs(&outputs, &a.solve.inputs())?;
     let domain = a.solve.load_domain()?;
     let strategy = a.solve.strategy(global)?;
     let config = a.solve.search_config()?;
@@ -158,7 +160,7 @@ pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
                 "ranked_causes": out.ranked_causes(),
             },
         });
-        std::fs::write(path, serde_json::to_string_pretty(&v)?).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+        super::write_output(path, serde_json::to_string_pretty(&v)?.as_bytes())?;
     }
     if let Some(path) = &a.view {
         let title = format!("{} {} ({} objects, seed {}): {}", domain.name, a.task, a.solve.objects, a.solve.seed, stop_words(out.stop));

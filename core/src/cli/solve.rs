@@ -2,7 +2,6 @@
 //! the motion planner and the search budget.
 
 use std::path::PathBuf;
-use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
@@ -73,12 +72,28 @@ pub struct SolveArgs {
     pub ik_avoid_self_collision: bool,
 }
 
+/// `--resolution` bounds (rad): finer makes every motion check crawl, coarser
+/// steps over whole links. The validator has its own limits
+/// ([`metatamp_tamp::validate::MAX_VALIDATION_RESOLUTION`]).
+pub const MIN_RESOLUTION: f64 = 1e-4;
+pub const MAX_RESOLUTION: f64 = 0.2;
+
 impl SolveArgs {
+    /// The input files these options name (for [`super::check_outputs`]).
+    pub fn inputs(&self) -> Vec<(&'static str, &std::path::Path)> {
+        let mut v: Vec<(&'static str, &std::path::Path)> = vec![("--domain", self.domain.as_path())];
+        v.extend(self.specializers.iter().map(|p| ("--specializers", p.as_path())));
+        v
+    }
+
     pub fn load_domain(&self) -> anyhow::Result<Domain> {
         Domain::load(&self.domain).map_err(|e| anyhow::anyhow!("{e}"))
     }
 
     pub fn strategy(&self, global: &Global) -> anyhow::Result<StrategySpec> {
+        if let (Some(p), false) = (&self.specializers, matches!(self.strategy, StrategyName::Learned)) {
+            anyhow::bail!("--specializers {} is only used by --strategy learned (this run's strategy would ignore it)", p.display());
+        }
         Ok(match self.strategy {
             StrategyName::Random => {
                 anyhow::ensure!(self.samples_per_step >= 1, "--samples-per-step must be at least 1");
@@ -111,10 +126,14 @@ impl SolveArgs {
     }
 
     pub fn search_config(&self) -> anyhow::Result<SearchConfig> {
-        anyhow::ensure!(self.timeout > 0.0 && self.timeout.is_finite(), "--timeout must be a positive number of seconds");
-        anyhow::ensure!(self.resolution > 0.0 && self.resolution.is_finite(), "--resolution must be positive");
+        metatamp_tamp::problem::check_object_count(self.objects).map_err(|e| anyhow::anyhow!("--objects: {e}"))?;
+        anyhow::ensure!(
+            (MIN_RESOLUTION..=MAX_RESOLUTION).contains(&self.resolution),
+            "--resolution {} rad is outside [{MIN_RESOLUTION}, {MAX_RESOLUTION}] (joint-space distance between collision checks; the default is 0.02)",
+            metatamp_tamp::search::show_number(self.resolution)
+        );
         Ok(SearchConfig {
-            timeout: Duration::from_secs_f64(self.timeout),
+            timeout: metatamp_tamp::search::time_limit(self.timeout, "--timeout").map_err(anyhow::Error::msg)?,
             max_motion_calls: self.max_motion_calls,
             max_effort: self.effort_cap()?,
             motion_resolution: self.resolution,

@@ -492,13 +492,27 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
     });
 }
 
+/// The largest domain script [`Domain::load`] reads (16 MiB).
+pub const MAX_SCRIPT_BYTES: u64 = 16 << 20;
+
 impl Domain {
     /// Loads and checks a domain script.
+    /// Reads a domain script file (a regular file of at most
+    /// [`MAX_SCRIPT_BYTES`]); imports resolve in its folder.
     pub fn load(path: &Path) -> Result<Domain, ScriptError> {
         let file = path.display().to_string();
+        // A FIFO or a device would block or never end: only regular files.
+        let meta = std::fs::metadata(path).map_err(|e| ScriptError::in_file(&file, format!("cannot read domain script: {e}")))?;
+        if !meta.is_file() {
+            return Err(ScriptError::in_file(&file, "cannot read domain script: not a regular file (a folder, FIFO or device)"));
+        }
+        if meta.len() > MAX_SCRIPT_BYTES {
+            return Err(ScriptError::in_file(&file, format!("cannot read domain script: {} bytes is more than the {MAX_SCRIPT_BYTES} accepted", meta.len())));
+        }
         let src = std::fs::read_to_string(path)
             .map_err(|e| ScriptError::in_file(&file, format!("cannot read domain script: {e}")))?;
-        let dir = path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
+        // A bare file name's folder is the working directory.
+        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
         Self::load_str(&src, &file, &dir)
     }
 
@@ -710,6 +724,7 @@ impl Domain {
         let Some(p) = self.predicate(pred) else { return Ok(None) };
         let Some(loss) = &p.loss_fn else { return Ok(None) };
         let s = crate::script_api::ScriptState(Arc::new(state.clone()));
+        let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Script);
         metatamp_script::eval_loss(&self.engine, &self.ast, loss, (s, args_array(args)), theta).map(Some)
     }
 
@@ -722,6 +737,7 @@ impl Domain {
     }
 
     pub fn call<T: rhai::Variant + Clone>(&self, name: &str, args: impl rhai::FuncArgs) -> Result<T, ScriptError> {
+        let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Script);
         let mut scope = Scope::new();
         self.engine
             .call_fn_with_options::<T>(CallFnOptions::new().eval_ast(false).rewind_scope(true), &mut scope, &self.ast, name, args)

@@ -113,7 +113,21 @@ fn facts(domain: &Domain, fn_name: &str, objs: &Array) -> Result<Vec<GroundAtom>
 
 /// Draws a problem of `task` with `n` objects. The script's sampler is
 /// retried with derived seeds when an arrangement overlaps.
+/// The most objects a generated problem may have: the networks' inputs grow
+/// with it, and no tabletop holds more.
+pub const MAX_OBJECTS: usize = 64;
+
+/// `n` objects for a generated problem: 1 to [`MAX_OBJECTS`].
+pub fn check_object_count(n: usize) -> Result<(), String> {
+    if (1..=MAX_OBJECTS).contains(&n) {
+        Ok(())
+    } else {
+        Err(format!("{n} objects: a problem has 1 to {MAX_OBJECTS} objects"))
+    }
+}
+
 pub fn generate(domain: &Domain, task: &str, n: usize, seed: u64) -> Result<Problem, ScriptError> {
+    check_object_count(n).map_err(|e| ScriptError::in_file(&domain.file, e))?;
     let t = domain.task(task).map_err(|e| ScriptError::in_file(&domain.file, e))?;
     let empty = Arc::new(Scene::tabletop(Vec::new()));
     let empty_view = StateView::new(empty.clone(), Arc::new(HashMap::new()), WorldState { q: empty.robot.home(), object_poses: vec![], held: None }, None);

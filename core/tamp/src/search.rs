@@ -132,6 +132,38 @@ impl ThetaStrategy for RandomSampler {
     }
 }
 
+/// The longest time limit accepted anywhere (11.6 days): beyond it a limit
+/// is a typo, and far beyond it `Instant + Duration` overflows.
+pub const MAX_TIME_LIMIT_S: f64 = 1e6;
+
+/// A number as a user would write it in an error message: `1e300` and
+/// `1e-12`, not 300 digits.
+pub fn show_number(x: f64) -> String {
+    if x.is_finite() && x != 0.0 && (x.abs() >= 1e6 || x.abs() < 1e-3) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
+/// A time limit in seconds from user input (`what` names it in the error):
+/// finite, positive and at most [`MAX_TIME_LIMIT_S`].
+pub fn time_limit(secs: f64, what: &str) -> Result<Duration, String> {
+    if !(secs.is_finite() && secs > 0.0) {
+        return Err(format!("{what} must be a positive number of seconds, got {}", show_number(secs)));
+    }
+    if secs > MAX_TIME_LIMIT_S {
+        return Err(format!("{what} {} s is longer than the longest limit accepted ({MAX_TIME_LIMIT_S} s, 11.6 days)", show_number(secs)));
+    }
+    Ok(Duration::from_secs_f64(secs))
+}
+
+/// `start + limit`, or a year from `start` when that would overflow (a
+/// [`SearchConfig`] built by hand may hold any `Duration`).
+pub fn deadline_after(start: Instant, limit: Duration) -> Instant {
+    start.checked_add(limit).or_else(|| start.checked_add(Duration::from_secs(365 * 86_400))).unwrap_or(start)
+}
+
 /// Search limits and settings. Defaults follow the paper where it says.
 #[derive(Debug, Clone, Serialize)]
 pub struct SearchConfig {
@@ -477,7 +509,14 @@ impl Searcher<'_> {
     /// Runs `Plan` on the problem.
     pub fn run(&mut self) -> Result<SearchOutcome, ScriptError> {
         let started = Instant::now();
-        let mut exec = StepExecutor::new(self.domain, self.problem, self.config, self.config.seed ^ 0x1357_9bdf, started + self.config.timeout)?;
+        let deadline = deadline_after(started, self.config.timeout);
+        // A script call still running well past the deadline is stopped (the
+        // operation limit does not bound time): an error naming the cause. The
+        // grace lets the search itself stop at the deadline between steps, as
+        // it always has, so a run that merely times out is not an error.
+        let grace = (self.config.timeout / 10).clamp(Duration::from_secs(1), Duration::from_secs(30));
+        let _scripts = metatamp_script::DeadlineGuard::set(deadline_after(deadline, grace));
+        let mut exec = StepExecutor::new(self.domain, self.problem, self.config, self.config.seed ^ 0x1357_9bdf, deadline)?;
         exec.stop = self.stop;
         let mut skeletons = SkeletonGenerator::new(self.domain, self.problem)?;
         if let Some(g) = skeletons.unachievable_goal() {

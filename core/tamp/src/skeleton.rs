@@ -147,6 +147,7 @@ impl<'d> SkeletonGenerator<'d> {
     }
 
     pub fn next_skeleton(&mut self) -> Result<Option<Skeleton>, ScriptError> {
+        let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Symbolic);
         let Some(plan) = self.inner.next_plan() else { return Ok(None) };
         let steps = plan
             .steps

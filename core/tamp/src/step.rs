@@ -425,6 +425,7 @@ fn step_motion(
     let t0 = Instant::now();
     let (outcome, checks) = {
         let mut space = ArmSpace::new(checker).with_resolution(cfg.motion_resolution);
+        let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Motion);
         let out = planner.solve(&mut space, &PlanningProblem { start: &q_from, goal: &q_to }, &term);
         (out, space.checks())
     };

@@ -33,8 +33,19 @@ pub struct ValidationReport {
 /// Tool-pose tolerance (m) between a recorded configuration and θ's pose.
 pub const POSE_TOLERANCE: f64 = 1e-3;
 
-/// Replays and checks a plan; `resolution` should be finer than the search's.
+/// The coarsest re-check the validator accepts (rad): the default search's
+/// 0.02 rad at 1/8. A coarser `resolution` (from a loosened search option) is
+/// tightened to this, so no user option switches the validator off.
+pub const MAX_VALIDATION_RESOLUTION: f64 = 0.0025;
+
+/// The finest re-check (rad): below it a long motion would take minutes.
+pub const MIN_VALIDATION_RESOLUTION: f64 = 1e-5;
+
+/// Replays and checks a plan; `resolution` should be finer than the search's,
+/// and is kept within [`MIN_VALIDATION_RESOLUTION`, `MAX_VALIDATION_RESOLUTION`]
+/// (NaN counts as the coarsest).
 pub fn validate_plan(domain: &Domain, problem: &Problem, plan: &SolvedPlan, resolution: f64, effect_tolerance: f64) -> ValidationReport {
+    let resolution = if resolution.is_nan() { MAX_VALIDATION_RESOLUTION } else { resolution.clamp(MIN_VALIDATION_RESOLUTION, MAX_VALIDATION_RESOLUTION) };
     let mut errors = Vec::new();
     let mut motions_checked = 0;
     let mut effects_checked = 0;

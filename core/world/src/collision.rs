@@ -4,7 +4,10 @@
 //! hundreds of thousands of times, so everything that can be done once is
 //! done in [`CollisionChecker::new`]: every shape becomes parry geometry,
 //! compounds are flattened into convex pieces ("colliders"), each with a local
-//! bounding box, and the list of body pairs to test is fixed. A query then only
+//! bounding box, and the list of body pairs to test is fixed. That work is done
+//! once per scene: the scene keeps what was built ([`PreparedCollision`]) and
+//! later calls clone it, after checking that the robot, tables and objects are
+//! still the ones it was built from. A query then only
 //! re-poses the colliders (forward kinematics) and runs a two-level AABB broad
 //! phase (body, then piece) before the narrow phase; it does not allocate.
 //!
@@ -310,10 +313,58 @@ fn add_colliders(
     Ok(start..colliders.len())
 }
 
+/// What [`CollisionChecker::new`] built for a scene, with the robot, tables
+/// and objects it was built from (a scene whose fields were edited since does
+/// not reuse it).
+#[derive(Clone, Default)]
+pub struct PreparedCollision(std::sync::OnceLock<Arc<Prepared>>);
+
+struct Prepared {
+    robot: Arc<Robot>,
+    tables: Vec<crate::scene::Table>,
+    objects: Vec<crate::scene::SceneObject>,
+    /// Behind a lock only because the checker's cost counter is a `Cell`
+    /// (a scene is shared between threads); it is only ever cloned.
+    checker: std::sync::Mutex<CollisionChecker>,
+}
+
+impl Prepared {
+    fn matches(&self, scene: &Scene) -> bool {
+        Arc::ptr_eq(&self.robot, &scene.robot) && self.tables == scene.tables && self.objects == scene.objects
+    }
+}
+
+impl std::fmt::Debug for PreparedCollision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.get().is_some() { "PreparedCollision(built)" } else { "PreparedCollision(empty)" })
+    }
+}
+
 impl CollisionChecker {
-    /// Converts every shape of the scene once. Fails on invalid geometry
-    /// (non-positive sizes, degenerate hulls), naming the shape.
+    /// Converts every shape of the scene into collision geometry, once per
+    /// scene: later calls on the same (unedited) scene, or on a clone of it,
+    /// return a copy of the checker built the first time, in the scene's
+    /// initial state. Fails on invalid geometry (non-positive sizes,
+    /// degenerate hulls), naming the shape.
     pub fn new(scene: &Scene) -> Result<CollisionChecker, GeometryError> {
+        if let Some(p) = scene.prepared.0.get() {
+            if p.matches(scene) {
+                return Ok(p.checker.lock().unwrap_or_else(|e| e.into_inner()).clone());
+            }
+            return Self::build(scene);
+        }
+        let checker = Self::build(scene)?;
+        let prepared = Prepared {
+            robot: scene.robot.clone(),
+            tables: scene.tables.clone(),
+            objects: scene.objects.clone(),
+            checker: std::sync::Mutex::new(checker.clone()),
+        };
+        let _ = scene.prepared.0.set(Arc::new(prepared));
+        Ok(checker)
+    }
+
+    fn build(scene: &Scene) -> Result<CollisionChecker, GeometryError> {
         let robot = scene.robot.clone();
         let mut colliders = Vec::new();
         let mut bodies = Vec::new();
@@ -501,6 +552,7 @@ impl CollisionChecker {
     /// Is `q` within the joint limits and free of collisions (see the module
     /// documentation for which pairs count)?
     pub fn is_valid(&mut self, q: &[f64]) -> bool {
+        let _phase = crate::profile::enter(crate::profile::Phase::Collision);
         self.checks += 1;
         if self.limits_violation(q).is_some() {
             return false;
@@ -513,6 +565,7 @@ impl CollisionChecker {
     /// if there is none. Joint limits are not considered (see
     /// [`why_invalid`](Self::why_invalid)); a `q` of the wrong length gives `None`.
     pub fn first_collision(&mut self, q: &[f64]) -> Option<Collision> {
+        let _phase = crate::profile::enter(crate::profile::Phase::Collision);
         self.checks += 1;
         if q.len() != self.robot.dof() {
             return None;
@@ -529,6 +582,7 @@ impl CollisionChecker {
     /// for the same tool pose. `None` when the arm is clear of itself or `q`
     /// has the wrong length.
     pub fn self_collision(&mut self, q: &[f64]) -> Option<Collision> {
+        let _phase = crate::profile::enter(crate::profile::Phase::Collision);
         self.checks += 1;
         if q.len() != self.robot.dof() {
             return None;
@@ -711,6 +765,7 @@ impl CollisionChecker {
     /// pair may be asked, checked or not. `None` if an id names no body of
     /// this scene or `q` has the wrong length.
     pub fn signed_distance(&mut self, q: &[f64], a: BodyId, b: BodyId) -> Option<f64> {
+        let _phase = crate::profile::enter(crate::profile::Phase::Collision);
         let (ba, bb) = (self.body_index(a)?, self.body_index(b)?);
         if q.len() != self.robot.dof() {
             return None;
@@ -740,6 +795,7 @@ impl CollisionChecker {
     /// positive, minus the deepest penetration when negative. Returns `f64::INFINITY` when nothing is checked, `NAN` for a `q` of
     /// the wrong length.
     pub fn min_distance_to_obstacles(&mut self, q: &[f64]) -> f64 {
+        let _phase = crate::profile::enter(crate::profile::Phase::Collision);
         if q.len() != self.robot.dof() {
             return f64::NAN;
         }
@@ -761,6 +817,7 @@ impl CollisionChecker {
     /// about to grasp. The held object's pairs count without the contact
     /// tolerance. `NAN` for a `q` of the wrong length.
     pub fn clearance_excluding(&mut self, q: &[f64], skip: Option<usize>, cutoff: f64) -> f64 {
+        let _phase = crate::profile::enter(crate::profile::Phase::Collision);
         if q.len() != self.robot.dof() {
             return f64::NAN;
         }

@@ -7,10 +7,12 @@
 //!   signed distance over a scene.
 //! - [`motion`]: the configuration space the core hands to planner plugins
 //!   (a [`metatamp_plugin_api::SpaceInformation`]) and independent path validation.
+//! - [`profile`]: time per phase for benchmarks (off unless asked for).
 
 pub mod collision;
 pub mod geometry;
 pub mod motion;
+pub mod profile;
 pub mod robot;
 pub mod scene;
 

@@ -390,8 +390,11 @@ pub struct SceneObject {
     pub kind: ObjectKind,
 }
 
+/// The bundled iiwa14, parsed once per process and shared by every scene
+/// (so the geometry prepared for it is shared too).
 fn default_robot() -> Arc<Robot> {
-    Arc::new(Robot::iiwa14())
+    static ROBOT: std::sync::OnceLock<Arc<Robot>> = std::sync::OnceLock::new();
+    ROBOT.get_or_init(|| Arc::new(Robot::iiwa14())).clone()
 }
 
 /// Robot, tables and objects. Serialising a scene records the tables and
@@ -403,6 +406,11 @@ pub struct Scene {
     pub robot: Arc<Robot>,
     pub tables: Vec<Table>,
     pub objects: Vec<SceneObject>,
+    /// Collision geometry built from this scene on first use
+    /// ([`crate::collision::CollisionChecker::new`]); it is checked against
+    /// the fields above before it is reused, so editing them is safe.
+    #[serde(skip)]
+    pub(crate) prepared: crate::collision::PreparedCollision,
 }
 
 impl Scene {
@@ -426,6 +434,7 @@ impl Scene {
             robot,
             tables: vec![table("start", START_TABLE_YAW), table("goal", GOAL_TABLE_YAW)],
             objects,
+            prepared: Default::default(),
         }
     }
 

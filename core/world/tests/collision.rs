@@ -311,6 +311,39 @@ fn random_valid_configs_are_valid_and_seeded() {
     assert!(c.is_valid(&q1));
 }
 
+/// The geometry a scene prepared is reused by later checkers (same answers,
+/// same cost counters from zero), and an edited scene or an edited clone is
+/// never checked against the geometry of what it was before.
+#[test]
+fn prepared_geometry_is_reused_and_never_stale() {
+    let (mut scene, mut first) = setup();
+    let state = scene.initial_state();
+    let mut rng = SeededRng::seed_from_u64(3);
+    let p = state.object_poses[0].translation.vector;
+    let q = scene.robot.ik(&down_at(p.x, p.y, 0.15 - 0.09), &IkOptions::default(), Some(&scene.robot.home()), &mut rng).expect("ik");
+    let d_first = first.signed_distance(&q, BodyId::Link(first.robot().link_index("gripper_palm").unwrap()), BodyId::Object(0)).unwrap();
+    let mut again = CollisionChecker::new(&scene).unwrap();
+    assert_eq!(again.checks(), 0, "a reused checker starts its counters at zero");
+    let palm = BodyId::Link(again.robot().link_index("gripper_palm").unwrap());
+    assert_eq!(again.signed_distance(&q, palm, BodyId::Object(0)).unwrap().to_bits(), d_first.to_bits());
+    assert!(again.first_collision(&q).is_some());
+    // A clone that was edited: the cylinder is now 5 cm tall, so the palm
+    // (3 cm into the 15 cm one) is 7 cm above it and the pose is free.
+    let mut short = scene.clone();
+    short.objects[0].kind = ObjectKind::Cylinder { radius: 0.025, height: 0.05 };
+    let mut c = CollisionChecker::new(&short).unwrap();
+    let d = c.signed_distance(&q, palm, BodyId::Object(0)).unwrap();
+    assert!((d - 0.07).abs() < 2e-3, "the edited clone's cylinder: palm 7 cm above, got {d}");
+    // The original in place, too.
+    scene.objects[0].kind = ObjectKind::Cylinder { radius: 0.025, height: 0.05 };
+    let mut c = CollisionChecker::new(&scene).unwrap();
+    assert_eq!(c.signed_distance(&q, palm, BodyId::Object(0)).unwrap().to_bits(), d.to_bits());
+    // A deserialised scene builds its own.
+    let back: Scene = serde_json::from_str(&serde_json::to_string(&scene).unwrap()).unwrap();
+    let mut c = CollisionChecker::new(&back).unwrap();
+    assert_eq!(c.signed_distance(&q, palm, BodyId::Object(0)).unwrap().to_bits(), d.to_bits());
+}
+
 #[test]
 fn bad_geometry_is_an_error_not_a_panic() {
     let scene = Scene::tabletop(vec![SceneObject {

@@ -118,6 +118,10 @@ pub struct LearnStats {
     /// SS: combinations that tied at the least `L_S` (1: the best subset
     /// was unique).
     pub ties: u64,
+    /// SS: combinations that failed more problems than the best one before
+    /// them, so they could neither win nor tie: the core's `subset_loss`
+    /// stops evaluating such a combination at its first failure past the bound.
+    pub pruned: u64,
 }
 
 impl Default for LearnStats {
@@ -133,6 +137,7 @@ impl Default for LearnStats {
             combinations: 0,
             subset_loss: f64::NAN,
             ties: 0,
+            pruned: 0,
         }
     }
 }
@@ -187,7 +192,11 @@ pub trait LearnerServices {
     fn set_active(&mut self, a: usize, mask: &[bool]) -> Result<(), LearnerError>;
     /// The single-task 0-1 loss `L_S` with the current masks: the fraction of
     /// `problems` the TAMP search fails to solve under the core's budget.
-    fn subset_loss(&mut self, problems: &[ProblemId]) -> Result<f64, LearnerError>;
+    /// With `max_failures = Some(m)` the problems are searched in order and
+    /// the evaluation stops as soon as more than `m` have failed; the value
+    /// returned is then that count over `problems.len()`, which is above
+    /// `m / problems.len()` (a lower bound on the full `L_S`).
+    fn subset_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError>;
 }
 
 /// A single-task learner `Learn(A, D, Σ(W))`: the rule, on top of the core's
@@ -213,6 +222,9 @@ pub const LEARN_PANIC: u32 = 2;
 /// `clock` across the boundary: `u64::MAX` is `t = ∞`.
 pub const CLOCK_INFINITY: u64 = u64::MAX;
 
+/// `max_failures` of `subset_loss` across the boundary: `u64::MAX` is none.
+pub const NO_FAILURE_BOUND: u64 = u64::MAX;
+
 type Ctx = *mut c_void;
 type E = *mut ErrorBufFfi;
 
@@ -233,7 +245,8 @@ pub struct LearnerServicesFfi {
     pub ad_flush: unsafe extern "C" fn(ctx: Ctx, steps: *mut u64, err: E) -> u32,
     /// `mask` holds `len` bytes, nonzero meaning active.
     pub set_active: unsafe extern "C" fn(ctx: Ctx, a: u64, mask: *const u8, len: u64, err: E) -> u32,
-    pub subset_loss: unsafe extern "C" fn(ctx: Ctx, problems: *const u64, n: u64, out: *mut f64, err: E) -> u32,
+    /// `max_failures`: [`NO_FAILURE_BOUND`] for none.
+    pub subset_loss: unsafe extern "C" fn(ctx: Ctx, problems: *const u64, n: u64, max_failures: u64, out: *mut f64, err: E) -> u32,
 }
 
 /// The learner vtable a plugin exports.
@@ -387,11 +400,11 @@ unsafe extern "C" fn svc_set_active(ctx: Ctx, a: u64, mask: *const u8, len: u64,
         s.set_active(us(a), &m)
     })
 }
-unsafe extern "C" fn svc_subset_loss(ctx: Ctx, problems: *const u64, n: u64, out: *mut f64, err: E) -> u32 {
+unsafe extern "C" fn svc_subset_loss(ctx: Ctx, problems: *const u64, n: u64, max_failures: u64, out: *mut f64, err: E) -> u32 {
     serve(ctx, err, |s| {
         // SAFETY: the plugin passes `n` readable ids (or null for none).
         let ids = if problems.is_null() || n == 0 { &[][..] } else { unsafe { std::slice::from_raw_parts(problems, us(n)) } };
-        let l = s.subset_loss(ids)?;
+        let l = s.subset_loss(ids, (max_failures != NO_FAILURE_BOUND).then_some(max_failures))?;
         if out.is_null() {
             return Err(LearnerError::new("subset_loss: null output pointer"));
         }
@@ -539,10 +552,11 @@ impl LearnerServices for FfiServices<'_> {
         };
         call("service set_active", |err| unsafe { (self.ffi.set_active)(self.ffi.ctx, a as u64, bytes.as_ptr(), bytes.len() as u64, err) })
     }
-    fn subset_loss(&mut self, problems: &[ProblemId]) -> Result<f64, LearnerError> {
+    fn subset_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError> {
         let mut l = f64::NAN;
+        let bound = max_failures.unwrap_or(NO_FAILURE_BOUND);
         call("service subset_loss", |err| unsafe {
-            (self.ffi.subset_loss)(self.ffi.ctx, problems.as_ptr(), problems.len() as u64, &mut l, err)
+            (self.ffi.subset_loss)(self.ffi.ctx, problems.as_ptr(), problems.len() as u64, bound, &mut l, err)
         })?;
         Ok(l)
     }
@@ -682,7 +696,7 @@ mod tests {
             self.active[a] = mask.to_vec();
             Ok(())
         }
-        fn subset_loss(&mut self, problems: &[ProblemId]) -> Result<f64, LearnerError> {
+        fn subset_loss(&mut self, problems: &[ProblemId], _: Option<u64>) -> Result<f64, LearnerError> {
             Ok(if self.active[0][1] { 0.0 } else { problems.len() as f64 })
         }
     }
@@ -715,7 +729,7 @@ mod tests {
             }
             st.adam_steps = s.ad_flush()?;
             s.set_active(0, &[false, true, false])?;
-            st.subset_loss = s.subset_loss(&[1, 2, 3])?;
+            st.subset_loss = s.subset_loss(&[1, 2, 3], None)?;
             st.combinations = (s.num_operators() * 10 + s.num_networks(0)) as u64 + s.rng_below(1);
             Ok(st)
         }

@@ -39,7 +39,7 @@ pub const PLANNER_API_VERSION: u32 = 1;
 pub const SPECIALIZER_API_VERSION: u32 = 1;
 
 /// Version of the learner vtable and services semantics.
-pub const LEARNER_API_VERSION: u32 = 2;
+pub const LEARNER_API_VERSION: u32 = 3;
 
 /// The compiler that built this copy of the crate (recorded by build.rs).
 pub const RUSTC_VERSION: &str = env!("METATAMP_RUSTC_VERSION");

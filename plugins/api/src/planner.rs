@@ -251,6 +251,13 @@ pub trait MotionPlanner: Send {
     fn clear(&mut self) {}
     /// Reseed the planner's random number generator.
     fn set_seed(&mut self, seed: u64);
+    /// A new planner of the same kind, variant and parameters, for another
+    /// thread (`None`: this planner cannot be duplicated, and callers that
+    /// would run queries side by side run them one after another instead).
+    /// Callers seed the copy with [`set_seed`](Self::set_seed) before use.
+    fn duplicate(&self) -> Option<Box<dyn MotionPlanner>> {
+        None
+    }
 }
 
 /// `key=value` pairs given to a planner at creation (`range=0.3,shortcut=true`).
@@ -659,6 +666,10 @@ pub struct PluginPlanner {
     handle: *mut c_void,
     dim_hint: usize,
     _keep_alive: Arc<dyn std::any::Any + Send + Sync>,
+    /// What it was created with, for [`MotionPlanner::duplicate`].
+    variant: String,
+    params: PlannerParams,
+    seed: u64,
 }
 
 // SAFETY: a planner handle is used from one thread at a time (`&mut self`), and
@@ -733,7 +744,7 @@ impl PluginPlanner {
             buf.truncate(err.len);
             return Err(String::from_utf8_lossy(&buf).into_owned());
         }
-        Ok(Self { vtable, handle, dim_hint: 0, _keep_alive: keep_alive })
+        Ok(Self { vtable, handle, dim_hint: 0, _keep_alive: keep_alive, variant: variant.to_string(), params: params.clone(), seed })
     }
 
     /// The plugin's static description JSON (variants and parameters).
@@ -813,5 +824,11 @@ impl MotionPlanner for PluginPlanner {
 
     fn set_seed(&mut self, seed: u64) {
         unsafe { (self.vtable.set_seed)(self.handle, seed) };
+    }
+    fn duplicate(&self) -> Option<Box<dyn MotionPlanner>> {
+        // SAFETY: the vtable passed the loader's checks when `self` was
+        // created, and the clone of `_keep_alive` keeps its library loaded.
+        let copy = unsafe { PluginPlanner::create(self.vtable, self._keep_alive.clone(), &self.variant, &self.params, self.seed) };
+        copy.ok().map(|p| Box::new(p) as Box<dyn MotionPlanner>)
     }
 }

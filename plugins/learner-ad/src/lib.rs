@@ -117,7 +117,7 @@ mod tests {
         fn set_active(&mut self, _: usize, _: &[bool]) -> Result<(), LearnerError> {
             panic!("AD-Learn does not select subsets")
         }
-        fn subset_loss(&mut self, _: &[ProblemId]) -> Result<f64, LearnerError> {
+        fn subset_loss(&mut self, _: &[ProblemId], _: Option<u64>) -> Result<f64, LearnerError> {
             panic!("AD-Learn does not measure L_S")
         }
     }

@@ -69,6 +69,7 @@ pub fn subset_select(s: &mut dyn LearnerServices, n_problems: u64, k: u64) -> Re
     let mut best_loss = f64::INFINITY;
     let mut best: Vec<usize> = vec![0; per_op.len()];
     let mut ties = 0u64;
+    let mut pruned = 0u64;
     let mut choice = vec![0usize; per_op.len()];
     for c in 0..total {
         // Mixed-radix decoding of the combination index.
@@ -80,7 +81,15 @@ pub fn subset_select(s: &mut dyn LearnerServices, n_problems: u64, k: u64) -> Re
         for (a, &x) in choice.iter().enumerate() {
             s.set_active(a, &per_op[a][x])?;
         }
-        let l = s.subset_loss(&problems)?;
+        // Branch and bound: a combination that has failed more problems than
+        // the best so far can neither win nor tie, so its evaluation stops
+        // there. The choice and the tie draws are those of the full search.
+        let n = problems.len() as f64;
+        let bound = best_loss.is_finite().then(|| (best_loss * n).round() as u64);
+        let l = s.subset_loss(&problems, bound)?;
+        if bound.is_some_and(|m| l * n > m as f64 + 0.5) {
+            pruned += 1;
+        }
         // Reservoir sampling over ties: uniform among the least-loss combinations.
         if l < best_loss {
             best_loss = l;
@@ -96,7 +105,7 @@ pub fn subset_select(s: &mut dyn LearnerServices, n_problems: u64, k: u64) -> Re
     for (a, &x) in best.iter().enumerate() {
         s.set_active(a, &per_op[a][x])?;
     }
-    Ok(LearnStats { combinations: total, subset_loss: best_loss, ties, ..LearnStats::default() })
+    Ok(LearnStats { combinations: total, subset_loss: best_loss, ties, pruned, ..LearnStats::default() })
 }
 
 /// The SS learner: stateless, each call is one subset selection.
@@ -167,7 +176,7 @@ mod tests {
             self.active[a] = mask.to_vec();
             Ok(())
         }
-        fn subset_loss(&mut self, problems: &[ProblemId]) -> Result<f64, LearnerError> {
+        fn subset_loss(&mut self, problems: &[ProblemId], _: Option<u64>) -> Result<f64, LearnerError> {
             assert_eq!(problems.len(), 2);
             self.evaluated += 1;
             let best = self.good.is_some_and(|g| self.active[0][g]) && self.active[1][1];
@@ -200,6 +209,83 @@ mod tests {
         assert_eq!(pick(3), pick(3));
         let all: std::collections::BTreeSet<Vec<usize>> = (0..20).map(pick).collect();
         assert!(all.len() >= 3, "20 seeds chose only {all:?}");
+    }
+
+    /// Operators with 3, 3 and 2 networks; each combination fails a fixed
+    /// number of 8 problems (ties included). The service honours the bound as
+    /// the core does; the choice, `L_S`, the ties and the tie draws equal
+    /// those of a service that evaluates every problem.
+    struct Table {
+        bound: bool,
+        active: Vec<Vec<bool>>,
+        draws: u64,
+        problems_searched: u64,
+    }
+
+    impl LearnerServices for Table {
+        fn num_operators(&self) -> usize {
+            3
+        }
+        fn num_networks(&self, a: usize) -> usize {
+            [3, 3, 2][a]
+        }
+        fn rng_u64(&mut self) -> u64 {
+            unreachable!()
+        }
+        fn rng_below(&mut self, n: u64) -> u64 {
+            self.draws = self.draws.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (self.draws >> 33) % n
+        }
+        fn sample_problem(&mut self, _: ProblemSplit) -> Result<ProblemId, LearnerError> {
+            Ok(0)
+        }
+        fn plan_t(&mut self, _: ProblemId, _: Option<u64>, _: u64) -> Result<Option<PlanInfo>, LearnerError> {
+            unreachable!()
+        }
+        fn ad_accumulate(&mut self, _: PlanId) -> Result<(), LearnerError> {
+            unreachable!()
+        }
+        fn ad_flush(&mut self) -> Result<u64, LearnerError> {
+            unreachable!()
+        }
+        fn set_active(&mut self, a: usize, mask: &[bool]) -> Result<(), LearnerError> {
+            self.active[a] = mask.to_vec();
+            Ok(())
+        }
+        fn subset_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError> {
+            let c = chosen_of(&self.active);
+            let fails = (c[0] * 7 + c[1] * 3 + c[2] * 5) % 4;
+            // Problem i fails when i < fails (failures come first: the worst case for pruning).
+            let mut failed = 0;
+            for i in 0..problems.len() as u64 {
+                if self.bound && max_failures.is_some_and(|m| failed > m) {
+                    break;
+                }
+                self.problems_searched += 1;
+                failed += u64::from(i < fails);
+            }
+            Ok(failed as f64 / problems.len() as f64)
+        }
+    }
+
+    fn chosen_of(active: &[Vec<bool>]) -> [u64; 3] {
+        let p = |m: &Vec<bool>| m.iter().position(|x| *x).unwrap() as u64;
+        [p(&active[0]), p(&active[1]), p(&active[2])]
+    }
+
+    #[test]
+    fn stopping_hopeless_combinations_early_changes_no_choice() {
+        let req = LearnRequest { iterations: 0, clock: 0, problems: 8, subset_size: 1 };
+        for draws in 0..20 {
+            let run = |bound| {
+                let mut t = Table { bound, active: vec![vec![true; 3], vec![true; 3], vec![true; 2]], draws, problems_searched: 0 };
+                let st = SubsetLearn.learn(&mut t, &req).unwrap();
+                (chosen_of(&t.active), st.subset_loss, st.ties, t.draws, st.pruned, t.problems_searched)
+            };
+            let (full, bounded) = (run(false), run(true));
+            assert_eq!((full.0, full.1, full.2, full.3), (bounded.0, bounded.1, bounded.2, bounded.3), "seed {draws}");
+            assert!(bounded.4 > 0 && bounded.5 < full.5, "seed {draws}: pruned {} searched {} of {}", bounded.4, bounded.5, full.5);
+        }
     }
 
     #[test]

@@ -135,6 +135,7 @@ impl GradBuffer {
         set.backend_mut().zero_grad();
         accumulate_gradient(set, &samples, 1.0 / samples.len() as f64)?;
         let id = set.net_id(key.0, key.1);
+        let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Network);
         set.backend_mut()
             .step(&[id], adam)
             .map_err(|source| LearnError::Backend { backend: name, context: format!("Adam step of network {} of operator {}", key.1, key.0), source })?;

@@ -47,6 +47,10 @@ pub struct NetCheckpoint {
     pub trained: bool,
 }
 
+/// The largest weight magnitude a checkpoint may hold; anything beyond is a
+/// damaged file (trained weights here stay within ±100).
+pub const MAX_ABS_WEIGHT: f64 = 1e6;
+
 /// A serialized specializer set plus the training counters.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Checkpoint {
@@ -163,6 +167,14 @@ impl Checkpoint {
                     "network {opname}[{i}] has shape {}→{:?}→{}; the domain at {} objects needs {}→{:?}→{}",
                     n.inputs, n.hidden, n.outputs, self.n_objects, spec.inputs, spec.hidden, spec.outputs
                 )));
+            }
+            // Valid JSON can still hold weights no training produces (NaN is
+            // written as null and refused by the parser; huge values are not).
+            if let Some((k, w)) = n.params.iter().enumerate().find(|(_, w)| !(w.abs() <= MAX_ABS_WEIGHT)) {
+                return Err(refuse(format!("network {opname}[{i}] parameter {k} is {w:e}: beyond ±{MAX_ABS_WEIGHT:e}, no training writes that (a damaged or edited checkpoint)")));
+            }
+            if let Some((k, w)) = n.optimizer.iter().enumerate().find(|(_, w)| !w.is_finite()) {
+                return Err(refuse(format!("network {opname}[{i}] optimiser state value {k} is {w}")));
             }
             set.set_params(a, i, &n.params).map_err(|e| refuse(format!("network {opname}[{i}]: {e}")))?;
             set.set_optimizer_state(a, i, &n.optimizer).map_err(|e| refuse(format!("network {opname}[{i}] optimiser state: {e}")))?;

@@ -139,6 +139,8 @@ pub struct MetaIterStats {
     pub subset_loss: Option<f64>,
     /// SS: combinations tied at that least L_S (1: unique).
     pub subset_ties: Option<u64>,
+    /// SS: combinations whose evaluation stopped early (branch and bound).
+    pub subset_pruned: Option<u64>,
     /// AD: mean inner L_τ.
     pub inner_loss: Option<f64>,
     /// Networks the inner `Learn` re-initialised (replayed on `W`).
@@ -164,6 +166,7 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
     stats.inner_loss = (inner.iterations > 0).then_some(inner.mean_loss);
     stats.subset_loss = (inner.combinations > 0).then_some(inner.subset_loss);
     stats.subset_ties = (inner.combinations > 0).then_some(inner.ties);
+    stats.subset_pruned = (inner.combinations > 0).then_some(inner.pruned);
     // Networks the inner PlanT re-drew on W_j are re-drawn on W (same seeds).
     stats.reinitialized = state.set.replay_reinitializations(&wj)?;
     // ∇_{W_j} L_{τ, D_j^test}(Σ(W_j)) by n_gradEst PlanT(.., ∞, ..) plans.
@@ -196,9 +199,23 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
             ids.push(wj.net_id(a, i));
         }
         let name = wj.backend_name.clone();
+        let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Network);
         wj.backend_mut().step(&ids, &cfg.outer_adam).map_err(|source| LearnError::Backend { backend: name, context: "outer (meta) Adam step".into(), source })?;
         for &(a, i) in &touched {
-            state.set.set_params(a, i, &wj.params(a, i)?)?;
+            let p = wj.params(a, i)?;
+            // A NaN or an overflow would spread through every later step and
+            // checkpoint: stop here, naming where it appeared.
+            // Checkpoints refuse weights beyond `MAX_ABS_WEIGHT`, so training
+            // never writes them.
+            if let Some(k) = p.iter().position(|w| !(w.abs() <= super::checkpoint::MAX_ABS_WEIGHT)) {
+                return Err(LearnError::Setup(format!(
+                    "MetaLearn iteration {it}: the outer Adam step left parameter {k} of network {}[{i}] at {:e} (task {task}), beyond ±{:e}: training diverged; lower the learning rate (--lr) or check the domain's losses for NaN",
+                    domain.operators[a].name,
+                    p[k],
+                    super::checkpoint::MAX_ABS_WEIGHT
+                )));
+            }
+            state.set.set_params(a, i, &p)?;
             state.set.set_optimizer_state(a, i, &wj.optimizer_state(a, i)?)?;
         }
     }

@@ -180,9 +180,9 @@ impl LearnerServices for CoreServices<'_> {
         self.set.set_active(a, mask).map_err(|e| LearnerError::new(e.to_string()))
     }
 
-    fn subset_loss(&mut self, problems: &[ProblemId]) -> Result<f64, LearnerError> {
+    fn subset_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError> {
         let batch = problems.iter().map(|&id| self.problem(id).cloned()).collect::<Result<Vec<_>, _>>()?;
-        match zero_one_loss(self.domain, &batch, self.set, &self.subset.search, self.planner) {
+        match zero_one_loss(self.domain, &batch, self.set, &self.subset.search, self.planner, max_failures) {
             Ok(l) => Ok(l),
             Err(e) => Err(self.fail(e)),
         }

@@ -378,6 +378,7 @@ impl SpecializerSet {
     pub fn forward(&mut self, a: usize, i: usize, x: &[f64]) -> Result<Vec<f64>, LearnError> {
         let mut y = vec![0.0; self.specs[a].outputs];
         let id = self.nets[a][i];
+        let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Network);
         self.backend.forward(id, x, 1, &mut y).map_err(backend_err(&self.backend_name, format!("forward pass of network {i} of operator {a}")))?;
         Ok(y)
     }

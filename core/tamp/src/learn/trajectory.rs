@@ -142,7 +142,7 @@ fn run_plan(
     planner: &mut dyn MotionPlanner,
     mut choose: impl FnMut(&mut StepExecutor<'_>, &mut SpecializerSet, &mut dyn MotionPlanner, usize, &StateView, Vec<f64>, &mut SearchStats) -> Result<Proposal, LearnError>,
 ) -> Result<PlanTrace, LearnError> {
-    exec.deadline = Instant::now() + exec.config.timeout;
+    exec.deadline = crate::search::deadline_after(Instant::now(), exec.config.timeout);
     let mut state = exec.problem.view();
     let mut steps = Vec::with_capacity(skeleton.steps.len());
     let mut stats = SearchStats::default();
@@ -310,6 +310,7 @@ pub fn accumulate_gradient(set: &mut SpecializerSet, grads: &[StepGrad], weight:
         }
         let mut y = vec![0.0; n * spec.outputs];
         let be = set.backend_mut();
+        let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Network);
         be.forward(id, &x, n, &mut y).map_err(|source| LearnError::Backend { backend: name.clone(), context: format!("batched forward of network {i} of operator {a}"), source })?;
         be.backward(id, &gy).map_err(|source| LearnError::Backend { backend: name.clone(), context: format!("backward of network {i} of operator {a}"), source })?;
     }

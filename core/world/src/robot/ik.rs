@@ -128,6 +128,7 @@ impl IkSolver {
         rng: &mut SeededRng,
         accept: &mut dyn FnMut(&[f64]) -> bool,
     ) -> Option<&[f64]> {
+        let _phase = crate::profile::enter(crate::profile::Phase::Ik);
         let n = robot.dof();
         if self.q.len() != n {
             *self = IkSolver::new(robot);

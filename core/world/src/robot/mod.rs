@@ -238,13 +238,19 @@ impl Robot {
 
     /// The bundled iiwa 14 with its gripper; the tool frame is `iiwa_tool`
     /// (origin between the finger tips, +Z approach, fingers close along ±Y).
+    /// The document is parsed once per process; later calls clone it.
     pub fn iiwa14() -> Robot {
-        // Invariant: the bundled URDF parses and has no meshes (tested in
-        // tests/robot.rs, `bundled_iiwa_loads`), so this cannot fail.
-        let mut robot = Robot::from_urdf_str(IIWA14_URDF, Path::new("."), "assets/iiwa14.urdf")
-            .expect("the bundled iiwa14.urdf is valid");
-        robot.home = IIWA14_HOME.to_vec();
-        robot
+        static PARSED: std::sync::OnceLock<Robot> = std::sync::OnceLock::new();
+        PARSED
+            .get_or_init(|| {
+                // Invariant: the bundled URDF parses and has no meshes (tested in
+                // tests/robot.rs, `bundled_iiwa_loads`), so this cannot fail.
+                let mut robot = Robot::from_urdf_str(IIWA14_URDF, Path::new("."), "assets/iiwa14.urdf")
+                    .expect("the bundled iiwa14.urdf is valid");
+                robot.home = IIWA14_HOME.to_vec();
+                robot
+            })
+            .clone()
     }
 
     pub(crate) fn from_chain(chain: Chain) -> Robot {

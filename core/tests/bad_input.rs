@@ -1,0 +1,174 @@
+//! Bad input from issue 19, through the binary as a user types it: each gets
+//! a clear error (exit ≠ 0, one paragraph naming the input and the cause),
+//! and no input file is overwritten.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn metatamp(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_metatamp")).current_dir(root()).args(args).env_remove("RUST_LOG").output().unwrap()
+}
+
+/// Runs and expects a refusal whose stderr contains every one of `needles`.
+fn refused(args: &[&str], needles: &[&str]) {
+    let o = metatamp(args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{args:?} succeeded:\n{}", String::from_utf8_lossy(&o.stdout));
+    assert_eq!(o.status.code(), Some(1), "{args:?}: not an error exit (a panic or a signal?): {err}");
+    assert!(err.starts_with("error: ") && !err.contains("panicked"), "{args:?}: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: `{n}` missing from: {err}");
+    }
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn huge_time_limits_are_errors_not_panics() {
+    refused(&["plan", "--objects", "1", "--timeout", "1e300"], &["--timeout 1e300 s is longer than the longest limit accepted"]);
+    refused(&["plan", "--objects", "1", "--timeout", "1e19"], &["--timeout", "longest limit"]);
+    refused(&["eval", "--objects", "1", "--problems", "1", "--timeout", "inf"], &["--timeout must be a positive number of seconds"]);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("c.json");
+    for (flag, name) in [("--plan-timeout", "plan_timeout"), ("--ss-timeout", "ss_timeout"), ("--eval-timeout", "eval_timeout")] {
+        refused(&["meta-train", "--objects", "1", "--iters", "1", "--out", s(&out), flag, "1e300"], &[name, "longest limit"]);
+    }
+    assert!(!out.exists());
+}
+
+#[test]
+fn resolution_and_object_counts_out_of_range_are_refused() {
+    refused(&["plan", "--objects", "1", "--resolution", "1e-12"], &["--resolution 1e-12 rad is outside [0.0001, 0.2]"]);
+    refused(&["plan", "--objects", "1", "--resolution", "1e300"], &["--resolution", "is outside [0.0001, 0.2]"]);
+    refused(&["eval", "--objects", "18446744073709551615", "--problems", "3"], &["--objects: 18446744073709551615 objects: a problem has 1 to 64 objects"]);
+    refused(&["plan", "--objects", "0"], &["--objects: 0 objects"]);
+    refused(&["eval", "--objects", "1", "--problems", "1", "--threads", "100000"], &["--threads 100000: give 1 to 256"]);
+}
+
+#[test]
+fn outputs_never_overwrite_inputs_and_are_checked_before_the_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let victim = dir.path().join("victim.rhai");
+    std::fs::copy(root().join("domains/tabletop.rhai"), &victim).unwrap();
+    let before = std::fs::read(&victim).unwrap();
+    refused(&["plan", "--objects", "1", "--domain", s(&victim), "--json", s(&victim)], &["--json", "is the --domain input; refusing to overwrite it"]);
+    // The same file by another spelling.
+    let other = format!("{}/./victim.rhai", dir.path().display());
+    refused(&["plan", "--objects", "1", "--domain", s(&victim), "--view", &other], &["--view", "is the --domain input"]);
+    assert_eq!(std::fs::read(&victim).unwrap(), before, "the domain script was changed");
+
+    // An untrained checkpoint (no iterations, no evaluation).
+    let ck = dir.path().join("c.json");
+    let o = metatamp(&["meta-train", "--objects", "1", "--iters", "0", "--hidden", "8", "--out", s(&ck), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ck_bytes = std::fs::read(&ck).unwrap();
+    refused(&["eval", "--objects", "1", "--problems", "1", "--strategy", "learned", "--specializers", s(&ck), "--json", s(&ck)], &["--json", "is the --specializers input"]);
+    refused(&["adapt", "--specializers", s(&ck), "--task", "eval_cyl_mid", "--out", s(&ck)], &["--out", "is the --specializers input"]);
+    // A new run does not replace a trained checkpoint unless told to.
+    refused(&["meta-train", "--objects", "1", "--iters", "0", "--hidden", "8", "--out", s(&ck), "--quiet"], &["exists; a new run would replace it", "--resume", "--force"]);
+    assert_eq!(std::fs::read(&ck).unwrap(), ck_bytes, "the checkpoint was changed");
+    let o = metatamp(&["meta-train", "--objects", "1", "--iters", "0", "--hidden", "8", "--out", s(&ck), "--quiet", "--force"]);
+    assert!(o.status.success(), "--force replaces: {}", String::from_utf8_lossy(&o.stderr));
+
+    // A missing output folder is an error before the evaluation starts.
+    let t = std::time::Instant::now();
+    refused(&["eval", "--objects", "1", "--problems", "50", "--json", "/nonexistent/dir/f.json"], &["--json /nonexistent/dir/f.json: folder /nonexistent/dir does not exist"]);
+    assert!(t.elapsed().as_secs_f64() < 20.0, "the error came after the work");
+}
+
+#[test]
+fn a_fifo_or_folder_as_the_domain_is_refused_without_hanging() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("d.rhai");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: a valid NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    refused(&["plan", "--objects", "1", "--domain", s(&fifo)], &["d.rhai", "not a regular file"]);
+    refused(&["plan", "--objects", "1", "--domain", s(dir.path())], &["not a regular file"]);
+}
+
+#[test]
+fn a_checkpoint_with_impossible_weights_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let ck = dir.path().join("c.json");
+    let o = metatamp(&["meta-train", "--objects", "1", "--iters", "0", "--hidden", "8", "--out", s(&ck), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&ck).unwrap()).unwrap();
+    v["networks"][1]["params"][3] = serde_json::json!(1e300);
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, serde_json::to_vec(&v).unwrap()).unwrap();
+    let out = dir.path().join("a.json");
+    refused(&["adapt", "--specializers", s(&bad), "--task", "eval_cyl_mid", "--out", s(&out)], &["bad.json", "parameter 3 is 1e300", "damaged or edited checkpoint"]);
+    assert!(!out.exists());
+}
+
+/// A sampler that allocates without end never reaches the operation limit in
+/// useful time; `plan --timeout 3` stops it anyway, with the cause named.
+#[test]
+fn a_runaway_script_stops_at_the_run_time_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = std::fs::read_to_string(root().join("domains/tabletop.rhai")).unwrap();
+    let patched = src.replacen("fn sample_lift(s, args, rng) {", "fn sample_lift(s, args, rng) { loop { let b = []; b.pad(99999, 1.0); }", 1);
+    assert_ne!(patched, src, "the sampler to patch is gone from the domain");
+    let domain = dir.path().join("runaway.rhai");
+    std::fs::write(&domain, patched).unwrap();
+    let t = std::time::Instant::now();
+    let o = metatamp(&["plan", "--objects", "1", "--strategy", "random", "--domain", s(&domain), "--timeout", "3", "--explain"]);
+    let took = t.elapsed().as_secs_f64();
+    let out = String::from_utf8_lossy(&o.stdout);
+    // No plan (exit 2), and the failure names the script and the cause.
+    assert_eq!(o.status.code(), Some(2), "{out}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("runaway.rhai: script stopped: the run's time limit passed while it ran"), "{out}");
+    assert!(took < 15.0, "took {took:.1} s under --timeout 3 (1 s of grace)");
+}
+
+/// A problem the domain cannot build is an error of the run (exit 1, the
+/// script's message), not a 0 % row; the report is still written.
+#[test]
+fn eval_reports_problems_that_could_not_be_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = std::fs::read_to_string(root().join("domains/tabletop.rhai")).unwrap();
+    let patched = src.replacen("fn initial_state(", "fn initial_state_unused(", 1).replacen(
+        "fn initial_state_unused(",
+        "fn initial_state(spec, n, rng, s) { throw \"broken on purpose\"; }\nfn initial_state_unused(",
+        1,
+    );
+    assert_ne!(patched, src);
+    let domain = dir.path().join("broken.rhai");
+    std::fs::write(&domain, patched).unwrap();
+    let json = dir.path().join("r.json");
+    refused(&["eval", "--objects", "1", "--problems", "2", "--domain", s(&domain), "--json", s(&json), "--quiet"], &["2 of 2 problems could not be run", "broken on purpose"]);
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert!(r["results"][0]["error"].as_str().unwrap().contains("broken on purpose"), "{r}");
+}
+
+/// Training that diverges stops at the iteration where it happened, before
+/// a checkpoint no `load` would accept is written.
+#[test]
+fn diverging_training_is_an_error_naming_the_iteration() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("c.json");
+    refused(&["meta-train", "--objects", "1", "--iters", "3", "--hidden", "8", "--lr", "1e30", "--out", s(&out), "--quiet"], &["MetaLearn iteration 0", "training diverged", "--lr"]);
+    assert!(!out.exists(), "a diverged checkpoint was written");
+}
+
+#[test]
+fn meaningless_learning_settings_and_ignored_flags_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("c.json");
+    let base = ["meta-train", "--objects", "1", "--iters", "1", "--out", s(&out)];
+    for (flag, value, needle) in [("--tau", "0", "tau (PlanT's temperature time constant, iterations) must be a positive number, got 0"), ("--t0", "-5", "t0 (PlanT's initial temperature) must be a positive number, got -5"), ("--n-grad-est", "0", "n_grad_est must be at least 1"), ("--inner-iters", "0", "inner_iters"), ("--lr", "0", "lr (the Adam learning rate)")] {
+        let arg = format!("{flag}={value}");
+        let mut args = base.to_vec();
+        args.push(&arg);
+        refused(&args, &[needle]);
+    }
+    assert!(!out.exists());
+    refused(&["plan", "--objects", "1", "--strategy", "handcrafted", "--specializers", "whatever.json"], &["--specializers whatever.json is only used by --strategy learned"]);
+}
