@@ -32,12 +32,18 @@ use metatamp_world::SeededRng;
 use metatamp_world::collision::CollisionChecker;
 use metatamp_world::geometry::parry::GeometryError;
 use metatamp_world::geometry::{Iso3, Vec3};
-use metatamp_world::motion::{ArmSpace, random_valid_config, validate_path};
+use metatamp_tamp::search::MotionCheckKind;
+use metatamp_world::motion::{ArmSpace, MotionCheck, random_valid_config, validate_path};
 use metatamp_world::robot::{IkOptions, IkSolver, Robot};
 use metatamp_world::scene::{GOAL_TABLE, ObjectKind, START_TABLE, Scene, SceneObject, Table, WorldState};
 
 /// Re-validation checks paths this many times finer than planning did.
-pub const REVALIDATION_REFINEMENT: f64 = 4.0;
+pub const REVALIDATION_REFINEMENT: f64 = 16.0;
+
+/// Dense re-validation: at most this far (m) between checked states, for
+/// every point of the arm and the held object
+/// ([`CollisionChecker::displacement_bound`]).
+pub const DENSE_STEP_M: f64 = 1e-3;
 
 /// Shoulder angle (joint 2, `q[1]`, radians from vertical) at which the
 /// [cage ring](cage_ring_tables) blocks the upper arm. See [`QueryClass::Disconnected`].
@@ -87,11 +93,33 @@ pub struct BenchConfig {
     pub resolution: f64,
     /// Samples for each micro-measurement (at least 1000 for the report).
     pub micro_samples: usize,
+    /// The motion checks every planner runs under, side by side (default:
+    /// certified and discrete).
+    #[serde(default = "default_checks")]
+    pub checks: Vec<MotionCheckKind>,
+    /// The certified check's tolerance (m).
+    #[serde(default = "default_tolerance")]
+    pub certified_tolerance: f64,
+}
+
+fn default_checks() -> Vec<MotionCheckKind> {
+    vec![MotionCheckKind::Certified, MotionCheckKind::Discrete]
+}
+
+fn default_tolerance() -> f64 {
+    metatamp_world::collision::DEFAULT_CERTIFIED_TOLERANCE
+}
+
+impl BenchConfig {
+    /// The [`MotionCheck`] of kind `kind` at this configuration's settings.
+    pub fn motion_check(&self, kind: MotionCheckKind) -> MotionCheck {
+        MotionCheck::new(kind == MotionCheckKind::Certified, self.certified_tolerance, self.resolution)
+    }
 }
 
 impl Default for BenchConfig {
     fn default() -> Self {
-        BenchConfig { queries: 200, seed: 0, time_limit_s: 2.0, resolution: 0.02, micro_samples: 2000 }
+        BenchConfig { queries: 200, seed: 0, time_limit_s: 2.0, resolution: 0.02, micro_samples: 2000, checks: default_checks(), certified_tolerance: default_tolerance() }
     }
 }
 
@@ -106,6 +134,12 @@ impl BenchConfig {
         }
         if !(self.resolution.is_finite() && self.resolution > 0.0) {
             return bad("resolution", format!("must be a positive joint-space distance, got {}", self.resolution));
+        }
+        if self.checks.is_empty() {
+            return bad("motion-check", "give at least one".into());
+        }
+        if !(self.certified_tolerance > 0.0 && self.certified_tolerance <= 1e-3) {
+            return bad("certified-tolerance", format!("must be in (0, 0.001] m, got {}", self.certified_tolerance));
         }
         if self.resolution >= CAGE_BAND {
             return bad(
@@ -230,12 +264,22 @@ pub struct QueryRun {
     pub query: usize,
     pub class: QueryClass,
     pub planner: String,
+    /// The motion check the planner ran under.
+    pub check: MotionCheckKind,
     /// The planner's status (`exact`, `invalid goal`, `timeout`, ...).
     pub status: String,
-    /// `Exact` and the path passed re-validation and starts/ends at the query's ends.
+    /// `Exact` and the path passed both re-validations and starts/ends at the query's ends.
     pub success: bool,
-    /// `Some(reason)` when an `Exact` path failed re-validation.
+    /// `Some(reason)` when an `Exact` path failed re-validation at
+    /// 1/[`REVALIDATION_REFINEMENT`] of the planning resolution.
     pub revalidation_error: Option<String>,
+    /// `Some(reason)` when an `Exact` path failed dense re-validation
+    /// ([`DENSE_STEP_M`] between checked states for every point of the arm).
+    #[serde(default)]
+    pub dense_error: Option<String>,
+    /// States the dense re-validation checked.
+    #[serde(default)]
+    pub dense_states: u64,
     pub time_ms: f64,
     pub validity_checks: u64,
     pub iterations: u64,
@@ -248,6 +292,7 @@ pub struct QueryRun {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClassSummary {
     pub planner: String,
+    pub check: MotionCheckKind,
     pub class: QueryClass,
     pub queries: usize,
     pub exact: usize,
@@ -255,6 +300,9 @@ pub struct ClassSummary {
     pub successes: usize,
     pub success_rate: f64,
     pub revalidation_failures: usize,
+    /// Exact paths that failed dense re-validation.
+    #[serde(default)]
+    pub dense_failures: usize,
     /// Over all queries of the class (for infeasible classes: time to give up).
     pub median_ms: f64,
     pub p90_ms: f64,
@@ -633,29 +681,34 @@ fn run_one(
     q: &MotionQuery,
     goal: &[f64],
     cfg: &BenchConfig,
+    check: MotionCheckKind,
 ) -> QueryRun {
     planner.clear();
     planner.set_seed(q.seed);
     let term = Termination::with_time(Duration::from_secs_f64(cfg.time_limit_s));
     let problem = PlanningProblem { start: &q.start, goal };
-    let mut space = ArmSpace::new(checker).with_resolution(cfg.resolution);
+    let mut space = ArmSpace::new(checker).with_resolution(cfg.resolution).with_motion_check(cfg.motion_check(check));
     let t0 = Instant::now();
     let out = planner.solve(&mut space, &problem, &term);
     let time_ms = t0.elapsed().as_secs_f64() * 1e3;
     let validity_checks = space.checks();
     drop(space);
-    let mut revalidation_error = None;
+    let (mut revalidation_error, mut dense_error, mut dense_states) = (None, None, 0);
     let exact = out.status == PlannerStatus::Exact;
     if exact {
-        revalidation_error = revalidate(checker, &out.path, &q.start, goal, cfg.resolution / REVALIDATION_REFINEMENT);
+        revalidation_error = revalidate(checker, &out.path, &q.start, goal, MotionCheck::Discrete { resolution: cfg.resolution / REVALIDATION_REFINEMENT });
+        (dense_error, dense_states) = dense_revalidate(checker, &out.path, DENSE_STEP_M);
     }
     QueryRun {
         query: q.index,
         class: q.class,
         planner: name.to_string(),
+        check,
         status: out.status.as_str().to_string(),
-        success: exact && revalidation_error.is_none(),
+        success: exact && revalidation_error.is_none() && dense_error.is_none(),
         revalidation_error,
+        dense_error,
+        dense_states,
         time_ms,
         validity_checks,
         iterations: out.iterations,
@@ -667,7 +720,7 @@ fn run_one(
 
 /// `None` if `path` goes from `start` to `goal` and passes [`validate_path`]
 /// at `resolution`; otherwise why not.
-pub fn revalidate(checker: &mut CollisionChecker, path: &Path, start: &[f64], goal: &[f64], resolution: f64) -> Option<String> {
+pub fn revalidate(checker: &mut CollisionChecker, path: &Path, start: &[f64], goal: &[f64], check: MotionCheck) -> Option<String> {
     const END_TOLERANCE: f64 = 1e-9;
     if path.is_empty() || path.dim != start.len() {
         return Some(format!("the path has {} states of dimension {}", path.len(), path.dim));
@@ -678,15 +731,51 @@ pub fn revalidate(checker: &mut CollisionChecker, path: &Path, start: &[f64], go
     if metatamp_plugin_api::distance(path.state(path.len() - 1), goal) > END_TOLERANCE {
         return Some("the path does not end at the goal".into());
     }
-    validate_path(checker, path, resolution).err().map(|e| e.to_string())
+    validate_path(checker, path, check).err().map(|e| e.to_string())
+}
+
+/// Re-checks every segment of `path` at states no more than `step` metres
+/// apart for every point of the arm and held object (from
+/// [`CollisionChecker::displacement_bound`]): the independent yardstick for
+/// both motion checks. Returns why it failed, if it did, and the states
+/// checked.
+pub fn dense_revalidate(checker: &mut CollisionChecker, path: &Path, step: f64) -> (Option<String>, u64) {
+    let mut q = vec![0.0; path.dim];
+    let mut states = 0u64;
+    for (i, s) in path.states().enumerate() {
+        states += 1;
+        if let Some(inv) = checker.why_invalid(s) {
+            return (Some(format!("waypoint {i}: {}", metatamp_world::motion::describe(checker, &inv))), states);
+        }
+    }
+    for seg in 0..path.len().saturating_sub(1) {
+        let (a, b) = (path.state(seg), path.state(seg + 1));
+        let n = ((checker.displacement_bound(a, b) / step).ceil() as usize).max(1);
+        for i in 1..n {
+            let t = i as f64 / n as f64;
+            metatamp_plugin_api::interpolate(a, b, t, &mut q);
+            states += 1;
+            if let Some(inv) = checker.why_invalid(&q) {
+                return (Some(format!("segment {seg} at t = {t:.4}: {}", metatamp_world::motion::describe(checker, &inv))), states);
+            }
+        }
+    }
+    (None, states)
 }
 
 /// Summaries per planner and class (classes with planner runs only).
 pub fn summarise(planners: &[String], runs: &[QueryRun]) -> Vec<ClassSummary> {
     let mut out = Vec::new();
+    let mut checks: Vec<MotionCheckKind> = Vec::new();
+    for r in runs {
+        if !checks.contains(&r.check) {
+            checks.push(r.check);
+        }
+    }
     for p in planners {
+        for &check in &checks {
         for class in QueryClass::ALL {
-            let rs: Vec<&QueryRun> = runs.iter().filter(|r| &r.planner == p && r.class == class).collect();
+            let rs: Vec<&QueryRun> = runs.iter().filter(|r| &r.planner == p && r.check == check && r.class == class).collect();
             if rs.is_empty() {
                 continue;
             }
@@ -700,12 +789,14 @@ pub fn summarise(planners: &[String], runs: &[QueryRun]) -> Vec<ClassSummary> {
             }
             out.push(ClassSummary {
                 planner: p.clone(),
+                check,
                 class,
                 queries: n,
                 exact: rs.iter().filter(|r| r.status == PlannerStatus::Exact.as_str()).count(),
                 successes,
                 success_rate: successes as f64 / n as f64,
                 revalidation_failures: rs.iter().filter(|r| r.revalidation_error.is_some()).count(),
+                dense_failures: rs.iter().filter(|r| r.dense_error.is_some()).count(),
                 median_ms: percentile(&mut times, 0.5).unwrap_or(f64::NAN),
                 p90_ms: percentile(&mut times, 0.9).unwrap_or(f64::NAN),
                 median_success_ms: percentile(&mut ok_times, 0.5),
@@ -713,6 +804,7 @@ pub fn summarise(planners: &[String], runs: &[QueryRun]) -> Vec<ClassSummary> {
                 mean_iterations: rs.iter().map(|r| r.iterations as f64).sum::<f64>() / n as f64,
                 statuses,
             });
+        }
         }
     }
     out
@@ -741,7 +833,9 @@ pub fn run_queries(
         {
             for ((name, planner), (plain, caged)) in planners.iter_mut().zip(&mut checkers) {
                 let checker = if q.scene == BenchScene::Caged { &mut *caged } else { &mut *plain };
-                runs.push(run_one(planner.as_mut(), name, checker, q, goal, cfg));
+                for &check in &cfg.checks {
+                    runs.push(run_one(planner.as_mut(), name, checker, q, goal, cfg, check));
+                }
             }
         }
         progress(k + 1, set.queries.len());
@@ -854,7 +948,7 @@ pub fn format_report(r: &MotionBenchReport) -> String {
     let count = |k: QueryClass| r.queries.queries.iter().filter(|q| q.class == k).count();
     let _ = writeln!(
         s,
-        "bench motion: {} queries (feasible {}, invalid goal {}, unreachable {}, disconnected {}), seed {}, time limit {} s, resolution {} (re-validated at {})",
+        "bench motion: {} queries (feasible {}, invalid goal {}, unreachable {}, disconnected {}), seed {}, time limit {} s, resolution {}, certified tolerance {} mm; every exact path re-validated at {} rad and densely ({} mm)",
         c.queries,
         count(QueryClass::Feasible),
         count(QueryClass::InvalidGoal),
@@ -863,24 +957,28 @@ pub fn format_report(r: &MotionBenchReport) -> String {
         c.seed,
         c.time_limit_s,
         c.resolution,
-        c.resolution / REVALIDATION_REFINEMENT
+        c.certified_tolerance * 1000.0,
+        c.resolution / REVALIDATION_REFINEMENT,
+        DENSE_STEP_M * 1000.0
     );
     let w = r.summaries.iter().map(|x| x.planner.len()).max().unwrap_or(0).max(7);
     let _ = writeln!(
         s,
-        "{:<w$} {:<13} {:>5} {:>9} {:>8} {:>9} {:>9} {:>10} {:>9}  statuses",
-        "planner", "class", "n", "success", "reval!", "med ms", "p90 ms", "checks/q", "iters/q"
+        "{:<w$} {:<9} {:<13} {:>5} {:>9} {:>7} {:>7} {:>9} {:>9} {:>10} {:>9}  statuses",
+        "planner", "check", "class", "n", "success", "reval!", "dense!", "med ms", "p90 ms", "checks/q", "iters/q"
     );
     for x in &r.summaries {
         let st: Vec<String> = x.statuses.iter().map(|(k, v)| format!("{k} {v}")).collect();
         let _ = writeln!(
             s,
-            "{:<w$} {:<13} {:>5} {:>8.1}% {:>8} {:>9.2} {:>9.2} {:>10.0} {:>9.1}  {}",
+            "{:<w$} {:<9} {:<13} {:>5} {:>8.1}% {:>7} {:>7} {:>9.2} {:>9.2} {:>10.0} {:>9.1}  {}",
             x.planner,
+            x.check.to_string(),
             x.class.as_str(),
             x.queries,
             100.0 * x.success_rate,
             x.revalidation_failures,
+            x.dense_failures,
             x.median_ms,
             x.p90_ms,
             x.mean_validity_checks,
@@ -890,8 +988,26 @@ pub fn format_report(r: &MotionBenchReport) -> String {
     }
     let _ = writeln!(
         s,
-        "(success = exact and re-validated; reval! = exact paths that failed re-validation; for infeasible classes the times are times to give up)"
+        "(success = exact and re-validated; reval! / dense! = exact paths that failed re-validation at 1/{} of the resolution / densely; checks/q = states checked; for infeasible classes the times are times to give up)",
+        REVALIDATION_REFINEMENT
     );
+    for p in &r.planners {
+        let feasible = |check| r.summaries.iter().find(|x| &x.planner == p && x.check == check && x.class == QueryClass::Feasible);
+        if let (Some(c), Some(d)) = (feasible(MotionCheckKind::Certified), feasible(MotionCheckKind::Discrete)) {
+            let mean_ms = |check| {
+                let ts: Vec<f64> = r.runs.iter().filter(|x| &x.planner == p && x.check == check && x.class == QueryClass::Feasible).map(|x| x.time_ms).collect();
+                ts.iter().sum::<f64>() / ts.len().max(1) as f64
+            };
+            let (tc, td) = (mean_ms(MotionCheckKind::Certified), mean_ms(MotionCheckKind::Discrete));
+            let _ = writeln!(
+                s,
+                "{p}, feasible queries: certified / discrete = {:.2}× mean time ({tc:.2} / {td:.2} ms), {:.2}× checks per query, {:.2}× median time",
+                tc / td,
+                c.mean_validity_checks / d.mean_validity_checks,
+                c.median_ms / d.median_ms
+            );
+        }
+    }
     let _ = writeln!(
         s,
         "unreachable targets: {}/{} IK failures (no planner run), IK median {} to give up",

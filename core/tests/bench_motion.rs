@@ -7,10 +7,11 @@ use metatamp::bench::*;
 use metatamp::plugin::open_planner;
 use metatamp_plugin_api::{MotionPlanner, Path, PlannerParams};
 use metatamp_world::SeededRng;
+use metatamp_world::motion::MotionCheck;
 use rand::{RngExt, SeedableRng};
 
 fn cfg(queries: usize, seed: u64) -> BenchConfig {
-    BenchConfig { queries, seed, time_limit_s: 0.3, resolution: 0.02, micro_samples: 1000 }
+    BenchConfig { queries, seed, time_limit_s: 0.3, resolution: 0.02, micro_samples: 1000, ..BenchConfig::default() }
 }
 
 fn planner(params: &str, seed: u64) -> Box<dyn MotionPlanner> {
@@ -50,12 +51,12 @@ fn a_straight_line_across_the_cage_fails_revalidation() {
     let mut path = Path::new(q.start.len());
     path.push(&q.start);
     path.push(goal);
-    let why = revalidate(&mut caged, &path, &q.start, goal, 0.005);
+    let why = revalidate(&mut caged, &path, &q.start, goal, MotionCheck::Discrete { resolution: 0.005 });
     assert!(why.is_some(), "a path from below the cage to above it cannot be valid");
     // A path that does not end at the goal is refused even if collision-free.
     let mut stay = Path::new(q.start.len());
     stay.push(&q.start);
-    assert_eq!(revalidate(&mut caged, &stay, &q.start, goal, 0.005).as_deref(), Some("the path does not end at the goal"));
+    assert_eq!(revalidate(&mut caged, &stay, &q.start, goal, MotionCheck::Discrete { resolution: 0.005 }).as_deref(), Some("the path does not end at the goal"));
 }
 
 #[test]

@@ -50,9 +50,17 @@ pub struct MotionArgs {
     /// Planning time limit per query (s).
     #[arg(long = "time-limit", value_name = "SECONDS", default_value_t = 2.0)]
     pub time_limit: f64,
-    /// Motion-checking resolution (joint-space distance); paths are re-validated 4× finer.
+    /// Motion-checking resolution (joint-space distance) of the discrete
+    /// check; every exact path is re-validated 16× finer and densely (1 mm).
     #[arg(long, default_value_t = 0.02)]
     pub resolution: f64,
+    /// Motion check to run every planner under (`certified`, `discrete`);
+    /// repeatable, side by side. Default: both.
+    #[arg(long = "motion-check", value_name = "certified|discrete")]
+    pub motion_checks: Vec<metatamp_tamp::search::MotionCheckKind>,
+    /// The certified check's tolerance (m).
+    #[arg(long, default_value_t = metatamp_world::collision::DEFAULT_CERTIFIED_TOLERANCE, value_name = "M")]
+    pub certified_tolerance: f64,
     /// Samples per micro-measurement (FK, collision check, IK).
     #[arg(long = "micro-samples", default_value_t = 2000)]
     pub micro_samples: usize,
@@ -101,7 +109,16 @@ pub fn run(global: &Global, b: BenchArgs) -> anyhow::Result<ExitCode> {
 fn run_motion(global: &Global, a: MotionArgs) -> anyhow::Result<ExitCode> {
     let specs = if a.planners.is_empty() { vec!["rrt-connect".to_string()] } else { a.planners.clone() };
     let params = planner_params(&specs, &a.planner_params)?;
-    let cfg = BenchConfig { queries: a.queries, seed: a.seed, time_limit_s: a.time_limit, resolution: a.resolution, micro_samples: a.micro_samples };
+    let checks = if a.motion_checks.is_empty() { BenchConfig::default().checks } else { a.motion_checks.clone() };
+    let cfg = BenchConfig {
+        queries: a.queries,
+        seed: a.seed,
+        time_limit_s: a.time_limit,
+        resolution: a.resolution,
+        micro_samples: a.micro_samples,
+        checks,
+        certified_tolerance: a.certified_tolerance,
+    };
     cfg.validate()?;
     let mut planners: Vec<(String, Box<dyn MotionPlanner>)> = Vec::with_capacity(specs.len());
     for (spec, p) in specs.iter().zip(&params) {
@@ -123,9 +140,18 @@ fn run_motion(global: &Global, a: MotionArgs) -> anyhow::Result<ExitCode> {
         std::fs::write(path, serde_json::to_string_pretty(&report)?)
             .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
     }
-    let reval_failures: usize = report.summaries.iter().map(|s| s.revalidation_failures).sum();
-    if reval_failures > 0 {
-        println!("WARNING: {reval_failures} exact path(s) failed re-validation (not counted as successes)");
+    // A certified path that fails re-validation is a bug; a discrete one is
+    // the weakness the certified check exists for (reported, not fatal).
+    let failed = |check| -> usize {
+        report.runs.iter().filter(|r| r.check == check && (r.revalidation_error.is_some() || r.dense_error.is_some())).count()
+    };
+    let discrete = failed(metatamp_tamp::search::MotionCheckKind::Discrete);
+    if discrete > 0 {
+        println!("note: {discrete} exact path(s) planned with the discrete check failed re-validation (not counted as successes)");
+    }
+    let certified = failed(metatamp_tamp::search::MotionCheckKind::Certified);
+    if certified > 0 {
+        println!("WARNING: {certified} exact path(s) planned with the certified check failed re-validation (not counted as successes)");
         return Ok(ExitCode::from(2));
     }
     Ok(ExitCode::SUCCESS)

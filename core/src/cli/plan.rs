@@ -102,7 +102,7 @@ pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
     let mut strat = strategy.build(a.solve.seed ^ 0xabcd);
     let mut s = Searcher { domain: &domain, problem: &problem, planner: planner.as_mut(), strategy: strat.as_mut(), config: &config, stop: None };
     let out = s.run().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let report = out.plan.as_ref().map(|p| validate_plan(&domain, &problem, p, config.motion_resolution / (2.0 * config.recheck_refinement), config.effect_tolerance));
+    let report = out.plan.as_ref().map(|p| validate_plan(&domain, &problem, p, metatamp_tamp::validate::validator_check(&config, config.motion_resolution / (2.0 * config.recheck_refinement)), config.effect_tolerance));
 
     println!(
         "problem: domain {} task {} objects {} seed {} | strategy {} | planner {}",
@@ -122,8 +122,8 @@ pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
     if let Some(r) = &report {
         if r.valid {
             println!(
-                "validation: VALID ({} motions re-checked at {:.4} rad, {} effects' losses zero, goal met)",
-                r.motions_checked, r.resolution, r.effects_checked
+                "validation: VALID ({} motions re-checked {}, {} effects' losses zero, goal met)",
+                r.motions_checked, r.check, r.effects_checked
             );
         } else {
             println!("validation: INVALID");

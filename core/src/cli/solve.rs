@@ -65,6 +65,15 @@ pub struct SolveArgs {
     /// RRT-Connect restarts before a motion is judged infeasible.
     #[arg(long, default_value_t = 2)]
     pub motion_restarts: u64,
+    /// How motions are checked: `certified` (conservative advancement: no
+    /// collision between checked states) or `discrete` (states
+    /// `--resolution` apart, re-checked 4× finer; can step over a graze).
+    #[arg(long, default_value_t = metatamp_tamp::search::MotionCheckKind::Certified, value_name = "certified|discrete")]
+    pub motion_check: metatamp_tamp::search::MotionCheckKind,
+    /// The certified check's tolerance (m): a checked state closer than this
+    /// to contact refuses the motion. In (0, 0.001].
+    #[arg(long, default_value_t = metatamp_world::collision::DEFAULT_CERTIFIED_TOLERANCE, value_name = "M")]
+    pub certified_tolerance: f64,
     /// IK spends its restarts on an arm configuration clear of itself when
     /// the first solution folds the arm into itself (`false`: the first
     /// solution, whatever it hits).
@@ -132,7 +141,15 @@ impl SolveArgs {
             "--resolution {} rad is outside [{MIN_RESOLUTION}, {MAX_RESOLUTION}] (joint-space distance between collision checks; the default is 0.02)",
             metatamp_tamp::search::show_number(self.resolution)
         );
+        anyhow::ensure!(
+            self.certified_tolerance > 0.0 && self.certified_tolerance <= 1e-3,
+            "--certified-tolerance {} m is outside (0, 0.001] (the default is {})",
+            metatamp_tamp::search::show_number(self.certified_tolerance),
+            metatamp_world::collision::DEFAULT_CERTIFIED_TOLERANCE
+        );
         Ok(SearchConfig {
+            motion_check: self.motion_check,
+            certified_tolerance: self.certified_tolerance,
             timeout: metatamp_tamp::search::time_limit(self.timeout, "--timeout").map_err(anyhow::Error::msg)?,
             max_motion_calls: self.max_motion_calls,
             max_effort: self.effort_cap()?,

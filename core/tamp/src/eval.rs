@@ -247,7 +247,7 @@ pub fn run_one(
     };
     let (valid, verrs) = match &out.plan {
         Some(plan) => {
-            let r = validate_plan(domain, &problem, plan, search.motion_resolution * cfg.validation_refinement, search.effect_tolerance);
+            let r = validate_plan(domain, &problem, plan, crate::validate::validator_check(&search, search.motion_resolution * cfg.validation_refinement), search.effect_tolerance);
             (r.valid, r.errors)
         }
         None => (false, Vec::new()),

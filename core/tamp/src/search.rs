@@ -186,11 +186,57 @@ pub struct SearchConfig {
     pub effect_tolerance: f64,
     /// Found paths are re-checked at `motion_resolution / recheck_refinement`
     /// before they are accepted (the validator uses a finer resolution still).
+    /// Used by discrete motion checking only.
     pub recheck_refinement: f64,
+    /// How motions are checked, by the planner, the re-check, the straight
+    /// legs and the validator (default certified: no collision between
+    /// checked states; see `metatamp_world::motion::MotionCheck`).
+    pub motion_check: MotionCheckKind,
+    /// The certified check's tolerance (m): a checked state closer than this
+    /// to contact refuses the motion.
+    pub certified_tolerance: f64,
     pub ik: IkOptionsConfig,
     pub seed: u64,
     /// Keep every failed attempt for `--explain`.
     pub record_attempts: bool,
+}
+
+/// Which motion check the search uses (`--motion-check`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MotionCheckKind {
+    /// Conservative advancement: certified collision-free (the default).
+    Certified,
+    /// States `motion_resolution` apart (OMPL's discrete motion validator).
+    Discrete,
+}
+
+impl std::str::FromStr for MotionCheckKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<MotionCheckKind, String> {
+        match s {
+            "certified" => Ok(MotionCheckKind::Certified),
+            "discrete" => Ok(MotionCheckKind::Discrete),
+            other => Err(format!("unknown motion check `{other}` (expected certified or discrete)")),
+        }
+    }
+}
+
+impl std::fmt::Display for MotionCheckKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            MotionCheckKind::Certified => "certified",
+            MotionCheckKind::Discrete => "discrete",
+        })
+    }
+}
+
+impl SearchConfig {
+    /// The motion check this configuration asks for, with `resolution` for a
+    /// discrete one.
+    pub fn motion_check_at(&self, resolution: f64) -> metatamp_world::motion::MotionCheck {
+        metatamp_world::motion::MotionCheck::new(self.motion_check == MotionCheckKind::Certified, self.certified_tolerance, resolution)
+    }
 }
 
 /// Serializable mirror of the IK options the search uses.
@@ -218,6 +264,8 @@ impl Default for SearchConfig {
             motion_iterations: 1500,
             effect_tolerance: 1e-9,
             recheck_refinement: 4.0,
+            motion_check: MotionCheckKind::Certified,
+            certified_tolerance: metatamp_world::collision::DEFAULT_CERTIFIED_TOLERANCE,
             ik: IkOptionsConfig { max_restarts: 20, avoid_self_collision: true },
             seed: 0,
             record_attempts: true,

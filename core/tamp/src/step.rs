@@ -34,7 +34,7 @@ use metatamp_script::ScriptError;
 use metatamp_world::SeededRng;
 use metatamp_world::collision::{BodyId, CollisionChecker};
 use metatamp_world::geometry::Iso3;
-use metatamp_world::motion::{ArmSpace, validate_path};
+use metatamp_world::motion::{ArmSpace, MotionCheck, validate_path};
 use metatamp_world::robot::{IkOptions, Robot};
 use metatamp_world::scene::WorldState;
 
@@ -56,8 +56,8 @@ pub enum StepMode<'r> {
     Score,
     /// The validator: the recorded configuration `q` must reach θ's pose
     /// (within `tolerance`), the recorded `path` must start and end where it
-    /// must and is re-checked at `resolution`; effects as in `Search`.
-    Replay { q: &'r [f64], path: Option<&'r [Vec<f64>]>, resolution: f64, tolerance: f64 },
+    /// must and is re-checked by `check`; effects as in `Search`.
+    Replay { q: &'r [f64], path: Option<&'r [Vec<f64>]>, check: MotionCheck, tolerance: f64 },
 }
 
 /// One step of a plan skeleton, ground.
@@ -190,7 +190,7 @@ impl<'a> StepExecutor<'a> {
             let world = motion_world(&state.ws, &next.ws);
             let manipulated = step.args.first().and_then(|a| self.problem.names.get(a).copied());
             match mode {
-                StepMode::Replay { path: recorded, resolution, .. } => {
+                StepMode::Replay { path: recorded, check, .. } => {
                     let Some(p) = recorded else {
                         return Err(with_next(FailureReason::Motion { status: "motion step without a path".into(), blamed: Vec::new() }, Vec::new(), next));
                     };
@@ -206,7 +206,7 @@ impl<'a> StepExecutor<'a> {
                         mp.push(q);
                     }
                     self.checker.set_state(&world);
-                    if let Err(v) = validate_path(&mut self.checker, &mp, resolution) {
+                    if let Err(v) = validate_path(&mut self.checker, &mp, check) {
                         return Err(with_next(FailureReason::Motion { status: format!("motion not collision-free: {v}"), blamed: Vec::new() }, Vec::new(), next));
                     }
                     path = Some(p.to_vec());
@@ -268,7 +268,7 @@ impl<'a> StepExecutor<'a> {
                         // Discrete checking can step over a thin contact:
                         // re-check at a finer resolution (the validator
                         // re-checks at a finer one still).
-                        let fine = self.config.motion_resolution / self.config.recheck_refinement;
+                        let fine = self.config.motion_check_at(self.config.motion_resolution / self.config.recheck_refinement);
                         self.checker.set_state(&world);
                         if let Err(v) = validate_path(&mut self.checker, &full, fine) {
                             let status = format!("path grazes an obstacle between checked states ({v})");
@@ -411,7 +411,7 @@ fn step_motion(
     if let Some(c) = checker.first_collision(target) {
         return Err(StepMotionError::EndPose(c));
     }
-    let fine = cfg.motion_resolution / cfg.recheck_refinement;
+    let fine = cfg.motion_check_at(cfg.motion_resolution / cfg.recheck_refinement);
     let depart = if j > 0 { op.depart } else { 0.0 };
     let q_from = straight_leg(robot, checker, world, start, -depart, fine, ik_rng).map_err(|e| StepMotionError::Leg(format!("departure: {e}")))?;
     let q_to = straight_leg(robot, checker, world, target, -op.approach, fine, ik_rng).map_err(|e| StepMotionError::Leg(format!("approach: {e}")))?;
@@ -424,7 +424,7 @@ fn step_motion(
     };
     let t0 = Instant::now();
     let (outcome, checks) = {
-        let mut space = ArmSpace::new(checker).with_resolution(cfg.motion_resolution);
+        let mut space = ArmSpace::new(checker).with_resolution(cfg.motion_resolution).with_motion_check(cfg.motion_check_at(cfg.motion_resolution));
         let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Motion);
         let out = planner.solve(&mut space, &PlanningProblem { start: &q_from, goal: &q_to }, &term);
         (out, space.checks())
@@ -438,7 +438,7 @@ fn step_motion(
 /// 0.5 rad away is refused, since the straight joint-space segment would not be
 /// a straight tool motion), with that segment collision-free at `fine`
 /// resolution in `world`. `offset == 0` returns `q`.
-fn straight_leg(robot: &Robot, checker: &mut CollisionChecker, world: &WorldState, q: &[f64], offset: f64, fine: f64, ik_rng: &Mutex<SeededRng>) -> Result<Vec<f64>, String> {
+fn straight_leg(robot: &Robot, checker: &mut CollisionChecker, world: &WorldState, q: &[f64], offset: f64, fine: MotionCheck, ik_rng: &Mutex<SeededRng>) -> Result<Vec<f64>, String> {
     if offset == 0.0 {
         return Ok(q.to_vec());
     }

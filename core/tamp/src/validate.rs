@@ -6,7 +6,9 @@
 //! - geometrically: each `apply` re-run in replay mode (the recorded
 //!   configuration must reach θ's pose; attach/release recomputed), each motion
 //!   path starting and ending where it must and collision-free when re-checked
-//!   at a resolution finer than planning used, with a fresh collision checker;
+//!   with a fresh collision checker: certified (no collision between checked
+//!   states) by default, or discretely at a resolution finer than planning
+//!   used;
 //! - each positive effect's predicate loss zero in the resulting world state,
 //!   and each goal fluent's loss zero in the final state.
 
@@ -19,12 +21,13 @@ use crate::problem::Problem;
 use crate::search::{SearchConfig, SearchStats, SolvedPlan};
 use crate::skeleton::SymbolicReplay;
 use crate::step::{StepExecutor, StepMode, StepSpec};
+use metatamp_world::motion::MotionCheck;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct ValidationReport {
     pub valid: bool,
-    /// Joint-space distance between re-checked states (rad).
-    pub resolution: f64,
+    /// How motions were re-checked.
+    pub check: MotionCheck,
     pub motions_checked: usize,
     pub effects_checked: usize,
     pub errors: Vec<String>,
@@ -41,11 +44,26 @@ pub const MAX_VALIDATION_RESOLUTION: f64 = 0.0025;
 /// The finest re-check (rad): below it a long motion would take minutes.
 pub const MIN_VALIDATION_RESOLUTION: f64 = 1e-5;
 
-/// Replays and checks a plan; `resolution` should be finer than the search's,
-/// and is kept within [`MIN_VALIDATION_RESOLUTION`, `MAX_VALIDATION_RESOLUTION`]
-/// (NaN counts as the coarsest).
-pub fn validate_plan(domain: &Domain, problem: &Problem, plan: &SolvedPlan, resolution: f64, effect_tolerance: f64) -> ValidationReport {
-    let resolution = if resolution.is_nan() { MAX_VALIDATION_RESOLUTION } else { resolution.clamp(MIN_VALIDATION_RESOLUTION, MAX_VALIDATION_RESOLUTION) };
+/// The validator's motion check for a search configured as `search`: the
+/// search's certified check, or a discrete one at `resolution` (which should
+/// be finer than the search's).
+pub fn validator_check(search: &SearchConfig, resolution: f64) -> MotionCheck {
+    search.motion_check_at(resolution)
+}
+
+/// Replays and checks a plan. A discrete check's resolution is kept within
+/// [`MIN_VALIDATION_RESOLUTION`, `MAX_VALIDATION_RESOLUTION`] (NaN counts as
+/// the coarsest); a certified check's tolerance within (0, 1 mm] (else the
+/// default), so no option switches the validator off.
+pub fn validate_plan(domain: &Domain, problem: &Problem, plan: &SolvedPlan, check: MotionCheck, effect_tolerance: f64) -> ValidationReport {
+    let check = match check {
+        MotionCheck::Discrete { resolution } => MotionCheck::Discrete {
+            resolution: if resolution.is_nan() { MAX_VALIDATION_RESOLUTION } else { resolution.clamp(MIN_VALIDATION_RESOLUTION, MAX_VALIDATION_RESOLUTION) },
+        },
+        MotionCheck::Certified { tolerance } => MotionCheck::Certified {
+            tolerance: if tolerance > 0.0 && tolerance <= 1e-3 { tolerance } else { metatamp_world::collision::DEFAULT_CERTIFIED_TOLERANCE },
+        },
+    };
     let mut errors = Vec::new();
     let mut motions_checked = 0;
     let mut effects_checked = 0;
@@ -75,7 +93,7 @@ pub fn validate_plan(domain: &Domain, problem: &Problem, plan: &SolvedPlan, reso
         Ok(e) => e,
         Err(e) => {
             errors.push(e.to_string());
-            return ValidationReport { valid: false, resolution, motions_checked, effects_checked, errors };
+            return ValidationReport { valid: false, check, motions_checked, effects_checked, errors };
         }
     };
     let mut stats = SearchStats::default();
@@ -87,7 +105,7 @@ pub fn validate_plan(domain: &Domain, problem: &Problem, plan: &SolvedPlan, reso
             break;
         };
         let add = crate::skeleton::positive_effects(op, &s.args);
-        let mode = StepMode::Replay { q: &s.q, path: s.path.as_deref(), resolution, tolerance: POSE_TOLERANCE };
+        let mode = StepMode::Replay { q: &s.q, path: s.path.as_deref(), check, tolerance: POSE_TOLERANCE };
         let spec = StepSpec { index: j, operator: a, args: &s.args, add: &add };
         match exec.execute(None, mode, spec, &state, &s.theta, &mut stats) {
             Ok(done) => {
@@ -120,5 +138,5 @@ pub fn validate_plan(domain: &Domain, problem: &Problem, plan: &SolvedPlan, reso
             }
         }
     }
-    ValidationReport { valid: errors.is_empty(), resolution, motions_checked, effects_checked, errors }
+    ValidationReport { valid: errors.is_empty(), check, motions_checked, effects_checked, errors }
 }

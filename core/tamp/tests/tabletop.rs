@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use metatamp_rrt_connect::RrtConnect;
 use metatamp_tamp::{Domain, Handcrafted, RandomSampler, SearchConfig, Searcher, generate, validate_plan};
+use metatamp_tamp::validate::validator_check;
 
 mod common;
 
@@ -43,7 +44,7 @@ fn handcrafted_solves_and_validates() {
         }
         eprintln!("   fluents: {:?}", out.infeasibility_fluents);
         if let Some(plan) = &out.plan {
-            let report = validate_plan(&d, &p, plan, config.motion_resolution / 8.0, 1e-9);
+            let report = validate_plan(&d, &p, plan, validator_check(&config, config.motion_resolution / 8.0), 1e-9);
             assert!(report.valid, "seed {seed}: {:?}", report.errors);
             solved += 1;
         }
@@ -65,7 +66,7 @@ fn random_sampler_solves_and_validates() {
         let out = s.run().unwrap_or_else(|e| panic!("{e}"));
         eprintln!("random seed {seed}: {:?} {:?}", out.stop, out.stats);
         if let Some(plan) = &out.plan {
-            let report = validate_plan(&d, &p, plan, config.motion_resolution / 8.0, 1e-9);
+            let report = validate_plan(&d, &p, plan, validator_check(&config, config.motion_resolution / 8.0), 1e-9);
             assert!(report.valid, "{:?}", report.errors);
             solved += 1;
         }
@@ -148,7 +149,7 @@ fn predicate_loss_gradients_match_central_finite_differences() {
 fn the_validator_rejects_corrupted_plans() {
     let d = domain();
     let (p, plan) = solved_plan(&d, "eval_cyl_mid", 2);
-    let res = SearchConfig::default().motion_resolution / 8.0;
+    let res = validator_check(&SearchConfig::default(), SearchConfig::default().motion_resolution / 8.0);
     assert!(validate_plan(&d, &p, &plan, res, 1e-9).valid);
     let invalid = |what: &str, bad: &metatamp_tamp::search::SolvedPlan| {
         let r = validate_plan(&d, &p, bad, res, 1e-9);

@@ -79,6 +79,57 @@ pub enum Invalidity {
     /// Joint `joint` is at `value`, outside `[lower, upper]` (or not a number).
     JointLimit { joint: usize, value: f64, lower: f64, upper: f64 },
     Collision(Collision),
+    /// Along a motion certified by [`CollisionChecker::certify_motion`], two
+    /// bodies came within `tolerance` of contact: `clearance` (m) is their
+    /// signed distance there (held-object pairs counted with the contact
+    /// tolerance added, as validity checks count them).
+    Clearance { a: BodyId, b: BodyId, clearance: f64, tolerance: f64 },
+}
+
+/// Default for the certified motion check's tolerance (m): a motion is refused
+/// when a checked state brings two bodies closer than this, and between
+/// checked states the clearance is proven non-negative.
+pub const DEFAULT_CERTIFIED_TOLERANCE: f64 = 1e-4;
+
+/// Most states [`CollisionChecker::certify_motion`] poses along one segment
+/// before it gives up (refuses the segment): a bound on work, reached only by
+/// segments that stay within a few tolerances of contact over a long stretch.
+pub const MAX_CERTIFIED_STATES: u64 = 100_000;
+
+/// Conservative advancement proves a pair clear for at least this fraction
+/// of the segment from cheap bounds (box gaps, separating axes, bounding
+/// spheres) before it asks for the exact distance.
+const ADVANCE_HORIZON: f64 = 0.25;
+fn tune(k: &str, d: f64) -> f64 { static C: std::sync::OnceLock<(f64,f64)> = std::sync::OnceLock::new(); let c = C.get_or_init(|| (std::env::var("CA_H").ok().and_then(|v| v.parse().ok()).unwrap_or(ADVANCE_HORIZON), std::env::var("CA_NEAR").ok().and_then(|v| v.parse().ok()).unwrap_or(NEAR_EXACT))); let _ = d; if k == "H" { c.0 } else { c.1 } }
+
+/// Below this bound (m) on a pair's clearance, advancement asks for the
+/// exact distance even where a cheap bound is tight (boxes, swept spheres).
+const NEAR_EXACT: f64 = 2e-3;
+
+/// Where along a segment (`t` in [0, 1]) [`CollisionChecker::certify_motion`]
+/// refused it, and why.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EdgeFailure {
+    pub t: f64,
+    pub invalidity: Invalidity,
+}
+
+/// One checked body pair during conservative advancement.
+#[derive(Debug, Clone, Copy)]
+struct AdvancePair {
+    x: usize,
+    y: usize,
+    /// Added to the pair's distance (the contact tolerance of held pairs).
+    slack: f64,
+    /// Bound on the rate of change of the pair's distance per unit of the
+    /// segment parameter t.
+    rate: f64,
+    /// The pair is proven clear up to this t.
+    until: f64,
+    /// The one body of the pair that moves when the other is fixed (a table
+    /// or resting object): its rate is bounded at each state from its
+    /// bounding sphere's distance to the joint axes (tighter than `rate`).
+    moving: Option<usize>,
 }
 
 /// Narrow-phase fast path of a piece, in its own frame.
@@ -199,6 +250,20 @@ pub struct CollisionChecker {
     narrow: std::cell::Cell<u64>,
     /// See [`DEFAULT_CONTACT_TOLERANCE`].
     pub contact_tolerance: f64,
+    /// Conservative advancement, per body: the rigid chain body it moves with
+    /// (0 for tables and objects) and, for links, its lever arms
+    /// ([`Robot::lever_arm`]), `dof` per link.
+    chain_body: Vec<usize>,
+    levers: Vec<f64>,
+    /// Lever arms of the held object (set by [`set_state`](Self::set_state)).
+    held_levers: Vec<f64>,
+    /// Scratch of [`certify_motion`](Self::certify_motion) (kept to not allocate).
+    advance: Vec<AdvancePair>,
+    advance_q: Vec<f64>,
+    /// Joint axes at the posed state (scratch of `certify_motion`).
+    axes: Vec<(Vec3, Vec3)>,
+    /// Per body: a ball holding it, in the body's own frame (centre, radius).
+    spheres: Vec<(Vec3, f64)>,
 }
 
 /// Radius of a sphere about `center` containing the piece: exact for hulls
@@ -451,7 +516,34 @@ impl CollisionChecker {
             checks: 0,
             narrow: std::cell::Cell::new(0),
             contact_tolerance: DEFAULT_CONTACT_TOLERANCE,
+            chain_body: Vec::new(),
+            levers: Vec::new(),
+            held_levers: vec![0.0; home.len()],
+            advance: Vec::new(),
+            advance_q: vec![0.0; home.len()],
+            axes: vec![(Vec3::zeros(), Vec3::zeros()); home.len()],
+            spheres: Vec::new(),
         };
+        checker.spheres = (0..checker.bodies.len())
+            .map(|b| {
+                let pieces = &checker.colliders[checker.bodies[b].colliders.clone()];
+                let centers: Vec<Vec3> = pieces.iter().map(|c| (c.local * nalgebra::Point3::from(c.aabb_center)).coords).collect();
+                let center = if centers.is_empty() { Vec3::zeros() } else { centers.iter().sum::<Vec3>() / centers.len() as f64 };
+                let radius = pieces.iter().zip(&centers).map(|(c, p)| (p - center).norm() + c.bound).fold(0.0, f64::max);
+                (center, radius)
+            })
+            .collect();
+        checker.chain_body = (0..checker.bodies.len()).map(|b| link_bodies.get(b).copied().filter(|_| b < n_links).unwrap_or(0)).collect();
+        let dof = home.len();
+        let offsets: Vec<Iso3> = checker.robot.link_offsets().collect();
+        let mut levers = vec![0.0; n_links * dof];
+        for l in 0..n_links {
+            let extent = checker.body_extent(l, &offsets[l]);
+            for k in 0..dof {
+                levers[l * dof + k] = checker.robot.lever_arm(k, link_bodies[l], extent);
+            }
+        }
+        checker.levers = levers;
         // Tables never move: pose them now.
         for (i, t) in scene.tables.iter().enumerate() {
             checker.place_body(n_links + i, &t.pose);
@@ -496,7 +588,25 @@ impl CollisionChecker {
         {
             self.held = Some((self.first_object + h.object, self.tool_in_ee * h.grasp));
         }
+        if let Some((b, in_ee)) = self.held {
+            let ee = self.robot.ee_link();
+            let ee_body = self.chain_body.get(ee).copied().unwrap_or(0);
+            let offset = self.robot.link_offsets().nth(ee).unwrap_or_else(Iso3::identity);
+            let extent = self.body_extent(b, &(offset * in_ee));
+            for k in 0..self.held_levers.len() {
+                self.held_levers[k] = self.robot.lever_arm(k, ee_body, extent);
+            }
+        }
         self.posed_valid = false;
+    }
+
+    /// Radius about the origin of the frame `frame` (in which the body's own
+    /// frame sits at `frame`) of a ball holding every piece of body `b`.
+    fn body_extent(&self, b: usize, frame: &Iso3) -> f64 {
+        self.colliders[self.bodies[b].colliders.clone()]
+            .iter()
+            .map(|c| (frame * c.local * nalgebra::Point3::from(c.aabb_center)).coords.norm() + c.bound)
+            .fold(0.0, f64::max)
     }
 
     fn place_body(&mut self, b: usize, pose: &Iso3) {
@@ -602,6 +712,170 @@ impl CollisionChecker {
         self.first_collision(q).map(Invalidity::Collision)
     }
 
+    /// Certifies the straight joint-space segment `a → b` by conservative
+    /// advancement: at each checked state every checked pair's clearance `d`
+    /// (held-object pairs with the contact tolerance added) must be at least
+    /// `tolerance`, and the pair is then proven clear for the next `d / rate`
+    /// of the segment, where `rate` bounds how fast the pair's distance can
+    /// shrink per unit of the segment parameter (joint increments times lever
+    /// arms, [`Robot::lever_arm`]; joints that move both bodies rigidly do not
+    /// count). The next state is where the first pair's proof runs out. So no
+    /// state of the segment, checked or not, is in collision, and a refusal
+    /// names a checked state within `tolerance` of contact (or a joint limit
+    /// at an end: limits are a box, so the segment stays inside when its ends
+    /// do).
+    ///
+    /// Returns the number of states posed. Far pairs are proven for the
+    /// whole segment at once from their bounding boxes, so a segment in free
+    /// space costs a few states. Does not allocate (after the first call).
+    pub fn certify_motion(&mut self, a: &[f64], b: &[f64], tolerance: f64) -> Result<u64, EdgeFailure> {
+        let _phase = crate::profile::enter(crate::profile::Phase::Collision);
+        let tolerance = if tolerance.is_finite() && tolerance > 0.0 { tolerance } else { DEFAULT_CERTIFIED_TOLERANCE };
+        for (t, q) in [(0.0, a), (1.0, b)] {
+            if let Some(invalidity) = self.limits_violation(q) {
+                return Err(EdgeFailure { t, invalidity });
+            }
+        }
+        let dof = self.robot.dof();
+        let mut pairs = std::mem::take(&mut self.advance);
+        pairs.clear();
+        let held = self.held.map(|(h, _)| h);
+        let ee_body = self.chain_body.get(self.robot.ee_link()).copied().unwrap_or(0);
+        self.for_each_pair(|x, y, slack| {
+            let source = |body: usize| -> (usize, Option<&[f64]>) {
+                if body < self.n_links {
+                    (self.chain_body[body], Some(&self.levers[body * dof..(body + 1) * dof]))
+                } else if Some(body) == held {
+                    (ee_body, Some(&self.held_levers[..]))
+                } else {
+                    (0, None)
+                }
+            };
+            let ((bx, lx), (by, ly)) = (source(x), source(y));
+            let mut rate = 0.0;
+            for k in bx.min(by)..dof {
+                let lever = lx.map_or(0.0, |l| l[k]) + ly.map_or(0.0, |l| l[k]);
+                rate += (b[k] - a[k]).abs() * lever;
+            }
+            let fixed = |body: usize| body >= self.n_links && Some(body) != held;
+            let moving = match (fixed(x), fixed(y)) {
+                (false, true) => Some(x),
+                (true, false) => Some(y),
+                _ => None,
+            };
+            pairs.push(AdvancePair { x, y, slack, rate, until: f64::NEG_INFINITY, moving });
+            None::<()>
+        });
+        let mut q = std::mem::take(&mut self.advance_q);
+        let result = self.advance(a, b, tolerance, &mut pairs, &mut q);
+        self.advance = pairs;
+        self.advance_q = q;
+        result
+    }
+
+    /// How far (in t) a pair with clearance `d` at the posed state is proven
+    /// clear, from the moving body's bounding sphere and the joint axes at
+    /// this state: the sphere's distance from joint k's axis (plus its
+    /// radius) is the lever `ρ_k` now, so the distance shrinks at most at
+    /// `A = Σ |Δq_k| ρ_k`; over a step τ each `ρ_k` grows by at most the
+    /// body's own displacement bound (`rate τ`), so the rate grows at most at
+    /// `C = Σ |Δq_k| · rate`, and `A τ + C τ² / 2 ≤ d` is safe. 0 for pairs
+    /// where both bodies move (the caller keeps the chain bound).
+    fn advance_step(&self, p: &AdvancePair, d: f64, a: &[f64], b: &[f64], sum_dq: f64) -> f64 {
+        let Some(m) = p.moving else { return 0.0 };
+        let (center_local, radius) = self.spheres[m];
+        let center = self.bodies[m].pose * nalgebra::Point3::from(center_local);
+        let body = if m < self.n_links { self.chain_body[m] } else { self.chain_body.get(self.robot.ee_link()).copied().unwrap_or(0) };
+        let mut rate_now = 0.0;
+        for (k, (origin, dir)) in self.axes.iter().enumerate().take(body) {
+            let dq = (b[k] - a[k]).abs();
+            if dq == 0.0 {
+                continue;
+            }
+            let lever = if self.robot.is_prismatic(k) {
+                1.0
+            } else {
+                let r = center.coords - origin;
+                (r - dir * r.dot(dir)).norm() + radius
+            };
+            rate_now += dq * lever;
+        }
+        let c = sum_dq * p.rate;
+        if c <= 0.0 {
+            return if rate_now > 0.0 { d / rate_now } else { f64::INFINITY };
+        }
+        // Root of C τ² / 2 + A τ − d = 0, written to avoid cancellation.
+        2.0 * d / (rate_now + (rate_now * rate_now + 2.0 * c * d).sqrt())
+    }
+
+    /// An upper bound (m) on how far any point of the arm, or of the held
+    /// object, moves along the straight joint-space segment `a → b` (lever
+    /// arms times joint increments, as [`certify_motion`](Self::certify_motion)
+    /// uses). Dense re-validation steps by it; `NAN` for ends of the wrong length.
+    pub fn displacement_bound(&self, a: &[f64], b: &[f64]) -> f64 {
+        let dof = self.robot.dof();
+        if a.len() != dof || b.len() != dof {
+            return f64::NAN;
+        }
+        let sweep = |levers: &[f64]| -> f64 { (0..dof).map(|k| (b[k] - a[k]).abs() * levers[k]).sum() };
+        let mut bound = if self.held.is_some() { sweep(&self.held_levers) } else { 0.0 };
+        for l in 0..self.n_links {
+            bound = bound.max(sweep(&self.levers[l * dof..(l + 1) * dof]));
+        }
+        bound
+    }
+
+    fn advance(&mut self, a: &[f64], b: &[f64], tolerance: f64, pairs: &mut [AdvancePair], q: &mut [f64]) -> Result<u64, EdgeFailure> {
+        let mut t = 0.0f64;
+        let mut states = 0u64;
+        let dof = q.len();
+        let sum_dq: f64 = (0..dof).map(|k| (b[k] - a[k]).abs()).sum();
+        loop {
+            metatamp_plugin_api::interpolate(a, b, t, q);
+            self.pose_arm(q);
+            let mut axes = std::mem::take(&mut self.axes);
+            self.robot.joint_axes(q, &mut axes);
+            self.axes = axes;
+            states += 1;
+            self.checks += 1;
+            let mut next = f64::INFINITY;
+            for p in pairs.iter_mut() {
+                if p.until <= t {
+                    // Clearance that proves the pair clear to the segment's
+                    // end, and a shorter horizon for which cheap bounds do.
+                    let need = p.rate * (1.0 - t) + tolerance;
+                    let enough = p.rate * (1.0 - t).min(tune("H", ADVANCE_HORIZON)) + tolerance;
+                    let (bx, by) = (&self.bodies[p.x], &self.bodies[p.y]);
+                    let gap = box_gap(&bx.min, &bx.max, &by.min, &by.max) + p.slack;
+                    let mut d = if gap >= enough { gap } else { self.body_lower_bound(p.x, p.y, enough - p.slack, tune("NEAR", NEAR_EXACT) - p.slack) + p.slack };
+                    if d < tolerance {
+                        // Near contact by the bounds: the exact distance decides.
+                        d = self.body_distance(p.x, p.y, need - p.slack) + p.slack;
+                    }
+                    if d < tolerance {
+                        let invalidity = Invalidity::Clearance { a: self.body_id(p.x), b: self.body_id(p.y), clearance: d, tolerance };
+                        return Err(EdgeFailure { t, invalidity });
+                    }
+                    p.until = if p.rate > 0.0 { t + self.advance_step(p, d, a, b, sum_dq).max(d / p.rate) } else { f64::INFINITY };
+                }
+                next = next.min(p.until);
+            }
+            if next >= 1.0 {
+                return Ok(states);
+            }
+            if next <= t || states >= MAX_CERTIFIED_STATES {
+                // No progress (round-off) or the work bound: refuse, naming
+                // the closest pair.
+                let p = pairs.iter().min_by(|u, v| u.until.total_cmp(&v.until)).copied();
+                let (x, y) = p.map_or((0, 0), |p| (p.x, p.y));
+                let clearance = p.map_or(0.0, |p| self.body_distance(p.x, p.y, f64::INFINITY) + p.slack);
+                let invalidity = Invalidity::Clearance { a: self.body_id(x), b: self.body_id(y), clearance, tolerance };
+                return Err(EdgeFailure { t, invalidity });
+            }
+            t = next;
+        }
+    }
+
     fn body_id(&self, b: usize) -> BodyId {
         let body = &self.bodies[b];
         match body.kind {
@@ -658,6 +932,75 @@ impl CollisionChecker {
             // parry answers contact and distance for every support-map pair.
             _ => signed_distance(&self.pose_of(a), a.shape.as_ref(), &self.pose_of(b), b.shape.as_ref()).unwrap_or(0.0),
         }
+    }
+
+    /// A cheap lower bound on the signed distance between two posed pieces:
+    /// exact for two swept spheres; otherwise the separation along the face
+    /// axes of the pieces' oriented bounding boxes (a swept sphere by its
+    /// segment and radius). Signed distance is at least the separation along
+    /// any axis, and a piece lies inside its box, so each is a true lower
+    /// bound, overlapping or not.
+    fn piece_lower_bound(&self, i: usize, j: usize) -> f64 {
+        let (a, b) = (&self.colliders[i], &self.colliders[j]);
+        // Separation of `other` from the oriented box of `bx` along its axes.
+        let box_separation = |bx: &Collider, other: &Collider| -> f64 {
+            let (m, half) = (&bx.world_rot, &bx.aabb_half);
+            let to_local = |p: &Vec3| m.tr_mul(&(p - bx.center));
+            match other.core {
+                Core::Swept { radius, .. } => {
+                    let (p, q) = (to_local(&other.seg.0), to_local(&other.seg.1));
+                    (0..3).map(|k| (p[k].min(q[k]) - half[k]).max(-half[k] - p[k].max(q[k]))).fold(f64::NEG_INFINITY, f64::max) - radius
+                }
+                _ => {
+                    let rel = m.tr_mul(&other.world_rot);
+                    let c = to_local(&other.center);
+                    let hb = &other.aabb_half;
+                    (0..3)
+                        .map(|k| c[k].abs() - half[k] - (hb[0] * rel[(k, 0)].abs() + hb[1] * rel[(k, 1)].abs() + hb[2] * rel[(k, 2)].abs()))
+                        .fold(f64::NEG_INFINITY, f64::max)
+                }
+            }
+        };
+        match (a.core, b.core) {
+            (Core::Swept { radius: ra, .. }, Core::Swept { radius: rb, .. }) => {
+                segment_segment_distance(&a.seg.0, &a.seg.1, &b.seg.0, &b.seg.1) - ra - rb
+            }
+            (Core::Swept { .. }, _) => box_separation(b, a),
+            (_, Core::Swept { .. }) => box_separation(a, b),
+            _ => box_separation(a, b).max(box_separation(b, a)),
+        }
+    }
+
+    /// A lower bound on the signed distance between bodies `ba` and `bb`
+    /// that is at least `enough` when cheap bounds prove that much. Below
+    /// that, piece pairs keep their cheap bound unless it is under `near`,
+    /// where parry's exact distance decides.
+    fn body_lower_bound(&self, ba: usize, bb: usize, enough: f64, near: f64) -> f64 {
+        let mut best = f64::INFINITY;
+        for i in self.bodies[ba].colliders.clone() {
+            for j in self.bodies[bb].colliders.clone() {
+                let (ci, cj) = (&self.colliders[i], &self.colliders[j]);
+                let gap = box_gap(&ci.min, &ci.max, &cj.min, &cj.max);
+                if gap >= best {
+                    continue;
+                }
+                if gap >= enough {
+                    best = gap;
+                    continue;
+                }
+                let lb = self.piece_lower_bound(i, j);
+                if lb >= best {
+                    continue;
+                }
+                if lb >= enough || lb >= near {
+                    best = lb;
+                    continue;
+                }
+                self.narrow.set(self.narrow.get() + 1);
+                best = best.min(self.collider_distance(i, j));
+            }
+        }
+        best
     }
 
     /// Do two posed pieces collide, allowing `tolerance` of penetration?

@@ -8,7 +8,7 @@ use metatamp_world::SeededRng;
 use metatamp_world::collision::{BodyId, CollisionChecker, Invalidity};
 use metatamp_world::geometry::parry::{segment_segment_distance, shape_signed_distance, signed_distance, to_parry, to_pose};
 use metatamp_world::geometry::{Iso3, Shape, Vec3};
-use metatamp_world::motion::{ArmSpace, PathViolation, random_valid_config, validate_path};
+use metatamp_world::motion::{ArmSpace, MotionCheck, PathViolation, random_valid_config, validate_path};
 use metatamp_world::robot::IkOptions;
 use metatamp_world::scene::*;
 use rand::SeedableRng;
@@ -257,7 +257,7 @@ fn validate_path_catches_a_collision_between_valid_waypoints() {
     path.push(&robot.home());
     path.push(&a);
     path.push(&b);
-    let err = validate_path(&mut c, &path, 0.01).unwrap_err();
+    let err = validate_path(&mut c, &path, MotionCheck::Discrete { resolution: 0.01 }).unwrap_err();
     match &err {
         PathViolation::Segment { segment, t, invalidity, reason, .. } => {
             assert_eq!(*segment, 1);
@@ -277,13 +277,13 @@ fn validate_path_catches_a_collision_between_valid_waypoints() {
     let mut ok = Path::new(robot.dof());
     ok.push(&robot.home());
     ok.push(&a);
-    assert_eq!(validate_path(&mut c, &ok, 0.01), Ok(()));
+    assert_eq!(validate_path(&mut c, &ok, MotionCheck::Discrete { resolution: 0.01 }), Ok(()));
     // A bad waypoint is reported as such.
     let mut bad = Path::new(robot.dof());
     bad.push(&into_start_table());
-    assert!(matches!(validate_path(&mut c, &bad, 0.01), Err(PathViolation::Waypoint { index: 0, .. })));
-    assert!(matches!(validate_path(&mut c, &Path::new(7), 0.01), Err(PathViolation::Empty)));
-    assert!(matches!(validate_path(&mut c, &ok, 0.0), Err(PathViolation::BadResolution(_))));
+    assert!(matches!(validate_path(&mut c, &bad, MotionCheck::Discrete { resolution: 0.01 }), Err(PathViolation::Waypoint { index: 0, .. })));
+    assert!(matches!(validate_path(&mut c, &Path::new(7), MotionCheck::Discrete { resolution: 0.01 }), Err(PathViolation::Empty)));
+    assert!(matches!(validate_path(&mut c, &ok, MotionCheck::Discrete { resolution: 0.0 }), Err(PathViolation::BadCheck(_))));
 }
 
 #[test]
@@ -292,7 +292,7 @@ fn arm_space_checks_at_its_resolution() {
     let home = scene.robot.home();
     let mut far = home.clone();
     far[0] += 0.2;
-    let mut space = ArmSpace::new(&mut c).with_resolution(0.05);
+    let mut space = ArmSpace::new(&mut c).with_motion_check(MotionCheck::Discrete { resolution: 0.05 });
     assert_eq!(space.dimension(), 7);
     assert_eq!(space.resolution(), 0.05);
     assert!(space.check_motion(&home, &far));

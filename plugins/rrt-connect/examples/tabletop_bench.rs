@@ -71,7 +71,7 @@ fn main() -> Result<(), String> {
                 length_blocked += out.path.length();
                 states_blocked += out.path.len();
             }
-            if validate_path(&mut checker, &out.path, 0.002).is_err() {
+            if validate_path(&mut checker, &out.path, metatamp_world::motion::MotionCheck::Discrete { resolution: 0.002 }).is_err() {
                 invalid_paths += 1;
             }
         }

@@ -359,6 +359,62 @@ impl Robot {
         self.attachments.iter().map(|a| a.body)
     }
 
+    /// Pose of each link's frame in the frame of its rigid body (the body
+    /// after [`link_bodies`](Self::link_bodies) actuated joints). Parallel to
+    /// [`Robot::links`].
+    pub fn link_offsets(&self) -> impl Iterator<Item = Iso3> + '_ {
+        self.attachments.iter().map(|a| a.offset)
+    }
+
+    /// Each actuated joint's axis at `q`: a point on it and its unit
+    /// direction (for a prismatic joint, the direction of travel), in the
+    /// world frame, written to `out` (`dof` entries). Does not allocate.
+    ///
+    /// # Panics
+    /// If `q.len() != self.dof()` or `out.len() != self.dof()`.
+    pub fn joint_axes(&self, q: &[f64], out: &mut [(Vec3, Vec3)]) {
+        assert_eq!(q.len(), self.dof(), "joint_axes: q has the wrong length");
+        assert_eq!(out.len(), self.dof(), "joint_axes: out has the wrong length");
+        let mut frame = self.base_pose;
+        for ((joint, &qk), slot) in self.joints.iter().zip(q).zip(out.iter_mut()) {
+            let at_joint = frame * joint.origin;
+            *slot = (at_joint.translation.vector, at_joint.rotation * joint.axis.into_inner());
+            frame = joint.move_at(at_joint, qk);
+        }
+    }
+
+    /// Is joint `k` prismatic?
+    pub fn is_prismatic(&self, k: usize) -> bool {
+        self.joints.get(k).is_some_and(|j| j.kind == JointKind::Prismatic)
+    }
+
+    /// An upper bound, over every configuration, on how fast a point of body
+    /// `body` (the rigid body after `body` actuated joints) lying within
+    /// `extent` metres of that body's frame origin moves per unit of joint
+    /// `k` (m/rad, or m/m for a prismatic joint), the other joints held: its
+    /// distance from joint `k`'s axis (the joint frame's origin is on it),
+    /// bounded by the fixed offsets down the chain. Zero when joint `k` does
+    /// not move the body (`k >= body`). Summed over joints with the joint
+    /// increments, it bounds the Cartesian displacement of the body along a
+    /// joint-space segment (conservative advancement,
+    /// [`crate::collision::CollisionChecker::certify_motion`]).
+    pub fn lever_arm(&self, k: usize, body: usize, extent: f64) -> f64 {
+        if k >= body || k >= self.joints.len() {
+            return 0.0;
+        }
+        if self.joints[k].kind == JointKind::Prismatic {
+            return 1.0;
+        }
+        let mut reach = extent.max(0.0);
+        for m in k + 1..body.min(self.joints.len()) {
+            reach += self.joints[m].origin.translation.vector.norm();
+            if self.joints[m].kind == JointKind::Prismatic {
+                reach += self.lower[m].abs().max(self.upper[m].abs());
+            }
+        }
+        reach
+    }
+
     /// World pose of each link's frame at configuration `q`, written to `out`.
     /// Does not allocate.
     ///
