@@ -16,6 +16,7 @@
 //! Nothing here prints: progress goes to callbacks, so a CLI or a script
 //! decides how to show it.
 
+use metatamp_tamp::search::MotionCheckKind;
 use std::path::PathBuf;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -95,6 +96,14 @@ pub struct LearnSettings {
     pub ss_timeout: f64,
     /// SS: search-effort cap per problem and combination, × objects.
     pub ss_effort_per_object: usize,
+    /// How motions are checked while learning and in the curve evaluations
+    /// (default certified; `SearchConfig::motion_check`).
+    #[serde(default = "certified")]
+    pub motion_check: MotionCheckKind,
+}
+
+fn certified() -> MotionCheckKind {
+    MotionCheckKind::Certified
 }
 
 pub use metatamp_tamp::learn::ad::{DEFAULT_BATCH, DEFAULT_LR, DEFAULT_SS_BATCH};
@@ -102,7 +111,7 @@ pub use metatamp_tamp::learn::ad::{DEFAULT_BATCH, DEFAULT_LR, DEFAULT_SS_BATCH};
 impl Default for LearnSettings {
     fn default() -> Self {
         let pt = PlanTConfig::default();
-        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: DEFAULT_BATCH, lr: DEFAULT_LR, failure_weight: pt.failure_weight, partial_plans: pt.partial_plans, per_step: pt.per_step, ss_batch: DEFAULT_SS_BATCH, ss_timeout: 3.0, ss_effort_per_object: 5 }
+        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: DEFAULT_BATCH, lr: DEFAULT_LR, failure_weight: pt.failure_weight, partial_plans: pt.partial_plans, per_step: pt.per_step, ss_batch: DEFAULT_SS_BATCH, ss_timeout: 3.0, ss_effort_per_object: 5, motion_check: MotionCheckKind::Certified }
     }
 }
 
@@ -135,7 +144,7 @@ impl LearnSettings {
                 failure_weight: self.failure_weight,
                 partial_plans: self.partial_plans,
                 per_step: self.per_step,
-                exec: SearchConfig { timeout: plan_timeout, ..d.exec.clone() },
+                exec: SearchConfig { timeout: plan_timeout, motion_check: self.motion_check, ..d.exec.clone() },
                 ..d
             },
             adam: AdamConfig { lr: self.lr, ..AdamConfig::default() },
@@ -147,7 +156,7 @@ impl LearnSettings {
         let ss_timeout = metatamp_tamp::search::time_limit(self.ss_timeout, "ss_timeout").map_err(TrainingError::Setup)?;
         Ok(SubsetConfig {
             k: 1,
-            search: SearchConfig { timeout: ss_timeout, max_effort: Some(self.ss_effort_per_object.max(1) * objects), record_attempts: false, ..SearchConfig::default() },
+            search: SearchConfig { timeout: ss_timeout, max_effort: Some(self.ss_effort_per_object.max(1) * objects), record_attempts: false, motion_check: self.motion_check, ..SearchConfig::default() },
         })
     }
 
@@ -453,6 +462,7 @@ impl TrainSettings {
                 max_effort: (self.eval_effort_per_object > 0).then(|| self.eval_effort_per_object * self.objects),
                 record_attempts: false,
                 seed: self.seed,
+                motion_check: self.learn.motion_check,
                 ..SearchConfig::default()
             },
             validation_refinement: 0.125,

@@ -83,6 +83,11 @@ pub struct LearnArgs {
     /// SS: search-effort cap per problem and combination, × objects.
     #[arg(long, default_value_t = 5)]
     pub ss_effort_per_object: usize,
+    /// How motions are checked while learning and evaluating: `certified`
+    /// (the default) or `discrete` (for comparison).
+    #[arg(long, value_name = "certified|discrete")]
+    #[serde(default)]
+    pub motion_check: Option<metatamp_tamp::search::MotionCheckKind>,
 }
 
 impl LearnArgs {
@@ -118,6 +123,7 @@ impl LearnArgs {
             ss_batch: self.ss_batch.unwrap_or(d.ss_batch),
             ss_timeout: self.ss_timeout,
             ss_effort_per_object: self.ss_effort_per_object,
+            motion_check: self.motion_check.unwrap_or(d.motion_check),
         }
     }
     pub fn open_planner(&self, global: &Global, seed: u64) -> anyhow::Result<Box<dyn MotionPlanner>> {

@@ -100,7 +100,10 @@ pub const MAX_CERTIFIED_STATES: u64 = 100_000;
 /// of the segment from cheap bounds (box gaps, separating axes, bounding
 /// spheres) before it asks for the exact distance.
 const ADVANCE_HORIZON: f64 = 0.25;
-fn tune(k: &str, d: f64) -> f64 { static C: std::sync::OnceLock<(f64,f64)> = std::sync::OnceLock::new(); let c = C.get_or_init(|| (std::env::var("CA_H").ok().and_then(|v| v.parse().ok()).unwrap_or(ADVANCE_HORIZON), std::env::var("CA_NEAR").ok().and_then(|v| v.parse().ok()).unwrap_or(NEAR_EXACT))); let _ = d; if k == "H" { c.0 } else { c.1 } }
+
+/// At each state of conservative advancement, at most this many of the pairs
+/// that limit the step get their exact distance instead of a cheap bound.
+const EXACT_REFINEMENTS: usize = 3;
 
 /// Below this bound (m) on a pair's clearance, advancement asks for the
 /// exact distance even where a cheap bound is tight (boxes, swept spheres).
@@ -115,7 +118,7 @@ pub struct EdgeFailure {
 }
 
 /// One checked body pair during conservative advancement.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct AdvancePair {
     x: usize,
     y: usize,
@@ -126,10 +129,14 @@ struct AdvancePair {
     rate: f64,
     /// The pair is proven clear up to this t.
     until: f64,
-    /// The one body of the pair that moves when the other is fixed (a table
-    /// or resting object): its rate is bounded at each state from its
-    /// bounding sphere's distance to the joint axes (tighter than `rate`).
-    moving: Option<usize>,
+    /// The pair's body farther down the chain, and the first joint that
+    /// moves it relative to the other (0 against a table or resting
+    /// object): at each state its rate is also bounded from its bounding
+    /// sphere's distance to those joints' axes (tighter than `rate`).
+    moving: usize,
+    first_joint: usize,
+    /// `until` came from the exact distance (or proves the whole segment).
+    exact: bool,
 }
 
 /// Narrow-phase fast path of a piece, in its own frame.
@@ -260,8 +267,14 @@ pub struct CollisionChecker {
     /// Scratch of [`certify_motion`](Self::certify_motion) (kept to not allocate).
     advance: Vec<AdvancePair>,
     advance_q: Vec<f64>,
-    /// Joint axes at the posed state (scratch of `certify_motion`).
+    /// Joint axes at the posed state (scratch of `certify_motion`), and
+    /// whether they are up to date.
     axes: Vec<(Vec3, Vec3)>,
+    axes_valid: bool,
+    /// Per joint: a link on the body the joint moves, that link's frame in
+    /// the body's frame inverted, and the axis in the body's frame (axes
+    /// are read off the posed links instead of a second FK pass).
+    axis_links: Vec<Option<(usize, Iso3, Vec3)>>,
     /// Per body: a ball holding it, in the body's own frame (centre, radius).
     spheres: Vec<(Vec3, f64)>,
 }
@@ -522,8 +535,20 @@ impl CollisionChecker {
             advance: Vec::new(),
             advance_q: vec![0.0; home.len()],
             axes: vec![(Vec3::zeros(), Vec3::zeros()); home.len()],
+            axes_valid: false,
+            axis_links: Vec::new(),
             spheres: Vec::new(),
         };
+        {
+            let offsets: Vec<Iso3> = checker.robot.link_offsets().collect();
+            checker.axis_links = (0..home.len())
+                .map(|k| link_bodies.iter().position(|&b| b == k + 1).map(|l| (l, offsets[l].inverse(), checker.robot.joint_axis_local(k))))
+                .collect();
+        }
+        // Every pair `for_each_pair` can visit: self pairs, links against
+        // tables and objects, and the held object against links and the rest.
+        let n_bodies = checker.bodies.len();
+        checker.advance = vec![AdvancePair::default(); checker.self_pairs.len() + n_links * (n_bodies - n_links) + n_links + n_bodies];
         checker.spheres = (0..checker.bodies.len())
             .map(|b| {
                 let pieces = &checker.colliders[checker.bodies[b].colliders.clone()];
@@ -737,8 +762,10 @@ impl CollisionChecker {
             }
         }
         let dof = self.robot.dof();
+        // Sized for every pair that can be checked when the checker is built
+        // (and cloned with it), so that no call allocates.
         let mut pairs = std::mem::take(&mut self.advance);
-        pairs.clear();
+        let mut n = 0;
         let held = self.held.map(|(h, _)| h);
         let ee_body = self.chain_body.get(self.robot.ee_link()).copied().unwrap_or(0);
         self.for_each_pair(|x, y, slack| {
@@ -757,17 +784,17 @@ impl CollisionChecker {
                 let lever = lx.map_or(0.0, |l| l[k]) + ly.map_or(0.0, |l| l[k]);
                 rate += (b[k] - a[k]).abs() * lever;
             }
-            let fixed = |body: usize| body >= self.n_links && Some(body) != held;
-            let moving = match (fixed(x), fixed(y)) {
-                (false, true) => Some(x),
-                (true, false) => Some(y),
-                _ => None,
-            };
-            pairs.push(AdvancePair { x, y, slack, rate, until: f64::NEG_INFINITY, moving });
+            let (moving, first_joint) = if by >= bx { (y, bx) } else { (x, by) };
+            let pair = AdvancePair { x, y, slack, rate, until: f64::NEG_INFINITY, moving, first_joint, exact: false };
+            match pairs.get_mut(n) {
+                Some(slot) => *slot = pair,
+                None => pairs.push(pair), // never with the sizing above; kept safe
+            }
+            n += 1;
             None::<()>
         });
         let mut q = std::mem::take(&mut self.advance_q);
-        let result = self.advance(a, b, tolerance, &mut pairs, &mut q);
+        let result = self.advance(a, b, tolerance, &mut pairs[..n], &mut q);
         self.advance = pairs;
         self.advance_q = q;
         result
@@ -779,15 +806,19 @@ impl CollisionChecker {
     /// radius) is the lever `ρ_k` now, so the distance shrinks at most at
     /// `A = Σ |Δq_k| ρ_k`; over a step τ each `ρ_k` grows by at most the
     /// body's own displacement bound (`rate τ`), so the rate grows at most at
-    /// `C = Σ |Δq_k| · rate`, and `A τ + C τ² / 2 ≤ d` is safe. 0 for pairs
-    /// where both bodies move (the caller keeps the chain bound).
-    fn advance_step(&self, p: &AdvancePair, d: f64, a: &[f64], b: &[f64], sum_dq: f64) -> f64 {
-        let Some(m) = p.moving else { return 0.0 };
+    /// `C = Σ |Δq_k| · rate`, and `A τ + C τ² / 2 ≤ d` is safe. For two
+    /// bodies of the arm only the joints between them count: the others
+    /// move both rigidly.
+    fn advance_step(&mut self, p: &AdvancePair, d: f64, a: &[f64], b: &[f64], sum_dq: f64) -> f64 {
+        let m = p.moving;
+        if !self.axes_valid {
+            self.update_axes();
+        }
         let (center_local, radius) = self.spheres[m];
         let center = self.bodies[m].pose * nalgebra::Point3::from(center_local);
         let body = if m < self.n_links { self.chain_body[m] } else { self.chain_body.get(self.robot.ee_link()).copied().unwrap_or(0) };
         let mut rate_now = 0.0;
-        for (k, (origin, dir)) in self.axes.iter().enumerate().take(body) {
+        for (k, (origin, dir)) in self.axes.iter().enumerate().take(body).skip(p.first_joint) {
             let dq = (b[k] - a[k]).abs();
             if dq == 0.0 {
                 continue;
@@ -806,6 +837,24 @@ impl CollisionChecker {
         }
         // Root of C τ² / 2 + A τ − d = 0, written to avoid cancellation.
         2.0 * d / (rate_now + (rate_now * rate_now + 2.0 * c * d).sqrt())
+    }
+
+    /// The joint axes at the posed configuration, from the posed links (a
+    /// joint whose body has no link falls back to forward kinematics).
+    fn update_axes(&mut self) {
+        if self.axis_links.iter().any(Option::is_none) {
+            let mut axes = std::mem::take(&mut self.axes);
+            self.robot.joint_axes(&self.posed_q, &mut axes);
+            self.axes = axes;
+        } else {
+            for (slot, src) in self.axes.iter_mut().zip(&self.axis_links) {
+                if let Some((l, inv, axis)) = src {
+                    let body = self.link_poses[*l] * inv;
+                    *slot = (body.translation.vector, body.rotation * axis);
+                }
+            }
+        }
+        self.axes_valid = true;
     }
 
     /// An upper bound (m) on how far any point of the arm, or of the held
@@ -830,24 +879,28 @@ impl CollisionChecker {
         let mut states = 0u64;
         let dof = q.len();
         let sum_dq: f64 = (0..dof).map(|k| (b[k] - a[k]).abs()).sum();
+        let mut last_step = 0.0;
         loop {
             metatamp_plugin_api::interpolate(a, b, t, q);
             self.pose_arm(q);
-            let mut axes = std::mem::take(&mut self.axes);
-            self.robot.joint_axes(q, &mut axes);
-            self.axes = axes;
+            self.axes_valid = false;
             states += 1;
             self.checks += 1;
             let mut next = f64::INFINITY;
+            // Pairs whose proof runs out within the next two steps (judged by
+            // the last one) are bounded again now, not only those due:
+            // re-proving pairs one at a time would stagger their proofs and
+            // crowd the segment with states.
+            let horizon = t + 2.0 * last_step;
             for p in pairs.iter_mut() {
-                if p.until <= t {
+                if p.until < 1.0 && p.until <= horizon {
                     // Clearance that proves the pair clear to the segment's
                     // end, and a shorter horizon for which cheap bounds do.
                     let need = p.rate * (1.0 - t) + tolerance;
-                    let enough = p.rate * (1.0 - t).min(tune("H", ADVANCE_HORIZON)) + tolerance;
+                    let enough = p.rate * (1.0 - t).min(ADVANCE_HORIZON) + tolerance;
                     let (bx, by) = (&self.bodies[p.x], &self.bodies[p.y]);
                     let gap = box_gap(&bx.min, &bx.max, &by.min, &by.max) + p.slack;
-                    let mut d = if gap >= enough { gap } else { self.body_lower_bound(p.x, p.y, enough - p.slack, tune("NEAR", NEAR_EXACT) - p.slack) + p.slack };
+                    let mut d = if gap >= enough { gap } else { self.body_lower_bound(p.x, p.y, enough - p.slack, NEAR_EXACT - p.slack) + p.slack };
                     if d < tolerance {
                         // Near contact by the bounds: the exact distance decides.
                         d = self.body_distance(p.x, p.y, need - p.slack) + p.slack;
@@ -856,9 +909,28 @@ impl CollisionChecker {
                         let invalidity = Invalidity::Clearance { a: self.body_id(p.x), b: self.body_id(p.y), clearance: d, tolerance };
                         return Err(EdgeFailure { t, invalidity });
                     }
+                    p.exact = d >= need || gap >= enough;
                     p.until = if p.rate > 0.0 { t + self.advance_step(p, d, a, b, sum_dq).max(d / p.rate) } else { f64::INFINITY };
                 }
                 next = next.min(p.until);
+            }
+            // The pairs that limit the step get their exact distance (a
+            // cheap bound can be far below it), a few at most.
+            for _ in 0..EXACT_REFINEMENTS {
+                let Some(p) = pairs.iter_mut().filter(|p| p.until < 1.0).min_by(|u, v| u.until.total_cmp(&v.until)) else { break };
+                if p.exact {
+                    break;
+                }
+                let need = p.rate * (1.0 - t) + tolerance;
+                let d = self.body_distance(p.x, p.y, need - p.slack) + p.slack;
+                p.exact = true;
+                if d < tolerance {
+                    let invalidity = Invalidity::Clearance { a: self.body_id(p.x), b: self.body_id(p.y), clearance: d, tolerance };
+                    return Err(EdgeFailure { t, invalidity });
+                }
+                let until = if p.rate > 0.0 { t + self.advance_step(p, d, a, b, sum_dq).max(d / p.rate) } else { f64::INFINITY };
+                p.until = p.until.max(until);
+                next = pairs.iter().map(|p| p.until).fold(f64::INFINITY, f64::min);
             }
             if next >= 1.0 {
                 return Ok(states);
@@ -872,6 +944,7 @@ impl CollisionChecker {
                 let invalidity = Invalidity::Clearance { a: self.body_id(x), b: self.body_id(y), clearance, tolerance };
                 return Err(EdgeFailure { t, invalidity });
             }
+            last_step = next - t;
             t = next;
         }
     }

@@ -383,6 +383,13 @@ impl Robot {
         }
     }
 
+    /// Joint `k`'s axis in the frame of the body it moves (the body after
+    /// `k + 1` actuated joints, whose frame origin is on the axis); zero for
+    /// an unknown joint.
+    pub fn joint_axis_local(&self, k: usize) -> Vec3 {
+        self.joints.get(k).map_or(Vec3::zeros(), |j| j.axis.into_inner())
+    }
+
     /// Is joint `k` prismatic?
     pub fn is_prismatic(&self, k: usize) -> bool {
         self.joints.get(k).is_some_and(|j| j.kind == JointKind::Prismatic)
