@@ -302,6 +302,66 @@ impl fmt::Debug for LoadedPlugin {
 
 type DeclarationFn = unsafe extern "C" fn() -> *const PluginDeclaration;
 
+/// Checks that an ELF file holds every byte its headers point at: the program
+/// and section header tables and each loadable segment's file contents.
+/// Files that are not ELF (another platform's libraries) are left to the
+/// loader. The reason names what is missing.
+pub fn check_elf_extent(file: &Path) -> Result<(), String> {
+    let Ok(meta) = std::fs::metadata(file) else { return Ok(()) }; // the loader says why
+    let size = meta.len();
+    let mut head = [0u8; 64];
+    {
+        use std::io::Read;
+        let Ok(mut f) = std::fs::File::open(file) else { return Ok(()) };
+        let mut read = 0;
+        while read < head.len() {
+            match f.read(&mut head[read..]) {
+                Ok(0) => break,
+                Ok(n) => read += n,
+                Err(_) => return Ok(()),
+            }
+        }
+        if read < 4 || &head[..4] != b"\x7fELF" {
+            return Ok(());
+        }
+        if read < 64 {
+            return Err(format!("the ELF file is truncated: {size} bytes, shorter than its 64-byte header"));
+        }
+    }
+    if head[4] != 2 || head[5] != 1 {
+        return Ok(()); // not 64-bit little-endian: not ours to judge
+    }
+    let u16_at = |o: usize| u16::from_le_bytes([head[o], head[o + 1]]) as u64;
+    let u64_at = |b: &[u8], o: usize| u64::from_le_bytes(b[o..o + 8].try_into().expect("8 bytes"));
+    let (phoff, shoff) = (u64_at(&head, 32), u64_at(&head, 40));
+    let (phentsize, phnum, shentsize, shnum) = (u16_at(54), u16_at(56), u16_at(58), u16_at(60));
+    let truncated = |what: &str, end: u64| format!("the ELF file is truncated: its {what} ends at byte {end}, but the file has {size} bytes (an interrupted copy or build?)");
+    let ph_end = phoff.saturating_add(phentsize.saturating_mul(phnum));
+    if ph_end > size {
+        return Err(truncated("program header table", ph_end));
+    }
+    let sh_end = shoff.saturating_add(shentsize.saturating_mul(shnum));
+    if shnum > 0 && sh_end > size {
+        return Err(truncated("section header table", sh_end));
+    }
+    if phentsize >= 56 && phnum > 0 {
+        let table = std::fs::read(file).map_err(|e| format!("cannot read it: {e}"))?;
+        for i in 0..phnum {
+            let o = (phoff + i * phentsize) as usize;
+            let ph = &table[o..o + 56];
+            let kind = u32::from_le_bytes(ph[..4].try_into().expect("4 bytes"));
+            if kind == 1 {
+                // PT_LOAD: p_offset at 8, p_filesz at 32.
+                let end = u64_at(ph, 8).saturating_add(u64_at(ph, 32));
+                if end > size {
+                    return Err(truncated(&format!("loadable segment {i}"), end));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Loads `file` and checks its declaration (see the module docs for the order).
 pub fn load(file: &Path) -> Result<LoadedPlugin, PluginError> {
     let file = std::path::absolute(file).unwrap_or_else(|_| file.to_path_buf());
@@ -310,7 +370,14 @@ pub fn load(file: &Path) -> Result<LoadedPlugin, PluginError> {
     // a plugin directory. Nothing else in it is called before the checks below.
     let library = match cached_library(&file) {
         Some(l) => l,
-        None => Arc::new(unsafe { libloading::Library::new(&file) }.map_err(|e| PluginError::NotALibrary {
+        None => Arc::new({
+            // A truncated shared object can pass `dlopen` and then fault
+            // (SIGBUS) when a page past its end is touched: refuse a file
+            // shorter than its own headers say before loading it.
+            check_elf_extent(&file).map_err(|reason| PluginError::NotALibrary { file: file.clone(), reason, rebuild: rebuild.clone() })?;
+            unsafe { libloading::Library::new(&file) }
+        }
+        .map_err(|e| PluginError::NotALibrary {
             file: file.clone(),
             reason: e.to_string(),
             rebuild: rebuild.clone(),

@@ -210,3 +210,24 @@ fn a_broken_plugin_in_a_named_folder_is_not_shadowed_by_the_bundled_one() {
     };
     assert_paragraph(&e, &f, &["expected", "found"]);
 }
+
+/// A shared object cut short (an interrupted copy) is refused before it is
+/// loaded, naming what is missing: loading it would fault (SIGBUS) when a
+/// page past its end is touched, killing `metatamp plugins` without a word.
+#[test]
+fn a_truncated_plugin_is_refused_before_loading() {
+    let name = format!("{}metatamp_rrt_connect{SO}", std::env::consts::DLL_PREFIX);
+    let built = fixture().with_file_name(&name);
+    let bytes = std::fs::read(&built).unwrap_or_else(|e| panic!("{}: {e}; run `cargo build --workspace`", built.display()));
+    let dir = tempfile::tempdir().unwrap();
+    let cut = dir.path().join(&name);
+    std::fs::write(&cut, &bytes[..200_000.min(bytes.len() / 2)]).unwrap();
+    let e = metatamp::plugin::load(&cut).expect_err("a truncated library was loaded");
+    assert_paragraph(&e, &cut, &["truncated", "bytes"]);
+    let Err(e) = open_planner("rrt-connect", &PlannerParams::default(), 0, &[dir.path().to_path_buf()]) else {
+        panic!("the truncated planner in --plugin-dir was not reported")
+    };
+    assert!(e.to_string().contains("truncated"), "{e}");
+    // The whole file still loads.
+    assert!(metatamp::plugin::check_elf_extent(&built).is_ok());
+}

@@ -450,3 +450,27 @@ fn hull_per_object_option() {
     assert!(matches!(&parts[1].1,
         Shape::ConvexHull { points } if points.len() == 4 && points.iter().all(|p| p.x >= 5.0)));
 }
+
+/// Deeply nested or enormous XML is refused before the (recursive) XML
+/// reader sees it: 20 000 nested elements used to overflow the stack.
+#[test]
+fn deeply_nested_or_huge_xml_is_refused_quickly() {
+    let t0 = std::time::Instant::now();
+    let nested = format!("{}{}", "<a>".repeat(20_000), "</a>".repeat(20_000));
+    let e = Robot::from_urdf_str(&nested, Path::new("."), "n.urdf").unwrap_err().to_string();
+    assert!(e.contains("n.urdf") && e.contains("nested more than 64 deep") && e.contains("line 1"), "{e}");
+    let mut flat = String::from("<robot name=\"r\">\n");
+    for i in 0..200_000 {
+        flat.push_str(&format!("<link name=\"l{i}\"/>\n"));
+    }
+    flat.push_str("</robot>\n");
+    let e = Robot::from_urdf_str(&flat, Path::new("."), "f.urdf").unwrap_err().to_string();
+    assert!(e.contains("more than 100000 elements") && e.contains("line 100001"), "{e}");
+    assert!(t0.elapsed().as_secs_f64() < 5.0, "took {:?}", t0.elapsed());
+    // Comments, declarations and self-closing tags do not count as nesting.
+    let ok = format!("<?xml version=\"1.0\"?>\n<!-- <a><a><a> -->\n<robot name=\"r\">{}<link name=\"base\"/></robot>", "<!-- x -->".repeat(100));
+    if let Err(e) = Robot::from_urdf_str(&ok, Path::new("."), "ok.urdf") {
+        let e = e.to_string();
+        assert!(!e.contains("nested") && !e.contains("elements"), "{e}");
+    }
+}

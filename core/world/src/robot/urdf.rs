@@ -64,6 +64,60 @@ pub enum MeshCollision {
 /// Bound used for `continuous` joints (radians).
 pub const CONTINUOUS_LIMIT: f64 = 2.0 * std::f64::consts::PI;
 
+/// Deepest element nesting a URDF may have (a real one nests about 5 deep).
+pub const MAX_XML_DEPTH: usize = 64;
+
+/// Most elements a URDF may have (a 7-joint arm with meshes has about 200).
+pub const MAX_XML_ELEMENTS: usize = 100_000;
+
+/// Element nesting depth and count of an XML text, from its tags alone
+/// (comments, processing instructions, CDATA and declarations skipped): an
+/// error naming the line where a limit is passed.
+fn check_xml_shape(xml: &str) -> Result<(), String> {
+    let b = xml.as_bytes();
+    let (mut depth, mut elements, mut line, mut i) = (0usize, 0usize, 1usize, 0usize);
+    while i < b.len() {
+        match b[i] {
+            b'\n' => line += 1,
+            b'<' => {
+                let rest = &b[i..];
+                let skip_to = |pat: &[u8]| rest.windows(pat.len()).position(|w| w == pat).map(|p| p + pat.len());
+                let end = if rest.starts_with(b"<!--") {
+                    skip_to(b"-->")
+                } else if rest.starts_with(b"<![CDATA[") {
+                    skip_to(b"]]>")
+                } else if rest.starts_with(b"<?") {
+                    skip_to(b"?>")
+                } else {
+                    skip_to(b">")
+                };
+                let Some(end) = end else { break }; // the parser reports it
+                let tag = &rest[..end];
+                line += tag.iter().filter(|&&c| c == b'\n').count();
+                if tag.starts_with(b"</") {
+                    depth = depth.saturating_sub(1);
+                } else if !tag.starts_with(b"<!") && !tag.starts_with(b"<?") {
+                    elements += 1;
+                    if !tag.ends_with(b"/>") {
+                        depth += 1;
+                    }
+                    if depth > MAX_XML_DEPTH {
+                        return Err(format!("line {line}: elements are nested more than {MAX_XML_DEPTH} deep (a URDF nests about 5 deep)"));
+                    }
+                    if elements > MAX_XML_ELEMENTS {
+                        return Err(format!("line {line}: more than {MAX_XML_ELEMENTS} elements (a URDF of an arm has a few hundred)"));
+                    }
+                }
+                i += end;
+                continue;
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    Ok(())
+}
+
 /// Reads and loads a URDF file.
 pub fn load_file(path: &Path, options: &UrdfOptions) -> Result<Robot, RobotError> {
     let xml = std::fs::read_to_string(path).map_err(|source| RobotError::Io {
@@ -83,6 +137,11 @@ pub fn load_str(
     options: &UrdfOptions,
 ) -> Result<Robot, RobotError> {
     let file = source_name.to_string();
+    // The XML reader recurses per element: a deeply nested document would
+    // overflow the stack, and a huge one take minutes. Refuse both first.
+    if let Err(message) = check_xml_shape(xml) {
+        return Err(RobotError::Parse { file, message });
+    }
     // urdf-rs's XML stack is not known to panic, but "any panic is a bug"
     // holds for our users: a panic inside the parser becomes a parse error.
     let parsed = std::panic::catch_unwind(|| urdf_rs::read_from_string(xml));
