@@ -99,26 +99,35 @@ fn bench_runs_planners_in_alternation_and_every_success_revalidates() {
     assert_eq!(done.get(), 10, "progress reaches the end");
     println!("{}", format_report(&report));
 
-    // Alternation: each planned query appears once per planner, in planner order.
-    for pair in report.runs.chunks(2) {
-        assert_eq!(pair[0].query, pair[1].query);
-        assert_eq!(pair[0].planner, "rrt-connect");
-        assert_eq!(pair[1].planner, "rrt-connect[shortcut=false]");
+    // Alternation: each planned query appears once per planner and motion
+    // check, in planner order, each planner under every check in turn.
+    use metatamp_tamp::search::MotionCheckKind::{Certified, Discrete};
+    for four in report.runs.chunks(4) {
+        assert!(four.iter().all(|r| r.query == four[0].query));
+        let order: Vec<(&str, _)> = four.iter().map(|r| (r.planner.as_str(), r.check)).collect();
+        assert_eq!(order, [("rrt-connect", Certified), ("rrt-connect", Discrete), ("rrt-connect[shortcut=false]", Certified), ("rrt-connect[shortcut=false]", Discrete)]);
     }
     let planned = report.queries.queries.iter().filter(|q| q.class != QueryClass::Unreachable).count();
-    assert_eq!(report.runs.len(), 2 * planned);
+    assert_eq!(report.runs.len(), 4 * planned);
 
+    // Certified paths never fail either re-validation; a discrete one may
+    // (a graze between its states) and then is not a success.
     for r in &report.runs {
-        assert!(r.revalidation_error.is_none(), "query {} {}: {:?}", r.query, r.planner, r.revalidation_error);
-        assert_eq!(r.success, r.status == "exact");
+        if r.check == Certified {
+            assert!(r.revalidation_error.is_none() && r.dense_error.is_none(), "query {} {}: {:?} {:?}", r.query, r.planner, r.revalidation_error, r.dense_error);
+        }
+        if r.status == "exact" {
+            assert!(r.dense_states > 0, "query {}: no dense re-validation", r.query);
+        }
+        assert_eq!(r.success, r.status == "exact" && r.revalidation_error.is_none() && r.dense_error.is_none());
         match r.class {
             QueryClass::InvalidGoal => assert_eq!(r.status, "invalid goal", "query {}", r.query),
             QueryClass::Disconnected => assert!(!r.success && r.status != "exact", "query {}: {}", r.query, r.status),
             _ => {}
         }
     }
-    for s in &report.summaries {
-        assert_eq!(s.revalidation_failures, 0);
+    for s in report.summaries.iter().filter(|s| s.check == Certified) {
+        assert_eq!(s.revalidation_failures + s.dense_failures, 0);
         if s.class == QueryClass::Feasible {
             assert!(s.success_rate >= 0.8, "{}: feasible success {}", s.planner, s.success_rate);
         } else {

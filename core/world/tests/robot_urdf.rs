@@ -474,3 +474,19 @@ fn deeply_nested_or_huge_xml_is_refused_quickly() {
         assert!(!e.contains("nested") && !e.contains("elements"), "{e}");
     }
 }
+
+/// A revolute joint without `<limit>` (read by the XML layer as [0, 0]) is
+/// an error naming the joint, not an arm frozen at zero.
+#[test]
+fn a_revolute_joint_without_limits_is_an_error() {
+    let dir = Path::new(".");
+    let no_limit = two_links("revolute", "0 0 1", "0.1").replace("<limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/>", "");
+    let m = error_of(&no_limit, dir);
+    assert!(m.contains("joint `j`") && m.contains("cannot move") && m.contains("<limit"), "{m}");
+    let zero = two_links("prismatic", "0 0 1", "0.1").replace("lower=\"-1\" upper=\"1\"", "lower=\"0.2\" upper=\"0.2\"");
+    let m = error_of(&zero, dir);
+    assert!(m.contains("joint `j`") && m.contains("[0.2, 0.2]"), "{m}");
+    // Continuous joints need none.
+    let cont = no_limit.replace("type=\"revolute\"", "type=\"continuous\"");
+    assert!(Robot::from_urdf_str(&cont, dir, "t").is_ok());
+}

@@ -348,6 +348,25 @@ impl Loader {
             &mut links,
         )?;
 
+        // Links below an actuated joint off the chain are not part of the
+        // robot (a serial chain): say so when they have collision geometry,
+        // since nothing will check them against the world.
+        let dropped: Vec<&str> = urdf
+            .links
+            .iter()
+            .filter(|l| !l.collision.is_empty() && !links.iter().any(|(kept, _)| kept.name == l.name))
+            .map(|l| l.name.as_str())
+            .collect();
+        if !dropped.is_empty() {
+            log::warn!(
+                "{}: {} link(s) with collision geometry hang below actuated joints off the chain from `{}` to `{}` and are not part of the robot (they are never checked for collisions): {}",
+                self.file,
+                dropped.len(),
+                urdf.links[root].name,
+                urdf.links[end].name,
+                dropped.join(", ")
+            );
+        }
         let tool = Attachment::new(joints.len(), offset);
         Ok(Robot::from_chain(Chain {
             name: urdf.name.clone(),
@@ -451,6 +470,18 @@ impl Loader {
             return Err(self.invalid_joint(
                 &joint.name,
                 format!("the limits are not an interval (lower {lo}, upper {hi})"),
+            ));
+        }
+        if lo == hi {
+            // urdf-rs reads an omitted `<limit>` as [0, 0]: a joint that
+            // cannot move, which would silently freeze the arm there.
+            return Err(self.invalid_joint(
+                &joint.name,
+                format!(
+                    "its limits are [{lo}, {hi}], so it cannot move: a revolute or prismatic joint needs \
+                     `<limit lower=\"…\" upper=\"…\" effort=\"…\" velocity=\"…\"/>` (URDF requires it; a joint \
+                     without limits is `continuous`, one that never moves is `fixed`)"
+                ),
             ));
         }
         if !lo.is_finite() || !hi.is_finite() {
