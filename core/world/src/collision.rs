@@ -99,11 +99,7 @@ pub const MAX_CERTIFIED_STATES: u64 = 100_000;
 /// Conservative advancement proves a pair clear for at least this fraction
 /// of the segment from cheap bounds (box gaps, separating axes, bounding
 /// spheres) before it asks for the exact distance.
-const ADVANCE_HORIZON: f64 = 0.25;
-
-/// At each state of conservative advancement, at most this many of the pairs
-/// that limit the step get their exact distance instead of a cheap bound.
-const EXACT_REFINEMENTS: usize = 3;
+const ADVANCE_HORIZON: f64 = 0.1;
 
 /// Below this bound (m) on a pair's clearance, advancement asks for the
 /// exact distance even where a cheap bound is tight (boxes, swept spheres).
@@ -135,8 +131,6 @@ struct AdvancePair {
     /// sphere's distance to those joints' axes (tighter than `rate`).
     moving: usize,
     first_joint: usize,
-    /// `until` came from the exact distance (or proves the whole segment).
-    exact: bool,
 }
 
 /// Narrow-phase fast path of a piece, in its own frame.
@@ -785,7 +779,7 @@ impl CollisionChecker {
                 rate += (b[k] - a[k]).abs() * lever;
             }
             let (moving, first_joint) = if by >= bx { (y, bx) } else { (x, by) };
-            let pair = AdvancePair { x, y, slack, rate, until: f64::NEG_INFINITY, moving, first_joint, exact: false };
+            let pair = AdvancePair { x, y, slack, rate, until: f64::NEG_INFINITY, moving, first_joint };
             match pairs.get_mut(n) {
                 Some(slot) => *slot = pair,
                 None => pairs.push(pair), // never with the sizing above; kept safe
@@ -909,28 +903,9 @@ impl CollisionChecker {
                         let invalidity = Invalidity::Clearance { a: self.body_id(p.x), b: self.body_id(p.y), clearance: d, tolerance };
                         return Err(EdgeFailure { t, invalidity });
                     }
-                    p.exact = d >= need || gap >= enough;
                     p.until = if p.rate > 0.0 { t + self.advance_step(p, d, a, b, sum_dq).max(d / p.rate) } else { f64::INFINITY };
                 }
                 next = next.min(p.until);
-            }
-            // The pairs that limit the step get their exact distance (a
-            // cheap bound can be far below it), a few at most.
-            for _ in 0..EXACT_REFINEMENTS {
-                let Some(p) = pairs.iter_mut().filter(|p| p.until < 1.0).min_by(|u, v| u.until.total_cmp(&v.until)) else { break };
-                if p.exact {
-                    break;
-                }
-                let need = p.rate * (1.0 - t) + tolerance;
-                let d = self.body_distance(p.x, p.y, need - p.slack) + p.slack;
-                p.exact = true;
-                if d < tolerance {
-                    let invalidity = Invalidity::Clearance { a: self.body_id(p.x), b: self.body_id(p.y), clearance: d, tolerance };
-                    return Err(EdgeFailure { t, invalidity });
-                }
-                let until = if p.rate > 0.0 { t + self.advance_step(p, d, a, b, sum_dq).max(d / p.rate) } else { f64::INFINITY };
-                p.until = p.until.max(until);
-                next = pairs.iter().map(|p| p.until).fold(f64::INFINITY, f64::min);
             }
             if next >= 1.0 {
                 return Ok(states);

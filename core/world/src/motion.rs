@@ -94,7 +94,7 @@ impl MotionCheck {
 /// Before certifying a motion, [`ArmSpace`] samples it at this many times its
 /// resolution (bisection order), so that motions through an obstacle are
 /// refused cheaply.
-pub const PRECHECK_COARSENING: f64 = 4.0;
+pub const PRECHECK_COARSENING: f64 = 8.0;
 
 /// The arm's configuration space over a posed collision checker.
 pub struct ArmSpace<'a> {
