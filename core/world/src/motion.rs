@@ -153,6 +153,24 @@ impl<'a> ArmSpace<'a> {
         self.checker
     }
 
+    /// Checks the interior states i/n of `a → b` (0 < i < n) by bisection
+    /// levels, odd multiples of the largest power of two first, so that a
+    /// collision in the middle is found early; false at the first invalid one.
+    fn interior_walk(&mut self, a: &[f64], b: &[f64], n: usize) -> bool {
+        let mut stride = n.next_power_of_two();
+        while stride >= 1 {
+            let mut i = stride;
+            while i < n {
+                if !self.check_at(a, b, i, n) {
+                    return false;
+                }
+                i += 2 * stride;
+            }
+            stride /= 2;
+        }
+        true
+    }
+
     fn check_at(&mut self, a: &[f64], b: &[f64], i: usize, n: usize) -> bool {
         let mut buf = std::mem::take(&mut self.scratch);
         interpolate(a, b, i as f64 / n as f64, &mut buf);
@@ -204,16 +222,8 @@ impl SpaceInformation for ArmSpace<'_> {
             // A coarse bisection walk next: a motion through an obstacle is
             // refused after a few states instead of marching up to it.
             let n = steps(d, self.resolution * PRECHECK_COARSENING);
-            let mut stride = n.next_power_of_two();
-            while stride >= 1 {
-                let mut i = stride;
-                while i < n {
-                    if !self.check_at(a, b, i, n) {
-                        return false;
-                    }
-                    i += 2 * stride;
-                }
-                stride /= 2;
+            if !self.interior_walk(a, b, n) {
+                return false;
             }
             return match self.checker.certify_motion(a, b, tolerance) {
                 Ok(states) => {
@@ -229,18 +239,7 @@ impl SpaceInformation for ArmSpace<'_> {
         if !self.check_at(a, b, n, n) {
             return false;
         }
-        let mut stride = n.next_power_of_two();
-        while stride >= 1 {
-            let mut i = stride;
-            while i < n {
-                if !self.check_at(a, b, i, n) {
-                    return false;
-                }
-                i += 2 * stride;
-            }
-            stride /= 2;
-        }
-        true
+        self.interior_walk(a, b, n)
     }
 }
 
