@@ -95,6 +95,7 @@ use metatamp_tamp::learn::specializers::{SharedSpecializers, SpecializerSet};
 use metatamp_tamp::search::SearchConfig;
 use metatamp_tamp::{Domain, Split};
 
+use crate::units::Executor;
 use crate::training::{CurvePoint, Deployment, LearnSettings, TrainEvent, TrainSettings, adapt_copy, adapt_for_tasks, evaluate_with, init_specializers, iterations_to, meta_train};
 
 type HostResult<T> = Result<T, Box<EvalAltResult>>;
@@ -107,6 +108,8 @@ pub struct ExperimentContext {
     pub plugin_dirs: Vec<PathBuf>,
     pub seed: u64,
     pub quiet: bool,
+    /// Where the heavy calls run (`crate::units`): here, or as units.
+    pub executor: Executor,
 }
 
 /// The script's handle on a loaded domain.
@@ -297,12 +300,15 @@ pub struct SpecializersHandle {
     pub objects: usize,
     /// MetaLearn iterations behind it.
     pub iteration: u64,
+    /// A stand-in for a unit's result that does not exist yet
+    /// (`crate::units`, collecting passes only).
+    pub pending: bool,
 }
 
 impl SpecializersHandle {
-    fn new(set: SpecializerSet, learner: Learner, iteration: u64) -> Self {
+    pub fn new(set: SpecializerSet, learner: Learner, iteration: u64) -> Self {
         let objects = set.n_objects;
-        Self { set: SharedSpecializers::new(set), learner, objects, iteration }
+        Self { set: SharedSpecializers::new(set), learner, objects, iteration, pending: false }
     }
     /// A copy of the set (the handle's stays untouched).
     fn copy(&self, ctx: &NativeCallContext) -> HostResult<SpecializerSet> {
@@ -660,17 +666,7 @@ fn reuse_run(ctx: &NativeCallContext, exp: &ExperimentContext, domain: &Domain, 
 
 /// JSON as script values (integers stay integers).
 fn from_json(v: &serde_json::Value) -> Dynamic {
-    match v {
-        serde_json::Value::Null => Dynamic::UNIT,
-        serde_json::Value::Bool(b) => Dynamic::from_bool(*b),
-        serde_json::Value::Number(n) => match n.as_i64() {
-            Some(i) => Dynamic::from_int(i),
-            None => Dynamic::from_float(n.as_f64().unwrap_or(f64::NAN)),
-        },
-        serde_json::Value::String(s) => Dynamic::from(s.clone()),
-        serde_json::Value::Array(a) => Dynamic::from_array(a.iter().map(from_json).collect()),
-        serde_json::Value::Object(o) => Dynamic::from_map(o.iter().map(|(k, v)| (k.as_str().into(), from_json(v))).collect()),
-    }
+    crate::units::decode(v, &mut |file| Ok(Dynamic::from(file.to_string()))).unwrap_or(Dynamic::UNIT)
 }
 
 fn run_init_specializers(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, m: &Map) -> HostResult<SpecializersHandle> {
@@ -806,21 +802,7 @@ fn run_save_specializers(ctx: &NativeCallContext, exp: &ExperimentContext, d: &D
 }
 
 fn to_json(v: &Dynamic) -> serde_json::Value {
-    if v.is_unit() {
-        serde_json::Value::Null
-    } else if let Ok(b) = v.as_bool() {
-        serde_json::Value::Bool(b)
-    } else if let Ok(i) = v.as_int() {
-        serde_json::json!(i)
-    } else if let Ok(x) = v.as_float() {
-        serde_json::json!(x)
-    } else if let Some(a) = v.clone().try_cast::<Array>() {
-        serde_json::Value::Array(a.iter().map(to_json).collect())
-    } else if let Some(m) = v.clone().try_cast::<Map>() {
-        serde_json::Value::Object(m.iter().map(|(k, v)| (k.to_string(), to_json(v))).collect())
-    } else {
-        serde_json::Value::String(v.to_string())
-    }
+    crate::units::encode(v, &mut |h| Ok(serde_json::Value::String(format!("Specializers({}, {} objects, {} iterations)", h.learner.name(), h.objects, h.iteration)))).unwrap_or(serde_json::Value::Null)
 }
 
 /// One line about this machine, for reports.
@@ -879,8 +861,8 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
         Ok(d.0.tasks_of(split).map(|t| Dynamic::from(t.name.clone())).collect())
     });
     let e = exp.clone();
-    engine.register_fn("evaluate", move |ctx: NativeCallContext, d: &mut DomainHandle, m: Map| -> HostResult<Map> {
-        run_evaluate(&ctx, &e, d, &m)
+    engine.register_fn("evaluate", move |ctx: NativeCallContext, d: &mut DomainHandle, m: Map| -> HostResult<Dynamic> {
+        crate::units::call(&ctx, &e, "evaluate", d, None, &m, || run_evaluate(&ctx, &e, d, &m).map(Dynamic::from_map))
     });
     engine.register_type_with_name::<SpecializersHandle>("Specializers");
     engine.register_get("objects", |h: &mut SpecializersHandle| h.objects as INT);
@@ -888,23 +870,33 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
     engine.register_get("iteration", |h: &mut SpecializersHandle| h.iteration as INT);
     engine.register_fn("to_string", |h: &mut SpecializersHandle| format!("Specializers({}, {} objects, {} iterations)", h.learner.name(), h.objects, h.iteration));
     let e = exp.clone();
-    engine.register_fn("meta_train", move |ctx: NativeCallContext, d: &mut DomainHandle, m: Map| -> HostResult<Map> { run_meta_train(&ctx, &e, d, &m) });
+    engine.register_fn("meta_train", move |ctx: NativeCallContext, d: &mut DomainHandle, m: Map| -> HostResult<Dynamic> {
+        crate::units::call(&ctx, &e, "meta_train", d, None, &m, || run_meta_train(&ctx, &e, d, &m).map(Dynamic::from_map))
+    });
     let e = exp.clone();
     engine.register_fn("init_specializers", move |ctx: NativeCallContext, d: &mut DomainHandle, m: Map| -> HostResult<SpecializersHandle> { run_init_specializers(&ctx, &e, d, &m) });
     let e = exp.clone();
-    engine.register_fn("adapt", move |ctx: NativeCallContext, d: &mut DomainHandle, h: SpecializersHandle, m: Map| -> HostResult<SpecializersHandle> { run_adapt(&ctx, &e, d, &h, &m) });
+    engine.register_fn("adapt", move |ctx: NativeCallContext, d: &mut DomainHandle, h: SpecializersHandle, m: Map| -> HostResult<Dynamic> {
+        crate::units::call(&ctx, &e, "adapt", d, Some(&h), &m, || run_adapt(&ctx, &e, d, &h, &m).map(Dynamic::from))
+    });
     let e = exp.clone();
     engine.register_fn("adapt_and_evaluate", move |ctx: NativeCallContext, d: &mut DomainHandle, h: SpecializersHandle, m: Map| -> HostResult<Dynamic> {
-        run_adapt_and_evaluate(&ctx, &e, d, &h, &m)
+        crate::units::call(&ctx, &e, "adapt_and_evaluate", d, Some(&h), &m, || run_adapt_and_evaluate(&ctx, &e, d, &h, &m))
     });
     let e = exp.clone();
     engine.register_fn("load_specializers", move |ctx: NativeCallContext, d: &mut DomainHandle, path: &str| -> HostResult<SpecializersHandle> { run_load_specializers(&ctx, &e, d, path) });
     let e = exp.clone();
     engine.register_fn("save_specializers", move |ctx: NativeCallContext, d: &mut DomainHandle, h: SpecializersHandle, name: &str| -> HostResult<String> {
+        if e.executor.suppressed() {
+            return Ok(out_path(&ctx, &e, name)?.display().to_string());
+        }
         run_save_specializers(&ctx, &e, d, &h, name)
     });
     let e = exp.clone();
     engine.register_fn("write_text", move |ctx: NativeCallContext, name: &str, text: &str| -> HostResult<()> {
+        if e.executor.suppressed() {
+            return Ok(());
+        }
         let p = out_path(&ctx, &e, name)?;
         write_atomic(&p, text.as_bytes()).map_err(|err| host_error(&ctx, format!("cannot write {}: {err}", p.display())))?;
         log::info!("wrote {}", p.display());
@@ -912,6 +904,9 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
     });
     let e = exp.clone();
     engine.register_fn("write_json", move |ctx: NativeCallContext, name: &str, v: Dynamic| -> HostResult<()> {
+        if e.executor.suppressed() {
+            return Ok(());
+        }
         let p = out_path(&ctx, &e, name)?;
         let text = serde_json::to_string_pretty(&to_json(&v)).map_err(|err| host_error(&ctx, err.to_string()))?;
         write_atomic(&p, text.as_bytes()).map_err(|err| host_error(&ctx, format!("cannot write {}: {err}", p.display())))?;
@@ -919,30 +914,52 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
     });
     let e = exp.clone();
     engine.register_fn("plan_view", move |ctx: NativeCallContext, d: &mut DomainHandle, m: Map, name: &str| -> HostResult<Map> {
+        if e.executor.suppressed() {
+            let mut r = Map::new();
+            r.insert("solved".into(), Dynamic::FALSE);
+            r.insert("bytes".into(), Dynamic::from_int(0));
+            r.insert("steps".into(), Dynamic::from_int(0));
+            return Ok(r);
+        }
         run_plan_view(&ctx, &e, d, &m, name)
     });
     let e = exp.clone();
     engine.register_fn("plot_curve", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, yl: &str, series: Map| -> HostResult<()> {
+        if e.executor.suppressed() {
+            return Ok(());
+        }
         let stem = out_path(&ctx, &e, name)?;
         crate::plot::learning_curve(&stem, title, xl, yl, &series_arg(&ctx, &series)?).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
     });
     let e = exp.clone();
     engine.register_fn("plot_budget", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, series: Map| -> HostResult<()> {
+        if e.executor.suppressed() {
+            return Ok(());
+        }
         let stem = out_path(&ctx, &e, name)?;
         crate::plot::solve_vs_budget(&stem, title, xl, &series_arg(&ctx, &series)?).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
     });
     let e = exp.clone();
     engine.register_fn("plot_percent", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, yl: &str, series: Map| -> HostResult<()> {
+        if e.executor.suppressed() {
+            return Ok(());
+        }
         let stem = out_path(&ctx, &e, name)?;
         crate::plot::percent_curve(&stem, title, xl, yl, &series_arg(&ctx, &series)?).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
     });
     let e = exp.clone();
     engine.register_fn("plot_budget_log", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, series: Map| -> HostResult<()> {
+        if e.executor.suppressed() {
+            return Ok(());
+        }
         let stem = out_path(&ctx, &e, name)?;
         crate::plot::solve_vs_budget_log(&stem, title, xl, &series_arg(&ctx, &series)?).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
     });
     let e = exp.clone();
     engine.register_fn("plot_histogram", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, values: Array, bins: INT| -> HostResult<()> {
+        if e.executor.suppressed() {
+            return Ok(());
+        }
         let stem = out_path(&ctx, &e, name)?;
         let v: Vec<f64> = values.iter().filter_map(|d| d.as_float().ok().or_else(|| d.as_int().ok().map(|i| i as f64))).collect();
         crate::plot::histogram(&stem, title, xl, &v, bins.clamp(1, 1000) as usize).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
@@ -1043,8 +1060,15 @@ pub fn run_script(path: &Path, exp: ExperimentContext) -> Result<(), ScriptError
     let limits = Limits { max_operations: 0, ..Limits::default() };
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
     let mut engine = sandboxed_engine(&limits, Some(&dir));
-    // An experiment talks to the person running it: `print` goes to stdout.
-    engine.on_print(|text| println!("{text}"));
+    // An experiment talks to the person running it: `print` goes to stdout
+    // (a collecting pass keeps the lines until it knows they are real).
+    match &exp.executor {
+        Executor::Local => engine.on_print(|text| println!("{text}")),
+        Executor::Collect(c) => {
+            let c = c.clone();
+            engine.on_print(move |text| c.lock().prints.push(text.to_string()))
+        }
+    };
     let started = Instant::now();
     register(&mut engine, Arc::new(exp), started);
     let ast = metatamp_script::compile_file(&engine, path)?;

@@ -12,8 +12,10 @@ pub mod conformance;
 pub mod learner;
 pub mod plot;
 pub mod plugin;
+pub mod slurm;
 pub mod specializer;
 pub mod training;
+pub mod units;
 
 pub use metatamp_plugin_api as plugin_api;
 pub use metatamp_symbolic as symbolic;

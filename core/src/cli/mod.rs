@@ -17,6 +17,7 @@ pub mod plugins;
 pub mod robot;
 pub mod run;
 pub mod solve;
+pub mod unit;
 
 /// Task and motion planning with meta-learned specializers.
 #[derive(Debug, Parser)]
@@ -53,6 +54,9 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Run an experiment script (rhai), e.g. scripts/table1.rhai.
     Run(run::RunArgs),
+    /// Run one unit of an experiment stored in its output folder (what a
+    /// Slurm array task of `run --executor slurm` runs).
+    Unit(unit::UnitArgs),
     /// Load a robot (URDF) and print its joints, links and collision shapes.
     Robot(robot::RobotArgs),
     /// Benchmarks that print a table: `bench motion` (planners side by side on seeded reach queries).
@@ -70,6 +74,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Plan(a) => plan::run(&cli.global, a),
         Command::Eval(a) => eval::run(&cli.global, a),
         Command::Run(a) => run::run(&cli.global, a),
+        Command::Unit(a) => unit::run(&cli.global, a),
         Command::Robot(a) => robot::run(&cli.global, a),
         Command::Bench(a) => bench::run(&cli.global, a),
         Command::MetaTrain(a) => meta_train::run(&cli.global, a),

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::{Args, ValueEnum};
 
 use metatamp::experiment::{ExperimentContext, run_script};
+use metatamp::slurm::SlurmConfig;
 
 use super::Global;
 
@@ -33,6 +34,44 @@ pub struct RunArgs {
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// Where the experiment's units (each meta-training run, evaluation and
+    /// adaptation) run: here, or as a Slurm job array (docs/cluster.md).
+    #[arg(long, value_enum, default_value_t = ExecutorKind::Local)]
+    pub executor: ExecutorKind,
+    /// Slurm: the partition (default: the cluster's).
+    #[arg(long, value_name = "NAME")]
+    pub slurm_partition: Option<String>,
+    /// Slurm: the time limit of each array task, in sbatch's format
+    /// (default: twice the slowest unit's estimate plus 10 minutes).
+    #[arg(long, value_name = "TIME")]
+    pub slurm_time: Option<String>,
+    /// Slurm: memory per array task (sbatch's --mem).
+    #[arg(long, value_name = "MEM", default_value = "4G")]
+    pub slurm_mem: String,
+    /// Slurm: cores per array task (the unit's worker threads).
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub slurm_cpus: u32,
+    /// Slurm: at most N tasks of an array run at once (sbatch's %N).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    pub slurm_max_parallel: Option<u32>,
+    /// Slurm: another sbatch option, as written (repeatable), e.g. --slurm-arg=--qos=long.
+    #[arg(long = "slurm-arg", value_name = "ARG", allow_hyphen_values = true)]
+    pub slurm_args: Vec<String>,
+    /// Slurm: how often a unit without a result is submitted again.
+    #[arg(long, value_name = "N", default_value_t = 2)]
+    pub slurm_retries: usize,
+    /// Slurm: submit and return at once; run the same command again to
+    /// collect the results (and resubmit what failed).
+    #[arg(long)]
+    pub detach: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ExecutorKind {
+    /// In this process.
+    Local,
+    /// Slurm job arrays (sbatch), one array task per unit.
+    Slurm,
 }
 
 pub fn run(global: &Global, a: RunArgs) -> anyhow::Result<ExitCode> {
@@ -42,8 +81,35 @@ pub fn run(global: &Global, a: RunArgs) -> anyhow::Result<ExitCode> {
     };
     let stem = a.script.file_stem().and_then(|s| s.to_str()).unwrap_or("experiment").to_string();
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("{stem}-{profile}")));
-    let exp = ExperimentContext { profile: profile.to_string(), out_dir: out.clone(), plugin_dirs: global.plugin_dirs.clone(), seed: a.seed, quiet: a.quiet };
-    run_script(&a.script, exp).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let exp = ExperimentContext { profile: profile.to_string(), out_dir: out.clone(), plugin_dirs: global.plugin_dirs.clone(), seed: a.seed, quiet: a.quiet, executor: Default::default() };
+    match a.executor {
+        ExecutorKind::Local => {
+            if a.detach {
+                anyhow::bail!("--detach needs --executor slurm");
+            }
+            run_script(&a.script, exp).map_err(|e| anyhow::anyhow!("{e}"))?
+        }
+        ExecutorKind::Slurm => {
+            if !a.script.is_file() {
+                anyhow::bail!("{}: no such experiment script", a.script.display());
+            }
+            let cfg = SlurmConfig {
+                partition: a.slurm_partition.clone(),
+                time: a.slurm_time.clone(),
+                mem: a.slurm_mem.clone(),
+                cpus: a.slurm_cpus as usize,
+                max_parallel: a.slurm_max_parallel.map(|m| m as usize),
+                extra: a.slurm_args.clone(),
+                detach: a.detach,
+                retries: a.slurm_retries,
+                ..SlurmConfig::default()
+            };
+            metatamp::slurm::run(&a.script, &exp, &cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+            if a.detach {
+                return Ok(ExitCode::SUCCESS);
+            }
+        }
+    }
     eprintln!("results in {}", out.display());
     Ok(ExitCode::SUCCESS)
 }
