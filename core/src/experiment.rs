@@ -1052,6 +1052,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 
 /// Runs an experiment script.
 pub fn run_script(path: &Path, exp: ExperimentContext) -> Result<(), ScriptError> {
+    run_script_since(path, exp, Instant::now())
+}
+
+/// Runs an experiment script whose `elapsed()` counts from `started` (the
+/// slurm driver's start, over all its passes).
+pub fn run_script_since(path: &Path, exp: ExperimentContext, started: Instant) -> Result<(), ScriptError> {
     let file = path.display().to_string();
     std::fs::create_dir_all(&exp.out_dir)
         .map_err(|e| ScriptError::in_file(&file, format!("cannot create the output folder {}: {e}", exp.out_dir.display())))?;
@@ -1069,7 +1075,6 @@ pub fn run_script(path: &Path, exp: ExperimentContext) -> Result<(), ScriptError
             engine.on_print(move |text| c.lock().prints.push(text.to_string()))
         }
     };
-    let started = Instant::now();
     register(&mut engine, Arc::new(exp), started);
     let ast = metatamp_script::compile_file(&engine, path)?;
     engine.run_ast(&ast).map_err(|e| ScriptError::from_eval(&engine, &e, &file))

@@ -24,12 +24,12 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
-use crate::experiment::{ExperimentContext, run_script, write_atomic};
+use crate::experiment::{ExperimentContext, run_script_since, write_atomic};
 use crate::units::{Collector, Executor, UnitSpec, UnitStore};
 
 /// How units are submitted (`metatamp run --executor slurm` flags).
@@ -230,10 +230,10 @@ struct Pass {
     prints: Vec<String>,
 }
 
-fn pass(script: &Path, exp: &ExperimentContext, store: &UnitStore) -> Pass {
+fn pass(script: &Path, exp: &ExperimentContext, store: &UnitStore, started: Instant) -> Pass {
     let col = Arc::new(Collector::new(store.clone()));
     let ctx = ExperimentContext { executor: Executor::Collect(col.clone()), quiet: true, ..exp.clone() };
-    let r = run_script(script, ctx);
+    let r = run_script_since(script, ctx, started);
     let st = col.take();
     Pass { complete: r.is_ok() && st.placeholders == 0, error: r.err().map(|e| e.to_string()), units: st.units, stored: st.stored, blocked: st.blocked, prints: st.prints }
 }
@@ -273,7 +273,8 @@ fn submit(out: &Path, exp: &ExperimentContext, cfg: &SlurmConfig, round: usize, 
     }
     lines.push("# One array task per unit of the experiment (docs/cluster.md).".into());
     lines.push("export RAYON_NUM_THREADS=\"${SLURM_CPUS_PER_TASK:-1}\"".into());
-    let mut cmd = vec![sh_quote(&exe.display().to_string())];
+    // -v: the unit's log says what it did (resumed from a checkpoint, wrote a file).
+    let mut cmd = vec![sh_quote(&exe.display().to_string()), "-v".to_string()];
     for d in &exp.plugin_dirs {
         let d = std::fs::canonicalize(d).unwrap_or_else(|_| d.clone());
         cmd.push(format!("--plugin-dir {}", sh_quote(&d.display().to_string())));
@@ -301,6 +302,7 @@ pub fn run(script: &Path, exp: &ExperimentContext, cfg: &SlurmConfig) -> Result<
     let exp = ExperimentContext { out_dir: out.clone(), ..exp.clone() };
     let store = UnitStore::new(&out);
     let mut state = DriverState::load(&out)?;
+    let started = Instant::now();
     let say = |s: String| {
         if !exp.quiet {
             eprintln!("{s}");
@@ -319,7 +321,7 @@ pub fn run(script: &Path, exp: &ExperimentContext, cfg: &SlurmConfig) -> Result<
                 state.save(&out)?;
             }
         }
-        let p = pass(script, &exp, &store);
+        let p = pass(script, &exp, &store, started);
         if p.complete {
             for l in &p.prints {
                 println!("{l}");
@@ -346,7 +348,7 @@ pub fn run(script: &Path, exp: &ExperimentContext, cfg: &SlurmConfig) -> Result<
             if a > cfg.retries {
                 let last = state.jobs.iter().rev().find_map(|j| j.keys.iter().position(|k| k == &u.key).map(|i| (j.round, i)));
                 let log = last.map(|(r, i)| log_path(&out, r, i).display().to_string()).unwrap_or_else(|| "(none)".into());
-                return Err(format!("unit {} ({} at {}) was submitted {a} times without a result; last log {log}; fix the cause and run again (raise --slurm-retries to try more)", u.key, u.func, u.origin));
+                return Err(format!("unit {} ({} at {}) was submitted {a} time{} without a result; last log {log}; fix the cause and run again (raise --slurm-retries to try more)", u.key, u.func, u.origin, if a == 1 { "" } else { "s" }));
             }
         }
         for u in &todo {

@@ -504,7 +504,7 @@ pub fn run_unit(out_dir: &Path, key: &str, plugin_dirs: &[PathBuf]) -> Result<bo
     } else {
         engine.call_fn(&mut scope, &ast, "unit", (d.clone(), m))
     }
-    .map_err(|e| format!("{} ({} at {}): {}", key, spec.func, spec.origin, unwrap_call_error(&e)))?;
+    .map_err(|e| format!("{} at {}: {}", spec.func, spec.origin, unwrap_call_error(&e)))?;
     store.save_result(&d.0, key, &result)?;
     drop(lock);
     Ok(true)

@@ -1,0 +1,188 @@
+//! `metatamp run --executor slurm` (issue 16), through the binary.
+//!
+//! The sweep tests need a running cluster (`bash tools/slurm-local.sh start`,
+//! which `.ci/run` does): without one they say why they were skipped, unless
+//! `METATAMP_REQUIRE_SLURM` is set, when they fail. The error tests use
+//! stand-ins for the Slurm tools and run everywhere.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn metatamp(args: &[&str], path: Option<&str>) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_metatamp"));
+    c.current_dir(root()).args(args).env_remove("RUST_LOG");
+    if let Some(p) = path {
+        c.env("PATH", p);
+    }
+    c.output().unwrap()
+}
+
+/// Why there is no cluster to test against, if there is none.
+fn no_cluster() -> Option<String> {
+    let ping = Command::new("scontrol").arg("ping").output();
+    match ping {
+        Err(e) => Some(format!("no scontrol ({e}); start a cluster with `bash tools/slurm-local.sh start`")),
+        Ok(o) if !String::from_utf8_lossy(&o.stdout).contains("is UP") => Some(format!("the Slurm controller is not up ({}); `bash tools/slurm-local.sh start`", String::from_utf8_lossy(&o.stdout).trim())),
+        Ok(_) => Command::new("sbatch").arg("--version").output().err().map(|e| format!("no sbatch ({e})")),
+    }
+}
+
+/// `true` when the test should go on against the cluster.
+fn need_cluster(test: &str) -> bool {
+    match no_cluster() {
+        None => true,
+        Some(why) if std::env::var_os("METATAMP_REQUIRE_SLURM").is_some() => panic!("{test}: METATAMP_REQUIRE_SLURM is set but {why}"),
+        Some(why) => {
+            eprintln!("{test}: skipped: {why}");
+            false
+        }
+    }
+}
+
+/// A sweep of two independent evaluations and a table from both.
+fn two_unit_script(dir: &Path, planner: &str) -> PathBuf {
+    let p = dir.join("two.rhai");
+    let domain = root().join("domains/tabletop.rhai");
+    std::fs::write(
+        &p,
+        format!(
+            r#"let d = load_domain("{}");
+let rows = [];
+for sys in ["handcrafted", "random"] {{
+    let r = evaluate(d, #{{ strategy: sys, objects: 1, problems: 2, tasks: ["eval_cyl_mid"], timeout: 5.0, max_effort: 40, seed: 11, planner: "{planner}" }});
+    print(`${{sys}}: ${{r.solved}}/${{r.problems}}`);
+    rows.push([sys, r.solved, r.problems, r.search_effort, r.paper_effort, r.validator_rejections]);
+}}
+write_json("two.json", rows);
+"#,
+            domain.display()
+        ),
+    )
+    .unwrap();
+    p
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn state(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("slurm/state.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_two_unit_sweep_through_slurm_equals_the_local_run() {
+    if !need_cluster("a_two_unit_sweep_through_slurm_equals_the_local_run") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let script = two_unit_script(dir.path(), "rrt-connect");
+    let (slurm, local) = (dir.path().join("slurm-out"), dir.path().join("local-out"));
+    let o = metatamp(&["run", s(&script), "--out", s(&slurm), "--executor", "slurm", "--quiet"], None);
+    assert!(o.status.success(), "slurm run failed: {}", String::from_utf8_lossy(&o.stderr));
+    let printed = String::from_utf8_lossy(&o.stdout).to_string();
+    let o = metatamp(&["run", s(&script), "--out", s(&local), "--quiet"], None);
+    assert!(o.status.success(), "local run failed: {}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(printed, String::from_utf8_lossy(&o.stdout), "the scripts' printed lines differ");
+    let a = std::fs::read_to_string(slurm.join("two.json")).unwrap();
+    let b = std::fs::read_to_string(local.join("two.json")).unwrap();
+    assert_eq!(a, b, "the collected table differs from the local one");
+    // One array of two tasks, both completed, each with its stored result.
+    let st = state(&slurm);
+    let jobs = st["jobs"].as_array().unwrap();
+    assert_eq!(jobs.len(), 1, "{st}");
+    assert_eq!(jobs[0]["keys"].as_array().unwrap().len(), 2, "{st}");
+    for (_, v) in jobs[0]["states"].as_object().unwrap() {
+        assert_eq!(v, "COMPLETED", "{st}");
+    }
+    for k in jobs[0]["keys"].as_array().unwrap() {
+        assert!(slurm.join(format!("units/{}.json", k.as_str().unwrap())).is_file());
+    }
+    // Run again: everything is stored, nothing is submitted.
+    let o = metatamp(&["run", s(&script), "--out", s(&slurm), "--executor", "slurm", "--quiet"], None);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(state(&slurm)["jobs"].as_array().unwrap().len(), 1);
+    assert_eq!(std::fs::read_to_string(slurm.join("two.json")).unwrap(), b);
+}
+
+#[test]
+fn a_crashing_unit_is_reported_with_its_log_and_retried() {
+    if !need_cluster("a_crashing_unit_is_reported_with_its_log_and_retried") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    // A planner that does not exist fails inside the unit, on the cluster.
+    let script = two_unit_script(dir.path(), "no-such-planner");
+    let out = dir.path().join("out");
+    let o = metatamp(&["run", s(&script), "--out", s(&out), "--executor", "slurm", "--quiet", "--slurm-retries", "1"], None);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "a failing unit was reported as success");
+    assert!(err.contains("ended without a result") && err.contains("round-0-0.log") && err.contains("no-such-planner"), "{err}");
+    assert!(err.contains("was submitted 2 times without a result") && err.contains("round-1-"), "{err}");
+    assert!(!out.join("two.json").exists(), "a table was written from failed units");
+    assert_eq!(state(&out)["jobs"].as_array().unwrap().len(), 2, "one retry round expected");
+}
+
+/// A folder of stand-ins for the Slurm tools (`scontrol ping` answers `ping`).
+fn fake_tools(dir: &Path, ping: &str) -> String {
+    let bin = dir.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let code = if ping.contains("is UP") { 0 } else { 1 };
+    for (name, body) in [("sbatch", "echo 'sbatch: must not be called' >&2; exit 3".to_string()), ("squeue", "exit 0".to_string()), ("scontrol", format!("echo '{ping}'; exit {code}"))] {
+        let p = bin.join(name);
+        std::fs::write(&p, format!("#!/bin/sh\n{body}\n")).unwrap();
+        let mut perm = std::fs::metadata(&p).unwrap().permissions();
+        std::os::unix::fs::PermissionsExt::set_mode(&mut perm, 0o755);
+        std::fs::set_permissions(&p, perm).unwrap();
+    }
+    format!("{}:/usr/bin:/bin", bin.display())
+}
+
+fn refused(o: &Output, needles: &[&str]) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "not an error exit: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "`{n}` missing from: {err}");
+    }
+}
+
+#[test]
+fn no_sbatch_on_path_is_a_clear_error_before_anything_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = two_unit_script(dir.path(), "rrt-connect");
+    let out = dir.path().join("out");
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = metatamp(&["run", s(&script), "--out", s(&out), "--executor", "slurm"], Some(s(&empty)));
+    refused(&o, &["`sbatch` is not on PATH", "tools/slurm-local.sh start"]);
+    assert!(!out.join("units").exists() && !out.join("slurm").exists());
+}
+
+#[test]
+fn a_controller_that_does_not_answer_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = two_unit_script(dir.path(), "rrt-connect");
+    let out = dir.path().join("out");
+    let path = fake_tools(dir.path(), "Slurmctld(primary) at vm is DOWN");
+    let o = metatamp(&["run", s(&script), "--out", s(&out), "--executor", "slurm"], Some(&path));
+    refused(&o, &["the Slurm controller does not answer", "is DOWN", "tools/slurm-local.sh start"]);
+    assert!(!out.join("units").exists());
+}
+
+#[test]
+fn an_output_folder_that_cannot_be_written_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = two_unit_script(dir.path(), "rrt-connect");
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "not a folder").unwrap();
+    let out = file.join("out");
+    let path = fake_tools(dir.path(), "Slurmctld(primary) at vm is UP");
+    let o = metatamp(&["run", s(&script), "--out", s(&out), "--executor", "slurm"], Some(&path));
+    refused(&o, &["output folder", "a-file/out"]);
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "not a folder");
+}
