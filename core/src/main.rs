@@ -49,8 +49,7 @@ fn main() -> ExitCode {
     match cli::run(args) {
         Ok(code) => code,
         Err(e) => {
-            // `{:#}` joins the cause chain with ": ", keeping it one paragraph.
-            eprintln!("error: {}", cli::one_paragraph(&format!("{e:#}")));
+            eprintln!("error: {}", cli::one_paragraph(&cli::error_chain(&e)));
             ExitCode::FAILURE
         }
     }

@@ -498,6 +498,8 @@ pub fn meta_train(
     let mut learner = rule(open, s.learner)?;
     let start = state.iteration;
     let started = Instant::now();
+    // A resumed run's curve goes on from its last point's wall time.
+    let wall_before = curve.last().map_or(0.0, |p| p.wall_s);
     let mut eval_s = 0.0;
     let mut loss_ema = curve.last().map_or(f64::NAN, |p| p.train_loss);
     let mut interrupted = false;
@@ -512,7 +514,7 @@ pub fn meta_train(
         let share = |k: usize| k as f64 / calls.0.max(1) as f64;
         let point = CurvePoint {
             iteration: state.iteration,
-            wall_s: started.elapsed().as_secs_f64(),
+            wall_s: wall_before + started.elapsed().as_secs_f64(),
             train_loss: loss_ema,
             solve_rate: r.report.solve_rate,
             per_task: r.per_task,

@@ -99,11 +99,23 @@ fn a_checkpoint_with_impossible_weights_is_refused() {
     let ck = dir.path().join("c.json");
     let o = metatamp(&["meta-train", "--objects", "1", "--iters", "0", "--hidden", "8", "--out", s(&ck), "--quiet"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&ck).unwrap()).unwrap();
-    v["networks"][1]["params"][3] = serde_json::json!(1e300);
-    let bad = dir.path().join("bad.json");
-    std::fs::write(&bad, serde_json::to_vec(&v).unwrap()).unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&ck).unwrap()).unwrap();
+    assert!(v["weights_checksum"].is_string(), "checkpoints carry a checksum of their weights");
     let out = dir.path().join("a.json");
+    // A plausible edit (one weight moved a little): the checksum refuses it.
+    let mut edited = v.clone();
+    let w = edited["networks"][1]["params"][3].as_f64().unwrap();
+    edited["networks"][1]["params"][3] = serde_json::json!(w + 1e-6);
+    let bad = dir.path().join("edited.json");
+    std::fs::write(&bad, serde_json::to_vec(&edited).unwrap()).unwrap();
+    refused(&["adapt", "--specializers", s(&bad), "--task", "eval_cyl_mid", "--out", s(&out)], &["edited.json", "do not match their checksum", "changed or damaged"]);
+    // An impossible weight in a file without a checksum (as written before
+    // checksums existed): the value check refuses it.
+    let mut poisoned = v.clone();
+    poisoned["networks"][1]["params"][3] = serde_json::json!(1e300);
+    poisoned.as_object_mut().unwrap().remove("weights_checksum");
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, serde_json::to_vec(&poisoned).unwrap()).unwrap();
     refused(&["adapt", "--specializers", s(&bad), "--task", "eval_cyl_mid", "--out", s(&out)], &["bad.json", "parameter 3 is 1e300", "damaged or edited checkpoint"]);
     assert!(!out.exists());
 }
@@ -171,4 +183,64 @@ fn meaningless_learning_settings_and_ignored_flags_are_refused() {
     }
     assert!(!out.exists());
     refused(&["plan", "--objects", "1", "--strategy", "handcrafted", "--specializers", "whatever.json"], &["--specializers whatever.json is only used by --strategy learned"]);
+}
+
+/// Issue 19 item 11: a URDF whose mesh is missing names the link and the
+/// file, and says the OS error once (not once per layer of the error chain).
+#[test]
+fn a_missing_mesh_is_reported_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let urdf = std::fs::read_to_string(root().join("assets/iiwa14.urdf")).unwrap();
+    let at = urdf.find("<collision>").unwrap();
+    let g0 = at + urdf[at..].find("<geometry>").unwrap() + "<geometry>".len();
+    let g1 = at + urdf[at..].find("</geometry>").unwrap();
+    let bad = format!("{}<mesh filename=\"meshes/nowhere.stl\"/>{}", &urdf[..g0], &urdf[g1..]);
+    let p = dir.path().join("nomesh.urdf");
+    std::fs::write(&p, bad).unwrap();
+    let o = metatamp(&["robot", s(&p)]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    refused(&["robot", s(&p)], &["nomesh.urdf", "link `", "nowhere.stl", "No such file or directory"]);
+    assert_eq!(err.matches("No such file or directory").count(), 1, "the cause is repeated: {err}");
+}
+
+/// Issue 19 item 7: a specializer that is wrong (here θ of the wrong length)
+/// is an error of `plan` and `eval` (exit 1, the function and the script),
+/// not a search that quietly finds nothing.
+#[test]
+fn a_wrong_specializer_is_an_error_of_plan_and_eval() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = std::fs::read_to_string(root().join("domains/tabletop.rhai")).unwrap();
+    let patched = src.replacen("fn grasp_front(s, args, step) { grasp_from(s, args[0], 0.0) }", "fn grasp_front(s, args, step) { [1.0, 2.0] }", 1);
+    assert_ne!(patched, src, "the specializer to patch is gone from the domain");
+    let domain = dir.path().join("short.rhai");
+    std::fs::write(&domain, patched).unwrap();
+    refused(&["plan", "--objects", "1", "--domain", s(&domain), "--timeout", "5"], &["short.rhai", "`grasp_front` returned 2 values", "5 parameters"]);
+    refused(&["eval", "--objects", "1", "--problems", "2", "--domain", s(&domain), "--timeout", "5", "--quiet"], &["2 of 2 problems could not be run", "`grasp_front` returned 2 values"]);
+}
+
+/// Issue 19 item 10: Ctrl-C during a long `eval` writes the problems that
+/// finished (marked interrupted) and exits 130, instead of losing them.
+#[test]
+fn an_interrupted_eval_writes_what_finished() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("partial.json");
+    let child = Command::new(env!("CARGO_BIN_EXE_metatamp"))
+        .current_dir(root())
+        .args(["eval", "--objects", "1", "--problems", "20000", "--timeout", "0.001", "--quiet", "--json", s(&json)])
+        .env_remove("RUST_LOG")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    // SAFETY: signalling a child this test started.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupted:") && err.contains("of 20000 problems finished"), "{err}");
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(r["interrupted"], true);
+    let n = r["problems"].as_u64().unwrap();
+    assert!(n < 20000 && r["results"].as_array().unwrap().len() as u64 == n, "{n}");
 }

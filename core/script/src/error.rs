@@ -10,6 +10,11 @@ use std::fmt;
 
 use rhai::{Engine, EvalAltResult, NativeCallContext, ParseError, Position};
 
+/// The message of a script stopped because the run's time limit passed.
+pub const DEADLINE_MESSAGE: &str = "script stopped: the run's time limit passed while it ran";
+/// The message of a script stopped by the host (a stop request).
+pub const CANCELLED_MESSAGE: &str = "script cancelled by the host (external stop request)";
+
 /// An error raised while compiling or running a script, located in its source.
 ///
 /// `line` and `column` are 1-based; both are 0 when rhai gave no position (for
@@ -58,6 +63,12 @@ fn pos_location(file: &str, pos: Position) -> String {
 }
 
 impl ScriptError {
+    /// The script was stopped from outside (the run's deadline or a stop
+    /// request), not wrong: a search ends as timed out, not as an error.
+    pub fn is_stop(&self) -> bool {
+        self.message == DEADLINE_MESSAGE || self.message == CANCELLED_MESSAGE
+    }
+
     /// An error at `pos` in `file` with no chain: for host code that finds a problem
     /// at a known place (inside a host function, [`NativeCallContext::call_position`] gives it).
     pub fn at(file: impl Into<String>, pos: Position, message: impl Into<String>) -> Self {
@@ -130,20 +141,18 @@ fn root_message(engine: &Engine, err: &EvalAltResult) -> String {
     match err {
         EvalAltResult::ErrorTooManyOperations(_) => format!(
             "script exceeded the operation limit ({}) — an infinite loop? \
-             (raise Limits::max_operations if the script is legitimately long)",
+             (domain scripts have a fixed budget per call: move heavy loops into fewer, cheaper calls)",
             engine.max_operations()
         ),
         EvalAltResult::ErrorStackOverflow(_) => format!(
             "script exceeded the call-depth limit ({} nested calls) — runaway recursion? \
-             (raise Limits::max_call_levels if the recursion is intended)",
+             (recursion this deep is not supported in domain scripts: write it as a loop)",
             engine.max_call_levels()
         ),
         EvalAltResult::ErrorTerminated(token, _) if token.clone().into_string().is_ok_and(|s| s == crate::engine::DEADLINE_PASSED) => {
-            "script stopped: the run's time limit passed while it ran".to_string()
+            DEADLINE_MESSAGE.to_string()
         }
-        EvalAltResult::ErrorTerminated(_, _) => {
-            "script cancelled by the host (external stop request)".to_string()
-        }
+        EvalAltResult::ErrorTerminated(_, _) => CANCELLED_MESSAGE.to_string(),
         EvalAltResult::ErrorDataTooLarge(what, _) => {
             format!("{what} exceeds the size limit set for scripts (see Limits)")
         }

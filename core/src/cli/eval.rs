@@ -90,11 +90,17 @@ pub fn run(global: &Global, a: EvalArgs) -> anyhow::Result<ExitCode> {
         bar.set_message(solved.to_string());
     };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(a.threads.unwrap_or(0)).build()?;
-    let report = pool.install(|| evaluate(&domain, &cfg, &strategy, &a.solve.planner, &make, &progress, None)).map_err(|e| anyhow::anyhow!(e))?;
+    // Ctrl-C: the problems finished so far are reported and written.
+    let stop = super::install_sigint();
+    let report = pool.install(|| evaluate(&domain, &cfg, &strategy, &a.solve.planner, &make, &progress, Some(stop))).map_err(|e| anyhow::anyhow!(e))?;
     bar.finish_and_clear();
     print_report(&report);
     if let Some(path) = &a.json {
         super::write_output(path, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    }
+    if report.interrupted {
+        eprintln!("interrupted: {} of {} problems finished; those are reported{}", report.problems, a.problems, a.json.as_ref().map_or(String::new(), |p| format!(" and written to {}", p.display())));
+        return Ok(ExitCode::from(130));
     }
     // A problem that could not be run (a script error, a problem the domain
     // cannot generate) is not a search failure: say so and exit non-zero.

@@ -7,7 +7,6 @@
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
 use clap::Args;
@@ -186,9 +185,10 @@ pub struct MetaTrainArgs {
     /// Specializer backend plugin.
     #[arg(long, default_value = "native")]
     pub backend: String,
-    /// Hidden layer widths (the paper: 100,50,20).
-    #[arg(long, value_delimiter = ',', default_value = "100,50,20")]
-    pub hidden: Vec<usize>,
+    /// Hidden layer widths [default: 100,50,20, the paper's]. With
+    /// --resume, the checkpoint's widths (another value is an error).
+    #[arg(long, value_delimiter = ',')]
+    pub hidden: Option<Vec<usize>>,
     /// AD: AD-Learn iterations of each inner Learn.
     #[arg(long, default_value_t = 3)]
     pub inner_iters: usize,
@@ -202,24 +202,6 @@ pub struct MetaTrainArgs {
     pub quiet: bool,
     #[command(flatten)]
     pub learn: LearnArgs,
-}
-
-static STOP: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_sigint(_: libc::c_int) {
-    // Async-signal-safe: an atomic swap, or `_exit` on the second Ctrl-C.
-    if STOP.swap(true, Ordering::SeqCst) {
-        unsafe { libc::_exit(130) };
-    }
-}
-
-fn install_sigint() {
-    let handler: extern "C" fn(libc::c_int) = on_sigint;
-    // SAFETY: the handler only touches an atomic or calls `_exit`, both
-    // async-signal-safe; `signal` is called once, before any worker starts.
-    unsafe {
-        libc::signal(libc::SIGINT, handler as libc::sighandler_t);
-    }
 }
 
 /// `FILE.curve.csv` / `FILE.curve.json`.
@@ -264,18 +246,22 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
     }
     let domain = Domain::load(&a.domain).map_err(|e| anyhow::anyhow!("{e}"))?;
     let backend = metatamp::specializer::open_backend(&a.backend, &global.plugin_dirs).with_context(|| format!("cannot open specializer backend `{}`", a.backend))?;
+    let hidden = a.hidden.clone().unwrap_or_else(|| metatamp_tamp::learn::specializers::PAPER_HIDDEN.to_vec());
     let (set, start) = match &a.resume {
         Some(path) => {
             let ck = Checkpoint::load(path)?;
             anyhow::ensure!(ck.learner == learner, "{}: written by meta-train --learner {}, not {}", path.display(), ck.learner.name(), learner.name());
             anyhow::ensure!(ck.n_objects == a.objects, "{}: trained at {} objects, not {} (--objects)", path.display(), ck.n_objects, a.objects);
             anyhow::ensure!(ck.seed == a.seed, "{}: written with --seed {}; resume with the same seed to continue the same run", path.display(), ck.seed);
+            if let (Some(h), Some(net)) = (&a.hidden, ck.networks.first()) {
+                anyhow::ensure!(*h == net.hidden, "{}: its networks have hidden layers {:?}, not {:?} (--hidden); leave --hidden out to resume, or start a new run", path.display(), net.hidden, h);
+            }
             (ck.restore_as(path, &domain, backend, &a.backend)?, ck.iteration)
         }
         None => {
             let task = domain.tasks_of(Split::Train).next().ok_or_else(|| anyhow::anyhow!("{}: the domain declares no training tasks", domain.file))?;
             let probe = metatamp_tamp::generate(&domain, &task.name, a.objects, 0).map_err(|e| anyhow::anyhow!("{e}"))?;
-            (SpecializerSet::new(&domain, &probe, backend, &a.backend, &a.hidden, a.seed)?, 0)
+            (SpecializerSet::new(&domain, &probe, backend, &a.backend, &hidden, a.seed)?, 0)
         }
     };
     let settings = TrainSettings {
@@ -304,14 +290,14 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         per_step: Some(cfg.ad.plan_t.per_step),
         ..a.learn.clone()
     };
-    let recorded = serde_json::json!({ "learner": learner.name(), "learn": &learn, "inner_iters": cfg.inner_iters, "n_grad_est": cfg.n_grad_est, "hidden": &a.hidden });
+    let recorded = serde_json::json!({ "learner": learner.name(), "learn": &learn, "inner_iters": cfg.inner_iters, "n_grad_est": cfg.n_grad_est, "hidden": set.spec(0).hidden.clone() });
     let mut curve: Vec<CurvePoint> = match &a.resume {
         Some(_) => std::fs::read_to_string(curve_path(&a.out, "json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default(),
         None => Vec::new(),
     };
     curve.retain(|p| p.iteration <= start);
     let mut state = MetaState { set, iteration: start };
-    install_sigint();
+    let stop = super::install_sigint();
 
     let bar = if a.quiet { ProgressBar::hidden() } else { ProgressBar::new(a.iters) };
     bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})").expect("static template").progress_chars("=> "));
@@ -335,7 +321,7 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         metatamp_world::profile::reset();
         metatamp_world::profile::set_enabled(true);
     }
-    let summary = meta_train(&domain, &settings, &mut state, &mut curve, &open, &global.plugin_dirs, Some(&STOP), &mut |ev| {
+    let summary = meta_train(&domain, &settings, &mut state, &mut curve, &open, &global.plugin_dirs, Some(stop), &mut |ev| {
         match ev {
             TrainEvent::Iteration { state, stats: s, loss_ema } => {
                 calls += cfg.n_grad_est;

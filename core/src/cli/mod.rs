@@ -62,6 +62,11 @@ pub enum Command {
     /// Benchmarks that print a table: `bench motion` (planners side by side on seeded reach queries).
     Bench(bench::BenchArgs),
     /// Meta-train learned specializers (MetaLearn with AD or SS) on the training tasks.
+    ///
+    /// Ctrl-C: the first finishes the current iteration, writes the
+    /// checkpoint (--out) and exits with status 130 (continue with --resume
+    /// FILE); a second one exits at once. A checkpoint is also written every
+    /// --checkpoint-every iterations, atomically.
     MetaTrain(meta_train::MetaTrainArgs),
     /// Adapt meta-trained specializers to one final task (AD or SS deployment).
     Adapt(adapt::AdaptArgs),
@@ -90,6 +95,43 @@ pub fn init_logging(verbose: u8) {
         _ => "trace",
     };
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or(level)).init();
+}
+
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+extern "C" fn on_sigint(_: libc::c_int) {
+    // Async-signal-safe: an atomic swap, or `_exit` on the second Ctrl-C.
+    if STOP.swap(true, std::sync::atomic::Ordering::SeqCst) {
+        unsafe { libc::_exit(130) };
+    }
+}
+
+/// Ctrl-C for long commands (`meta-train`, `eval`): the first sets the flag
+/// returned here (the command finishes what it must, writes its outputs and
+/// exits 130); a second one exits at once.
+pub fn install_sigint() -> &'static std::sync::atomic::AtomicBool {
+    let handler: extern "C" fn(libc::c_int) = on_sigint;
+    // SAFETY: the handler only touches an atomic or calls `_exit`, both
+    // async-signal-safe; `signal` is called before any worker starts.
+    unsafe {
+        libc::signal(libc::SIGINT, handler as libc::sighandler_t);
+    }
+    &STOP
+}
+
+/// An error and its causes joined by ": ", leaving out a cause whose text the
+/// message already holds (errors that print their source would otherwise
+/// repeat it: "cannot open mesh file m.stl: No such file: No such file").
+pub fn error_chain(e: &anyhow::Error) -> String {
+    let mut out = e.to_string();
+    for cause in e.chain().skip(1) {
+        let t = cause.to_string();
+        if !out.contains(&t) {
+            out.push_str(": ");
+            out.push_str(&t);
+        }
+    }
+    out
 }
 
 /// Joins lines into one paragraph.

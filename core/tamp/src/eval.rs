@@ -113,6 +113,9 @@ pub struct EvalReport {
     pub wall_time_s: f64,
     pub timeout_s: f64,
     pub max_motion_calls: Option<u64>,
+    /// The run was stopped (`evaluate`'s `stop`): `problems` counts only the
+    /// problems that finished before it; those cut short are left out.
+    pub interrupted: bool,
     pub results: Vec<ProblemResult>,
 }
 
@@ -141,6 +144,7 @@ impl EvalReport {
             wall_time_s: started.elapsed().as_secs_f64(),
             timeout_s: cfg.search.timeout.as_secs_f64(),
             max_motion_calls: cfg.search.max_motion_calls,
+            interrupted: false,
             results,
         }
     }
@@ -291,6 +295,10 @@ pub fn evaluate(
     let results: Vec<ProblemResult> = (0..cfg.problems)
         .into_par_iter()
         .filter_map(|i| {
+            // Stopped: no new problem starts.
+            if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                return None;
+            }
             let planner = pool.lock().expect("planner pool").pop();
             let mut planner = match planner {
                 Some(p) => p,
@@ -304,6 +312,10 @@ pub fn evaluate(
             };
             let (r, _) = run_one(domain, cfg, strategy, planner.as_mut(), i, stop);
             pool.lock().expect("planner pool").push(planner);
+            // A problem cut short by the stop is not a result.
+            if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                return None;
+            }
             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
             let s = solved.fetch_add(usize::from(r.valid), Ordering::Relaxed) + usize::from(r.valid);
             progress(d, s);
@@ -313,5 +325,7 @@ pub fn evaluate(
     if let Some(e) = first_error.into_inner().expect("error slot") {
         return Err(e);
     }
-    Ok(EvalReport::summarize(strategy.label().to_string(), planner_name, cfg, results, started))
+    let mut report = EvalReport::summarize(strategy.label().to_string(), planner_name, cfg, results, started);
+    report.interrupted = stop.is_some_and(|s| s.load(Ordering::Relaxed));
+    Ok(report)
 }

@@ -499,10 +499,14 @@ impl Run<'_, '_> {
         let ctx = StepContext { domain, operator: st.operator, args: &st.args, step: j, state };
         let cands = match self.strategy.candidates(&ctx) {
             Ok(c) => c,
-            Err(e) => {
+            // Stopped at the deadline: the search ends as timed out.
+            Err(e) if e.is_stop() => {
                 self.fail(j, &op.name, &st.args, "(strategy)", FailureReason::Script { message: e.to_string() });
                 return Ok(false);
             }
+            // A script that is wrong (θ of the wrong length, a runtime
+            // error): an error of the run, with its position.
+            Err(e) => return Err(e),
         };
         if !cands.is_empty() {
             self.stats.nodes += 1;
@@ -517,6 +521,9 @@ impl Run<'_, '_> {
             let next = match done {
                 Ok(e) => e,
                 Err(f) => {
+                    if let Some(e) = f.error.as_ref().filter(|e| !e.is_stop()) {
+                        return Err(e.clone());
+                    }
                     if let Some(target) = st.args.first() {
                         for &b in &f.blockers {
                             let blocker = &self.exec.problem.scene.objects[b].name;

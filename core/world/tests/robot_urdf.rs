@@ -490,3 +490,16 @@ fn a_revolute_joint_without_limits_is_an_error() {
     let cont = no_limit.replace("type=\"revolute\"", "type=\"continuous\"");
     assert!(Robot::from_urdf_str(&cont, dir, "t").is_ok());
 }
+
+/// "missing field `parent`" from the XML layer names the joint (and its
+/// line) that lacks it.
+#[test]
+fn a_joint_without_its_parent_is_named() {
+    let dir = Path::new(".");
+    let ok = two_links("revolute", "0 0 1", "0.1");
+    let start = ok.find("<parent").unwrap();
+    let end = start + ok[start..].find("/>").unwrap() + 2;
+    let bad = format!("{}{}", &ok[..start], &ok[end..]);
+    let m = error_of(&bad, dir);
+    assert!(m.contains("joint `j`") && m.contains("has no `parent`") && m.contains("line "), "{m}");
+}

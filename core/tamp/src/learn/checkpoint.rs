@@ -70,6 +70,24 @@ pub struct Checkpoint {
     /// Free-form settings of the run (for `--resume` and for people).
     #[serde(default)]
     pub settings: serde_json::Value,
+    /// FNV-1a (hex) of every network's parameters and optimiser state, in
+    /// order ([`weights_checksum`]): a file whose numbers were changed after
+    /// it was written is refused on load. Absent in files written before it
+    /// existed (those load unchecked).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights_checksum: Option<String>,
+}
+
+/// The checksum [`Checkpoint::weights_checksum`] stores: FNV-1a over the
+/// little-endian bits of each network's parameters, then its optimiser state.
+pub fn weights_checksum(networks: &[NetCheckpoint]) -> String {
+    let mut bytes = Vec::with_capacity(networks.iter().map(|n| 8 * (n.params.len() + n.optimizer.len())).sum());
+    for n in networks {
+        for v in n.params.iter().chain(&n.optimizer) {
+            bytes.extend_from_slice(&v.to_bits().to_le_bytes());
+        }
+    }
+    format!("{:016x}", crate::domain::fnv1a(&bytes))
 }
 
 impl Checkpoint {
@@ -99,6 +117,7 @@ impl Checkpoint {
             seed: set.seed,
             iteration,
             reinits: set.reinits,
+            weights_checksum: Some(weights_checksum(&networks)),
             networks,
             settings,
         })
@@ -125,7 +144,14 @@ impl Checkpoint {
             Some(x) => return Err(refuse(format!("checkpoint format version {x}; this build reads version {CHECKPOINT_VERSION} (re-run meta-train with this build)"))),
             None => return Err(refuse("not a specializer checkpoint (no `version` field)".into())),
         }
-        serde_json::from_value(v).map_err(|e| refuse(format!("malformed checkpoint: {e}")))
+        let ck: Self = serde_json::from_value(v).map_err(|e| refuse(format!("malformed checkpoint: {e}")))?;
+        if let Some(stored) = &ck.weights_checksum {
+            let now = weights_checksum(&ck.networks);
+            if &now != stored {
+                return Err(refuse(format!("the weights do not match their checksum (stored {stored}, the values give {now}): the file was changed or damaged after it was written")));
+            }
+        }
+        Ok(ck)
     }
 
     /// Rebuilds the specializer set in `backend` (the backend the checkpoint

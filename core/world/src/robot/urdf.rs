@@ -118,6 +118,34 @@ fn check_xml_shape(xml: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// Which element a parser's "missing field `F`" is about: the first
+/// `<joint>` or `<link>` (by name and line) with neither an `F` child nor an
+/// `F` attribute. The XML reader names the field only.
+fn missing_field_owner(xml: &str, message: &str) -> Option<String> {
+    let field = message.split("missing field `").nth(1)?.split('`').next()?;
+    for kind in ["joint", "link"] {
+        let open = format!("<{kind}");
+        let mut at = 0;
+        while let Some(p) = xml[at..].find(&open).map(|p| p + at) {
+            at = p + open.len();
+            if !xml[at..].starts_with(|c: char| c.is_whitespace() || c == '>' || c == '/') {
+                continue;
+            }
+            let head_end = xml[p..].find('>').map_or(xml.len(), |e| p + e + 1);
+            let head = &xml[p..head_end];
+            let body_end = if head.ends_with("/>") { head_end } else { xml[p..].find(&format!("</{kind}>")).map_or(xml.len(), |e| p + e) };
+            let body = &xml[p..body_end];
+            let has = body.contains(&format!("<{field}")) || body.contains(&format!(" {field}=")) || body.contains(&format!("\t{field}=")) || body.contains(&format!("\n{field}="));
+            if !has {
+                let name = head.split("name=").nth(1).and_then(|r| r.trim_start_matches(['"', '\'']).split(['"', '\'']).next()).unwrap_or("?");
+                let line = xml[..p].matches('\n').count() + 1;
+                return Some(format!("{kind} `{name}` (line {line}) has no `{field}`"));
+            }
+        }
+    }
+    None
+}
+
 /// Reads and loads a URDF file.
 pub fn load_file(path: &Path, options: &UrdfOptions) -> Result<Robot, RobotError> {
     let xml = std::fs::read_to_string(path).map_err(|source| RobotError::Io {
@@ -148,10 +176,11 @@ pub fn load_str(
     let urdf = match parsed {
         Ok(Ok(robot)) => robot,
         Ok(Err(e)) => {
-            return Err(RobotError::Parse {
-                file,
-                message: e.to_string(),
-            });
+            let mut message = e.to_string().trim_start_matches("custom: ").to_string();
+            if let Some(whose) = missing_field_owner(xml, &message) {
+                message = format!("{whose}: {message}");
+            }
+            return Err(RobotError::Parse { file, message });
         }
         Err(_) => {
             return Err(RobotError::Parse {
