@@ -16,11 +16,15 @@ run() {
   local label="$1"; shift
   local start end code out
   start=$(date +%s.%N)
-  out="$(timeout 120 "$@" 2>&1 >/dev/null </dev/null)"
+  out="$(timeout 120 "$@" 2>&1 </dev/null)"
   code=$?
   end=$(date +%s.%N)
   printf '\n### %s\n$ %s\nexit %s, %.1f s\n' "$label" "$(echo "$*" | sed "s|$T|T|g; s|$M|\$M|g")" "$code" "$(echo "$end - $start" | bc)"
-  echo "$out" | sed "s|$T|T|g" | grep -v '^\s*$' | head -3 | cut -c1-400
+  # The lines that say what happened: errors, stopped scripts, refused files.
+  local said
+  said="$(echo "$out" | grep -iE "error|stopped|truncat|refus|interrupted|warning|FAILED" | head -3)"
+  [ -n "$said" ] || said="$(echo "$out" | grep -v '^\s*$' | head -2)"
+  echo "$said" | sed "s|$T|T|g" | cut -c1-400
 }
 
 echo "# issue 19: every bad input re-run ($(git rev-parse --short HEAD), $(date -u '+%Y-%m-%d %H:%M UTC'))"
@@ -55,7 +59,11 @@ run "3 a 200000-link chain" "$M" robot "$T/chain.urdf"
 
 # 4. a runaway specializer under plan --timeout 5
 sed 's/^fn grasp_front(s, args, step) {.*/fn grasp_front(s, args, step) { loop { let b = []; b.pad(99999, 1.0); } }/' domains/tabletop.rhai > "$T/loop.rhai"
-run "4 a runaway specializer, plan --timeout 5" "$M" plan --domain "$T/loop.rhai" --objects 1 --timeout 5
+run "4 a runaway specializer, plan --timeout 5" "$M" plan --domain "$T/loop.rhai" --objects 1 --timeout 5 --explain
+sed 's/^fn frame_grasp(s, args, step) {/fn frame_grasp(s, args, step) { loop { let b = []; b.pad(99999, 1.0); }/' domains/tabletop.rhai > "$T/loopframe.rhai"
+run "4 a runaway learned frame, meta-train --plan-timeout 0.5" "$M" meta-train --domain "$T/loopframe.rhai" --objects 1 --iters 2 --plan-timeout 0.5 --hidden 8 --out "$T/lf.json" --quiet
+sed 's/^fn features(s, args, step) {/fn features(s, args, step) { loop { let b = []; b.pad(99999, 1.0); }/' domains/tabletop.rhai > "$T/loopfeat.rhai"
+run "4 runaway features while sizing the networks (30 s setup limit)" "$M" meta-train --domain "$T/loopfeat.rhai" --objects 1 --iters 2 --hidden 8 --out "$T/lf2.json" --quiet
 
 # 5. --resolution
 run "5 --resolution 1e-12" "$M" plan --objects 1 --resolution 1e-12
@@ -84,8 +92,9 @@ run "9 --json in a folder that does not exist" "$M" eval --objects 1 --problems 
 run "10 --threads 100000" "$M" eval --objects 1 --problems 2 --threads 100000
 mkfifo "$T/fifo.rhai"
 run "10 a FIFO as --domain" "$M" plan --domain "$T/fifo.rhai" --objects 1
-timeout -s INT 3 "$M" eval --objects 1 --problems 20000 --timeout 0.001 --json "$T/partial.json" >/dev/null 2>&1
-printf '\n### 10 eval --problems 20000 --timeout 0.001, interrupted after 3 s\n'
+timeout -s INT 3 "$M" eval --objects 1 --problems 20000 --timeout 0.001 --quiet --json "$T/partial.json" > "$T/partial.out" 2>&1
+printf '\n### 10 eval --problems 20000 --timeout 0.001, Ctrl-C after 3 s\n'
+grep interrupted "$T/partial.out" | sed "s|$T|T|g"
 if [ -f "$T/partial.json" ]; then python3 -c "import json,sys; j=json.load(open(sys.argv[1])); print('partial results written:', j.get('problems'), 'problems,', j.get('solved'), 'solved, interrupted:', j.get('interrupted'))" "$T/partial.json"; else echo "no partial results"; fi
 
 # 11. silent model errors in URDFs

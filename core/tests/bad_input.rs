@@ -244,3 +244,22 @@ fn an_interrupted_eval_writes_what_finished() {
     let n = r["problems"].as_u64().unwrap();
     assert!(n < 20000 && r["results"].as_array().unwrap().len() as u64 == n, "{n}");
 }
+
+/// Issue 19 item 4, in training: a learned specializer's frame that never
+/// ends stops at PlanT's plan deadline (plus the grace), as an error naming
+/// the cause, instead of running until the operation limit.
+#[test]
+fn a_runaway_script_in_training_stops_at_the_plan_deadline() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = std::fs::read_to_string(root().join("domains/tabletop.rhai")).unwrap();
+    let patched = src.replacen("fn frame_grasp(s, args, step) {", "fn frame_grasp(s, args, step) { loop { let b = []; b.pad(99999, 1.0); }", 1);
+    assert_ne!(patched, src, "the frame to patch is gone from the domain");
+    let domain = dir.path().join("runaway.rhai");
+    std::fs::write(&domain, patched).unwrap();
+    let t = std::time::Instant::now();
+    refused(
+        &["meta-train", "--domain", s(&domain), "--objects", "1", "--iters", "2", "--plan-timeout", "0.5", "--hidden", "8", "--out", s(&dir.path().join("c.json")), "--quiet"],
+        &["runaway.rhai", "the run's time limit passed while it ran"],
+    );
+    assert!(t.elapsed().as_secs_f64() < 20.0, "took {:.1} s", t.elapsed().as_secs_f64());
+}

@@ -71,6 +71,11 @@ thread_local! {
     static DEADLINE: std::cell::Cell<Option<std::time::Instant>> = const { std::cell::Cell::new(None) };
 }
 
+/// How long one piece of script work outside a run may take (loading a
+/// domain, drawing a problem, sizing the networks): a guard of this length
+/// is set around each, so a runaway script there stops too.
+pub const SETUP_TIME_LIMIT: std::time::Duration = std::time::Duration::from_secs(30);
+
 /// Scripts run on this thread while the guard lives stop at `deadline`
 /// (at most 1024 operations late) with "the run's time limit passed".
 /// Guards nest: the earliest deadline wins, and dropping one restores the
@@ -78,6 +83,11 @@ thread_local! {
 pub struct DeadlineGuard(Option<std::time::Instant>);
 
 impl DeadlineGuard {
+    /// A guard [`SETUP_TIME_LIMIT`] from now.
+    pub fn setup() -> DeadlineGuard {
+        Self::set(std::time::Instant::now() + SETUP_TIME_LIMIT)
+    }
+
     pub fn set(deadline: std::time::Instant) -> DeadlineGuard {
         let before = DEADLINE.with(|d| d.get());
         let now = before.map_or(deadline, |b| b.min(deadline));

@@ -519,6 +519,7 @@ impl Domain {
 
     /// Loads a domain from text; `file` names it in errors; imports resolve in `dir`.
     pub fn load_str(src: &str, file: &str, dir: &Path) -> Result<Domain, ScriptError> {
+        let _scripts = metatamp_script::DeadlineGuard::setup();
         let limits = Limits::default();
         let mut engine = metatamp_script::sandboxed_engine(&limits, Some(dir));
         let builder = Arc::new(Mutex::new(Builder::default()));

@@ -128,6 +128,7 @@ pub fn check_object_count(n: usize) -> Result<(), String> {
 
 pub fn generate(domain: &Domain, task: &str, n: usize, seed: u64) -> Result<Problem, ScriptError> {
     check_object_count(n).map_err(|e| ScriptError::in_file(&domain.file, e))?;
+    let _scripts = metatamp_script::DeadlineGuard::setup();
     let t = domain.task(task).map_err(|e| ScriptError::in_file(&domain.file, e))?;
     let empty = Arc::new(Scene::tabletop(Vec::new()));
     let empty_view = StateView::new(empty.clone(), Arc::new(HashMap::new()), WorldState { q: empty.robot.home(), object_poses: vec![], held: None }, None);

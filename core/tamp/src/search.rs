@@ -560,17 +560,22 @@ impl Run<'_, '_> {
     }
 }
 
+/// Stops script calls on this thread that still run well past `deadline`
+/// (the operation limit does not bound time) while the guard lives: an
+/// error naming the cause. The grace (a tenth of `timeout`, 1 to 30 s) lets
+/// the caller itself stop at the deadline between steps, so a run that
+/// merely times out is not an error. The search and PlanT both use it.
+pub fn script_deadline(deadline: Instant, timeout: Duration) -> metatamp_script::DeadlineGuard {
+    let grace = (timeout / 10).clamp(Duration::from_secs(1), Duration::from_secs(30));
+    metatamp_script::DeadlineGuard::set(deadline_after(deadline, grace))
+}
+
 impl Searcher<'_> {
     /// Runs `Plan` on the problem.
     pub fn run(&mut self) -> Result<SearchOutcome, ScriptError> {
         let started = Instant::now();
         let deadline = deadline_after(started, self.config.timeout);
-        // A script call still running well past the deadline is stopped (the
-        // operation limit does not bound time): an error naming the cause. The
-        // grace lets the search itself stop at the deadline between steps, as
-        // it always has, so a run that merely times out is not an error.
-        let grace = (self.config.timeout / 10).clamp(Duration::from_secs(1), Duration::from_secs(30));
-        let _scripts = metatamp_script::DeadlineGuard::set(deadline_after(deadline, grace));
+        let _scripts = script_deadline(deadline, self.config.timeout);
         let mut exec = StepExecutor::new(self.domain, self.problem, self.config, self.config.seed ^ 0x1357_9bdf, deadline)?;
         exec.stop = self.stop;
         let mut skeletons = SkeletonGenerator::new(self.domain, self.problem)?;

@@ -145,6 +145,7 @@ impl SpecializerSet {
     /// the given hidden widths. Network `(a, i)` is initialised from
     /// `mix_seed(seed, a, i)`.
     pub fn new(domain: &Domain, probe: &Problem, backend: Box<dyn SpecializerBackend>, backend_name: &str, hidden: &[usize], seed: u64) -> Result<Self, LearnError> {
+        let _scripts = metatamp_script::DeadlineGuard::setup();
         if backend.num_networks() != 0 {
             return Err(LearnError::Setup(format!("specializer backend `{backend_name}` must be empty to build a specializer set")));
         }

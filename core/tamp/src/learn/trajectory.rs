@@ -143,6 +143,8 @@ fn run_plan(
     mut choose: impl FnMut(&mut StepExecutor<'_>, &mut SpecializerSet, &mut dyn MotionPlanner, usize, &StateView, Vec<f64>, &mut SearchStats) -> Result<Proposal, LearnError>,
 ) -> Result<PlanTrace, LearnError> {
     exec.deadline = crate::search::deadline_after(Instant::now(), exec.config.timeout);
+    // Script calls of this plan stop at its deadline (plus the grace).
+    let _scripts = crate::search::script_deadline(exec.deadline, exec.config.timeout);
     let mut state = exec.problem.view();
     let mut steps = Vec::with_capacity(skeleton.steps.len());
     let mut stats = SearchStats::default();
