@@ -22,7 +22,7 @@ run() {
   printf '\n### %s\n$ %s\nexit %s, %.1f s\n' "$label" "$(echo "$*" | sed "s|$T|T|g; s|$M|\$M|g")" "$code" "$(echo "$end - $start" | bc)"
   # The lines that say what happened: errors, stopped scripts, refused files.
   local said
-  said="$(echo "$out" | grep -iE "error|stopped|truncat|refus|interrupted|warning|FAILED" | head -3)"
+  said="$(echo "$out" | grep -iE "error|stopped|truncat|refus|interrupted|warning" | head -3)"
   [ -n "$said" ] || said="$(echo "$out" | grep -v '^\s*$' | head -2)"
   echo "$said" | sed "s|$T|T|g" | cut -c1-400
 }
@@ -41,7 +41,7 @@ run "1 adapt --plan-timeout 1e300" "$M" adapt --specializers "$T/c.json" --task 
 # 2. truncated plugin
 mkdir -p "$T/d"
 head -c 200000 target/release/libmetatamp_rrt_connect.so > "$T/d/libmetatamp_rrt_connect.so"
-run "2 a truncated plugin" "$M" --plugin-dir "$T/d" plugins
+run "2 a truncated plugin" "$M" --plugin-dir "$T/d" plugins --brief
 
 # 3. nested / huge XML
 python3 -c "print('<a>'*20000+'</a>'*20000)" > "$T/n.urdf"
