@@ -623,9 +623,14 @@ macro_rules! export_planner {
     ($ty:ty, name = $name:expr, description = $desc:expr $(,)?) => {
         unsafe extern "C" fn __metatamp_describe() -> *const ::std::ffi::c_char {
             static DESCRIBE: ::std::sync::OnceLock<::std::ffi::CString> = ::std::sync::OnceLock::new();
+            // A panicking `describe` must not unwind into the loader: it
+            // describes the planner as an empty document instead.
             DESCRIBE
                 .get_or_init(|| {
-                    ::std::ffi::CString::new(<$ty as $crate::PlannerPlugin>::describe()).unwrap_or_default()
+                    ::std::panic::catch_unwind(|| <$ty as $crate::PlannerPlugin>::describe())
+                        .ok()
+                        .and_then(|d| ::std::ffi::CString::new(d).ok())
+                        .unwrap_or_default()
                 })
                 .as_ptr()
         }
@@ -718,7 +723,9 @@ unsafe extern "C" fn cb_check_motion(ctx: *mut c_void, a: *const f64, b: *const 
 unsafe extern "C" fn sink_push(ctx: *mut c_void, q: *const f64) {
     let path = unsafe { &mut *(ctx as *mut Path) };
     let q = unsafe { std::slice::from_raw_parts(q, path.dim) };
-    path.data.extend_from_slice(q);
+    // Growing the path is the only thing here that could panic; a point
+    // that cannot be stored is dropped rather than unwinding into C.
+    let _ = catch_unwind(AssertUnwindSafe(|| path.data.extend_from_slice(q)));
 }
 
 impl PluginPlanner {

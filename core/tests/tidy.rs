@@ -1,0 +1,141 @@
+//! Workspace tidy checks in the rust-analyzer manner: invariants of
+//! ARCHITECTURE.md that reading the sources can hold.
+//! - Every `extern "C" fn` with a body catches unwinding (a panic crossing
+//!   the C ABI is undefined behaviour): its body calls `catch_unwind`, or a
+//!   helper of the same file that does.
+//! - Only `core/src/plugin.rs` loads libraries.
+//! - `core/world` and `core/symbolic` do not depend on rhai (scripting stays
+//!   in `core/script` and above).
+
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Rust sources under `core/` and `plugins/` (not build outputs).
+fn sources() -> Vec<(PathBuf, String)> {
+    fn walk(dir: &Path, out: &mut Vec<(PathBuf, String)>) {
+        let Ok(rd) = std::fs::read_dir(dir) else { return };
+        for e in rd {
+            let p = e.unwrap().path();
+            let name = p.file_name().unwrap().to_string_lossy().to_string();
+            if p.is_dir() {
+                if name != "target" && !name.starts_with('.') {
+                    walk(&p, out);
+                }
+            } else if name.ends_with(".rs") {
+                out.push((p.clone(), std::fs::read_to_string(&p).unwrap()));
+            }
+        }
+    }
+    let mut v = Vec::new();
+    walk(&root().join("core"), &mut v);
+    walk(&root().join("plugins"), &mut v);
+    assert!(v.len() > 50, "found only {} source files", v.len());
+    v
+}
+
+/// `extern "C"` functions that cannot unwind by construction, with why.
+const CANNOT_UNWIND: &[(&str, &str)] = &[
+    ("metatamp_plugin_declaration", "returns the address of a static"),
+    ("on_sigint", "a signal handler: an atomic swap or `_exit`, nothing that panics (and catch_unwind is not async-signal-safe)"),
+];
+
+/// The body (from its `{` to the matching `}`) of the item starting at `at`.
+fn body_at(text: &str, at: usize) -> &str {
+    let b = text.as_bytes();
+    let Some(open) = text[at..].find('{').map(|o| at + o) else { return "" };
+    // A declaration without a body (`fn f();`) ends before any `{`.
+    if text[at..open].contains(';') {
+        return "";
+    }
+    let mut depth = 0usize;
+    for (i, &c) in b.iter().enumerate().skip(open) {
+        match c {
+            b'{' => depth += 1,
+            b'}' => {
+                depth -= 1;
+                if depth == 0 {
+                    return &text[open..=i];
+                }
+            }
+            _ => {}
+        }
+    }
+    &text[open..]
+}
+
+/// Named functions defined in `text`: (name, byte offset of `fn`).
+fn functions(text: &str, prefix: &str) -> Vec<(String, usize)> {
+    let mut out = Vec::new();
+    let mut from = 0;
+    while let Some(p) = text[from..].find(prefix).map(|p| p + from) {
+        from = p + prefix.len();
+        let rest = &text[from..];
+        let name: String = rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+        if name.is_empty() {
+            continue; // a function pointer type, `extern "C" fn(..)`
+        }
+        let line_start = text[..p].rfind('\n').map_or(0, |i| i + 1);
+        if text[line_start..p].trim_start().starts_with("//") {
+            continue;
+        }
+        out.push((name, p));
+    }
+    out
+}
+
+/// Every `extern "C" fn` with a body catches unwinding.
+#[test]
+fn every_extern_c_function_catches_panics() {
+    let mut checked = 0;
+    let mut unguarded = Vec::new();
+    for (path, text) in sources() {
+        // Helpers of this file that catch unwinding themselves.
+        let helpers: Vec<String> = functions(&text, "fn ").into_iter().filter(|(_, at)| body_at(&text, *at).contains("catch_unwind")).map(|(n, _)| n).collect();
+        for (name, at) in functions(&text, "extern \"C\" fn ") {
+            let body = body_at(&text, at);
+            if body.is_empty() {
+                continue;
+            }
+            checked += 1;
+            if CANNOT_UNWIND.iter().any(|(n, _)| *n == name) {
+                continue;
+            }
+            let guarded = body.contains("catch_unwind") || helpers.iter().any(|h| *h != name && body.contains(&format!("{h}(")) || body.contains(&format!("{h}::<")));
+            if !guarded {
+                let line = text[..at].matches('\n').count() + 1;
+                unguarded.push(format!("{}:{line}: extern \"C\" fn {name}", path.strip_prefix(root()).unwrap_or(&path).display()));
+            }
+        }
+    }
+    assert!(checked > 40, "found only {checked} extern \"C\" functions: is the scan broken?");
+    assert!(unguarded.is_empty(), "extern \"C\" functions whose bodies do not catch unwinding (wrap them in std::panic::catch_unwind, or list them in CANNOT_UNWIND with the reason):\n{}", unguarded.join("\n"));
+}
+
+/// Only `core/src/plugin.rs` opens libraries (benches of a plugin's own
+/// workspace aside).
+#[test]
+fn only_the_loader_opens_libraries() {
+    for (path, text) in sources() {
+        let rel = path.strip_prefix(root()).unwrap_or(&path).to_string_lossy().to_string();
+        if rel == "core/src/plugin.rs" || rel.contains("/benches/") || rel == "core/tests/tidy.rs" {
+            continue;
+        }
+        for needle in ["Library::new(", "dlopen("] {
+            let code_lines = text.lines().filter(|l| !l.trim_start().starts_with("//") && l.contains(needle)).count();
+            assert_eq!(code_lines, 0, "{rel} calls `{needle}`: only core/src/plugin.rs loads libraries");
+        }
+    }
+}
+
+/// The world and the task planner stay free of the scripting layer.
+#[test]
+fn world_and_symbolic_do_not_depend_on_rhai() {
+    for krate in ["core/world", "core/symbolic"] {
+        let manifest = std::fs::read_to_string(root().join(krate).join("Cargo.toml")).unwrap();
+        let deps: String = manifest.split("[dependencies]").nth(1).unwrap_or("").split("\n[").next().unwrap_or("").to_string();
+        assert!(!deps.lines().any(|l| l.trim_start().starts_with("rhai") || l.contains("metatamp-script")), "{krate} depends on rhai or metatamp-script:\n{deps}");
+    }
+}
