@@ -131,7 +131,7 @@ fn mutated_domain_scripts_load_or_fail_with_a_message() {
     let mut rng = ChaCha8Rng::seed_from_u64(seed());
     let dir = tempfile::tempdir().unwrap();
     let mut t = Tally::new();
-    for i in 0..cases(600, 200) {
+    for i in 0..cases(3000, 1000) {
         let m = mutate(&base, &mut rng);
         let p = dir.path().join(format!("d{i}.rhai"));
         std::fs::write(&p, &m).unwrap();
@@ -152,7 +152,7 @@ fn mutated_urdfs_load_or_fail_with_a_message() {
     let base = std::fs::read(root().join("assets/iiwa14.urdf")).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(seed() ^ 0x0d1f);
     let mut t = Tally::new();
-    for i in 0..cases(3000, 1000) {
+    for i in 0..cases(15000, 5000) {
         let m = mutate(&base, &mut rng);
         let xml = String::from_utf8_lossy(&m).to_string();
         let dir = root().join("assets");
@@ -203,7 +203,7 @@ fn mutated_checkpoints_are_restored_or_refused_with_a_message() {
     let dir = tempfile::tempdir().unwrap();
     let mut t = Tally::new();
     let weird = [serde_json::json!(f64::MAX), serde_json::json!(-1), serde_json::json!(1.5), serde_json::json!(u64::MAX), serde_json::json!("x"), serde_json::Value::Null, serde_json::json!([]), serde_json::json!(0)];
-    for i in 0..cases(1500, 500) {
+    for i in 0..cases(7500, 2500) {
         let m = if i % 2 == 0 {
             mutate(&base, &mut rng)
         } else {
