@@ -186,3 +186,34 @@ fn an_output_folder_that_cannot_be_written_is_a_clear_error() {
     refused(&o, &["output folder", "a-file/out"]);
     assert_eq!(std::fs::read_to_string(&file).unwrap(), "not a folder");
 }
+
+/// A unit never runs twice at once: while one runner holds its lock, a
+/// second `metatamp unit` of the same unit refuses to start (no cluster
+/// needed: the unit is written by hand).
+#[test]
+fn a_unit_whose_lock_is_held_is_not_started_twice() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let units = out.join("units");
+    std::fs::create_dir_all(&units).unwrap();
+    let key = "evaluate-0000000000000001";
+    let spec = serde_json::json!({
+        "key": key, "func": "evaluate", "domain": root().join("domains/tabletop.rhai"), "domain_hash": 0,
+        "specializers": null, "options": { "objects": 1, "problems": 1 }, "profile": "quick", "seed": 0,
+        "origin": "test", "estimate_s": 1.0
+    });
+    std::fs::write(units.join(format!("{key}.unit.json")), serde_json::to_vec(&spec).unwrap()).unwrap();
+    let lock = std::fs::File::create(units.join(format!("{key}.lock"))).unwrap();
+    lock.lock().unwrap();
+    let o = metatamp(&["unit", s(&out), "--key", key], None);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("is running elsewhere") && err.contains(".lock"), "{err}");
+    assert!(!units.join(format!("{key}.json")).exists());
+    // Released, the runner goes on (and here refuses the domain, whose
+    // recorded hash does not match: a unit is never run on a changed domain).
+    lock.unlock().unwrap();
+    let o = metatamp(&["unit", s(&out), "--key", key], None);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("the domain changed since the unit was submitted"), "{err}");
+}
