@@ -32,9 +32,21 @@ use serde::{Deserialize, Serialize};
 use crate::experiment::{ExperimentContext, run_script_since, write_atomic};
 use crate::units::{Collector, Executor, UnitSpec, UnitStore};
 
-/// How units are submitted (`metatamp run --executor slurm` flags).
+/// Where the units of a driven run go.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Runner {
+    /// Slurm job arrays (`sbatch`), watched with `squeue`.
+    Slurm,
+    /// `jobs` child processes of this binary on this machine (`run
+    /// --jobs N`), each with `cores / jobs` worker threads.
+    Local { jobs: usize },
+}
+
+/// How units are submitted (`metatamp run --executor slurm` flags; with
+/// `Runner::Local`, only `detach` is refused and the rest is unused).
 #[derive(Debug, Clone)]
 pub struct SlurmConfig {
+    pub runner: Runner,
     /// `--partition` (the cluster's default when `None`).
     pub partition: Option<String>,
     /// `--time` for every task of an array (`None`: derived from the units).
@@ -56,7 +68,7 @@ pub struct SlurmConfig {
 
 impl Default for SlurmConfig {
     fn default() -> Self {
-        Self { partition: None, time: None, mem: "4G".into(), cpus: 1, max_parallel: None, extra: Vec::new(), detach: false, retries: 2, poll: Duration::from_secs(2) }
+        Self { runner: Runner::Slurm, partition: None, time: None, mem: "4G".into(), cpus: 1, max_parallel: None, extra: Vec::new(), detach: false, retries: 2, poll: Duration::from_secs(2) }
     }
 }
 
@@ -78,27 +90,32 @@ struct JobRecord {
     states: BTreeMap<usize, String>,
 }
 
-fn slurm_dir(out: &Path) -> PathBuf {
-    out.join("slurm")
+/// `OUT/slurm` (Slurm) or `OUT/jobs` (local processes): the driver's
+/// record, round files and logs.
+fn driver_dir(out: &Path, runner: Runner) -> PathBuf {
+    out.join(match runner {
+        Runner::Slurm => "slurm",
+        Runner::Local { .. } => "jobs",
+    })
 }
 
-fn log_path(out: &Path, round: usize, index: usize) -> PathBuf {
-    slurm_dir(out).join("logs").join(format!("round-{round}-{index}.log"))
+fn log_path(out: &Path, runner: Runner, round: usize, index: usize) -> PathBuf {
+    driver_dir(out, runner).join("logs").join(format!("round-{round}-{index}.log"))
 }
 
 impl DriverState {
-    fn path(out: &Path) -> PathBuf {
-        slurm_dir(out).join("state.json")
+    fn path(out: &Path, runner: Runner) -> PathBuf {
+        driver_dir(out, runner).join("state.json")
     }
-    fn load(out: &Path) -> Result<Self, String> {
-        let p = Self::path(out);
+    fn load(out: &Path, runner: Runner) -> Result<Self, String> {
+        let p = Self::path(out, runner);
         match std::fs::read_to_string(&p) {
             Err(_) => Ok(Self::default()),
             Ok(text) => serde_json::from_str(&text).map_err(|e| format!("{}: not the slurm driver's record ({e}); move it away to start the bookkeeping over (stored results are kept)", p.display())),
         }
     }
-    fn save(&self, out: &Path) -> Result<(), String> {
-        let p = Self::path(out);
+    fn save(&self, out: &Path, runner: Runner) -> Result<(), String> {
+        let p = Self::path(out, runner);
         let text = serde_json::to_string_pretty(self).map_err(|e| e.to_string())?;
         write_atomic(&p, text.as_bytes()).map_err(|e| format!("cannot write {}: {e}", p.display()))
     }
@@ -127,7 +144,12 @@ pub fn preflight(out: &Path) -> Result<(), String> {
             text.trim()
         ));
     }
-    let dir = slurm_dir(out);
+    writable(out, Runner::Slurm)
+}
+
+/// The driver's folder can be created and written.
+fn writable(out: &Path, runner: Runner) -> Result<(), String> {
+    let dir = driver_dir(out, runner);
     std::fs::create_dir_all(dir.join("logs")).map_err(|e| format!("the output folder {} is not writable: cannot create {}: {e}", out.display(), dir.display()))?;
     let probe = dir.join(".write-test");
     std::fs::write(&probe, b"ok").map_err(|e| format!("the output folder {} is not writable: {e}", out.display()))?;
@@ -212,7 +234,7 @@ fn wait(out: &Path, store: &UnitStore, job: &mut JobRecord, quiet: bool, poll: D
         let ok = store.has_result(key);
         let state = states.get(&i).cloned().unwrap_or_else(|| if ok { "COMPLETED".into() } else { "ENDED".into() });
         if !ok {
-            let log = log_path(out, job.round, i);
+            let log = log_path(out, Runner::Slurm, job.round, i);
             eprintln!("slurm: unit {key} (array task {}_{i}) ended without a result, state {state}; log {}:\n{}", job.job_id, log.display(), tail(&log, 6));
         }
         job.states.insert(i, state);
@@ -249,7 +271,7 @@ fn sh_quote(s: &str) -> String {
 }
 
 fn submit(out: &Path, exp: &ExperimentContext, cfg: &SlurmConfig, round: usize, units: &[UnitSpec], script: &Path) -> Result<JobRecord, String> {
-    let dir = slurm_dir(out);
+    let dir = driver_dir(out, Runner::Slurm);
     let keys: Vec<String> = units.iter().map(|u| u.key.clone()).collect();
     let list = dir.join(format!("round-{round}.keys"));
     write_atomic(&list, format!("{}\n", keys.join("\n")).as_bytes()).map_err(|e| format!("cannot write {}: {e}", list.display()))?;
@@ -294,15 +316,79 @@ fn submit(out: &Path, exp: &ExperimentContext, cfg: &SlurmConfig, round: usize, 
     Ok(JobRecord { job_id: id, round, keys, states: BTreeMap::new() })
 }
 
+/// Runs a round's units as `jobs` child processes of this binary, at most
+/// `jobs` at a time, each logging to its own file; the returned record has
+/// the final states (COMPLETED, or FAILED with the exit status).
+fn run_local(out: &Path, exp: &ExperimentContext, jobs: usize, round: usize, units: &[UnitSpec]) -> Result<JobRecord, String> {
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find this executable to run the units with: {e}"))?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = (cores / jobs.max(1)).max(1);
+    let keys: Vec<String> = units.iter().map(|u| u.key.clone()).collect();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let states = std::sync::Mutex::new(BTreeMap::new());
+    let bar = if exp.quiet { ProgressBar::hidden() } else { ProgressBar::new(keys.len() as u64) };
+    bar.set_style(ProgressStyle::with_template("{prefix:24} [{bar:30}] {pos}/{len} units ({elapsed}, eta {eta})").expect("static template").progress_chars("=> "));
+    bar.set_prefix(format!("round {round}, {jobs} jobs"));
+    std::thread::scope(|s| {
+        for _ in 0..jobs.min(keys.len()) {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    let Some(key) = keys.get(i) else { break };
+                    let log = log_path(out, Runner::Local { jobs }, round, i);
+                    let state = match std::fs::File::create(&log).and_then(|f| Ok((f.try_clone()?, f))) {
+                        Err(e) => format!("FAILED (cannot write {}: {e})", log.display()),
+                        Ok((o, e)) => {
+                            let mut c = Command::new(&exe);
+                            for d in &exp.plugin_dirs {
+                                c.arg("--plugin-dir").arg(d);
+                            }
+                            match c.arg("-v").arg("unit").arg(out).arg("--key").arg(key).env("RAYON_NUM_THREADS", threads.to_string()).stdin(std::process::Stdio::null()).stdout(o).stderr(e).status() {
+                                Ok(st) if st.success() => "COMPLETED".to_string(),
+                                Ok(st) => format!("FAILED ({st})"),
+                                Err(e) => format!("FAILED (cannot start: {e})"),
+                            }
+                        }
+                    };
+                    states.lock().unwrap_or_else(|p| p.into_inner()).insert(i, state);
+                    bar.inc(1);
+                }
+            });
+        }
+    });
+    bar.finish_and_clear();
+    let states = states.into_inner().unwrap_or_else(|p| p.into_inner());
+    let store = UnitStore::new(out);
+    for (i, key) in keys.iter().enumerate() {
+        if !store.has_result(key) {
+            let log = log_path(out, Runner::Local { jobs }, round, i);
+            eprintln!("jobs: unit {key} ended without a result ({}); log {}:\n{}", states.get(&i).map_or("?", String::as_str), log.display(), tail(&log, 6));
+        }
+    }
+    Ok(JobRecord { job_id: format!("local-{round}"), round, keys, states })
+}
+
 /// Runs an experiment script through Slurm (module docs).
 pub fn run(script: &Path, exp: &ExperimentContext, cfg: &SlurmConfig) -> Result<(), String> {
     std::fs::create_dir_all(&exp.out_dir).map_err(|e| format!("the output folder {} cannot be created: {e}", exp.out_dir.display()))?;
     let out = std::fs::canonicalize(&exp.out_dir).map_err(|e| format!("{}: {e}", exp.out_dir.display()))?;
-    preflight(&out)?;
+    match cfg.runner {
+        Runner::Slurm => preflight(&out)?,
+        Runner::Local { .. } => {
+            if cfg.detach {
+                return Err("--detach needs --executor slurm (local jobs end with the driver)".into());
+            }
+            writable(&out, cfg.runner)?
+        }
+    }
     let exp = ExperimentContext { out_dir: out.clone(), ..exp.clone() };
     let store = UnitStore::new(&out);
-    let mut state = DriverState::load(&out)?;
+    let mut state = DriverState::load(&out, cfg.runner)?;
     let started = Instant::now();
+    let tag = match cfg.runner {
+        Runner::Slurm => "slurm",
+        Runner::Local { .. } => "jobs",
+    };
     let say = |s: String| {
         if !exp.quiet {
             eprintln!("{s}");
@@ -314,11 +400,11 @@ pub fn run(script: &Path, exp: &ExperimentContext, cfg: &SlurmConfig) -> Result<
             if state.jobs[j].states.is_empty() {
                 let mut job = state.jobs[j].clone();
                 if !queued(&job.job_id)?.is_empty() {
-                    say(format!("slurm: waiting for job {} (round {}, {} units)", job.job_id, job.round, job.keys.len()));
+                    say(format!("{tag}: waiting for job {} (round {}, {} units)", job.job_id, job.round, job.keys.len()));
                 }
                 wait(&out, &store, &mut job, exp.quiet, cfg.poll)?;
                 state.jobs[j] = job;
-                state.save(&out)?;
+                state.save(&out, cfg.runner)?;
             }
         }
         let p = pass(script, &exp, &store, started);
@@ -327,7 +413,7 @@ pub fn run(script: &Path, exp: &ExperimentContext, cfg: &SlurmConfig) -> Result<
                 println!("{l}");
             }
             let n: usize = state.jobs.iter().map(|j| j.keys.len()).sum();
-            say(format!("slurm: every unit's result is stored ({} read, {n} array tasks over {} jobs)", p.stored, state.jobs.len()));
+            say(format!("{tag}: every unit's result is stored ({} read; {n} unit runs in {} rounds)", p.stored, state.jobs.len()));
             return Ok(());
         }
         if p.units.is_empty() && p.blocked == 0 {
@@ -339,7 +425,7 @@ pub fn run(script: &Path, exp: &ExperimentContext, cfg: &SlurmConfig) -> Result<
                 let why = p.error.map(|e| format!(" (the pass stopped at: {e})")).unwrap_or_default();
                 return Err(format!("the script waits on {} results that no unit produces{why}", p.blocked));
             }
-            say(format!("slurm: {} units are running elsewhere (their locks are held); waiting", running.len()));
+            say(format!("{tag}: {} units are running elsewhere (their locks are held); waiting", running.len()));
             std::thread::sleep(cfg.poll);
             continue;
         }
@@ -347,7 +433,7 @@ pub fn run(script: &Path, exp: &ExperimentContext, cfg: &SlurmConfig) -> Result<
             let a = state.attempts.get(&u.key).copied().unwrap_or(0);
             if a > cfg.retries {
                 let last = state.jobs.iter().rev().find_map(|j| j.keys.iter().position(|k| k == &u.key).map(|i| (j.round, i)));
-                let log = last.map(|(r, i)| log_path(&out, r, i).display().to_string()).unwrap_or_else(|| "(none)".into());
+                let log = last.map(|(r, i)| log_path(&out, cfg.runner, r, i).display().to_string()).unwrap_or_else(|| "(none)".into());
                 return Err(format!("unit {} ({} at {}) was submitted {a} time{} without a result; last log {log}; fix the cause and run again (raise --slurm-retries to try more)", u.key, u.func, u.origin, if a == 1 { "" } else { "s" }));
             }
         }
@@ -355,13 +441,16 @@ pub fn run(script: &Path, exp: &ExperimentContext, cfg: &SlurmConfig) -> Result<
             store.write_spec(u)?;
         }
         let round = state.jobs.len();
-        let job = submit(&out, &exp, cfg, round, &todo, script)?;
+        let job = match cfg.runner {
+            Runner::Slurm => submit(&out, &exp, cfg, round, &todo, script)?,
+            Runner::Local { jobs } => run_local(&out, &exp, jobs, round, &todo)?,
+        };
         for u in &todo {
             *state.attempts.entry(u.key.clone()).or_insert(0) += 1;
         }
-        say(format!("slurm: submitted job {} (round {round}): {} units ({} results stored, {} waiting on them)", job.job_id, todo.len(), p.stored, p.blocked));
+        say(format!("{tag}: submitted job {} (round {round}): {} units ({} results stored, {} waiting on them)", job.job_id, todo.len(), p.stored, p.blocked));
         state.jobs.push(job);
-        state.save(&out)?;
+        state.save(&out, cfg.runner)?;
         if cfg.detach {
             println!("submitted job {} with {} units; run the same command again to collect the results", state.jobs[round].job_id, todo.len());
             return Ok(());

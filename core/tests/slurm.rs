@@ -217,3 +217,31 @@ fn a_unit_whose_lock_is_held_is_not_started_twice() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("the domain changed since the unit was submitted"), "{err}");
 }
+
+/// `run --jobs 2` (issue 15 item 6) runs the same units in two local
+/// processes: the same printed lines and JSON as one process, one round of
+/// two COMPLETED units, and nothing run again on a second call.
+#[test]
+fn local_jobs_give_the_results_of_one_process() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = two_unit_script(dir.path(), "rrt-connect");
+    let (jobs, one) = (dir.path().join("jobs-out"), dir.path().join("one-out"));
+    let a = metatamp(&["run", s(&script), "--out", s(&jobs), "--jobs", "2", "--quiet"], None);
+    assert!(a.status.success(), "--jobs 2 failed: {}", String::from_utf8_lossy(&a.stderr));
+    let b = metatamp(&["run", s(&script), "--out", s(&one), "--quiet"], None);
+    assert!(b.status.success(), "{}", String::from_utf8_lossy(&b.stderr));
+    assert_eq!(String::from_utf8_lossy(&a.stdout), String::from_utf8_lossy(&b.stdout));
+    let table = std::fs::read_to_string(one.join("two.json")).unwrap();
+    assert_eq!(std::fs::read_to_string(jobs.join("two.json")).unwrap(), table);
+    let st: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(jobs.join("jobs/state.json")).unwrap()).unwrap();
+    let rounds = st["jobs"].as_array().unwrap();
+    assert_eq!(rounds.len(), 1, "{st}");
+    assert!(rounds[0]["states"].as_object().unwrap().values().all(|v| v == "COMPLETED"), "{st}");
+    let again = metatamp(&["run", s(&script), "--out", s(&jobs), "--jobs", "2", "--quiet"], None);
+    assert!(again.status.success());
+    let st: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(jobs.join("jobs/state.json")).unwrap()).unwrap();
+    assert_eq!(st["jobs"].as_array().unwrap().len(), 1, "a second run ran units again: {st}");
+    // --detach is for Slurm only.
+    let o = metatamp(&["run", s(&script), "--out", s(&jobs), "--jobs", "2", "--detach"], None);
+    refused(&o, &["--detach needs --executor slurm"]);
+}

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use clap::{Args, ValueEnum};
 
 use metatamp::experiment::{ExperimentContext, run_script};
-use metatamp::slurm::SlurmConfig;
+use metatamp::slurm::{Runner, SlurmConfig};
 
 use super::Global;
 
@@ -64,6 +64,12 @@ pub struct RunArgs {
     /// collect the results (and resubmit what failed).
     #[arg(long)]
     pub detach: bool,
+    /// Local: run the experiment's units (each meta-training run,
+    /// evaluation and adaptation) in N processes side by side, each with
+    /// cores / N worker threads; results are those of one process, unit for
+    /// unit. Without it, one process runs them in order.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub jobs: Option<u32>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -87,9 +93,21 @@ pub fn run(global: &Global, a: RunArgs) -> anyhow::Result<ExitCode> {
             if a.detach {
                 anyhow::bail!("--detach needs --executor slurm");
             }
-            run_script(&a.script, exp).map_err(|e| anyhow::anyhow!("{e}"))?
+            match a.jobs {
+                None => run_script(&a.script, exp).map_err(|e| anyhow::anyhow!("{e}"))?,
+                Some(jobs) => {
+                    if !a.script.is_file() {
+                        anyhow::bail!("{}: no such experiment script", a.script.display());
+                    }
+                    let cfg = SlurmConfig { runner: Runner::Local { jobs: jobs as usize }, ..SlurmConfig::default() };
+                    metatamp::slurm::run(&a.script, &exp, &cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+                }
+            }
         }
         ExecutorKind::Slurm => {
+            if a.jobs.is_some() {
+                anyhow::bail!("--jobs is for --executor local; on Slurm, --slurm-max-parallel limits how many tasks run at once");
+            }
             if !a.script.is_file() {
                 anyhow::bail!("{}: no such experiment script", a.script.display());
             }
