@@ -133,7 +133,8 @@ run "13 a checkpoint with a 1e300 weight (no checksum)" "$M" adapt --specializer
 # 14. smaller
 (cd "$T" && cp victim.rhai bare.rhai && run "14 a bare domain file name" "$M" plan --domain bare.rhai --objects 1 --timeout 5)
 run "14 --tau 0" "$M" meta-train --objects 1 --iters 0 --tau 0 --out "$T/m4.json" --quiet
-run "14 --t0 -5" "$M" meta-train --objects 1 --iters 0 --t0 -5 --out "$T/m5.json" --quiet
+run "14 --t0 -5 (clap reads -5 as a flag)" "$M" meta-train --objects 1 --iters 0 --t0 -5 --out "$T/m5.json" --quiet
+run "14 --t0=-5" "$M" meta-train --objects 1 --iters 0 --t0=-5 --out "$T/m5.json" --quiet
 run "14 --n-grad-est 0" "$M" meta-train --objects 1 --iters 0 --n-grad-est 0 --out "$T/m6.json" --quiet
 run "14 --specializers with the hand-crafted strategy" "$M" eval --strategy handcrafted --specializers "$T/c.json" --objects 1 --problems 1
 run "14 --resume with another --hidden" "$M" meta-train --objects 1 --iters 1 --hidden 16 --resume "$T/c.json" --out "$T/c.json" --quiet
