@@ -263,3 +263,31 @@ fn a_runaway_script_in_training_stops_at_the_plan_deadline() {
     );
     assert!(t.elapsed().as_secs_f64() < 20.0, "took {:.1} s", t.elapsed().as_secs_f64());
 }
+
+/// Issue 19 item 14: `--resume` with other hidden layers than the
+/// checkpoint's is refused (it was ignored); without `--hidden` the
+/// checkpoint's are used, and the curve's wall time goes on from the last
+/// point instead of restarting at 0.
+#[test]
+fn resume_keeps_the_checkpoints_network_shape_and_wall_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let ck = dir.path().join("c.json");
+    let first = ["meta-train", "--objects", "1", "--iters", "2", "--hidden", "8", "--eval-every", "1", "--eval-problems", "1", "--eval-timeout", "2", "--quiet", "--out", s(&ck)];
+    let o = metatamp(&first);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    refused(&["meta-train", "--objects", "1", "--iters", "3", "--hidden", "16", "--resume", s(&ck), "--out", s(&ck), "--quiet"], &["c.json", "hidden layers [8], not [16]", "leave --hidden out to resume"]);
+    let curve = |p: &Path| -> Vec<(u64, f64)> {
+        let mut c = p.as_os_str().to_owned();
+        c.push(".curve.json");
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(PathBuf::from(c)).unwrap()).unwrap();
+        v.as_array().unwrap().iter().map(|p| (p["iteration"].as_u64().unwrap(), p["wall_s"].as_f64().unwrap())).collect()
+    };
+    let before = curve(&ck);
+    let o = metatamp(&["meta-train", "--objects", "1", "--iters", "3", "--eval-every", "1", "--eval-problems", "1", "--eval-timeout", "2", "--resume", s(&ck), "--out", s(&ck), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let after = curve(&ck);
+    assert!(after.len() > before.len(), "{before:?} -> {after:?}");
+    for w in after.windows(2) {
+        assert!(w[1].0 > w[0].0 && w[1].1 >= w[0].1, "the curve's wall time went back after the resume: {after:?}");
+    }
+}
