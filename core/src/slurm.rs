@@ -200,6 +200,12 @@ fn completed_states(job: &str) -> BTreeMap<usize, String> {
     out
 }
 
+/// Says that a unit's run ended without a result: its final state and the
+/// end of its log.
+fn report_missing(who: &str, state: &str, log: &Path) {
+    eprintln!("{who} ended without a result, state {state}; log {}:\n{}", log.display(), tail(log, 6));
+}
+
 /// The last lines of a log, indented.
 fn tail(p: &Path, n: usize) -> String {
     let Ok(text) = std::fs::read_to_string(p) else { return "    (no log)".into() };
@@ -235,7 +241,7 @@ fn wait(out: &Path, store: &UnitStore, job: &mut JobRecord, quiet: bool, poll: D
         let state = states.get(&i).cloned().unwrap_or_else(|| if ok { "COMPLETED".into() } else { "ENDED".into() });
         if !ok {
             let log = log_path(out, Runner::Slurm, job.round, i);
-            eprintln!("slurm: unit {key} (array task {}_{i}) ended without a result, state {state}; log {}:\n{}", job.job_id, log.display(), tail(&log, 6));
+            report_missing(&format!("slurm: unit {key} (array task {}_{i})", job.job_id), &state, &log);
         }
         job.states.insert(i, state);
     }
@@ -362,7 +368,7 @@ fn run_local(out: &Path, exp: &ExperimentContext, jobs: usize, round: usize, uni
     for (i, key) in keys.iter().enumerate() {
         if !store.has_result(key) {
             let log = log_path(out, Runner::Local { jobs }, round, i);
-            eprintln!("jobs: unit {key} ended without a result ({}); log {}:\n{}", states.get(&i).map_or("?", String::as_str), log.display(), tail(&log, 6));
+            report_missing(&format!("jobs: unit {key}"), states.get(&i).map_or("?", String::as_str), &log);
         }
     }
     Ok(JobRecord { job_id: format!("local-{round}"), round, keys, states })

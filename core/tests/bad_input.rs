@@ -29,6 +29,17 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// The shipped domain with `old` replaced by `new` once, written as
+/// `dir/name`; fails when `old` is no longer in the domain.
+fn patched_domain(dir: &Path, name: &str, old: &str, new: &str) -> PathBuf {
+    let src = std::fs::read_to_string(root().join("domains/tabletop.rhai")).unwrap();
+    let patched = src.replacen(old, new, 1);
+    assert_ne!(patched, src, "`{old}`, the part to patch, is gone from the domain");
+    let p = dir.join(name);
+    std::fs::write(&p, patched).unwrap();
+    p
+}
+
 #[test]
 fn huge_time_limits_are_errors_not_panics() {
     refused(&["plan", "--objects", "1", "--timeout", "1e300"], &["--timeout 1e300 s is longer than the longest limit accepted"]);
@@ -125,11 +136,7 @@ fn a_checkpoint_with_impossible_weights_is_refused() {
 #[test]
 fn a_runaway_script_stops_at_the_run_time_limit() {
     let dir = tempfile::tempdir().unwrap();
-    let src = std::fs::read_to_string(root().join("domains/tabletop.rhai")).unwrap();
-    let patched = src.replacen("fn sample_lift(s, args, rng) {", "fn sample_lift(s, args, rng) { loop { let b = []; b.pad(99999, 1.0); }", 1);
-    assert_ne!(patched, src, "the sampler to patch is gone from the domain");
-    let domain = dir.path().join("runaway.rhai");
-    std::fs::write(&domain, patched).unwrap();
+    let domain = patched_domain(dir.path(), "runaway.rhai", "fn sample_lift(s, args, rng) {", "fn sample_lift(s, args, rng) { loop { let b = []; b.pad(99999, 1.0); }");
     let t = std::time::Instant::now();
     let o = metatamp(&["plan", "--objects", "1", "--strategy", "random", "--domain", s(&domain), "--timeout", "3", "--explain"]);
     let took = t.elapsed().as_secs_f64();
@@ -145,15 +152,7 @@ fn a_runaway_script_stops_at_the_run_time_limit() {
 #[test]
 fn eval_reports_problems_that_could_not_be_run() {
     let dir = tempfile::tempdir().unwrap();
-    let src = std::fs::read_to_string(root().join("domains/tabletop.rhai")).unwrap();
-    let patched = src.replacen("fn initial_state(", "fn initial_state_unused(", 1).replacen(
-        "fn initial_state_unused(",
-        "fn initial_state(spec, n, rng, s) { throw \"broken on purpose\"; }\nfn initial_state_unused(",
-        1,
-    );
-    assert_ne!(patched, src);
-    let domain = dir.path().join("broken.rhai");
-    std::fs::write(&domain, patched).unwrap();
+    let domain = patched_domain(dir.path(), "broken.rhai", "fn initial_state(", "fn initial_state(spec, n, rng, s) { throw \"broken on purpose\"; }\nfn initial_state_unused(");
     let json = dir.path().join("r.json");
     refused(&["eval", "--objects", "1", "--problems", "2", "--domain", s(&domain), "--json", s(&json), "--quiet"], &["2 of 2 problems could not be run", "broken on purpose"]);
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
@@ -209,11 +208,7 @@ fn a_missing_mesh_is_reported_once() {
 #[test]
 fn a_wrong_specializer_is_an_error_of_plan_and_eval() {
     let dir = tempfile::tempdir().unwrap();
-    let src = std::fs::read_to_string(root().join("domains/tabletop.rhai")).unwrap();
-    let patched = src.replacen("fn grasp_front(s, args, step) { grasp_from(s, args[0], 0.0) }", "fn grasp_front(s, args, step) { [1.0, 2.0] }", 1);
-    assert_ne!(patched, src, "the specializer to patch is gone from the domain");
-    let domain = dir.path().join("short.rhai");
-    std::fs::write(&domain, patched).unwrap();
+    let domain = patched_domain(dir.path(), "short.rhai", "fn grasp_front(s, args, step) { grasp_from(s, args[0], 0.0) }", "fn grasp_front(s, args, step) { [1.0, 2.0] }");
     refused(&["plan", "--objects", "1", "--domain", s(&domain), "--timeout", "5"], &["short.rhai", "`grasp_front` returned 2 values", "5 parameters"]);
     refused(&["eval", "--objects", "1", "--problems", "2", "--domain", s(&domain), "--timeout", "5", "--quiet"], &["2 of 2 problems could not be run", "`grasp_front` returned 2 values"]);
 }
@@ -251,11 +246,7 @@ fn an_interrupted_eval_writes_what_finished() {
 #[test]
 fn a_runaway_script_in_training_stops_at_the_plan_deadline() {
     let dir = tempfile::tempdir().unwrap();
-    let src = std::fs::read_to_string(root().join("domains/tabletop.rhai")).unwrap();
-    let patched = src.replacen("fn frame_grasp(s, args, step) {", "fn frame_grasp(s, args, step) { loop { let b = []; b.pad(99999, 1.0); }", 1);
-    assert_ne!(patched, src, "the frame to patch is gone from the domain");
-    let domain = dir.path().join("runaway.rhai");
-    std::fs::write(&domain, patched).unwrap();
+    let domain = patched_domain(dir.path(), "runaway.rhai", "fn frame_grasp(s, args, step) {", "fn frame_grasp(s, args, step) { loop { let b = []; b.pad(99999, 1.0); }");
     let t = std::time::Instant::now();
     refused(
         &["meta-train", "--domain", s(&domain), "--objects", "1", "--iters", "2", "--plan-timeout", "0.5", "--hidden", "8", "--out", s(&dir.path().join("c.json")), "--quiet"],

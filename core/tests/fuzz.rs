@@ -120,6 +120,17 @@ impl Tally {
     fn new() -> Self {
         Self { tried: 0, errors: 0, started: Instant::now() }
     }
+    /// Counts one input's outcome; a panic, a hang or an empty message fails
+    /// the test with the input kept.
+    fn record(&mut self, kind: &str, i: usize, input: &[u8], r: Result<Option<String>, String>) {
+        self.tried += 1;
+        match r {
+            Ok(Some(e)) if e.trim().is_empty() => fail(kind, i, input, "an empty error message"),
+            Ok(Some(_)) => self.errors += 1,
+            Ok(None) => {}
+            Err(why) => fail(kind, i, input, &why),
+        }
+    }
     fn report(&self, what: &str) {
         eprintln!("fuzz {what}: {} inputs, {} refused with an error, {} accepted, {:.1} s, nothing panicked or hung", self.tried, self.errors, self.tried - self.errors, self.started.elapsed().as_secs_f64());
     }
@@ -136,13 +147,7 @@ fn mutated_domain_scripts_load_or_fail_with_a_message() {
         let p = dir.path().join(format!("d{i}.rhai"));
         std::fs::write(&p, &m).unwrap();
         let r = guarded(Duration::from_secs(60), move || Domain::load(&p).map(|_| ()).map_err(|e| e.to_string()));
-        t.tried += 1;
-        match r {
-            Ok(Some(e)) if e.trim().is_empty() => fail("domain", i, &m, "an empty error message"),
-            Ok(Some(_)) => t.errors += 1,
-            Ok(None) => {}
-            Err(why) => fail("domain", i, &m, &why),
-        }
+        t.record("domain", i, &m, r);
     }
     t.report("domain scripts (mutants of domains/tabletop.rhai)");
 }
@@ -157,13 +162,7 @@ fn mutated_urdfs_load_or_fail_with_a_message() {
         let xml = String::from_utf8_lossy(&m).to_string();
         let dir = root().join("assets");
         let r = guarded(Duration::from_secs(30), move || Robot::from_urdf_str(&xml, &dir, "fuzz.urdf").map(|_| ()).map_err(|e| e.to_string()));
-        t.tried += 1;
-        match r {
-            Ok(Some(e)) if e.trim().is_empty() => fail("urdf", i, &m, "an empty error message"),
-            Ok(Some(_)) => t.errors += 1,
-            Ok(None) => {}
-            Err(why) => fail("urdf", i, &m, &why),
-        }
+        t.record("urdf", i, &m, r);
     }
     t.report("URDFs (mutants of assets/iiwa14.urdf)");
 }
@@ -221,13 +220,7 @@ fn mutated_checkpoints_are_restored_or_refused_with_a_message() {
             let backend = open_backend(&ck.backend, &[]).map_err(|e| e.to_string())?;
             ck.restore(&p, &d, backend).map(|_| ()).map_err(|e| e.to_string())
         });
-        t.tried += 1;
-        match r {
-            Ok(Some(e)) if e.trim().is_empty() => fail("checkpoint", i, &m, "an empty error message"),
-            Ok(Some(_)) => t.errors += 1,
-            Ok(None) => {}
-            Err(why) => fail("checkpoint", i, &m, &why),
-        }
+        t.record("checkpoint", i, &m, r);
     }
     t.report("checkpoints (mutants of a tabletop checkpoint)");
 }

@@ -70,8 +70,51 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// The driver's record (`OUT/slurm/state.json` or `OUT/jobs/state.json`).
+fn record(out: &Path, folder: &str) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join(folder).join("state.json")).unwrap()).unwrap()
+}
+
 fn state(out: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(out.join("slurm/state.json")).unwrap()).unwrap()
+    record(out, "slurm")
+}
+
+/// Runs the two-unit script through a driver (`driver` flags, its record in
+/// `OUT/folder`) and in one process, and checks: the same printed lines and
+/// JSON; one round of the two units, each COMPLETED with its stored result;
+/// and that a second driven run submits nothing and leaves the table as it
+/// is. Returns the script and the driven output folder.
+fn driven_equals_one_process(dir: &Path, driver: &[&str], folder: &str) -> (PathBuf, PathBuf) {
+    let script = two_unit_script(dir, "rrt-connect");
+    let (driven, local) = (dir.join("driven-out"), dir.join("local-out"));
+    let run = |out: &Path, extra: &[&str]| {
+        let mut args = vec!["run", s(&script), "--out", s(out), "--quiet"];
+        args.extend_from_slice(extra);
+        metatamp(&args, None)
+    };
+    let o = run(&driven, driver);
+    assert!(o.status.success(), "{driver:?} run failed: {}", String::from_utf8_lossy(&o.stderr));
+    let printed = String::from_utf8_lossy(&o.stdout).to_string();
+    let o = run(&local, &[]);
+    assert!(o.status.success(), "local run failed: {}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(printed, String::from_utf8_lossy(&o.stdout), "the scripts' printed lines differ");
+    let table = std::fs::read_to_string(local.join("two.json")).unwrap();
+    assert_eq!(std::fs::read_to_string(driven.join("two.json")).unwrap(), table, "the collected table differs from the local one");
+    // One round of two units, both completed, each with its stored result.
+    let st = record(&driven, folder);
+    let jobs = st["jobs"].as_array().unwrap();
+    assert_eq!(jobs.len(), 1, "{st}");
+    assert_eq!(jobs[0]["keys"].as_array().unwrap().len(), 2, "{st}");
+    assert!(jobs[0]["states"].as_object().unwrap().values().all(|v| v == "COMPLETED"), "{st}");
+    for k in jobs[0]["keys"].as_array().unwrap() {
+        assert!(driven.join(format!("units/{}.json", k.as_str().unwrap())).is_file());
+    }
+    // Run again: everything is stored, nothing is submitted.
+    let o = run(&driven, driver);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(record(&driven, folder)["jobs"].as_array().unwrap().len(), 1, "a second run ran units again");
+    assert_eq!(std::fs::read_to_string(driven.join("two.json")).unwrap(), table);
+    (script, driven)
 }
 
 #[test]
@@ -80,33 +123,7 @@ fn a_two_unit_sweep_through_slurm_equals_the_local_run() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let script = two_unit_script(dir.path(), "rrt-connect");
-    let (slurm, local) = (dir.path().join("slurm-out"), dir.path().join("local-out"));
-    let o = metatamp(&["run", s(&script), "--out", s(&slurm), "--executor", "slurm", "--quiet"], None);
-    assert!(o.status.success(), "slurm run failed: {}", String::from_utf8_lossy(&o.stderr));
-    let printed = String::from_utf8_lossy(&o.stdout).to_string();
-    let o = metatamp(&["run", s(&script), "--out", s(&local), "--quiet"], None);
-    assert!(o.status.success(), "local run failed: {}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(printed, String::from_utf8_lossy(&o.stdout), "the scripts' printed lines differ");
-    let a = std::fs::read_to_string(slurm.join("two.json")).unwrap();
-    let b = std::fs::read_to_string(local.join("two.json")).unwrap();
-    assert_eq!(a, b, "the collected table differs from the local one");
-    // One array of two tasks, both completed, each with its stored result.
-    let st = state(&slurm);
-    let jobs = st["jobs"].as_array().unwrap();
-    assert_eq!(jobs.len(), 1, "{st}");
-    assert_eq!(jobs[0]["keys"].as_array().unwrap().len(), 2, "{st}");
-    for (_, v) in jobs[0]["states"].as_object().unwrap() {
-        assert_eq!(v, "COMPLETED", "{st}");
-    }
-    for k in jobs[0]["keys"].as_array().unwrap() {
-        assert!(slurm.join(format!("units/{}.json", k.as_str().unwrap())).is_file());
-    }
-    // Run again: everything is stored, nothing is submitted.
-    let o = metatamp(&["run", s(&script), "--out", s(&slurm), "--executor", "slurm", "--quiet"], None);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(state(&slurm)["jobs"].as_array().unwrap().len(), 1);
-    assert_eq!(std::fs::read_to_string(slurm.join("two.json")).unwrap(), b);
+    driven_equals_one_process(dir.path(), &["--executor", "slurm"], "slurm");
 }
 
 #[test]
@@ -224,23 +241,7 @@ fn a_unit_whose_lock_is_held_is_not_started_twice() {
 #[test]
 fn local_jobs_give_the_results_of_one_process() {
     let dir = tempfile::tempdir().unwrap();
-    let script = two_unit_script(dir.path(), "rrt-connect");
-    let (jobs, one) = (dir.path().join("jobs-out"), dir.path().join("one-out"));
-    let a = metatamp(&["run", s(&script), "--out", s(&jobs), "--jobs", "2", "--quiet"], None);
-    assert!(a.status.success(), "--jobs 2 failed: {}", String::from_utf8_lossy(&a.stderr));
-    let b = metatamp(&["run", s(&script), "--out", s(&one), "--quiet"], None);
-    assert!(b.status.success(), "{}", String::from_utf8_lossy(&b.stderr));
-    assert_eq!(String::from_utf8_lossy(&a.stdout), String::from_utf8_lossy(&b.stdout));
-    let table = std::fs::read_to_string(one.join("two.json")).unwrap();
-    assert_eq!(std::fs::read_to_string(jobs.join("two.json")).unwrap(), table);
-    let st: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(jobs.join("jobs/state.json")).unwrap()).unwrap();
-    let rounds = st["jobs"].as_array().unwrap();
-    assert_eq!(rounds.len(), 1, "{st}");
-    assert!(rounds[0]["states"].as_object().unwrap().values().all(|v| v == "COMPLETED"), "{st}");
-    let again = metatamp(&["run", s(&script), "--out", s(&jobs), "--jobs", "2", "--quiet"], None);
-    assert!(again.status.success());
-    let st: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(jobs.join("jobs/state.json")).unwrap()).unwrap();
-    assert_eq!(st["jobs"].as_array().unwrap().len(), 1, "a second run ran units again: {st}");
+    let (script, jobs) = driven_equals_one_process(dir.path(), &["--jobs", "2"], "jobs");
     // --detach is for Slurm only.
     let o = metatamp(&["run", s(&script), "--out", s(&jobs), "--jobs", "2", "--detach"], None);
     refused(&o, &["--detach needs --executor slurm"]);

@@ -96,9 +96,7 @@ pub fn run(global: &Global, a: RunArgs) -> anyhow::Result<ExitCode> {
             match a.jobs {
                 None => run_script(&a.script, exp).map_err(|e| anyhow::anyhow!("{e}"))?,
                 Some(jobs) => {
-                    if !a.script.is_file() {
-                        anyhow::bail!("{}: no such experiment script", a.script.display());
-                    }
+                    check_script(&a.script)?;
                     let cfg = SlurmConfig { runner: Runner::Local { jobs: jobs as usize }, ..SlurmConfig::default() };
                     metatamp::slurm::run(&a.script, &exp, &cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
                 }
@@ -108,9 +106,7 @@ pub fn run(global: &Global, a: RunArgs) -> anyhow::Result<ExitCode> {
             if a.jobs.is_some() {
                 anyhow::bail!("--jobs is for --executor local; on Slurm, --slurm-max-parallel limits how many tasks run at once");
             }
-            if !a.script.is_file() {
-                anyhow::bail!("{}: no such experiment script", a.script.display());
-            }
+            check_script(&a.script)?;
             let cfg = SlurmConfig {
                 partition: a.slurm_partition.clone(),
                 time: a.slurm_time.clone(),
@@ -130,4 +126,13 @@ pub fn run(global: &Global, a: RunArgs) -> anyhow::Result<ExitCode> {
     }
     eprintln!("results in {}", out.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// A driven run (units in other processes) reads the script before any of
+/// its passes: a missing one is an error here, not in each pass.
+fn check_script(p: &std::path::Path) -> anyhow::Result<()> {
+    if !p.is_file() {
+        anyhow::bail!("{}: no such experiment script", p.display());
+    }
+    Ok(())
 }
