@@ -78,7 +78,7 @@ operator("moveToGrasp", #{
     // learned (the paper's form, see "learned specializers' output" below):
     // θ = frame + scale ⊙ tanh(network output), one kind-blind frame for all
     // three networks, randomly initialised
-    learned: #{ count: 3, base: "frame_grasp", scale: [0.08, 0.08, 0.13, 3.1416, 0.95], init_scale: 1.0, bound: true },
+    learned: #{ count: 3, base: "frame_grasp", scale: [0.08, 0.08, 0.13, 3.1416, 0.95], init_scale: 1.0, bound: true, turn: ["x", "y", "yaw"] },
 });
 
 operator("grasp", #{
@@ -165,22 +165,28 @@ fn apply_place(w, args, th) {
 }
 
 // Every violation v (m or rad) costs pen(v): zero when v <= 0, then linear
-// plus quadratic in centimetres (centiradians), so a millimetre still has a
-// clear slope next to errors of decimetres (as a squared hinge in metres, a
-// finger 2 mm into an object would cost 4e-6). While the learners score L_τ
+// in centimetres (centiradians): the same slope for a millimetre as for a
+// decimetre. (A squared term, PENALTY_SQUARE > 0, makes errors of decimetres
+// dominate: their gradients are hundreds of times those near the legal set,
+// Adam's second moment remembers them for ~1/(1 - β2) = 1000 steps, and the
+// steps that matter near the legal set shrink to nothing. Measured with
+// plain Adam on one moveToGrasp θ of a bowl at one object, 300 steps: 7 of 20
+// reach loss 0 with the squared term, 19 of 20 without; see docs/results.md.)
+// While the learners score L_τ
 // (`training()`), a constraint whose quantity has a slope in θ at its
 // boundary (distances, heights, angles, the arm's clearance) is tightened by
 // TRAINING_MARGIN, so learned θ land strictly inside what the search accepts.
 // The margin is NOT applied (`pen0`) where the quantity is 0 with zero slope
 // when satisfied (`reach_error`: 0 wherever IK reaches θ) nor to the resting
 // check of an object the step did not touch (constant in θ): there a margin
-// is a constant band (0.24 per term) with no gradient, which a correct plan
-// could never bring to 0.
+// is a constant band with no gradient, which a correct plan could never
+// bring to 0.
+const PENALTY_SQUARE = 0.0;     // weight of the squared term (1.0: the earlier shape, an ablation)
 const TRAINING_MARGIN = 0.002;  // m or rad
 fn margin() { if training() { TRAINING_MARGIN } else { 0.0 } }
 fn pen_m(v, m) {
     let h = hinge(v + m) * 100.0;
-    h + h * h
+    h + PENALTY_SQUARE * h * h
 }
 fn pen(v) { pen_m(v, margin()) }
 fn pen0(v) { pen_m(v, 0.0) }
@@ -490,7 +496,11 @@ fn sample_lower(s, args, rng) { lower_onto_table(s, args, 0) }
 //   toward ?o, pitch π/4; ± [8 cm, 8 cm, 27 cm, π, 0.95]: side grasps of
 //   cylinders (on the axis, 25–80 % of heights up to 26 cm, pitch 0) and lip
 //   grasps of bowls and vases (radius ≤ 3.6 cm from the centre, at the lip up
-//   to 24 cm high, pitch π/2, any yaw).
+//   to 24 cm high, pitch π/2, any yaw). `turn: ["x", "y", "yaw"]`: the x, y
+//   offsets are in the hand's own frame (turned by the final yaw), so one
+//   offset means the same grasp from every side: a lip grasp is the offset
+//   (0, ±lip radius) whatever the yaw, where in world axes the network would
+//   have to learn the rotation itself (an ablation in docs/results.md).
 // - grasp, `frame_here`: the hand where it is; ± [4 cm, 4 cm, 25 cm, 0.3, 0.3]
 //   (the lift raises 6–20 cm and keeps x, y within 1 cm).
 // - moveToPlace, `frame_above_goal`: the hand that puts the held object's

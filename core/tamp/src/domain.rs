@@ -101,6 +101,12 @@ pub struct OperatorDecl {
     /// `learned.bound`: θ = base + scale ⊙ tanh(y) instead of base + scale ⊙ y,
     /// so a network's correction never exceeds `scale` (default false).
     pub learned_bound: bool,
+    /// `learned.turn: [x, y, yaw]` (parameter names): the networks' offsets
+    /// of the two position parameters are taken in the frame turned by the
+    /// final value of the angle parameter (the hand's own frame), instead of
+    /// the world's. `None` (the default): every offset is in the world frame.
+    /// Stored as the three parameter indices.
+    pub learned_turn: Option<[usize; 3]>,
     #[serde(skip)]
     pub pos: Position,
 }
@@ -385,11 +391,11 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
         // learned: #{ count: 3, base: "fn", scale: [..], spread: [..] }
         let learned = match spec.get("learned") {
             None => Map::new(),
-            Some(m) => m.clone().try_cast::<Map>().ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned` must be a map #{{ count, base, scale, spread, init_scale, bound }}")))?,
+            Some(m) => m.clone().try_cast::<Map>().ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned` must be a map #{{ count, base, scale, spread, init_scale, bound, turn }}")))?,
         };
         for k in learned.keys() {
-            if !["count", "base", "scale", "spread", "init_scale", "bound"].contains(&k.as_str()) {
-                return Err(err_at(&ctx, format!("operator `{name}`: unknown field `learned.{k}` (fields: count, base, scale, spread, init_scale, bound)")));
+            if !["count", "base", "scale", "spread", "init_scale", "bound", "turn"].contains(&k.as_str()) {
+                return Err(err_at(&ctx, format!("operator `{name}`: unknown field `learned.{k}` (fields: count, base, scale, spread, init_scale, bound, turn)")));
             }
         }
         let learned_specializers = match learned.get("count") {
@@ -453,6 +459,22 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
             None => false,
             Some(v) => v.as_bool().map_err(|_| err_at(&ctx, format!("operator `{name}`: `learned.bound` must be true or false")))?,
         };
+        let learned_turn = match learned.get("turn") {
+            None => None,
+            Some(v) => {
+                let bad = |found: String| err_at(&ctx, format!("operator `{name}`: `learned.turn` must name three distinct parameters [x, y, angle] (parameters: {}); found {found}", pnames.join(", ")));
+                let arr = v.clone().into_array().map_err(|_| bad(v.type_name().to_string()))?;
+                let names: Vec<String> = arr.iter().map(|x| x.clone().into_immutable_string().map(|s| s.to_string())).collect::<Result<_, _>>().map_err(|_| bad(format!("{v}")))?;
+                let idx: Vec<usize> = names
+                    .iter()
+                    .map(|n| pnames.iter().position(|p| p == n).ok_or_else(|| bad(format!("`{n}`"))))
+                    .collect::<Result<_, _>>()?;
+                if idx.len() != 3 || idx[0] == idx[1] || idx[0] == idx[2] || idx[1] == idx[2] {
+                    return Err(bad(format!("{v}")));
+                }
+                Some([idx[0], idx[1], idx[2]])
+            }
+        };
         b.operators.push(OperatorDecl {
             name: name.to_string(),
             args,
@@ -472,6 +494,7 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
             learned_spread,
             learned_init_scale,
             learned_bound,
+            learned_turn,
             pos: ctx.call_position(),
         });
         Ok(())

@@ -136,7 +136,7 @@ fn training_margin_applies_only_while_scoring_the_trajectory_loss() {
     assert!(!is_training());
     assert_eq!(pen(-0.001), 0.0, "1 mm inside a constraint: no penalty for the search");
     let inside = while_training(|| pen(-0.001));
-    assert!(inside > 0.1, "1 mm inside but within the 2 mm margin: penalised while training ({inside})");
+    assert!((inside - 0.1).abs() < 1e-9, "1 mm inside but within the 2 mm margin: penalised while training, 1 mm of violation = 0.1 ({inside})");
     assert_eq!(while_training(|| pen(-0.003)), 0.0, "3 mm inside: no penalty either way");
     assert!(!is_training(), "the flag is restored");
     let nested = while_training(|| while_training(|| 1) + usize::from(is_training()));

@@ -86,3 +86,48 @@ fn deployment_moves_the_networks_reproducibly() {
     let (_, again, _) = deploy();
     assert_eq!(after, again, "same seed, same deployed weights bit for bit");
 }
+
+/// `learned.turn`: moveToGrasp's x, y offsets turn with the final yaw, and
+/// the Jacobian ∂θ/∂y that L_τ's gradient goes through matches central
+/// finite differences of θ in the network output (moved through the output
+/// layer's biases, the last values of the flat layout: ∂y_c/∂b_c = 1).
+#[test]
+fn turned_offsets_have_the_jacobian_of_their_theta() {
+    let d = domain();
+    let (a, op) = d.operator("moveToGrasp").unwrap();
+    assert!(op.learned_turn.is_some(), "tabletop's moveToGrasp takes its x, y offsets in the hand's frame");
+    let mut s = set(&d, 5);
+    let p = generate(&d, "eval_mix_all", 1, 3).unwrap();
+    let view = p.view();
+    let args = vec![p.scene.objects[0].name.clone()];
+    let x = s.features(&d, a, &view, &args, 0).unwrap();
+    let base = s.base(&d, a, 0, &view, &args, 0).unwrap();
+    let (th, jac) = s.theta_and_jacobian(&d, a, 0, &x, &base).unwrap();
+    assert_eq!(th, s.theta_from(&d, a, 0, &x, &base).unwrap());
+    let k = th.len();
+    let inside = |r: usize| th[r] > op.params.lower[r] + 1e-3 && th[r] < op.params.upper[r] - 1e-3;
+    assert!(inside(0) && inside(1) && inside(3), "the test wants an unclamped θ: {th:?}");
+    let w = s.params(a, 0).unwrap();
+    let n = w.len();
+    let h = 1e-6;
+    let mut theta_at = |c: usize, dy: f64| {
+        let mut wc = w.clone();
+        wc[n - k + c] += dy;
+        s.set_params(a, 0, &wc).unwrap();
+        s.theta_from(&d, a, 0, &x, &base).unwrap()
+    };
+    let mut coupled = 0;
+    for c in 0..k {
+        let (plus, minus) = (theta_at(c, h), theta_at(c, -h));
+        for r in (0..k).filter(|&r| inside(r)) {
+            let fd = (plus[r] - minus[r]) / (2.0 * h);
+            let an = jac[r * k + c];
+            assert!((fd - an).abs() <= 1e-5 * (1.0 + an.abs()), "∂θ_{r}/∂y_{c}: finite difference {fd}, Jacobian {an}");
+            if r != c && an.abs() > 1e-6 {
+                coupled += 1;
+            }
+        }
+    }
+    // x and y depend on each other's offsets and on the yaw
+    assert_eq!(coupled, 4, "off-diagonal terms of the turned offsets");
+}

@@ -451,3 +451,56 @@ impl EeTheta for StateView {
         metatamp_tamp::script_api::theta_from_pose(&self.ee).to_vec()
     }
 }
+
+/// A probe, not a check (`cargo test --release -p metatamp-tamp --test
+/// loss_gradients -- --ignored --nocapture`): plain Adam (lr 0.05, β 0.9 /
+/// 0.999) on one moveToGrasp θ = frame + scale ⊙ tanh(y) against its
+/// AtGrasp loss, 300 steps from a random y, 20 problems; how many reach loss
+/// 0, with the shipped linear penalty and with the squared term
+/// (`PENALTY_SQUARE = 1.0`). PROBE_TASK and PROBE_OBJECTS choose the problems.
+#[test]
+#[ignore]
+fn probe_direct_descent_on_one_grasp() {
+    let task = std::env::var("PROBE_TASK").unwrap_or_else(|_| "eval_bowl_large".into());
+    let n: usize = std::env::var("PROBE_OBJECTS").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
+    let src = std::fs::read_to_string(path()).unwrap();
+    let squared = src.replace("const PENALTY_SQUARE = 0.0;", "const PENALTY_SQUARE = 1.0;");
+    assert_ne!(src, squared, "the probe expects `const PENALTY_SQUARE = 0.0;` in the domain");
+    for (label, text) in [("linear (shipped)", src), ("with the squared term", squared)] {
+        let d = Domain::load_str(&text, "tabletop_probe.rhai", path().parent().unwrap()).unwrap_or_else(|e| panic!("{e}"));
+        let (_, o) = d.operator("moveToGrasp").unwrap();
+        let (lo, hi, sc) = (&o.params.lower, &o.params.upper, &o.learned_scale);
+        let mut rng = SeededRng::seed_from_u64(1);
+        let mut zero = 0;
+        for seed in 0..20u64 {
+            let p = generate(&d, &task, n, seed).unwrap();
+            let args = vec![p.scene.objects[0].name.clone()];
+            let init = p.view();
+            let frame = call_theta(&d, &o.learned_base[0], &init, &args, 0);
+            let mut y: Vec<f64> = (0..5).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let (mut m, mut v) = ([0.0; 5], [0.0; 5]);
+            for t in 1..=300 {
+                let th: Vec<f64> = (0..5).map(|k| (frame[k] + sc[k] * y[k].tanh()).clamp(lo[k], hi[k])).collect();
+                let Some(post) = apply(&d, &init, "moveToGrasp", &args, &th, 10, t) else {
+                    for yk in &mut y {
+                        *yk += 0.05 * rng.random_range(-1.0..1.0);
+                    }
+                    continue;
+                };
+                let (l, g) = while_training(|| loss(&d, "loss_at_grasp", &post, &args, &th));
+                if l == 0.0 {
+                    zero += 1;
+                    break;
+                }
+                for k in 0..5 {
+                    let gy = g[k] * sc[k] * (1.0 - y[k].tanh().powi(2));
+                    m[k] = 0.9 * m[k] + 0.1 * gy;
+                    v[k] = 0.999 * v[k] + 0.001 * gy * gy;
+                    let (mh, vh) = (m[k] / (1.0 - 0.9f64.powi(t as i32)), v[k] / (1.0 - 0.999f64.powi(t as i32)));
+                    y[k] -= 0.05 * mh / (vh.sqrt() + 1e-8);
+                }
+            }
+        }
+        eprintln!("{task}, {n} object(s), penalty {label}: {zero} of 20 reach AtGrasp loss 0");
+    }
+}

@@ -390,28 +390,55 @@ impl SpecializerSet {
         self.theta_into(domain, a, i, x, base, None)
     }
 
-    /// θ as in [`Self::theta_from`] and ∂θ_k/∂y_k (the clamp passed straight
-    /// through): `scale`, or `scale · (1 - tanh² y)` with `learned.bound`.
-    pub fn theta_and_slope(&mut self, domain: &Domain, a: usize, i: usize, x: &[f64], base: &[f64]) -> Result<(Vec<f64>, Vec<f64>), LearnError> {
-        let mut slope = Vec::new();
-        let th = self.theta_into(domain, a, i, x, base, Some(&mut slope))?;
-        Ok((th, slope))
+    /// θ as in [`Self::theta_from`] and its Jacobian ∂θ/∂y (row-major,
+    /// `∂θ_r/∂y_c` at `r · k + c`; the clamp passed straight through).
+    pub fn theta_and_jacobian(&mut self, domain: &Domain, a: usize, i: usize, x: &[f64], base: &[f64]) -> Result<(Vec<f64>, Vec<f64>), LearnError> {
+        let mut jac = Vec::new();
+        let th = self.theta_into(domain, a, i, x, base, Some(&mut jac))?;
+        Ok((th, jac))
     }
 
-    fn theta_into(&mut self, domain: &Domain, a: usize, i: usize, x: &[f64], base: &[f64], mut slope: Option<&mut Vec<f64>>) -> Result<Vec<f64>, LearnError> {
+    fn theta_into(&mut self, domain: &Domain, a: usize, i: usize, x: &[f64], base: &[f64], jac: Option<&mut Vec<f64>>) -> Result<Vec<f64>, LearnError> {
         let y = self.forward(a, i, x)?;
         let op = &domain.operators[a];
-        let mut th = Vec::with_capacity(y.len());
-        for k in 0..y.len() {
-            let (u, du) = if op.learned_bound { let t = y[k].tanh(); (t, 1.0 - t * t) } else { (y[k], 1.0) };
-            let v = base[k] + op.learned_scale[k] * u;
+        let k = y.len();
+        // u = scale ⊙ y (or ⊙ tanh y): the offset from the frame, du its slope
+        let mut u = Vec::with_capacity(k);
+        let mut du = Vec::with_capacity(k);
+        for (c, &yc) in y.iter().enumerate() {
+            let (t, dt) = if op.learned_bound { let t = yc.tanh(); (t, 1.0 - t * t) } else { (yc, 1.0) };
+            u.push(op.learned_scale[c] * t);
+            du.push(op.learned_scale[c] * dt);
+        }
+        let mut th: Vec<f64> = base.iter().zip(&u).map(|(b, o)| b + o).collect();
+        let mut j = jac.map(|j| {
+            j.clear();
+            j.resize(k * k, 0.0);
+            for c in 0..k {
+                j[c * k + c] = du[c];
+            }
+            j
+        });
+        if let Some([ix, iy, iw]) = op.learned_turn {
+            // (x, y) offsets in the frame turned by the final angle θ_w
+            let (s, c) = th[iw].sin_cos();
+            let (ox, oy) = (u[ix], u[iy]);
+            th[ix] = base[ix] + c * ox - s * oy;
+            th[iy] = base[iy] + s * ox + c * oy;
+            if let Some(j) = j.as_deref_mut() {
+                j[ix * k + ix] = c * du[ix];
+                j[ix * k + iy] = -s * du[iy];
+                j[iy * k + ix] = s * du[ix];
+                j[iy * k + iy] = c * du[iy];
+                j[ix * k + iw] = (-s * ox - c * oy) * du[iw];
+                j[iy * k + iw] = (c * ox - s * oy) * du[iw];
+            }
+        }
+        for (c, v) in th.iter_mut().enumerate() {
             if !v.is_finite() {
-                return Err(LearnError::Setup(format!("network {i} of operator `{}` produced a non-finite θ[{k}] (diverged weights?)", op.name)));
+                return Err(LearnError::Setup(format!("network {i} of operator `{}` produced a non-finite θ[{c}] (diverged weights?)", op.name)));
             }
-            th.push(v.clamp(op.params.lower[k], op.params.upper[k]));
-            if let Some(s) = slope.as_deref_mut() {
-                s.push(op.learned_scale[k] * du);
-            }
+            *v = v.clamp(op.params.lower[c], op.params.upper[c]);
         }
         Ok(th)
     }

@@ -267,7 +267,7 @@ pub fn trajectory_loss(domain: &Domain, set: &mut SpecializerSet, trace: &PlanTr
 /// One step's term of `L_τ`, `Σ_{φ ∈ eff⁺(a_j)} L_{p(φ)}(ō_j, θ_j, s_j)`, and
 /// its gradient with respect to the network output `y_j`.
 pub fn step_loss(domain: &Domain, set: &mut SpecializerSet, s: &TraceStep) -> Result<(f64, StepGrad), LearnError> {
-    let (theta, slope) = set.theta_and_slope(domain, s.operator, s.net, &s.features, &s.base)?;
+    let (theta, jac) = set.theta_and_jacobian(domain, s.operator, s.net, &s.features, &s.base)?;
     let mut l = 0.0;
     let mut g = vec![0.0; theta.len()];
     for phi in &s.add {
@@ -286,8 +286,9 @@ pub fn step_loss(domain: &Domain, set: &mut SpecializerSet, s: &TraceStep) -> Re
             *gk += dk;
         }
     }
-    // θ = clamp(base + scale ⊙ y) (or ⊙ tanh y): ∂θ/∂y from theta_and_slope.
-    let grad_y: Vec<f64> = g.iter().zip(&slope).map(|(gk, sk)| gk * sk).collect();
+    // ∂L/∂y = (∂θ/∂y)ᵀ ∂L/∂θ
+    let k = g.len();
+    let grad_y: Vec<f64> = (0..k).map(|c| (0..k).map(|r| g[r] * jac[r * k + c]).sum()).collect();
     Ok((l, StepGrad { operator: s.operator, net: s.net, features: s.features.clone(), grad_y }))
 }
 

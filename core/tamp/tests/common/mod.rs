@@ -37,7 +37,7 @@ pub fn script_loss_domain() -> Domain {
 /// starts exactly on it (`init_scale: 0`).
 pub const RESIDUAL_LEARNED: [(&str, &str); 4] = [
     (
-        r#"learned: #{ count: 3, base: "frame_grasp", scale: [0.08, 0.08, 0.13, 3.1416, 0.95], init_scale: 1.0, bound: true },"#,
+        r#"learned: #{ count: 3, base: "frame_grasp", scale: [0.08, 0.08, 0.13, 3.1416, 0.95], init_scale: 1.0, bound: true, turn: ["x", "y", "yaw"] },"#,
         r#"learned: #{ count: 3, base: ["grasp_front", "grasp_left", "grasp_right"], scale: [0.06, 0.06, 0.12, 3.1416, 1.6], init_scale: 0.0, bound: true },"#,
     ),
     (
