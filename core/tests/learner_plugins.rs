@@ -91,7 +91,7 @@ fn train_and_adapt(d: &Domain, kind: Learner, seed: u64, rule: &mut dyn LearnRul
         meta_learn_iteration(d, &cfg, &mut st, rule, p.as_mut()).unwrap_or_else(|e| panic!("{e}"));
     }
     let trained = snapshot(&st.set);
-    let acfg = AdaptConfig { learner: kind, batches: 1, ss_batch: 1, ad: cfg.ad.clone(), subset: cfg.subset.clone(), seed, keep_optimizer: false };
+    let acfg = AdaptConfig { learner: kind, batches: 1, batch_samples: cfg.ad.batch, ss_batch: 1, ad: cfg.ad.clone(), subset: cfg.subset.clone(), seed, keep_optimizer: false };
     adapt(d, "eval_cyl_mid", &mut st.set, &acfg, rule, p.as_mut()).unwrap_or_else(|e| panic!("{e}"));
     (trained, snapshot(&st.set))
 }

@@ -32,6 +32,10 @@ pub struct AdaptArgs {
     /// AD: batches of the task's training data (the paper: 10).
     #[arg(long, default_value_t = 10)]
     pub batches: usize,
+    /// AD: step samples per network in one batch (the paper's batch size,
+    /// 32; see `learn::meta::BATCH_SAMPLES`).
+    #[arg(long, default_value_t = metatamp_tamp::learn::meta::BATCH_SAMPLES, value_name = "N")]
+    pub batch_samples: usize,
     /// Learner plugin (`ad`, `ss` or a library path; default: the learner
     /// the checkpoint was trained with).
     #[arg(long)]
@@ -65,7 +69,7 @@ pub fn run(global: &Global, a: AdaptArgs) -> anyhow::Result<ExitCode> {
     learn.failure_weight = learn.failure_weight.or_else(|| recorded("failure_weight").and_then(|v| v.as_f64()));
     learn.partial_plans = learn.partial_plans.or_else(|| recorded("partial_plans").and_then(|v| v.as_bool()));
     learn.per_step = learn.per_step.or_else(|| recorded("per_step").and_then(|v| v.as_bool()));
-    let cfg = AdaptConfig { learner, batches: a.batches, ss_batch: learn.settings().ss_batch, ad: learn.ad()?, subset: learn.subset(ck.n_objects)?, seed: a.seed, keep_optimizer: a.keep_optimizer };
+    let cfg = AdaptConfig { learner, batches: a.batches, batch_samples: a.batch_samples, ss_batch: learn.settings().ss_batch, ad: learn.ad()?, subset: learn.subset(ck.n_objects)?, seed: a.seed, keep_optimizer: a.keep_optimizer };
     let mut planner = learn.open_planner(global, a.seed)?;
     let t0 = std::time::Instant::now();
     let report = adapt(&domain, &a.task, &mut set, &cfg, rule.as_mut(), planner.as_mut())?;

@@ -343,7 +343,7 @@ fn pipeline_meta_train_adapt_evaluate() -> Result<(), LearnError> {
         let stats = meta_learn_iteration(&d, &cfg, &mut st, rule.as_mut(), &mut planner)?;
         assert_eq!(st.iteration, 1);
         assert!(stats.test_plans <= 1);
-        let acfg = AdaptConfig { learner, batches: 1, ss_batch: 1, ad: AdConfig { batch: 4, ..cfg.ad.clone() }, subset: cfg.subset.clone(), seed: 1, keep_optimizer: false };
+        let acfg = AdaptConfig { learner, batches: 1, batch_samples: 4, ss_batch: 1, ad: AdConfig { batch: 4, ..cfg.ad.clone() }, subset: cfg.subset.clone(), seed: 1, keep_optimizer: false };
         adapt(&d, "eval_cyl_mid", &mut st.set, &acfg, rule.as_mut(), &mut planner)?;
         if learner == Learner::Ss {
             assert!(st.set.masks().iter().all(|m| m.iter().filter(|b| **b).count() == 1));
@@ -395,7 +395,7 @@ fn ad_learn_from_scratch_solves_one_object_problems() -> Result<(), LearnError> 
     let before = solved(&s)?;
     // About 1200 AD-Learn iterations (480 batches · 1 sample · 10 networks / 4
     // steps) with the defaults: batch 1, lr 1e-3, partial plans.
-    let acfg = AdaptConfig { learner: Learner::Ad, batches: 480, ss_batch: 1, ad: AdConfig::default(), subset: SubsetConfig::default(), seed: 0, keep_optimizer: false };
+    let acfg = AdaptConfig { learner: Learner::Ad, batches: 480, batch_samples: AdConfig::default().batch, ss_batch: 1, ad: AdConfig::default(), subset: SubsetConfig::default(), seed: 0, keep_optimizer: false };
     let stats = adapt(&d, "eval_cyl_mid", &mut s, &acfg, &mut AdLearn, &mut RrtConnect::new(0))?.stats;
     assert!(stats.feasible >= 10, "{stats:?}");
     let after = solved(&s)?;
@@ -456,7 +456,7 @@ fn deployment_keeps_the_trained_adam_moments_unless_told_to_reset() -> Result<()
     assert!(before.iter().any(|t| *t > 0.0), "training took no Adam step: {before:?}");
     let deploy = |reset: bool| -> Result<SpecializerSet, LearnError> {
         let mut s = trained.try_clone()?;
-        let acfg = AdaptConfig { learner: Learner::Ad, batches: 2, ss_batch: 1, ad: ad.clone(), subset: SubsetConfig::default(), seed: 1, keep_optimizer: !reset };
+        let acfg = AdaptConfig { learner: Learner::Ad, batches: 2, batch_samples: ad.batch, ss_batch: 1, ad: ad.clone(), subset: SubsetConfig::default(), seed: 1, keep_optimizer: !reset };
         adapt(&d, "eval_cyl_mid", &mut s, &acfg, &mut AdLearn, &mut RrtConnect::new(0))?;
         Ok(s)
     };

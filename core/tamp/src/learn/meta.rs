@@ -224,14 +224,27 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
     Ok(stats)
 }
 
+/// The step samples per network in one "batch of training data" at
+/// deployment: the paper's batch size (32). The paper deploys AD on 10 such
+/// batches; with this project's Adam batch of 1 sample
+/// (`ad::DEFAULT_BATCH`) that is 320 Adam steps per network, the same data.
+/// (Until this was measured, a batch here meant `ad.batch` samples, i.e.
+/// 10 samples per network and 9 AD-Learn iterations at 3 objects:
+/// docs/results.md, "Deployment length".)
+pub const BATCH_SAMPLES: usize = 32;
+
 /// Deployment: how the final task's specializers are learned from `W`.
 #[derive(Debug, Clone)]
 pub struct AdaptConfig {
     pub learner: Learner,
     /// AD: batches of the final task's training data (the paper: 10): enough
-    /// AD-Learn iterations that every network fills about `batches` buffers
-    /// of `batch` step samples, i.e. takes about `batches` Adam steps.
+    /// AD-Learn iterations that every network sees about `batches ·
+    /// batch_samples` step samples (with Adam batches of `ad.batch`, that is
+    /// `batches · batch_samples / ad.batch` Adam steps).
     pub batches: usize,
+    /// Step samples per network in one batch of training data (default
+    /// [`BATCH_SAMPLES`], the paper's batch size).
+    pub batch_samples: usize,
     /// SS: problems in the one batch (the paper: one batch).
     pub ss_batch: usize,
     pub ad: AdConfig,
@@ -264,15 +277,15 @@ pub fn adapt(domain: &Domain, task: &str, set: &mut SpecializerSet, cfg: &AdaptC
         if !cfg.keep_optimizer {
             set.reset_optimizer()?;
         }
-        // `batches` full buffers for every network: a plan of `len` steps
-        // gives each of an operator's networks about len / (operators ·
-        // networks) samples, so ⌈batches · batch · networks / len⌉ AD-Learn
-        // iterations (drawn from a copy of the RNG so the learner sees the
-        // same stream).
+        // `batches · batch_samples` samples for every network: a plan of
+        // `len` steps gives each of an operator's networks about len /
+        // (operators · networks) samples, so ⌈batches · batch_samples ·
+        // networks / len⌉ AD-Learn iterations (drawn from a copy of the RNG
+        // so the learner sees the same stream).
         let probe = TaskData::train(task, set.n_objects).sample(domain, &mut rng.clone())?;
         let len = crate::skeleton::SkeletonGenerator::new(domain, &probe)?.next_skeleton()?.map_or(1, |s| s.steps.len().max(1));
         let nets = set.all_nets().len();
-        iterations = (cfg.batches * cfg.ad.batch * nets).div_ceil(len);
+        iterations = (cfg.batches * cfg.batch_samples.max(1) * nets).div_ceil(len);
     }
     let request = LearnRequest { iterations: iterations as u64, clock: 1, problems: cfg.ss_batch.max(1) as u64, subset_size: cfg.subset.k.max(1) as u64 };
     let tasks = [task.to_string()];

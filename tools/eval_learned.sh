@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Table 1's protocol for one learned row: deploy a meta-trained checkpoint on
+# each evaluation task (`metatamp adapt`, 10 batches, seed 7), then evaluate
+# the adapted set on that task's 50 problems (problem seed 7, effort <= 15
+# per object, 10 s cap), writing PREFIX_eval_TASK.json (read by
+# tools/table_rows.py).
+#
+#   tools/eval_learned.sh CHECKPOINT OBJECTS PREFIX [LEARNER]
+#
+# METATAMP (default target/release/metatamp) names the binary; EVAL_ARGS adds
+# arguments to `eval` (e.g. "--timeout 30").
+set -euo pipefail
+ckpt=$1; n=$2; prefix=$3; learner=${4:-ad}
+M=${METATAMP:-target/release/metatamp}
+for task in eval_cyl_mid eval_bowl_large eval_mix_all; do
+    "$M" adapt --specializers "$ckpt" --task "$task" --learner "$learner" --batches 10 --seed 7 --out "${prefix}_adapted_${task}.json"
+    # shellcheck disable=SC2086
+    "$M" eval --strategy learned --specializers "${prefix}_adapted_${task}.json" --objects "$n" --task "$task" \
+        --problems 50 --seed 7 --max-effort "per-object:15" --timeout 10 --json "${prefix}_eval_${task}.json" --quiet ${EVAL_ARGS:-}
+    python3 -c "import json,sys; d=json.load(open(sys.argv[1])); print(f\"{sys.argv[2]}: {d['solved']}/{d['problems']} solved\")" "${prefix}_eval_${task}.json" "$task"
+done
