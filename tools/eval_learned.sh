@@ -7,15 +7,22 @@
 #
 #   tools/eval_learned.sh CHECKPOINT OBJECTS PREFIX [LEARNER]
 #
-# METATAMP (default target/release/metatamp) names the binary; EVAL_ARGS adds
-# arguments to `eval` (e.g. "--timeout 30").
+# METATAMP (default target/release/metatamp) names the binary; DOMAIN (default
+# domains/tabletop.rhai) the domain script the checkpoint was trained on;
+# BATCHES (default 10) the deployment batches; PROBLEM_SEED (default 7) the
+# evaluation problems (100 for tuning); ADAPT_ARGS adds arguments to `adapt` (e.g. "--batch-samples 1", the old
+# deployment) and EVAL_ARGS to `eval` (e.g. "--timeout 30"). The adapted sets
+# (megabytes each) go to ADAPTED_DIR (default: PREFIX's folder).
 set -euo pipefail
 ckpt=$1; n=$2; prefix=$3; learner=${4:-ad}
 M=${METATAMP:-target/release/metatamp}
+D=${DOMAIN:-domains/tabletop.rhai}
+adapted="${ADAPTED_DIR:-$(dirname "$prefix")}/$(basename "$prefix")"
 for task in eval_cyl_mid eval_bowl_large eval_mix_all; do
-    "$M" adapt --specializers "$ckpt" --task "$task" --learner "$learner" --batches 10 --seed 7 --out "${prefix}_adapted_${task}.json"
     # shellcheck disable=SC2086
-    "$M" eval --strategy learned --specializers "${prefix}_adapted_${task}.json" --objects "$n" --task "$task" \
-        --problems 50 --seed 7 --max-effort "per-object:15" --timeout 10 --json "${prefix}_eval_${task}.json" --quiet ${EVAL_ARGS:-}
+    "$M" adapt --domain "$D" --specializers "$ckpt" --task "$task" --learner "$learner" --batches "${BATCHES:-10}" --seed 7 --out "${adapted}_adapted_${task}.json" ${ADAPT_ARGS:-}
+    # shellcheck disable=SC2086
+    "$M" eval --domain "$D" --strategy learned --specializers "${adapted}_adapted_${task}.json" --objects "$n" --task "$task" \
+        --problems 50 --seed "${PROBLEM_SEED:-7}" --max-effort "per-object:15" --timeout 10 --json "${prefix}_eval_${task}.json" --quiet ${EVAL_ARGS:-}
     python3 -c "import json,sys; d=json.load(open(sys.argv[1])); print(f\"{sys.argv[2]}: {d['solved']}/{d['problems']} solved\")" "${prefix}_eval_${task}.json" "$task"
 done

@@ -193,7 +193,7 @@ pub struct Deployment {
 
 impl Deployment {
     fn config(&self, objects: usize) -> Result<AdaptConfig, TrainingError> {
-        Ok(AdaptConfig { learner: self.learner, batches: self.batches, batch_samples: metatamp_tamp::learn::meta::BATCH_SAMPLES, ss_batch: self.learn.ss_batch.max(1), ad: self.learn.ad()?, subset: self.learn.subset(objects)?, seed: self.seed, keep_optimizer: false })
+        Ok(AdaptConfig { learner: self.learner, batches: self.batches, batch_samples: metatamp_tamp::learn::meta::BATCH_SAMPLES, ss_batch: self.learn.ss_batch.max(1), ad: self.learn.ad()?, subset: self.learn.subset(objects)?, seed: self.seed, keep_optimizer: metatamp_tamp::learn::meta::KEEP_OPTIMIZER })
     }
 }
 

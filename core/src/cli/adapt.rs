@@ -45,10 +45,11 @@ pub struct AdaptArgs {
     pub backend: Option<String>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// AD: continue from the meta-trained Adam moments instead of fresh
-    /// ones (fresh, as MetaLearn's inner loop, by default).
+    /// AD: start from fresh Adam moments, as MetaLearn's inner loop does,
+    /// instead of continuing the meta-trained set's own (an ablation; see
+    /// `learn::meta::KEEP_OPTIMIZER`).
     #[arg(long)]
-    pub keep_optimizer: bool,
+    pub reset_optimizer: bool,
     #[command(flatten)]
     pub learn: LearnArgs,
 }
@@ -69,7 +70,7 @@ pub fn run(global: &Global, a: AdaptArgs) -> anyhow::Result<ExitCode> {
     learn.failure_weight = learn.failure_weight.or_else(|| recorded("failure_weight").and_then(|v| v.as_f64()));
     learn.partial_plans = learn.partial_plans.or_else(|| recorded("partial_plans").and_then(|v| v.as_bool()));
     learn.per_step = learn.per_step.or_else(|| recorded("per_step").and_then(|v| v.as_bool()));
-    let cfg = AdaptConfig { learner, batches: a.batches, batch_samples: a.batch_samples, ss_batch: learn.settings().ss_batch, ad: learn.ad()?, subset: learn.subset(ck.n_objects)?, seed: a.seed, keep_optimizer: a.keep_optimizer };
+    let cfg = AdaptConfig { learner, batches: a.batches, batch_samples: a.batch_samples, ss_batch: learn.settings().ss_batch, ad: learn.ad()?, subset: learn.subset(ck.n_objects)?, seed: a.seed, keep_optimizer: !a.reset_optimizer };
     let mut planner = learn.open_planner(global, a.seed)?;
     let t0 = std::time::Instant::now();
     let report = adapt(&domain, &a.task, &mut set, &cfg, rule.as_mut(), planner.as_mut())?;

@@ -230,8 +230,20 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
 /// (`ad::DEFAULT_BATCH`) that is 320 Adam steps per network, the same data.
 /// (Until this was measured, a batch here meant `ad.batch` samples, i.e.
 /// 10 samples per network and 9 AD-Learn iterations at 3 objects:
-/// docs/results.md, "Deployment length".)
+/// docs/results.md, "Deployment".)
 pub const BATCH_SAMPLES: usize = 32;
+
+/// Whether deployment (AD) continues `W`'s own Adam state, the outer
+/// optimizer's moments and step count, instead of fresh moments as
+/// MetaLearn's inner `Learn` starts from. The outer moments are estimates of
+/// the scale of L_τ's gradients at `W` (first-order MetaLearn steps `W` by
+/// the test-loss gradient at `W_j`), so deployment's steps are scaled by what
+/// meta-training saw. Fresh moments make Adam's first steps about `lr` per
+/// weight whatever the gradient's size, and 320 such steps per network (10
+/// batches of [`BATCH_SAMPLES`]) undid much of what meta-training learned:
+/// chosen on tuning problems (seed 100), docs/results.md, "Deployment".
+/// `adapt --reset-optimizer` is the ablation.
+pub const KEEP_OPTIMIZER: bool = true;
 
 /// Deployment: how the final task's specializers are learned from `W`.
 #[derive(Debug, Clone)]
@@ -250,10 +262,8 @@ pub struct AdaptConfig {
     pub ad: AdConfig,
     pub subset: SubsetConfig,
     pub seed: u64,
-    /// AD: continue from the Adam moments meta-training left instead of
-    /// fresh ones (default false: deployment is a fresh single-task learner,
-    /// exactly as MetaLearn's inner `Learn`, which starts each task from
-    /// fresh moments: one treatment of Adam state in both).
+    /// AD: continue from the Adam moments meta-training left (`W`'s outer
+    /// Adam) instead of fresh ones (default [`KEEP_OPTIMIZER`]).
     pub keep_optimizer: bool,
 }
 
