@@ -319,7 +319,7 @@ impl SpecializersHandle {
 
 /// The options of the learners (see [`LearnSettings`]), shared by
 /// `meta_train`, `adapt` and `adapt_and_evaluate`.
-const LEARN_OPTIONS: [&str; 15] = ["planner", "n_plans", "n_skeletons", "t0", "tau", "plan_timeout", "batch", "lr", "failure_weight", "partial_plans", "per_step", "ss_batch", "ss_timeout", "ss_effort_per_object", "motion_check"];
+const LEARN_OPTIONS: [&str; 16] = ["planner", "n_plans", "n_skeletons", "t0", "tau", "plan_timeout", "batch", "lr", "failure_weight", "partial_plans", "per_step", "ss_batch", "ss_timeout", "ss_effort_per_object", "motion_check", "inner_keep_optimizer"];
 
 fn learn_settings(ctx: &NativeCallContext, m: &Map) -> HostResult<LearnSettings> {
     let d = LearnSettings::default();
@@ -339,6 +339,7 @@ fn learn_settings(ctx: &NativeCallContext, m: &Map) -> HostResult<LearnSettings>
         ss_timeout: opt_f(ctx, m, "ss_timeout", d.ss_timeout)?,
         ss_effort_per_object: opt_usize(ctx, m, "ss_effort_per_object", d.ss_effort_per_object, 1)?,
         motion_check: opt_s(ctx, m, "motion_check", &d.motion_check.to_string())?.parse().map_err(|e: String| host_error(ctx, e))?,
+        inner_keep_optimizer: opt_b(ctx, m, "inner_keep_optimizer", d.inner_keep_optimizer)?,
     })
 }
 

@@ -87,6 +87,13 @@ pub struct LearnArgs {
     #[arg(long, value_name = "certified|discrete")]
     #[serde(default)]
     pub motion_check: Option<metatamp_tamp::search::MotionCheckKind>,
+    /// MetaLearn's inner `Learn` continues `W`'s Adam state on its copy
+    /// `W_j` (true) instead of fresh moments (false, the default); deployment
+    /// continues it by default (`adapt --reset-optimizer`). Meta-training
+    /// only: `adapt` ignores it.
+    #[arg(long, value_name = "BOOL")]
+    #[serde(default)]
+    pub inner_keep_optimizer: Option<bool>,
 }
 
 impl LearnArgs {
@@ -123,6 +130,7 @@ impl LearnArgs {
             ss_timeout: self.ss_timeout,
             ss_effort_per_object: self.ss_effort_per_object,
             motion_check: self.motion_check.unwrap_or(d.motion_check),
+            inner_keep_optimizer: self.inner_keep_optimizer.unwrap_or(d.inner_keep_optimizer),
         }
     }
     pub fn open_planner(&self, global: &Global, seed: u64) -> anyhow::Result<Box<dyn MotionPlanner>> {

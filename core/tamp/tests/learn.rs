@@ -257,6 +257,26 @@ fn meta_learning_resumed_from_a_checkpoint_matches_the_uninterrupted_run() {
     assert!(full.set.all_nets().iter().any(|&(a, i)| full.set.steps_taken(a, i).unwrap() > 0), "meta-training stepped no network");
 }
 
+/// `MetaConfig::inner_keep_optimizer`: the inner `Learn` on `W_j` starts
+/// from `W`'s Adam state instead of fresh moments, which changes the inner
+/// steps once `W` has stepped (and so the outer step); each is deterministic.
+#[test]
+fn the_inner_learn_continues_the_outer_adam_state_only_when_told() {
+    let d = domain();
+    let run = |keep: bool| {
+        let cfg = MetaConfig { inner_keep_optimizer: keep, ..meta_cfg(&d, Learner::Ad) };
+        let mut st = MetaState { set: set(&d, 1, &[8], 7), iteration: 0 };
+        let mut planner = RrtConnect::new(0);
+        for _ in 0..4 {
+            meta_learn_iteration(&d, &cfg, &mut st, &mut AdLearn, &mut planner).unwrap();
+        }
+        all_params(&st.set)
+    };
+    let (fresh, kept) = (run(false), run(true));
+    assert_ne!(fresh, kept, "continuing W's Adam state changed nothing in 4 MetaLearn iterations");
+    assert_eq!(kept, run(true), "same seed, same weights");
+}
+
 #[test]
 fn checkpoints_round_trip_and_refuse_what_does_not_fit() {
     let d = domain();

@@ -96,6 +96,11 @@ pub struct MetaConfig {
     pub subset: SubsetConfig,
     /// The outer step (β).
     pub outer_adam: AdamConfig,
+    /// The inner `Learn` continues `W`'s Adam state on `W_j` (true) instead
+    /// of starting from fresh moments (false, the default). Deployment
+    /// continues it ([`KEEP_OPTIMIZER`]); true makes the two one treatment
+    /// (an ablation, docs/results.md, "Deployment").
+    pub inner_keep_optimizer: bool,
 }
 
 impl MetaConfig {
@@ -111,6 +116,7 @@ impl MetaConfig {
             ad: AdConfig::default(),
             subset: SubsetConfig::default(),
             outer_adam: AdamConfig::default(),
+            inner_keep_optimizer: false,
         }
     }
 }
@@ -159,7 +165,9 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
     let task = cfg.train_tasks[rng.random_range(0..cfg.train_tasks.len())].clone();
     let mut wj = state.set.try_clone()?;
     wj.activate_all();
-    wj.reset_optimizer()?;
+    if !cfg.inner_keep_optimizer {
+        wj.reset_optimizer()?;
+    }
     let mut stats = MetaIterStats { iteration: it, task: task.clone(), ..MetaIterStats::default() };
     let request = LearnRequest { iterations: cfg.inner_iters as u64, clock: it * cfg.inner_iters as u64, problems: cfg.ss_batch.max(1) as u64, subset_size: cfg.subset.k.max(1) as u64 };
     let inner = CoreServices::new(domain, std::slice::from_ref(&task), &mut wj, &cfg.ad, &cfg.subset, planner, &mut rng).run(learner, &request)?;
