@@ -101,7 +101,9 @@ pub struct LearnSettings {
     #[serde(default = "certified")]
     pub motion_check: MotionCheckKind,
     /// MetaLearn's inner `Learn` starts from `W`'s Adam state instead of
-    /// fresh moments (`MetaConfig::inner_keep_optimizer`; default false).
+    /// fresh moments (`MetaConfig::inner_keep_optimizer`; default
+    /// `learn::meta::KEEP_OPTIMIZER`). A record without it was trained
+    /// before the option existed, with fresh moments (false).
     #[serde(default)]
     pub inner_keep_optimizer: bool,
 }
@@ -115,7 +117,7 @@ pub use metatamp_tamp::learn::ad::{DEFAULT_BATCH, DEFAULT_LR, DEFAULT_SS_BATCH};
 impl Default for LearnSettings {
     fn default() -> Self {
         let pt = PlanTConfig::default();
-        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: DEFAULT_BATCH, lr: DEFAULT_LR, failure_weight: pt.failure_weight, partial_plans: pt.partial_plans, per_step: pt.per_step, ss_batch: DEFAULT_SS_BATCH, ss_timeout: 3.0, ss_effort_per_object: 5, motion_check: MotionCheckKind::Certified, inner_keep_optimizer: false }
+        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: DEFAULT_BATCH, lr: DEFAULT_LR, failure_weight: pt.failure_weight, partial_plans: pt.partial_plans, per_step: pt.per_step, ss_batch: DEFAULT_SS_BATCH, ss_timeout: 3.0, ss_effort_per_object: 5, motion_check: MotionCheckKind::Certified, inner_keep_optimizer: metatamp_tamp::learn::meta::KEEP_OPTIMIZER }
     }
 }
 

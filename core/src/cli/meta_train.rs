@@ -88,9 +88,9 @@ pub struct LearnArgs {
     #[serde(default)]
     pub motion_check: Option<metatamp_tamp::search::MotionCheckKind>,
     /// MetaLearn's inner `Learn` continues `W`'s Adam state on its copy
-    /// `W_j` (true) instead of fresh moments (false, the default); deployment
-    /// continues it by default (`adapt --reset-optimizer`). Meta-training
-    /// only: `adapt` ignores it.
+    /// `W_j` (true, the default, as deployment does: one treatment; see
+    /// `learn::meta::KEEP_OPTIMIZER`) or starts from fresh moments (false,
+    /// the ablation). Meta-training only: `adapt` ignores it.
     #[arg(long, value_name = "BOOL")]
     #[serde(default)]
     pub inner_keep_optimizer: Option<bool>,
@@ -296,6 +296,7 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         failure_weight: Some(cfg.ad.plan_t.failure_weight),
         partial_plans: Some(cfg.ad.plan_t.partial_plans),
         per_step: Some(cfg.ad.plan_t.per_step),
+        inner_keep_optimizer: Some(cfg.inner_keep_optimizer),
         ..a.learn.clone()
     };
     let recorded = serde_json::json!({ "learner": learner.name(), "learn": &learn, "inner_iters": cfg.inner_iters, "n_grad_est": cfg.n_grad_est, "hidden": set.spec(0).hidden.clone() });

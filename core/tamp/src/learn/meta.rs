@@ -97,9 +97,9 @@ pub struct MetaConfig {
     /// The outer step (β).
     pub outer_adam: AdamConfig,
     /// The inner `Learn` continues `W`'s Adam state on `W_j` (true) instead
-    /// of starting from fresh moments (false, the default). Deployment
-    /// continues it ([`KEEP_OPTIMIZER`]); true makes the two one treatment
-    /// (an ablation, docs/results.md, "Deployment").
+    /// of starting from fresh moments (false). Default [`KEEP_OPTIMIZER`],
+    /// as deployment: one treatment of Adam state (docs/results.md, "One
+    /// treatment of Adam state").
     pub inner_keep_optimizer: bool,
 }
 
@@ -116,7 +116,7 @@ impl MetaConfig {
             ad: AdConfig::default(),
             subset: SubsetConfig::default(),
             outer_adam: AdamConfig::default(),
-            inner_keep_optimizer: false,
+            inner_keep_optimizer: KEEP_OPTIMIZER,
         }
     }
 }
@@ -241,16 +241,18 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
 /// docs/results.md, "Deployment".)
 pub const BATCH_SAMPLES: usize = 32;
 
-/// Whether deployment (AD) continues `W`'s own Adam state, the outer
-/// optimizer's moments and step count, instead of fresh moments as
-/// MetaLearn's inner `Learn` starts from. The outer moments are estimates of
+/// Whether deployment (AD) and MetaLearn's inner `Learn` continue `W`'s own
+/// Adam state, the outer optimizer's moments and step count, instead of
+/// fresh moments: one treatment in both. The outer moments are estimates of
 /// the scale of L_τ's gradients at `W` (first-order MetaLearn steps `W` by
 /// the test-loss gradient at `W_j`), so deployment's steps are scaled by what
 /// meta-training saw. Fresh moments make Adam's first steps about `lr` per
 /// weight whatever the gradient's size, and 320 such steps per network (10
 /// batches of [`BATCH_SAMPLES`]) undid much of what meta-training learned:
 /// chosen on tuning problems (seed 100), docs/results.md, "Deployment".
-/// `adapt --reset-optimizer` is the ablation.
+/// The inner loop followed, on the same tuning problems (seeds 0 and 1:
+/// 52.7 → 78.7 % and 38.7 → 78.0 %). `adapt --reset-optimizer` and
+/// `meta-train --inner-keep-optimizer false` are the ablations.
 pub const KEEP_OPTIMIZER: bool = true;
 
 /// Deployment: how the final task's specializers are learned from `W`.
