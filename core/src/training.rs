@@ -100,10 +100,9 @@ pub struct LearnSettings {
     /// (default certified; `SearchConfig::motion_check`).
     #[serde(default = "certified")]
     pub motion_check: MotionCheckKind,
-    /// MetaLearn's inner `Learn` starts from `W`'s Adam state instead of
-    /// fresh moments (`MetaConfig::inner_keep_optimizer`; default
-    /// `learn::meta::KEEP_OPTIMIZER`). A record without it was trained
-    /// before the option existed, with fresh moments (false).
+    /// `MetaConfig::inner_keep_optimizer` (default
+    /// `learn::meta::KEEP_OPTIMIZER`). A unit record without it predates
+    /// the option and was trained with fresh moments (false).
     #[serde(default)]
     pub inner_keep_optimizer: bool,
 }

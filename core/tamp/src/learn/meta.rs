@@ -97,9 +97,7 @@ pub struct MetaConfig {
     /// The outer step (β).
     pub outer_adam: AdamConfig,
     /// The inner `Learn` continues `W`'s Adam state on `W_j` (true) instead
-    /// of starting from fresh moments (false). Default [`KEEP_OPTIMIZER`],
-    /// as deployment: one treatment of Adam state (docs/results.md, "One
-    /// treatment of Adam state").
+    /// of fresh moments (default [`KEEP_OPTIMIZER`], which says why).
     pub inner_keep_optimizer: bool,
 }
 
