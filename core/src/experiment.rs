@@ -110,6 +110,66 @@ pub struct ExperimentContext {
     pub quiet: bool,
     /// Where the heavy calls run (`crate::units`): here, or as units.
     pub executor: Executor,
+    /// `run --arg KEY=VALUE`: what the script reads with `arg(KEY)`.
+    pub args: ScriptArgs,
+}
+
+/// The script's arguments (`metatamp run SCRIPT --arg KEY=VALUE ...`), and
+/// which of them the script read, so that a misspelt key is reported.
+#[derive(Debug, Clone, Default)]
+pub struct ScriptArgs {
+    values: std::collections::BTreeMap<String, String>,
+    read: Arc<std::sync::Mutex<std::collections::BTreeSet<String>>>,
+}
+
+impl ScriptArgs {
+    /// From `KEY=VALUE` words; a word without `=`, an empty key or a key
+    /// given twice is an error.
+    pub fn parse<S: AsRef<str>>(words: &[S]) -> Result<Self, String> {
+        let mut values = std::collections::BTreeMap::new();
+        for w in words {
+            let w = w.as_ref();
+            let Some((k, v)) = w.split_once('=') else { return Err(format!("--arg `{w}`: expected KEY=VALUE")) };
+            let k = k.trim();
+            if k.is_empty() {
+                return Err(format!("--arg `{w}`: the key is empty (expected KEY=VALUE)"));
+            }
+            if values.insert(k.to_string(), v.to_string()).is_some() {
+                return Err(format!("--arg {k}: given twice"));
+            }
+        }
+        Ok(Self { values, read: Arc::default() })
+    }
+
+    fn get(&self, k: &str) -> Option<&str> {
+        self.read.lock().unwrap_or_else(|e| e.into_inner()).insert(k.to_string());
+        self.values.get(k).map(String::as_str)
+    }
+
+    /// The keys given that the script never read (each is worth a warning:
+    /// likely misspelt).
+    pub fn unread(&self) -> Vec<String> {
+        let read = self.read.lock().unwrap_or_else(|e| e.into_inner());
+        self.values.keys().filter(|k| !read.contains(*k)).cloned().collect()
+    }
+}
+
+/// `arg(KEY, default)`: the value given, parsed as the default's type
+/// (string, integer, float or bool), or the default.
+fn script_arg(ctx: &NativeCallContext, args: &ScriptArgs, k: &str, default: Dynamic) -> HostResult<Dynamic> {
+    let Some(v) = args.get(k) else { return Ok(default) };
+    let bad = |what: &str| host_error(ctx, format!("--arg {k}={v}: expected {what} (the script's default is {default})"));
+    if default.is_int() {
+        v.trim().parse::<INT>().map(Dynamic::from_int).map_err(|_| bad("an integer"))
+    } else if default.is_float() {
+        v.trim().parse::<FLOAT>().ok().filter(|x| x.is_finite()).map(Dynamic::from_float).ok_or_else(|| bad("a finite number"))
+    } else if default.is_bool() {
+        v.trim().parse::<bool>().map(Dynamic::from_bool).map_err(|_| bad("true or false"))
+    } else if default.is_string() {
+        Ok(Dynamic::from(v.to_string()))
+    } else {
+        Err(host_error(ctx, format!("arg(\"{k}\", default): the default must be a string, integer, float or bool, got {}", default.type_name())))
+    }
 }
 
 /// The script's handle on a loaded domain.
@@ -847,6 +907,12 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
     engine.register_fn("out_dir", move || e.out_dir.display().to_string());
     let e = exp.clone();
     engine.register_fn("seed", move || e.seed as INT);
+    let e = exp.clone();
+    engine.register_fn("arg", move |ctx: NativeCallContext, k: &str| -> HostResult<String> {
+        e.args.get(k).map(str::to_string).ok_or_else(|| host_error(&ctx, format!("script argument `{k}` not given: run the script with --arg {k}=VALUE")))
+    });
+    let e = exp.clone();
+    engine.register_fn("arg", move |ctx: NativeCallContext, k: &str, default: Dynamic| script_arg(&ctx, &e.args, k, default));
     engine.register_fn("machine", machine_description);
     engine.register_fn("now", utc_now);
     engine.register_fn("elapsed", move || started.elapsed().as_secs_f64() as FLOAT);
@@ -1076,7 +1142,12 @@ pub fn run_script_since(path: &Path, exp: ExperimentContext, started: Instant) -
             engine.on_print(move |text| c.lock().prints.push(text.to_string()))
         }
     };
+    let args = exp.args.clone();
     register(&mut engine, Arc::new(exp), started);
     let ast = metatamp_script::compile_file(&engine, path)?;
-    engine.run_ast(&ast).map_err(|e| ScriptError::from_eval(&engine, &e, &file))
+    engine.run_ast(&ast).map_err(|e| ScriptError::from_eval(&engine, &e, &file))?;
+    for k in args.unread() {
+        log::warn!("{file}: --arg {k} was given but the script never read it (misspelt?)");
+    }
+    Ok(())
 }

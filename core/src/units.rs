@@ -470,7 +470,7 @@ pub fn run_unit(out_dir: &Path, key: &str, plugin_dirs: &[PathBuf]) -> Result<bo
     if domain.source_hash != spec.domain_hash {
         return Err(format!("{}: the domain changed since the unit was submitted (source hash {:016x}, the unit's {:016x}); run the experiment again to resubmit", spec.domain.display(), domain.source_hash, spec.domain_hash));
     }
-    let exp = Arc::new(ExperimentContext { profile: spec.profile.clone(), out_dir: out_dir.to_path_buf(), plugin_dirs: plugin_dirs.to_vec(), seed: spec.seed, quiet: true, executor: Executor::Local });
+    let exp = Arc::new(ExperimentContext { profile: spec.profile.clone(), out_dir: out_dir.to_path_buf(), plugin_dirs: plugin_dirs.to_vec(), seed: spec.seed, quiet: true, executor: Executor::Local, args: Default::default() });
     let limits = Limits { max_operations: 0, ..Limits::default() };
     let mut engine = sandboxed_engine(&limits, None);
     engine.on_print(|text| println!("{text}"));

@@ -19,7 +19,7 @@ fn run(src: &str) -> (Result<(), String>, tempfile::TempDir) {
     let dir = tempfile::tempdir().expect("tempdir");
     let script = dir.path().join("exp.rhai");
     std::fs::write(&script, src).expect("write script");
-    let exp = ExperimentContext { profile: "quick".into(), out_dir: dir.path().join("out"), plugin_dirs: vec![], seed: 5, quiet: true, executor: Default::default() };
+    let exp = ExperimentContext { profile: "quick".into(), out_dir: dir.path().join("out"), plugin_dirs: vec![], seed: 5, quiet: true, executor: Default::default(), args: Default::default() };
     std::env::set_current_dir(root()).expect("cd");
     (run_script(&script, exp).map_err(|e| e.to_string()), dir)
 }

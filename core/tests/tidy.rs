@@ -6,6 +6,9 @@
 //! - Only `core/src/plugin.rs` loads libraries.
 //! - `core/world` and `core/symbolic` do not depend on rhai (scripting stays
 //!   in `core/script` and above).
+//! - A solve rate quoted in README.md or docs/results.md and marked
+//!   `<!-- result: PREFIX -->` is the one its eval reports
+//!   (`PREFIX_eval_*.json`) give; every `±` in README.md is so marked.
 
 use std::path::{Path, PathBuf};
 
@@ -137,5 +140,109 @@ fn world_and_symbolic_do_not_depend_on_rhai() {
         let manifest = std::fs::read_to_string(root().join(krate).join("Cargo.toml")).unwrap();
         let deps: String = manifest.split("[dependencies]").nth(1).unwrap_or("").split("\n[").next().unwrap_or("").to_string();
         assert!(!deps.lines().any(|l| l.trim_start().starts_with("rhai") || l.contains("metatamp-script")), "{krate} depends on rhai or metatamp-script:\n{deps}");
+    }
+}
+
+/// The quoted numbers before a `<!-- result: PREFIX -->` marker: the solve
+/// % (and its binomial standard error after `±`, when quoted), both as
+/// written, and where the quote starts.
+fn quote_before(text: &str) -> Option<(String, Option<String>, usize)> {
+    let t = text.trim_end().trim_end_matches('%').trim_end();
+    let num_start = |t: &str| t.rfind(|c: char| !(c.is_ascii_digit() || c == '.')).map_or(0, |i| i + t[i..].chars().next().unwrap().len_utf8());
+    let a = num_start(t);
+    let last = &t[a..];
+    if last.is_empty() {
+        return None;
+    }
+    let before = t[..a].trim_end();
+    if let Some(b) = before.strip_suffix('±') {
+        let b = b.trim_end();
+        let s = num_start(b);
+        (!b[s..].is_empty()).then(|| (b[s..].to_string(), Some(last.to_string()), s))
+    } else {
+        Some((last.to_string(), None, a))
+    }
+}
+
+/// Solve % and its standard error over the reports `PREFIX_eval_*.json`.
+fn solve_rate_of(prefix: &str) -> Result<(f64, f64, usize), String> {
+    let path = root().join(prefix);
+    let (dir, stem) = (path.parent().unwrap().to_path_buf(), format!("{}_eval_", path.file_name().unwrap().to_string_lossy()));
+    let (mut solved, mut n, mut files) = (0u64, 0u64, 0usize);
+    for e in std::fs::read_dir(&dir).map_err(|e| format!("{}: {e}", dir.display()))? {
+        let name = e.unwrap().file_name().to_string_lossy().to_string();
+        if name.starts_with(&stem) && name.ends_with(".json") {
+            let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join(&name)).unwrap()).map_err(|e| format!("{name}: {e}"))?;
+            solved += j["solved"].as_u64().ok_or(format!("{name}: no `solved`"))?;
+            n += j["problems"].as_u64().ok_or(format!("{name}: no `problems`"))?;
+            files += 1;
+        }
+    }
+    if n == 0 {
+        return Err(format!("no eval reports {}*.json", dir.join(&stem).display()));
+    }
+    let p = solved as f64 / n as f64;
+    Ok((100.0 * p, 100.0 * (p * (1.0 - p) / n as f64).sqrt(), files))
+}
+
+/// The quoted results of `text` against their files: (line, message) per disagreement.
+fn check_quoted_results(text: &str, require_marked_pm: bool) -> Vec<(usize, String)> {
+    const OPEN: &str = "<!-- result: ";
+    let line_of = |at: usize| text[..at].matches('\n').count() + 1;
+    let mut bad = Vec::new();
+    let mut covered: Vec<std::ops::Range<usize>> = Vec::new();
+    let mut from = 0;
+    while let Some(i) = text[from..].find(OPEN) {
+        let at = from + i;
+        let Some(end) = text[at..].find("-->") else {
+            bad.push((line_of(at), "unclosed result marker".to_string()));
+            break;
+        };
+        let prefix = text[at + OPEN.len()..at + end].trim();
+        from = at + end + 3;
+        let Some((quoted, se, start)) = quote_before(&text[..at]) else {
+            bad.push((line_of(at), format!("no number before the marker for {prefix}")));
+            continue;
+        };
+        covered.push(start..at);
+        match solve_rate_of(prefix) {
+            Err(e) => bad.push((line_of(at), e)),
+            Ok((pct, err, _)) => {
+                let decimals = quoted.split_once('.').map_or(0, |(_, d)| d.len());
+                let want = format!("{pct:.decimals$}");
+                if quoted != want {
+                    bad.push((line_of(at), format!("quotes {quoted} % for {prefix}; its reports give {want} %")));
+                }
+                if let Some(se) = se {
+                    let want = format!("{err:.1}");
+                    if se != want {
+                        bad.push((line_of(at), format!("quotes ± {se} for {prefix}; its reports give ± {want}")));
+                    }
+                }
+            }
+        }
+    }
+    if require_marked_pm {
+        for (at, _) in text.match_indices('±') {
+            if !covered.iter().any(|r| r.contains(&at)) {
+                bad.push((line_of(at), "a `±` number without a `<!-- result: PREFIX -->` marker after it: quote results from their files".to_string()));
+            }
+        }
+    }
+    bad
+}
+
+#[test]
+fn quoted_results_agree_with_their_eval_reports() {
+    // The check itself, on a report it reads: one right quote, one wrong, one unmarked.
+    let ok = "solves 66.7 ± 3.8 %<!-- result: docs/data/issue14/m3/handcrafted3 --> today";
+    assert!(check_quoted_results(ok, true).is_empty(), "{:?}", check_quoted_results(ok, true));
+    let wrong = "solves 67.7 ± 3.8<!-- result: docs/data/issue14/m3/handcrafted3 -->, and 1.0 ± 0.1 elsewhere";
+    let found = check_quoted_results(wrong, true);
+    assert!(found.len() == 2 && found[0].1.contains("give 66.7") && found[1].1.contains("without"), "{found:?}");
+    for (doc, strict) in [("README.md", true), ("docs/results.md", false)] {
+        let text = std::fs::read_to_string(root().join(doc)).unwrap();
+        let found = check_quoted_results(&text, strict);
+        assert!(found.is_empty(), "{doc}: {}", found.iter().map(|(l, m)| format!("{doc}:{l}: {m}")).collect::<Vec<_>>().join("\n"));
     }
 }

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Args, ValueEnum};
 
-use metatamp::experiment::{ExperimentContext, run_script};
+use metatamp::experiment::{ExperimentContext, ScriptArgs, run_script};
 use metatamp::slurm::{Runner, SlurmConfig};
 
 use super::Global;
@@ -34,6 +34,10 @@ pub struct RunArgs {
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// A script argument, read by `arg("KEY")` or `arg("KEY", default)`
+    /// (repeatable), e.g. --arg trained=runs/ad3_s1.json.
+    #[arg(long = "arg", value_name = "KEY=VALUE")]
+    pub args: Vec<String>,
     /// Where the experiment's units (each meta-training run, evaluation and
     /// adaptation) run: here, or as a Slurm job array (docs/cluster.md).
     #[arg(long, value_enum, default_value_t = ExecutorKind::Local)]
@@ -87,7 +91,7 @@ pub fn run(global: &Global, a: RunArgs) -> anyhow::Result<ExitCode> {
     };
     let stem = a.script.file_stem().and_then(|s| s.to_str()).unwrap_or("experiment").to_string();
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("{stem}-{profile}")));
-    let exp = ExperimentContext { profile: profile.to_string(), out_dir: out.clone(), plugin_dirs: global.plugin_dirs.clone(), seed: a.seed, quiet: a.quiet, executor: Default::default() };
+    let exp = ExperimentContext { profile: profile.to_string(), out_dir: out.clone(), plugin_dirs: global.plugin_dirs.clone(), seed: a.seed, quiet: a.quiet, executor: Default::default(), args: ScriptArgs::parse(&a.args).map_err(|e| anyhow::anyhow!(e))? };
     match a.executor {
         ExecutorKind::Local => {
             if a.detach {

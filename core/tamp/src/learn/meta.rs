@@ -15,7 +15,8 @@
 //! touched networks' parameters and outer optimiser state are replaced by
 //! `W`'s, the backend steps them, and they are copied back into `W`. Only the
 //! networks the test plans used are stepped; with SS those are exactly the
-//! chosen subset's. Each inner `Learn` starts from fresh Adam state, as deployment does.
+//! chosen subset's. Each inner `Learn` continues `W`'s own Adam state, as deployment
+//! does ([`KEEP_OPTIMIZER`]; `MetaConfig::inner_keep_optimizer` off gives fresh moments).
 //! PlanT for the gradient never re-initialises networks (that would change
 //! `W_j` under the estimate).
 //!

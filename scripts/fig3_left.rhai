@@ -1,0 +1,59 @@
+// Figure 3 left of the paper, from checkpoints you already have: final-task
+// solve % against the batches of final-task training data used at
+// deployment, from meta-trained specializers and from the untrained set
+// (the same networks at MetaLearn iteration 0).
+//
+//   metatamp run scripts/fig3_left.rhai --out OUT \
+//       --arg trained=ad3_s1.json --arg untrained=untrained3_s1.json
+//
+// Optional: --arg objects=3 --arg batches=0,1,2,5,10 --arg problems=50
+// --arg seed=7 --arg effort_per_object=15 --arg timeout=10 --arg label=...
+//
+// Each point is Table 1's protocol for one learned row (tools/eval_learned.sh):
+// for each evaluation task, `adapt` on k batches (seed `seed`), then the
+// search on that task's `problems` problems (problem seed `seed`, effort
+// <= effort_per_object x objects, `timeout` s), so the point at 10 batches
+// is the table's row. Writes fig3_left.{svg,png,csv,json}.
+
+let d = load_domain(arg("domain", "domains/tabletop.rhai"));
+let n = arg("objects", 3);
+let problems = arg("problems", 50);
+let seed = arg("seed", 7);
+let effort = arg("effort_per_object", 15) * n;
+let timeout = arg("timeout", 10.0);
+let batches = [];
+for b in arg("batches", "0,1,2,5,10").split(",") {
+    b.trim();
+    batches.push(parse_int(b));
+}
+let label = arg("label", "meta-trained AD");
+let series = [[label, load_specializers(d, arg("trained"))],
+              ["untrained set", load_specializers(d, arg("untrained"))]];
+
+let curves = #{};
+let csv = "series,batches,solved,problems,solve_pct,se_pct\n";
+let rows = [];
+for s in series {
+    let pts = [];
+    for k in batches {
+        let solved = 0;
+        let total = 0;
+        for t in tasks(d, "eval") {
+            let rs = adapt_and_evaluate(d, s[1], #{ learner: "ad", batches: k, objects: n, tasks: [t], problems: problems,
+                                                    seed: seed, timeout: timeout, max_effort: effort, label: s[0] + " " + k + " b " + t });
+            solved += rs.solved;
+            total += rs.problems;
+        }
+        let p = solved.to_float() / total.to_float();
+        let se = 100.0 * sqrt(p * (1.0 - p) / total.to_float());
+        pts.push([k, 100.0 * p]);
+        csv += s[0] + "," + k + "," + solved + "," + total + "," + fmt(100.0 * p, 1) + "," + fmt(se, 1) + "\n";
+        rows.push([s[0], k, solved + " / " + total, fmt(100.0 * p, 1) + " ± " + fmt(se, 1)]);
+        print(`  ${s[0]}, ${k} batches: ${solved} / ${total} solved`);
+    }
+    curves[s[0]] = pts;
+}
+plot_percent("fig3_left", "Final-task learning curves, " + n + " objects (" + problems + " problems per task, seed " + seed + ")",
+             "batches of final-task training data", "final-task solve %", curves);
+write_text("fig3_left.csv", csv);
+write_text("fig3_left.md", table_md(["series", "batches", "solved", "solve % ± s.e."], rows));
