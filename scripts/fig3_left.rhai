@@ -4,7 +4,7 @@
 // (the same networks at MetaLearn iteration 0).
 //
 //   metatamp run scripts/fig3_left.rhai --out OUT \
-//       --arg trained=ad3_s1.json --arg untrained=untrained3_s1.json
+//       --arg trained=ad3_s0.json,ad3_s1.json --arg untrained=init3_s0.json
 //
 // Optional: --arg objects=3 --arg batches=0,1,2,5,10 --arg problems=50
 // --arg seed=7 --arg effort_per_object=15 --arg timeout=10 --arg label=...
@@ -13,7 +13,7 @@
 // for each evaluation task, `adapt` on k batches (seed `seed`), then the
 // search on that task's `problems` problems (problem seed `seed`, effort
 // <= effort_per_object x objects, `timeout` s), so the point at 10 batches
-// is the table's row. Writes fig3_left.{svg,png,csv,json}.
+// is the table's row. Writes fig3_left.{svg,png,csv,md}.
 
 let d = load_domain(arg("domain", "domains/tabletop.rhai"));
 let n = arg("objects", 3);
@@ -26,32 +26,63 @@ for b in arg("batches", "0,1,2,5,10").split(",") {
     b.trim();
     batches.push(parse_int(b));
 }
+// `trained` and `untrained` may each name several checkpoints (seeds),
+// comma-separated: each is a curve, and with more than one their pooled
+// solve % (all seeds' problems together) is another.
+fn paths(list) {
+    let out = [];
+    for p in list.split(",") { p.trim(); if p != "" { out.push(p); } }
+    out
+}
 let label = arg("label", "meta-trained AD");
-let series = [[label, load_specializers(d, arg("trained"))],
-              ["untrained set", load_specializers(d, arg("untrained"))]];
+let groups = [[label, paths(arg("trained"))], ["untrained set", paths(arg("untrained"))]];
 
 let curves = #{};
 let csv = "series,batches,solved,problems,solve_pct,se_pct\n";
 let rows = [];
-for s in series {
-    let pts = [];
-    for k in batches {
-        let solved = 0;
-        let total = 0;
-        for t in tasks(d, "eval") {
-            let rs = adapt_and_evaluate(d, s[1], #{ learner: "ad", batches: k, objects: n, tasks: [t], problems: problems,
-                                                    seed: seed, timeout: timeout, max_effort: effort, label: s[0] + " " + k + " b " + t });
-            solved += rs.solved;
-            total += rs.problems;
+for g in groups {
+    let pooled = [];
+    for k in batches { pooled.push([0, 0]); }
+    for i in 0..g[1].len() {
+        let parts = g[1][i].split("/");
+        let stem = parts[parts.len() - 1];
+        stem.replace(".json", "");
+        let name = if g[1].len() == 1 { g[0] } else { g[0] + " (" + stem + ")" };
+        let set = load_specializers(d, g[1][i]);
+        let pts = [];
+        for j in 0..batches.len() {
+            let k = batches[j];
+            let solved = 0;
+            let total = 0;
+            for t in tasks(d, "eval") {
+                let rs = adapt_and_evaluate(d, set, #{ learner: "ad", batches: k, objects: n, tasks: [t], problems: problems,
+                                                       seed: seed, timeout: timeout, max_effort: effort, label: g[0] + " " + k + " b " + t });
+                solved += rs.solved;
+                total += rs.problems;
+            }
+            pooled[j][0] += solved;
+            pooled[j][1] += total;
+            let p = solved.to_float() / total.to_float();
+            let se = 100.0 * sqrt(p * (1.0 - p) / total.to_float());
+            pts.push([k, 100.0 * p]);
+            csv += name + "," + k + "," + solved + "," + total + "," + fmt(100.0 * p, 1) + "," + fmt(se, 1) + "\n";
+            rows.push([name, k, solved + " / " + total, fmt(100.0 * p, 1) + " ± " + fmt(se, 1)]);
+            print(`  ${name}, ${k} batches: ${solved} / ${total} solved`);
         }
-        let p = solved.to_float() / total.to_float();
-        let se = 100.0 * sqrt(p * (1.0 - p) / total.to_float());
-        pts.push([k, 100.0 * p]);
-        csv += s[0] + "," + k + "," + solved + "," + total + "," + fmt(100.0 * p, 1) + "," + fmt(se, 1) + "\n";
-        rows.push([s[0], k, solved + " / " + total, fmt(100.0 * p, 1) + " ± " + fmt(se, 1)]);
-        print(`  ${s[0]}, ${k} batches: ${solved} / ${total} solved`);
+        curves[name] = pts;
     }
-    curves[s[0]] = pts;
+    if g[1].len() > 1 {
+        let name = g[0] + " (" + g[1].len() + " seeds pooled)";
+        let pts = [];
+        for j in 0..batches.len() {
+            let p = pooled[j][0].to_float() / pooled[j][1].to_float();
+            let se = 100.0 * sqrt(p * (1.0 - p) / pooled[j][1].to_float());
+            pts.push([batches[j], 100.0 * p]);
+            csv += name + "," + batches[j] + "," + pooled[j][0] + "," + pooled[j][1] + "," + fmt(100.0 * p, 1) + "," + fmt(se, 1) + "\n";
+            rows.push([name, batches[j], pooled[j][0] + " / " + pooled[j][1], fmt(100.0 * p, 1) + " ± " + fmt(se, 1)]);
+        }
+        curves[name] = pts;
+    }
 }
 plot_percent("fig3_left", "Final-task learning curves, " + n + " objects (" + problems + " problems per task, seed " + seed + ")",
              "batches of final-task training data", "final-task solve %", curves);
