@@ -451,7 +451,7 @@ fn eval_spec(ctx: &NativeCallContext, exp: &ExperimentContext, domain: &Domain, 
         problems: problems as usize,
         seed,
         search: SearchConfig { timeout: timeout_d, max_effort, seed, ..SearchConfig::default() },
-        validation_refinement: 0.125,
+        validation_refinement: metatamp_tamp::eval::VALIDATION_REFINEMENT,
     };
     Ok(EvalSpec { cfg, planner, params, timeout, max_effort })
 }
@@ -1095,16 +1095,19 @@ fn run_plan_view(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHan
     let mut planner = crate::plugin::open_planner(&planner_name, &PlannerParams::default(), seed, &exp.plugin_dirs)
         .map_err(|e| host_error(ctx, e.to_string()))?;
     let problem = metatamp_tamp::generate(&domain, &task, objects, seed).map_err(|e| host_error(ctx, e.to_string()))?;
-    let mut strat = strategy.build(seed ^ 0xabcd);
-    let mut s = metatamp_tamp::Searcher { domain: &domain, problem: &problem, planner: planner.as_mut(), strategy: strat.as_mut(), config: &config, stop: None };
-    let out = s.run().map_err(|e| host_error(ctx, e.to_string()))?;
+    // "solved" is the validator's word, as in every evaluation.
+    let solved = metatamp_tamp::eval::solve_and_validate(&domain, &problem, &strategy, planner.as_mut(), &config, metatamp_tamp::eval::VALIDATION_REFINEMENT, None).map_err(|e| host_error(ctx, e))?;
+    let out = &solved.outcome;
     let path = out_path(ctx, exp, name)?;
     let with_attempts = m.get("attempts").and_then(|v| v.as_bool().ok()).unwrap_or(false);
     let title = format!("{} {task}, {objects} objects, seed {seed}, {}", domain.name, strategy.label());
     let st = metatamp_tamp::view::write_plan_html(&path, &problem, out.plan.as_ref(), with_attempts.then_some(out.attempts.as_slice()), &title)
         .map_err(|e| host_error(ctx, e.to_string()))?;
     let mut r = Map::new();
-    r.insert("solved".into(), Dynamic::from_bool(out.solved()));
+    r.insert("solved".into(), Dynamic::from_bool(solved.valid));
+    if !solved.validation_errors.is_empty() {
+        r.insert("validation_errors".into(), solved.validation_errors.iter().map(|e| Dynamic::from(e.clone())).collect::<Array>().into());
+    }
     r.insert("bytes".into(), Dynamic::from_int(st.bytes as INT));
     r.insert("steps".into(), Dynamic::from_int(out.plan.as_ref().map_or(0, |p| p.steps.len()) as INT));
     Ok(r)

@@ -471,7 +471,7 @@ impl TrainSettings {
                 motion_check: self.learn.motion_check,
                 ..SearchConfig::default()
             },
-            validation_refinement: 0.125,
+            validation_refinement: metatamp_tamp::eval::VALIDATION_REFINEMENT,
         })
     }
 

@@ -34,6 +34,9 @@ fn a_script_evaluates_and_writes_tables() {
         if tasks(d, "eval").len() != 3 { throw "expected 3 eval tasks"; }
         let v = plan_view(d, #{ task: "eval_cyl_mid", objects: 2, seed: 0, timeout: 10.0, attempts: true }, "plan.html");
         if v.bytes < 1000 { throw "page too small"; }
+        // `solved` is the validator's verdict, as in evaluations (the same problem).
+        let e = evaluate(d, #{ strategy: "handcrafted", objects: 2, problems: 1, timeout: 10.0, tasks: ["eval_cyl_mid"], seed: 0 });
+        if v.solved != (e.solved == 1) || v.solved && v.steps == 0 { throw `plan_view says solved = ${v.solved}, evaluate ${e.solved}`; }
         plot_curve("curve", "solve % against iteration", "iteration", "solve %", #{ ad: [[0, 10.0], [100, 40.0]], ss: [[0, 20.0], [100, 30.0]] });
         plot_histogram("effort", "search effort", "effort", [1, 2, 2, 3, 5, 8], 4);
     "#);

@@ -75,7 +75,7 @@ pub fn run(global: &Global, a: EvalArgs) -> anyhow::Result<ExitCode> {
     }
     // Fail fast on a wrong planner name or parameter.
     drop(a.solve.open_planner(global)?);
-    let cfg = EvalConfig { tasks, n_objects: a.solve.objects, problems: a.problems, seed: a.solve.seed, search, validation_refinement: 0.125 };
+    let cfg = EvalConfig { tasks, n_objects: a.solve.objects, problems: a.problems, seed: a.solve.seed, search, validation_refinement: metatamp_tamp::eval::VALIDATION_REFINEMENT };
     let bar = if a.quiet { ProgressBar::hidden() } else { ProgressBar::new(a.problems as u64) };
     bar.set_style(
         ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} solved {msg} ({elapsed}, eta {eta})")

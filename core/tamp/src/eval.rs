@@ -17,7 +17,7 @@ use serde::Serialize;
 use metatamp_plugin_api::MotionPlanner;
 
 use crate::domain::Domain;
-use crate::problem::{ProblemId, generate};
+use crate::problem::{Problem, ProblemId, generate};
 use crate::search::{Handcrafted, RandomSampler, SearchConfig, SearchOutcome, Searcher, StopReason, ThetaStrategy};
 use crate::validate::validate_plan;
 
@@ -50,6 +50,10 @@ impl StrategySpec {
         }
     }
 }
+
+/// The validator replays a plan's motions at this fraction of the search's
+/// motion resolution (the default [`EvalConfig::validation_refinement`]).
+pub const VALIDATION_REFINEMENT: f64 = 0.125;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalConfig {
@@ -210,6 +214,41 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
     v[i]
 }
 
+/// A search's outcome and the independent validator's verdict on its plan.
+pub struct Solved {
+    pub outcome: SearchOutcome,
+    /// The plan passed the validator (false when there is no plan).
+    pub valid: bool,
+    pub validation_errors: Vec<String>,
+}
+
+/// The one "search, then validate" path (evaluations, experiment pages):
+/// the planner and the strategy are seeded from `search.seed` (the
+/// problem's seed), and a found plan is replayed by the validator at
+/// `validation_refinement` × the search's motion resolution.
+pub fn solve_and_validate(
+    domain: &Domain,
+    problem: &Problem,
+    strategy: &StrategySpec,
+    planner: &mut dyn MotionPlanner,
+    search: &SearchConfig,
+    validation_refinement: f64,
+    stop: Option<&AtomicBool>,
+) -> Result<Solved, String> {
+    planner.set_seed(search.seed ^ 0x5eed);
+    let mut strat = strategy.build(search.seed ^ 0xabcd);
+    let mut s = Searcher { domain, problem, planner, strategy: strat.as_mut(), config: search, stop };
+    let outcome = s.run().map_err(|e| e.to_string())?;
+    let (valid, validation_errors) = match &outcome.plan {
+        Some(plan) => {
+            let r = validate_plan(domain, problem, plan, crate::validate::validator_check(search, search.motion_resolution * validation_refinement), search.effect_tolerance);
+            (r.valid, r.errors)
+        }
+        None => (false, Vec::new()),
+    };
+    Ok(Solved { outcome, valid, validation_errors })
+}
+
 /// Solves one problem: generate, search, validate.
 pub fn run_one(
     domain: &Domain,
@@ -241,20 +280,10 @@ pub fn run_one(
         Ok(p) => p,
         Err(e) => return (fail(e.to_string()), None),
     };
-    planner.set_seed(seed ^ 0x5eed);
-    let mut strat = strategy.build(seed ^ 0xabcd);
     let search = SearchConfig { seed, ..cfg.search.clone() };
-    let mut s = Searcher { domain, problem: &problem, planner, strategy: strat.as_mut(), config: &search, stop };
-    let out = match s.run() {
-        Ok(o) => o,
-        Err(e) => return (fail(e.to_string()), None),
-    };
-    let (valid, verrs) = match &out.plan {
-        Some(plan) => {
-            let r = validate_plan(domain, &problem, plan, crate::validate::validator_check(&search, search.motion_resolution * cfg.validation_refinement), search.effect_tolerance);
-            (r.valid, r.errors)
-        }
-        None => (false, Vec::new()),
+    let Solved { outcome: out, valid, validation_errors: verrs } = match solve_and_validate(domain, &problem, strategy, planner, &search, cfg.validation_refinement, stop) {
+        Ok(s) => s,
+        Err(e) => return (fail(e), None),
     };
     let res = ProblemResult {
         problem: id,
