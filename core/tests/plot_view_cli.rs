@@ -33,3 +33,21 @@ fn plan_view_writes_the_page() {
     assert_eq!(o.status.code(), Some(2), "clap usage errors exit 2");
     assert!(String::from_utf8_lossy(&o.stderr).contains("--view"));
 }
+
+/// `--explain` lists the 12 most frequent causes and says how many it left
+/// out, with their failures, instead of stopping silently.
+#[test]
+fn explain_says_how_many_causes_it_left_out() {
+    let o = Command::new(env!("CARGO_BIN_EXE_metatamp"))
+        .current_dir(root())
+        .args(["plan", "--strategy", "random", "--objects", "7", "--task", "eval_mix_all", "--seed", "3", "--max-effort", "300", "--explain"])
+        .env_remove("RUST_LOG")
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    let causes: Vec<&str> = out.lines().skip_while(|l| !l.contains("causes, most frequent first")).skip(1).collect();
+    let shown = causes.iter().take_while(|l| !l.contains("more causes")).count();
+    let more = causes.iter().find(|l| l.contains("more causes")).unwrap_or_else(|| panic!("no \"... and N more causes\" line in\n{out}"));
+    assert_eq!(shown, 12, "{out}");
+    assert!(more.trim_start().starts_with("... and ") && more.contains("failure(s))"), "{more}");
+}

@@ -72,12 +72,19 @@ pub fn explanation_lines(out: &SearchOutcome) -> Vec<String> {
     let causes = out.ranked_causes();
     if !causes.is_empty() {
         l.push("causes, most frequent first:".into());
-        for (c, n) in causes.iter().take(12) {
+        for (c, n) in causes.iter().take(SHOWN_CAUSES) {
             l.push(format!("  {n:5}  {c}"));
+        }
+        if causes.len() > SHOWN_CAUSES {
+            let rest: usize = causes[SHOWN_CAUSES..].iter().map(|(_, n)| *n).sum();
+            l.push(format!("  ... and {} more causes ({rest} failure(s))", causes.len() - SHOWN_CAUSES));
         }
     }
     l
 }
+
+/// Ranked causes `--explain` lists before "... and N more".
+const SHOWN_CAUSES: usize = 12;
 
 fn stop_words(s: StopReason) -> &'static str {
     match s {
