@@ -114,6 +114,14 @@ let budgets = [
     #{ key: "time", label: time_label, timeout: S.time_budget, max_effort: () },
     #{ key: "comp", label: comp_label, timeout: comp_cap_s, per_object: comp_per_object },
 ];
+// Why searches ended, as table text: "NoMoreSkeletons 5, Solved 15".
+fn stop_text(m) {
+    let keys = m.keys();
+    keys.sort();
+    let t = "";
+    for k in keys { if t != "" { t += ", "; } t += k + " " + m[k]; }
+    t
+}
 fn budget_opts(b, n) {
     let o = #{ timeout: b.timeout, label: b.label };
     if b.key == "comp" { o.max_effort = b.per_object * n; }
@@ -294,7 +302,7 @@ for b in budgets {
             csv += b.key + "," + n + "," + sys + "," + rs.len() + "," + num(mean(solve), 2) + "," + num(sd(solve), 2) + "," + num(p[0], 0) + ","
                  + num(mean(i50), 0) + "," + i50.len() + "," + num(p[1], 0) + "," + num(mean(effort), 2) + "," + num(sd(effort), 2) + "," + num(p[2], 1) + ","
                  + num(mean(hours), 5) + "," + num(p[3], 1) + "," + num(mean(med), 4) + "\n";
-            stop_rows.push([b.key, n + " obj.", system_name[sys], rs[0].stop_reasons.to_string()]);
+            stop_rows.push([b.key, n + " obj.", system_name[sys], stop_text(rs[0].stop_reasons)]);
             let jr = #{ budget: b.label, budget_key: b.key, objects: n, system: sys, paper: p, runs: [] };
             for r in rs { let c = r; c.times = (); jr.runs.push(c); }
             json_rows.push(jr);
