@@ -282,3 +282,14 @@ fn resume_keeps_the_checkpoints_network_shape_and_wall_time() {
         assert!(w[1].0 > w[0].0 && w[1].1 >= w[0].1, "the curve's wall time went back after the resume: {after:?}");
     }
 }
+
+/// A negative number after a space is the flag's value, refused by its own
+/// check (not "unexpected argument '-5'").
+#[test]
+fn a_negative_value_is_read_as_the_value_and_refused_with_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.json");
+    refused(&["meta-train", "--t0", "-5", "--iters", "0", "--out", out.to_str().unwrap()], &["t0 (PlanT's initial temperature) must be a positive number, got -5"]);
+    refused(&["plan", "--timeout", "-1"], &["--timeout must be a positive number of seconds, got -1"]);
+    assert!(!out.exists());
+}
