@@ -8,6 +8,7 @@
 //
 // Optional: --arg objects=3 --arg batches=0,1,2,5,10 --arg problems=50
 // --arg seed=7 --arg effort_per_object=15 --arg timeout=10 --arg label=...
+// --arg baselines=false (no hand-crafted and random lines)
 //
 // Each point is Table 1's protocol for one learned row (tools/eval_learned.sh):
 // for each evaluation task, `adapt` on k batches (seed `seed`), then the
@@ -82,6 +83,26 @@ for g in groups {
             rows.push([name, batches[j], pooled[j][0] + " / " + pooled[j][1], fmt(100.0 * p, 1) + " ± " + fmt(se, 1)]);
         }
         curves[name] = pts;
+    }
+}
+// The baselines on the same problems, drawn flat (they take no training data).
+if arg("baselines", true) {
+    for st in [["hand-crafted", "handcrafted"], ["random", "random"]] {
+        let solved = 0;
+        let total = 0;
+        for t in tasks(d, "eval") {
+            let r = evaluate(d, #{ strategy: st[1], objects: n, tasks: [t], problems: problems, seed: seed, timeout: timeout, max_effort: effort });
+            solved += r.solved;
+            total += r.problems;
+        }
+        let p = solved.to_float() / total.to_float();
+        let se = 100.0 * sqrt(p * (1.0 - p) / total.to_float());
+        let pts = [];
+        for k in batches { pts.push([k, 100.0 * p]); }
+        curves[st[0]] = pts;
+        csv += st[0] + ",all," + solved + "," + total + "," + fmt(100.0 * p, 1) + "," + fmt(se, 1) + "\n";
+        rows.push([st[0], "(none)", solved + " / " + total, fmt(100.0 * p, 1) + " ± " + fmt(se, 1)]);
+        print(`  ${st[0]}: ${solved} / ${total} solved`);
     }
 }
 plot_percent("fig3_left", "Final-task learning curves, " + n + " objects (" + problems + " problems per task, seed " + seed + ")",
