@@ -28,8 +28,9 @@ for b in arg("batches", "0,1,2,5,10").split(",") {
     batches.push(parse_int(b));
 }
 // `trained` and `untrained` may each name several checkpoints (seeds),
-// comma-separated: each is a curve, and with more than one their pooled
-// solve % (all seeds' problems together) is another.
+// comma-separated: each meta-trained one is a curve, and with more than one
+// their pooled solve % (all seeds' problems together) is another; the
+// untrained seeds are drawn pooled only (every seed is in the CSV).
 fn paths(list) {
     let out = [];
     for p in list.split(",") { p.trim(); if p != "" { out.push(p); } }
@@ -70,7 +71,9 @@ for g in groups {
             rows.push([name, k, solved + " / " + total, fmt(100.0 * p, 1) + " ± " + fmt(se, 1)]);
             print(`  ${name}, ${k} batches: ${solved} / ${total} solved`);
         }
-        curves[name] = pts;
+        // Each seed's own curve for the meta-trained group; the untrained
+        // seeds only pooled (their curves lie on each other at 0).
+        if g[1].len() == 1 || g[0] != "untrained set" { curves[name] = pts; }
     }
     if g[1].len() > 1 {
         let name = g[0] + " (" + g[1].len() + " seeds pooled)";
