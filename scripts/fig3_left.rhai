@@ -39,9 +39,10 @@ fn paths(list) {
 let label = arg("label", "meta-trained AD");
 let groups = [[label, paths(arg("trained"))], ["untrained set", paths(arg("untrained"))]];
 
+fn pct(solved, total) { 100.0 * solved.to_float() / total.to_float() }
 let curves = #{};
-let csv = "series,batches,solved,problems,solve_pct,se_pct\n";
-let rows = [];
+// [series, batches, solved, problems] per point, written out at the end.
+let counts = [];
 for g in groups {
     let pooled = [];
     for k in batches { pooled.push([0, 0]); }
@@ -64,11 +65,8 @@ for g in groups {
             }
             pooled[j][0] += solved;
             pooled[j][1] += total;
-            let p = solved.to_float() / total.to_float();
-            let se = 100.0 * sqrt(p * (1.0 - p) / total.to_float());
-            pts.push([k, 100.0 * p]);
-            csv += name + "," + k + "," + solved + "," + total + "," + fmt(100.0 * p, 1) + "," + fmt(se, 1) + "\n";
-            rows.push([name, k, solved + " / " + total, fmt(100.0 * p, 1) + " ± " + fmt(se, 1)]);
+            pts.push([k, pct(solved, total)]);
+            counts.push([name, k, solved, total]);
             print(`  ${name}, ${k} batches: ${solved} / ${total} solved`);
         }
         // Each seed's own curve for the meta-trained group; the untrained
@@ -79,11 +77,8 @@ for g in groups {
         let name = g[0] + " (" + g[1].len() + " seeds pooled)";
         let pts = [];
         for j in 0..batches.len() {
-            let p = pooled[j][0].to_float() / pooled[j][1].to_float();
-            let se = 100.0 * sqrt(p * (1.0 - p) / pooled[j][1].to_float());
-            pts.push([batches[j], 100.0 * p]);
-            csv += name + "," + batches[j] + "," + pooled[j][0] + "," + pooled[j][1] + "," + fmt(100.0 * p, 1) + "," + fmt(se, 1) + "\n";
-            rows.push([name, batches[j], pooled[j][0] + " / " + pooled[j][1], fmt(100.0 * p, 1) + " ± " + fmt(se, 1)]);
+            pts.push([batches[j], pct(pooled[j][0], pooled[j][1])]);
+            counts.push([name, batches[j], pooled[j][0], pooled[j][1]]);
         }
         curves[name] = pts;
     }
@@ -98,17 +93,23 @@ if arg("baselines", true) {
             solved += r.solved;
             total += r.problems;
         }
-        let p = solved.to_float() / total.to_float();
-        let se = 100.0 * sqrt(p * (1.0 - p) / total.to_float());
         let pts = [];
-        for k in batches { pts.push([k, 100.0 * p]); }
+        for k in batches { pts.push([k, pct(solved, total)]); }
         curves[st[0]] = pts;
-        csv += st[0] + ",all," + solved + "," + total + "," + fmt(100.0 * p, 1) + "," + fmt(se, 1) + "\n";
-        rows.push([st[0], "(none)", solved + " / " + total, fmt(100.0 * p, 1) + " ± " + fmt(se, 1)]);
+        counts.push([st[0], (), solved, total]);
         print(`  ${st[0]}: ${solved} / ${total} solved`);
     }
 }
 plot_percent("fig3_left", "Final-task learning curves, " + n + " objects (" + problems + " problems per task, seed " + seed + ")",
              "batches of final-task training data", "final-task solve %", curves);
+let csv = "series,batches,solved,problems,solve_pct,se_pct\n";
+let rows = [];
+for c in counts {
+    let p = c[2].to_float() / c[3].to_float();
+    let se = 100.0 * sqrt(p * (1.0 - p) / c[3].to_float());
+    // A baseline takes no training data: `all` batches in the CSV, `(none)` in the table.
+    csv += c[0] + "," + (if c[1] == () { "all" } else { c[1] }) + "," + c[2] + "," + c[3] + "," + fmt(100.0 * p, 1) + "," + fmt(se, 1) + "\n";
+    rows.push([c[0], if c[1] == () { "(none)" } else { c[1] }, c[2] + " / " + c[3], fmt(100.0 * p, 1) + " ± " + fmt(se, 1)]);
+}
 write_text("fig3_left.csv", csv);
 write_text("fig3_left.md", table_md(["series", "batches", "solved", "solve % ± s.e."], rows));

@@ -165,24 +165,23 @@ fn quote_before(text: &str) -> Option<(String, Option<String>, usize)> {
 }
 
 /// Solve % and its standard error over the reports `PREFIX_eval_*.json`.
-fn solve_rate_of(prefix: &str) -> Result<(f64, f64, usize), String> {
+fn solve_rate_of(prefix: &str) -> Result<(f64, f64), String> {
     let path = root().join(prefix);
     let (dir, stem) = (path.parent().unwrap().to_path_buf(), format!("{}_eval_", path.file_name().unwrap().to_string_lossy()));
-    let (mut solved, mut n, mut files) = (0u64, 0u64, 0usize);
+    let (mut solved, mut n) = (0u64, 0u64);
     for e in std::fs::read_dir(&dir).map_err(|e| format!("{}: {e}", dir.display()))? {
         let name = e.unwrap().file_name().to_string_lossy().to_string();
         if name.starts_with(&stem) && name.ends_with(".json") {
             let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join(&name)).unwrap()).map_err(|e| format!("{name}: {e}"))?;
             solved += j["solved"].as_u64().ok_or(format!("{name}: no `solved`"))?;
             n += j["problems"].as_u64().ok_or(format!("{name}: no `problems`"))?;
-            files += 1;
         }
     }
     if n == 0 {
         return Err(format!("no eval reports {}*.json", dir.join(&stem).display()));
     }
     let p = solved as f64 / n as f64;
-    Ok((100.0 * p, 100.0 * (p * (1.0 - p) / n as f64).sqrt(), files))
+    Ok((100.0 * p, 100.0 * (p * (1.0 - p) / n as f64).sqrt()))
 }
 
 /// The quoted results of `text` against their files: (line, message) per disagreement.
@@ -207,7 +206,7 @@ fn check_quoted_results(text: &str, require_marked_pm: bool) -> Vec<(usize, Stri
         covered.push(start..at);
         match solve_rate_of(prefix) {
             Err(e) => bad.push((line_of(at), e)),
-            Ok((pct, err, _)) => {
+            Ok((pct, err)) => {
                 let decimals = quoted.split_once('.').map_or(0, |(_, d)| d.len());
                 let want = format!("{pct:.decimals$}");
                 if quoted != want {

@@ -41,6 +41,9 @@ pub struct Global {
     pub verbose: u8,
 }
 
+// The commands with numeric flags take `allow_negative_numbers`: `--t0 -5`
+// reads -5 as the flag's value, which the value's own check then refuses
+// with the reason (not clap's "unexpected argument '-5'").
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// List the plugins found on the search path, with versions, planner
@@ -49,11 +52,9 @@ pub enum Command {
     /// Run the planner conformance suite against a planner plugin.
     Conformance(conformance::ConformanceArgs),
     /// Solve one problem of a domain and print the plan, its validation and statistics.
-    // `--t0 -5` reads -5 as the value (and the value's check says why it is refused).
     #[command(allow_negative_numbers = true)]
     Plan(plan::PlanArgs),
     /// Evaluate a strategy on a seeded set of problems (solve %, search effort, times).
-    // `--t0 -5` reads -5 as the value (and the value's check says why it is refused).
     #[command(allow_negative_numbers = true)]
     Eval(eval::EvalArgs),
     /// Run an experiment script (rhai), e.g. scripts/table1.rhai.
@@ -71,11 +72,9 @@ pub enum Command {
     /// checkpoint (--out) and exits with status 130 (continue with --resume
     /// FILE); a second one exits at once. A checkpoint is also written every
     /// --checkpoint-every iterations, atomically.
-    // `--t0 -5` reads -5 as the value (and the value's check says why it is refused).
     #[command(allow_negative_numbers = true)]
     MetaTrain(meta_train::MetaTrainArgs),
     /// Adapt meta-trained specializers to one final task (AD or SS deployment).
-    // `--t0 -5` reads -5 as the value (and the value's check says why it is refused).
     #[command(allow_negative_numbers = true)]
     Adapt(adapt::AdaptArgs),
 }

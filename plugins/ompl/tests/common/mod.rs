@@ -103,24 +103,22 @@ impl BoxSpace {
                 .any(|(lo, hi)| q.iter().zip(lo).zip(hi).all(|((x, l), h)| *x >= l - margin && *x <= h + margin))
     }
 
-    /// Every state `a + k/n (b - a)`, k = 1..n, with steps at most `res`, is
+    /// Every state `a + k/n (b - a)`, k = 0..n, with steps at most `res`, is
     /// valid.
     pub fn segment_valid(&self, a: &[f64], b: &[f64], res: f64) -> bool {
         self.segment_clear(a, b, res, 0.0)
     }
 
-    /// As `segment_valid`, against boxes grown by `margin`, and with `a`
-    /// itself checked against the grown boxes when `margin > 0`: a point of
-    /// the first step may lie within `res/2` of `a` alone, so a state that is
-    /// valid but closer than `margin` to a box could start an edge that clips
-    /// it (seen once: PRMstar, seed 31, an edge from a roadmap milestone near
-    /// a wall corner).
+    /// As `segment_valid`, against boxes grown by `margin`, both ends
+    /// included: a point of the first step may lie within `res/2` of `a`
+    /// alone, so a valid `a` closer than `margin` to a box could start an
+    /// edge that clips it (seen once: PRMstar, a roadmap milestone near a
+    /// wall corner).
     pub fn segment_clear(&self, a: &[f64], b: &[f64], res: f64, margin: f64) -> bool {
         let d = metatamp_plugin_api::distance(a, b);
         let n = (d / res).ceil().max(1.0) as usize;
         let mut q = vec![0.0; a.len()];
-        let first = usize::from(margin <= 0.0);
-        (first..=n).all(|k| {
+        (0..=n).all(|k| {
             metatamp_plugin_api::interpolate(a, b, k as f64 / n as f64, &mut q);
             self.point_clear(&q, margin)
         })
@@ -169,9 +167,10 @@ impl SpaceInformation for BoxSpace {
     }
     /// Sound at its resolution: every point of a step of length <= r lies
     /// within r/2 of a checked state (both ends included), so checking
-    /// against boxes grown by r/2 proves the whole segment free. A path that passes this also passes the
-    /// tests' 10x finer re-check; one checked only at sampled states (as
-    /// OMPL's own DiscreteMotionValidator would) can clip box corners.
+    /// against boxes grown by r/2 proves the whole segment free. A path that
+    /// passes this also passes the tests' 10x finer re-check; one checked
+    /// only at sampled states (as OMPL's own DiscreteMotionValidator would)
+    /// can clip box corners.
     fn check_motion(&mut self, a: &[f64], b: &[f64]) -> bool {
         self.count();
         self.segment_clear(a, b, self.resolution, self.resolution / 2.0)
