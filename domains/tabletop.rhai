@@ -543,24 +543,6 @@ fn features(s, args, step) {
     f += [s.held_index() * 1.0];
     f += neighbour_sectors(s, args[0]);
     f += goal_occupancy(s);
-    if FREE_SPOT_FEATURES { f += free_spot_features(s, args[0]); }
-    f
-}
-
-// An ablation input (off by default; docs/results.md, "Five objects"): the
-// hand-crafted rule's own free spots (`free_spot`, front / middle / back
-// third) for ?o while it is held (moveToPlace, place; zeros otherwise), as
-// offsets from the goal table's centre in moveToPlace's scale. It gives the
-// networks what the hand-crafted baseline already knows; they still decide θ.
-const FREE_SPOT_FEATURES = false;
-fn free_spot_features(s, o) {
-    if s.held() != o { return [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]; }
-    let t = s.table("goal");
-    let f = [];
-    for k in 0..3 {
-        let p = free_spot(s, o, k);
-        f += [(p[0] - t.x) / 0.32, (p[1] - t.y) / 0.32];
-    }
     f
 }
 
