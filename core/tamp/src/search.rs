@@ -355,6 +355,16 @@ pub struct Attempt {
     pub args: Vec<String>,
     pub candidate: String,
     pub reason: FailureReason,
+    /// For viewers (not serialised; only kept when attempts are recorded):
+    /// the candidate's θ, the state the step started from, and the state
+    /// `apply` produced when it ran (the motion's goal configuration, where
+    /// an effect's loss was evaluated). Recorded only, never read by the search.
+    #[serde(skip)]
+    pub theta: Vec<f64>,
+    #[serde(skip)]
+    pub before: Option<Box<WorldState>>,
+    #[serde(skip)]
+    pub after: Option<Box<WorldState>>,
 }
 
 /// Why the search stopped.
@@ -482,9 +492,20 @@ impl Run<'_, '_> {
         false
     }
 
-    fn fail(&mut self, step: usize, op: &str, args: &[String], candidate: &str, reason: FailureReason) {
+    #[allow(clippy::too_many_arguments)]
+    fn fail(&mut self, step: usize, op: &str, args: &[String], candidate: &str, reason: FailureReason, theta: &[f64], before: &WorldState, after: Option<&WorldState>) {
         if self.exec.config.record_attempts {
-            self.attempts.push(Attempt { skeleton: self.skeleton_index, step, operator: op.to_string(), args: args.to_vec(), candidate: candidate.to_string(), reason });
+            self.attempts.push(Attempt {
+                skeleton: self.skeleton_index,
+                step,
+                operator: op.to_string(),
+                args: args.to_vec(),
+                candidate: candidate.to_string(),
+                reason,
+                theta: theta.to_vec(),
+                before: Some(Box::new(before.clone())),
+                after: after.map(|w| Box::new(w.clone())),
+            });
         }
     }
 
@@ -501,7 +522,7 @@ impl Run<'_, '_> {
             Ok(c) => c,
             // Stopped at the deadline: the search ends as timed out.
             Err(e) if e.is_stop() => {
-                self.fail(j, &op.name, &st.args, "(strategy)", FailureReason::Script { message: e.to_string() });
+                self.fail(j, &op.name, &st.args, "(strategy)", FailureReason::Script { message: e.to_string() }, &[], &state.ws, None);
                 return Ok(false);
             }
             // A script that is wrong (θ of the wrong length, a runtime
@@ -536,7 +557,7 @@ impl Run<'_, '_> {
                             }
                         }
                     }
-                    self.fail(j, &op.name, &st.args, &cand.label, f.reason);
+                    self.fail(j, &op.name, &st.args, &cand.label, f.reason, &cand.theta, &state.ws, f.next.as_ref().map(|n| &n.ws));
                     continue;
                 }
             };

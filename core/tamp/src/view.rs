@@ -1,6 +1,10 @@
 //! A solved plan as one self-contained HTML page: a small WebGL renderer of
 //! our own (no third-party JS, no network), the plan's motion as an animation,
-//! the step list, and optionally the failed attempts whose end pose collided.
+//! the step list, a tree of the bodies (names, visibility), the scene's
+//! context (floor grid, axes, a pedestal under the robot, goal regions, the
+//! goal state as a ghost, the end-effector's trail), and optionally the
+//! search's failed attempts of every kind on a timeline linked to the 3-D
+//! view. Without WebGL the steps and the failures are still listed as text.
 //!
 //! Why this shape: a page that opens anywhere (CI artefacts, e-mail, a laptop
 //! without Rust) is worth more than a native viewer. So everything the browser
@@ -17,9 +21,11 @@
 //!   event, in any browser): a third of the size of the plain arrays.
 //!
 //! The page reads `?t=SECONDS` (open paused at that time), `?attempt=K`
-//! (open failed attempt K), `yaw`, `pitch`, `dist` (camera) and `webgl=1`
-//! (force WebGL 1), and writes `data-state="ok"` or `"error"` (with a
-//! message) on its `#status` element, which the browser test reads.
+//! (open failed attempt K of the page's list: end-pose collisions first),
+//! `yaw`, `pitch`, `dist` (camera), `webgl=1` (force WebGL 1) and `webgl=0`
+//! (no WebGL: the text fallback), and writes `data-state="ok"`, `"nowebgl"`
+//! or `"error"` (with a message) on its `#status` element, which the browser
+//! test reads.
 
 use std::collections::HashMap;
 use std::fmt::Write as _;
@@ -44,8 +50,18 @@ pub const FRAMES_PER_SECOND: f64 = 30.0;
 pub const JOINT_SPEED: f64 = 1.0;
 /// Plan time of a step without a motion (an attach or release event).
 pub const EVENT_SECONDS: f64 = 0.3;
-/// At most this many failed attempts are embedded (the page stays small).
+/// At most this many failed attempts of each kind are embedded (the page
+/// stays small); the page says "K of N shown".
 pub const MAX_ATTEMPTS: usize = 60;
+/// The kinds of failed attempt, in the page's order: `(key, title)`.
+pub const ATTEMPT_KINDS: [(&str, &str); 6] = [
+    ("collision", "end-pose collision"),
+    ("ik", "IK unreachable"),
+    ("motion", "motion planner failed"),
+    ("effect", "effect not achieved"),
+    ("apply", "apply refused"),
+    ("script", "script error"),
+];
 /// Segments around a cylinder, capsule or sphere.
 const ROUND_SEGMENTS: usize = 32;
 /// Rings per hemisphere of spheres and capsule caps.
@@ -79,8 +95,12 @@ pub struct PageStats {
     pub frames: usize,
     /// Plan time covered by the animation (s).
     pub duration_s: f64,
-    /// Failed attempts embedded (end-pose collisions).
+    /// Failed attempts embedded that are end-pose collisions.
     pub attempts_shown: usize,
+    /// Failed attempts embedded, of every kind (at most [`MAX_ATTEMPTS`] per kind).
+    pub failures_shown: usize,
+    /// Failed attempts the search recorded (all kinds).
+    pub failures_total: usize,
     /// Shapes that could not be tessellated (a degenerate hull) and are missing.
     pub shapes_skipped: usize,
     /// Time to build and write the page.
@@ -376,6 +396,10 @@ fn round4(x: f64) -> f64 {
     (x * 1e4).round() / 1e4
 }
 
+fn round3(x: f64) -> f64 {
+    (x * 1e3).round() / 1e3
+}
+
 /// Where each body sits in the page's list.
 struct Layout {
     links: usize,
@@ -516,10 +540,22 @@ fn html_escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
+/// Index into [`ATTEMPT_KINDS`] of a failure.
+fn attempt_kind(r: &FailureReason) -> usize {
+    match r {
+        FailureReason::EndPoseCollision { .. } => 0,
+        FailureReason::Apply { detail } if detail.starts_with("IK") => 1,
+        FailureReason::Motion { .. } => 2,
+        FailureReason::EffectLoss { .. } => 3,
+        FailureReason::Apply { .. } => 4,
+        FailureReason::Script { .. } => 5,
+    }
+}
+
 /// Writes the plan page for `problem` to `path`. With `plan == None` the page
 /// shows the initial state only (useful with the failed attempts of an
-/// unsolved search). `attempts`: the search's attempts; the end-pose
-/// collisions among them (at most [`MAX_ATTEMPTS`]) are listed and drawn.
+/// unsolved search). `attempts`: the search's attempts; every kind (at most
+/// [`MAX_ATTEMPTS`] of each) is listed, put on a timeline and drawn.
 pub fn write_plan_html(path: &Path, problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<&[Attempt]>, title: &str) -> Result<PageStats, ViewError> {
     let started = Instant::now();
     let html = plan_html(problem, plan, attempts, title)?;
@@ -557,7 +593,7 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
         }
     };
     let layout = Layout { links: robot.links().len(), tables: scene.tables.len() };
-    let mut stats = PageStats { bytes: 0, bodies: 0, triangles: 0, frames: 0, duration_s: 0.0, attempts_shown: 0, shapes_skipped: 0, elapsed: Duration::ZERO };
+    let mut stats = PageStats { bytes: 0, bodies: 0, triangles: 0, frames: 0, duration_s: 0.0, attempts_shown: 0, failures_shown: 0, failures_total: 0, shapes_skipped: 0, elapsed: Duration::ZERO };
 
     // Bodies: links (dynamic), tables (static), objects (dynamic), floor (static).
     let mut bodies: Vec<Value> = Vec::new();
@@ -608,6 +644,50 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
     bodies.push(body(&mut stats, "floor", [0.9, 0.9, 0.88], &[(Iso3::identity(), floor)], Some(&floor_pose)));
     stats.bodies = bodies.len();
 
+    // Scenery that is not a body of the scene (not in `bodies`): a pedestal
+    // from the floor up to the robot's base, which the scene leaves floating.
+    let mut extras: Vec<Value> = Vec::new();
+    let mut base_links = vec![Iso3::identity(); layout.links];
+    robot.link_poses(&problem.init.q, &mut base_links);
+    if let Some(base) = base_links.first() {
+        let b = base.translation.vector;
+        let height = b.z - low;
+        if height > 0.02 {
+            let ped = Shape::Cylinder { radius: 0.13, half_height: 0.5 * (height - 0.002) };
+            let pose = Iso3::translation(b.x, b.y, low + 0.5 * height - 0.001);
+            let mut e = body(&mut stats, "pedestal", [0.55, 0.57, 0.6], &[(Iso3::identity(), ped)], Some(&pose));
+            e["kind"] = json!("scene");
+            extras.push(e);
+        }
+    }
+    // A marker for a failed attempt's target tool pose (drawn only there).
+    let mut marker = body(&mut stats, "target marker", [0.1, 0.1, 0.1], &[(Iso3::identity(), Shape::Box { half_extents: Vec3::new(0.012, 0.012, 0.012) })], Some(&Iso3::identity()));
+    marker["kind"] = json!("marker");
+    extras.push(marker);
+    // Goal regions: the tables the goal names (e.g. OnTable(o, goal)).
+    let goal_tables: Vec<bool> = scene.tables.iter().map(|t| problem.goal.iter().any(|g| g.args.iter().any(|a| *a == t.name))).collect();
+    let tables: Vec<Value> = scene
+        .tables
+        .iter()
+        .zip(&goal_tables)
+        .map(|(t, &goal)| json!({ "name": t.name, "pose": pose7(&t.pose).map(round4), "half": [round4(t.half_extents[0]), round4(t.half_extents[1])], "goal": goal }))
+        .collect();
+    for (i, b) in bodies.iter_mut().enumerate() {
+        let kind = if i < layout.links {
+            "link"
+        } else if i < layout.links + layout.tables {
+            "table"
+        } else if i < layout.links + layout.tables + scene.objects.len() {
+            "object"
+        } else {
+            "scene"
+        };
+        b["kind"] = json!(kind);
+    }
+    for (o, b) in scene.objects.iter().zip(&mut bodies[layout.links + layout.tables..]) {
+        b["type"] = json!(o.kind.kind_name());
+    }
+
     // The animation.
     let (times, duration) = step_times(plan);
     let per_frame = layout.links + scene.objects.len();
@@ -616,7 +696,6 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
     stats.duration_s = duration;
     let (frame_bytes, pos_scale) = quantise(&mut poses, per_frame);
     let frame_section = blob.push(&frame_bytes);
-    let packed = miniz_oxide::deflate::compress_to_vec_zlib(&blob.0, 9);
     let dynamic: Vec<usize> = (0..layout.links).chain((0..scene.objects.len()).map(|o| layout.links + layout.tables + o)).collect();
 
     let steps: Vec<Value> = plan
@@ -631,27 +710,112 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
         })
         .collect();
 
-    // Failed attempts whose end pose collides: the arm there, the two bodies in red.
-    let mut shown = Vec::new();
-    let mut links = vec![Iso3::identity(); layout.links];
-    for a in attempts.unwrap_or(&[]) {
-        if shown.len() >= MAX_ATTEMPTS {
-            break;
-        }
-        if let FailureReason::EndPoseCollision { body_a, body_b, bodies: ids, world: Some(world), .. } = &a.reason {
-            if world.q.len() != robot.dof() || world.object_poses.len() != scene.objects.len() {
-                continue;
-            }
-            let mut p = Vec::with_capacity(per_frame);
-            dynamic_poses(robot, world, &mut links, &mut p);
-            shown.push(json!({
-                "text": format!("skeleton {}, step {}: {}({}) with {}: {} × {}", a.skeleton + 1, a.step + 1, a.operator, a.args.join(", "), a.candidate, body_a, body_b),
-                "poses": p.iter().map(|x| x.map(round4)).collect::<Vec<_>>(),
-                "red": ids.iter().map(|&id| layout.body(id)).collect::<Vec<_>>(),
-            }));
-        }
+    // Failed attempts, every kind, at most MAX_ATTEMPTS of each; end-pose
+    // collisions first (so `?attempt=1` is one when there is any), then the
+    // other kinds, each in search order. Each names its search-order number
+    // `n` of `attemptsTotal`.
+    let all = attempts.unwrap_or(&[]);
+    stats.failures_total = all.len();
+    // Past MAX_ATTEMPTS of a kind, every (total / MAX_ATTEMPTS)-th is kept,
+    // so the timeline shows the whole search, not its beginning.
+    let mut counts = vec![0usize; ATTEMPT_KINDS.len()];
+    for a in all {
+        counts[attempt_kind(&a.reason)] += 1;
     }
-    stats.attempts_shown = shown.len();
+    let mut seen = vec![0usize; ATTEMPT_KINDS.len()];
+    let mut shown_of = vec![0usize; ATTEMPT_KINDS.len()];
+    let mut by_kind: Vec<Vec<Value>> = vec![Vec::new(); ATTEMPT_KINDS.len()];
+    let mut links = vec![Iso3::identity(); layout.links];
+    let world_ok = |w: &WorldState| w.q.len() == robot.dof() && w.object_poses.len() == scene.objects.len();
+    // End-pose collisions carry their poses as JSON (as they always did);
+    // the other kinds' states go to the binary data as i16 (a tenth of the size).
+    let mut states: Vec<[f64; 7]> = Vec::new();
+    let poses_json = |w: &WorldState, links: &mut [Iso3]| -> Value {
+        let mut p = Vec::with_capacity(per_frame);
+        dynamic_poses(robot, w, links, &mut p);
+        json!(p.iter().map(|x| x.map(round3)).collect::<Vec<_>>())
+    };
+    let state_of = |w: &WorldState, links: &mut [Iso3], states: &mut Vec<[f64; 7]>| -> usize {
+        dynamic_poses(robot, w, links, states);
+        states.len() / per_frame.max(1) - 1
+    };
+    for (n, a) in all.iter().enumerate() {
+        let k = attempt_kind(&a.reason);
+        let j = seen[k];
+        seen[k] += 1;
+        if shown_of[k] >= MAX_ATTEMPTS || (j + 1) * MAX_ATTEMPTS / counts[k].max(MAX_ATTEMPTS) == j * MAX_ATTEMPTS / counts[k].max(MAX_ATTEMPTS) {
+            continue;
+        }
+        let head = format!("skeleton {}, step {}: {}({}) with {}", a.skeleton + 1, a.step + 1, a.operator, a.args.join(", "), a.candidate);
+        let mut v = json!({ "n": n + 1, "kind": ATTEMPT_KINDS[k].0, "skeleton": a.skeleton + 1, "step": a.step + 1, "red": [] });
+        // The tool pose the candidate asked for (θ is a tool pose in the tabletop domain).
+        let target = if a.theta.len() == crate::script_api::POSE_DIM { Some(crate::script_api::pose_from_theta(&a.theta)) } else { None };
+        let before = a.before.as_deref().filter(|w| world_ok(w));
+        let after = a.after.as_deref().filter(|w| world_ok(w));
+        match &a.reason {
+            FailureReason::EndPoseCollision { body_a, body_b, bodies: ids, world, .. } => {
+                let Some(world) = world.as_deref().filter(|w| world_ok(w)) else { continue };
+                v["text"] = json!(format!("{head}: {body_a} × {body_b}"));
+                v["poses"] = poses_json(world, &mut links);
+                v["red"] = json!(ids.iter().map(|&id| layout.body(id)).collect::<Vec<_>>());
+            }
+            FailureReason::Apply { detail } => {
+                v["text"] = json!(format!("{head}: {detail}"));
+                let Some(w) = after.or(before) else { continue };
+                v["s"] = json!(state_of(w, &mut links, &mut states));
+            }
+            FailureReason::Motion { status, blamed } => {
+                let why = if blamed.is_empty() { format!("motion planner: {status}") } else { format!("motion planner: {status}, blocked by {}", blamed.join(", ")) };
+                v["text"] = json!(format!("{head}: {why}"));
+                let Some(w) = before else { continue };
+                v["s"] = json!(state_of(w, &mut links, &mut states));
+                if let Some(g) = after {
+                    v["gs"] = json!(state_of(&WorldState { q: g.q.clone(), ..w.clone() }, &mut links, &mut states));
+                }
+                let red: Vec<usize> = blamed.iter().filter_map(|b| scene.objects.iter().position(|o| o.name == *b)).map(|o| layout.links + layout.tables + o).collect();
+                v["red"] = json!(red);
+            }
+            FailureReason::EffectLoss { fluent, loss } => {
+                v["text"] = json!(format!("{head}: effect {fluent} not achieved, loss {loss:.4}"));
+                v["loss"] = json!(round4(*loss));
+                v["fluent"] = json!(fluent);
+                let Some(w) = after.or(before) else { continue };
+                v["s"] = json!(state_of(w, &mut links, &mut states));
+                if let Some(o) = a.args.first().and_then(|o| scene.objects.iter().position(|x| x.name == *o)) {
+                    v["mark"] = json!([layout.links + layout.tables + o]);
+                }
+            }
+            FailureReason::Script { message } => {
+                v["text"] = json!(format!("{head}: {message}"));
+                let Some(w) = after.or(before) else { continue };
+                v["s"] = json!(state_of(w, &mut links, &mut states));
+            }
+        }
+        if let Some(t) = target {
+            v["target"] = json!(pose7(&t).map(round4));
+        }
+        shown_of[k] += 1;
+        by_kind[k].push(v);
+    }
+    stats.attempts_shown = shown_of[0];
+    stats.failures_shown = shown_of.iter().sum();
+    let shown: Vec<Value> = by_kind.into_iter().flatten().collect();
+    // The attempts' states: i16, positions in units of `scale` m, quaternions × 32767.
+    let state_scale = (states.iter().flat_map(|p| p[..3].iter()).fold(0.0f64, |m, x| m.max(x.abs())) / 32000.0).max(1e-6);
+    let state_bytes: Vec<u8> = states
+        .iter()
+        .flat_map(|p| p.iter().enumerate().map(|(i, &x)| if i < 3 { (x / state_scale).round() } else { (x * 32767.0).round() }))
+        .flat_map(|v| (v.clamp(-32767.0, 32767.0) as i16).to_le_bytes())
+        .collect();
+    let state_section = blob.push(&state_bytes);
+    let packed = miniz_oxide::deflate::compress_to_vec_zlib(&blob.0, 9);
+    let attempt_kinds: Vec<Value> =
+        ATTEMPT_KINDS.iter().zip(counts.iter().zip(&shown_of)).map(|((key, title), (&total, &sh))| json!({ "kind": key, "title": title, "total": total, "shown": sh })).collect();
+    // The goal state's objects (the plan's last state), drawn translucent.
+    let ghost: Option<Vec<[f64; 7]>> = (!plan.steps.is_empty()).then(|| {
+        let last = plan.states.last().unwrap_or(&plan.states[0]);
+        (0..scene.objects.len()).map(|i| pose7(&last.object_pose(robot, i)).map(round4)).collect()
+    });
 
     let center = Point3::new(0.35 * reach, 0.0, 0.3);
     let data = json!({
@@ -668,6 +832,16 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
         "steps": steps,
         "attempts": shown,
         "attemptsGiven": attempts.is_some(),
+        "attemptsTotal": all.len(),
+        "attemptKinds": attempt_kinds,
+        "attemptStates": { "sec": state_section, "scale": state_scale },
+        "extras": extras,
+        "tables": tables,
+        "ghost": ghost,
+        "ee": robot.ee_link(),
+        "floorZ": round4(low),
+        "floorHalf": round4(floor_half),
+        "robotName": robot.name(),
         "view": { "center": [center.x, center.y, center.z], "distance": 2.6 * reach, "yaw": std::f64::consts::PI - 0.35, "pitch": 0.85 },
         "problem": { "task": problem.task, "objects": problem.n_objects, "seed": problem.seed },
     });
@@ -682,7 +856,10 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
          <style>{VIEWER_CSS}</style></head>\n<body>\n\
          <div id=\"main\"><canvas id=\"view\"></canvas>\n\
          <div id=\"side\"><h1>{t}</h1><div id=\"info\"></div><h2>Steps</h2><ol id=\"steps\"></ol>\
-         <h2 id=\"attempts-title\">Failed attempts (end-pose collisions)</h2><ol id=\"attempts\"></ol></div></div>\n\
+         <h2 id=\"attempts-title\">Failed attempts</h2><div id=\"attempts\"></div>\
+         <h2>Bodies</h2><div id=\"bodies\"></div></div>\
+         <div id=\"overlay\"><div id=\"labels\"></div><div id=\"hover\"></div>\
+         <div id=\"nogl\" hidden></div><div id=\"timeline\" hidden></div></div></div>\n\
          <div id=\"bar\"><button id=\"play\" type=\"button\">Play</button>\
          <input id=\"slider\" type=\"range\" min=\"0\" max=\"1000\" step=\"1\" value=\"0\">\
          <span id=\"time\"></span><span id=\"status\" data-state=\"loading\">loading</span></div>\n\

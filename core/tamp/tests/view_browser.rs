@@ -1,7 +1,13 @@
 //! The plan page in a real browser: headless Debian chromium (software WebGL)
 //! renders a 5-object plan at two times; the page reports no error, the two
 //! screenshots differ around where the gripper was at each time (projected
-//! with the page's own camera), and a failed attempt is drawn in red.
+//! with the page's own camera), and a failed attempt is drawn in red. The
+//! page's DOM lists every body in its body tree, every kind of failed attempt
+//! on the timeline with "K of N shown", and without WebGL the page still
+//! lists the steps and the failures as text.
+//!
+//! `METATAMP_KEEP_SCREENSHOTS=DIR` also writes the pages and the screenshots
+//! of docs/img/viewer_*.png there (tools/viewer_screenshots.sh).
 //!
 //! Needs `chromium` (or `$METATAMP_CHROMIUM`). Without it the test prints a
 //! SKIP notice, unless `METATAMP_REQUIRE_BROWSER=1` (CI), where it fails.
@@ -39,6 +45,10 @@ fn chromium() -> Option<PathBuf> {
 /// Runs chromium headless on `url` with `mode` (`--screenshot=FILE` or
 /// `--dump-dom`); returns stdout.
 fn run_chromium(bin: &Path, profile: &Path, url: &str, mode: &str) -> String {
+    run_chromium_with(bin, profile, url, mode, &[])
+}
+
+fn run_chromium_with(bin: &Path, profile: &Path, url: &str, mode: &str, extra: &[&str]) -> String {
     let out = Command::new(bin)
         .args([
             "--headless",
@@ -51,6 +61,7 @@ fn run_chromium(bin: &Path, profile: &Path, url: &str, mode: &str) -> String {
             "--disable-sync",
             "--enable-unsafe-swiftshader",
         ])
+        .args(extra)
         .arg(format!("--user-data-dir={}", profile.display()))
         .args([&format!("--window-size={},{}", WINDOW.0, WINDOW.1), "--hide-scrollbars", "--virtual-time-budget=3000", mode, url])
         .output()
@@ -88,6 +99,19 @@ fn project(data: &Value, p: Point3<f64>) -> (f64, f64) {
 /// The page's `#status` element as serialised in the DOM dump.
 fn status_of(dom: &str) -> String {
     dom.split(r#"<span id="status""#).nth(1).map_or("no #status element".into(), |s| s.chars().take(300).collect())
+}
+
+/// A search that fails in every way: the random sampler (3 samples per
+/// node) with a motion planner allowed 1 restart of 8 extensions, 10 s.
+fn solve_failing(d: &metatamp_tamp::Domain, n: usize, seed: u64) -> (metatamp_tamp::Problem, metatamp_tamp::SearchOutcome) {
+    use metatamp_tamp::{RandomSampler, SearchConfig, Searcher, generate};
+    let p = generate(d, "eval_mix_all", n, seed).unwrap_or_else(|e| panic!("{e}"));
+    let mut planner = metatamp_rrt_connect::RrtConnect::new(seed);
+    let mut strategy = RandomSampler::new(3, seed);
+    let config = SearchConfig { timeout: std::time::Duration::from_secs(10), motion_restarts: 1, motion_iterations: 8, seed, ..SearchConfig::default() };
+    let mut s = Searcher { domain: d, problem: &p, planner: &mut planner, strategy: &mut strategy, config: &config, stop: None };
+    let out = s.run().unwrap_or_else(|e| panic!("{e}"));
+    (p, out)
 }
 
 fn differs(a: [u8; 3], b: [u8; 3]) -> bool {
@@ -194,4 +218,111 @@ fn plan_page_renders_in_headless_chromium() {
         let (red, plain) = (reds(&px), reds(&shots[0].0));
         assert!(red > 100 && red > 10 * plain.max(1), "the failed attempt's bodies are not drawn in red ({red} red pixels, {plain} in the plan view)");
     }
+
+    // The body tree names every body, with a visibility toggle each.
+    let kinds_shown: Vec<(String, u64, u64)> = data["attemptKinds"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|k| (k["kind"].as_str().unwrap().to_string(), k["shown"].as_u64().unwrap(), k["total"].as_u64().unwrap()))
+        .collect();
+    eprintln!("failed attempts by kind (kind, shown, total): {kinds_shown:?}");
+    let tree = dom.split(r#"<div id="bodies">"#).nth(1).expect("no body tree (#bodies)");
+    for b in data["bodies"].as_array().unwrap().iter().chain(data["extras"].as_array().unwrap()).filter(|b| b["kind"] != "marker") {
+        let name = b["name"].as_str().unwrap();
+        assert!(tree.contains(&format!(r#"data-body="{name}""#)), "the body tree lacks {name}");
+    }
+    for o in &p.scene.objects {
+        assert!(tree.contains(&format!(r#"<span class="name">{}</span>"#, o.name)), "the body tree does not name {}", o.name);
+    }
+    assert!(tree.matches(r#"type="checkbox""#).count() >= st.bodies, "not every body has a visibility toggle");
+    assert!(tree.contains("goal region"), "the goal table is not marked as the goal region");
+    assert!(data["extras"].as_array().unwrap().iter().any(|e| e["name"] == "pedestal"), "no pedestal under the robot");
+    // The attempt timeline: "K of N shown", one lane per kind the search recorded.
+    let (k, n) = (st.failures_shown, st.failures_total);
+    assert!(n >= k && k > 0, "the seed-2 search recorded no failed attempt");
+    let count = format!("{k} of {n} failed attempts shown");
+    assert!(dom.contains(&format!(r#"<span id="tl-count">{count}"#)), "the timeline does not say {count:?}");
+    assert!(dom.contains(&format!(r#"id="attempts-count">{count}"#)), "the attempt list does not say {count:?}");
+    for (kind, shown, total) in kinds_shown.iter().filter(|k| k.2 > 0) {
+        let title = data["attemptKinds"].as_array().unwrap().iter().find(|x| x["kind"] == kind.as_str()).unwrap()["title"].as_str().unwrap().to_string();
+        assert!(dom.contains(&format!(r#"<span class="lane-name" style="color: "#)), "no timeline lane");
+        assert!(dom.contains(&format!("{title} ({shown}/{total})")), "the timeline has no lane {title} ({shown}/{total})");
+        assert!(dom.contains(&format!("{title}: {shown} of {total} shown")), "the list has no section {title}: {shown} of {total} shown");
+    }
+    assert_eq!(dom.matches(r#"class="tick"#).count(), k, "one timeline tick per attempt shown");
+
+    // Without WebGL (chromium's --disable-3d-apis): no error, the steps and the failures as text.
+    let profile = tempfile::tempdir().unwrap();
+    let dom = run_chromium_with(&bin, profile.path(), &url("t=1"), "--dump-dom", &["--disable-3d-apis"]);
+    assert!(dom.contains(r#"data-state="nowebgl">no WebGL: text only"#), "no-WebGL fallback: {}", status_of(&dom));
+    assert!(dom.contains("No WebGL: the 3-D view is off"), "the fallback does not say why the view is blank");
+    let steps = dom.split(r#"<ol id="steps">"#).nth(1).expect("no step list").split("</ol>").next().unwrap();
+    assert_eq!(steps.matches("<li").count(), plan.steps.len(), "the fallback lists {} of {} steps", steps.matches("<li").count(), plan.steps.len());
+    for s in &plan.steps {
+        assert!(steps.contains(&format!("<b>{} {}</b>", s.operator, s.args.join(", "))), "the fallback does not list step {} {:?}", s.operator, s.args);
+    }
+    assert!(dom.contains(&format!(r#"id="attempts-count">{count}"#)), "the fallback does not list the failures ({count})");
+    let first = data["attempts"][0]["text"].as_str().unwrap().replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;");
+    assert!(dom.contains(&first), "the fallback does not list the failed attempt {first:?}");
+
+    // Every kind of failure: the random sampler with a small motion-planner
+    // allotment on the 5-object seed-3 problem (IK unreachable, motion planner out of
+    // its allotment, effects not achieved, collisions), capped per kind.
+    let (fp, fout) = solve_failing(&d, 5, 3);
+    let fpage = dir.path().join("failures.html");
+    let fst = write_plan_html(&fpage, &fp, fout.plan.as_ref(), Some(&fout.attempts), "failed attempts").unwrap();
+    let fdata = page_data(&std::fs::read_to_string(&fpage).unwrap());
+    let fkinds: Vec<(String, u64, u64)> = fdata["attemptKinds"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|k| (k["kind"].as_str().unwrap().to_string(), k["shown"].as_u64().unwrap(), k["total"].as_u64().unwrap()))
+        .collect();
+    eprintln!("failing search: {:?}, {} bytes, failed attempts by kind (kind, shown, total): {fkinds:?}", fout.stop, fst.bytes);
+    let profile = tempfile::tempdir().unwrap();
+    let furl = |q: &str| format!("file://{}?{q}", fpage.display());
+    let fdom = run_chromium(&bin, profile.path(), &furl("attempt=1"), "--dump-dom");
+    assert!(fdom.contains(r#"id="status" data-state="ok""#), "the failures page reported a problem: {}", status_of(&fdom));
+    let fcount = format!("{} of {} failed attempts shown", fst.failures_shown, fst.failures_total);
+    assert!(fdom.contains(&format!(r#"<span id="tl-count">{fcount}"#)), "the timeline does not say {fcount:?}");
+    for kind in ["ik", "motion", "effect"] {
+        let (_, shown, total) = fkinds.iter().find(|k| k.0 == kind).unwrap();
+        assert!(*shown > 0, "the failing search recorded no {kind} failure");
+        assert!(*shown <= metatamp_tamp::view::MAX_ATTEMPTS as u64 && shown <= total);
+    }
+    for a in fdata["attempts"].as_array().unwrap() {
+        let nd = fdata["dynamic"].as_array().unwrap().len();
+        let states = fdata["attemptStates"]["sec"][1].as_u64().unwrap() as usize / (2 * 7 * nd);
+        assert!(a["poses"].as_array().is_some_and(|p| p.len() == nd) || a["s"].as_u64().is_some_and(|s| (s as usize) < states), "attempt {} has no poses to draw", a["n"]);
+        match a["kind"].as_str().unwrap() {
+            "ik" => assert!(a["target"].is_array(), "IK failure {} without its target pose", a["n"]),
+            "motion" => assert!(a["gs"].is_u64(), "motion failure {} without its goal configuration", a["n"]),
+            "effect" => assert!(a["loss"].as_f64().is_some_and(|l| l > 0.0) && a["target"].is_array(), "effect failure {} without loss and pose", a["n"]),
+            _ => {}
+        }
+    }
+    if fst.failures_total > fst.failures_shown {
+        assert!(fcount.contains(" of ") && fdom.contains("(at most 60 of each kind)"), "capped attempts without saying so");
+    }
+
+    // Screenshots for docs/img (tools/viewer_screenshots.sh).
+    if let Ok(keep) = std::env::var("METATAMP_KEEP_SCREENSHOTS") {
+        let keep = Path::new(&keep);
+        std::fs::copy(&page, keep.join("viewer_5obj.html")).unwrap();
+        let mid = data["steps"][plan.steps.len() / 2]["t"].as_f64().unwrap() + 0.4;
+        let shot = |q: &str, name: &str, extra: &[&str]| {
+            let profile = tempfile::tempdir().unwrap();
+            run_chromium_with(&bin, profile.path(), &url(q), &format!("--screenshot={}", keep.join(name).display()), extra);
+        };
+        shot(&format!("t={mid:.2}"), "viewer_5obj_midway.png", &[]);
+        shot("t=1", "viewer_nowebgl.png", &["--disable-3d-apis"]);
+        std::fs::copy(&fpage, keep.join("viewer_failures.html")).unwrap();
+        for (kind, _, _) in fkinds.iter().filter(|k| k.1 > 0) {
+            let i = fdata["attempts"].as_array().unwrap().iter().position(|a| a["kind"] == kind.as_str()).unwrap();
+            let profile = tempfile::tempdir().unwrap();
+            run_chromium(&bin, profile.path(), &furl(&format!("attempt={}", i + 1)), &format!("--screenshot={}", keep.join(format!("viewer_failure_{kind}.png")).display()));
+        }
+    }
 }
+
