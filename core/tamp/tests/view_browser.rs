@@ -238,6 +238,13 @@ fn plan_page_renders_in_headless_chromium() {
     assert!(tree.matches(r#"type="checkbox""#).count() >= st.bodies, "not every body has a visibility toggle");
     assert!(tree.contains("goal region"), "the goal table is not marked as the goal region");
     assert!(data["extras"].as_array().unwrap().iter().any(|e| e["name"] == "pedestal"), "no pedestal under the robot");
+    // Clicking names a body: the goal table's top centre, drawn at t = 0 (the
+    // arm is over the start table), picks "table goal" (the page's id-colour picking).
+    let goal = p.scene.tables.iter().find(|t| t.name == "goal").expect("a table named goal").pose.translation.vector;
+    let (gx, gy) = project(&data, Point3::new(goal.x, goal.y, goal.z));
+    let profile = tempfile::tempdir().unwrap();
+    let picked = run_chromium(&bin, profile.path(), &url(&format!("t=0&pick={gx:.0},{gy:.0}")), "--dump-dom");
+    assert!(picked.contains(r#"<div class="picked">selected: table goal</div>"#), "a click on the goal table at ({gx:.0}, {gy:.0}) did not name it: {}", picked.split(r#"class="picked">"#).nth(1).map_or("no #picked", |s| &s[..s.len().min(80)]));
     // The attempt timeline: "K of N shown", one lane per kind the search recorded.
     let (k, n) = (st.failures_shown, st.failures_total);
     assert!(n >= k && k > 0, "the seed-2 search recorded no failed attempt");
@@ -319,7 +326,13 @@ fn plan_page_renders_in_headless_chromium() {
         shot("t=1", "viewer_nowebgl.png", &["--disable-3d-apis"]);
         std::fs::copy(&fpage, keep.join("viewer_failures.html")).unwrap();
         for (kind, _, _) in fkinds.iter().filter(|k| k.1 > 0) {
-            let i = fdata["attempts"].as_array().unwrap().iter().position(|a| a["kind"] == kind.as_str()).unwrap();
+            // An effect failure at the goal table tells more than one at the start table.
+            let atts = fdata["attempts"].as_array().unwrap();
+            let i = atts
+                .iter()
+                .position(|a| a["kind"] == kind.as_str() && a["fluent"].as_str().is_none_or(|f| f.starts_with("AtPlace")))
+                .or_else(|| atts.iter().position(|a| a["kind"] == kind.as_str()))
+                .unwrap();
             let profile = tempfile::tempdir().unwrap();
             run_chromium(&bin, profile.path(), &furl(&format!("attempt={}", i + 1)), &format!("--screenshot={}", keep.join(format!("viewer_failure_{kind}.png")).display()));
         }

@@ -4,6 +4,7 @@
 // state) is the JSON in #data, written by metatamp_tamp::view. URL:
 // ?t=SECONDS opens paused at that time, ?attempt=K opens failed attempt K
 // (1-based, in the page's list order), ?select=NAME selects a body,
+// ?pick=X,Y selects the body drawn at canvas pixel (X, Y),
 // ?webgl=1 forces WebGL 1 and ?webgl=0 the text-only fallback. The text
 // (steps, failed attempts, timeline, bodies) is built before WebGL is asked
 // for, so a browser without it still lists everything.
@@ -796,5 +797,8 @@
     }
     // Draw once now too, so that the status is known without waiting for a frame.
     draw();
+    // ?pick=X,Y: what a click at canvas pixel (X, Y) names (the browser test's check of picking).
+    var pk = (q.get("pick") || "").split(",").map(parseFloat);
+    if (pk.length === 2 && isFinite(pk[0]) && isFinite(pk[1])) { select(pickAt(pk[0], pk[1])); draw(); }
   }
 })();
