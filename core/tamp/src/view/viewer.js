@@ -276,7 +276,6 @@
           var li = el("li", "", "");
           li.appendChild(el("span", "n", "#" + at.n + " "));
           li.appendChild(document.createTextNode(at.text));
-          li.value = at.n;
           li.addEventListener("click", function () { showAttempt(i); });
           ol.appendChild(li);
           attemptItems[i] = li;
