@@ -99,11 +99,11 @@ pub const MAX_CERTIFIED_STATES: u64 = 100_000;
 /// Conservative advancement proves a pair clear for at least this fraction
 /// of the segment from cheap bounds (box gaps, separating axes, bounding
 /// spheres) before it asks for the exact distance.
-const ADVANCE_HORIZON: f64 = 0.1;
+const ADVANCE_HORIZON: f64 = 0.025;
 
 /// Below this bound (m) on a pair's clearance, advancement asks for the
 /// exact distance even where a cheap bound is tight (boxes, swept spheres).
-const NEAR_EXACT: f64 = 2e-3;
+const NEAR_EXACT: f64 = 4e-3;
 
 /// Where along a segment (`t` in [0, 1]) [`CollisionChecker::certify_motion`]
 /// refused it, and why.
@@ -131,6 +131,10 @@ struct AdvancePair {
     /// sphere's distance to those joints' axes (tighter than `rate`).
     moving: usize,
     first_joint: usize,
+    /// A lower bound (≥ 0) on the pair's clearance (slack added) at the
+    /// segment's end, 0 until bounded: a pair with clearance `d` at `t` is
+    /// clear to the end when `d + end ≥ rate (1 − t)` (both-ends proof).
+    end: f64,
 }
 
 /// Narrow-phase fast path of a piece, in its own frame.
@@ -271,6 +275,11 @@ pub struct CollisionChecker {
     axis_links: Vec<Option<(usize, Iso3, Vec3)>>,
     /// Per body: a ball holding it, in the body's own frame (centre, radius).
     spheres: Vec<(Vec3, f64)>,
+    /// Per body and first joint (`dof + 1` slots a body), at the posed state
+    /// of `certify_motion`: the rate `A` of [`advance_step`](Self::advance_step)
+    /// over the joints from that one on, `NAN` until computed at this state.
+    /// Every pair of one moving body shares them.
+    rate_now: Vec<f64>,
 }
 
 /// Radius of a sphere about `center` containing the piece: exact for hulls
@@ -532,6 +541,7 @@ impl CollisionChecker {
             axes_valid: false,
             axis_links: Vec::new(),
             spheres: Vec::new(),
+            rate_now: Vec::new(),
         };
         {
             let offsets: Vec<Iso3> = checker.robot.link_offsets().collect();
@@ -552,6 +562,7 @@ impl CollisionChecker {
                 (center, radius)
             })
             .collect();
+        checker.rate_now = vec![f64::NAN; checker.bodies.len() * (home.len() + 1)];
         checker.chain_body = (0..checker.bodies.len()).map(|b| link_bodies.get(b).copied().filter(|_| b < n_links).unwrap_or(0)).collect();
         let dof = home.len();
         let offsets: Vec<Iso3> = checker.robot.link_offsets().collect();
@@ -779,7 +790,7 @@ impl CollisionChecker {
                 rate += (b[k] - a[k]).abs() * lever;
             }
             let (moving, first_joint) = if by >= bx { (y, bx) } else { (x, by) };
-            let pair = AdvancePair { x, y, slack, rate, until: f64::NEG_INFINITY, moving, first_joint };
+            let pair = AdvancePair { x, y, slack, rate, until: f64::NEG_INFINITY, moving, first_joint, end: 0.0 };
             match pairs.get_mut(n) {
                 Some(slot) => *slot = pair,
                 None => pairs.push(pair), // never with the sizing above; kept safe
@@ -804,33 +815,52 @@ impl CollisionChecker {
     /// bodies of the arm only the joints between them count: the others
     /// move both rigidly.
     fn advance_step(&mut self, p: &AdvancePair, d: f64, a: &[f64], b: &[f64], sum_dq: f64) -> f64 {
-        let m = p.moving;
-        if !self.axes_valid {
-            self.update_axes();
-        }
-        let (center_local, radius) = self.spheres[m];
-        let center = self.bodies[m].pose * nalgebra::Point3::from(center_local);
-        let body = if m < self.n_links { self.chain_body[m] } else { self.chain_body.get(self.robot.ee_link()).copied().unwrap_or(0) };
-        let mut rate_now = 0.0;
-        for (k, (origin, dir)) in self.axes.iter().enumerate().take(body).skip(p.first_joint) {
-            let dq = (b[k] - a[k]).abs();
-            if dq == 0.0 {
-                continue;
-            }
-            let lever = if self.robot.is_prismatic(k) {
-                1.0
-            } else {
-                let r = center.coords - origin;
-                (r - dir * r.dot(dir)).norm() + radius
-            };
-            rate_now += dq * lever;
-        }
+        let slot = p.moving * (a.len() + 1) + p.first_joint.min(a.len());
+        let cached = self.rate_now.get(slot).copied().unwrap_or(f64::NAN);
+        let rate_now = if cached.is_nan() { self.rate_now_of(p.moving, p.first_joint, a, b) } else { cached };
         let c = sum_dq * p.rate;
         if c <= 0.0 {
             return if rate_now > 0.0 { d / rate_now } else { f64::INFINITY };
         }
         // Root of C τ² / 2 + A τ − d = 0, written to avoid cancellation.
         2.0 * d / (rate_now + (rate_now * rate_now + 2.0 * c * d).sqrt())
+    }
+
+    /// The rate `A` of [`advance_step`](Self::advance_step): how fast the
+    /// distance of body `m` to anything the joints before `first_joint` do
+    /// not move can shrink at the posed state, from its bounding sphere.
+    /// Fills the body's slots of `rate_now` for every first joint (sums of
+    /// the same terms from the last joint down).
+    fn rate_now_of(&mut self, m: usize, first_joint: usize, a: &[f64], b: &[f64]) -> f64 {
+        if !self.axes_valid {
+            self.update_axes();
+        }
+        let (center_local, radius) = self.spheres[m];
+        let center = self.bodies[m].pose * nalgebra::Point3::from(center_local);
+        let body = if m < self.n_links { self.chain_body[m] } else { self.chain_body.get(self.robot.ee_link()).copied().unwrap_or(0) };
+        let dof = a.len();
+        let base = m * (dof + 1);
+        if base + dof >= self.rate_now.len() {
+            return f64::INFINITY; // never with the sizing in `build`; safe: the pair falls back to its global rate
+        }
+        let mut rate_now = 0.0;
+        for k in (0..=dof).rev() {
+            if k < body.min(dof) {
+                let dq = (b[k] - a[k]).abs();
+                if dq != 0.0 {
+                    let lever = if self.robot.is_prismatic(k) {
+                        1.0
+                    } else {
+                        let (origin, dir) = &self.axes[k];
+                        let r = center.coords - origin;
+                        (r - dir * r.dot(dir)).norm() + radius
+                    };
+                    rate_now += dq * lever;
+                }
+            }
+            self.rate_now[base + k] = rate_now;
+        }
+        self.rate_now[base + first_joint.min(dof)]
     }
 
     /// The joint axes at the posed configuration, from the posed links (a
@@ -878,6 +908,7 @@ impl CollisionChecker {
             metatamp_plugin_api::interpolate(a, b, t, q);
             self.pose_arm(q);
             self.axes_valid = false;
+            self.rate_now.fill(f64::NAN);
             states += 1;
             self.checks += 1;
             let mut next = f64::INFINITY;
@@ -889,9 +920,10 @@ impl CollisionChecker {
             for p in pairs.iter_mut() {
                 if p.until < 1.0 && p.until <= horizon {
                     // Clearance that proves the pair clear to the segment's
-                    // end, and a shorter horizon for which cheap bounds do.
-                    let need = p.rate * (1.0 - t) + tolerance;
-                    let enough = p.rate * (1.0 - t).min(ADVANCE_HORIZON) + tolerance;
+                    // end (with its clearance there), and a shorter horizon
+                    // for which cheap bounds do.
+                    let need = (p.rate * (1.0 - t) - p.end).max(0.0) + tolerance;
+                    let enough = (p.rate * (1.0 - t).min(ADVANCE_HORIZON) + tolerance).min(need);
                     let (bx, by) = (&self.bodies[p.x], &self.bodies[p.y]);
                     let gap = box_gap(&bx.min, &bx.max, &by.min, &by.max) + p.slack;
                     let mut d = if gap >= enough { gap } else { self.body_lower_bound(p.x, p.y, enough - p.slack, NEAR_EXACT - p.slack) + p.slack };
@@ -903,12 +935,47 @@ impl CollisionChecker {
                         let invalidity = Invalidity::Clearance { a: self.body_id(p.x), b: self.body_id(p.y), clearance: d, tolerance };
                         return Err(EdgeFailure { t, invalidity });
                     }
-                    p.until = if p.rate > 0.0 { t + self.advance_step(p, d, a, b, sum_dq).max(d / p.rate) } else { f64::INFINITY };
+                    p.until = if p.rate <= 0.0 || d + p.end >= p.rate * (1.0 - t) {
+                        f64::INFINITY
+                    } else {
+                        t + self.advance_step(p, d, a, b, sum_dq).max(d / p.rate)
+                    };
+                    if t == 0.0 {
+                        p.end = d; // kept until the end is bounded, below
+                    }
                 }
                 next = next.min(p.until);
             }
             if next >= 1.0 {
                 return Ok(states);
+            }
+            if t == 0.0 {
+                // Both-ends proofs: bound the clearance at the segment's end
+                // (cheap bounds only) of every pair not yet proven to it,
+                // and prove from both ends at once those whose clearances
+                // here and there add up to their motion bound.
+                self.pose_arm(b);
+                states += 1;
+                self.checks += 1;
+                next = f64::INFINITY;
+                for p in pairs.iter_mut() {
+                    let d0 = p.end;
+                    p.end = 0.0;
+                    if p.until < 1.0 {
+                        let enough = (p.rate * (1.0 - t) - d0).max(0.0) + tolerance;
+                        let (bx, by) = (&self.bodies[p.x], &self.bodies[p.y]);
+                        let gap = box_gap(&bx.min, &bx.max, &by.min, &by.max) + p.slack;
+                        let d1 = if gap >= enough { gap } else { self.body_lower_bound(p.x, p.y, enough - p.slack, f64::NEG_INFINITY) + p.slack };
+                        p.end = d1.max(0.0);
+                        if d0 + p.end >= p.rate * (1.0 - t) {
+                            p.until = f64::INFINITY;
+                        }
+                    }
+                    next = next.min(p.until);
+                }
+                if next >= 1.0 {
+                    return Ok(states);
+                }
             }
             if next <= t || states >= MAX_CERTIFIED_STATES {
                 // No progress (round-off) or the work bound: refuse, naming
@@ -978,7 +1045,15 @@ impl CollisionChecker {
             }
             // Invariant: every piece is a support map (checked in `new`), and
             // parry answers contact and distance for every support-map pair.
-            _ => signed_distance(&self.pose_of(a), a.shape.as_ref(), &self.pose_of(b), b.shape.as_ref()).unwrap_or(0.0),
+            // The distance alone settles separated pieces (one GJK run);
+            // the contact query (for the depth) only runs on touching ones.
+            _ => {
+                let (pa, pb) = (self.pose_of(a), self.pose_of(b));
+                match parry3d_f64::query::distance(&pa, a.shape.as_ref(), &pb, b.shape.as_ref()) {
+                    Ok(d) if d.distance > 0.0 => d.distance,
+                    _ => signed_distance(&pa, a.shape.as_ref(), &pb, b.shape.as_ref()).unwrap_or(0.0),
+                }
+            }
         }
     }
 

@@ -160,3 +160,65 @@ fn displacement_bound_bounds_every_link_origin() {
         }
     }
 }
+
+/// Both-ends proofs (a pair is clear between a checked state and the
+/// segment's end when their clearances add up to its motion bound) never
+/// accept a colliding segment: segments that end, start, or both, within a
+/// few millimetres of contact (backed off from the first contact towards a
+/// colliding configuration), and segments between two such states, with and without
+/// a held object, checked densely. Seeded.
+#[test]
+fn both_ends_proofs_never_accept_a_segment_that_collides_densely() {
+    let scene = Scene::tabletop(objects());
+    let mut c = CollisionChecker::new(&scene).unwrap();
+    let mut rng = SeededRng::seed_from_u64(21);
+    let mut held_state = scene.initial_state();
+    held_state.held = Some(Held { object: 2, grasp: Iso3::translation(0.0, 0.0, 0.03) });
+    let (lo, hi) = (scene.robot.lower_limits().to_vec(), scene.robot.upper_limits().to_vec());
+    let (mut tried, mut accepted, mut near_ends) = (0, 0, 0);
+    for state in [scene.initial_state(), held_state] {
+        c.set_state(&state);
+        let mut last_near: Option<Vec<f64>> = None;
+        for _ in 0..150 {
+            let Some(a) = random_valid_config(&mut c, &mut rng) else { continue };
+            // A configuration towards which the straight line collides.
+            let target: Vec<f64> = (0..a.len()).map(|j| rng.random_range(lo[j]..=hi[j])).collect();
+            let Err((t_hit, _)) = densely_valid(&mut c, &a, &target) else { continue };
+            // Back from the first contact by 0.5 to 5 mm of motion (dense
+            // samples are 0.5 mm apart).
+            let n = ((c.displacement_bound(&a, &target) / 5e-4).ceil()).max(1.0);
+            let back = rng.random_range(1..=10) as f64 / n;
+            if t_hit - back <= 0.0 {
+                continue;
+            }
+            let mut near = vec![0.0; a.len()];
+            interpolate(&a, &target, t_hit - back, &mut near);
+            if !c.is_valid(&near) {
+                continue;
+            }
+            near_ends += 1;
+            let mut segments = vec![(a.clone(), near.clone()), (near.clone(), a.clone())];
+            // Past the contact: the line from the near state through it.
+            segments.push((near.clone(), target.clone()));
+            if let Some(prev) = last_near.replace(near.clone()) {
+                segments.push((prev.clone(), near.clone()));
+            }
+            if let Some(far) = random_valid_config(&mut c, &mut rng) {
+                segments.push((near.clone(), far));
+            }
+            for (x, y) in segments {
+                if !c.is_valid(&x) || !c.is_valid(&y) {
+                    continue;
+                }
+                tried += 1;
+                if c.certify_motion(&x, &y, TOL).is_ok() {
+                    accepted += 1;
+                    let dense = densely_valid(&mut c, &x, &y);
+                    assert!(dense.is_ok(), "certified segment collides densely: {dense:?}\na = {x:?}\nb = {y:?}");
+                }
+            }
+        }
+    }
+    eprintln!("{near_ends} near-contact states, {tried} segments, {accepted} certified");
+    assert!(near_ends >= 40 && accepted >= 50, "too few cases: {near_ends} near-contact states, {accepted} certified segments");
+}
