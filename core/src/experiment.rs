@@ -473,7 +473,7 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
     known.extend(LEARN_OPTIONS);
     check_options(ctx, "meta_train", m, &known)?;
     let domain = d.0.clone();
-    let learner = opt_learner(ctx, m, Learner::Ad)?;
+    let learner = opt_learner(ctx, m, Learner::ad())?;
     let hidden: Vec<usize> = match m.get("hidden") {
         None => vec![100, 50, 20],
         Some(v) => v
@@ -485,7 +485,7 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
             .collect::<HostResult<_>>()?,
     };
     let settings = TrainSettings {
-        learner,
+        learner: learner.clone(),
         objects: opt_usize(ctx, m, "objects", 3, 1)?,
         iters: opt_usize(ctx, m, "iters", 100, 0)? as u64,
         eval_every: opt_usize(ctx, m, "eval_every", 0, 0)? as u64,
@@ -569,7 +569,7 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
                         eval_time_s: before.1 + eval_here,
                         wall_time_s: before.2 + started.elapsed().as_secs_f64(),
                     };
-                    p.save(ck, &domain, state, learner, ck_json()).map_err(crate::training::TrainingError::Setup)?;
+                    p.save(ck, &domain, state, learner.clone(), ck_json()).map_err(crate::training::TrainingError::Setup)?;
                 }
             }
         }
@@ -584,7 +584,7 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
     };
     let ck_path = match &checkpoint {
         Some(p) => {
-            Checkpoint::capture(&domain, &state.set, learner, state.iteration, ck_json())
+            Checkpoint::capture(&domain, &state.set, learner.clone(), state.iteration, ck_json())
                 .map_err(|e| host_error(ctx, e.to_string()))?
                 .save(p)
                 .map_err(|e| host_error(ctx, e.to_string()))?;
@@ -745,14 +745,14 @@ fn run_init_specializers(ctx: &NativeCallContext, exp: &ExperimentContext, d: &D
     let objects = opt_usize(ctx, m, "objects", 3, 1)?;
     let seed = opt_i(ctx, m, "seed", exp.seed as i64)? as u64;
     let backend = opt_s(ctx, m, "backend", "native")?;
-    let learner = opt_learner(ctx, m, Learner::Ad)?;
+    let learner = opt_learner(ctx, m, Learner::ad())?;
     let set = init_specializers(&d.0, &backend, &hidden, objects, seed, &exp.plugin_dirs).map_err(|e| host_error(ctx, e.to_string()))?;
     Ok(SpecializersHandle::new(set, learner, 0))
 }
 
 fn deployment(ctx: &NativeCallContext, exp: &ExperimentContext, h: &SpecializersHandle, m: &Map) -> HostResult<Deployment> {
     Ok(Deployment {
-        learner: opt_learner(ctx, m, h.learner)?,
+        learner: opt_learner(ctx, m, h.learner.clone())?,
         batches: opt_usize(ctx, m, "batches", 10, 0)?,
         learn: learn_settings(ctx, m)?,
         seed: opt_i(ctx, m, "seed", exp.seed as i64)? as u64,
@@ -839,9 +839,9 @@ fn run_adapt_and_evaluate(ctx: &NativeCallContext, exp: &ExperimentContext, d: &
 }
 
 /// The learning rules, opened from the learner plugins on the search path.
-fn rule_opener(exp: &ExperimentContext) -> impl Fn(Learner) -> Result<Box<dyn LearnRule>, String> + Sync + use<> {
+fn rule_opener(exp: &ExperimentContext) -> impl Fn(&Learner) -> Result<Box<dyn LearnRule>, String> + Sync + use<> {
     let dirs = exp.plugin_dirs.clone();
-    move |l: Learner| crate::learner::open_learner(l.name(), &dirs).map_err(|e| e.to_string())
+    move |l: &Learner| crate::learner::open_learner(l.name(), &dirs).map_err(|e| e.to_string())
 }
 
 fn run_load_specializers(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, path: &str) -> HostResult<SpecializersHandle> {
@@ -855,7 +855,7 @@ fn run_load_specializers(ctx: &NativeCallContext, exp: &ExperimentContext, d: &D
 fn run_save_specializers(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, h: &SpecializersHandle, name: &str) -> HostResult<String> {
     let p = out_path(ctx, exp, name)?;
     let set = h.copy(ctx)?;
-    Checkpoint::capture(&d.0, &set, h.learner, h.iteration, serde_json::json!({ "written_by": "experiment script" }))
+    Checkpoint::capture(&d.0, &set, h.learner.clone(), h.iteration, serde_json::json!({ "written_by": "experiment script" }))
         .map_err(|e| host_error(ctx, e.to_string()))?
         .save(&p)
         .map_err(|e| host_error(ctx, e.to_string()))?;

@@ -53,9 +53,9 @@ pub enum TrainingError {
 
 /// Opens the learning rule (a learner plugin) a [`Learner`] names; called
 /// once per training run and once per adapted task (in parallel).
-pub type OpenRule<'a> = &'a (dyn Fn(Learner) -> Result<Box<dyn LearnRule>, String> + Sync);
+pub type OpenRule<'a> = &'a (dyn Fn(&Learner) -> Result<Box<dyn LearnRule>, String> + Sync);
 
-fn rule(open: OpenRule<'_>, learner: Learner) -> Result<Box<dyn LearnRule>, TrainingError> {
+fn rule(open: OpenRule<'_>, learner: &Learner) -> Result<Box<dyn LearnRule>, TrainingError> {
     open(learner).map_err(|message| TrainingError::Plugin { what: format!("learner `{}`", learner.name()), message })
 }
 
@@ -198,7 +198,7 @@ pub struct Deployment {
 
 impl Deployment {
     fn config(&self, objects: usize) -> Result<AdaptConfig, TrainingError> {
-        Ok(AdaptConfig { learner: self.learner, batches: self.batches, batch_samples: metatamp_tamp::learn::meta::BATCH_SAMPLES, ss_batch: self.learn.ss_batch.max(1), ad: self.learn.ad()?, subset: self.learn.subset(objects)?, seed: self.seed, keep_optimizer: metatamp_tamp::learn::meta::KEEP_OPTIMIZER })
+        Ok(AdaptConfig { learner: self.learner.clone(), batches: self.batches, batch_samples: metatamp_tamp::learn::meta::BATCH_SAMPLES, ss_batch: self.learn.ss_batch.max(1), ad: self.learn.ad()?, subset: self.learn.subset(objects)?, seed: self.seed, keep_optimizer: metatamp_tamp::learn::meta::KEEP_OPTIMIZER })
     }
 }
 
@@ -212,7 +212,7 @@ pub fn adapt_copy(domain: &Domain, task: &str, set: &SpecializerSet, deploy: &De
     }
     let cfg = deploy.config(copy.n_objects)?;
     let mut planner = deploy.learn.open_planner(deploy.seed, plugin_dirs)?;
-    let mut r = rule(open, deploy.learner)?;
+    let mut r = rule(open, &deploy.learner)?;
     let r = adapt(domain, task, &mut copy, &cfg, r.as_mut(), planner.as_mut())?;
     Ok((copy, Some(r)))
 }
@@ -290,7 +290,7 @@ pub fn adapt_for_tasks(
         let acfg = d.config(set.n_objects)?;
         copies.par_iter_mut().zip(tasks.par_iter()).try_for_each(|(copy, task)| -> Result<(), TrainingError> {
             let mut p = d.learn.open_planner(d.seed, plugin_dirs)?;
-            let mut r = rule(open, d.learner)?;
+            let mut r = rule(open, &d.learner)?;
             adapt(domain, task, copy, &acfg, r.as_mut(), p.as_mut())?;
             Ok(())
         })?;
@@ -431,7 +431,7 @@ impl TrainSettings {
         if self.objects == 0 {
             return Err(TrainingError::Setup("objects must be at least 1".into()));
         }
-        let mut cfg = MetaConfig::new(domain, self.learner, self.objects, self.seed);
+        let mut cfg = MetaConfig::new(domain, self.learner.clone(), self.objects, self.seed);
         if let Some(tasks) = &self.train_tasks {
             if tasks.is_empty() {
                 return Err(TrainingError::Setup("train_tasks is empty: name at least one training task".into()));
@@ -476,7 +476,7 @@ impl TrainSettings {
     }
 
     pub fn deployment(&self) -> Deployment {
-        Deployment { learner: self.learner, batches: self.adapt_batches, learn: self.learn.clone(), seed: self.seed }
+        Deployment { learner: self.learner.clone(), batches: self.adapt_batches, learn: self.learn.clone(), seed: self.seed }
     }
 }
 
@@ -501,7 +501,7 @@ pub fn meta_train(
     let eval_cfg = s.eval_config(domain)?;
     let deploy = s.deployment();
     let mut planner = s.learn.open_planner(s.seed, plugin_dirs)?;
-    let mut learner = rule(open, s.learner)?;
+    let mut learner = rule(open, &s.learner)?;
     let start = state.iteration;
     let started = Instant::now();
     // A resumed run's curve goes on from its last point's wall time.

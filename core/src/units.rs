@@ -226,7 +226,7 @@ impl UnitStore {
 /// A checkpoint of a handle and the hash of its weights (settings left out).
 fn capture(domain: &Domain, h: &SpecializersHandle) -> Result<(Checkpoint, u64), String> {
     let g = h.set.0.lock().map_err(|_| "the specializer set's lock is poisoned (a thread panicked)".to_string())?;
-    let ck = Checkpoint::capture(domain, &g, h.learner, h.iteration, serde_json::Value::Null).map_err(|e| e.to_string())?;
+    let ck = Checkpoint::capture(domain, &g, h.learner.clone(), h.iteration, serde_json::Value::Null).map_err(|e| e.to_string())?;
     let text = serde_json::to_string(&ck).map_err(|e| e.to_string())?;
     Ok((ck, metatamp_tamp::domain::fnv1a(text.as_bytes())))
 }
@@ -418,8 +418,8 @@ fn placeholder(ctx: &NativeCallContext, exp: &ExperimentContext, func: &str, dom
         Ok(SpecializersHandle { set: base, learner, objects, iteration: 0, pending: true })
     };
     let learner = match m.get("learner").and_then(|v| v.clone().into_string().ok()) {
-        Some(l) => Learner::parse(&l).unwrap_or(Learner::Ad),
-        None => h.map_or(Learner::Ad, |h| h.learner),
+        Some(l) => Learner::parse(&l).map_err(|e| host_error(ctx, format!("`learner`: {e}")))?,
+        None => h.map_or_else(Learner::ad, |h| h.learner.clone()),
     };
     Ok(match func {
         "meta_train" => {

@@ -171,7 +171,7 @@ fn mutated_urdfs_load_or_fail_with_a_message() {
 fn checkpoint_bytes(domain: &Domain) -> Vec<u8> {
     let probe = metatamp_tamp::generate(domain, "train_cyl_thin", 1, 0).unwrap();
     let set = SpecializerSet::new(domain, &probe, open_backend("native", &[]).unwrap(), "native", &[4], 3).unwrap();
-    let ck = Checkpoint::capture(domain, &set, metatamp_tamp::learn::meta::Learner::Ad, 0, serde_json::Value::Null).unwrap();
+    let ck = Checkpoint::capture(domain, &set, metatamp_tamp::learn::meta::Learner::ad(), 0, serde_json::Value::Null).unwrap();
     serde_json::to_vec(&ck).unwrap()
 }
 

@@ -1,4 +1,5 @@
-//! The learners as LOADED plugins (`libmetatamp_learner_ad`, `_ss`): the
+//! The learners as LOADED plugins (`libmetatamp_learner_ad`, `_ss`,
+//! `_greedy_ss`): the
 //! same seed gives the same weights bit for bit through the library boundary
 //! as in process, loading errors say what exists and what is wrong, and
 //! `meta-train --learner ad|ss` runs end to end through the binary.
@@ -84,7 +85,7 @@ fn snapshot(s: &SpecializerSet) -> Snapshot {
 
 /// Two MetaLearn iterations with `rule`, then deployment on a final task.
 fn train_and_adapt(d: &Domain, kind: Learner, seed: u64, rule: &mut dyn LearnRule) -> (Snapshot, Snapshot) {
-    let cfg = meta_cfg(d, kind, seed);
+    let cfg = meta_cfg(d, kind.clone(), seed);
     let mut p = planner();
     let mut st = MetaState { set: set(d, seed), iteration: 0 };
     for _ in 0..2 {
@@ -99,38 +100,44 @@ fn train_and_adapt(d: &Domain, kind: Learner, seed: u64, rule: &mut dyn LearnRul
 #[test]
 fn ad_through_the_plugin_gives_the_in_process_weights_bit_for_bit() {
     let d = domain();
-    let reference = train_and_adapt(&d, Learner::Ad, 3, &mut AdLearn);
+    let reference = train_and_adapt(&d, Learner::ad(), 3, &mut AdLearn);
     let mut plugin = learner("ad");
     assert_eq!(plugin.name(), "ad");
-    let through = train_and_adapt(&d, Learner::Ad, 3, plugin.as_mut());
+    let through = train_and_adapt(&d, Learner::ad(), 3, plugin.as_mut());
     // `==` on f64 vectors: every weight, moment and step count identical.
     assert!(reference == through, "the AD plugin and the in-process rule disagree");
     let initial = snapshot(&set(&d, 3));
     assert!(reference.0.0 != initial.0, "two MetaLearn iterations moved no weight");
     assert!(reference.1.1.iter().any(|s| s[0] > 0.0), "deployment took no Adam step");
-    let other = train_and_adapt(&d, Learner::Ad, 4, plugin.as_mut());
+    let other = train_and_adapt(&d, Learner::ad(), 4, plugin.as_mut());
     assert!(other.1.0 != through.1.0, "another seed gave the same weights");
 }
 
+/// SS and the third learner, `greedy_ss` (written only against the plugin
+/// API: `plugins/learner-greedy-ss`), through the library boundary.
 #[test]
-fn ss_through_the_plugin_is_deterministic_and_chooses_one_network_per_operator() {
+fn subset_learners_through_the_plugin_are_deterministic_and_choose_one_network_per_operator() {
     let d = domain();
-    let mut plugin = learner("ss");
-    let a = train_and_adapt(&d, Learner::Ss, 5, plugin.as_mut());
-    let b = train_and_adapt(&d, Learner::Ss, 5, learner("ss").as_mut());
-    assert!(a == b, "same seed, different result through the SS plugin");
-    for (op, m) in a.1.2.iter().enumerate() {
-        assert_eq!(m.iter().filter(|x| **x).count(), 1, "operator {op}: {m:?}");
+    for name in ["ss", "greedy_ss"] {
+        let kind = Learner::parse(name).unwrap();
+        let mut plugin = learner(name);
+        assert_eq!(plugin.name(), name);
+        let a = train_and_adapt(&d, kind.clone(), 5, plugin.as_mut());
+        let b = train_and_adapt(&d, kind.clone(), 5, learner(name).as_mut());
+        assert!(a == b, "same seed, different result through the {name} plugin");
+        for (op, m) in a.1.2.iter().enumerate() {
+            assert_eq!(m.iter().filter(|x| **x).count(), 1, "{name}, operator {op}: {m:?}");
+        }
+        // Untrained, every combination ties; the seeded tie-break picks them.
+        let differs = (6..10).any(|seed| train_and_adapt(&d, kind.clone(), seed, plugin.as_mut()).1.2 != a.1.2);
+        assert!(differs, "{name}: four other seeds all chose the subsets of seed 5");
     }
-    // Untrained, every combination ties; the seeded tie-break picks them.
-    let differs = (6..10).any(|seed| train_and_adapt(&d, Learner::Ss, seed, plugin.as_mut()).1.2 != a.1.2);
-    assert!(differs, "four other seeds all chose the subsets of seed 5");
 }
 
 #[test]
 fn a_learner_of_another_kind_than_the_configuration_is_refused() {
     let d = domain();
-    let cfg = meta_cfg(&d, Learner::Ss, 0);
+    let cfg = meta_cfg(&d, Learner::ss(), 0);
     let mut st = MetaState { set: set(&d, 0), iteration: 0 };
     let e = meta_learn_iteration(&d, &cfg, &mut st, learner("ad").as_mut(), planner().as_mut()).expect_err("accepted ad for ss").to_string();
     assert!(e.contains("asks for learner `ss`") && e.contains("given learner `ad`"), "{e}");
@@ -209,7 +216,7 @@ fn meta_train(learner: &str, out: &Path) -> Output {
 #[test]
 fn meta_train_runs_end_to_end_with_each_learner_plugin() {
     let dir = tempfile::tempdir().unwrap();
-    for l in ["ad", "ss"] {
+    for l in ["ad", "ss", "greedy_ss"] {
         let out = dir.path().join(format!("{l}.json"));
         let o = meta_train(l, &out);
         let (stdout, stderr) = text(&o);
@@ -228,6 +235,14 @@ fn meta_train_runs_end_to_end_with_each_learner_plugin() {
     let (stdout, stderr) = text(&o);
     assert!(o.status.success(), "{stdout}\n{stderr}");
     assert!(stdout.contains("adapt ss on eval_cyl_mid: 27 combinations"), "{stdout}");
+    // The third learner chooses by coordinate descent: 3 + 3 + 3 evaluations.
+    let o = metatamp(&[
+        "adapt", "--domain", domain_path().to_str().unwrap(), "--specializers", dir.path().join("greedy_ss.json").to_str().unwrap(), "--task", "eval_cyl_mid",
+        "--out", dir.path().join("adapted_greedy.json").to_str().unwrap(), "--ss-batch", "1", "--ss-timeout", "0.3", "--ss-effort-per-object", "2",
+    ]);
+    let (stdout, stderr) = text(&o);
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("adapt greedy_ss on eval_cyl_mid: 9 combinations"), "{stdout}");
 }
 
 #[test]
@@ -235,7 +250,7 @@ fn the_cli_lists_learners_and_refuses_unknown_ones_in_one_paragraph() {
     let o = metatamp(&["plugins", "--brief"]);
     let (stdout, stderr) = text(&o);
     assert!(o.status.success(), "{stderr}");
-    for n in ["learner ad ", "learner ss ", "libmetatamp_learner_ad", "AD-Learn", "Subset selection"] {
+    for n in ["learner ad ", "learner ss ", "learner greedy_ss ", "libmetatamp_learner_ad", "libmetatamp_learner_greedy_ss", "AD-Learn", "Subset selection", "Greedy subset selection"] {
         assert!(stdout.contains(n), "`{n}` missing:\n{stdout}");
     }
     let dir = tempfile::tempdir().unwrap();

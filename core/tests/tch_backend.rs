@@ -221,7 +221,7 @@ fn assert_same_sets(a: &mut SpecializerSet, b: &mut SpecializerSet, what: &str) 
 }
 
 fn save(d: &Domain, set: &SpecializerSet, path: &Path) -> Checkpoint {
-    Checkpoint::capture(d, set, Learner::Ad, 3, serde_json::json!({ "test": "tch_backend" }))
+    Checkpoint::capture(d, set, Learner::ad(), 3, serde_json::json!({ "test": "tch_backend" }))
         .unwrap_or_else(|e| panic!("{e}"))
         .save(path)
         .unwrap_or_else(|e| panic!("{e}"));

@@ -10,7 +10,7 @@ use clap::Args;
 
 use metatamp_tamp::Domain;
 use metatamp_tamp::learn::checkpoint::Checkpoint;
-use metatamp_tamp::learn::meta::{AdaptConfig, Learner, adapt};
+use metatamp_tamp::learn::meta::{AdaptConfig, adapt};
 
 use super::Global;
 use super::meta_train::LearnArgs;
@@ -36,7 +36,8 @@ pub struct AdaptArgs {
     /// 32; see `learn::meta::BATCH_SAMPLES`).
     #[arg(long, default_value_t = metatamp_tamp::learn::meta::BATCH_SAMPLES, value_name = "N")]
     pub batch_samples: usize,
-    /// Learner plugin (`ad`, `ss` or a library path; default: the learner
+    /// Learner plugin (`ad`, `ss`, `greedy_ss`, another plugin's name or a
+    /// library path; default: the learner
     /// the checkpoint was trained with).
     #[arg(long)]
     pub learner: Option<String>,
@@ -78,30 +79,26 @@ pub fn run(global: &Global, a: AdaptArgs) -> anyhow::Result<ExitCode> {
     if let Some(m) = settings.as_object_mut() {
         m.insert("adapted_task".into(), serde_json::json!(a.task));
     }
-    Checkpoint::capture(&domain, &set, ck.learner, ck.iteration, settings)?.save(&a.out)?;
+    Checkpoint::capture(&domain, &set, ck.learner.clone(), ck.iteration, settings)?.save(&a.out)?;
     let s = &report.stats;
-    match report.learner {
-        Learner::Ad => println!(
-            "adapt ad on {}: {} AD-Learn iterations ({} feasible, {} partial, {} skipped), {} Adam steps, mean L_τ {:.4}, {:.1} s → {}",
-            a.task,
-            s.iterations,
-            s.feasible,
-            s.partial,
-            s.skipped,
-            s.adam_steps,
-            s.mean_loss,
-            t0.elapsed().as_secs_f64(),
-            a.out.display()
-        ),
-        Learner::Ss => {
-            let chosen: Vec<String> = domain
-                .operators
-                .iter()
-                .zip(&report.masks)
-                .map(|(op, m)| format!("{}: net {}", op.name, m.iter().enumerate().filter(|(_, b)| **b).map(|(i, _)| i.to_string()).collect::<Vec<_>>().join("+")))
-                .collect();
-            println!("adapt ss on {}: {} combinations, L_S {:.2}; {} ({:.1} s) → {}", a.task, s.combinations, s.subset_loss, chosen.join(", "), t0.elapsed().as_secs_f64(), a.out.display());
-        }
+    // What the rule did, from its stats (any learner: gradient steps,
+    // a subset choice, or both).
+    let mut did = Vec::new();
+    if s.iterations > 0 {
+        did.push(format!("{} AD-Learn iterations ({} feasible, {} partial, {} skipped), {} Adam steps, mean L_τ {:.4}", s.iterations, s.feasible, s.partial, s.skipped, s.adam_steps, s.mean_loss));
     }
+    if s.combinations > 0 {
+        let chosen: Vec<String> = domain
+            .operators
+            .iter()
+            .zip(&report.masks)
+            .map(|(op, m)| format!("{}: net {}", op.name, m.iter().enumerate().filter(|(_, b)| **b).map(|(i, _)| i.to_string()).collect::<Vec<_>>().join("+")))
+            .collect();
+        did.push(format!("{} combinations, L_S {:.2}; {}", s.combinations, s.subset_loss, chosen.join(", ")));
+    }
+    if did.is_empty() {
+        did.push("no iterations and no subset choice (the rule changed nothing)".into());
+    }
+    println!("adapt {} on {}: {}, {:.1} s → {}", report.learner, a.task, did.join("; "), t0.elapsed().as_secs_f64(), a.out.display());
     Ok(ExitCode::SUCCESS)
 }

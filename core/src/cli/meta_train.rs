@@ -142,7 +142,7 @@ impl LearnArgs {
 /// [`Learner`] name checkpoints record for it.
 pub fn open_learner(global: &Global, spec: &str) -> anyhow::Result<(Box<dyn LearnRule>, Learner)> {
     let rule = metatamp::learner::open_learner(spec, &global.plugin_dirs).with_context(|| format!("--learner: cannot open learner `{spec}`"))?;
-    let learner = Learner::parse(rule.name()).map_err(|e| anyhow::anyhow!("--learner {spec}: the plugin declares learner `{}`, which checkpoints cannot record yet ({e})", rule.name()))?;
+    let learner = Learner::parse(rule.name()).map_err(|e| anyhow::anyhow!("--learner {spec}: the plugin declares a name checkpoints cannot record: {e}"))?;
     Ok((rule, learner))
 }
 
@@ -151,9 +151,10 @@ pub struct MetaTrainArgs {
     /// Domain script.
     #[arg(long, value_name = "FILE", default_value = "domains/tabletop.rhai")]
     pub domain: PathBuf,
-    /// Inner learner plugin: `ad` (alternating descent) or `ss` (subset
-    /// selection), found as `libmetatamp_learner_<name>` on the plugin search
-    /// path, or the path of a learner library.
+    /// Inner learner plugin: `ad` (alternating descent), `ss` (subset
+    /// selection), `greedy_ss` (subset selection by coordinate descent) or
+    /// any other found as `libmetatamp_learner_<name>` on the plugin search
+    /// path (`metatamp plugins` lists them), or the path of a learner library.
     #[arg(long, default_value = "ad")]
     pub learner: String,
     /// Number of objects (the networks' input width depends on it).
@@ -273,7 +274,7 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         }
     };
     let settings = TrainSettings {
-        learner,
+        learner: learner.clone(),
         objects: a.objects,
         iters: a.iters,
         eval_every: a.eval_every,
@@ -313,7 +314,7 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
     bar.set_prefix(format!("meta-train {} {} obj", learner.name(), a.objects));
     bar.set_position(start);
     let save = |state: &MetaState| -> anyhow::Result<()> {
-        Checkpoint::capture(&domain, &state.set, learner, state.iteration, recorded.clone())?.save(&a.out)?;
+        Checkpoint::capture(&domain, &state.set, learner.clone(), state.iteration, recorded.clone())?.save(&a.out)?;
         Ok(())
     };
     let mut last_rate = curve.last().map(|p| p.solve_rate);
@@ -321,7 +322,7 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
     // SS: how often the least-L_S subset was unique.
     let (mut selections, mut unique) = (0usize, 0usize);
     // The learner plugin named on the command line (a name or a path).
-    let open = |_: Learner| metatamp::learner::open_learner(&a.learner, &global.plugin_dirs).map_err(|e| e.to_string());
+    let open = |_: &Learner| metatamp::learner::open_learner(&a.learner, &global.plugin_dirs).map_err(|e| e.to_string());
     // `METATAMP_PROFILE=FILE`: time per phase and allocations, written to
     // FILE at the end (what `metatamp bench learn` reads).
     let profile_out = std::env::var_os("METATAMP_PROFILE").map(PathBuf::from);

@@ -139,7 +139,7 @@ fn main() {
             if (k + 1) % eval_every == 0 {
                 report(&set, k + 1);
                 if let Ok(path) = std::env::var("DIAG_SAVE") {
-                    let ck = metatamp_tamp::learn::checkpoint::Checkpoint::capture(&d, &set, metatamp_tamp::learn::meta::Learner::Ad, (k + 1) as u64, serde_json::json!({"diag": task})).unwrap();
+                    let ck = metatamp_tamp::learn::checkpoint::Checkpoint::capture(&d, &set, metatamp_tamp::learn::meta::Learner::ad(), (k + 1) as u64, serde_json::json!({"diag": task})).unwrap();
                     ck.save(std::path::Path::new(&path)).unwrap();
                 }
             }

@@ -235,7 +235,7 @@ fn meta_cfg(d: &Domain, learner: Learner) -> MetaConfig {
 #[test]
 fn meta_learning_resumed_from_a_checkpoint_matches_the_uninterrupted_run() {
     let d = domain();
-    let cfg = meta_cfg(&d, Learner::Ad);
+    let cfg = meta_cfg(&d, Learner::ad());
     let mut planner = RrtConnect::new(0);
     let mut full = MetaState { set: set(&d, 1, &[8], 7), iteration: 0 };
     for _ in 0..2 {
@@ -245,7 +245,7 @@ fn meta_learning_resumed_from_a_checkpoint_matches_the_uninterrupted_run() {
     meta_learn_iteration(&d, &cfg, &mut half, &mut AdLearn, &mut planner).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("w.json");
-    Checkpoint::capture(&d, &half.set, Learner::Ad, half.iteration, serde_json::json!({})).unwrap().save(&path).unwrap();
+    Checkpoint::capture(&d, &half.set, Learner::ad(), half.iteration, serde_json::json!({})).unwrap().save(&path).unwrap();
     drop(half);
     let ck = Checkpoint::load(&path).unwrap();
     let mut resumed = MetaState { set: ck.restore(&path, &d, Box::new(NativeBackend::new())).unwrap(), iteration: ck.iteration };
@@ -264,7 +264,7 @@ fn meta_learning_resumed_from_a_checkpoint_matches_the_uninterrupted_run() {
 fn the_inner_learn_continues_the_outer_adam_state_only_when_told() {
     let d = domain();
     let run = |keep: bool| {
-        let cfg = MetaConfig { inner_keep_optimizer: keep, ..meta_cfg(&d, Learner::Ad) };
+        let cfg = MetaConfig { inner_keep_optimizer: keep, ..meta_cfg(&d, Learner::ad()) };
         let mut st = MetaState { set: set(&d, 1, &[8], 7), iteration: 0 };
         let mut planner = RrtConnect::new(0);
         for _ in 0..4 {
@@ -284,7 +284,7 @@ fn checkpoints_round_trip_and_refuse_what_does_not_fit() {
     s.set_active(2, &[false, false, true]).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("s.json");
-    let ck = Checkpoint::capture(&d, &s, Learner::Ss, 4, serde_json::json!({"k": 1})).unwrap();
+    let ck = Checkpoint::capture(&d, &s, Learner::ss(), 4, serde_json::json!({"k": 1})).unwrap();
     ck.save(&path).unwrap();
     assert!(!dir.path().join("s.json.tmp").exists());
     let back = Checkpoint::load(&path).unwrap();
@@ -352,20 +352,17 @@ fn subset_selection_picks_one_network_per_operator() {
 #[test]
 fn pipeline_meta_train_adapt_evaluate() -> Result<(), LearnError> {
     let d = domain();
-    for learner in [Learner::Ad, Learner::Ss] {
-        let cfg = meta_cfg(&d, learner);
+    for learner in [Learner::ad(), Learner::ss()] {
+        let cfg = meta_cfg(&d, learner.clone());
         let mut planner = RrtConnect::new(0);
         let mut st = MetaState { set: set(&d, 1, &[8], 7), iteration: 0 };
-        let mut rule: Box<dyn LearnRule> = match learner {
-            Learner::Ad => Box::new(AdLearn),
-            Learner::Ss => Box::new(SubsetLearn),
-        };
+        let mut rule: Box<dyn LearnRule> = if learner == Learner::ad() { Box::new(AdLearn) } else { Box::new(SubsetLearn) };
         let stats = meta_learn_iteration(&d, &cfg, &mut st, rule.as_mut(), &mut planner)?;
         assert_eq!(st.iteration, 1);
         assert!(stats.test_plans <= 1);
-        let acfg = AdaptConfig { learner, batches: 1, batch_samples: 4, ss_batch: 1, ad: AdConfig { batch: 4, ..cfg.ad.clone() }, subset: cfg.subset.clone(), seed: 1, keep_optimizer: false };
+        let acfg = AdaptConfig { learner: learner.clone(), batches: 1, batch_samples: 4, ss_batch: 1, ad: AdConfig { batch: 4, ..cfg.ad.clone() }, subset: cfg.subset.clone(), seed: 1, keep_optimizer: false };
         adapt(&d, "eval_cyl_mid", &mut st.set, &acfg, rule.as_mut(), &mut planner)?;
-        if learner == Learner::Ss {
+        if learner == Learner::ss() {
             assert!(st.set.masks().iter().all(|m| m.iter().filter(|b| **b).count() == 1));
         }
         let ecfg = EvalConfig {
@@ -415,7 +412,7 @@ fn ad_learn_from_scratch_solves_one_object_problems() -> Result<(), LearnError> 
     let before = solved(&s)?;
     // About 1200 AD-Learn iterations (480 batches · 1 sample · 10 networks / 4
     // steps) with the defaults: batch 1, lr 1e-3, partial plans.
-    let acfg = AdaptConfig { learner: Learner::Ad, batches: 480, batch_samples: AdConfig::default().batch, ss_batch: 1, ad: AdConfig::default(), subset: SubsetConfig::default(), seed: 0, keep_optimizer: false };
+    let acfg = AdaptConfig { learner: Learner::ad(), batches: 480, batch_samples: AdConfig::default().batch, ss_batch: 1, ad: AdConfig::default(), subset: SubsetConfig::default(), seed: 0, keep_optimizer: false };
     let stats = adapt(&d, "eval_cyl_mid", &mut s, &acfg, &mut AdLearn, &mut RrtConnect::new(0))?.stats;
     assert!(stats.feasible >= 10, "{stats:?}");
     let after = solved(&s)?;
@@ -432,7 +429,7 @@ impl LearnRule for BadIds {
     }
     fn learn(&mut self, s: &mut dyn metatamp_tamp::learn::LearnerServices, _: &LearnRequest) -> Result<metatamp_tamp::learn::LearnStats, metatamp_tamp::learn::LearnerError> {
         let p = s.sample_problem(metatamp_plugin_api::ProblemSplit::Train)?;
-        assert!(s.ad_accumulate(7).unwrap_err().message.contains("unknown plan id 7"));
+        assert!(s.accumulate_gradient(7).unwrap_err().message.contains("unknown plan id 7"));
         s.plan_t(p + 5, None, 0)?;
         unreachable!("plan_t accepted an unknown problem id")
     }
@@ -476,7 +473,7 @@ fn deployment_keeps_the_trained_adam_moments_unless_told_to_reset() -> Result<()
     assert!(before.iter().any(|t| *t > 0.0), "training took no Adam step: {before:?}");
     let deploy = |reset: bool| -> Result<SpecializerSet, LearnError> {
         let mut s = trained.try_clone()?;
-        let acfg = AdaptConfig { learner: Learner::Ad, batches: 2, batch_samples: ad.batch, ss_batch: 1, ad: ad.clone(), subset: SubsetConfig::default(), seed: 1, keep_optimizer: !reset };
+        let acfg = AdaptConfig { learner: Learner::ad(), batches: 2, batch_samples: ad.batch, ss_batch: 1, ad: ad.clone(), subset: SubsetConfig::default(), seed: 1, keep_optimizer: !reset };
         adapt(&d, "eval_cyl_mid", &mut s, &acfg, &mut AdLearn, &mut RrtConnect::new(0))?;
         Ok(s)
     };
@@ -563,7 +560,7 @@ fn reset_moments_keep_trained_networks_from_being_redrawn() -> Result<(), LearnE
     assert!(s.ever_trained(a, i)?, "a reset of the moments forgot that the network was trained");
     assert!(!s.ever_trained(b, j)?);
     // The record survives a checkpoint.
-    let ck = Checkpoint::capture(&d, &s, Learner::Ad, 0, serde_json::Value::Null)?;
+    let ck = Checkpoint::capture(&d, &s, Learner::ad(), 0, serde_json::Value::Null)?;
     let dir = std::env::temp_dir().join(format!("metatamp-trained-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("ck.json");

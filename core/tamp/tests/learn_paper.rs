@@ -74,7 +74,7 @@ fn deployment_moves_the_networks_reproducibly() {
     let params = |s: &SpecializerSet| -> Vec<Vec<f64>> { s.all_nets().into_iter().map(|(a, i)| s.params(a, i).unwrap()).collect() };
     let deploy = || {
         let mut s = set(&d, 2);
-        let cfg = AdaptConfig { learner: Learner::Ad, batches: 2, batch_samples: 4, ss_batch: 1, ad: AdConfig { batch: 4, ..AdConfig::default() }, subset: SubsetConfig::default(), seed: 4, keep_optimizer: false };
+        let cfg = AdaptConfig { learner: Learner::ad(), batches: 2, batch_samples: 4, ss_batch: 1, ad: AdConfig { batch: 4, ..AdConfig::default() }, subset: SubsetConfig::default(), seed: 4, keep_optimizer: false };
         let before = params(&s);
         let report = adapt(&d, "eval_cyl_mid", &mut s, &cfg, &mut AdLearn, &mut RrtConnect::new(0)).unwrap_or_else(|e| panic!("{e}"));
         (before, params(&s), report.stats)

@@ -77,10 +77,10 @@ fn restore_as_names_the_set_after_the_backend_used() {
     let d = with_grasp_spread("").unwrap_or_else(|e| panic!("{e}"));
     let p = generate(&d, "train_cyl_wide", 1, 0).unwrap();
     let set = SpecializerSet::new(&d, &p, Box::new(NativeBackend::new()), "native", &[8], 1).unwrap();
-    let ck = Checkpoint::capture(&d, &set, Learner::Ad, 0, serde_json::Value::Null).unwrap();
+    let ck = Checkpoint::capture(&d, &set, Learner::ad(), 0, serde_json::Value::Null).unwrap();
     let path = Path::new("in-memory.json");
     assert_eq!(ck.restore(path, &d, Box::new(NativeBackend::new())).unwrap().backend_name, "native");
     let moved = ck.restore_as(path, &d, Box::new(NativeBackend::new()), "tch").unwrap();
     assert_eq!(moved.backend_name, "tch");
-    assert_eq!(Checkpoint::capture(&d, &moved, Learner::Ad, 0, serde_json::Value::Null).unwrap().backend, "tch");
+    assert_eq!(Checkpoint::capture(&d, &moved, Learner::ad(), 0, serde_json::Value::Null).unwrap().backend, "tch");
 }

@@ -77,18 +77,23 @@ pub struct PlanInfo {
 }
 
 /// What the core asks of one `Learn` call. Every learner gets the same
-/// request and uses the fields of its rule.
+/// request, with every field filled, and uses the fields its rule needs (AD
+/// the iterations and clock, SS the problems and subset size; a new rule
+/// any of them).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LearnRequest {
-    /// AD: AD-Learn iterations.
+    /// Gradient iterations the call may take (one PlanT sample each): at
+    /// deployment, enough that every network sees its batches of training
+    /// data; in MetaLearn's inner loop, `--inner-iters`.
     pub iterations: u64,
-    /// AD: PlanT's temperature clock `t` at the first iteration (so that
+    /// PlanT's temperature clock `t` at the first iteration (so that
     /// annealing continues across calls).
     pub clock: u64,
-    /// SS: problems in the batch `L_S` is measured on.
+    /// Problems in one batch for a batch loss such as `L_S`.
     pub problems: u64,
-    /// SS: subset size `k` per operator (the paper: 1).
+    /// Networks to keep active per operator, for a rule that selects
+    /// (the paper's `k`: 1).
     pub subset_size: u64,
 }
 
@@ -119,7 +124,7 @@ pub struct LearnStats {
     /// was unique).
     pub ties: u64,
     /// SS: combinations that failed more problems than the best one before
-    /// them, so they could neither win nor tie: the core's `subset_loss`
+    /// them, so they could neither win nor tie: the core's `zero_one_loss`
     /// stops evaluating such a combination at its first failure past the bound.
     pub pruned: u64,
 }
@@ -184,10 +189,10 @@ pub trait LearnerServices {
     /// Adds the plan's `∇_W L_τ` step samples to the per-network gradient
     /// buffers and takes an optimiser step on every network whose buffer is
     /// full (the batch size is the core's setting). Consumes the plan.
-    fn ad_accumulate(&mut self, plan: PlanId) -> Result<(), LearnerError>;
+    fn accumulate_gradient(&mut self, plan: PlanId) -> Result<(), LearnerError>;
     /// Steps every non-empty buffer; returns the optimiser steps taken
     /// through the buffers during this `learn` call.
-    fn ad_flush(&mut self) -> Result<u64, LearnerError>;
+    fn step_optimizer(&mut self) -> Result<u64, LearnerError>;
     /// Restricts operator `a` to the networks where `mask` is true (at least one).
     fn set_active(&mut self, a: usize, mask: &[bool]) -> Result<(), LearnerError>;
     /// The single-task 0-1 loss `L_S` with the current masks: the fraction of
@@ -196,14 +201,16 @@ pub trait LearnerServices {
     /// the evaluation stops as soon as more than `m` have failed; the value
     /// returned is then that count over `problems.len()`, which is above
     /// `m / problems.len()` (a lower bound on the full `L_S`).
-    fn subset_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError>;
+    fn zero_one_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError>;
 }
 
 /// A single-task learner `Learn(A, D, Σ(W))`: the rule, on top of the core's
 /// services. In process it is the plugin crate's type; across the library
 /// boundary, [`PluginLearner`].
 pub trait LearnRule: Send {
-    /// The learner's name (`ad`, `ss`), as given to `--learner`.
+    /// The learner's name (`ad`, `ss`, `greedy_ss`, or a third party's), as
+    /// given to `--learner` and recorded in checkpoints: lowercase letters,
+    /// digits and `_`.
     fn name(&self) -> &str;
     fn learn(&mut self, services: &mut dyn LearnerServices, request: &LearnRequest) -> Result<LearnStats, LearnerError>;
 }
@@ -222,7 +229,7 @@ pub const LEARN_PANIC: u32 = 2;
 /// `clock` across the boundary: `u64::MAX` is `t = ∞`.
 pub const CLOCK_INFINITY: u64 = u64::MAX;
 
-/// `max_failures` of `subset_loss` across the boundary: `u64::MAX` is none.
+/// `max_failures` of `zero_one_loss` across the boundary: `u64::MAX` is none.
 pub const NO_FAILURE_BOUND: u64 = u64::MAX;
 
 type Ctx = *mut c_void;
@@ -241,12 +248,12 @@ pub struct LearnerServicesFfi {
     /// `*found` is set to 1 and `*out` filled when PlanT returned a plan.
     pub plan_t:
         unsafe extern "C" fn(ctx: Ctx, problem: u64, clock: u64, seed: u64, found: *mut u32, out: *mut PlanInfo, err: E) -> u32,
-    pub ad_accumulate: unsafe extern "C" fn(ctx: Ctx, plan: u64, err: E) -> u32,
-    pub ad_flush: unsafe extern "C" fn(ctx: Ctx, steps: *mut u64, err: E) -> u32,
+    pub accumulate_gradient: unsafe extern "C" fn(ctx: Ctx, plan: u64, err: E) -> u32,
+    pub step_optimizer: unsafe extern "C" fn(ctx: Ctx, steps: *mut u64, err: E) -> u32,
     /// `mask` holds `len` bytes, nonzero meaning active.
     pub set_active: unsafe extern "C" fn(ctx: Ctx, a: u64, mask: *const u8, len: u64, err: E) -> u32,
     /// `max_failures`: [`NO_FAILURE_BOUND`] for none.
-    pub subset_loss: unsafe extern "C" fn(ctx: Ctx, problems: *const u64, n: u64, max_failures: u64, out: *mut f64, err: E) -> u32,
+    pub zero_one_loss: unsafe extern "C" fn(ctx: Ctx, problems: *const u64, n: u64, max_failures: u64, out: *mut f64, err: E) -> u32,
 }
 
 /// The learner vtable a plugin exports.
@@ -379,12 +386,12 @@ unsafe extern "C" fn svc_plan_t(ctx: Ctx, problem: u64, clock: u64, seed: u64, f
         Ok(())
     })
 }
-unsafe extern "C" fn svc_ad_accumulate(ctx: Ctx, plan: u64, err: E) -> u32 {
-    serve(ctx, err, |s| s.ad_accumulate(plan))
+unsafe extern "C" fn svc_accumulate_gradient(ctx: Ctx, plan: u64, err: E) -> u32 {
+    serve(ctx, err, |s| s.accumulate_gradient(plan))
 }
-unsafe extern "C" fn svc_ad_flush(ctx: Ctx, steps: *mut u64, err: E) -> u32 {
+unsafe extern "C" fn svc_step_optimizer(ctx: Ctx, steps: *mut u64, err: E) -> u32 {
     serve(ctx, err, |s| {
-        let n = s.ad_flush()?;
+        let n = s.step_optimizer()?;
         if !steps.is_null() {
             // SAFETY: non-null, the caller's u64.
             unsafe { *steps = n };
@@ -400,13 +407,13 @@ unsafe extern "C" fn svc_set_active(ctx: Ctx, a: u64, mask: *const u8, len: u64,
         s.set_active(us(a), &m)
     })
 }
-unsafe extern "C" fn svc_subset_loss(ctx: Ctx, problems: *const u64, n: u64, max_failures: u64, out: *mut f64, err: E) -> u32 {
+unsafe extern "C" fn svc_zero_one_loss(ctx: Ctx, problems: *const u64, n: u64, max_failures: u64, out: *mut f64, err: E) -> u32 {
     serve(ctx, err, |s| {
         // SAFETY: the plugin passes `n` readable ids (or null for none).
         let ids = if problems.is_null() || n == 0 { &[][..] } else { unsafe { std::slice::from_raw_parts(problems, us(n)) } };
-        let l = s.subset_loss(ids, (max_failures != NO_FAILURE_BOUND).then_some(max_failures))?;
+        let l = s.zero_one_loss(ids, (max_failures != NO_FAILURE_BOUND).then_some(max_failures))?;
         if out.is_null() {
-            return Err(LearnerError::new("subset_loss: null output pointer"));
+            return Err(LearnerError::new("zero_one_loss: null output pointer"));
         }
         // SAFETY: non-null, the caller's f64.
         unsafe { *out = l };
@@ -424,10 +431,10 @@ fn services_ffi(slot: &mut ServicesRef<'_>) -> LearnerServicesFfi {
         rng_below: svc_rng_below,
         sample_problem: svc_sample_problem,
         plan_t: svc_plan_t,
-        ad_accumulate: svc_ad_accumulate,
-        ad_flush: svc_ad_flush,
+        accumulate_gradient: svc_accumulate_gradient,
+        step_optimizer: svc_step_optimizer,
         set_active: svc_set_active,
-        subset_loss: svc_subset_loss,
+        zero_one_loss: svc_zero_one_loss,
     }
 }
 
@@ -529,12 +536,12 @@ impl LearnerServices for FfiServices<'_> {
         call("service plan_t", |err| unsafe { (self.ffi.plan_t)(self.ffi.ctx, problem, clock, seed, &mut found, &mut info, err) })?;
         Ok((found != 0).then_some(info))
     }
-    fn ad_accumulate(&mut self, plan: PlanId) -> Result<(), LearnerError> {
-        call("service ad_accumulate", |err| unsafe { (self.ffi.ad_accumulate)(self.ffi.ctx, plan, err) })
+    fn accumulate_gradient(&mut self, plan: PlanId) -> Result<(), LearnerError> {
+        call("service accumulate_gradient", |err| unsafe { (self.ffi.accumulate_gradient)(self.ffi.ctx, plan, err) })
     }
-    fn ad_flush(&mut self) -> Result<u64, LearnerError> {
+    fn step_optimizer(&mut self) -> Result<u64, LearnerError> {
         let mut steps = 0u64;
-        call("service ad_flush", |err| unsafe { (self.ffi.ad_flush)(self.ffi.ctx, &mut steps, err) })?;
+        call("service step_optimizer", |err| unsafe { (self.ffi.step_optimizer)(self.ffi.ctx, &mut steps, err) })?;
         Ok(steps)
     }
     fn set_active(&mut self, a: usize, mask: &[bool]) -> Result<(), LearnerError> {
@@ -552,11 +559,11 @@ impl LearnerServices for FfiServices<'_> {
         };
         call("service set_active", |err| unsafe { (self.ffi.set_active)(self.ffi.ctx, a as u64, bytes.as_ptr(), bytes.len() as u64, err) })
     }
-    fn subset_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError> {
+    fn zero_one_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError> {
         let mut l = f64::NAN;
         let bound = max_failures.unwrap_or(NO_FAILURE_BOUND);
-        call("service subset_loss", |err| unsafe {
-            (self.ffi.subset_loss)(self.ffi.ctx, problems.as_ptr(), problems.len() as u64, bound, &mut l, err)
+        call("service zero_one_loss", |err| unsafe {
+            (self.ffi.zero_one_loss)(self.ffi.ctx, problems.as_ptr(), problems.len() as u64, bound, &mut l, err)
         })?;
         Ok(l)
     }
@@ -682,11 +689,11 @@ mod tests {
             }
             Ok(clock.map(|t| PlanInfo { plan: problem * 100 + t, complete: seed.is_multiple_of(2), steps: 4, loss: 0.5, scored: 2, reinitialized: 0 }))
         }
-        fn ad_accumulate(&mut self, plan: PlanId) -> Result<(), LearnerError> {
+        fn accumulate_gradient(&mut self, plan: PlanId) -> Result<(), LearnerError> {
             self.accumulated.push(plan);
             Ok(())
         }
-        fn ad_flush(&mut self) -> Result<u64, LearnerError> {
+        fn step_optimizer(&mut self) -> Result<u64, LearnerError> {
             Ok(self.accumulated.len() as u64)
         }
         fn set_active(&mut self, a: usize, mask: &[bool]) -> Result<(), LearnerError> {
@@ -696,7 +703,7 @@ mod tests {
             self.active[a] = mask.to_vec();
             Ok(())
         }
-        fn subset_loss(&mut self, problems: &[ProblemId], _: Option<u64>) -> Result<f64, LearnerError> {
+        fn zero_one_loss(&mut self, problems: &[ProblemId], _: Option<u64>) -> Result<f64, LearnerError> {
             Ok(if self.active[0][1] { 0.0 } else { problems.len() as f64 })
         }
     }
@@ -723,13 +730,13 @@ mod tests {
                     Some(pi) => {
                         st.feasible += u64::from(pi.complete);
                         st.partial += u64::from(!pi.complete);
-                        s.ad_accumulate(pi.plan)?;
+                        s.accumulate_gradient(pi.plan)?;
                     }
                 }
             }
-            st.adam_steps = s.ad_flush()?;
+            st.adam_steps = s.step_optimizer()?;
             s.set_active(0, &[false, true, false])?;
-            st.subset_loss = s.subset_loss(&[1, 2, 3], None)?;
+            st.subset_loss = s.zero_one_loss(&[1, 2, 3], None)?;
             st.combinations = (s.num_operators() * 10 + s.num_networks(0)) as u64 + s.rng_below(1);
             Ok(st)
         }

@@ -38,8 +38,10 @@ pub const PLANNER_API_VERSION: u32 = 1;
 /// Version of the specializer-backend vtable semantics.
 pub const SPECIALIZER_API_VERSION: u32 = 1;
 
-/// Version of the learner vtable and services semantics.
-pub const LEARNER_API_VERSION: u32 = 3;
+/// Version of the learner vtable and services semantics (4: the services
+/// named for what they do, `accumulate_gradient`, `step_optimizer`,
+/// `zero_one_loss`, and every `LearnRequest` field filled for every rule).
+pub const LEARNER_API_VERSION: u32 = 4;
 
 /// The compiler that built this copy of the crate (recorded by build.rs).
 pub const RUSTC_VERSION: &str = env!("METATAMP_RUSTC_VERSION");

@@ -41,9 +41,9 @@ pub fn ad_learn(s: &mut dyn LearnerServices, n_iters: u64, t0: u64) -> Result<Le
             stats.partial += 1;
         }
         total += pi.loss;
-        s.ad_accumulate(pi.plan)?;
+        s.accumulate_gradient(pi.plan)?;
     }
-    stats.adam_steps = s.ad_flush()?;
+    stats.adam_steps = s.step_optimizer()?;
     let used = stats.feasible + stats.partial;
     if used > 0 {
         stats.mean_loss = total / used as f64;
@@ -105,19 +105,19 @@ mod tests {
             self.clocks.push(clock);
             Ok(problem.is_multiple_of(2).then_some(PlanInfo { plan: 100 + problem, complete: !problem.is_multiple_of(3), steps: 4, loss: problem as f64, scored: 1, reinitialized: 1 }))
         }
-        fn ad_accumulate(&mut self, plan: PlanId) -> Result<(), LearnerError> {
+        fn accumulate_gradient(&mut self, plan: PlanId) -> Result<(), LearnerError> {
             assert_eq!(self.flushes, 0, "accumulated after the flush");
             self.accumulated.push(plan);
             Ok(())
         }
-        fn ad_flush(&mut self) -> Result<u64, LearnerError> {
+        fn step_optimizer(&mut self) -> Result<u64, LearnerError> {
             self.flushes += 1;
             Ok(7)
         }
         fn set_active(&mut self, _: usize, _: &[bool]) -> Result<(), LearnerError> {
             panic!("AD-Learn does not select subsets")
         }
-        fn subset_loss(&mut self, _: &[ProblemId], _: Option<u64>) -> Result<f64, LearnerError> {
+        fn zero_one_loss(&mut self, _: &[ProblemId], _: Option<u64>) -> Result<f64, LearnerError> {
             panic!("AD-Learn does not measure L_S")
         }
     }

@@ -7,7 +7,7 @@
 //! As in the paper's experiments the search is exhaustive over every
 //! combination of subsets across operators (with `k = 1` and the tabletop's
 //! 3·3·3·1 networks: 27 combinations); the core evaluates each with the real
-//! TAMP search restricted to the subset ([`LearnerServices::subset_loss`]).
+//! TAMP search restricted to the subset ([`LearnerServices::zero_one_loss`]).
 //! Ties — common before training, when every combination fails — are broken
 //! uniformly at random with the core's seeded RNG (reservoir sampling), so
 //! meta-training spreads its updates over the networks instead of always
@@ -86,7 +86,7 @@ pub fn subset_select(s: &mut dyn LearnerServices, n_problems: u64, k: u64) -> Re
         // there. The choice and the tie draws are those of the full search.
         let n = problems.len() as f64;
         let bound = best_loss.is_finite().then(|| (best_loss * n).round() as u64);
-        let l = s.subset_loss(&problems, bound)?;
+        let l = s.zero_one_loss(&problems, bound)?;
         if bound.is_some_and(|m| l * n > m as f64 + 0.5) {
             pruned += 1;
         }
@@ -165,10 +165,10 @@ mod tests {
         fn plan_t(&mut self, _: ProblemId, _: Option<u64>, _: u64) -> Result<Option<PlanInfo>, LearnerError> {
             panic!("SS does not sample plans")
         }
-        fn ad_accumulate(&mut self, _: PlanId) -> Result<(), LearnerError> {
+        fn accumulate_gradient(&mut self, _: PlanId) -> Result<(), LearnerError> {
             panic!("SS takes no gradient steps")
         }
-        fn ad_flush(&mut self) -> Result<u64, LearnerError> {
+        fn step_optimizer(&mut self) -> Result<u64, LearnerError> {
             panic!("SS takes no gradient steps")
         }
         fn set_active(&mut self, a: usize, mask: &[bool]) -> Result<(), LearnerError> {
@@ -176,7 +176,7 @@ mod tests {
             self.active[a] = mask.to_vec();
             Ok(())
         }
-        fn subset_loss(&mut self, problems: &[ProblemId], _: Option<u64>) -> Result<f64, LearnerError> {
+        fn zero_one_loss(&mut self, problems: &[ProblemId], _: Option<u64>) -> Result<f64, LearnerError> {
             assert_eq!(problems.len(), 2);
             self.evaluated += 1;
             let best = self.good.is_some_and(|g| self.active[0][g]) && self.active[1][1];
@@ -242,17 +242,17 @@ mod tests {
         fn plan_t(&mut self, _: ProblemId, _: Option<u64>, _: u64) -> Result<Option<PlanInfo>, LearnerError> {
             unreachable!()
         }
-        fn ad_accumulate(&mut self, _: PlanId) -> Result<(), LearnerError> {
+        fn accumulate_gradient(&mut self, _: PlanId) -> Result<(), LearnerError> {
             unreachable!()
         }
-        fn ad_flush(&mut self) -> Result<u64, LearnerError> {
+        fn step_optimizer(&mut self) -> Result<u64, LearnerError> {
             unreachable!()
         }
         fn set_active(&mut self, a: usize, mask: &[bool]) -> Result<(), LearnerError> {
             self.active[a] = mask.to_vec();
             Ok(())
         }
-        fn subset_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError> {
+        fn zero_one_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError> {
             let c = chosen_of(&self.active);
             let fails = (c[0] * 7 + c[1] * 3 + c[2] * 5) % 4;
             // Problem i fails when i < fails (failures come first: the worst case for pruning).

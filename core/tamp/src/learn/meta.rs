@@ -46,34 +46,60 @@ use super::{LearnError, mix_seed};
 use crate::domain::{Domain, Split};
 
 /// The single-task learner `Learn`, by name: what `--learner` and checkpoints
-/// record. The rule itself is a [`LearnRule`] (a learner plugin of this name).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Learner {
-    /// Alternating descent.
-    Ad,
-    /// Subset selection.
-    Ss,
-}
+/// record. The rule itself is a [`LearnRule`], the learner plugin of this
+/// name (`ad` and `ss` ship with metatamp, `greedy_ss` is a third written only
+/// against the plugin API; anyone may add another). The core never branches
+/// on it: every rule gets the same services and the same [`LearnRequest`].
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct Learner(String);
 
 impl Learner {
-    pub fn name(&self) -> &'static str {
-        match self {
-            Learner::Ad => "ad",
-            Learner::Ss => "ss",
+    /// Alternating descent (`plugins/learner-ad`).
+    pub fn ad() -> Self {
+        Self("ad".into())
+    }
+    /// Subset selection (`plugins/learner-ss`).
+    pub fn ss() -> Self {
+        Self("ss".into())
+    }
+    pub fn name(&self) -> &str {
+        &self.0
+    }
+    /// A learner plugin's name: lowercase ASCII letters, digits and `_`,
+    /// starting with a letter (it becomes part of a library file name).
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let b = s.as_bytes();
+        let ok = b.first().is_some_and(u8::is_ascii_lowercase) && b.len() <= 64 && b.iter().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || *c == b'_');
+        if ok {
+            Ok(Self(s.to_string()))
+        } else {
+            Err(format!("learner name `{s}`: expected lowercase letters, digits and `_`, starting with a letter (e.g. `ad`, `ss`: the name a learner plugin declares)"))
         }
     }
-    pub fn parse(s: &str) -> Result<Self, String> {
-        match s {
-            "ad" => Ok(Learner::Ad),
-            "ss" => Ok(Learner::Ss),
-            other => Err(format!("unknown learner `{other}` (ad, ss)")),
-        }
+}
+
+impl TryFrom<String> for Learner {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        Self::parse(&s)
+    }
+}
+
+impl From<Learner> for String {
+    fn from(l: Learner) -> String {
+        l.0
+    }
+}
+
+impl std::fmt::Display for Learner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
     }
 }
 
 /// `rule` must be the learner `cfg` names (checkpoints record the name).
-fn check_rule(expected: Learner, rule: &dyn LearnRule) -> Result<(), LearnError> {
+fn check_rule(expected: &Learner, rule: &dyn LearnRule) -> Result<(), LearnError> {
     if rule.name() == expected.name() {
         Ok(())
     } else {
@@ -158,7 +184,7 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
     if cfg.train_tasks.is_empty() {
         return Err(LearnError::Setup(format!("domain `{}` declares no training tasks", domain.name)));
     }
-    check_rule(cfg.learner, learner)?;
+    check_rule(&cfg.learner, learner)?;
     let it = state.iteration;
     let mut rng = SeededRng::seed_from_u64(mix_seed(cfg.seed, it, 1));
     let task = cfg.train_tasks[rng.random_range(0..cfg.train_tasks.len())].clone();
@@ -288,14 +314,15 @@ pub struct AdaptReport {
 /// `Learn(A, D_final^train, Σ(W))` in place on `set`, with `learner` (the
 /// rule `cfg.learner` names).
 pub fn adapt(domain: &Domain, task: &str, set: &mut SpecializerSet, cfg: &AdaptConfig, learner: &mut dyn LearnRule, planner: &mut dyn MotionPlanner) -> Result<AdaptReport, LearnError> {
-    check_rule(cfg.learner, learner)?;
+    check_rule(&cfg.learner, learner)?;
     let mut rng = SeededRng::seed_from_u64(mix_seed(cfg.seed, 0xada9, 0));
     set.activate_all();
-    let mut iterations = 0;
-    if cfg.learner == Learner::Ad {
-        if !cfg.keep_optimizer {
-            set.reset_optimizer()?;
-        }
+    if !cfg.keep_optimizer {
+        set.reset_optimizer()?;
+    }
+    // Every rule gets the same request: gradient iterations for the data
+    // (used by AD), a batch of problems and a subset size (used by SS).
+    let iterations = {
         // `batches · batch_samples` samples for every network: a plan of
         // `len` steps gives each of an operator's networks about len /
         // (operators · networks) samples, so ⌈batches · batch_samples ·
@@ -304,10 +331,10 @@ pub fn adapt(domain: &Domain, task: &str, set: &mut SpecializerSet, cfg: &AdaptC
         let probe = TaskData::train(task, set.n_objects).sample(domain, &mut rng.clone())?;
         let len = crate::skeleton::SkeletonGenerator::new(domain, &probe)?.next_skeleton()?.map_or(1, |s| s.steps.len().max(1));
         let nets = set.all_nets().len();
-        iterations = (cfg.batches * cfg.batch_samples.max(1) * nets).div_ceil(len);
-    }
+        (cfg.batches * cfg.batch_samples.max(1) * nets).div_ceil(len)
+    };
     let request = LearnRequest { iterations: iterations as u64, clock: 1, problems: cfg.ss_batch.max(1) as u64, subset_size: cfg.subset.k.max(1) as u64 };
     let tasks = [task.to_string()];
     let stats = CoreServices::new(domain, &tasks, set, &cfg.ad, &cfg.subset, planner, &mut rng).run(learner, &request)?;
-    Ok(AdaptReport { learner: cfg.learner, stats, masks: set.masks().to_vec() })
+    Ok(AdaptReport { learner: cfg.learner.clone(), stats, masks: set.masks().to_vec() })
 }

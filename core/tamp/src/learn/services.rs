@@ -156,7 +156,7 @@ impl LearnerServices for CoreServices<'_> {
         }
     }
 
-    fn ad_accumulate(&mut self, plan: PlanId) -> Result<(), LearnerError> {
+    fn accumulate_gradient(&mut self, plan: PlanId) -> Result<(), LearnerError> {
         let n = self.plans.len();
         let slot = self.plans.get_mut(usize::try_from(plan).unwrap_or(usize::MAX)).ok_or_else(|| LearnerError::new(format!("unknown plan id {plan}: this call has made {n} plans")))?;
         let pi = slot.take().ok_or_else(|| LearnerError::new(format!("plan {plan} was already accumulated")))?;
@@ -166,7 +166,7 @@ impl LearnerServices for CoreServices<'_> {
         }
     }
 
-    fn ad_flush(&mut self) -> Result<u64, LearnerError> {
+    fn step_optimizer(&mut self) -> Result<u64, LearnerError> {
         match self.buffer.flush(self.set, &self.ad.adam) {
             Ok(()) => Ok(self.buffer.steps as u64),
             Err(e) => Err(self.fail(e)),
@@ -180,7 +180,7 @@ impl LearnerServices for CoreServices<'_> {
         self.set.set_active(a, mask).map_err(|e| LearnerError::new(e.to_string()))
     }
 
-    fn subset_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError> {
+    fn zero_one_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError> {
         let batch = problems.iter().map(|&id| self.problem(id).cloned()).collect::<Result<Vec<_>, _>>()?;
         match zero_one_loss(self.domain, &batch, self.set, &self.subset.search, self.planner, max_failures) {
             Ok(l) => Ok(l),

@@ -38,7 +38,7 @@ impl Default for SubsetConfig {
 /// Fraction of `problems` the search fails with the set's current masks.
 /// With `max_failures = Some(m)` it stops once more than `m` problems have
 /// failed and returns that count's fraction (see
-/// [`metatamp_plugin_api::LearnerServices::subset_loss`]).
+/// [`metatamp_plugin_api::LearnerServices::zero_one_loss`]).
 ///
 /// Each problem's search is seeded by the problem alone (planner, IK and
 /// search seeds), so the problems are searched side by side on rayon's
