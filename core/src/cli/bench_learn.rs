@@ -26,10 +26,12 @@ pub struct LearnArgs {
     /// Object counts to measure (comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "3")]
     pub objects: Vec<usize>,
-    /// MetaLearn iterations per AD cell.
+    /// MetaLearn iterations per `ad` cell.
     #[arg(long, default_value_t = 60)]
     pub iters: u64,
-    /// MetaLearn iterations per SS cell (an SS iteration costs far more).
+    /// MetaLearn iterations per cell of every other learner (`ss`,
+    /// `greedy_ss`: a selection searches a batch of problems per candidate,
+    /// so an iteration costs far more).
     #[arg(long = "ss-iters", default_value_t = 4)]
     pub ss_iters: u64,
     #[arg(long, default_value_t = 0)]
@@ -97,7 +99,7 @@ pub fn run(global: &Global, a: LearnArgs) -> anyhow::Result<ExitCode> {
     let total = a.learners.len() * a.objects.len();
     for learner in &a.learners {
         for &objects in &a.objects {
-            let iters = if learner == "ss" { a.ss_iters } else { a.iters };
+            let iters = if learner == "ad" { a.iters } else { a.ss_iters };
             eprintln!("bench learn: {learner} at {objects} objects, {iters} iterations ({} of {total})", cells.len() + 1);
             let run_flags = |tag: &str| -> Vec<String> {
                 let mut f = vec![
