@@ -29,7 +29,10 @@ pub struct PlanArgs {
     /// Write the plan as a self-contained HTML page with a 3-D animation.
     #[arg(long, value_name = "FILE")]
     pub view: Option<PathBuf>,
-    /// With --view: also list the failed attempts whose end pose collided.
+    /// With --view: also show the search's failed attempts of every kind
+    /// (end-pose collision, IK unreachable, motion planner, effect not
+    /// achieved, apply refused) on a timeline; at most 60 of each kind, the
+    /// page says how many of how many.
     #[arg(long, requires = "view")]
     pub view_attempts: bool,
 }
@@ -174,8 +177,8 @@ pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
         let attempts = a.view_attempts.then_some(out.attempts.as_slice());
         let st = metatamp_tamp::view::write_plan_html(path, &problem, out.plan.as_ref(), attempts, &title)?;
         println!(
-            "view: wrote {} ({:.1} KiB, {} frames over {:.1} s of plan time, {} triangles, {} failed attempts shown) in {:.3} s",
-            path.display(), st.bytes as f64 / 1024.0, st.frames, st.duration_s, st.triangles, st.attempts_shown, st.elapsed.as_secs_f64()
+            "view: wrote {} ({:.1} KiB, {} frames over {:.1} s of plan time, {} triangles, {} of {} failed attempts shown) in {:.3} s",
+            path.display(), st.bytes as f64 / 1024.0, st.frames, st.duration_s, st.triangles, st.failures_shown, st.failures_total, st.elapsed.as_secs_f64()
         );
     }
     let ok = report.as_ref().is_some_and(|r| r.valid);
