@@ -755,9 +755,17 @@ impl CollisionChecker {
     /// at an end: limits are a box, so the segment stays inside when its ends
     /// do).
     ///
-    /// Returns the number of states posed. Far pairs are proven for the
-    /// whole segment at once from their bounding boxes, so a segment in free
-    /// space costs a few states. Does not allocate (after the first call).
+    /// Pairs not proven to the end from the first state have their clearance
+    /// at the end state bounded too (cheap bounds only), and from then on a
+    /// pair with clearance `d` at `t` is proven to the end when `d` plus
+    /// that end clearance is at least `rate (1 − t)`: the distance can fall
+    /// at most at `rate`, so it cannot reach zero on the way from one end
+    /// and from the other at once.
+    ///
+    /// Returns the number of states posed (the end state included when it
+    /// was bounded). Far pairs are proven for the whole segment at once from
+    /// their bounding boxes, so a segment in free space costs a few states.
+    /// Does not allocate (after the first call).
     pub fn certify_motion(&mut self, a: &[f64], b: &[f64], tolerance: f64) -> Result<u64, EdgeFailure> {
         let _phase = crate::profile::enter(crate::profile::Phase::Collision);
         let tolerance = if tolerance.is_finite() && tolerance > 0.0 { tolerance } else { DEFAULT_CERTIFIED_TOLERANCE };
