@@ -16,7 +16,7 @@ use metatamp_plugin_api::{LearnRule, PluginKind};
 use crate::plugin::{LoadedPlugin, NamedLookup, PLUGIN_PATH_ENV, PluginError, PluginMeta, find_named, load};
 
 /// Learners the workspace builds, with their crates.
-pub const KNOWN_LEARNERS: &[(&str, &str)] = &[("ad", "metatamp-learner-ad"), ("ss", "metatamp-learner-ss")];
+pub const KNOWN_LEARNERS: &[(&str, &str)] = &[("ad", "metatamp-learner-ad"), ("ss", "metatamp-learner-ss"), ("greedy_ss", "metatamp-learner-greedy-ss")];
 
 /// Why a learner could not be opened.
 #[derive(Debug, Clone, thiserror::Error)]

@@ -112,7 +112,7 @@ fn learning_api_mistakes_are_positioned_errors() {
     let cases = [
         ("meta_train(d, #{ objects: 1, itres: 3 });", "meta_train: unknown option `itres`"),
         ("meta_train(d, #{ objects: 1, iters: \"many\" });", "`iters` must be an integer"),
-        ("meta_train(d, #{ objects: 1, learner: \"sgd\" });", "unknown learner `sgd`"),
+        ("meta_train(d, #{ objects: 1, learner: \"sgd\" });", "no learner plugin named `sgd`"),
         ("meta_train(d, #{ objects: 1, train_tasks: [\"nope\"] });", "no task `nope`"),
         ("meta_train(d, #{ objects: 1, reuse: true });", "`reuse` needs `checkpoint`"),
         ("evaluate(d, #{ strategy: \"learned\", problems: 1 });", "needs `specializers`"),
