@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use clap::Args;
 use serde_json::json;
 
-use metatamp_tamp::search::{SearchOutcome, Searcher, StopReason};
+use metatamp_tamp::search::{SearchConfig, SearchOutcome, Searcher, StopReason};
 use metatamp_tamp::{generate, validate_plan};
 
 use super::Global;
@@ -106,7 +106,7 @@ pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
     super::check_outputs(&outputs, &a.solve.inputs())?;
     let domain = a.solve.load_domain()?;
     let strategy = a.solve.strategy(global)?;
-    let config = a.solve.search_config()?;
+    let config = SearchConfig { record_attempt_states: a.view_attempts, ..a.solve.search_config()? };
     let mut planner = a.solve.open_planner(global)?;
     let problem = generate(&domain, &a.task, a.solve.objects, a.solve.seed).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut strat = strategy.build(a.solve.seed ^ 0xabcd);

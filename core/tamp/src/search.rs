@@ -199,6 +199,11 @@ pub struct SearchConfig {
     pub seed: u64,
     /// Keep every failed attempt for `--explain`.
     pub record_attempts: bool,
+    /// With `record_attempts`: also keep each failed attempt's θ and the
+    /// states before and after it (`Attempt::theta`, `before`, `after`), which
+    /// only the viewer's `--view-attempts` draws; off by default, so the
+    /// searches of evaluations and training do not copy states they never read.
+    pub record_attempt_states: bool,
 }
 
 /// Which motion check the search uses (`--motion-check`).
@@ -269,6 +274,7 @@ impl Default for SearchConfig {
             ik: IkOptionsConfig { max_restarts: 20, avoid_self_collision: true },
             seed: 0,
             record_attempts: true,
+            record_attempt_states: false,
         }
     }
 }
@@ -355,7 +361,7 @@ pub struct Attempt {
     pub args: Vec<String>,
     pub candidate: String,
     pub reason: FailureReason,
-    /// For viewers (not serialised; only kept when attempts are recorded):
+    /// For viewers (not serialised; only kept with `record_attempt_states`):
     /// the candidate's θ, the state the step started from, and the state
     /// `apply` produced when it ran (the motion's goal configuration, where
     /// an effect's loss was evaluated). Recorded only, never read by the search.
@@ -495,6 +501,7 @@ impl Run<'_, '_> {
     #[allow(clippy::too_many_arguments)]
     fn fail(&mut self, step: usize, op: &str, args: &[String], candidate: &str, reason: FailureReason, theta: &[f64], before: &WorldState, after: Option<&WorldState>) {
         if self.exec.config.record_attempts {
+            let states = self.exec.config.record_attempt_states;
             self.attempts.push(Attempt {
                 skeleton: self.skeleton_index,
                 step,
@@ -502,9 +509,9 @@ impl Run<'_, '_> {
                 args: args.to_vec(),
                 candidate: candidate.to_string(),
                 reason,
-                theta: theta.to_vec(),
-                before: Some(Box::new(before.clone())),
-                after: after.map(|w| Box::new(w.clone())),
+                theta: if states { theta.to_vec() } else { Vec::new() },
+                before: states.then(|| Box::new(before.clone())),
+                after: after.filter(|_| states).map(|w| Box::new(w.clone())),
             });
         }
     }

@@ -108,7 +108,7 @@ fn solve_failing(d: &metatamp_tamp::Domain, n: usize, seed: u64) -> (metatamp_ta
     let p = generate(d, "eval_mix_all", n, seed).unwrap_or_else(|e| panic!("{e}"));
     let mut planner = metatamp_rrt_connect::RrtConnect::new(seed);
     let mut strategy = RandomSampler::new(3, seed);
-    let config = SearchConfig { timeout: std::time::Duration::from_secs(10), motion_restarts: 1, motion_iterations: 8, seed, ..SearchConfig::default() };
+    let config = SearchConfig { timeout: std::time::Duration::from_secs(10), motion_restarts: 1, motion_iterations: 8, seed, record_attempt_states: true, ..SearchConfig::default() };
     let mut s = Searcher { domain: d, problem: &p, planner: &mut planner, strategy: &mut strategy, config: &config, stop: None };
     let out = s.run().unwrap_or_else(|e| panic!("{e}"));
     (p, out)

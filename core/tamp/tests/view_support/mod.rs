@@ -21,7 +21,7 @@ pub fn solve(d: &Domain, n: usize, seed: u64) -> (Problem, SearchOutcome) {
     let p = generate(d, "eval_mix_all", n, seed).unwrap_or_else(|e| panic!("{e}"));
     let mut planner = RrtConnect::new(seed);
     let mut strategy = Handcrafted;
-    let config = SearchConfig { timeout: Duration::from_secs(30), seed, ..SearchConfig::default() };
+    let config = SearchConfig { timeout: Duration::from_secs(30), seed, record_attempt_states: true, ..SearchConfig::default() };
     let mut s = Searcher { domain: d, problem: &p, planner: &mut planner, strategy: &mut strategy, config: &config, stop: None };
     let out = s.run().unwrap_or_else(|e| panic!("{e}"));
     (p, out)
