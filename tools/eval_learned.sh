@@ -9,7 +9,8 @@
 #
 # METATAMP (default target/release/metatamp) names the binary; DOMAIN (default
 # domains/tabletop.rhai) the domain script the checkpoint was trained on;
-# BATCHES (default 10) the deployment batches; PROBLEM_SEED (default 7) the
+# BATCHES (default 10) the deployment batches; PROBLEMS (default 50) the problems
+# per task; PROBLEM_SEED (default 7) the
 # evaluation problems (100 for tuning); ADAPT_ARGS adds arguments to `adapt` (e.g. "--batch-samples 1", the old
 # deployment) and EVAL_ARGS to `eval` (e.g. "--timeout 30"). The adapted sets
 # (megabytes each) go to ADAPTED_DIR (default: PREFIX's folder).
@@ -23,6 +24,6 @@ for task in eval_cyl_mid eval_bowl_large eval_mix_all; do
     "$M" adapt --domain "$D" --specializers "$ckpt" --task "$task" --learner "$learner" --batches "${BATCHES:-10}" --seed 7 --out "${adapted}_adapted_${task}.json" ${ADAPT_ARGS:-}
     # shellcheck disable=SC2086
     "$M" eval --domain "$D" --strategy learned --specializers "${adapted}_adapted_${task}.json" --objects "$n" --task "$task" \
-        --problems 50 --seed "${PROBLEM_SEED:-7}" --max-effort "per-object:15" --timeout 10 --json "${prefix}_eval_${task}.json" --quiet ${EVAL_ARGS:-}
+        --problems "${PROBLEMS:-50}" --seed "${PROBLEM_SEED:-7}" --max-effort "per-object:15" --timeout 10 --json "${prefix}_eval_${task}.json" --quiet ${EVAL_ARGS:-}
     python3 -c "import json,sys; d=json.load(open(sys.argv[1])); print(f\"{sys.argv[2]}: {d['solved']}/{d['problems']} solved\")" "${prefix}_eval_${task}.json" "$task"
 done
