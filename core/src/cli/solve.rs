@@ -65,6 +65,10 @@ pub struct SolveArgs {
     /// RRT-Connect restarts before a motion is judged infeasible.
     #[arg(long, default_value_t = 2)]
     pub motion_restarts: u64,
+    /// RRT-Connect tree extensions per restart (with --motion-restarts, the
+    /// planner's allotment before a motion is judged infeasible).
+    #[arg(long, default_value_t = SearchConfig::default().motion_iterations)]
+    pub motion_iterations: u64,
     /// How motions are checked: `certified` (conservative advancement: no
     /// collision between checked states) or `discrete` (states
     /// `--resolution` apart, re-checked 4× finer; can step over a graze).
@@ -147,6 +151,7 @@ impl SolveArgs {
             metatamp_tamp::search::show_number(self.certified_tolerance),
             metatamp_world::collision::DEFAULT_CERTIFIED_TOLERANCE
         );
+        anyhow::ensure!(self.motion_iterations >= 1, "--motion-iterations must be at least 1");
         Ok(SearchConfig {
             motion_check: self.motion_check,
             certified_tolerance: self.certified_tolerance,
@@ -155,6 +160,7 @@ impl SolveArgs {
             max_effort: self.effort_cap()?,
             motion_resolution: self.resolution,
             motion_restarts: self.motion_restarts,
+            motion_iterations: self.motion_iterations,
             seed: self.seed,
             ik: metatamp_tamp::search::IkOptionsConfig { avoid_self_collision: self.ik_avoid_self_collision, ..SearchConfig::default().ik },
             ..SearchConfig::default()

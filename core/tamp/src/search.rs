@@ -361,7 +361,8 @@ pub struct Attempt {
     pub args: Vec<String>,
     pub candidate: String,
     pub reason: FailureReason,
-    /// For viewers (not serialised; only kept with `record_attempt_states`):
+    /// For viewers (not serialised; only kept with `record_attempt_states`,
+    /// except θ, which an `EffectLoss` failure always keeps for `--explain`):
     /// the candidate's θ, the state the step started from, and the state
     /// `apply` produced when it ran (the motion's goal configuration, where
     /// an effect's loss was evaluated). Recorded only, never read by the search.
@@ -402,6 +403,17 @@ pub struct SearchStats {
     pub ik_failures: usize,
     pub replans: usize,
     pub time_s: f64,
+    /// Wall time per phase of the search (`--explain`'s "where the time
+    /// went"; each is inside `time_s`): the task planner (skeletons, replans),
+    /// the strategy's proposals (specializers, samplers, networks), `apply`
+    /// (script and IK), every operator step in all (`apply`, end-pose check,
+    /// straight legs, motion planner, path re-check, effect losses), and the
+    /// effects' predicate losses. See [`SearchStats::motion_checks_time_s`].
+    pub task_planning_time_s: f64,
+    pub propose_time_s: f64,
+    pub apply_time_s: f64,
+    pub step_time_s: f64,
+    pub effect_time_s: f64,
 }
 
 impl SearchStats {
@@ -419,6 +431,29 @@ impl SearchStats {
     pub fn paper_effort(&self) -> usize {
         self.skeletons + self.candidates.saturating_sub(self.nodes)
     }
+
+    /// Time in the steps outside `apply`, the motion planner and the effect
+    /// losses: the end-pose collision check, the straight departure and
+    /// approach legs (IK and their check) and the found path's re-check.
+    pub fn motion_checks_time_s(&self) -> f64 {
+        (self.step_time_s - self.apply_time_s - self.motion_time_s - self.effect_time_s).max(0.0)
+    }
+}
+
+/// One plan skeleton the search tried (`--explain`): its operator sequence,
+/// the θ candidates each step got and how many of them failed there.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SkeletonTrial {
+    /// `moveToGrasp(cyl_0)`, one per step.
+    pub steps: Vec<String>,
+    /// θ candidates tried at each step (over every visit of the step).
+    pub candidates: Vec<usize>,
+    /// Of those, the ones that failed at the step.
+    pub failures: Vec<usize>,
+    /// Steps that succeeded at least once: the search got as far as step
+    /// `reached` (0-based; `steps.len()` when solved).
+    pub reached: usize,
+    pub solved: bool,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -431,6 +466,8 @@ pub struct SearchOutcome {
     pub infeasibility_fluents: Vec<(String, String)>,
     /// For `SymbolicallyUnsolvable`: the first goal fluent no operator achieves.
     pub unachievable_goal: Option<String>,
+    /// The skeletons tried, in order (kept with `record_attempts`).
+    pub skeletons: Vec<SkeletonTrial>,
 }
 
 impl SearchOutcome {
@@ -471,6 +508,7 @@ struct Run<'s, 'a> {
     obstructions: Obstructions,
     skeleton_index: usize,
     out_of_budget: Option<StopReason>,
+    trials: Vec<SkeletonTrial>,
 }
 
 impl Run<'_, '_> {
@@ -502,6 +540,14 @@ impl Run<'_, '_> {
     fn fail(&mut self, step: usize, op: &str, args: &[String], candidate: &str, reason: FailureReason, theta: &[f64], before: &WorldState, after: Option<&WorldState>) {
         if self.exec.config.record_attempts {
             let states = self.exec.config.record_attempt_states;
+            if let Some(t) = self.trials.last_mut()
+                && let Some(f) = t.failures.get_mut(step)
+            {
+                *f += 1;
+            }
+            // An effect's failure keeps the θ it asked for (`--explain`
+            // shows it with the loss): five numbers, not a state.
+            let keep_theta = states || matches!(reason, FailureReason::EffectLoss { .. });
             self.attempts.push(Attempt {
                 skeleton: self.skeleton_index,
                 step,
@@ -509,7 +555,7 @@ impl Run<'_, '_> {
                 args: args.to_vec(),
                 candidate: candidate.to_string(),
                 reason,
-                theta: if states { theta.to_vec() } else { Vec::new() },
+                theta: if keep_theta { theta.to_vec() } else { Vec::new() },
                 before: states.then(|| Box::new(before.clone())),
                 after: after.filter(|_| states).map(|w| Box::new(w.clone())),
             });
@@ -525,7 +571,10 @@ impl Run<'_, '_> {
         let st = &sk.steps[j];
         let op = &domain.operators[st.operator];
         let ctx = StepContext { domain, operator: st.operator, args: &st.args, step: j, state };
-        let cands = match self.strategy.candidates(&ctx) {
+        let t_propose = Instant::now();
+        let proposed = self.strategy.candidates(&ctx);
+        self.stats.propose_time_s += t_propose.elapsed().as_secs_f64();
+        let cands = match proposed {
             Ok(c) => c,
             // Stopped at the deadline: the search ends as timed out.
             Err(e) if e.is_stop() => {
@@ -545,7 +594,12 @@ impl Run<'_, '_> {
                 return Ok(false);
             }
             self.stats.candidates += 1;
+            if let Some(c) = self.trials.last_mut().and_then(|t| t.candidates.get_mut(j)) {
+                *c += 1;
+            }
+            let t_step = Instant::now();
             let done = self.exec.execute(Some(&mut *self.planner), StepMode::Search, spec, state, &cand.theta, &mut self.stats);
+            self.stats.step_time_s += t_step.elapsed().as_secs_f64();
             let next = match done {
                 Ok(e) => e,
                 Err(f) => {
@@ -568,6 +622,9 @@ impl Run<'_, '_> {
                     continue;
                 }
             };
+            if let Some(t) = self.trials.last_mut() {
+                t.reached = t.reached.max(j + 1);
+            }
             steps.push(PlanStep {
                 operator: op.name.clone(),
                 args: st.args.clone(),
@@ -606,15 +663,18 @@ impl Searcher<'_> {
         let _scripts = script_deadline(deadline, self.config.timeout);
         let mut exec = StepExecutor::new(self.domain, self.problem, self.config, self.config.seed ^ 0x1357_9bdf, deadline)?;
         exec.stop = self.stop;
+        let t_task = Instant::now();
         let mut skeletons = SkeletonGenerator::new(self.domain, self.problem)?;
+        let task_planning_s = t_task.elapsed().as_secs_f64();
         if let Some(g) = skeletons.unachievable_goal() {
             return Ok(SearchOutcome {
                 stop: StopReason::SymbolicallyUnsolvable,
                 plan: None,
-                stats: SearchStats { time_s: started.elapsed().as_secs_f64(), ..SearchStats::default() },
+                stats: SearchStats { time_s: started.elapsed().as_secs_f64(), task_planning_time_s: task_planning_s, ..SearchStats::default() },
                 attempts: Vec::new(),
                 infeasibility_fluents: Vec::new(),
                 unachievable_goal: Some(g),
+                skeletons: Vec::new(),
             });
         }
         let mut run = Run {
@@ -622,12 +682,13 @@ impl Searcher<'_> {
             strategy: &mut *self.strategy,
             exec,
             started,
-            stats: SearchStats::default(),
+            stats: SearchStats { task_planning_time_s: task_planning_s, ..SearchStats::default() },
             attempts: Vec::new(),
             new_fluents: Vec::new(),
             obstructions: Obstructions::default(),
             skeleton_index: 0,
             out_of_budget: None,
+            trials: Vec::new(),
         };
         let mut fluents_log: Vec<(String, String)> = Vec::new();
         let mut last_restart_at = 0;
@@ -638,27 +699,40 @@ impl Searcher<'_> {
             if run.stats.skeletons >= run.exec.config.max_skeletons {
                 break StopReason::SkeletonLimit;
             }
-            let sk = match skeletons.next_skeleton()? {
+            let t_task = Instant::now();
+            let next = skeletons.next_skeleton();
+            run.stats.task_planning_time_s += t_task.elapsed().as_secs_f64();
+            let sk = match next? {
                 Some(sk) => sk,
                 // A stochastic strategy offers new θ on every pass: start the
                 // skeletons over (with the infeasibility fluents found so far).
                 None if run.strategy.is_stochastic() && run.stats.skeletons > last_restart_at => {
                     last_restart_at = run.stats.skeletons;
+                    let t_task = Instant::now();
                     skeletons = SkeletonGenerator::new(self.domain, self.problem)?;
                     let facts = run.obstructions.facts();
                     if !facts.is_empty() {
                         skeletons.add_init_facts(&facts)?;
                     }
+                    run.stats.task_planning_time_s += t_task.elapsed().as_secs_f64();
                     continue;
                 }
                 None => break StopReason::NoMoreSkeletons,
             };
             run.skeleton_index = run.stats.skeletons;
             run.stats.skeletons += 1;
+            if run.exec.config.record_attempts {
+                let n = sk.steps.len();
+                let steps = sk.steps.iter().map(|st| format!("{}({})", self.domain.operators[st.operator].name, st.args.join(", "))).collect();
+                run.trials.push(SkeletonTrial { steps, candidates: vec![0; n], failures: vec![0; n], reached: 0, solved: false });
+            }
             let view = self.problem.view();
             let mut steps = Vec::new();
             let mut states = vec![self.problem.init.clone()];
             if run.dfs(&sk, 0, &view, &mut steps, &mut states)? {
+                if let Some(t) = run.trials.last_mut() {
+                    t.solved = true;
+                }
                 run.stats.time_s = run.started.elapsed().as_secs_f64();
                 fluents_log.extend(run.new_fluents.drain(..).map(|(a, w)| (a.to_string(), w)));
                 return Ok(SearchOutcome {
@@ -668,17 +742,20 @@ impl Searcher<'_> {
                     attempts: run.attempts,
                     infeasibility_fluents: fluents_log,
                     unachievable_goal: None,
+                    skeletons: run.trials,
                 });
             }
             if !run.new_fluents.is_empty() {
                 let facts: Vec<GroundAtom> = run.new_fluents.iter().map(|(a, _)| a.clone()).collect();
                 fluents_log.extend(run.new_fluents.drain(..).map(|(a, w)| (a.to_string(), w)));
+                let t_task = Instant::now();
                 skeletons.add_init_facts(&facts)?;
+                run.stats.task_planning_time_s += t_task.elapsed().as_secs_f64();
                 run.stats.replans += 1;
             }
         };
         run.stats.time_s = run.started.elapsed().as_secs_f64();
         fluents_log.extend(run.new_fluents.drain(..).map(|(a, w)| (a.to_string(), w)));
-        Ok(SearchOutcome { stop, plan: None, stats: run.stats, attempts: run.attempts, infeasibility_fluents: fluents_log, unachievable_goal: None })
+        Ok(SearchOutcome { stop, plan: None, stats: run.stats, attempts: run.attempts, infeasibility_fluents: fluents_log, unachievable_goal: None, skeletons: run.trials })
     }
 }

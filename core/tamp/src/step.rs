@@ -170,7 +170,10 @@ impl<'a> StepExecutor<'a> {
             StepMode::Replay { q, tolerance, .. } => MoveMode::Replay { q: Some(q.to_vec()), tolerance },
             _ => MoveMode::Solve { ik: IkOptions { max_restarts: self.config.ik.max_restarts, ..IkOptions::default() }, rng: self.ik_rng.clone(), self_check: self.self_check.clone() },
         };
-        let (ok, next, record) = match domain.apply(step.operator, state, step.args, theta, move_mode) {
+        let t_apply = Instant::now();
+        let applied = domain.apply(step.operator, state, step.args, theta, move_mode);
+        stats.apply_time_s += t_apply.elapsed().as_secs_f64();
+        let (ok, next, record) = match applied {
             Ok(r) => r,
             Err(e) => return Err(StepFailure::script(e, None)),
         };
@@ -283,7 +286,10 @@ impl<'a> StepExecutor<'a> {
         let mut effects_checked = 0;
         if !matches!(mode, StepMode::Score) {
             for fluent in step.add {
-                match domain.effect_loss(&fluent.predicate, &fluent.args, &next, theta) {
+                let t_loss = Instant::now();
+                let loss = domain.effect_loss(&fluent.predicate, &fluent.args, &next, theta);
+                stats.effect_time_s += t_loss.elapsed().as_secs_f64();
+                match loss {
                     Ok(Some(l)) if l > self.config.effect_tolerance => {
                         return Err(with_next(FailureReason::EffectLoss { fluent: fluent.to_string(), loss: l }, Vec::new(), next));
                     }
