@@ -187,3 +187,58 @@ fn bad_settings_are_refused_with_the_setting_named() {
     assert!(matches!(c.validate(), Err(BenchError::BadConfig { what: "time-limit", .. })));
     assert!(matches!(run_motion_bench(&cfg(3, 0), &mut [], &|_, _| {}), Err(BenchError::NoPlanners)));
 }
+
+/// The plugin adapter checks a query's ends once, by the space's end check,
+/// before the planner runs: under the certified check a goal (or start) that
+/// is not in contact but closer to it than the tolerance is refused at once,
+/// naming the bodies, where the planner would otherwise search until its
+/// limit for a motion no certified check accepts; under the discrete check
+/// the same query is planned.
+#[test]
+fn the_adapter_refuses_ends_within_the_certified_tolerance_before_planning() {
+    use metatamp_plugin_api::{PlannerStatus, PlanningProblem, Termination};
+    use metatamp_world::collision::CollisionChecker;
+    use metatamp_world::geometry::Iso3;
+    use metatamp_world::motion::ArmSpace;
+    use metatamp_world::scene::{Scene, Table};
+    let robot = Scene::tabletop(vec![]).robot.clone();
+    let goal = robot.home();
+    let mut start = goal.clone();
+    start[0] -= 0.4;
+    // A post under the left finger's tip at the goal, 0.04 mm below it
+    // (bisection on its height; the tolerance is 0.1 mm).
+    let l = robot.link_index("gripper_finger_left").unwrap();
+    let mut poses = vec![Iso3::identity(); robot.links().len()];
+    robot.link_poses(&goal, &mut poses);
+    let tip = (poses[l] * nalgebra::Point3::new(0.0, 0.0, 0.068)).coords;
+    let scene_at = |z: f64| {
+        let mut s = Scene::tabletop(vec![]);
+        s.tables.push(Table { name: "post".into(), pose: Iso3::translation(tip.x, tip.y, z), half_extents: [0.01, 0.01], height: 0.01 });
+        s
+    };
+    let (mut lo, mut hi) = (tip.z - 0.1, tip.z + 0.005);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if CollisionChecker::new(&scene_at(mid)).unwrap().min_distance_to_obstacles(&goal) > 4e-5 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let mut c = CollisionChecker::new(&scene_at(lo)).unwrap();
+    assert!(c.is_valid(&goal) && c.is_valid(&start));
+    let term = Termination::with_time(std::time::Duration::from_secs(5));
+    let mut p = planner("", 3);
+    let t0 = std::time::Instant::now();
+    let out = p.solve(&mut ArmSpace::new(&mut c), &PlanningProblem { start: &start, goal: &goal }, &term);
+    assert_eq!(out.status, PlannerStatus::InvalidGoal, "{:?}", out.message);
+    let msg = out.message.unwrap_or_default();
+    assert!(msg.contains("the goal is not valid") && msg.contains("post") && msg.contains("tolerance"), "{msg}");
+    assert!(t0.elapsed().as_secs_f64() < 1.0, "refused after {:?}", t0.elapsed());
+    let out = p.solve(&mut ArmSpace::new(&mut c), &PlanningProblem { start: &goal, goal: &start }, &term);
+    assert_eq!(out.status, PlannerStatus::InvalidStart, "{:?}", out.message);
+    p.clear();
+    let discrete = MotionCheck::Discrete { resolution: 0.02 };
+    let out = p.solve(&mut ArmSpace::new(&mut c).with_motion_check(discrete), &PlanningProblem { start: &start, goal: &goal }, &term);
+    assert_eq!(out.status, PlannerStatus::Exact, "{:?}", out.message);
+}

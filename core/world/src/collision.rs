@@ -742,6 +742,42 @@ impl CollisionChecker {
         self.first_collision(q).map(Invalidity::Collision)
     }
 
+    /// Is `q` valid by the certified check's standard: within the joint
+    /// limits, and every checked pair at least `tolerance` apart (held-object
+    /// pairs with the contact tolerance added, as in
+    /// [`certify_motion`](Self::certify_motion))? A state that fails here is
+    /// one no certified motion can start from, and one a certified motion
+    /// can reach only along a segment short enough to be proven from its
+    /// other end: motion planners get it refused as a start or goal
+    /// ([`crate::motion::ArmSpace`]'s end check). `None` when valid; else
+    /// the limit violation, or the closest pair (a collision when they
+    /// overlap). Does not allocate.
+    pub fn certify_state(&mut self, q: &[f64], tolerance: f64) -> Option<Invalidity> {
+        let _phase = crate::profile::enter(crate::profile::Phase::Collision);
+        self.checks += 1;
+        let tolerance = if tolerance.is_finite() && tolerance > 0.0 { tolerance } else { DEFAULT_CERTIFIED_TOLERANCE };
+        if let Some(v) = self.limits_violation(q) {
+            return Some(v);
+        }
+        self.pose_arm(q);
+        let mut worst: Option<(usize, usize, f64)> = None;
+        self.for_each_pair(|x, y, slack| {
+            let (bx, by) = (&self.bodies[x], &self.bodies[y]);
+            let limit = worst.map_or(tolerance, |w| w.2);
+            if box_gap(&bx.min, &bx.max, &by.min, &by.max) + slack >= limit {
+                return None::<()>;
+            }
+            let d = self.body_distance(x, y, limit - slack) + slack;
+            if d < limit {
+                worst = Some((x, y, d));
+            }
+            None
+        });
+        let (x, y, d) = worst?;
+        let (a, b) = (self.body_id(x), self.body_id(y));
+        Some(if d < 0.0 { Invalidity::Collision(Collision { a, b, depth: -d }) } else { Invalidity::Clearance { a, b, clearance: d, tolerance } })
+    }
+
     /// Certifies the straight joint-space segment `a → b` by conservative
     /// advancement: at each checked state every checked pair's clearance `d`
     /// (held-object pairs with the contact tolerance added) must be at least

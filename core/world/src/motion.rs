@@ -203,6 +203,14 @@ impl SpaceInformation for ArmSpace<'_> {
         self.checks += 1;
         self.checker.is_valid(q)
     }
+    fn end_violation(&mut self, q: &[f64]) -> Option<String> {
+        self.checks += 1;
+        let why = match self.check {
+            MotionCheck::Certified { tolerance } => self.checker.certify_state(q, tolerance),
+            MotionCheck::Discrete { .. } => self.checker.why_invalid(q),
+        }?;
+        Some(describe(self.checker, &why))
+    }
     fn check_motion(&mut self, a: &[f64], b: &[f64]) -> bool {
         let dim = self.lower.len();
         if a.len() != dim || b.len() != dim {

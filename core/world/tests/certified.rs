@@ -222,3 +222,68 @@ fn both_ends_proofs_never_accept_a_segment_that_collides_densely() {
     eprintln!("{near_ends} near-contact states, {tried} segments, {accepted} certified");
     assert!(near_ends >= 40 && accepted >= 50, "too few cases: {near_ends} near-contact states, {accepted} certified segments");
 }
+
+/// The scene with a 2 cm post whose top is under the left finger's tip at
+/// `q` and as close to the arm as `gap` (m) by bisection on its height.
+fn scene_with_post_below(q: &[f64], gap: f64) -> (Scene, f64) {
+    let robot = Scene::tabletop(vec![]).robot.clone();
+    let l = robot.link_index("gripper_finger_left").expect("link");
+    let mut poses = vec![Iso3::identity(); robot.links().len()];
+    robot.link_poses(q, &mut poses);
+    let tip = (poses[l] * nalgebra::Point3::new(0.0, 0.0, 0.068)).coords;
+    let scene_at = |z: f64| {
+        let mut s = Scene::tabletop(vec![]);
+        s.tables.push(Table { name: "post".into(), pose: Iso3::translation(tip.x, tip.y, z), half_extents: [0.01, 0.01], height: 0.01 });
+        s
+    };
+    let clearance = |z: f64| CollisionChecker::new(&scene_at(z)).unwrap().min_distance_to_obstacles(q);
+    let (mut lo, mut hi) = (tip.z - 0.1, tip.z + 0.005);
+    assert!(clearance(lo) > 0.01 && clearance(hi) < 0.0, "{} {}", clearance(lo), clearance(hi));
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if clearance(mid) > gap {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    (scene_at(lo), clearance(lo))
+}
+
+/// A state closer to contact than the tolerance, though not in contact, is
+/// valid to the state check but refused as a query's start or goal under
+/// the certified check (no certified motion could start there, and only a
+/// segment short enough to be proven from its other end could reach it), and
+/// accepted under the discrete one: the end check agrees with the motion
+/// validator, as the planner adapter needs.
+#[test]
+fn a_state_within_the_tolerance_is_refused_as_an_end_by_the_certified_space_only() {
+    let home = Scene::tabletop(vec![]).robot.home();
+    let (scene, d) = scene_with_post_below(&home, 0.4 * TOL);
+    assert!(d > 0.0 && d < TOL, "clearance {d}");
+    let mut c = CollisionChecker::new(&scene).unwrap();
+    assert!(c.is_valid(&home), "{:?}", c.why_invalid(&home));
+    match c.certify_state(&home, TOL) {
+        Some(Invalidity::Clearance { a, b, clearance, tolerance }) => {
+            let names = format!("{} {}", c.body_name(a), c.body_name(b));
+            assert!(names.contains("table post"), "{names}");
+            assert!((clearance - d).abs() < 1e-9 && tolerance == TOL, "{clearance} vs {d}");
+        }
+        other => panic!("expected a clearance refusal, got {other:?}"),
+    }
+    // A certified motion from it is refused too: the end check only says it first.
+    let mut b = home.clone();
+    b[0] += 0.05;
+    assert!(c.certify_motion(&home, &b, TOL).is_err());
+    let mut certified = ArmSpace::new(&mut c);
+    let why = certified.end_violation(&home).expect("certified space accepted a state within its tolerance");
+    assert!(why.contains("post") && why.contains("tolerance"), "{why}");
+    let mut discrete = ArmSpace::new(&mut c).with_motion_check(MotionCheck::Discrete { resolution: 0.02 });
+    assert_eq!(discrete.end_violation(&home), None);
+    // Three tolerances away, the certified space accepts it.
+    let (scene, d) = scene_with_post_below(&home, 3.0 * TOL);
+    assert!(d > 2.0 * TOL, "clearance {d}");
+    let mut c = CollisionChecker::new(&scene).unwrap();
+    assert_eq!(c.certify_state(&home, TOL), None);
+    assert_eq!(ArmSpace::new(&mut c).end_violation(&home), None);
+}

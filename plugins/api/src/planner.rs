@@ -27,6 +27,16 @@ pub trait SpaceInformation {
     /// Is the straight-line motion `a -> b` valid, checked at [`resolution`](Self::resolution)?
     /// `a` is assumed valid already (as in OMPL's `DiscreteMotionValidator`).
     fn check_motion(&mut self, a: &[f64], b: &[f64]) -> bool;
+    /// Why `q` cannot be a query's start or goal, in words, or `None` when
+    /// it can. By default a state [`is_valid`](Self::is_valid) refuses. A
+    /// space whose motion validator is stricter than its state check (the
+    /// certified check refuses any state within its tolerance of contact)
+    /// says so here, so that no planner is asked for a motion that no
+    /// motion it can check reaches. The host's adapter ([`PluginPlanner`])
+    /// checks both ends once, here, before any planner runs.
+    fn end_violation(&mut self, q: &[f64]) -> Option<String> {
+        (!self.is_valid(q)).then(|| "out of bounds or in collision".to_string())
+    }
 
     /// True once a callback into the core has failed (a caught panic): the
     /// planner should stop and return. Only the plugin-side [`FfiSpace`] can
@@ -783,6 +793,16 @@ impl MotionPlanner for PluginPlanner {
                 problem.goal.len()
             ));
             return o;
+        }
+        // Start and goal are checked here, once for every planner, by the
+        // space's own end check (OMPL's `SpaceInformation` checks them before
+        // `solve` likewise); planners may still check them themselves.
+        for (end, q, status) in [("start", problem.start, PlannerStatus::InvalidStart), ("goal", problem.goal, PlannerStatus::InvalidGoal)] {
+            if let Some(why) = si.end_violation(q) {
+                let mut o = SolveOutcome::failed(status, dim);
+                o.message = Some(format!("the {end} is not valid: {why}"));
+                return o;
+            }
         }
         let lower = si.lower().to_vec();
         let upper = si.upper().to_vec();
