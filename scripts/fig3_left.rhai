@@ -40,6 +40,11 @@ let label = arg("label", "meta-trained AD");
 let groups = [[label, paths(arg("trained"))], ["untrained set", paths(arg("untrained"))]];
 
 fn pct(solved, total) { 100.0 * solved.to_float() / total.to_float() }
+// [x, solve %, lo, hi]: the point with its 95 % Wilson interval.
+fn point(x, solved, total) {
+    let w = wilson(solved, total);
+    [x, pct(solved, total), w[0], w[1]]
+}
 let curves = #{};
 // [series, batches, solved, problems] per point, written out at the end.
 let counts = [];
@@ -65,22 +70,22 @@ for g in groups {
             }
             pooled[j][0] += solved;
             pooled[j][1] += total;
-            pts.push([k, pct(solved, total)]);
+            pts.push(point(k, solved, total));
             counts.push([name, k, solved, total]);
             print(`  ${name}, ${k} batches: ${solved} / ${total} solved`);
         }
         // Each seed's own curve for the meta-trained group; the untrained
         // seeds only pooled (their curves lie on each other at 0).
-        if g[1].len() == 1 || g[0] != "untrained set" { curves[name] = pts; }
+        if g[1].len() == 1 || g[0] != "untrained set" { curves[name] = #{ points: pts, style: "bars", width: 1 }; }
     }
     if g[1].len() > 1 {
         let name = g[0] + " (" + g[1].len() + " seeds pooled)";
         let pts = [];
         for j in 0..batches.len() {
-            pts.push([batches[j], pct(pooled[j][0], pooled[j][1])]);
+            pts.push(point(batches[j], pooled[j][0], pooled[j][1]));
             counts.push([name, batches[j], pooled[j][0], pooled[j][1]]);
         }
-        curves[name] = pts;
+        curves[name] = #{ points: pts, style: "band", width: 3 };
     }
 }
 // The baselines on the same problems, drawn flat (they take no training data).
@@ -94,13 +99,14 @@ if arg("baselines", true) {
             total += r.problems;
         }
         let pts = [];
-        for k in batches { pts.push([k, pct(solved, total)]); }
-        curves[st[0]] = pts;
+        for k in batches { pts.push(point(k, solved, total)); }
+        curves[st[0]] = #{ points: pts, dashed: true };
         counts.push([st[0], (), solved, total]);
         print(`  ${st[0]}: ${solved} / ${total} solved`);
     }
 }
-plot_percent("fig3_left", "Final-task learning curves, " + n + " objects (" + problems + " problems per task, seed " + seed + ")",
+plot_percent("fig3_left", "Final-task learning curves, " + n + " objects (" + problems + " problems per task, seed " + seed + ")\n" +
+             "95 % Wilson intervals (bars: single checkpoints; bands: pooled); baselines dashed, on the same problems",
              "batches of final-task training data", "final-task solve %", curves);
 let csv = "series,batches,solved,problems,solve_pct,se_pct\n";
 let rows = [];

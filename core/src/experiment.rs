@@ -73,8 +73,17 @@
 //!   `plot_budget(name, title, x_label, #{ series: [[budget, solve %], ...] })`,
 //!   `plot_budget_log(..)` (the same on a log10 budget axis),
 //!   `plot_percent(name, title, x_label, y_label, #{ series })` (a curve with
-//!   a 0–100 % y axis),
+//!   a 0–100 % y axis; a point may be `[x, y, lo, hi]`, an interval, and a
+//!   series `#{ points, style: "band"|"bars", dashed, width }`; an array of
+//!   `[name, points]` pairs keeps the legend in its order),
+//!   `plot_box(name, title, y_label, keys, [[label, [values per key]], ..])`
+//!   (box plots, one category per group, a box per key),
 //!   `plot_histogram(name, title, x_label, values, bins)`: SVG + PNG plots.
+//! - `wilson(solved, n)` → `[lo, hi]`, the 95 % Wilson score interval in %;
+//!   `box_stats(values)` → `#{ n, q1, median, q3, low, high, mean, outliers }`
+//!   (the numbers `plot_box` draws, `()` for no values);
+//!   `read_json(path)`, `read_csv(path)` (an array of maps, one per row):
+//!   earlier results, to draw figures from committed data.
 //! - `machine()` → a one-line description of this machine; `now()` → a UTC
 //!   timestamp; `elapsed()` → seconds since the script started.
 
@@ -1012,7 +1021,68 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
             return Ok(());
         }
         let stem = out_path(&ctx, &e, name)?;
-        crate::plot::percent_curve(&stem, title, xl, yl, &series_arg(&ctx, &series)?).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
+        let curves = series.iter().map(|(n, v)| curve_arg(&ctx, n, v)).collect::<HostResult<Vec<_>>>()?;
+        crate::plot::percent_curves(&stem, title, xl, yl, &curves).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
+    });
+    let e = exp.clone();
+    engine.register_fn("plot_percent", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, yl: &str, series: Array| -> HostResult<()> {
+        if e.executor.suppressed() {
+            return Ok(());
+        }
+        let stem = out_path(&ctx, &e, name)?;
+        let mut curves = Vec::with_capacity(series.len());
+        for entry in series {
+            let pair = entry.try_cast::<Array>().filter(|p| p.len() == 2).ok_or_else(|| host_error(&ctx, "plot_percent: an ordered series list holds [name, points] pairs"))?;
+            curves.push(curve_arg(&ctx, &pair[0].to_string(), &pair[1])?);
+        }
+        crate::plot::percent_curves(&stem, title, xl, yl, &curves).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
+    });
+    let e = exp.clone();
+    engine.register_fn("plot_box", move |ctx: NativeCallContext, name: &str, title: &str, yl: &str, keys: Array, groups: Array| -> HostResult<()> {
+        if e.executor.suppressed() {
+            return Ok(());
+        }
+        let stem = out_path(&ctx, &e, name)?;
+        let keys: Vec<String> = keys.iter().map(|k| k.to_string()).collect();
+        let mut gs = Vec::with_capacity(groups.len());
+        for g in groups {
+            let g = g.try_cast::<Array>().filter(|g| g.len() == 2).ok_or_else(|| host_error(&ctx, "plot_box: each group is [label, [values of key 1, values of key 2, ..]]"))?;
+            let boxes = g[1].clone().try_cast::<Array>().ok_or_else(|| host_error(&ctx, "plot_box: a group's boxes must be an array of arrays of numbers"))?;
+            let boxes = boxes
+                .into_iter()
+                .map(|b| b.try_cast::<Array>().map(|b| b.iter().filter_map(num).collect::<Vec<f64>>()).ok_or_else(|| host_error(&ctx, "plot_box: each box must be an array of numbers")))
+                .collect::<HostResult<Vec<_>>>()?;
+            gs.push(crate::plot::BoxGroup { label: g[0].to_string(), boxes });
+        }
+        crate::plot::box_plot(&stem, title, yl, &keys, &gs).map(|_| ()).map_err(|err| host_error(&ctx, err.to_string()))
+    });
+    engine.register_fn("wilson", |k: INT, n: INT| -> Array {
+        let (lo, hi) = crate::plot::wilson_interval(k.max(0) as u64, n.max(0) as u64, crate::plot::Z95);
+        vec![Dynamic::from_float(100.0 * lo), Dynamic::from_float(100.0 * hi)]
+    });
+    engine.register_fn("box_stats", |values: Array| -> Dynamic {
+        let v: Vec<f64> = values.iter().filter_map(num).collect();
+        match crate::plot::box_stats(&v) {
+            None => Dynamic::UNIT,
+            Some(b) => {
+                let mut m = Map::new();
+                m.insert("n".into(), Dynamic::from_int(b.n as INT));
+                for (k, x) in [("q1", b.q1), ("median", b.median), ("q3", b.q3), ("low", b.low), ("high", b.high), ("mean", b.mean)] {
+                    m.insert(k.into(), Dynamic::from_float(x));
+                }
+                m.insert("outliers".into(), Dynamic::from_array(b.outliers.iter().map(|&x| Dynamic::from_float(x)).collect()));
+                Dynamic::from_map(m)
+            }
+        }
+    });
+    engine.register_fn("read_json", |ctx: NativeCallContext, path: &str| -> HostResult<Dynamic> {
+        let text = std::fs::read_to_string(path).map_err(|err| host_error(&ctx, format!("cannot read {path}: {err}")))?;
+        let v: serde_json::Value = serde_json::from_str(&text).map_err(|err| host_error(&ctx, format!("{path} is not JSON: {err}")))?;
+        crate::units::decode(&v, &mut |_| Err(host_error(&ctx, format!("{path}: read_json does not load specializers"))))
+    });
+    engine.register_fn("read_csv", |ctx: NativeCallContext, path: &str| -> HostResult<Array> {
+        let text = std::fs::read_to_string(path).map_err(|err| host_error(&ctx, format!("cannot read {path}: {err}")))?;
+        read_csv(&text).map_err(|err| host_error(&ctx, format!("{path}: {err}")))
     });
     let e = exp.clone();
     engine.register_fn("plot_budget_log", move |ctx: NativeCallContext, name: &str, title: &str, xl: &str, series: Map| -> HostResult<()> {
@@ -1069,6 +1139,84 @@ fn series_arg(ctx: &NativeCallContext, m: &Map) -> HostResult<Series> {
         out.push((name.to_string(), v));
     }
     Ok(out)
+}
+
+fn num(d: &Dynamic) -> Option<f64> {
+    d.as_float().ok().or_else(|| d.as_int().ok().map(|i| i as f64))
+}
+
+/// A curve for `plot_percent`: an array of points `[x, y]` or `[x, y, lo,
+/// hi]` (an interval at each point), or a map `#{ points, style: "band" |
+/// "bars", dashed, width }`.
+fn curve_arg(ctx: &NativeCallContext, name: &str, v: &Dynamic) -> HostResult<crate::plot::Curve> {
+    use crate::plot::{Curve, IntervalStyle};
+    let (pts, opts) = match v.clone().try_cast::<Map>() {
+        Some(m) => (m.get("points").cloned().ok_or_else(|| host_error(ctx, format!("series `{name}`: a map needs `points`")))?, Some(m)),
+        None => (v.clone(), None),
+    };
+    let pts = pts.try_cast::<Array>().ok_or_else(|| host_error(ctx, format!("series `{name}` must be an array of [x, y] or [x, y, lo, hi] points")))?;
+    let (mut points, mut intervals) = (Vec::with_capacity(pts.len()), Vec::new());
+    for p in pts {
+        let p = p.try_cast::<Array>().filter(|p| p.len() == 2 || p.len() == 4).ok_or_else(|| host_error(ctx, format!("series `{name}`: each point must be [x, y] or [x, y, lo, hi]")))?;
+        let xs: Vec<f64> = p.iter().filter_map(num).collect();
+        if xs.len() != p.len() {
+            return Err(host_error(ctx, format!("series `{name}`: points must be numbers")));
+        }
+        points.push((xs[0], xs[1]));
+        if xs.len() == 4 {
+            intervals.push((xs[2], xs[3]));
+        }
+    }
+    if !intervals.is_empty() && intervals.len() != points.len() {
+        return Err(host_error(ctx, format!("series `{name}`: every point or none has an interval ([x, y, lo, hi])")));
+    }
+    let mut c = Curve::new(name, points);
+    let mut style = IntervalStyle::Band;
+    if let Some(m) = opts {
+        for (k, v) in &m {
+            match k.as_str() {
+                "points" => {}
+                "style" => {
+                    style = match v.to_string().as_str() {
+                        "band" => IntervalStyle::Band,
+                        "bars" => IntervalStyle::Bars,
+                        other => return Err(host_error(ctx, format!("series `{name}`: style must be \"band\" or \"bars\", got \"{other}\""))),
+                    }
+                }
+                "dashed" => c.dashed = v.as_bool().map_err(|_| host_error(ctx, format!("series `{name}`: dashed must be true or false")))?,
+                "width" => c.width = v.as_int().map_err(|_| host_error(ctx, format!("series `{name}`: width must be an integer")))?.clamp(1, 12) as u32,
+                other => return Err(host_error(ctx, format!("series `{name}`: unknown option `{other}` (points, style, dashed, width)"))),
+            }
+        }
+    }
+    Ok(c.with_intervals(intervals, style))
+}
+
+/// A CSV text with a header line as an array of maps, one per row (header
+/// → cell; cells that parse as numbers are numbers). No quoting.
+fn read_csv(text: &str) -> Result<Array, String> {
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header: Vec<&str> = lines.next().ok_or("no header line")?.split(',').map(str::trim).collect();
+    let mut rows = Array::new();
+    for (i, l) in lines.enumerate() {
+        let cells: Vec<&str> = l.split(',').map(str::trim).collect();
+        if cells.len() != header.len() {
+            return Err(format!("row {} has {} cells, the header {}", i + 2, cells.len(), header.len()));
+        }
+        let mut m = Map::new();
+        for (h, c) in header.iter().zip(cells) {
+            let v = if let Ok(i) = c.parse::<INT>() {
+                Dynamic::from_int(i)
+            } else if let Ok(x) = c.parse::<FLOAT>() {
+                Dynamic::from_float(x)
+            } else {
+                Dynamic::from(c.to_string())
+            };
+            m.insert((*h).into(), v);
+        }
+        rows.push(Dynamic::from_map(m));
+    }
+    Ok(rows)
 }
 
 fn run_plan_view(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, m: &Map, name: &str) -> HostResult<Map> {

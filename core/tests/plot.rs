@@ -91,3 +91,30 @@ fn no_data_is_an_error() {
     assert!(matches!(e, PlotError::Draw { .. }), "{e}");
 }
 
+
+/// scripts/figures.rhai redraws the results' figures from the committed
+/// data alone (no training): every figure as SVG and PNG, the 95 %
+/// intervals drawn (bands are `<polygon>`s), and the counts it drew match
+/// the committed reports.
+#[test]
+fn figures_script_redraws_from_committed_data() {
+    use metatamp::experiment::{ExperimentContext, ScriptArgs, run_script};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let out = tempfile::tempdir().unwrap();
+    let exp = ExperimentContext { profile: "quick".into(), out_dir: out.path().to_path_buf(), plugin_dirs: vec![], seed: 0, quiet: true, executor: Default::default(), args: ScriptArgs::parse(&["data=".to_string() + root.join("docs/data/issue14").to_str().unwrap()]).unwrap() };
+    run_script(&root.join("scripts/figures.rhai"), exp).unwrap();
+    for fig in ["fig2_ad3", "fig3_left", "effort_fresh8"] {
+        let (w, h, buf, ch) = decode(&out.path().join(format!("img/{fig}.png")));
+        assert_eq!((w, h), PLOT_SIZE);
+        assert!(ink(&buf, ch) > 3000, "{fig}: blank PNG");
+        let svg = std::fs::read_to_string(out.path().join(format!("img/{fig}.svg"))).unwrap();
+        assert!(svg.contains("<polygon"), "{fig}: no band or mean marker drawn");
+    }
+    let csv = |name: &str| std::fs::read_to_string(out.path().join(format!("data/issue20/{name}.csv"))).unwrap();
+    // Figure 2: the pooled curve's last point, 30 problems per seed.
+    assert!(csv("fig2_ad3").contains("AD 3 seeds pooled,15000,74,90,82.2,"), "{}", csv("fig2_ad3"));
+    // Figure 3 left: the pooled point at 10 batches is Table 1's row (319 of 450).
+    assert!(csv("fig3_left").contains("meta-trained AD (3 seeds pooled),10,319,450,70.9,"), "{}", csv("fig3_left"));
+    // Effort: hand-crafted's mean over its 150 problems is the table's 25.1.
+    assert!(csv("effort_fresh8").contains("hand-crafted,150,all,150,15.0,16.0,45.0,13.0,45.0,25.1"), "{}", csv("effort_fresh8"));
+}
