@@ -191,7 +191,7 @@ for s in systems {
 }
 plot_box("img/effort_fresh8",
     "Search effort per problem, 3 objects, fresh problems (seed 8)\n" +
-    "150 problems per system, 450 for the three-seed rows (×3); (solved/problems) under each system\n" +
+    "150 problems per system, 450 for three-seed rows (×3); box: quartiles, black: median, ◇: mean, whiskers: 1.5 IQR\n" +
     "effort = skeletons + θ candidates tried, capped at 15 × 3 = " + cap + " (10 s); a failure counts what it spent",
     "search effort", ["solved problems", "all problems"], groups);
 write_text("data/issue20/effort_fresh8.csv", csv);
