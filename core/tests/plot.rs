@@ -118,3 +118,42 @@ fn figures_script_redraws_from_committed_data() {
     // Effort: hand-crafted's mean over its 150 problems is the table's 25.1.
     assert!(csv("effort_fresh8").contains("hand-crafted,150,all,150,15.0,16.0,45.0,13.0,45.0,25.1"), "{}", csv("effort_fresh8"));
 }
+
+/// The script side of intervals and box plots: `[x, y, lo, hi]` points,
+/// series options, ordered series lists and `plot_box`, and their mistakes
+/// named.
+#[test]
+fn script_intervals_and_box_plots() {
+    use metatamp::experiment::{ExperimentContext, ScriptArgs, run_script};
+    let run = |src: &str| {
+        let dir = tempfile::tempdir().unwrap();
+        let script = dir.path().join("f.rhai");
+        std::fs::write(&script, src).unwrap();
+        let exp = ExperimentContext { profile: "quick".into(), out_dir: dir.path().join("out"), plugin_dirs: vec![], seed: 0, quiet: true, executor: Default::default(), args: ScriptArgs::parse::<&str>(&[]).unwrap() };
+        (run_script(&script, exp).map_err(|e| e.to_string()), dir)
+    };
+    let (r, dir) = run(r#"
+        let w = wilson(15, 30);
+        if w[0] < 33.0 || w[0] > 33.3 || w[1] < 66.7 || w[1] > 67.0 { throw `wilson(15, 30) = ${w}`; }
+        plot_percent("ci", "t\nsub", "x", "y", [
+            ["b", #{ points: [[0, 10.0, 5.0, 20.0], [1, 30.0, 20.0, 40.0]], style: "bars", width: 1 }],
+            ["a", [[0, 20.0, 10.0, 30.0], [1, 40.0, 30.0, 50.0]]],
+            ["base", #{ points: [[0, 50.0], [1, 50.0]], dashed: true }],
+        ]);
+        plot_box("box", "effort", "effort", ["solved", "all"], [["x", [[1, 2, 3], [1, 2, 3, 45]]], ["y", [[], [4, 5]]]]);
+        let b = box_stats([1, 2, 3, 4, 5]);
+        if b.median != 3.0 || b.n != 5 { throw `box_stats: ${b}`; }
+    "#);
+    r.unwrap();
+    for f in ["ci.svg", "ci.png", "box.svg", "box.png"] {
+        assert!(dir.path().join("out").join(f).exists(), "{f} not written");
+    }
+    let svg = std::fs::read_to_string(dir.path().join("out/ci.svg")).unwrap();
+    assert!(svg.contains("<polygon") && svg.contains("sub"), "no band or subtitle");
+    let (r, _d) = run(r#"plot_percent("x", "t", "x", "y", #{ a: [[0, 1.0, 0.0, 2.0], [1, 2.0]] });"#);
+    assert!(r.as_ref().unwrap_err().contains("every point or none has an interval"), "{r:?}");
+    let (r, _d) = run(r#"plot_percent("x", "t", "x", "y", #{ a: #{ points: [[0, 1.0]], style: "ribbon" } });"#);
+    assert!(r.as_ref().unwrap_err().contains("style must be"), "{r:?}");
+    let (r, _d) = run(r#"plot_box("x", "t", "y", ["one"], [["g", [[1.0], [2.0]]]]);"#);
+    assert!(r.as_ref().unwrap_err().contains("2 boxes for 1 keys"), "{r:?}");
+}
