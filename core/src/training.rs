@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 use metatamp_plugin_api::learner::LearnRule;
 use metatamp_plugin_api::specializer::AdamConfig;
 use metatamp_plugin_api::{MotionPlanner, PlannerParams};
-use metatamp_tamp::eval::{EvalConfig, EvalReport, ProblemResult, StrategySpec, run_one};
+use metatamp_tamp::eval::{EvalConfig, EvalEvent, EvalReport, ProblemResult, StrategySpec, problem_task, run_one};
 use metatamp_tamp::learn::ad::AdConfig;
 use metatamp_tamp::learn::meta::{AdaptConfig, AdaptReport, Learner, MetaConfig, MetaIterStats, MetaState, adapt, meta_learn_iteration};
 use metatamp_tamp::learn::plan_t::PlanTConfig;
@@ -239,6 +239,24 @@ pub fn evaluate_per_task(
     plugin_dirs: &[PathBuf],
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<EvalReport, TrainingError> {
+    let observe = |e: EvalEvent<'_>| {
+        if let EvalEvent::Finished { done, solved, .. } = e {
+            progress(done, solved);
+        }
+    };
+    evaluate_per_task_observed(domain, cfg, strategies, planner, params, plugin_dirs, &observe)
+}
+
+/// [`evaluate_per_task`], telling `observe` when each problem starts and ends.
+pub fn evaluate_per_task_observed(
+    domain: &Domain,
+    cfg: &EvalConfig,
+    strategies: &[StrategySpec],
+    planner: &str,
+    params: &PlannerParams,
+    plugin_dirs: &[PathBuf],
+    observe: &(dyn Fn(EvalEvent<'_>) + Sync),
+) -> Result<EvalReport, TrainingError> {
     if strategies.len() != cfg.tasks.len() || cfg.tasks.is_empty() {
         return Err(TrainingError::Setup(format!("{} strategies for {} tasks (need one per task, at least one task)", strategies.len(), cfg.tasks.len())));
     }
@@ -257,11 +275,12 @@ pub fn evaluate_per_task(
                 Some(p) => p,
                 None => open_planner(planner, params, cfg.seed, plugin_dirs)?,
             };
+            observe(EvalEvent::Started { index: i, task: problem_task(cfg, i) });
             let (r, _) = run_one(domain, cfg, &strategies[i % strategies.len()], p.as_mut(), i, None);
             pool.lock().unwrap_or_else(|p| p.into_inner()).push(p);
             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
             let s = solved.fetch_add(usize::from(r.valid), Ordering::Relaxed) + usize::from(r.valid);
-            progress(d, s);
+            observe(EvalEvent::Finished { index: i, done: d, solved: s, valid: r.valid });
             Ok(r)
         })
         .collect();
@@ -280,6 +299,19 @@ pub fn adapt_for_tasks(
     tasks: &[String],
     plugin_dirs: &[PathBuf],
 ) -> Result<(Vec<SpecializerSet>, f64), TrainingError> {
+    adapt_for_tasks_observed(domain, set, deploy, open, tasks, plugin_dirs, &|_| {})
+}
+
+/// [`adapt_for_tasks`], telling `adapted(done)` as each copy is adapted.
+pub fn adapt_for_tasks_observed(
+    domain: &Domain,
+    set: &SpecializerSet,
+    deploy: Option<&Deployment>,
+    open: OpenRule<'_>,
+    tasks: &[String],
+    plugin_dirs: &[PathBuf],
+    adapted: &(dyn Fn(usize) + Sync),
+) -> Result<(Vec<SpecializerSet>, f64), TrainingError> {
     let t0 = Instant::now();
     let mut copies = Vec::with_capacity(tasks.len());
     for task in tasks {
@@ -288,10 +320,12 @@ pub fn adapt_for_tasks(
     }
     if let Some(d) = deploy.filter(|d| d.batches > 0) {
         let acfg = d.config(set.n_objects)?;
+        let done = AtomicUsize::new(0);
         copies.par_iter_mut().zip(tasks.par_iter()).try_for_each(|(copy, task)| -> Result<(), TrainingError> {
             let mut p = d.learn.open_planner(d.seed, plugin_dirs)?;
             let mut r = rule(open, &d.learner)?;
             adapt(domain, task, copy, &acfg, r.as_mut(), p.as_mut())?;
+            adapted(done.fetch_add(1, Ordering::Relaxed) + 1);
             Ok(())
         })?;
     } else {
@@ -311,8 +345,26 @@ pub fn evaluate_with(
     plugin_dirs: &[PathBuf],
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<(EvalReport, Vec<(String, f64)>), TrainingError> {
+    let observe = |e: EvalEvent<'_>| {
+        if let EvalEvent::Finished { done, solved, .. } = e {
+            progress(done, solved);
+        }
+    };
+    evaluate_with_observed(domain, adapted, cfg, planner, params, plugin_dirs, &observe)
+}
+
+/// [`evaluate_with`], telling `observe` when each problem starts and ends.
+pub fn evaluate_with_observed(
+    domain: &Domain,
+    adapted: &[SpecializerSet],
+    cfg: &EvalConfig,
+    planner: &str,
+    params: &PlannerParams,
+    plugin_dirs: &[PathBuf],
+    observe: &(dyn Fn(EvalEvent<'_>) + Sync),
+) -> Result<(EvalReport, Vec<(String, f64)>), TrainingError> {
     let strategies = adapted.iter().map(|c| Ok(StrategySpec::Learned { set: SharedSpecializers::new(c.try_clone()?) })).collect::<Result<Vec<_>, TrainingError>>()?;
-    let report = evaluate_per_task(domain, cfg, &strategies, planner, params, plugin_dirs, progress)?;
+    let report = evaluate_per_task_observed(domain, cfg, &strategies, planner, params, plugin_dirs, observe)?;
     let per_task = cfg
         .tasks
         .iter()
@@ -497,6 +549,36 @@ pub fn meta_train(
     stop: Option<&AtomicBool>,
     observe: &mut dyn FnMut(TrainEvent<'_>) -> Result<(), TrainingError>,
 ) -> Result<TrainSummary, TrainingError> {
+    meta_train_observed(domain, s, state, curve, open, plugin_dirs, stop, observe, &|_| {})
+}
+
+/// Inside a curve evaluation of [`meta_train_observed`] (from the worker
+/// threads): the deployment adaptation starts, the problems start, and each
+/// problem's start and end.
+#[derive(Debug, Clone, Copy)]
+pub enum EvalProgress<'a> {
+    /// Adapting a copy of the set to each of `tasks` final tasks (in parallel).
+    Adapting { iteration: u64, tasks: usize },
+    /// `done` of the `tasks` copies are adapted.
+    Adapted { done: usize, tasks: usize },
+    /// Solving `problems` problems with the adapted copies.
+    Solving { iteration: u64, problems: usize },
+    Problem(EvalEvent<'a>),
+}
+
+/// [`meta_train`], telling `progress` what each curve evaluation is doing.
+#[allow(clippy::too_many_arguments)]
+pub fn meta_train_observed(
+    domain: &Domain,
+    s: &TrainSettings,
+    state: &mut MetaState,
+    curve: &mut Vec<CurvePoint>,
+    open: OpenRule<'_>,
+    plugin_dirs: &[PathBuf],
+    stop: Option<&AtomicBool>,
+    observe: &mut dyn FnMut(TrainEvent<'_>) -> Result<(), TrainingError>,
+    progress: &(dyn Fn(EvalProgress<'_>) + Sync),
+) -> Result<TrainSummary, TrainingError> {
     let cfg = s.meta_config(domain)?;
     let eval_cfg = s.eval_config(domain)?;
     let deploy = s.deployment();
@@ -515,7 +597,11 @@ pub fn meta_train(
         observe(TrainEvent::Evaluating { iteration: state.iteration })?;
         let t = Instant::now();
         let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Evaluation);
-        let r = evaluate_adapted(domain, &state.set, Some(&deploy), open, &eval_cfg, &s.learn.planner, &PlannerParams::default(), plugin_dirs, &|_, _| {})?;
+        progress(EvalProgress::Adapting { iteration: state.iteration, tasks: eval_cfg.tasks.len() });
+        let (adapted, adapt_time_s) = adapt_for_tasks_observed(domain, &state.set, Some(&deploy), open, &eval_cfg.tasks, plugin_dirs, &|done| progress(EvalProgress::Adapted { done, tasks: eval_cfg.tasks.len() }))?;
+        progress(EvalProgress::Solving { iteration: state.iteration, problems: eval_cfg.problems });
+        let (report, per_task) = evaluate_with_observed(domain, &adapted, &eval_cfg, &s.learn.planner, &PlannerParams::default(), plugin_dirs, &|e| progress(EvalProgress::Problem(e)))?;
+        let r = AdaptedEval { report, per_task, adapt_time_s };
         *eval_s += t.elapsed().as_secs_f64();
         let share = |k: usize| k as f64 / calls.0.max(1) as f64;
         let point = CurvePoint {

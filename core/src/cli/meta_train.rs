@@ -10,11 +10,16 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use indicatif::{MultiProgress, ProgressBar, ProgressState, ProgressStyle};
+
+use super::eval::{BarTarget, styled_bar};
 use serde::{Deserialize, Serialize};
 
 use metatamp::plugin_api::{LearnRule, MotionPlanner, PlannerParams};
-use metatamp::training::{CurvePoint, TrainEvent, TrainSettings, TrainingError, meta_train};
+use metatamp::training::{CurvePoint, EvalProgress, TrainEvent, TrainSettings, TrainingError, meta_train_observed};
 use metatamp_tamp::Domain;
 use metatamp_tamp::Split;
 use metatamp_tamp::learn::ad::AdConfig;
@@ -147,6 +152,7 @@ pub fn open_learner(global: &Global, spec: &str) -> anyhow::Result<(Box<dyn Lear
 }
 
 #[derive(Debug, Args)]
+#[command(after_help = META_TRAIN_PROGRESS_HELP)]
 pub struct MetaTrainArgs {
     /// Domain script.
     #[arg(long, value_name = "FILE", default_value = "domains/tabletop.rhai")]
@@ -206,11 +212,89 @@ pub struct MetaTrainArgs {
     pub n_grad_est: usize,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// No progress bar.
+    /// No progress bars (they are drawn on stderr, and only on a terminal).
     #[arg(long)]
     pub quiet: bool,
     #[command(flatten)]
     pub learn: LearnArgs,
+}
+
+/// `meta-train --help`: what the progress bars say.
+const META_TRAIN_PROGRESS_HELP: &str = "\
+Progress bars (stderr, only when it is a terminal; --quiet hides them):
+  meta-train LEARNER K obj [===>  ] I/N   I of the N MetaLearn iterations done
+    loss L             running mean (EMA 0.9) of L_tau, the loss of the plans
+                       PlanT found on the iteration's test problems
+    feasible A/B       of the B test plans PlanT returned in the last iteration
+                       (one per test problem, --n-grad-est), A were feasible
+                       (every step's motion found)
+    with gradient G %  of all test PlanT calls so far, the share whose plan's
+                       L_tau had a nonzero gradient (something to learn from)
+    unique subset U/S  (SS) selections whose least-L_S subset was unique
+    solve R %          the last evaluation's final-task solve rate
+    eta E              the iterations left at this run's mean training time
+                       per iteration, plus the evaluations still due at their
+                       mean time (`+ K evaluation(s)` until one has been timed;
+                       `?` until an iteration has)
+  evaluation at iteration I ...      (while evaluating, a second bar) first
+                       `adapting` (a copy of the set adapted to each final task,
+                       --adapt-batches), then D/N solved S: D of the N problems
+                       finished, S solved, the time left per problem and the
+                       longest-running problem (as `metatamp eval --help` says)";
+
+/// Evaluations still due after iteration `at` of a run of `iters` that
+/// evaluates every `every` iterations (0: only at the end) and at the end.
+pub fn evaluations_after(at: u64, iters: u64, every: u64) -> u64 {
+    if at >= iters {
+        0
+    } else if every == 0 {
+        1
+    } else {
+        iters / every - at / every + u64::from(!iters.is_multiple_of(every))
+    }
+}
+
+/// What the meta-train bar's time left is computed from: training time per
+/// iteration and time per evaluation, each timed apart.
+#[derive(Debug)]
+struct TrainTrack {
+    iters: u64,
+    every: u64,
+    at: u64,
+    iters_timed: u64,
+    train_s: f64,
+    mark: Instant,
+    evals_timed: u64,
+    eval_s: f64,
+    /// The evaluation running: since when, and its problems once it solves them.
+    evaluating: Option<(Instant, Option<Arc<Mutex<super::eval::ProblemTrack>>>)>,
+}
+
+impl TrainTrack {
+    fn left(&self, now: Instant) -> String {
+        if self.iters_timed == 0 {
+            return "?".into();
+        }
+        let train = (self.iters - self.at.min(self.iters)) as f64 * self.train_s / self.iters_timed as f64;
+        let due = evaluations_after(self.at, self.iters, self.every);
+        let mean_eval = (self.evals_timed > 0).then(|| self.eval_s / self.evals_timed as f64);
+        // The evaluation running: its problems' estimate, or the mean less its time so far.
+        let current = match &self.evaluating {
+            None => Some(0.0),
+            Some((since, track)) => {
+                let by_problems = track.as_ref().and_then(|t| t.lock().unwrap_or_else(|p| p.into_inner()).eta_s(now));
+                by_problems.or_else(|| mean_eval.map(|m| (m - now.saturating_duration_since(*since).as_secs_f64()).max(0.0)))
+            }
+        };
+        match (mean_eval, current) {
+            (Some(m), Some(c)) => super::eval::short_duration(train + due as f64 * m + c),
+            (None, Some(c)) if due == 0 => super::eval::short_duration(train + c),
+            _ => {
+                let n = due + u64::from(current.is_none());
+                format!("{} + {n} evaluation(s)", super::eval::short_duration(train))
+            }
+        }
+    }
 }
 
 /// `FILE.curve.csv` / `FILE.curve.json`.
@@ -309,10 +393,53 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
     let mut state = MetaState { set, iteration: start };
     let stop = super::install_sigint();
 
-    let bar = if a.quiet { ProgressBar::hidden() } else { ProgressBar::new(a.iters) };
-    bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})").expect("static template").progress_chars("=> "));
-    bar.set_prefix(format!("meta-train {} {} obj", learner.name(), a.objects));
+    // Two bars: the iterations, and (while one runs) the evaluation's.
+    let multi = MultiProgress::new();
+    let track = Arc::new(Mutex::new(TrainTrack { iters: a.iters, every: a.eval_every, at: start, iters_timed: 0, train_s: 0.0, mark: Instant::now(), evals_timed: 0, eval_s: 0.0, evaluating: None }));
+    let left = track.clone();
+    let style = ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {left})")
+        .expect("static template")
+        .with_key("left", move |_: &ProgressState, w: &mut dyn std::fmt::Write| {
+            let _ = w.write_str(&left.lock().unwrap_or_else(|p| p.into_inner()).left(Instant::now()));
+        })
+        .progress_chars("=> ");
+    let target = if a.quiet { BarTarget::Hidden } else { BarTarget::In(&multi) };
+    let bar = styled_bar(target, a.iters, style, format!("meta-train {} {} obj", learner.name(), a.objects), Duration::from_millis(500));
     bar.set_position(start);
+    let adapting: Mutex<Option<ProgressBar>> = Mutex::new(None);
+    let solving: Mutex<Option<super::eval::ProblemBar>> = Mutex::new(None);
+    let eval_timeout = a.eval_timeout;
+    let adapt_batches = a.adapt_batches;
+    let progress = |p: EvalProgress<'_>| match p {
+        EvalProgress::Adapting { iteration, tasks } => {
+            let style = ProgressStyle::with_template("  {prefix} {spinner} adapting a copy of the set to each final task ({msg} batches each): {pos}/{len} tasks adapted ({elapsed})").expect("static template");
+            let b = styled_bar(target, tasks as u64, style, format!("evaluation at iteration {iteration}"), Duration::from_millis(200));
+            b.set_message(adapt_batches.to_string());
+            *adapting.lock().unwrap_or_else(|p| p.into_inner()) = Some(b);
+        }
+        EvalProgress::Adapted { done, .. } => {
+            if let Some(b) = adapting.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
+                b.set_position(done as u64);
+            }
+        }
+        EvalProgress::Solving { iteration, problems } => {
+            if let Some(b) = adapting.lock().unwrap_or_else(|p| p.into_inner()).take() {
+                b.finish_and_clear();
+                multi.remove(&b);
+            }
+            let pb = super::eval::ProblemBar::new(target, format!("  evaluation at iteration {iteration}"), problems, rayon::current_num_threads(), eval_timeout);
+            if let Some((_, t)) = track.lock().unwrap_or_else(|p| p.into_inner()).evaluating.as_mut() {
+                *t = Some(pb.track.clone());
+            }
+            *solving.lock().unwrap_or_else(|p| p.into_inner()) = Some(pb);
+        }
+        EvalProgress::Problem(e) => {
+            if let Some(pb) = solving.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
+                pb.observe(e);
+            }
+        }
+    };
+    let mut last_message = String::new();
     let save = |state: &MetaState| -> anyhow::Result<()> {
         Checkpoint::capture(&domain, &state.set, learner.clone(), state.iteration, recorded.clone())?.save(&a.out)?;
         Ok(())
@@ -331,9 +458,17 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         metatamp_world::profile::reset();
         metatamp_world::profile::set_enabled(true);
     }
-    let summary = meta_train(&domain, &settings, &mut state, &mut curve, &open, &global.plugin_dirs, Some(stop), &mut |ev| {
+    let summary = meta_train_observed(&domain, &settings, &mut state, &mut curve, &open, &global.plugin_dirs, Some(stop), &mut |ev| {
         match ev {
             TrainEvent::Iteration { state, stats: s, loss_ema } => {
+                {
+                    let mut t = track.lock().unwrap_or_else(|p| p.into_inner());
+                    let now = Instant::now();
+                    t.train_s += now.saturating_duration_since(t.mark).as_secs_f64();
+                    t.iters_timed += 1;
+                    t.mark = now;
+                    t.at = state.iteration;
+                }
                 calls += cfg.n_grad_est;
                 with_grad += s.test_with_gradient;
                 if let Some(t) = s.subset_ties {
@@ -342,25 +477,47 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
                 }
                 bar.set_position(state.iteration);
                 let ss = if selections > 0 { format!("  unique subset {unique}/{selections}") } else { String::new() };
-                bar.set_message(format!(
+                last_message = format!(
                     "loss {loss_ema:.4}  feasible {}/{}  with gradient {:.0} %{ss}  solve {}",
                     s.test_feasible,
                     s.test_plans,
                     100.0 * with_grad as f64 / calls.max(1) as f64,
                     last_rate.map_or("-".to_string(), |r| format!("{:.0} %", 100.0 * r))
-                ));
+                );
+                bar.set_message(last_message.clone());
                 if state.iteration.is_multiple_of(a.checkpoint_every.max(1)) {
                     save(state).map_err(|e| TrainingError::Setup(format!("{e:#}")))?;
                 }
             }
-            TrainEvent::Evaluating { iteration } => bar.set_message(format!("evaluating on the final tasks at iteration {iteration}...")),
+            TrainEvent::Evaluating { iteration } => {
+                track.lock().unwrap_or_else(|p| p.into_inner()).evaluating = Some((Instant::now(), None));
+                bar.set_message(format!("evaluating on the final tasks at iteration {iteration} (below)"));
+            }
             TrainEvent::Evaluated { curve, .. } => {
+                {
+                    let mut t = track.lock().unwrap_or_else(|p| p.into_inner());
+                    let now = Instant::now();
+                    if let Some((since, _)) = t.evaluating.take() {
+                        t.eval_s += now.saturating_duration_since(since).as_secs_f64();
+                        t.evals_timed += 1;
+                    }
+                    t.mark = now;
+                }
+                if let Some(pb) = solving.lock().unwrap_or_else(|p| p.into_inner()).take() {
+                    pb.bar.finish_and_clear();
+                    multi.remove(&pb.bar);
+                }
                 last_rate = curve.last().map(|p| p.solve_rate);
+                if let Some(r) = last_rate {
+                    let base = last_message.split("  solve ").next().unwrap_or("").to_string();
+                    last_message = if base.is_empty() { format!("solve {:.0} %", 100.0 * r) } else { format!("{base}  solve {:.0} %", 100.0 * r) };
+                }
+                bar.set_message(last_message.clone());
                 write_curve(&a.out, curve).map_err(|e| TrainingError::Setup(format!("{e:#}")))?;
             }
         }
         Ok(())
-    })?;
+    }, &progress)?;
     let interrupted = summary.interrupted;
     if let Some(path) = &profile_out {
         use metatamp_world::profile;
@@ -403,4 +560,37 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::from(130));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn evaluations_due_count_the_periodic_ones_and_the_last() {
+        assert_eq!(evaluations_after(0, 100, 0), 1, "only at the end");
+        assert_eq!(evaluations_after(100, 100, 10), 0);
+        assert_eq!(evaluations_after(0, 100, 10), 10, "10, 20, ..., 100");
+        assert_eq!(evaluations_after(10, 100, 10), 9);
+        assert_eq!(evaluations_after(15, 25, 10), 2, "20 and the end at 25");
+        assert_eq!(evaluations_after(20, 25, 10), 1);
+    }
+
+    #[test]
+    fn time_left_adds_training_and_evaluations_timed_apart() {
+        let now = Instant::now();
+        let mut t = TrainTrack { iters: 10, every: 5, at: 0, iters_timed: 0, train_s: 0.0, mark: now, evals_timed: 0, eval_s: 0.0, evaluating: None };
+        assert_eq!(t.left(now), "?", "nothing timed yet");
+        (t.at, t.iters_timed, t.train_s) = (2, 2, 4.0);
+        // 8 iterations at 2 s; evaluations at 5 and 10 not timed yet.
+        assert_eq!(t.left(now), "16s + 2 evaluation(s)");
+        (t.evals_timed, t.eval_s) = (1, 20.0);
+        assert_eq!(t.left(now), "56s");
+        // During an evaluation: its problems' own estimate counts.
+        let pt = Arc::new(Mutex::new(super::super::eval::ProblemTrack::new(4, 1, 10.0)));
+        t.at = 5;
+        t.evaluating = Some((now, Some(pt)));
+        // 5 iterations (10 s) + the evaluation at 10 (20 s) + the current one (unknown per problem: the mean less its time, 20 s).
+        assert_eq!(t.left(now), "50s");
+    }
 }

@@ -249,6 +249,11 @@ pub fn solve_and_validate(
     Ok(Solved { outcome, valid, validation_errors })
 }
 
+/// The task of problem `index` of an evaluation (module docs).
+pub fn problem_task(cfg: &EvalConfig, index: usize) -> &str {
+    &cfg.tasks[index % cfg.tasks.len()]
+}
+
 /// Solves one problem: generate, search, validate.
 pub fn run_one(
     domain: &Domain,
@@ -303,6 +308,17 @@ pub fn run_one(
     (res, Some(out))
 }
 
+/// What an evaluation tells its observer, from the worker threads: a
+/// problem starts, a problem ends (progress bars that show the running
+/// problems and estimate the time left per problem).
+#[derive(Debug, Clone, Copy)]
+pub enum EvalEvent<'a> {
+    /// Problem `index` (0-based, of task `task`) starts.
+    Started { index: usize, task: &'a str },
+    /// Problem `index` ended: `done` problems have, `solved` of them valid.
+    Finished { index: usize, done: usize, solved: usize, valid: bool },
+}
+
 /// Evaluates a strategy on `cfg.problems` problems in parallel (rayon's pool).
 /// `make_planner(i)` builds a planner for one worker; `progress(done, solved)`
 /// is called after each problem.
@@ -313,6 +329,24 @@ pub fn evaluate(
     planner_name: &str,
     make_planner: &(dyn Fn() -> Result<Box<dyn MotionPlanner>, String> + Sync),
     progress: &(dyn Fn(usize, usize) + Sync),
+    stop: Option<&AtomicBool>,
+) -> Result<EvalReport, String> {
+    let observe = |e: EvalEvent<'_>| {
+        if let EvalEvent::Finished { done, solved, .. } = e {
+            progress(done, solved);
+        }
+    };
+    evaluate_observed(domain, cfg, strategy, planner_name, make_planner, &observe, stop)
+}
+
+/// [`evaluate`], telling `observe` when each problem starts and ends.
+pub fn evaluate_observed(
+    domain: &Domain,
+    cfg: &EvalConfig,
+    strategy: &StrategySpec,
+    planner_name: &str,
+    make_planner: &(dyn Fn() -> Result<Box<dyn MotionPlanner>, String> + Sync),
+    observe: &(dyn Fn(EvalEvent<'_>) + Sync),
     stop: Option<&AtomicBool>,
 ) -> Result<EvalReport, String> {
     let started = Instant::now();
@@ -339,6 +373,7 @@ pub fn evaluate(
                     }
                 },
             };
+            observe(EvalEvent::Started { index: i, task: problem_task(cfg, i) });
             let (r, _) = run_one(domain, cfg, strategy, planner.as_mut(), i, stop);
             pool.lock().expect("planner pool").push(planner);
             // A problem cut short by the stop is not a result.
@@ -347,7 +382,7 @@ pub fn evaluate(
             }
             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
             let s = solved.fetch_add(usize::from(r.valid), Ordering::Relaxed) + usize::from(r.valid);
-            progress(d, s);
+            observe(EvalEvent::Finished { index: i, done: d, solved: s, valid: r.valid });
             Some(r)
         })
         .collect();
