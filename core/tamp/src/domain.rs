@@ -111,6 +111,43 @@ pub struct OperatorDecl {
     pub pos: Position,
 }
 
+/// A fixed box the domain declares at top level (`table(name, #{ .. })`):
+/// a table, a shelf level, a platform. Its top is a supporting surface
+/// (`release()` settles objects onto it); its name is a constant of type
+/// `table` (or a subtype), usable in facts and operator arguments.
+#[derive(Debug, Clone, Serialize)]
+pub struct TableDecl {
+    pub name: String,
+    /// Centre of the top surface (m) and the turn of its local x axis about +Z.
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub yaw: f64,
+    /// Half extents of the top in its local x and y (m).
+    pub half_x: f64,
+    pub half_y: f64,
+    /// Thickness of the box below the top (m); default: down to the floor.
+    pub height: f64,
+    #[serde(skip)]
+    pub pos: Position,
+}
+
+impl TableDecl {
+    pub fn table(&self) -> metatamp_world::scene::Table {
+        use metatamp_world::geometry::{Iso3, Vec3};
+        metatamp_world::scene::Table {
+            name: self.name.clone(),
+            pose: Iso3::new(Vec3::new(self.x, self.y, self.z), Vec3::new(0.0, 0.0, self.yaw)),
+            half_extents: [self.half_x, self.half_y],
+            height: self.height,
+        }
+    }
+}
+
+/// The fields of `table(name, #{ .. })`: (key, required).
+pub const TABLE_FIELDS: [(&str, bool); 7] =
+    [("x", true), ("y", true), ("z", true), ("yaw", false), ("half_x", true), ("half_y", true), ("height", false)];
+
 #[derive(Debug, Clone)]
 pub struct TaskDecl {
     pub name: String,
@@ -133,6 +170,9 @@ pub struct Domain {
     pub predicates: Vec<PredicateDecl>,
     pub operators: Vec<OperatorDecl>,
     pub tasks: Vec<TaskDecl>,
+    /// The declared fixed bodies; empty: the built-in `start` and `goal`
+    /// tables of [`Scene::tabletop`](metatamp_world::scene::Scene::tabletop).
+    pub tables: Vec<TableDecl>,
     pub engine: Arc<Engine>,
     pub ast: Arc<AST>,
 }
@@ -163,6 +203,7 @@ struct Builder {
     predicates: Vec<PredicateDecl>,
     operators: Vec<OperatorDecl>,
     tasks: Vec<TaskDecl>,
+    tables: Vec<TableDecl>,
     sealed: bool,
 }
 
@@ -499,6 +540,56 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
         });
         Ok(())
     });
+    let bb = b.clone();
+    engine.register_fn("table", move |ctx: NativeCallContext, name: &str, spec: Map| -> HostResult<()> {
+        let mut b = bb.lock().expect("builder lock");
+        guard(&ctx, &b, "table")?;
+        if name.is_empty() {
+            return Err(err_at(&ctx, "table: the name is empty"));
+        }
+        if b.tables.iter().any(|t| t.name == name) {
+            return Err(err_at(&ctx, format!("table `{name}` is declared twice")));
+        }
+        let fields = TABLE_FIELDS.iter().map(|(k, _)| *k).collect::<Vec<_>>().join(", ");
+        for k in spec.keys() {
+            if !TABLE_FIELDS.iter().any(|(f, _)| *f == k.as_str()) {
+                return Err(err_at(&ctx, format!("table `{name}`: unknown field `{k}` (fields: {fields})")));
+            }
+        }
+        let mut v = [0.0; 7];
+        for (i, (k, required)) in TABLE_FIELDS.iter().enumerate() {
+            match spec.get(*k) {
+                None if *required => return Err(err_at(&ctx, format!("table `{name}`: missing field `{k}` (fields: {fields})"))),
+                None => v[i] = f64::NAN,
+                Some(x) => {
+                    v[i] = number(x)
+                        .filter(|x| x.is_finite())
+                        .ok_or_else(|| err_at(&ctx, format!("table `{name}`: `{k}` must be a finite number, got {x}")))?;
+                }
+            }
+        }
+        let [x, y, z, yaw, half_x, half_y, height] = v;
+        let yaw = if yaw.is_nan() { 0.0 } else { yaw };
+        for (k, e) in [("half_x", half_x), ("half_y", half_y)] {
+            if e <= 0.0 {
+                return Err(err_at(&ctx, format!("table `{name}`: `{k}` must be positive (a half extent in m), got {e}")));
+            }
+        }
+        let floor = crate::script_api::FLOOR_Z;
+        let height = if height.is_nan() {
+            if z <= floor {
+                return Err(err_at(&ctx, format!("table `{name}`: its top z = {z} is not above the floor (z = {floor}); give `height`")));
+            }
+            z - floor
+        } else {
+            height
+        };
+        if height <= 0.0 {
+            return Err(err_at(&ctx, format!("table `{name}`: `height` (the thickness below the top, m) must be positive, got {height}")));
+        }
+        b.tables.push(TableDecl { name: name.to_string(), x, y, z, yaw, half_x, half_y, height, pos: ctx.call_position() });
+        Ok(())
+    });
     let bb = b;
     engine.register_fn("task", move |ctx: NativeCallContext, name: &str, split: &str, spec: Map| -> HostResult<()> {
         let mut b = bb.lock().expect("builder lock");
@@ -576,6 +667,7 @@ impl Domain {
             predicates: b.predicates,
             operators: b.operators,
             tasks: b.tasks,
+            tables: b.tables,
             engine: Arc::new(engine),
             ast: Arc::new(ast),
         };
@@ -689,10 +781,56 @@ impl Domain {
                     return Err(self.err(op.pos, format!("operator `{}`: sampler {} (`fn {s}(state, args, rng)`)", op.name, describe_fn(s, 3))));
                 }
         }
+        for t in &self.tables {
+            match self.constants.iter().find(|(n, _)| *n == t.name) {
+                None => {
+                    return Err(self.err(t.pos, format!("table `{}`: no constant of that name; declare it with `constant(\"{}\", \"table\")`", t.name, t.name)));
+                }
+                Some((_, ty)) if !self.is_subtype(ty, "table") => {
+                    return Err(self.err(t.pos, format!("table `{}`: the constant `{}` has type `{ty}`, not `table` or a subtype of it", t.name, t.name)));
+                }
+                Some(_) => {}
+            }
+        }
+        if let Some(t) = self.tables.first() {
+            for (c, ty) in &self.constants {
+                if self.is_subtype(ty, "table") && !self.tables.iter().any(|t| t.name == *c) {
+                    return Err(self.err(
+                        t.pos,
+                        format!("the domain declares tables, but not the `{ty}` constant `{c}`: declare it with `table(\"{c}\", #{{ .. }})` (with tables declared, the scene holds exactly those)"),
+                    ));
+                }
+            }
+        }
         if !self.tasks.iter().any(|t| t.split == Split::Eval) {
             return Err(ScriptError::in_file(&self.file, "the domain declares no evaluation task (`task(name, \"eval\", spec)`)"));
         }
         Ok(())
+    }
+
+    /// Is type `ty` `ancestor` or declared below it?
+    pub fn is_subtype(&self, ty: &str, ancestor: &str) -> bool {
+        let mut t = Some(ty.to_string());
+        for _ in 0..=self.types.len() {
+            match t {
+                Some(ref n) if n == ancestor => return true,
+                Some(ref n) => t = self.types.iter().find(|(x, _)| x == n).and_then(|(_, p)| p.clone()),
+                None => return false,
+            }
+        }
+        false
+    }
+
+    /// The scene of a problem with these objects: the declared tables, or,
+    /// if the domain declares none, the built-in `start` and `goal` tables
+    /// ([`Scene::tabletop`](metatamp_world::scene::Scene::tabletop)).
+    pub fn scene(&self, objects: Vec<metatamp_world::scene::SceneObject>) -> metatamp_world::scene::Scene {
+        use metatamp_world::scene::Scene;
+        if self.tables.is_empty() {
+            Scene::tabletop(objects)
+        } else {
+            Scene::with_tables(self.tables.iter().map(TableDecl::table).collect(), objects)
+        }
     }
 
     pub fn operator(&self, name: &str) -> Option<(usize, &OperatorDecl)> {

@@ -156,12 +156,13 @@ impl EvalReport {
 
 /// The general strategies the paper says learned specializers discover, read
 /// off one solved plan: where the first object was placed (back half of the
-/// `goal` table: local +x, away from the robot), and for each side grasp
+/// goal table, [`Problem::goal_table`](crate::Problem::goal_table): local
+/// +x, away from the robot), and for each side grasp
 /// whether the hand came from the side away from the object's nearest
 /// neighbour on its table.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Strategies {
-    /// `None`: the plan placed nothing on a table named `goal`.
+    /// `None`: the plan placed nothing on the goal table.
     pub first_place_back: Option<bool>,
     pub side_grasps: usize,
     pub side_grasps_away: usize,
@@ -171,13 +172,13 @@ impl Strategies {
     pub fn of(problem: &crate::Problem, plan: &crate::search::SolvedPlan) -> Self {
         use crate::script_api::{objects_on, theta_from_pose};
         let scene = &problem.scene;
-        let goal = scene.tables.iter().find(|t| t.name == "goal");
+        let goal = problem.goal_table.map(|i| &scene.tables[i]);
         let mut out = Strategies { first_place_back: None, side_grasps: 0, side_grasps_away: 0 };
         for w in plan.states.windows(2) {
             let (before, after) = (&w[0], &w[1]);
             if out.first_place_back.is_none()
                 && let Some(t) = goal
-                && let Some(o) = objects_on(scene, after, "goal").find(|o| !objects_on(scene, before, "goal").any(|b| b == *o))
+                && let Some(o) = objects_on(scene, after, &t.name).find(|o| !objects_on(scene, before, &t.name).any(|b| b == *o))
             {
                 let local = t.pose.inverse_transform_point(&after.object_poses[o].translation.vector.into());
                 out.first_place_back = Some(local.x > 0.0);

@@ -27,6 +27,12 @@ pub struct Problem {
     pub init: WorldState,
     pub init_facts: Vec<GroundAtom>,
     pub goal: Vec<GroundAtom>,
+    /// Per object, the table (index into `scene.tables`) it starts on: the
+    /// objects the search blames for a blocked motion are those still there.
+    pub start_tables: Vec<usize>,
+    /// The table the engine's statistics call the goal: `goal` when the
+    /// domain declares no tables, else the first table the goal facts name.
+    pub goal_table: Option<usize>,
 }
 
 /// A short description for reports.
@@ -50,6 +56,12 @@ impl Problem {
         v
     }
 
+    /// Is object `o` resting, in `ws`, on the table it started on?
+    pub fn on_start_table(&self, ws: &WorldState, o: usize) -> bool {
+        let Some(&t) = self.start_tables.get(o) else { return false };
+        crate::script_api::objects_on(&self.scene, ws, &self.scene.tables[t].name).any(|i| i == o)
+    }
+
     pub fn view(&self) -> StateView {
         StateView::new(self.scene.clone(), self.names.clone(), self.init.clone(), None)
     }
@@ -60,12 +72,16 @@ fn get_f(m: &Map, k: &str) -> Option<f64> {
     v.as_float().ok().or_else(|| v.as_int().ok().map(|i| i as f64))
 }
 
-fn kind_from_map(m: &Map) -> Result<(String, ObjectKind, f64, f64), String> {
+fn kind_from_map(m: &Map) -> Result<(String, ObjectKind, f64, f64, Option<String>), String> {
     let name = m.get("name").and_then(|v| v.clone().into_immutable_string().ok()).ok_or("each object needs a `name` string")?;
     let kind = m.get("kind").and_then(|v| v.clone().into_immutable_string().ok()).ok_or_else(|| format!("object `{name}`: needs a `kind` string"))?;
     let need = |k: &str| get_f(m, k).ok_or_else(|| format!("object `{name}`: needs a number `{k}`"));
     let (r, h) = (need("radius")?, need("height")?);
     let (x, y) = (need("x")?, need("y")?);
+    let on = match m.get("on") {
+        None => None,
+        Some(v) => Some(v.clone().into_immutable_string().map_err(|_| format!("object `{name}`: `on` must be a table name (string)"))?.to_string()),
+    };
     let t = get_f(m, "thickness").unwrap_or(0.006);
     let kind = match kind.as_str() {
         "cylinder" => ObjectKind::Cylinder { radius: r, height: h },
@@ -86,7 +102,7 @@ fn kind_from_map(m: &Map) -> Result<(String, ObjectKind, f64, f64), String> {
         other => return Err(format!("object `{name}`: unknown kind `{other}` (cylinder, bowl, vase)")),
     };
     kind.validate(&name).map_err(|e| e.to_string())?;
-    Ok((name.to_string(), kind, x, y))
+    Ok((name.to_string(), kind, x, y, on))
 }
 
 fn facts(domain: &Domain, fn_name: &str, objs: &Array) -> Result<Vec<GroundAtom>, ScriptError> {
@@ -130,7 +146,7 @@ pub fn generate(domain: &Domain, task: &str, n: usize, seed: u64) -> Result<Prob
     check_object_count(n).map_err(|e| ScriptError::in_file(&domain.file, e))?;
     let _scripts = metatamp_script::DeadlineGuard::setup();
     let t = domain.task(task).map_err(|e| ScriptError::in_file(&domain.file, e))?;
-    let empty = Arc::new(Scene::tabletop(Vec::new()));
+    let empty = Arc::new(domain.scene(Vec::new()));
     let empty_view = StateView::new(empty.clone(), Arc::new(HashMap::new()), WorldState { q: empty.robot.home(), object_poses: vec![], held: None }, None);
     let mut last_err = String::new();
     for attempt in 0..20u64 {
@@ -138,16 +154,18 @@ pub fn generate(domain: &Domain, task: &str, n: usize, seed: u64) -> Result<Prob
         let objs: Array = domain.call("initial_state", (t.spec.clone(), n as INT, rng, ScriptState(Arc::new(empty_view.clone()))))?;
         let mut scene_objs = Vec::with_capacity(objs.len());
         let mut xy = Vec::with_capacity(objs.len());
+        let mut on = Vec::with_capacity(objs.len());
         for o in &objs {
             let m = o.clone().try_cast::<Map>().ok_or_else(|| {
                 ScriptError::in_file(&domain.file, format!("`initial_state` must return an array of maps, found a {}", o.type_name()))
             })?;
-            let (name, kind, x, y) = kind_from_map(&m).map_err(|e| ScriptError::in_file(&domain.file, format!("`initial_state`: {e}")))?;
+            let (name, kind, x, y, o_on) = kind_from_map(&m).map_err(|e| ScriptError::in_file(&domain.file, format!("`initial_state`: {e}")))?;
             if scene_objs.iter().any(|s: &SceneObject| s.name == name) {
                 return Err(ScriptError::in_file(&domain.file, format!("`initial_state`: two objects are named `{name}`")));
             }
             scene_objs.push(SceneObject { name, kind });
             xy.push((x, y));
+            on.push(o_on);
         }
         // Footprints must not overlap (the script should ensure it; check natively).
         let mut overlap = None;
@@ -163,15 +181,63 @@ pub fn generate(domain: &Domain, task: &str, n: usize, seed: u64) -> Result<Prob
             last_err = format!("`{}` and `{}` overlap", scene_objs[i].name, scene_objs[j].name);
             continue;
         }
-        let scene = Scene::tabletop(scene_objs);
-        let start = &scene.tables[metatamp_world::scene::START_TABLE];
-        let top = start.pose.translation.vector.z;
-        let poses = xy.iter().map(|&(x, y)| metatamp_world::geometry::Iso3::translation(x, y, top)).collect();
+        let scene = domain.scene(scene_objs);
+        // Each object stands on the table `on` names; without `on`, on the
+        // built-in start table (a domain that declares no tables) or on the
+        // highest declared top over its centre.
+        let mut start_tables = Vec::with_capacity(xy.len());
+        for (i, (&(x, y), on)) in xy.iter().zip(&on).enumerate() {
+            let name = &scene.objects[i].name;
+            let p = metatamp_world::geometry::Pt3::new(x, y, 0.0);
+            let t = match on {
+                Some(t) => {
+                    let k = scene.table_index(t).ok_or_else(|| {
+                        let known: Vec<&str> = scene.tables.iter().map(|t| t.name.as_str()).collect();
+                        ScriptError::in_file(&domain.file, format!("`initial_state`: object `{name}` is `on` `{t}`, which is not a table (tables: {})", known.join(", ")))
+                    })?;
+                    if !scene.tables[k].contains_footprint(&p, 0.0) {
+                        return Err(ScriptError::in_file(&domain.file, format!("`initial_state`: object `{name}` at ({x:.3}, {y:.3}) is not over table `{t}`")));
+                    }
+                    k
+                }
+                None if domain.tables.is_empty() => metatamp_world::scene::START_TABLE,
+                None => scene
+                    .tables
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, t)| t.contains_footprint(&p, 0.0))
+                    .max_by(|a, b| a.1.pose.translation.vector.z.total_cmp(&b.1.pose.translation.vector.z))
+                    .map(|(k, _)| k)
+                    .ok_or_else(|| ScriptError::in_file(&domain.file, format!("`initial_state`: object `{name}` at ({x:.3}, {y:.3}) is over no table; say which with `on: \"table\"`")))?,
+            };
+            start_tables.push(t);
+        }
+        let poses = xy
+            .iter()
+            .zip(&start_tables)
+            .map(|(&(x, y), &t)| metatamp_world::geometry::Iso3::translation(x, y, scene.tables[t].pose.translation.vector.z))
+            .collect();
         let init = WorldState { q: scene.robot.home(), object_poses: poses, held: None };
         let names: HashMap<String, usize> = scene.objects.iter().enumerate().map(|(i, o)| (o.name.clone(), i)).collect();
         let init_facts = facts(domain, "initial_facts", &objs)?;
         let goal = facts(domain, "goal_facts", &objs)?;
-        return Ok(Problem { task: task.to_string(), n_objects: n, seed, scene: Arc::new(scene), names: Arc::new(names), init, init_facts, goal });
+        let goal_table = if domain.tables.is_empty() {
+            scene.table_index("goal")
+        } else {
+            goal.iter().flat_map(|g| g.args.iter()).find_map(|a| scene.table_index(a))
+        };
+        return Ok(Problem {
+            task: task.to_string(),
+            n_objects: n,
+            seed,
+            scene: Arc::new(scene),
+            names: Arc::new(names),
+            init,
+            init_facts,
+            goal,
+            start_tables,
+            goal_table,
+        });
     }
     Err(ScriptError::in_file(&domain.file, format!("task `{task}`: could not draw a non-overlapping arrangement of {n} objects in 20 tries ({last_err})")))
 }

@@ -140,9 +140,9 @@ impl<'a> StepExecutor<'a> {
         Ok(Self { domain, problem, config, checker, ik_rng: Arc::new(Mutex::new(SeededRng::seed_from_u64(ik_seed))), self_check, deadline, stop: None })
     }
 
-    /// Is object `o` resting on the start table in `ws`?
+    /// Is object `o` resting on the table it started on in `ws`?
     fn on_start_table(&self, ws: &WorldState, o: usize) -> bool {
-        crate::script_api::objects_on(&self.problem.scene, ws, "start").any(|i| i == o)
+        self.problem.on_start_table(ws, o)
     }
 
     /// Executes `step` with θ from `state`. `planner` is needed for motion

@@ -438,6 +438,12 @@ impl Scene {
         }
     }
 
+    /// A scene of the given tables (a domain's declared ones) with the
+    /// bundled iiwa14 at the origin: [`Scene::tabletop`] with other tables.
+    pub fn with_tables(tables: Vec<Table>, objects: Vec<SceneObject>) -> Scene {
+        Scene { robot: default_robot(), tables, objects, prepared: Default::default() }
+    }
+
     /// Checks every object's sizes and every table's extents.
     pub fn validate(&self) -> Result<(), SceneError> {
         for o in &self.objects {
