@@ -1,10 +1,10 @@
 //! Loading a domain from a rhai script.
 //!
 //! A domain script is run once, top to bottom, with a small declaration API
-//! (`domain`, `object_type`, `constant`, `predicate`, `operator`, `task`); the
-//! functions it names (predicate losses, `apply` functions, specializers,
-//! samplers, `features`, `initial_state`, `initial_facts`, `goal_facts`) are
-//! then checked to exist with the right number of parameters, and every fluent
+//! (`domain`, `object_type`, `constant`, `table`, `predicate`, `operator`,
+//! `task`); the functions it names (predicate losses, `apply` functions,
+//! specializers, samplers, `features`, `initial_state`, `initial_facts`,
+//! `goal_facts`) are then checked to exist with the right number of parameters, and every fluent
 //! string is parsed and checked against the declared predicates and types,
 //! all before any planning starts. Every refusal names `file:line:col` of the
 //! declaration at fault.
