@@ -307,7 +307,11 @@ pub fn suggestions(out: &SearchOutcome, strategy: &str) -> Vec<String> {
     let worth = !out.solved() || total >= 5;
     if let Some(((op, k), n)) = groups.first().filter(|_| worth) {
         let share = if 2 * n > total { format!("most failures ({n} of {total})") } else { format!("{n} of {total} failures, the most frequent kind,") };
-        let more = if strategy == "random" { "raise samples per step (--samples-per-step) and --max-effort" } else { "raise --max-effort, or train the specializers (metatamp meta-train / adapt)" };
+        let more = match strategy {
+            "random" => "raise samples per step (--samples-per-step) and --max-effort",
+            "handcrafted" => "the hand-crafted specializers offer the same few θ every time: use learned specializers (metatamp meta-train, adapt) or --strategy random",
+            _ => "train the specializers longer or adapt them to this task (metatamp meta-train / adapt), or raise --max-effort",
+        };
         let s = match k {
             Kind::EndPose(body) => format!("{share} are {op} end poses colliding with {body}: its proposals put the arm or the held object too close to it; {more}"),
             Kind::Ik => format!("{share} are {op} poses the arm cannot reach (IK unreachable): its proposals ask for hand poses out of reach; {more}"),
@@ -499,7 +503,7 @@ mod tests {
         a.extend(many(2, "moveToGrasp", FailureReason::Apply { detail: "IK unreachable".into() }));
         let s = cause_rule(a, "handcrafted");
         assert!(s.starts_with("most failures (6 of 8) are moveToPlace end poses colliding with object vase_0"), "{s}");
-        assert!(s.contains("train the specializers"), "{s}");
+        assert!(s.contains("use learned specializers (metatamp meta-train, adapt) or --strategy random"), "{s}");
         // The arm against itself names no body.
         assert!(cause_rule(many(3, "grasp", FailureReason::EndPoseCollision { body_a: "link a".into(), body_b: "link b".into(), q: Vec::new(), bodies: [BodyId::Link(0), BodyId::Link(3)], world: None }), "random").contains("the arm itself"));
     }
