@@ -65,7 +65,7 @@ const SHOWN_EFFECTS: usize = 6;
 
 /// A loss as read at a glance: 0.3767, 1.7e-5.
 fn fmt_loss(x: f64) -> String {
-    if x >= 1e-3 && x < 1e4 { format!("{x:.4}") } else { format!("{x:.2e}") }
+    if (1e-3..1e4).contains(&x) { format!("{x:.4}") } else { format!("{x:.2e}") }
 }
 
 fn fmt_theta(th: &[f64]) -> String {
