@@ -308,6 +308,8 @@ pub fn suggestions(out: &SearchOutcome, strategy: &str) -> Vec<String> {
     if let Some(((op, k), n)) = groups.first().filter(|_| worth) {
         let share = if 2 * n > total { format!("most failures ({n} of {total})") } else { format!("{n} of {total} failures, the most frequent kind,") };
         let more = match strategy {
+            // Solved: nothing to raise; the failures are the time it took.
+            _ if out.solved() => "specializers trained for this task would try fewer (metatamp meta-train / adapt)",
             "random" => "raise samples per step (--samples-per-step) and --max-effort",
             "handcrafted" => "the hand-crafted specializers offer the same few θ every time: use learned specializers (metatamp meta-train, adapt) or --strategy random",
             _ => "train the specializers longer or adapt them to this task (metatamp meta-train / adapt), or raise --max-effort",
@@ -548,6 +550,8 @@ mod tests {
         let s = suggestions(&outcome(StopReason::Solved, a), "random");
         assert_eq!(s.len(), 1, "{s:?}");
         assert!(s[0].starts_with("3 of 6 failures, the most frequent kind, are moveToGrasp motions stopped by the time limit"), "{s:?}");
+        let s = suggestions(&outcome(StopReason::Solved, many(5, "place", collision("object vase_0"))), "random");
+        assert!(s[0].contains("would try fewer") && !s[0].contains("raise"), "solved: nothing to raise: {s:?}");
     }
 
     /// The lines: skeletons with their sequence, candidates, ✗ and why; the
