@@ -164,8 +164,21 @@ fn quote_before(text: &str) -> Option<(String, Option<String>, usize)> {
     }
 }
 
-/// Solve % and its standard error over the reports `PREFIX_eval_*.json`.
-fn solve_rate_of(prefix: &str) -> Result<(f64, f64), String> {
+/// Solve % and its standard error over the reports `PREFIX_eval_*.json`;
+/// `A + B + ...` pools several rows' reports (a pooled cell).
+fn solve_rate_of(prefixes: &str) -> Result<(f64, f64), String> {
+    let (mut solved, mut n) = (0u64, 0u64);
+    for prefix in prefixes.split(" + ").map(str::trim) {
+        let (s, m) = solved_of(prefix)?;
+        solved += s;
+        n += m;
+    }
+    let p = solved as f64 / n as f64;
+    Ok((100.0 * p, 100.0 * (p * (1.0 - p) / n as f64).sqrt()))
+}
+
+/// Problems solved and problems over the reports `PREFIX_eval_*.json`.
+fn solved_of(prefix: &str) -> Result<(u64, u64), String> {
     let path = root().join(prefix);
     let (dir, stem) = (path.parent().unwrap().to_path_buf(), format!("{}_eval_", path.file_name().unwrap().to_string_lossy()));
     let (mut solved, mut n) = (0u64, 0u64);
@@ -180,8 +193,7 @@ fn solve_rate_of(prefix: &str) -> Result<(f64, f64), String> {
     if n == 0 {
         return Err(format!("no eval reports {}*.json", dir.join(&stem).display()));
     }
-    let p = solved as f64 / n as f64;
-    Ok((100.0 * p, 100.0 * (p * (1.0 - p) / n as f64).sqrt()))
+    Ok((solved, n))
 }
 
 /// The quoted results of `text` against their files: (line, message) per disagreement.
@@ -239,6 +251,11 @@ fn quoted_results_agree_with_their_eval_reports() {
     let wrong = "solves 67.7 ± 3.8<!-- result: docs/data/issue14/m3/handcrafted3 -->, and 1.0 ± 0.1 elsewhere";
     let found = check_quoted_results(wrong, true);
     assert!(found.len() == 2 && found[0].1.contains("give 66.7") && found[1].1.contains("without"), "{found:?}");
+    // A pooled cell: 100 + 101 of 300 problems.
+    let pooled = "67.0 ± 2.7<!-- result: docs/data/issue14/m3/handcrafted3 + docs/data/issue14/m3/random3 -->";
+    assert!(check_quoted_results(pooled, true).is_empty(), "{:?}", check_quoted_results(pooled, true));
+    let pooled_wrong = "67.3 ± 2.7<!-- result: docs/data/issue14/m3/handcrafted3 + docs/data/issue14/m3/random3 -->";
+    assert!(check_quoted_results(pooled_wrong, true)[0].1.contains("give 67.0"));
     for (doc, strict) in [("README.md", true), ("docs/results.md", false)] {
         let text = std::fs::read_to_string(root().join(doc)).unwrap();
         let found = check_quoted_results(&text, strict);
