@@ -178,7 +178,7 @@ fn mesh_robot_is_drawn_with_its_visual_mesh() {
     let arm = robot.link_index("arm").unwrap();
     let scene = Arc::new(Scene::tabletop_with_robot(Arc::new(robot), Vec::new()));
     let init = WorldState { q: vec![0.5], object_poses: Vec::new(), held: None };
-    let problem = Problem { task: "mesh".into(), n_objects: 0, seed: 0, scene, names: Arc::new(HashMap::new()), init, init_facts: Vec::new(), goal: Vec::new() };
+    let problem = Problem { task: "mesh".into(), n_objects: 0, seed: 0, scene, names: Arc::new(HashMap::new()), init, init_facts: Vec::new(), goal: Vec::new(), start_tables: Vec::new(), goal_table: None };
     let (html, st) = plan_html(&problem, None, None, "mesh robot").unwrap();
     assert_eq!(st.frames, 1);
     let data = page_data(&html);
