@@ -12,8 +12,11 @@
 //   grasp(?o)              close the gripper on ?o and lift it to θ
 //   moveToPlace(?o, ?l)    carry ?o to a pose above shelf level ?l
 //   place(?o, ?l)          lower ?o onto level ?l and release it
-// Ordering matters: tall objects on the low level stand in the way of the
-// hand reaching over it to the back of the high level.
+// What is hard here: the back of the high level is near the edge of the
+// arm's reach (a top grasp of a bowl there is out of reach: the rules fall
+// back to the middle third), objects already on a level crowd the next
+// placement, and objects still on the bench block grasps (the search adds
+// Obstructs facts for them, as in tabletop).
 // The losses, specializers and samplers follow tabletop.rhai (copied and
 // made to take the level as an argument); see that file for the reasoning.
 
@@ -93,7 +96,7 @@ operator("moveToPlace", #{
     motion: true,
     specializers: ["above_level_back", "above_level_middle", "above_level_front"],
     sampler: "sample_above_level",
-    learned: #{ count: 3, base: "frame_above_level", scale: [0.22, 0.32, 0.035, 3.1416, 0.3], init_scale: 1.0, bound: true },
+    learned: #{ count: 3, base: "frame_above_level", scale: [0.32, 0.32, 0.035, 3.1416, 0.3], init_scale: 1.0, bound: true },
 });
 
 operator("place", #{
@@ -475,8 +478,9 @@ fn sample_lower(s, args, rng) { lower_onto_level(s, args, 0) }
 
 // ---------------------------------------------------------------- learned specializers' output
 // The paper's form, as in tabletop.rhai: θ = frame + scale ⊙ tanh(y), one
-// kind-blind frame per operator. moveToPlace's box is ± 22 cm radially
-// around the level's centre (a level is 18 cm deep) and ± 32 cm sideways.
+// kind-blind frame per operator. moveToPlace's box is tabletop's, ± 32 cm in
+// world x and y around the level's centre: a level (18 x 40 cm, turned by
+// π/4) spans ± 20.5 cm in each, plus a lip grasp's offset.
 fn frame_grasp(s, args, step) {
     let p = s.object_pos(args[0]);
     let b = s.base_position();
