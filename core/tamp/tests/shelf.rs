@@ -165,3 +165,33 @@ fn handcrafted_solves_and_validates_shelf_problems() {
     }
     assert_eq!(solved, 4, "the hand-crafted rules solved {solved} of 4 two-object eval_mix_all problems");
 }
+
+#[test]
+fn declaring_tabletops_two_tables_gives_the_built_in_scene_and_the_same_plans() {
+    // tabletop.rhai with its two tables written out as declarations, at the
+    // built-in poses (scene.rs: 0.67 m from the base at ∓π/4, 30 × 40 cm,
+    // 0.7 m thick): the declared path must be the built-in one exactly.
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
+    let src = std::fs::read_to_string(&path).unwrap();
+    let anchor = "constant(\"goal\", \"table\");";
+    assert!(src.contains(anchor));
+    let decls = "\ntable(\"start\", #{ x: 0.67 * cos(-0.7853981633974483), y: 0.67 * sin(-0.7853981633974483), z: 0.0, yaw: -0.7853981633974483, half_x: 0.15, half_y: 0.2, height: 0.7 });\n\
+                 table(\"goal\", #{ x: 0.67 * cos(0.7853981633974483), y: 0.67 * sin(0.7853981633974483), z: 0.0, yaw: 0.7853981633974483, half_x: 0.15, half_y: 0.2, height: 0.7 });";
+    let declared = Domain::load_str(&src.replacen(anchor, &format!("{anchor}{decls}"), 1), "tabletop_declared.rhai", path.parent().unwrap())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let built_in = Domain::load(&path).unwrap();
+    assert_eq!(declared.tables.len(), 2);
+    // (seeds whose plans take the hand-crafted search a few dozen candidates:
+    // far from the time limit, so the comparison cannot depend on the load)
+    for seed in [1, 2, 5] {
+        let a = generate(&built_in, "eval_mix_all", 3, seed).unwrap();
+        let b = generate(&declared, "eval_mix_all", 3, seed).unwrap();
+        assert_eq!(a.scene.tables, b.scene.tables, "seed {seed}");
+        assert_eq!(a.init, b.init, "seed {seed}");
+        assert_eq!((&a.start_tables, a.goal_table), (&b.start_tables, b.goal_table), "seed {seed}");
+        let (pa, pb) = (solve(&built_in, &a, seed), solve(&declared, &b, seed));
+        let json = |p: &Option<metatamp_tamp::search::SolvedPlan>| p.as_ref().map(|p| serde_json::to_string(&p.steps).unwrap());
+        assert!(pa.is_some(), "seed {seed}: the built-in tabletop solves it");
+        assert_eq!(json(&pa), json(&pb), "seed {seed}: the same plan");
+    }
+}
