@@ -134,9 +134,6 @@ impl BoxWorld {
 }
 
 impl SpaceInformation for BoxWorld {
-    fn dimension(&self) -> usize {
-        self.lower.len()
-    }
     fn lower(&self) -> &[f64] {
         &self.lower
     }

@@ -15,7 +15,7 @@
 //! every segment again with a caller-given check and says which segment
 //! failed, where, and which bodies collided.
 
-use metatamp_plugin_api::{Path, SpaceInformation, distance, interpolate};
+use metatamp_plugin_api::{Path, SpaceInformation, discrete_check_motion, discrete_steps, distance, interpolate};
 use rand::RngExt;
 
 use crate::SeededRng;
@@ -70,7 +70,7 @@ impl MotionCheck {
         match *self {
             MotionCheck::Certified { tolerance } => checker.certify_motion(a, b, tolerance),
             MotionCheck::Discrete { resolution } => {
-                let n = steps(distance(a, b), resolution);
+                let n = discrete_steps(distance(a, b), resolution);
                 for i in 1..n {
                     let t = i as f64 / n as f64;
                     interpolate(a, b, t, q);
@@ -152,44 +152,9 @@ impl<'a> ArmSpace<'a> {
     pub fn checker(&mut self) -> &mut CollisionChecker {
         self.checker
     }
-
-    /// Checks the interior states i/n of `a → b` (0 < i < n) by bisection
-    /// levels, odd multiples of the largest power of two first, so that a
-    /// collision in the middle is found early; false at the first invalid one.
-    fn interior_walk(&mut self, a: &[f64], b: &[f64], n: usize) -> bool {
-        let mut stride = n.next_power_of_two();
-        while stride >= 1 {
-            let mut i = stride;
-            while i < n {
-                if !self.check_at(a, b, i, n) {
-                    return false;
-                }
-                i += 2 * stride;
-            }
-            stride /= 2;
-        }
-        true
-    }
-
-    fn check_at(&mut self, a: &[f64], b: &[f64], i: usize, n: usize) -> bool {
-        let mut buf = std::mem::take(&mut self.scratch);
-        interpolate(a, b, i as f64 / n as f64, &mut buf);
-        self.checks += 1;
-        let ok = self.checker.is_valid(&buf);
-        self.scratch = buf;
-        ok
-    }
-}
-
-/// Number of equal steps that keep each at most `resolution` long.
-fn steps(d: f64, resolution: f64) -> usize {
-    ((d / resolution).ceil() as usize).max(1)
 }
 
 impl SpaceInformation for ArmSpace<'_> {
-    fn dimension(&self) -> usize {
-        self.lower.len()
-    }
     fn lower(&self) -> &[f64] {
         &self.lower
     }
@@ -212,42 +177,26 @@ impl SpaceInformation for ArmSpace<'_> {
         Some(describe(self.checker, &why))
     }
     fn check_motion(&mut self, a: &[f64], b: &[f64]) -> bool {
-        let dim = self.lower.len();
-        if a.len() != dim || b.len() != dim {
-            return false;
-        }
-        let d = distance(a, b);
-        if !d.is_finite() {
-            return false;
-        }
-        if let MotionCheck::Certified { tolerance } = self.check {
-            // The end state by itself first: most refused motions end in a
-            // collision, and a plain validity check finds that cheaply.
-            self.checks += 1;
-            if !self.checker.is_valid(b) {
-                return false;
-            }
-            // A coarse bisection walk next: a motion through an obstacle is
-            // refused after a few states instead of marching up to it.
-            let n = steps(d, self.resolution * PRECHECK_COARSENING);
-            if !self.interior_walk(a, b, n) {
-                return false;
-            }
-            return match self.checker.certify_motion(a, b, tolerance) {
-                Ok(states) => {
-                    self.checks += states;
-                    true
+        let mut scratch = std::mem::take(&mut self.scratch);
+        let resolution = self.resolution;
+        let ok = if let MotionCheck::Certified { tolerance } = self.check {
+            // The end state by itself first (most refused motions end in a
+            // collision, and a plain validity check finds that cheaply), then
+            // a coarse bisection walk, so that a motion through an obstacle
+            // is refused after a few states instead of marching up to it.
+            discrete_check_motion(self, a, b, resolution * PRECHECK_COARSENING, &mut scratch)
+                && match self.checker.certify_motion(a, b, tolerance) {
+                    Ok(states) => {
+                        self.checks += states;
+                        true
+                    }
+                    Err(_) => false,
                 }
-                Err(_) => false,
-            };
-        }
-        let n = steps(d, self.resolution);
-        // End state first, then interior states i/n by bisection levels:
-        // odd multiples of the largest power of two first.
-        if !self.check_at(a, b, n, n) {
-            return false;
-        }
-        self.interior_walk(a, b, n)
+        } else {
+            discrete_check_motion(self, a, b, resolution, &mut scratch)
+        };
+        self.scratch = scratch;
+        ok
     }
 }
 

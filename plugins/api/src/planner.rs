@@ -16,7 +16,10 @@ use std::time::{Duration, Instant};
 /// (the defaults); they are computed natively on whichever side needs them and
 /// never cross the boundary.
 pub trait SpaceInformation {
-    fn dimension(&self) -> usize;
+    /// The number of joints: by default the bounds' length.
+    fn dimension(&self) -> usize {
+        self.lower().len()
+    }
     fn lower(&self) -> &[f64];
     fn upper(&self) -> &[f64];
     /// Longest joint-space distance between two consecutive states that
@@ -26,7 +29,21 @@ pub trait SpaceInformation {
     fn is_valid(&mut self, q: &[f64]) -> bool;
     /// Is the straight-line motion `a -> b` valid, checked at [`resolution`](Self::resolution)?
     /// `a` is assumed valid already (as in OMPL's `DiscreteMotionValidator`).
-    fn check_motion(&mut self, a: &[f64], b: &[f64]) -> bool;
+    /// Provided: [`discrete_check_motion`] at the space's resolution; a space
+    /// with a stronger validator (exact segment tests, certified motion)
+    /// overrides it.
+    fn check_motion(&mut self, a: &[f64], b: &[f64]) -> bool {
+        let (dim, resolution) = (self.dimension(), self.resolution());
+        let mut stack = [0.0f64; 16];
+        let mut heap = Vec::new();
+        let scratch = if dim <= stack.len() {
+            &mut stack[..dim]
+        } else {
+            heap.resize(dim, 0.0);
+            &mut heap[..]
+        };
+        discrete_check_motion(self, a, b, resolution, scratch)
+    }
     /// Why `q` cannot be a query's start or goal, in words, or `None` when
     /// it can. By default a state [`is_valid`](Self::is_valid) refuses. A
     /// space whose motion validator is stricter than its state check (the
@@ -51,6 +68,51 @@ pub trait SpaceInformation {
     fn interpolate(&self, a: &[f64], b: &[f64], t: f64, out: &mut [f64]) {
         interpolate(a, b, t, out)
     }
+}
+
+/// Number of equal steps along a motion of joint-space length `d` that keep
+/// each at most `resolution` long (at least one).
+#[inline]
+pub fn discrete_steps(d: f64, resolution: f64) -> usize {
+    ((d / resolution).ceil() as usize).max(1)
+}
+
+/// OMPL's `DiscreteMotionValidator`, provided once for every space: the
+/// motion `a → b` is valid when its end state and every interior state
+/// `i/n` (`n` steps of at most `resolution`) pass `si.is_valid`. The end is
+/// checked first (most refused motions end in a collision), then the interior
+/// by [`discrete_check_interior`]. `a` is assumed valid. `scratch` has the
+/// space's dimension; nothing is allocated. False for ends of the wrong
+/// length or a non-finite distance.
+pub fn discrete_check_motion<S: SpaceInformation + ?Sized>(si: &mut S, a: &[f64], b: &[f64], resolution: f64, scratch: &mut [f64]) -> bool {
+    if a.len() != scratch.len() || b.len() != scratch.len() {
+        return false;
+    }
+    let d = si.distance(a, b);
+    if !d.is_finite() || resolution.is_nan() || resolution <= 0.0 {
+        return false;
+    }
+    si.is_valid(b) && discrete_check_interior(si, a, b, discrete_steps(d, resolution), scratch)
+}
+
+/// The interior states `i/n` of `a → b` (`0 < i < n`) by bisection levels,
+/// odd multiples of the largest power of two first, so that a collision in
+/// the middle of a motion is found after a few states; false at the first
+/// invalid one. `scratch` has the ends' length.
+pub fn discrete_check_interior<S: SpaceInformation + ?Sized>(si: &mut S, a: &[f64], b: &[f64], n: usize, scratch: &mut [f64]) -> bool {
+    let mut stride = n.next_power_of_two();
+    while stride >= 1 {
+        let mut i = stride;
+        while i < n {
+            si.interpolate(a, b, i as f64 / n as f64, scratch);
+            if !si.is_valid(scratch) {
+                return false;
+            }
+            i += 2 * stride;
+        }
+        stride /= 2;
+    }
+    true
 }
 
 /// Euclidean joint-space distance.
@@ -797,12 +859,16 @@ impl MotionPlanner for PluginPlanner {
         // Start and goal are checked here, once for every planner, by the
         // space's own end check (OMPL's `SpaceInformation` checks them before
         // `solve` likewise); planners may still check them themselves.
+        // A panicking checker is a crash here as it is inside the planner.
         for (end, q, status) in [("start", problem.start, PlannerStatus::InvalidStart), ("goal", problem.goal, PlannerStatus::InvalidGoal)] {
-            if let Some(why) = si.end_violation(q) {
-                let mut o = SolveOutcome::failed(status, dim);
-                o.message = Some(format!("the {end} is not valid: {why}"));
-                return o;
-            }
+            let (status, message) = match catch_unwind(AssertUnwindSafe(|| si.end_violation(q))) {
+                Ok(None) => continue,
+                Ok(Some(why)) => (status, format!("the {end} is not valid: {why}")),
+                Err(p) => (PlannerStatus::Crash, format!("the validity checker panicked: {}", panic_message(&*p))),
+            };
+            let mut o = SolveOutcome::failed(status, dim);
+            o.message = Some(message);
+            return o;
         }
         let lower = si.lower().to_vec();
         let upper = si.upper().to_vec();

@@ -481,6 +481,7 @@ impl MotionPlanner for RrtConnect {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use metatamp_plugin_api::discrete_check_motion;
 
     /// The unit square with a vertical wall at x ∈ [0.45, 0.55] except for a
     /// gap at y ∈ [0.85, 0.95]; edges checked by sampling at `res`.
@@ -494,9 +495,6 @@ mod tests {
         }
     }
     impl SpaceInformation for Wall {
-        fn dimension(&self) -> usize {
-            2
-        }
         fn lower(&self) -> &[f64] {
             &[0.0, 0.0]
         }
@@ -511,12 +509,7 @@ mod tests {
         }
         fn check_motion(&mut self, a: &[f64], b: &[f64]) -> bool {
             self.motions += 1;
-            let n = (distance(a, b) / self.res).ceil().max(1.0) as usize;
-            let mut q = [0.0; 2];
-            (1..=n).all(|k| {
-                interpolate(a, b, k as f64 / n as f64, &mut q);
-                self.is_valid(&q)
-            })
+            discrete_check_motion(self, a, b, self.res, &mut [0.0; 2])
         }
     }
 

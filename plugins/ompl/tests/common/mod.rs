@@ -149,9 +149,6 @@ impl BoxSpace {
 }
 
 impl SpaceInformation for BoxSpace {
-    fn dimension(&self) -> usize {
-        self.lower.len()
-    }
     fn lower(&self) -> &[f64] {
         &self.lower
     }
