@@ -281,6 +281,12 @@ pub struct QueryRun {
     #[serde(default)]
     pub dense_states: u64,
     pub time_ms: f64,
+    /// CPU time of the planning thread over the same span (ms): what the
+    /// query cost, without the time the thread waited for a core (on a
+    /// loaded machine a preemption adds a scheduler slice, 10–30 ms, to
+    /// `time_ms` of whichever query it falls in).
+    #[serde(default)]
+    pub cpu_ms: f64,
     pub validity_checks: u64,
     pub iterations: u64,
     pub path_states: usize,
@@ -673,6 +679,17 @@ pub fn percentile(v: &mut [f64], p: f64) -> Option<f64> {
     Some(v[rank - 1])
 }
 
+/// CPU time consumed by the calling thread so far (ms); `NAN` where the
+/// clock is unavailable.
+fn thread_cpu_ms() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid out-pointer for the duration of the call.
+    if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } != 0 {
+        return f64::NAN;
+    }
+    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
+}
+
 /// Runs one planner on one query and re-validates its answer.
 fn run_one(
     planner: &mut dyn MotionPlanner,
@@ -689,7 +706,9 @@ fn run_one(
     let problem = PlanningProblem { start: &q.start, goal };
     let mut space = ArmSpace::new(checker).with_resolution(cfg.resolution).with_motion_check(cfg.motion_check(check));
     let t0 = Instant::now();
+    let c0 = thread_cpu_ms();
     let out = planner.solve(&mut space, &problem, &term);
+    let cpu_ms = thread_cpu_ms() - c0;
     let time_ms = t0.elapsed().as_secs_f64() * 1e3;
     let validity_checks = space.checks();
     drop(space);
@@ -710,6 +729,7 @@ fn run_one(
         dense_error,
         dense_states,
         time_ms,
+        cpu_ms,
         validity_checks,
         iterations: out.iterations,
         path_states: out.path.len(),
@@ -998,11 +1018,17 @@ pub fn format_report(r: &MotionBenchReport) -> String {
                 let ts: Vec<f64> = r.runs.iter().filter(|x| &x.planner == p && x.check == check && x.class == QueryClass::Feasible).map(|x| x.time_ms).collect();
                 ts.iter().sum::<f64>() / ts.len().max(1) as f64
             };
+            let mean_cpu = |check| {
+                let ts: Vec<f64> = r.runs.iter().filter(|x| &x.planner == p && x.check == check && x.class == QueryClass::Feasible).map(|x| x.cpu_ms).collect();
+                ts.iter().sum::<f64>() / ts.len().max(1) as f64
+            };
             let (tc, td) = (mean_ms(MotionCheckKind::Certified), mean_ms(MotionCheckKind::Discrete));
+            let (cc, cd) = (mean_cpu(MotionCheckKind::Certified), mean_cpu(MotionCheckKind::Discrete));
             let _ = writeln!(
                 s,
-                "{p}, feasible queries: certified / discrete = {:.2}× mean time ({tc:.2} / {td:.2} ms), {:.2}× checks per query, {:.2}× median time",
+                "{p}, feasible queries: certified / discrete = {:.2}× mean time ({tc:.2} / {td:.2} ms), {:.2}× mean CPU time ({cc:.2} / {cd:.2} ms), {:.2}× checks per query, {:.2}× median time",
                 tc / td,
+                cc / cd,
                 c.mean_validity_checks / d.mean_validity_checks,
                 c.median_ms / d.median_ms
             );
