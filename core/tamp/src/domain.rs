@@ -607,6 +607,29 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
     });
 }
 
+/// The engine a domain script runs in: the sandbox, the declarations and the
+/// State/World/Rng API.
+fn domain_engine(dir: &Path, builder: Arc<Mutex<Builder>>) -> Engine {
+    let mut engine = metatamp_script::sandboxed_engine(&Limits::default(), Some(dir));
+    register_declarations(&mut engine, builder);
+    crate::script_api::register(&mut engine);
+    engine
+}
+
+/// The names of every native function a domain script can call, as the
+/// engine that loads domains registers them (rhai's standard library aside),
+/// sorted, each once: operators (`+`, `==`, ...), property accessors
+/// (`get$x`, `set$x`) and `to_string`/`to_debug` are left out. `docs/domains.md`
+/// documents each (`core/tamp/tests/docs.rs` checks it).
+pub fn script_function_names() -> Vec<String> {
+    let engine = domain_engine(Path::new("."), Arc::new(Mutex::new(Builder::default())));
+    let mut names: Vec<String> = engine.collect_fn_metadata(None, |f| Some(f.metadata.name.to_string()), false);
+    names.retain(|n| n.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_') && !n.contains('$') && n != "to_string" && n != "to_debug");
+    names.sort();
+    names.dedup();
+    names
+}
+
 /// The largest domain script [`Domain::load`] reads (16 MiB).
 pub const MAX_SCRIPT_BYTES: u64 = 16 << 20;
 
@@ -634,11 +657,8 @@ impl Domain {
     /// Loads a domain from text; `file` names it in errors; imports resolve in `dir`.
     pub fn load_str(src: &str, file: &str, dir: &Path) -> Result<Domain, ScriptError> {
         let _scripts = metatamp_script::DeadlineGuard::setup();
-        let limits = Limits::default();
-        let mut engine = metatamp_script::sandboxed_engine(&limits, Some(dir));
         let builder = Arc::new(Mutex::new(Builder::default()));
-        register_declarations(&mut engine, builder.clone());
-        crate::script_api::register(&mut engine);
+        let engine = domain_engine(dir, builder.clone());
         let ast = metatamp_script::compile_str(&engine, src, file)?;
         let mut scope = Scope::new();
         engine.run_ast_with_scope(&mut scope, &ast).map_err(|e| ScriptError::from_eval(&engine, &e, file))?;
