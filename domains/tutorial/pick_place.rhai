@@ -82,7 +82,7 @@ operator("place", #{
 // ---------------------------------------------------------------- constants (visible in functions)
 const PI = 3.14159265358979;
 const FINGER_GAP = 0.06;    // between the fingers' inner faces
-const LIFT = 0.12;          // grasp lifts by 12 cm (legal: 6..20 cm)
+const LIFT = 0.08;          // grasp lifts by 8 cm (legal: 6..20 cm)
 const HOVER = 0.05;         // moveToPlace holds the object's bottom 5 cm above the table (legal: 2..8)
 const MARGIN = 0.02;        // placed objects keep 2 cm from the edges and from each other
 

@@ -78,3 +78,26 @@ fn tutorial_typo_is_refused_with_its_position() {
     let line = src.lines().position(|l| l.starts_with("operator(\"moveToGrasp\"")).unwrap() + 1;
     assert!(e.starts_with(&format!("pick_place.rhai:{line}:")) && e.contains("AtGrsp"), "{e}");
 }
+
+/// Every ```rhai excerpt of docs/tutorial.md is a piece of the tutorial's
+/// domain, verbatim, and together they are the whole file after its header
+/// comment: the tutorial shows exactly the code that ships.
+#[test]
+fn tutorial_excerpts_are_its_domain() {
+    let md = std::fs::read_to_string(repo("docs/tutorial.md")).expect("docs/tutorial.md");
+    let src = std::fs::read_to_string(repo("domains/tutorial/pick_place.rhai")).unwrap();
+    let mut covered = vec![false; src.len()];
+    for block in md.split("```rhai\n").skip(1) {
+        let code = &block[..block.find("```").expect("an unterminated ```rhai block")];
+        let at = src.find(code).unwrap_or_else(|| panic!("docs/tutorial.md shows code that domains/tutorial/pick_place.rhai does not contain:\n{code}"));
+        covered[at..at + code.len()].iter_mut().for_each(|c| *c = true);
+    }
+    let body = src.find("domain(\"").expect("the domain() call");
+    let mut at = 0;
+    for (i, line) in src.split_inclusive('\n').enumerate() {
+        if at >= body && !line.trim().is_empty() {
+            assert!(covered[at..at + line.len() - 1].iter().all(|&c| c), "line {} of pick_place.rhai is in no excerpt of docs/tutorial.md: {line}", i + 1);
+        }
+        at += line.len();
+    }
+}
