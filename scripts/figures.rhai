@@ -196,3 +196,57 @@ plot_box("img/effort_fresh8",
     "search effort", ["solved problems", "all problems"], groups);
 write_text("data/issue20/effort_fresh8.csv", csv);
 print(`effort: ${systems.len()} systems, largest effort ${cap}`);
+
+// ---- Figure 2, every meta-training run -----------------------------------
+// Each learner and object count that was meta-trained, from its curve CSV:
+// AD at 3 objects with seed 3 (75 problems per point, so one problem is 1.3
+// points: the only curve that meets "≤ 2 points"), AD at 5 objects (3 seeds
+// and seed 0 continued), SS and greedy_ss at 3 objects (30 problems per
+// point). Seven objects was never meta-trained.
+fn curve_points(path, n, label) {
+    let pts = [];
+    let csv = "";
+    for r in read_csv(path) {
+        let p = r.solve_rate.to_float();
+        if p > 0.0 && p < 1.0 {
+            let n_implied = p * (1.0 - p) / (r.solve_se * r.solve_se);
+            if (n_implied - n.to_float()).abs() > 1.5 {
+                throw `${path}: iteration ${r.iteration} looks like ${n_implied} problems, not ${n}`;
+            }
+        }
+        let k = (p * n.to_float()).round().to_int();
+        pts.push(point(r.iteration, k, n));
+        csv += row_csv(label, r.iteration, k, n);
+    }
+    [pts, csv]
+}
+let runs = [
+    ["AD, 3 objects, seed 3 (75 problems per point)", data + "/f2/ad3_s3.curve.csv", 75, 3],
+    ["AD, 5 objects, seed 0", data + "/m5/ad5_s0_long.curve.csv", 30, 1],
+    ["AD, 5 objects, seed 1", data + "/m5/ad5_s1.curve.csv", 30, 1],
+    ["AD, 5 objects, seed 2", data + "/m5/ad5_s2.curve.csv", 30, 1],
+    ["SS, 3 objects, seed 0", data + "/m3/ss3_s0.curve.csv", 30, 1],
+    ["greedy_ss, 3 objects, seed 0", data + "/gss3/gss3_s0.json.curve.csv", 30, 1],
+];
+let series = [];
+let csv = "series,iteration,solved,problems,solve_pct,lo95,hi95\n";
+for r in runs {
+    let c = curve_points(r[1], r[2], r[0]);
+    // The one curve with many problems per point gets a band (not dodged);
+    // the others, near 0 %, bars.
+    series.push([r[0], #{ points: c[0], style: if r[2] > 30 { "band" } else { "bars" }, width: r[3] }]);
+    csv += c[1];
+}
+let xs = [0, 22680];
+series.push(["hand-crafted, 3 objects (seed-7 problems)", #{ points: flat("", xs, hc[0], hc[1]), dashed: true }]);
+let hc5 = eval_row(data + "/m5", "handcrafted5", eval_tasks);
+series.push(["hand-crafted, 5 objects (seed-7 problems)", #{ points: flat("", xs, hc5[0], hc5[1]), dashed: true }]);
+csv += row_csv("hand-crafted 5 objects (seed-7 problems)", "all", hc5[0], hc5[1]);
+plot_percent("img/fig2_all",
+    "Figure 2, every meta-training run\n" +
+    "AD at 3 objects (seed 3) and at 5 objects (seeds 0-2), SS and greedy_ss at 3 objects (seed 0)\n" +
+    "75 problems per point for AD 3 objects (1.3 points each), 30 for the others; 95 % Wilson intervals\n" +
+    "dashed: hand-crafted on Table 1's seed-7 problems (not the curves'); 7 objects never meta-trained",
+    "MetaLearn iteration", "final-task solve %", series);
+write_text("data/issue20/fig2_all.csv", csv);
+print(`Figure 2, every run: ${runs.len()} curves`);
