@@ -250,3 +250,35 @@ plot_percent("img/fig2_all",
     "MetaLearn iteration", "final-task solve %", series);
 write_text("data/issue20/fig2_all.csv", csv);
 print(`Figure 2, every run: ${runs.len()} curves`);
+
+// ---- Figure 3 right: AD trained on 2, 4 and 6 of the training tasks --------
+// Seed 0, 10⁴ iterations each (scripts/fig3_right.rhai; 6 tasks is the
+// default run), evaluated by Table 1's protocol on the replication's 300
+// fresh problems (seed 9) and on Table 1's 150 (seed 7).
+let f3 = data + "/fig3r";
+let rep = data + "/rep9";
+let series = [];
+let csv = "series,training_tasks,solved,problems,solve_pct,lo95,hi95\n";
+for set in [["fresh problems (seed 9, 300)", "_seed9", rep], ["Table 1's problems (seed 7, 150)", "_seed7", m3]] {
+    let pts = [];
+    for k in [2, 4, 6] {
+        let c = eval_row(f3, "ad3_" + k + "tasks_s0" + set[1], eval_tasks);
+        pts.push(point(k, c[0], c[1]));
+        csv += row_csv("AD, " + set[0], k, c[0], c[1]);
+    }
+    series.push(["AD seed 0, " + set[0], #{ points: pts, style: "bars", width: 2 }]);
+}
+for b in [["hand-crafted", "handcrafted3"], ["random", "random3"]] {
+    for set in [["seed 9", rep], ["seed 7", m3]] {
+        let c = eval_row(set[1], b[1], eval_tasks);
+        series.push([b[0] + " (" + set[0] + ")", #{ points: flat("", [2, 6], c[0], c[1]), dashed: true }]);
+        csv += row_csv(b[0] + " (" + set[0] + ")", "all", c[0], c[1]);
+    }
+}
+plot_percent("img/fig3_right",
+    "Figure 3 right: AD meta-trained on 2, 4 and 6 of the 6 training tasks, 3 objects, seed 0\n" +
+    "10⁴ MetaLearn iterations each, deployed on 10 batches; 300 fresh problems (seed 9) and Table 1's 150 (seed 7)\n" +
+    "95 % Wilson intervals; dashed: the baselines on the same problems",
+    "training tasks seen in meta-training", "final-task solve %", series);
+write_text("data/issue20/fig3_right.csv", csv);
+print(`Figure 3 right: ${series.len()} series`);

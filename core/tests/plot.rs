@@ -103,7 +103,7 @@ fn figures_script_redraws_from_committed_data() {
     let out = tempfile::tempdir().unwrap();
     let exp = ExperimentContext { profile: "quick".into(), out_dir: out.path().to_path_buf(), plugin_dirs: vec![], seed: 0, quiet: true, executor: Default::default(), args: ScriptArgs::parse(&["data=".to_string() + root.join("docs/data/issue14").to_str().unwrap()]).unwrap() };
     run_script(&root.join("scripts/figures.rhai"), exp).unwrap();
-    for fig in ["fig2_ad3", "fig3_left", "effort_fresh8", "fig2_all"] {
+    for fig in ["fig2_ad3", "fig3_left", "effort_fresh8", "fig2_all", "fig3_right"] {
         let (w, h, buf, ch) = decode(&out.path().join(format!("img/{fig}.png")));
         assert_eq!((w, h), PLOT_SIZE);
         assert!(ink(&buf, ch) > 3000, "{fig}: blank PNG");
@@ -113,6 +113,8 @@ fn figures_script_redraws_from_committed_data() {
     let csv = |name: &str| std::fs::read_to_string(out.path().join(format!("data/issue20/{name}.csv"))).unwrap();
     // Figure 2: the pooled curve's last point, 30 problems per seed.
     assert!(csv("fig2_ad3").contains("AD 3 seeds pooled,15000,74,90,82.2,"), "{}", csv("fig2_ad3"));
+    // Figure 3 right: all six training tasks, on the 300 fresh problems.
+    assert!(csv("fig3_right").contains("AD, fresh problems (seed 9, 300),6,237,300,79.0,"), "{}", csv("fig3_right"));
     // Every run's Figure 2: the fourth seed's last point, 75 problems.
     assert!(csv("fig2_all").contains("AD, 3 objects, seed 3 (75 problems per point),10000,47,75,62.7,"), "{}", csv("fig2_all"));
     // Figure 3 left: the pooled point at 10 batches is Table 1's row (319 of 450).
