@@ -239,12 +239,17 @@ pub fn evaluate_per_task(
     plugin_dirs: &[PathBuf],
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<EvalReport, TrainingError> {
-    let observe = |e: EvalEvent<'_>| {
+    evaluate_per_task_observed(domain, cfg, strategies, planner, params, plugin_dirs, &finished_only(progress))
+}
+
+/// An [`EvalEvent`] observer that passes each finished problem's
+/// `(done, solved)` on to a plain progress callback.
+fn finished_only<'p>(progress: &'p (dyn Fn(usize, usize) + Sync)) -> impl Fn(EvalEvent<'_>) + Sync + 'p {
+    move |e| {
         if let EvalEvent::Finished { done, solved, .. } = e {
             progress(done, solved);
         }
-    };
-    evaluate_per_task_observed(domain, cfg, strategies, planner, params, plugin_dirs, &observe)
+    }
 }
 
 /// [`evaluate_per_task`], telling `observe` when each problem starts and ends.
@@ -345,12 +350,7 @@ pub fn evaluate_with(
     plugin_dirs: &[PathBuf],
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<(EvalReport, Vec<(String, f64)>), TrainingError> {
-    let observe = |e: EvalEvent<'_>| {
-        if let EvalEvent::Finished { done, solved, .. } = e {
-            progress(done, solved);
-        }
-    };
-    evaluate_with_observed(domain, adapted, cfg, planner, params, plugin_dirs, &observe)
+    evaluate_with_observed(domain, adapted, cfg, planner, params, plugin_dirs, &finished_only(progress))
 }
 
 /// [`evaluate_with`], telling `observe` when each problem starts and ends.
