@@ -175,6 +175,18 @@ pub struct MetaTrainArgs {
     /// Continue from a checkpoint written by meta-train.
     #[arg(long, value_name = "FILE")]
     pub resume: Option<PathBuf>,
+    /// Start a new run (iteration 0, fresh optimiser moments, this run's
+    /// --seed) from the weights of a checkpoint written by meta-train, e.g.
+    /// one trained at fewer objects (a curriculum). The domain script must be
+    /// the one it was trained with.
+    #[arg(long, value_name = "FILE", conflicts_with = "resume")]
+    pub warm_start: Option<PathBuf>,
+    /// With --warm-start at more objects: where the features grew, as an
+    /// index into the checkpoint's inputs (the new inputs, with zero weights,
+    /// go before it). For `domains/tabletop.rhai` the object blocks end at
+    /// 17 + 9 × objects (44 for a three-object checkpoint).
+    #[arg(long, value_name = "K", requires = "warm_start")]
+    pub warm_start_inputs_at: Option<usize>,
     /// Replace an existing `--out` checkpoint when not resuming from it
     /// (without it, an existing checkpoint is never overwritten by a new run).
     #[arg(long)]
@@ -340,8 +352,10 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
     let domain = Domain::load(&a.domain).map_err(|e| anyhow::anyhow!("{e}"))?;
     let backend = metatamp::specializer::open_backend(&a.backend, &global.plugin_dirs).with_context(|| format!("cannot open specializer backend `{}`", a.backend))?;
     let hidden = a.hidden.clone().unwrap_or_else(|| metatamp_tamp::learn::specializers::PAPER_HIDDEN.to_vec());
-    let (set, start) = match &a.resume {
-        Some(path) => {
+    // `warm_start` in the recorded settings: where a warm-started run came
+    // from (kept through --resume).
+    let (set, start, origin) = match (&a.resume, &a.warm_start) {
+        (Some(path), _) => {
             let ck = Checkpoint::load(path)?;
             anyhow::ensure!(ck.learner == learner, "{}: written by meta-train --learner {}, not {}", path.display(), ck.learner.name(), learner.name());
             anyhow::ensure!(ck.n_objects == a.objects, "{}: trained at {} objects, not {} (--objects)", path.display(), ck.n_objects, a.objects);
@@ -349,12 +363,21 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
             if let (Some(h), Some(net)) = (&a.hidden, ck.networks.first()) {
                 anyhow::ensure!(*h == net.hidden, "{}: its networks have hidden layers {:?}, not {:?} (--hidden); leave --hidden out to resume, or start a new run", path.display(), net.hidden, h);
             }
-            (ck.restore_as(path, &domain, backend, &a.backend)?, ck.iteration)
+            let origin = ck.settings.get("warm_start").cloned();
+            (ck.restore_as(path, &domain, backend, &a.backend)?, ck.iteration, origin)
         }
-        None => {
+        (None, Some(path)) => {
+            let ck = Checkpoint::load(path)?;
+            if let (Some(h), Some(net)) = (&a.hidden, ck.networks.first()) {
+                anyhow::ensure!(*h == net.hidden, "{}: its networks have hidden layers {:?}, not {:?} (--hidden); leave --hidden out to warm-start from it", path.display(), net.hidden, h);
+            }
+            let origin = serde_json::json!({ "from": path.display().to_string(), "n_objects": ck.n_objects, "iteration": ck.iteration, "seed": ck.seed, "weights_checksum": ck.weights_checksum, "inputs_at": a.warm_start_inputs_at });
+            (ck.warm_start(path, &domain, backend, &a.backend, a.objects, a.seed, a.warm_start_inputs_at)?, 0, Some(origin))
+        }
+        (None, None) => {
             let task = domain.tasks_of(Split::Train).next().ok_or_else(|| anyhow::anyhow!("{}: the domain declares no training tasks", domain.file))?;
             let probe = metatamp_tamp::generate(&domain, &task.name, a.objects, 0).map_err(|e| anyhow::anyhow!("{e}"))?;
-            (SpecializerSet::new(&domain, &probe, backend, &a.backend, &hidden, a.seed)?, 0)
+            (SpecializerSet::new(&domain, &probe, backend, &a.backend, &hidden, a.seed)?, 0, None)
         }
     };
     let settings = TrainSettings {
@@ -384,7 +407,10 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
         inner_keep_optimizer: Some(cfg.inner_keep_optimizer),
         ..a.learn.clone()
     };
-    let recorded = serde_json::json!({ "learner": learner.name(), "learn": &learn, "inner_iters": cfg.inner_iters, "n_grad_est": cfg.n_grad_est, "hidden": set.spec(0).hidden.clone() });
+    let mut recorded = serde_json::json!({ "learner": learner.name(), "learn": &learn, "inner_iters": cfg.inner_iters, "n_grad_est": cfg.n_grad_est, "hidden": set.spec(0).hidden.clone() });
+    if let Some(origin) = origin {
+        recorded["warm_start"] = origin;
+    }
     let mut curve: Vec<CurvePoint> = match &a.resume {
         Some(_) => std::fs::read_to_string(curve_path(&a.out, "json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default(),
         None => Vec::new(),

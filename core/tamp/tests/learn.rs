@@ -320,6 +320,47 @@ fn checkpoints_round_trip_and_refuse_what_does_not_fit() {
     assert!(refused(v.to_string(), "shape").contains("needs"));
 }
 
+/// A warm start at more objects: on the features of a real three-object
+/// state, every widened network computes what the two-object network computes
+/// on the same state without the third object's block (whose weights start
+/// at zero); weights are copied, moments fresh; and the refusals say what to do.
+#[test]
+fn warm_start_at_more_objects_keeps_each_networks_function() {
+    let d = domain();
+    let mut small = set(&d, 2, &[6, 4], 3);
+    small.set_active(1, &[true, false, true]).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("two.json");
+    Checkpoint::capture(&d, &small, Learner::ad(), 7, serde_json::Value::Null).unwrap().save(&path).unwrap();
+    let ck = Checkpoint::load(&path).unwrap();
+    // tabletop's features: hand (5), base (3), ?o (9), each object (9), …
+    let at = 17 + 9 * 2;
+    let mut big = ck.warm_start(&path, &d, Box::new(NativeBackend::new()), "native", 3, 11, Some(at)).unwrap();
+    assert_eq!(big.n_objects, 3);
+    assert_eq!(big.masks(), small.masks());
+    let p3 = generate(&d, "train_cyl_wide", 3, 5).unwrap();
+    let view = p3.view();
+    let args = vec![p3.scene.objects[1].name.clone()];
+    for (a, i) in big.all_nets() {
+        let x3 = big.features(&d, a, &view, &args, 0).unwrap();
+        assert_eq!(x3.len(), big.spec(a).inputs);
+        let mut x2 = x3.clone();
+        x2.drain(at..at + 9);
+        assert_eq!(x2.len(), small.spec(a).inputs);
+        // Equal up to the summation order of a longer dot product.
+        let (y3, y2) = (big.forward(a, i, &x3).unwrap(), small.forward(a, i, &x2).unwrap());
+        assert!(y3.iter().zip(&y2).all(|(u, v)| (u - v).abs() <= 1e-12 * (1.0 + v.abs())), "network {a}[{i}]: {y3:?} against {y2:?}");
+        assert_eq!(big.steps_taken(a, i).unwrap(), 0, "fresh moments");
+    }
+    let e = ck.warm_start(&path, &d, Box::new(NativeBackend::new()), "native", 3, 11, None).unwrap_err().to_string();
+    assert!(e.contains(&path.display().to_string()) && e.contains("--warm-start-inputs-at"), "{e}");
+    let e = ck.warm_start(&path, &d, Box::new(NativeBackend::new()), "native", 1, 11, Some(0)).unwrap_err().to_string();
+    assert!(e.contains("narrower"), "{e}");
+    // The same object count needs no place and copies the weights exactly.
+    let same = ck.warm_start(&path, &d, Box::new(NativeBackend::new()), "native", 2, 11, None).unwrap();
+    assert_eq!(all_params(&same), all_params(&small));
+}
+
 #[test]
 fn subset_selection_picks_one_network_per_operator() {
     let d = domain();

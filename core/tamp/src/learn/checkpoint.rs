@@ -166,6 +166,28 @@ impl Checkpoint {
     /// between backends through the documented layout); the set, and any
     /// checkpoint written from it, is named after `backend_name`.
     pub fn restore_as(&self, path: &Path, domain: &Domain, backend: Box<dyn SpecializerBackend>, backend_name: &str) -> Result<SpecializerSet, LearnError> {
+        self.rebuild(path, domain, backend, backend_name, self.n_objects, self.seed, None)
+    }
+
+    /// A new run's starting set from this checkpoint's weights (a warm start,
+    /// e.g. a curriculum over object counts): the set for `n_objects` with
+    /// `seed`, each network's weights copied, its optimiser moments fresh and
+    /// its active mask kept. Where the domain's features at `n_objects` are
+    /// wider than the checkpoint's networks, the new inputs are inserted at
+    /// `inputs_at` (an index into the checkpoint's inputs: where the features
+    /// grew, e.g. after the last object's block) with zero weights, so each
+    /// network computes at first exactly what it computed before, ignoring
+    /// the new inputs. Narrower features, or wider ones without `inputs_at`,
+    /// are refused.
+    #[allow(clippy::too_many_arguments)]
+    pub fn warm_start(&self, path: &Path, domain: &Domain, backend: Box<dyn SpecializerBackend>, backend_name: &str, n_objects: usize, seed: u64, inputs_at: Option<usize>) -> Result<SpecializerSet, LearnError> {
+        self.rebuild(path, domain, backend, backend_name, n_objects, seed, Some(inputs_at))
+    }
+
+    /// `grow`: None restores exactly (shapes must match, optimiser state
+    /// kept); Some(at) is a warm start (see [`warm_start`](Self::warm_start)).
+    #[allow(clippy::too_many_arguments)]
+    fn rebuild(&self, path: &Path, domain: &Domain, backend: Box<dyn SpecializerBackend>, backend_name: &str, n_objects: usize, seed: u64, grow: Option<Option<usize>>) -> Result<SpecializerSet, LearnError> {
         let refuse = |reason: String| LearnError::Checkpoint(CheckpointError::Refused { path: path.to_path_buf(), reason });
         if self.domain_hash != domain.source_hash {
             return Err(refuse(format!(
@@ -175,8 +197,8 @@ impl Checkpoint {
         }
         let hidden = self.networks.first().map(|n| n.hidden.clone()).ok_or_else(|| refuse("holds no networks".into()))?;
         let task = domain.tasks.first().ok_or_else(|| refuse("the domain declares no tasks".into()))?;
-        let probe = generate(domain, &task.name, self.n_objects, 0)?;
-        let mut set = SpecializerSet::new(domain, &probe, backend, backend_name, &hidden, self.seed)?;
+        let probe = generate(domain, &task.name, n_objects, 0)?;
+        let mut set = SpecializerSet::new(domain, &probe, backend, backend_name, &hidden, seed)?;
         let expected = set.all_nets();
         if expected.len() != self.networks.len() {
             return Err(refuse(format!("holds {} networks; the domain has {} learned specializers", self.networks.len(), expected.len())));
@@ -188,11 +210,14 @@ impl Checkpoint {
             if &n.operator != opname || n.index != i {
                 return Err(refuse(format!("network order differs: found {}[{}] where the domain has {opname}[{i}]", n.operator, n.index)));
             }
-            if n.inputs != spec.inputs || n.outputs != spec.outputs || n.hidden != spec.hidden {
-                return Err(refuse(format!(
-                    "network {opname}[{i}] has shape {}→{:?}→{}; the domain at {} objects needs {}→{:?}→{}",
-                    n.inputs, n.hidden, n.outputs, self.n_objects, spec.inputs, spec.hidden, spec.outputs
-                )));
+            let shape_error = || {
+                refuse(format!(
+                    "network {opname}[{i}] has shape {}→{:?}→{}; the domain at {n_objects} objects needs {}→{:?}→{}",
+                    n.inputs, n.hidden, n.outputs, spec.inputs, spec.hidden, spec.outputs
+                ))
+            };
+            if n.outputs != spec.outputs || n.hidden != spec.hidden {
+                return Err(shape_error());
             }
             // Valid JSON can still hold weights no training produces (NaN is
             // written as null and refused by the parser; huge values are not).
@@ -202,15 +227,89 @@ impl Checkpoint {
             if let Some((k, w)) = n.optimizer.iter().enumerate().find(|(_, w)| !w.is_finite()) {
                 return Err(refuse(format!("network {opname}[{i}] optimiser state value {k} is {w}")));
             }
-            set.set_params(a, i, &n.params).map_err(|e| refuse(format!("network {opname}[{i}]: {e}")))?;
-            set.set_optimizer_state(a, i, &n.optimizer).map_err(|e| refuse(format!("network {opname}[{i}] optimiser state: {e}")))?;
+            match grow {
+                None => {
+                    if n.inputs != spec.inputs {
+                        return Err(shape_error());
+                    }
+                    set.set_params(a, i, &n.params).map_err(|e| refuse(format!("network {opname}[{i}]: {e}")))?;
+                    set.set_optimizer_state(a, i, &n.optimizer).map_err(|e| refuse(format!("network {opname}[{i}] optimiser state: {e}")))?;
+                }
+                Some(at) => {
+                    let params = if n.inputs == spec.inputs {
+                        n.params.clone()
+                    } else if n.inputs > spec.inputs {
+                        return Err(refuse(format!(
+                            "network {opname}[{i}] has {} inputs; the domain's features at {n_objects} objects are narrower ({}): a warm start only adds inputs",
+                            n.inputs, spec.inputs
+                        )));
+                    } else {
+                        let first = spec.hidden.first().copied().unwrap_or(spec.outputs);
+                        let at = at.ok_or_else(|| {
+                            refuse(format!(
+                                "network {opname}[{i}] has {} inputs; the domain's features at {n_objects} objects have {}: say where the {} new inputs go (--warm-start-inputs-at, an index ≤ {})",
+                                n.inputs,
+                                spec.inputs,
+                                spec.inputs - n.inputs,
+                                n.inputs
+                            ))
+                        })?;
+                        grow_inputs(&n.params, n.inputs, spec.inputs, first, at).map_err(|e| refuse(format!("network {opname}[{i}]: {e}")))?
+                    };
+                    set.set_params(a, i, &params).map_err(|e| refuse(format!("network {opname}[{i}]: {e}")))?;
+                }
+            }
             set.mark_trained(a, i, n.trained);
             masks[a][i] = n.active;
         }
         for (a, m) in masks.iter().enumerate() {
             set.set_active(a, m).map_err(|e| refuse(e.to_string()))?;
         }
-        set.reinits = self.reinits;
+        if grow.is_none() {
+            set.reinits = self.reinits;
+        }
         Ok(set)
+    }
+}
+
+/// The flat parameters (the documented layout: the first layer's weights
+/// `[out][in]` row-major, then its bias, then the other layers) of a network
+/// with `old_in` inputs and a first layer of `first` units, grown to `new_in`
+/// inputs by inserting `new_in - old_in` zero-weight inputs before input `at`.
+pub fn grow_inputs(params: &[f64], old_in: usize, new_in: usize, first: usize, at: usize) -> Result<Vec<f64>, String> {
+    if at > old_in {
+        return Err(format!("the new inputs' place {at} is beyond the {old_in} inputs"));
+    }
+    if new_in < old_in {
+        return Err(format!("cannot shrink {old_in} inputs to {new_in}"));
+    }
+    if params.len() < old_in * first {
+        return Err(format!("{} parameters cannot hold a first layer of {first} × {old_in}", params.len()));
+    }
+    let extra = new_in - old_in;
+    let mut out = Vec::with_capacity(params.len() + first * extra);
+    for row in params[..old_in * first].chunks_exact(old_in) {
+        out.extend_from_slice(&row[..at]);
+        out.extend(std::iter::repeat_n(0.0, extra));
+        out.extend_from_slice(&row[at..]);
+    }
+    out.extend_from_slice(&params[old_in * first..]);
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::grow_inputs;
+
+    #[test]
+    fn grow_inputs_inserts_zero_columns_in_every_first_layer_row() {
+        // 2 units × 3 inputs, bias 2, then a 1 × 2 layer and its bias.
+        let p = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 0.5, 0.6, 7.0, 8.0, 0.9];
+        let g = grow_inputs(&p, 3, 5, 2, 2).unwrap();
+        assert_eq!(g, vec![1.0, 2.0, 0.0, 0.0, 3.0, 4.0, 5.0, 0.0, 0.0, 6.0, 0.5, 0.6, 7.0, 8.0, 0.9]);
+        assert_eq!(grow_inputs(&p, 3, 4, 2, 3).unwrap()[..8], [1.0, 2.0, 3.0, 0.0, 4.0, 5.0, 6.0, 0.0]);
+        assert_eq!(grow_inputs(&p, 3, 3, 2, 1).unwrap(), p.to_vec());
+        assert!(grow_inputs(&p, 3, 5, 2, 4).unwrap_err().contains("beyond"));
+        assert!(grow_inputs(&p, 3, 2, 2, 1).unwrap_err().contains("shrink"));
     }
 }
