@@ -60,7 +60,7 @@
 //! - `Specializers` values have `objects`, `learner` and `iteration`.
 //! - Learner options (as `metatamp meta-train`): `planner, n_plans,
 //!   n_skeletons, t0, tau, plan_timeout, batch, lr, failure_weight, partial_plans, per_step, ss_batch, ss_timeout,
-//!   ss_effort_per_object`.
+//!   ss_effort_per_object, ss_graded, motion_check, inner_keep_optimizer`.
 //!
 //! Every option map is checked: an unknown name or a wrong type is an error
 //! at the call's `file:line:col`.
@@ -388,7 +388,7 @@ impl SpecializersHandle {
 
 /// The options of the learners (see [`LearnSettings`]), shared by
 /// `meta_train`, `adapt` and `adapt_and_evaluate`.
-const LEARN_OPTIONS: [&str; 16] = ["planner", "n_plans", "n_skeletons", "t0", "tau", "plan_timeout", "batch", "lr", "failure_weight", "partial_plans", "per_step", "ss_batch", "ss_timeout", "ss_effort_per_object", "motion_check", "inner_keep_optimizer"];
+const LEARN_OPTIONS: [&str; 17] = ["planner", "n_plans", "n_skeletons", "t0", "tau", "plan_timeout", "batch", "lr", "failure_weight", "partial_plans", "per_step", "ss_batch", "ss_timeout", "ss_effort_per_object", "ss_graded", "motion_check", "inner_keep_optimizer"];
 
 fn learn_settings(ctx: &NativeCallContext, m: &Map) -> HostResult<LearnSettings> {
     let d = LearnSettings::default();
@@ -407,6 +407,7 @@ fn learn_settings(ctx: &NativeCallContext, m: &Map) -> HostResult<LearnSettings>
         ss_batch: opt_usize(ctx, m, "ss_batch", d.ss_batch, 1)?,
         ss_timeout: opt_f(ctx, m, "ss_timeout", d.ss_timeout)?,
         ss_effort_per_object: opt_usize(ctx, m, "ss_effort_per_object", d.ss_effort_per_object, 1)?,
+        ss_graded: opt_b(ctx, m, "ss_graded", d.ss_graded)?,
         motion_check: opt_s(ctx, m, "motion_check", &d.motion_check.to_string())?.parse().map_err(|e: String| host_error(ctx, e))?,
         inner_keep_optimizer: opt_b(ctx, m, "inner_keep_optimizer", d.inner_keep_optimizer)?,
     })

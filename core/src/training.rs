@@ -96,6 +96,10 @@ pub struct LearnSettings {
     pub ss_timeout: f64,
     /// SS: search-effort cap per problem and combination, × objects.
     pub ss_effort_per_object: usize,
+    /// SS: `L_S` with the graded tie-break (`SubsetConfig::graded`; false,
+    /// the default: the paper's 0-1 count).
+    #[serde(default)]
+    pub ss_graded: bool,
     /// How motions are checked while learning and in the curve evaluations
     /// (default certified; `SearchConfig::motion_check`).
     #[serde(default = "certified")]
@@ -116,7 +120,7 @@ pub use metatamp_tamp::learn::ad::{DEFAULT_BATCH, DEFAULT_LR, DEFAULT_SS_BATCH};
 impl Default for LearnSettings {
     fn default() -> Self {
         let pt = PlanTConfig::default();
-        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: DEFAULT_BATCH, lr: DEFAULT_LR, failure_weight: pt.failure_weight, partial_plans: pt.partial_plans, per_step: pt.per_step, ss_batch: DEFAULT_SS_BATCH, ss_timeout: 3.0, ss_effort_per_object: 5, motion_check: MotionCheckKind::Certified, inner_keep_optimizer: metatamp_tamp::learn::meta::KEEP_OPTIMIZER }
+        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: DEFAULT_BATCH, lr: DEFAULT_LR, failure_weight: pt.failure_weight, partial_plans: pt.partial_plans, per_step: pt.per_step, ss_batch: DEFAULT_SS_BATCH, ss_timeout: 3.0, ss_effort_per_object: 5, ss_graded: false, motion_check: MotionCheckKind::Certified, inner_keep_optimizer: metatamp_tamp::learn::meta::KEEP_OPTIMIZER }
     }
 }
 
@@ -162,6 +166,7 @@ impl LearnSettings {
         Ok(SubsetConfig {
             k: 1,
             search: SearchConfig { timeout: ss_timeout, max_effort: Some(self.ss_effort_per_object.max(1) * objects), record_attempts: false, motion_check: self.motion_check, ..SearchConfig::default() },
+            graded: self.ss_graded,
         })
     }
 

@@ -27,6 +27,10 @@ use metatamp_tamp::learn::checkpoint::Checkpoint;
 use metatamp_tamp::learn::meta::{Learner, MetaState};
 use metatamp_tamp::learn::specializers::SpecializerSet;
 use metatamp_tamp::learn::subset::SubsetConfig;
+use metatamp_tamp::loss_check::{LossCheckConfig, check_losses};
+
+/// θ drawn per step in `meta-train`'s start-up check of the losses.
+const START_CHECK_SAMPLES: usize = 4;
 
 use super::Global;
 
@@ -87,6 +91,11 @@ pub struct LearnArgs {
     /// SS: search-effort cap per problem and combination, × objects.
     #[arg(long, default_value_t = 5)]
     pub ss_effort_per_object: usize,
+    /// SS: break `L_S` ties by how far the failed searches got (an
+    /// extension; false, the default, is the paper's 0-1 `L_S`).
+    #[arg(long, value_name = "BOOL")]
+    #[serde(default)]
+    pub ss_graded: Option<bool>,
     /// How motions are checked while learning and evaluating: `certified`
     /// (the default) or `discrete` (for comparison).
     #[arg(long, value_name = "certified|discrete")]
@@ -134,6 +143,7 @@ impl LearnArgs {
             ss_batch: self.ss_batch.unwrap_or(d.ss_batch),
             ss_timeout: self.ss_timeout,
             ss_effort_per_object: self.ss_effort_per_object,
+            ss_graded: self.ss_graded.unwrap_or(d.ss_graded),
             motion_check: self.motion_check.unwrap_or(d.motion_check),
             inner_keep_optimizer: self.inner_keep_optimizer.unwrap_or(d.inner_keep_optimizer),
         }
@@ -398,6 +408,12 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
     // Fail fast on bad settings, before any iteration.
     let cfg = settings.meta_config(&domain)?;
     settings.eval_config(&domain)?;
+    // A loss positive with no slope in θ teaches nothing: said once, here
+    // (what `metatamp check` reports in full); a script error is an error.
+    let losses = LossCheckConfig { objects: a.objects, samples: START_CHECK_SAMPLES, problems: 1, seed: a.seed, tasks: cfg.train_tasks.clone() };
+    for w in check_losses(&domain, &losses).map_err(|e| anyhow::anyhow!("{e}"))?.warnings() {
+        eprintln!("warning: {w} (`metatamp check {}` for the table)", a.domain.display());
+    }
     // The effective learning settings are recorded (adapt defaults to them).
     let learn = LearnArgs {
         lr: Some(cfg.ad.adam.lr),

@@ -414,6 +414,13 @@ pub struct SearchStats {
     pub apply_time_s: f64,
     pub step_time_s: f64,
     pub effect_time_s: f64,
+    /// How far the search got, in [0, 1] (1 when solved): the largest
+    /// `(j + c) / n` over its attempts, where an attempt at step j of an
+    /// n-step skeleton had the j steps before it executed with their effects
+    /// holding, and c is 1 when its own step succeeded, `½ / (1 + L)` when
+    /// the step was motion-feasible but its effects' loss was L > 0, and 0
+    /// when it failed otherwise. Subset selection's graded `L_S` reads it.
+    pub progress: f64,
 }
 
 impl SearchStats {
@@ -618,6 +625,10 @@ impl Run<'_, '_> {
                             }
                         }
                     }
+                    if let FailureReason::EffectLoss { loss, .. } = &f.reason {
+                        let close = if loss.is_finite() { 0.5 / (1.0 + loss.max(0.0)) } else { 0.0 };
+                        self.stats.progress = self.stats.progress.max((j as f64 + close) / sk.steps.len() as f64);
+                    }
                     self.fail(j, &op.name, &st.args, &cand.label, f.reason, &cand.theta, &state.ws, f.next.as_ref().map(|n| &n.ws));
                     continue;
                 }
@@ -625,6 +636,7 @@ impl Run<'_, '_> {
             if let Some(t) = self.trials.last_mut() {
                 t.reached = t.reached.max(j + 1);
             }
+            self.stats.progress = self.stats.progress.max((j + 1) as f64 / sk.steps.len() as f64);
             steps.push(PlanStep {
                 operator: op.name.clone(),
                 args: st.args.clone(),

@@ -8,6 +8,7 @@ use std::time::Duration;
 
 use rand::SeedableRng;
 
+use metatamp_plugin_api::MotionPlanner;
 use metatamp_plugin_api::specializer::AdamConfig;
 use metatamp_rrt_connect::RrtConnect;
 use metatamp_specializer_native::NativeBackend;
@@ -19,7 +20,7 @@ use metatamp_tamp::learn::checkpoint::Checkpoint;
 use metatamp_tamp::learn::meta::{AdaptConfig, Learner, MetaConfig, MetaState, adapt, meta_learn_iteration};
 use metatamp_tamp::learn::plan_t::{PlanTConfig, boltzmann, plan_t};
 use metatamp_tamp::learn::specializers::{LearnedStrategy, SharedSpecializers, SpecializerSet};
-use metatamp_tamp::learn::subset::SubsetConfig;
+use metatamp_tamp::learn::subset::{SubsetConfig, zero_one_loss};
 use metatamp_tamp::learn::trajectory::{PlanTrace, accumulate_gradient, execute_assignment, trajectory_loss};
 use metatamp_tamp::learn::{CoreServices, GradBuffer, LearnError, LearnRequest, LearnRule};
 use metatamp_tamp::search::{SearchConfig, Searcher};
@@ -388,6 +389,49 @@ fn subset_selection_picks_one_network_per_operator() {
         let i: usize = a.candidate.trim_start_matches("net ").parse().unwrap();
         assert!(masks[op][i], "{} used net {i}", a.operator);
     }
+}
+
+/// The graded `L_S`: the 0-1 count less half a problem's worth of how far
+/// the failed searches got (each search's own `progress`), never below the
+/// count of one fewer failure; a solved search has progress 1; under a bound
+/// that is passed the count alone is returned.
+#[test]
+fn graded_subset_loss_breaks_ties_by_how_far_failed_searches_got() {
+    let d = domain();
+    let mut s = set(&d, 2, &[4], 5);
+    let problems: Vec<Problem> = (0..4).map(|k| generate(&d, "train_cyl_wide", 2, 40 + k).unwrap()).collect();
+    let search = SearchConfig { timeout: Duration::from_millis(800), max_effort: Some(8), record_attempts: false, ..SearchConfig::default() };
+    let mut planner = RrtConnect::new(0);
+    let binary = zero_one_loss(&d, &problems, &mut s, &search, false, &mut planner, None).unwrap();
+    let graded = zero_one_loss(&d, &problems, &mut s, &search, true, &mut planner, None).unwrap();
+    // The same searches, one by one, as `zero_one_loss` seeds them.
+    let (mut failed, mut got) = (0.0, 0.0);
+    for p in &problems {
+        planner.set_seed(p.seed ^ 0x5eed);
+        let cfg = SearchConfig { seed: p.seed, ..search.clone() };
+        let mut strategy = LearnedStrategy { set: &mut s };
+        let out = Searcher { domain: &d, problem: p, planner: &mut planner, strategy: &mut strategy, config: &cfg, stop: None }.run().unwrap();
+        assert!((0.0..=1.0).contains(&out.stats.progress));
+        if !out.solved() {
+            failed += 1.0;
+            got += out.stats.progress;
+        }
+    }
+    let n = problems.len() as f64;
+    assert_eq!(binary, failed / n);
+    assert!(failed > 0.0, "the untrained set should fail some of these problems");
+    assert!(got > 0.0, "no failed search got anywhere: the tie-break is not exercised");
+    assert!((graded - (failed - 0.5 * got / failed) / n).abs() < 1e-12, "graded {graded}, binary {binary}, progress {got}");
+    assert!(graded < binary && graded >= (failed - 0.5) / n);
+    // A bound already passed: the count, no tie-break.
+    let bounded = zero_one_loss(&d, &problems, &mut s, &search, true, &mut planner, Some(0)).unwrap();
+    assert!(bounded >= 1.0 / n && (bounded * n).fract() == 0.0, "{bounded}");
+    // A solved search has progress 1.
+    let p = generate(&d, "eval_cyl_mid", 1, 0).unwrap();
+    let cfg = SearchConfig { timeout: Duration::from_secs(10), seed: 0, ..SearchConfig::default() };
+    let out = Searcher { domain: &d, problem: &p, planner: &mut RrtConnect::new(0), strategy: &mut metatamp_tamp::Handcrafted, config: &cfg, stop: None }.run().unwrap();
+    assert!(out.solved());
+    assert_eq!(out.stats.progress, 1.0);
 }
 
 #[test]

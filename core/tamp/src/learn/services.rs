@@ -182,7 +182,7 @@ impl LearnerServices for CoreServices<'_> {
 
     fn zero_one_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError> {
         let batch = problems.iter().map(|&id| self.problem(id).cloned()).collect::<Result<Vec<_>, _>>()?;
-        match zero_one_loss(self.domain, &batch, self.set, &self.subset.search, self.planner, max_failures) {
+        match zero_one_loss(self.domain, &batch, self.set, &self.subset.search, self.subset.graded, self.planner, max_failures) {
             Ok(l) => Ok(l),
             Err(e) => Err(self.fail(e)),
         }

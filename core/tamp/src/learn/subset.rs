@@ -1,7 +1,17 @@
 //! The core's half of subset selection (SS): the single-task 0-1 loss
 //! `L_S(∪_a ρ_a; D)` — the fraction of a batch of problems the real TAMP
 //! search, restricted to the active networks, fails to solve under
-//! `SubsetConfig::search`'s (small) budget. The rule (for each operator the
+//! `SubsetConfig::search`'s (small) budget — or, with `SubsetConfig::graded`
+//! (an extension, off by default), that fraction with a tie-break below one
+//! problem: `(F − ½ · mean over the F failed problems of progress) / n`,
+//! still in [0, 1], where progress is how far the failed search got: the
+//! fraction of a skeleton's steps it executed with their effects holding,
+//! plus a part of a step for a motion-feasible step whose effects' loss was
+//! small (`SearchStats::progress`). A
+//! subset that solves more problems is always lower; among subsets that
+//! solve as many, the one whose failed searches got further is lower. The
+//! paper's `L_S` is the 0-1 count, and when nothing solves anything every
+//! subset ties on it. The rule (for each operator the
 //! size-`k` subset least in `L_S`, exhaustive over combinations as in the
 //! paper, seeded tie-breaking) is the learner plugin `plugins/learner-ss`
 //! (`subset_select`), which reaches `L_S` through
@@ -24,6 +34,8 @@ pub struct SubsetConfig {
     pub k: usize,
     /// Search limits for evaluating one combination on one problem.
     pub search: SearchConfig,
+    /// The graded tie-break above (false: the paper's 0-1 `L_S`).
+    pub graded: bool,
 }
 
 impl Default for SubsetConfig {
@@ -31,11 +43,13 @@ impl Default for SubsetConfig {
         Self {
             k: 1,
             search: SearchConfig { timeout: std::time::Duration::from_secs(3), max_effort: Some(60), record_attempts: false, ..SearchConfig::default() },
+            graded: false,
         }
     }
 }
 
-/// Fraction of `problems` the search fails with the set's current masks.
+/// Fraction of `problems` the search fails with the set's current masks
+/// (with `graded`, plus the tie-break of the module doc).
 /// With `max_failures = Some(m)` it stops once more than `m` problems have
 /// failed and returns that count's fraction (see
 /// [`metatamp_plugin_api::LearnerServices::zero_one_loss`]).
@@ -52,6 +66,7 @@ pub fn zero_one_loss(
     problems: &[Problem],
     set: &mut SpecializerSet,
     search: &SearchConfig,
+    graded: bool,
     planner: &mut dyn MotionPlanner,
     max_failures: Option<u64>,
 ) -> Result<f64, LearnError> {
@@ -63,6 +78,9 @@ pub fn zero_one_loss(
         extra.push((set.try_clone()?, p));
     }
     let failed = AtomicU64::new(0);
+    // Per problem, how far its failed search got (summed in problem order,
+    // so the loss does not depend on which thread searched what).
+    let progress: Vec<Mutex<Option<f64>>> = (0..n).map(|_| Mutex::new(None)).collect();
     let next = AtomicUsize::new(0);
     let first_error: Mutex<Option<LearnError>> = Mutex::new(None);
     // Takes problems in order until none are left, the bound is passed or a
@@ -74,8 +92,9 @@ pub fn zero_one_loss(
         let i = next.fetch_add(1, Ordering::SeqCst);
         let Some(p) = problems.get(i) else { return };
         match solves(domain, p, set, search, planner) {
-            Ok(true) => {}
-            Ok(false) => {
+            Ok(None) => {}
+            Ok(Some(got)) => {
+                *progress[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(got);
                 failed.fetch_add(1, Ordering::SeqCst);
             }
             Err(e) => {
@@ -94,14 +113,24 @@ pub fn zero_one_loss(
     if let Some(e) = first_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
         return Err(e);
     }
-    Ok(failed.into_inner() as f64 / n.max(1) as f64)
+    let failed = failed.into_inner();
+    let pruned = max_failures.is_some_and(|m| failed > m);
+    let tie_break = if graded && failed > 0 && !pruned {
+        let got: f64 = progress.into_iter().filter_map(|g| g.into_inner().unwrap_or_else(|e| e.into_inner())).map(|got| got.clamp(0.0, 1.0)).sum();
+        -0.5 * got / failed as f64
+    } else {
+        0.0
+    };
+    Ok((failed as f64 + tie_break) / n.max(1) as f64)
 }
 
-/// Does the search, restricted to the set's active networks, solve `p`?
-fn solves(domain: &Domain, p: &Problem, set: &mut SpecializerSet, search: &SearchConfig, planner: &mut dyn MotionPlanner) -> Result<bool, LearnError> {
+/// Searches `p` restricted to the set's active networks: `None` when it is
+/// solved, else how far the search got (`SearchStats::progress`).
+fn solves(domain: &Domain, p: &Problem, set: &mut SpecializerSet, search: &SearchConfig, planner: &mut dyn MotionPlanner) -> Result<Option<f64>, LearnError> {
     planner.set_seed(p.seed ^ 0x5eed);
     let cfg = SearchConfig { seed: p.seed, ..search.clone() };
     let mut strategy = LearnedStrategy { set };
     let mut s = Searcher { domain, problem: p, planner, strategy: &mut strategy, config: &cfg, stop: None };
-    Ok(s.run()?.solved())
+    let out = s.run()?;
+    Ok((!out.solved()).then_some(out.stats.progress))
 }
