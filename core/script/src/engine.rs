@@ -136,12 +136,13 @@ pub fn sandboxed_engine(limits: &Limits, root_dir: Option<&Path>) -> Engine {
         None
     });
 
+    // Both at `info`: what `-v` shows (docs/domains.md, "Debugging a domain").
     engine.on_print(|text| log::info!(target: "metatamp::script", "{text}"));
     engine.on_debug(|text, source, pos| {
         let file = source.unwrap_or("<script>");
         match (pos.line(), pos.position()) {
-            (Some(l), Some(c)) => log::debug!(target: "metatamp::script", "{file}:{l}:{c}: {text}"),
-            _ => log::debug!(target: "metatamp::script", "{file}: {text}"),
+            (Some(l), Some(c)) => log::info!(target: "metatamp::script", "{file}:{l}:{c}: {text}"),
+            _ => log::info!(target: "metatamp::script", "{file}: {text}"),
         }
     });
 

@@ -38,6 +38,6 @@ pub use dual::{DVec3, Dual, MAX_DUAL_DIM, TooManyParameters, register_dual_api, 
 pub use engine::{DeadlineGuard, Limits, RootedModuleResolver, compile_file, compile_str, sandboxed_engine};
 pub use error::{ScriptError, host_error};
 pub use geometry::register_geometry_api;
-pub use loss::eval_loss;
+pub use loss::{eval_loss, fn_position};
 /// Re-exported so users of this crate name the same rhai version.
 pub use rhai;

@@ -1,18 +1,20 @@
 //! Evaluating a script-written loss with its exact gradient.
 //!
 //! The loss is a script function `fn name(theta, ...)` whose first argument is θ as
-//! an array of [`Dual`]s seeded with the unit tangents; it returns a number or a
-//! `Dual`. A loss is a non-negative finite number by contract, so NaN, ±∞ and
-//! negative values are reported as errors at the function's position instead of
-//! silently steering an optimiser.
+//! an array of [`Dual`]s seeded with the unit tangents; it returns a float or a
+//! `Dual`. A loss is a non-negative finite number by contract, so NaN, ±∞,
+//! negative values and integers (no slope; usually `1` for `1.0 + …`) are
+//! reported as errors at the function's position instead of silently steering
+//! an optimiser.
 
-use rhai::{AST, CallFnOptions, Dynamic, Engine, EvalAltResult, FLOAT, FuncArgs, Position, Scope};
+use rhai::{AST, CallFnOptions, Dynamic, Engine, EvalAltResult, FuncArgs, Position, Scope};
 
 use crate::ScriptError;
 use crate::dual::{Dual, seed_duals};
 
-/// Position of the body of script function `name` taking `arity` parameters.
-fn fn_position(ast: &AST, name: &str, arity: usize) -> Option<Position> {
+/// Position of the body of script function `name` taking `arity` parameters
+/// (`file:line:col` of a script function in errors about what it returned).
+pub fn fn_position(ast: &AST, name: &str, arity: usize) -> Option<Position> {
     ast.iter_fn_def()
         .find(|f| f.name == name && f.params.len() == arity)
         .map(|f| f.body.start_position())
@@ -86,7 +88,12 @@ pub fn eval_loss(
     } else if let Ok(f) = result.as_float() {
         (f, vec![0.0; theta.len()])
     } else if let Ok(i) = result.as_int() {
-        (i as FLOAT, vec![0.0; theta.len()])
+        // An integer cannot carry a slope, and a loss is a measure in
+        // floats: `1` where `1.0 + distance` was meant is the constant band
+        // the learners cannot descend. Refused, not converted.
+        return Err(bad(format!(
+            "returned the integer {i}: a loss is a float or a dual (write {i}.0, or a term with a slope in θ)"
+        )));
     } else {
         return Err(bad(format!(
             "must return a number or a Dual, but returned {}",

@@ -1,5 +1,5 @@
-//! `print` and `debug` in scripts go to the `log` crate (own test binary: the
-//! logger is process-global).
+//! `print` and `debug` in scripts go to the `log` crate at `info`, what the
+//! CLI's `-v` shows (own test binary: the logger is process-global).
 
 use std::sync::Mutex;
 
@@ -38,7 +38,7 @@ fn print_and_debug_are_logged() {
         "{lines:?}"
     );
     assert!(
-        lines.iter().any(|(l, t, m)| *l == Level::Debug
+        lines.iter().any(|(l, t, m)| *l == Level::Info
             && t == "metatamp::script"
             && m.starts_with("p.rhai:2:1: Dual(1.5")),
         "{lines:?}"

@@ -217,12 +217,18 @@ fn bad_losses_are_errors() {
     );
     let msg = loss_err("fn pose_loss(theta) { 1 }", &[0.0; 9]);
     assert!(msg.contains("at most 8"), "{msg}");
-    // Plain-number losses are fine and have zero gradient.
+    // Plain-float losses are fine and have zero gradient.
     let engine = sandboxed_engine(&Limits::default(), None);
-    let ast = compile_str(&engine, "fn pose_loss(theta) { 3 }", "x.rhai").unwrap();
+    let ast = compile_str(&engine, "fn pose_loss(theta) { 3.0 }", "x.rhai").unwrap();
     assert_eq!(
         eval_loss(&engine, &ast, "pose_loss", (), &[1.0, 2.0]).unwrap(),
         (3.0, vec![0.0, 0.0])
+    );
+    // An integer is refused at the function, not read as a float (issue 17 item 4).
+    let msg = loss_err("fn pose_loss(theta) {\n  if theta[0] > 0.5 { 1 } else { 0.0 }\n}", &[1.0]);
+    assert!(
+        msg.starts_with("domains/x.rhai:1:21: loss `pose_loss` returned the integer 1: a loss is a float or a dual"),
+        "{msg}"
     );
 }
 
