@@ -293,3 +293,111 @@ fn a_negative_value_is_read_as_the_value_and_refused_with_why() {
     refused(&["plan", "--timeout", "-1"], &["--timeout must be a positive number of seconds, got -1"]);
     assert!(!out.exists());
 }
+
+/// The 1-based line of the first line of `domains/tabletop.rhai` that
+/// starts with `start` (where a patch at that function lands).
+fn line_of(start: &str) -> usize {
+    let src = std::fs::read_to_string(root().join("domains/tabletop.rhai")).unwrap();
+    src.lines().position(|l| l.starts_with(start)).map(|i| i + 1).unwrap_or_else(|| panic!("`{start}` is gone from the domain"))
+}
+
+/// `file:line:` followed by a column number, somewhere in `err`.
+fn has_position(err: &str, file: &str, line: usize) -> bool {
+    let at = format!("{file}:{line}:");
+    err.match_indices(&at).any(|(i, _)| err[i + at.len()..].starts_with(|c: char| c.is_ascii_digit()))
+}
+
+/// Issue 17 item 4: a runtime error in a sampler or a specializer while
+/// planning stops `plan` (with or without `--explain`) and `eval` with exit
+/// 1 and the script's `file:line:col` and message; a search never reports
+/// it as "no plan" or a 0 % row.
+#[test]
+fn a_runtime_error_while_planning_stops_plan_and_eval_at_its_position() {
+    let dir = tempfile::tempdir().unwrap();
+    let sampler = patched_domain(dir.path(), "sampler.rhai", "fn sample_lift(s, args, rng) {", "fn sample_lift(s, args, rng) { throw \"the lift sampler broke\";");
+    let line = line_of("fn sample_lift(");
+    for explain in [false, true] {
+        let mut args = vec!["plan", "--objects", "1", "--strategy", "random", "--domain", s(&sampler), "--timeout", "5"];
+        if explain {
+            args.push("--explain");
+        }
+        let o = metatamp(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}\n{}", String::from_utf8_lossy(&o.stdout));
+        assert!(has_position(&err, "sampler.rhai", line) && err.contains("the lift sampler broke"), "{args:?}: {err}");
+    }
+    let o = metatamp(&["eval", "--objects", "1", "--problems", "2", "--strategy", "random", "--domain", s(&sampler), "--timeout", "5", "--quiet"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(has_position(&err, "sampler.rhai", line) && err.contains("the lift sampler broke"), "{err}");
+    // The same for a hand-crafted specializer: a call that does not exist.
+    let spec = patched_domain(dir.path(), "spec.rhai", "fn grasp_front(s, args, step) { grasp_from(s, args[0], 0.0) }", "fn grasp_front(s, args, step) { grasp_from_nowhere(s, args[0], 0.0) }");
+    let line = line_of("fn grasp_front(");
+    for cmd in ["plan", "eval"] {
+        let mut args = vec![cmd, "--objects", "1", "--domain", s(&spec), "--timeout", "5"];
+        if cmd == "eval" {
+            args.extend(["--problems", "2", "--quiet"]);
+        }
+        let o = metatamp(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{cmd}: {err}");
+        assert!(has_position(&err, "spec.rhai", line) && err.contains("grasp_from_nowhere"), "{cmd}: {err}");
+    }
+}
+
+/// Issue 17 item 4: a loss that returns an integer is refused (not read as
+/// a float) at the loss function's `file:line:col`, by `plan`, `meta-train`
+/// and `check`.
+#[test]
+fn a_loss_returning_an_integer_is_refused_at_its_position() {
+    let dir = tempfile::tempdir().unwrap();
+    let int = patched_domain(dir.path(), "int.rhai", "fn loss_holding(th, s, args) {", "fn loss_holding(th, s, args) { if true { return 1; }");
+    let at = format!("int.rhai:{}:", line_of("fn loss_holding("));
+    let needles = [at.as_str(), "loss `loss_holding` returned the integer 1: a loss is a float or a dual"];
+    refused(&["plan", "--objects", "1", "--domain", s(&int), "--timeout", "5"], &needles);
+    refused(&["meta-train", "--domain", s(&int), "--objects", "1", "--iters", "1", "--hidden", "8", "--out", s(&dir.path().join("c.json")), "--quiet"], &needles);
+    refused(&["check", s(&int), "--objects", "1", "--samples", "2"], &needles);
+}
+
+/// Issue 17 item 4: `metatamp check` passes the shipped domain (exit 0, a
+/// row per loss predicate), and on a step-function loss (positive, no slope
+/// in θ) warns naming the predicate, exit 0, or 1 with `--strict`;
+/// `meta-train` prints that warning once at its start.
+#[test]
+fn check_passes_tabletop_and_warns_on_a_flat_loss() {
+    let o = metatamp(&["check", "domains/tabletop.rhai"]);
+    let (out, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert_eq!(o.status.code(), Some(0), "{out}\n{err}");
+    for p in ["OnTable", "Holding", "AtGrasp", "AtPlace"] {
+        assert!(out.lines().any(|l| l.starts_with(p)), "no row for {p}: {out}");
+    }
+    assert!(!err.contains("warning"), "{err}");
+    let dir = tempfile::tempdir().unwrap();
+    let flat = patched_domain(dir.path(), "flat.rhai", "fn loss_at_grasp(th, s, args) {", "fn loss_at_grasp(th, s, args) { if th[2] < 10.0 { return 1.0; }");
+    let args = ["check", s(&flat), "--objects", "1", "--samples", "3"];
+    let o = metatamp(&args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(err.contains("warning: predicate `AtGrasp`: its loss `loss_at_grasp` is positive with a zero gradient in θ"), "{err}");
+    assert_eq!(err.matches("warning:").count(), 1, "only AtGrasp is flat: {err}");
+    let o = metatamp(&[&args[..], &["--strict"]].concat());
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = metatamp(&["meta-train", "--domain", s(&flat), "--objects", "1", "--iters", "1", "--hidden", "8", "--eval-problems", "1", "--eval-timeout", "1", "--out", s(&dir.path().join("c.json")), "--quiet"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert_eq!(err.matches("warning: predicate `AtGrasp`").count(), 1, "{err}");
+}
+
+/// Issue 17 item 4: `print` and `debug` in a domain script go to stderr with
+/// `-v` and nowhere without it.
+#[test]
+fn script_print_and_debug_show_with_verbose() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = patched_domain(dir.path(), "say.rhai", "fn grasp_front(s, args, step) {", "fn grasp_front(s, args, step) { print(\"printed by grasp_front\"); debug(\"debugged by grasp_front\");");
+    let o = metatamp(&["-v", "plan", "--objects", "1", "--domain", s(&d), "--timeout", "5"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("printed by grasp_front") && err.contains(&format!("say.rhai:{}:", line_of("fn grasp_front("))) && err.contains("debugged by grasp_front"), "{err}");
+    let o = metatamp(&["plan", "--objects", "1", "--domain", s(&d), "--timeout", "5"]);
+    let all = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(!all.contains("by grasp_front"), "{all}");
+}

@@ -9,6 +9,7 @@ use clap::{Args, Parser, Subcommand};
 pub mod adapt;
 pub mod bench;
 pub mod bench_learn;
+pub mod check;
 pub mod conformance;
 pub mod eval;
 pub mod meta_train;
@@ -36,7 +37,8 @@ pub struct Global {
     /// executable's directory); repeatable.
     #[arg(long = "plugin-dir", value_name = "DIR", global = true)]
     pub plugin_dirs: Vec<PathBuf>,
-    /// More log output: -v info, -vv debug, -vvv trace (RUST_LOG overrides).
+    /// More log output: -v info (and the domain script's `print` and
+    /// `debug` lines), -vv debug, -vvv trace (RUST_LOG overrides).
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     pub verbose: u8,
 }
@@ -64,6 +66,11 @@ pub enum Command {
     Unit(unit::UnitArgs),
     /// Load a robot (URDF) and print its joints, links and collision shapes.
     Robot(robot::RobotArgs),
+    /// Check a domain's predicate losses on sampled states: per predicate,
+    /// how often the loss is positive and, of those, how often it has no
+    /// slope in θ (a warning; --strict makes it an error). A loss that
+    /// returns an integer, NaN or a negative number is an error.
+    Check(check::CheckArgs),
     /// Benchmarks that print a table: `bench motion` (planners side by side on seeded reach queries).
     Bench(bench::BenchArgs),
     /// Meta-train learned specializers (MetaLearn with AD or SS) on the training tasks.
@@ -88,6 +95,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Run(a) => run::run(&cli.global, a),
         Command::Unit(a) => unit::run(&cli.global, a),
         Command::Robot(a) => robot::run(&cli.global, a),
+        Command::Check(a) => check::run(&cli.global, a),
         Command::Bench(a) => bench::run(&cli.global, a),
         Command::MetaTrain(a) => meta_train::run(&cli.global, a),
         Command::Adapt(a) => adapt::run(&cli.global, a),

@@ -919,6 +919,32 @@ impl Domain {
         crate::problem::theta_from_dynamic(self, f, v, self.operators[a].params.dim())
     }
 
+    /// The numbers script function `fn_name` (taking `arity` parameters)
+    /// returned, e.g. θ from a specializer or sampler, or the features: an
+    /// array of finite numbers, `dim` long when given (`why` says why, e.g.
+    /// "the operator has 5 parameters"). Integers are read as floats (θ and
+    /// features are values, not slopes; a loss's integer is refused by
+    /// `metatamp_script::eval_loss`). An error is at the function's
+    /// `file:line:col`.
+    pub fn numbers_returned(&self, fn_name: &str, arity: usize, v: Dynamic, dim: Option<usize>, why: &str) -> Result<Vec<f64>, ScriptError> {
+        let at = |message: String| ScriptError::at(&self.file, metatamp_script::fn_position(&self.ast, fn_name, arity).unwrap_or(Position::NONE), message);
+        let Some(arr) = v.clone().try_cast::<Array>() else {
+            let n = dim.map_or(String::new(), |d| format!("{d} "));
+            return Err(at(format!("`{fn_name}` must return an array of {n}numbers, got a {}", v.type_name())));
+        };
+        if dim.is_some_and(|d| d != arr.len()) {
+            return Err(at(format!("`{fn_name}` returned {} values; {why}", arr.len())));
+        }
+        arr.iter()
+            .enumerate()
+            .map(|(i, x)| match number(x) {
+                Some(f) if f.is_finite() => Ok(f),
+                Some(f) => Err(at(format!("`{fn_name}` returned the non-finite value {f} (value {i})"))),
+                None => Err(at(format!("`{fn_name}` returned a {} where a number was expected (value {i})", x.type_name()))),
+            })
+            .collect()
+    }
+
     pub fn call<T: rhai::Variant + Clone>(&self, name: &str, args: impl rhai::FuncArgs) -> Result<T, ScriptError> {
         let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Script);
         let mut scope = Scope::new();

@@ -12,11 +12,14 @@
 //!   the infeasibility policy.
 //! - [`validate`]: the independent plan validator.
 //! - [`eval`]: seeded parallel evaluation (solve %, search effort, times).
+//! - [`loss_check`]: sampling the predicate losses where plans go (a positive
+//!   loss with no slope in θ), for `metatamp check` and `meta-train`.
 
 pub mod atoms;
 pub mod domain;
 pub mod eval;
 pub mod learn;
+pub mod loss_check;
 pub mod problem;
 pub mod script_api;
 pub mod search;

@@ -244,21 +244,5 @@ pub fn generate(domain: &Domain, task: &str, n: usize, seed: u64) -> Result<Prob
 
 /// Converts a value returned by a specializer or sampler into θ.
 pub fn theta_from_dynamic(domain: &Domain, fn_name: &str, v: Dynamic, dim: usize) -> Result<Vec<f64>, ScriptError> {
-    let arr = v
-        .clone()
-        .try_cast::<Array>()
-        .ok_or_else(|| ScriptError::in_file(&domain.file, format!("`{fn_name}` must return an array of {dim} numbers, got a {}", v.type_name())))?;
-    if arr.len() != dim {
-        return Err(ScriptError::in_file(&domain.file, format!("`{fn_name}` returned {} values; the operator has {dim} parameters", arr.len())));
-    }
-    arr.iter()
-        .map(|x| {
-            let f = x.as_float().ok().or_else(|| x.as_int().ok().map(|i| i as f64));
-            match f {
-                Some(f) if f.is_finite() => Ok(f),
-                Some(f) => Err(ScriptError::in_file(&domain.file, format!("`{fn_name}` returned the non-finite value {f}"))),
-                None => Err(ScriptError::in_file(&domain.file, format!("`{fn_name}` returned a {} where a number was expected", x.type_name()))),
-            }
-        })
-        .collect()
+    domain.numbers_returned(fn_name, 3, v, Some(dim), &format!("the operator has {dim} parameters"))
 }

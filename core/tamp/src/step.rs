@@ -104,6 +104,18 @@ impl StepFailure {
     }
 }
 
+/// Runs operator `a`'s `apply` at θ from `state` outside a run (the loss
+/// check, `tests/loss_gradients.rs`): IK from the state's configuration with
+/// `restarts` random restarts seeded by `seed`, no motion, no effect check.
+/// `Ok(Err(why))`: `apply` returned false (the record's reason, "IK …" when
+/// `move_to` could not reach θ).
+pub fn apply_only(domain: &Domain, a: usize, state: &StateView, args: &[String], theta: &[f64], restarts: usize, seed: u64) -> Result<Result<StateView, String>, ScriptError> {
+    use rand::SeedableRng;
+    let mode = MoveMode::Solve { ik: IkOptions { max_restarts: restarts, ..IkOptions::default() }, rng: Arc::new(Mutex::new(SeededRng::seed_from_u64(seed))), self_check: None };
+    let (ok, next, record) = domain.apply(a, state, args, theta, mode)?;
+    Ok(if ok { Ok(next) } else { Err(record.failure.unwrap_or_else(|| format!("`{}` returned false", domain.operators[a].apply_fn))) })
+}
+
 /// The world a step's motion moves through: the arm carries whatever is held
 /// after the step (grasp attaches, then lifts) or, failing that, before it
 /// (place lowers, then releases).

@@ -10,16 +10,18 @@
 //! scored in the resulting state at the θ that was applied.
 
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
 use metatamp_tamp::atoms::LiftedLiteral;
+use metatamp_tamp::domain::args_array as arr;
+use metatamp_tamp::loss_check::{central_difference, uniform_theta};
 use metatamp_tamp::problem::theta_from_dynamic;
-use metatamp_tamp::script_api::{ApplyRecord, MoveMode, ScriptState, ScriptWorld, StateView, WorldEdit, while_training};
+use metatamp_tamp::script_api::{ScriptState, StateView, while_training};
+use metatamp_tamp::step::apply_only;
 use metatamp_tamp::{Domain, Problem, generate};
 use metatamp_world::SeededRng;
-use metatamp_world::robot::IkOptions;
 use rand::{RngExt, SeedableRng};
-use rhai::{Array, Dynamic, INT};
+use rhai::{Dynamic, INT};
 
 fn path() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai")
@@ -78,29 +80,18 @@ fn script_geometry_domain() -> Domain {
     Domain::load_str(&src, "tabletop_script_geometry.rhai", path().parent().unwrap()).unwrap_or_else(|e| panic!("{e}"))
 }
 
-fn arr(args: &[String]) -> Array {
-    args.iter().map(|a| Dynamic::from(a.clone())).collect()
-}
-
-/// Runs operator `op`'s `apply` from `view` at θ, as the search does. None
-/// when `apply` returns false (IK unreachable: the only refusal).
+/// Runs operator `op`'s `apply` from `view` at θ, as the search does
+/// (`step::apply_only`, what the loss check runs). None when `apply`
+/// returns false (IK unreachable: the only refusal).
 fn apply(d: &Domain, view: &StateView, op: &str, args: &[String], theta: &[f64], restarts: usize, seed: u64) -> Option<StateView> {
-    let (_, o) = d.operator(op).unwrap();
-    let edit = WorldEdit {
-        view: view.clone(),
-        mode: MoveMode::Solve { ik: IkOptions { max_restarts: restarts, ..IkOptions::default() }, rng: Arc::new(Mutex::new(SeededRng::seed_from_u64(seed))), self_check: None },
-        record: ApplyRecord::default(),
-    };
-    let world = ScriptWorld(Arc::new(Mutex::new(edit)));
-    let th: Array = theta.iter().map(|x| Dynamic::from_float(*x)).collect();
-    let ok: bool = d.call(&o.apply_fn, (world.clone(), arr(args), th)).unwrap_or_else(|e| panic!("{op} apply: {e}"));
-    let e = world.0.lock().unwrap();
-    if !ok {
-        let why = e.record.failure.clone().unwrap_or_default();
-        assert!(why.starts_with("IK"), "{op}: `{}` returned false at θ {theta:?} without an IK failure (`{why}`): only IK may refuse a step", o.apply_fn);
-        return None;
+    let (a, o) = d.operator(op).unwrap();
+    match apply_only(d, a, view, args, theta, restarts, seed).unwrap_or_else(|e| panic!("{op} apply: {e}")) {
+        Ok(post) => Some(post),
+        Err(why) => {
+            assert!(why.starts_with("IK"), "{op}: `{}` returned false at θ {theta:?} without an IK failure (`{why}`): only IK may refuse a step", o.apply_fn);
+            None
+        }
     }
-    Some(e.view.clone())
 }
 
 /// θ of a specializer-like function `f(state, args, step)` (hand-crafted rule or learned frame).
@@ -160,7 +151,7 @@ fn random_theta(d: &Domain, op: &str, view: &StateView, args: &[String], rng: &m
     let (_, o) = d.operator(op).unwrap();
     let (lo, hi) = (&o.params.lower, &o.params.upper);
     if rng.random_range(0..4) == 0 {
-        return (0..lo.len()).map(|k| rng.random_range(lo[k]..hi[k])).collect();
+        return uniform_theta(o, rng);
     }
     let frame = call_theta(d, &o.learned_base[0], view, args, 0);
     (0..lo.len()).map(|k| (frame[k] + o.learned_scale[k] * rng.random_range(-1.0..1.0)).clamp(lo[k], hi[k])).collect()
@@ -216,12 +207,7 @@ fn check_step(real: &Domain, geo: &Domain, p: &Problem, label: &str, pre: &State
                     let norm: f64 = g.iter().map(|x| x * x).sum::<f64>().sqrt();
                     assert!(norm > 0.0, "{label}: {l}({}) = {v} > 0 with a zero gradient at θ {th:?} (script geometry, training {training})", a.join(", "));
                     for k in 0..th.len() {
-                        let fd = |h: f64| {
-                            let (mut a1, mut b1) = (th.clone(), th.clone());
-                            a1[k] += h;
-                            b1[k] -= h;
-                            (loss(geo, l, &post, a, &a1).0 - loss(geo, l, &post, a, &b1).0) / (2.0 * h)
-                        };
+                        let fd = |h: f64| central_difference::<()>(&mut |t| Ok(loss(geo, l, &post, a, t).0), &th, k, h).unwrap_or_default();
                         let (f1, f2) = (fd(1e-6), fd(1e-7));
                         let tol = |x: f64| 1e-5 + 1e-4 * x.abs();
                         if (f1 - f2).abs() > tol(f1) {

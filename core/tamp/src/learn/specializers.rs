@@ -122,20 +122,7 @@ pub(crate) fn args_array(args: &[String]) -> Array {
 /// Calls the script's `features(state, args, step)`.
 pub fn script_features(domain: &Domain, state: &StateView, args: &[String], step: usize) -> Result<Vec<f64>, ScriptError> {
     let v: Dynamic = domain.call("features", (ScriptState(Arc::new(state.clone())), args_array(args), step as INT))?;
-    let arr = v
-        .clone()
-        .try_cast::<Array>()
-        .ok_or_else(|| ScriptError::in_file(&domain.file, format!("`features` must return an array of numbers, got a {}", v.type_name())))?;
-    arr.iter()
-        .enumerate()
-        .map(|(i, x)| {
-            let f = x.as_float().ok().or_else(|| x.as_int().ok().map(|i| i as f64));
-            match f {
-                Some(f) if f.is_finite() => Ok(f),
-                _ => Err(ScriptError::in_file(&domain.file, format!("`features` value {i} is {x:?}, not a finite number"))),
-            }
-        })
-        .collect()
+    domain.numbers_returned("features", 3, v, None, "")
 }
 
 impl SpecializerSet {
