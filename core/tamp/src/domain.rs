@@ -928,9 +928,12 @@ impl Domain {
     /// `file:line:col`.
     pub fn numbers_returned(&self, fn_name: &str, arity: usize, v: Dynamic, dim: Option<usize>, why: &str) -> Result<Vec<f64>, ScriptError> {
         let at = |message: String| ScriptError::at(&self.file, metatamp_script::fn_position(&self.ast, fn_name, arity).unwrap_or(Position::NONE), message);
-        let Some(arr) = v.clone().try_cast::<Array>() else {
+        // (the type's name first: `try_cast` consumes the value, and a copy
+        // of every θ and feature array would cost an allocation per call)
+        let type_name = v.type_name();
+        let Some(arr) = v.try_cast::<Array>() else {
             let n = dim.map_or(String::new(), |d| format!("{d} "));
-            return Err(at(format!("`{fn_name}` must return an array of {n}numbers, got a {}", v.type_name())));
+            return Err(at(format!("`{fn_name}` must return an array of {n}numbers, got a {type_name}")));
         };
         if dim.is_some_and(|d| d != arr.len()) {
             return Err(at(format!("`{fn_name}` returned {} values; {why}", arr.len())));
