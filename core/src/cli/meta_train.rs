@@ -364,23 +364,26 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
     let hidden = a.hidden.clone().unwrap_or_else(|| metatamp_tamp::learn::specializers::PAPER_HIDDEN.to_vec());
     // `warm_start` in the recorded settings: where a warm-started run came
     // from (kept through --resume).
+    // An explicit --hidden must be the checkpoint's widths.
+    let same_hidden = |ck: &Checkpoint, path: &Path, then: &str| -> anyhow::Result<()> {
+        if let (Some(h), Some(net)) = (&a.hidden, ck.networks.first()) {
+            anyhow::ensure!(*h == net.hidden, "{}: its networks have hidden layers {:?}, not {:?} (--hidden); leave --hidden out to {then}", path.display(), net.hidden, h);
+        }
+        Ok(())
+    };
     let (set, start, origin) = match (&a.resume, &a.warm_start) {
         (Some(path), _) => {
             let ck = Checkpoint::load(path)?;
             anyhow::ensure!(ck.learner == learner, "{}: written by meta-train --learner {}, not {}", path.display(), ck.learner.name(), learner.name());
             anyhow::ensure!(ck.n_objects == a.objects, "{}: trained at {} objects, not {} (--objects)", path.display(), ck.n_objects, a.objects);
             anyhow::ensure!(ck.seed == a.seed, "{}: written with --seed {}; resume with the same seed to continue the same run", path.display(), ck.seed);
-            if let (Some(h), Some(net)) = (&a.hidden, ck.networks.first()) {
-                anyhow::ensure!(*h == net.hidden, "{}: its networks have hidden layers {:?}, not {:?} (--hidden); leave --hidden out to resume, or start a new run", path.display(), net.hidden, h);
-            }
+            same_hidden(&ck, path, "resume, or start a new run")?;
             let origin = ck.settings.get("warm_start").cloned();
             (ck.restore_as(path, &domain, backend, &a.backend)?, ck.iteration, origin)
         }
         (None, Some(path)) => {
             let ck = Checkpoint::load(path)?;
-            if let (Some(h), Some(net)) = (&a.hidden, ck.networks.first()) {
-                anyhow::ensure!(*h == net.hidden, "{}: its networks have hidden layers {:?}, not {:?} (--hidden); leave --hidden out to warm-start from it", path.display(), net.hidden, h);
-            }
+            same_hidden(&ck, path, "warm-start from it")?;
             let origin = serde_json::json!({ "from": path.display().to_string(), "n_objects": ck.n_objects, "iteration": ck.iteration, "seed": ck.seed, "weights_checksum": ck.weights_checksum, "inputs_at": a.warm_start_inputs_at });
             (ck.warm_start(path, &domain, backend, &a.backend, a.objects, a.seed, a.warm_start_inputs_at)?, 0, Some(origin))
         }

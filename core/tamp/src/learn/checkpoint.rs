@@ -166,7 +166,7 @@ impl Checkpoint {
     /// between backends through the documented layout); the set, and any
     /// checkpoint written from it, is named after `backend_name`.
     pub fn restore_as(&self, path: &Path, domain: &Domain, backend: Box<dyn SpecializerBackend>, backend_name: &str) -> Result<SpecializerSet, LearnError> {
-        self.rebuild(path, domain, backend, backend_name, self.n_objects, self.seed, None)
+        self.rebuild(path, domain, backend, backend_name, self.n_objects, self.seed, Rebuild::Exact)
     }
 
     /// A new run's starting set from this checkpoint's weights (a warm start,
@@ -181,13 +181,11 @@ impl Checkpoint {
     /// are refused.
     #[allow(clippy::too_many_arguments)]
     pub fn warm_start(&self, path: &Path, domain: &Domain, backend: Box<dyn SpecializerBackend>, backend_name: &str, n_objects: usize, seed: u64, inputs_at: Option<usize>) -> Result<SpecializerSet, LearnError> {
-        self.rebuild(path, domain, backend, backend_name, n_objects, seed, Some(inputs_at))
+        self.rebuild(path, domain, backend, backend_name, n_objects, seed, Rebuild::WarmStart { inputs_at })
     }
 
-    /// `grow`: None restores exactly (shapes must match, optimiser state
-    /// kept); Some(at) is a warm start (see [`warm_start`](Self::warm_start)).
     #[allow(clippy::too_many_arguments)]
-    fn rebuild(&self, path: &Path, domain: &Domain, backend: Box<dyn SpecializerBackend>, backend_name: &str, n_objects: usize, seed: u64, grow: Option<Option<usize>>) -> Result<SpecializerSet, LearnError> {
+    fn rebuild(&self, path: &Path, domain: &Domain, backend: Box<dyn SpecializerBackend>, backend_name: &str, n_objects: usize, seed: u64, how: Rebuild) -> Result<SpecializerSet, LearnError> {
         let refuse = |reason: String| LearnError::Checkpoint(CheckpointError::Refused { path: path.to_path_buf(), reason });
         if self.domain_hash != domain.source_hash {
             return Err(refuse(format!(
@@ -227,15 +225,15 @@ impl Checkpoint {
             if let Some((k, w)) = n.optimizer.iter().enumerate().find(|(_, w)| !w.is_finite()) {
                 return Err(refuse(format!("network {opname}[{i}] optimiser state value {k} is {w}")));
             }
-            match grow {
-                None => {
+            match how {
+                Rebuild::Exact => {
                     if n.inputs != spec.inputs {
                         return Err(shape_error());
                     }
                     set.set_params(a, i, &n.params).map_err(|e| refuse(format!("network {opname}[{i}]: {e}")))?;
                     set.set_optimizer_state(a, i, &n.optimizer).map_err(|e| refuse(format!("network {opname}[{i}] optimiser state: {e}")))?;
                 }
-                Some(at) => {
+                Rebuild::WarmStart { inputs_at: at } => {
                     let params = if n.inputs == spec.inputs {
                         n.params.clone()
                     } else if n.inputs > spec.inputs {
@@ -265,11 +263,20 @@ impl Checkpoint {
         for (a, m) in masks.iter().enumerate() {
             set.set_active(a, m).map_err(|e| refuse(e.to_string()))?;
         }
-        if grow.is_none() {
+        if how == Rebuild::Exact {
             set.reinits = self.reinits;
         }
         Ok(set)
     }
+}
+
+/// How [`Checkpoint::rebuild`] fills the new set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Rebuild {
+    /// Shapes must match; optimiser state and re-initialisation count kept.
+    Exact,
+    /// [`Checkpoint::warm_start`]: weights only, new inputs at `inputs_at`.
+    WarmStart { inputs_at: Option<usize> },
 }
 
 /// The flat parameters (the documented layout: the first layer's weights

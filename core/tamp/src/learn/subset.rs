@@ -80,7 +80,8 @@ pub fn zero_one_loss(
     let failed = AtomicU64::new(0);
     // Per problem, how far its failed search got (summed in problem order,
     // so the loss does not depend on which thread searched what).
-    let progress: Vec<Mutex<Option<f64>>> = (0..n).map(|_| Mutex::new(None)).collect();
+    // (only when graded: the 0-1 loss needs none of it)
+    let progress: Vec<Mutex<Option<f64>>> = if graded { (0..n).map(|_| Mutex::new(None)).collect() } else { Vec::new() };
     let next = AtomicUsize::new(0);
     let first_error: Mutex<Option<LearnError>> = Mutex::new(None);
     // Takes problems in order until none are left, the bound is passed or a
@@ -94,7 +95,9 @@ pub fn zero_one_loss(
         match solves(domain, p, set, search, planner) {
             Ok(None) => {}
             Ok(Some(got)) => {
-                *progress[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(got);
+                if let Some(slot) = progress.get(i) {
+                    *slot.lock().unwrap_or_else(|e| e.into_inner()) = Some(got);
+                }
                 failed.fetch_add(1, Ordering::SeqCst);
             }
             Err(e) => {
@@ -115,7 +118,7 @@ pub fn zero_one_loss(
     }
     let failed = failed.into_inner();
     let pruned = max_failures.is_some_and(|m| failed > m);
-    let tie_break = if graded && failed > 0 && !pruned {
+    let tie_break = if failed > 0 && !pruned && !progress.is_empty() {
         let got: f64 = progress.into_iter().filter_map(|g| g.into_inner().unwrap_or_else(|e| e.into_inner())).map(|got| got.clamp(0.0, 1.0)).sum();
         -0.5 * got / failed as f64
     } else {
