@@ -37,7 +37,7 @@ use parry3d_f64::shape::SharedShape;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::parry::{
-    GeometryError, flatten_convex, from_vector, segment_segment_distance, signed_distance, to_pose,
+    GeometryError, flatten_convex, from_vector, segment_segment_distance, signed_distance, to_pose, to_vector,
 };
 use crate::geometry::{Iso3, Shape, Vec3};
 use nalgebra::Matrix3;
@@ -1087,6 +1087,14 @@ impl CollisionChecker {
             (Core::Swept { radius: ra, .. }, Core::Swept { radius: rb, .. }) => {
                 segment_segment_distance(&a.seg.0, &a.seg.1, &b.seg.0, &b.seg.1) - ra - rb
             }
+            // A capsule against anything else: GJK on its core segment (a
+            // polytope, so GJK ends in a few iterations; on the rounded
+            // capsule it converges slowly near contact, and this is the
+            // certified check's hot path), minus the radius. The signed
+            // distance of a segment swept by a ball is exactly that while the
+            // segment itself is clear of the other piece.
+            (Core::Swept { a: sa, b: sb, radius }, _) if sa != sb => self.swept_distance(a, &sa, &sb, radius, b),
+            (_, Core::Swept { a: sa, b: sb, radius }) if sa != sb => self.swept_distance(b, &sa, &sb, radius, a),
             // Invariant: every piece is a support map (checked in `new`), and
             // parry answers contact and distance for every support-map pair.
             // The distance alone settles separated pieces (one GJK run);
@@ -1099,6 +1107,22 @@ impl CollisionChecker {
                 }
             }
         }
+    }
+
+    /// Signed distance between the capsule piece `c` (core segment `sa → sb`
+    /// in its own frame, `radius`) and the piece `o`, from GJK on the
+    /// segment; the full contact query only when the segment touches `o`.
+    fn swept_distance(&self, c: &Collider, sa: &Vec3, sb: &Vec3, radius: f64, o: &Collider) -> f64 {
+        let (pc, po) = (self.pose_of(c), self.pose_of(o));
+        let segment = parry3d_f64::shape::Segment::new(to_vector(sa), to_vector(sb));
+        // Invariant as in `collider_distance`: every piece is a support map.
+        if let Some(other) = o.shape.as_support_map() {
+            let d = parry3d_f64::query::details::distance_support_map_support_map(&pc.inv_mul(&po), &segment, other);
+            if d > 0.0 {
+                return d - radius;
+            }
+        }
+        signed_distance(&pc, c.shape.as_ref(), &po, o.shape.as_ref()).unwrap_or(0.0)
     }
 
     /// A cheap lower bound on the signed distance between two posed pieces:
@@ -1365,4 +1389,85 @@ pub fn shape_signed_distance(
     shape2: &Shape,
 ) -> Result<f64, GeometryError> {
     crate::geometry::parry::shape_signed_distance(pose1, shape1, pose2, shape2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{ObjectKind, SceneObject};
+    use rand::{RngExt, SeedableRng};
+
+    /// The capsule fast path of `collider_distance` (GJK on the core
+    /// segment, minus the radius) against an independent reference, for
+    /// every piece pair with a capsule at random configurations: the
+    /// distance from the other piece to the segment's points is convex
+    /// along the segment, so a ternary search over exact point projections
+    /// finds its minimum. parry's GJK on the rounded capsule stops within its
+    /// own tolerance above that (an overestimate a certificate must not
+    /// rely on); overlapping pieces take parry's contact query on both paths.
+    #[test]
+    fn capsule_distances_agree_with_point_projections_along_the_segment() {
+        use parry3d_f64::query::PointQuery;
+        let objects = vec![
+            SceneObject { name: "cylinder_1".into(), kind: ObjectKind::Cylinder { radius: 0.025, height: 0.15 } },
+            SceneObject { name: "bowl_2".into(), kind: ObjectKind::Bowl { radius: 0.08, height: 0.06, thickness: 0.01 } },
+        ];
+        let scene = Scene::tabletop(objects);
+        let mut c = CollisionChecker::new(&scene).unwrap();
+        let mut rng = crate::SeededRng::seed_from_u64(3);
+        let (lo, hi) = (c.robot.lower_limits().to_vec(), c.robot.upper_limits().to_vec());
+        let (mut compared, mut near, mut overlapping, mut polytope_parry_over) = (0, 0, 0, 0.0f64);
+        for _ in 0..400 {
+            let q: Vec<f64> = lo.iter().zip(&hi).map(|(l, h)| rng.random_range(*l..*h)).collect();
+            c.pose_arm(&q);
+            for i in 0..c.colliders.len() {
+                for j in 0..c.colliders.len() {
+                    let (a, b) = (&c.colliders[i], &c.colliders[j]);
+                    let Core::Swept { a: sa, b: sb, radius } = a.core else { continue };
+                    if a.body == b.body || sa == sb || matches!(b.core, Core::Swept { .. }) {
+                        continue;
+                    }
+                    let (pa, pb) = (c.pose_of(a), c.pose_of(b));
+                    let parry = match parry3d_f64::query::distance(&pa, a.shape.as_ref(), &pb, b.shape.as_ref()) {
+                        Ok(d) if d.distance > 0.0 => d.distance,
+                        _ => signed_distance(&pa, a.shape.as_ref(), &pb, b.shape.as_ref()).unwrap(),
+                    };
+                    if parry > 0.05 {
+                        continue;
+                    }
+                    let fast = c.collider_distance(i, j);
+                    assert_eq!(fast, c.collider_distance(j, i), "pieces {i}, {j}: not symmetric");
+                    let at = |t: f64| {
+                        let p = pa * to_vector(&(sa + (sb - sa) * t));
+                        b.shape.distance_to_point(&pb, p, true)
+                    };
+                    let (mut l, mut h) = (0.0, 1.0);
+                    for _ in 0..200 {
+                        let (m1, m2) = (l + (h - l) / 3.0, h - (h - l) / 3.0);
+                        if at(m1) <= at(m2) { h = m2 } else { l = m1 }
+                    }
+                    let segment = at(0.5 * (l + h)).min(at(0.0)).min(at(1.0));
+                    if segment > 0.0 {
+                        let exact = segment - radius;
+                        if b.shape.as_cuboid().is_some() || b.shape.as_convex_polyhedron().is_some() {
+                            // Against a polytope the segment's GJK is exact.
+                            assert!((fast - exact).abs() < 1e-9, "pieces {i}, {j} at {q:?}: {fast} against {exact}");
+                            polytope_parry_over = polytope_parry_over.max(parry - exact);
+                        } else {
+                            // Against a rounded piece (a cylinder) GJK still
+                            // converges from above, within parry's tolerance.
+                            assert!(fast - exact > -1e-9 && fast - exact < 5e-5, "pieces {i}, {j} at {q:?}: {fast} against {exact}");
+                        }
+                    } else {
+                        assert_eq!(fast, parry, "pieces {i}, {j}: the segment touches, so both take the contact query");
+                    }
+                    compared += 1;
+                    near += (fast.abs() < 5e-3) as usize;
+                    overlapping += (fast < 0.0) as usize;
+                }
+            }
+        }
+        eprintln!("{compared} compared, {near} near, {overlapping} overlapping; against polytopes parry's GJK on the capsule overestimates by up to {polytope_parry_over:e} m");
+        assert!(compared > 200 && near > 10 && overlapping > 10, "{compared} compared, {near} near, {overlapping} overlapping");
+    }
 }
