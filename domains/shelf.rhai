@@ -53,6 +53,7 @@ predicate("AtPlace", ["object", "level"], "loss_at_place");
 // Infeasibility fluent: added when a motion is blocked by ?b (an object still
 // on the bench) while manipulating ?o.
 predicate("Obstructs", ["object", "object"], "");
+infeasibility("Obstructs");
 
 // ---------------------------------------------------------------- operators
 let pose_lower = [-0.2, -1.2, -0.1, -3.1416, -0.2];

@@ -58,6 +58,7 @@ predicate("AtPlace", ["object"], "loss_at_place");
 // Infeasibility fluent (Srivastava et al.): added to the initial state when a
 // motion failure is caused by ?b while manipulating ?o. Never a goal, no loss.
 predicate("Obstructs", ["object", "object"], "");
+infeasibility("Obstructs");
 
 // ---------------------------------------------------------------- operators
 let pose_lower = [-0.2, -1.2, -0.1, -3.1416, -0.2];

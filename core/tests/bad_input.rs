@@ -131,6 +131,34 @@ fn a_checkpoint_with_impossible_weights_is_refused() {
     assert!(!out.exists());
 }
 
+/// `migrate` never writes over its input or an existing file, and refuses a
+/// wrong old script and an edit the networks would see, naming the cause;
+/// a comment-only edit migrates and the result loads with the edited script.
+#[test]
+fn migrate_refuses_what_it_cannot_prove_and_never_overwrites() {
+    let dir = tempfile::tempdir().unwrap();
+    let ck = dir.path().join("c.json");
+    let o = metatamp(&["meta-train", "--objects", "1", "--iters", "0", "--hidden", "8", "--out", s(&ck), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let before = std::fs::read(&ck).unwrap();
+    let old = root().join("domains/tabletop.rhai");
+    let commented = dir.path().join("commented.rhai");
+    std::fs::write(&commented, format!("// a comment\n{}", std::fs::read_to_string(&old).unwrap())).unwrap();
+    refused(&["migrate", s(&ck), "--from-domain", s(&old), "--domain", s(&commented), "--out", s(&ck)], &["is the CHECKPOINT input", "refusing to overwrite it"]);
+    refused(&["migrate", s(&ck), "--from-domain", s(&commented), "--domain", s(&old), "--out", s(&dir.path().join("x.json"))], &["c.json", "was trained on a script with source hash"]);
+    let scaled = patched_domain(dir.path(), "scaled.rhai", "f += [s.held_index() * 1.0];", "f += [s.held_index() * 2.0];");
+    refused(&["migrate", s(&ck), "--from-domain", s(&old), "--domain", s(&scaled), "--out", s(&dir.path().join("x.json"))], &["`features` of", "the networks would see other inputs"]);
+    assert!(!dir.path().join("x.json").exists());
+    let out = dir.path().join("m.json");
+    let o = metatamp(&["migrate", s(&ck), "--from-domain", s(&old), "--domain", s(&commented), "--out", s(&out), "--problems", "1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    refused(&["migrate", s(&ck), "--from-domain", s(&old), "--domain", s(&commented), "--out", s(&out)], &["m.json exists", "--force"]);
+    assert_eq!(std::fs::read(&ck).unwrap(), before, "the input checkpoint is untouched");
+    let adapted = dir.path().join("a.json");
+    let o = metatamp(&["adapt", "--domain", s(&commented), "--specializers", s(&out), "--task", "eval_cyl_mid", "--batches", "0", "--out", s(&adapted)]);
+    assert!(o.status.success(), "the migrated checkpoint loads with the edited script: {}", String::from_utf8_lossy(&o.stderr));
+}
+
 /// A sampler that allocates without end never reaches the operation limit in
 /// useful time; `plan --timeout 3` stops it anyway, with the cause named.
 #[test]

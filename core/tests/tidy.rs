@@ -6,6 +6,8 @@
 //! - Only `core/src/plugin.rs` loads libraries.
 //! - `core/world` and `core/symbolic` do not depend on rhai (scripting stays
 //!   in `core/script` and above).
+//! - No engine crate's library code names a predicate or operator of a
+//!   shipped domain.
 //! - A solve rate quoted in README.md or docs/results.md and marked
 //!   `<!-- result: PREFIX -->` is the one its eval reports
 //!   (`PREFIX_eval_*.json`) give; every `±` in README.md is so marked.
@@ -141,6 +143,75 @@ fn world_and_symbolic_do_not_depend_on_rhai() {
         let deps: String = manifest.split("[dependencies]").nth(1).unwrap_or("").split("\n[").next().unwrap_or("").to_string();
         assert!(!deps.lines().any(|l| l.trim_start().starts_with("rhai") || l.contains("metatamp-script")), "{krate} depends on rhai or metatamp-script:\n{deps}");
     }
+}
+
+/// Engine crates (everything but the app in `core/src`, whose default domain
+/// is tabletop): library code, not their tests or examples.
+fn engine_library_sources() -> Vec<(String, String)> {
+    sources()
+        .into_iter()
+        .filter_map(|(path, text)| {
+            let rel = path.strip_prefix(root()).unwrap_or(&path).to_string_lossy().replace('\\', "/");
+            let library = rel.contains("/src/") && !rel.starts_with("core/src/");
+            // Unit tests sit in a `#[cfg(test)]` module at the end of a file.
+            let code = text.split("#[cfg(test)]").next().unwrap_or("").to_string();
+            library.then_some((rel, code))
+        })
+        .collect()
+}
+
+/// Engine files allowed to name a shipped domain's predicates or operators,
+/// with why.
+const DOMAIN_NAME_EXCEPTIONS: &[(&str, &str)] = &[(
+    "core/symbolic/src/fixtures.rs",
+    "reference STRIPS domains (gripper, blocksworld, a pick-and-place) for the task planner's own tests and benches; the engine never reads them",
+)];
+
+/// No domain name in the engine: no engine crate's library code spells a
+/// predicate or operator a shipped domain declares (the infeasibility
+/// fluent, for one, is the domain's `infeasibility(...)`). The names come
+/// from `domains/` itself, so a new domain is covered without editing this.
+#[test]
+fn engine_crates_name_no_predicate_or_operator_of_a_domain() {
+    let mut names = Vec::new();
+    let mut scripts = vec![root().join("domains")];
+    while let Some(dir) = scripts.pop() {
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                scripts.push(p);
+            } else if p.extension().is_some_and(|x| x == "rhai") {
+                let text = std::fs::read_to_string(&p).unwrap();
+                for decl in ["predicate(\"", "operator(\""] {
+                    for part in text.split(decl).skip(1) {
+                        let name: String = part.chars().take_while(|c| *c != '"').collect();
+                        if !name.is_empty() && !names.contains(&name) {
+                            names.push(name);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(names.iter().any(|n| n == "Obstructs") && names.iter().any(|n| n == "moveToGrasp"), "read no names from domains/: {names:?}");
+    let mut found = Vec::new();
+    for (rel, code) in engine_library_sources() {
+        if DOMAIN_NAME_EXCEPTIONS.iter().any(|(f, _)| *f == rel) {
+            continue;
+        }
+        for (i, line) in code.lines().enumerate() {
+            let t = line.trim_start();
+            if t.starts_with("//") {
+                continue;
+            }
+            for n in &names {
+                if line.contains(&format!("\"{n}\"")) || line.contains(&format!("\"{n}(")) {
+                    found.push(format!("{rel}:{}: `{n}` in `{}`", i + 1, t));
+                }
+            }
+        }
+    }
+    assert!(found.is_empty(), "domain names in engine code (the domain declares them; see ARCHITECTURE.md):\n{}", found.join("\n"));
 }
 
 /// The quoted numbers before a `<!-- result: PREFIX -->` marker: the solve

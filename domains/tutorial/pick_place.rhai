@@ -29,6 +29,7 @@ predicate("Holding", ["object"], "loss_holding");
 predicate("AtGrasp", ["object"], "loss_at_grasp");
 predicate("AtPlace", ["object", "table"], "loss_at_place");
 predicate("Obstructs", ["object", "object"], "");   // the search adds it when ?b blocks a motion for ?o
+infeasibility("Obstructs");                          // ... because this line says so
 
 // ---------------------------------------------------------------- operators
 let lower = [-0.2, -1.0, -0.1, -3.1416, -0.2];

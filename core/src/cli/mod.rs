@@ -13,6 +13,7 @@ pub mod check;
 pub mod conformance;
 pub mod eval;
 pub mod meta_train;
+pub mod migrate;
 pub mod plan;
 pub mod plugins;
 pub mod robot;
@@ -84,6 +85,11 @@ pub enum Command {
     /// Adapt meta-trained specializers to one final task (AD or SS deployment).
     #[command(allow_negative_numbers = true)]
     Adapt(adapt::AdaptArgs),
+    /// Re-address a checkpoint to an edited copy of the script it was trained
+    /// on, after checking that the edit changes nothing its networks see or
+    /// mean (operators, bounds, tasks, and features and bases on sampled
+    /// problems, bit for bit).
+    Migrate(migrate::MigrateArgs),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -99,6 +105,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bench(a) => bench::run(&cli.global, a),
         Command::MetaTrain(a) => meta_train::run(&cli.global, a),
         Command::Adapt(a) => adapt::run(&cli.global, a),
+        Command::Migrate(a) => migrate::run(&cli.global, a),
     }
 }
 

@@ -173,6 +173,12 @@ pub struct Domain {
     /// The declared fixed bodies; empty: the built-in `start` and `goal`
     /// tables of [`Scene::tabletop`](metatamp_world::scene::Scene::tabletop).
     pub tables: Vec<TableDecl>,
+    /// The infeasibility fluent, `infeasibility("P")`: a declared predicate
+    /// over (blocker, target) objects that the search and PlanT add to the
+    /// initial state when `blocker` blocks a motion of a step on `target`
+    /// (see `step::Obstructions`). `None`: motion failures are not told to
+    /// the task planner.
+    pub infeasibility: Option<String>,
     pub engine: Arc<Engine>,
     pub ast: Arc<AST>,
 }
@@ -204,6 +210,7 @@ struct Builder {
     operators: Vec<OperatorDecl>,
     tasks: Vec<TaskDecl>,
     tables: Vec<TableDecl>,
+    infeasibility: Option<(String, Position)>,
     sealed: bool,
 }
 
@@ -590,6 +597,16 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
         b.tables.push(TableDecl { name: name.to_string(), x, y, z, yaw, half_x, half_y, height, pos: ctx.call_position() });
         Ok(())
     });
+    let bb = b.clone();
+    engine.register_fn("infeasibility", move |ctx: NativeCallContext, name: &str| -> HostResult<()> {
+        let mut b = bb.lock().expect("builder lock");
+        guard(&ctx, &b, "infeasibility")?;
+        if let Some((first, _)) = &b.infeasibility {
+            return Err(err_at(&ctx, format!("the infeasibility fluent is declared twice (`{first}`, then `{name}`): a domain has one")));
+        }
+        b.infeasibility = Some((name.to_string(), ctx.call_position()));
+        Ok(())
+    });
     let bb = b;
     engine.register_fn("task", move |ctx: NativeCallContext, name: &str, split: &str, spec: Map| -> HostResult<()> {
         let mut b = bb.lock().expect("builder lock");
@@ -688,11 +705,30 @@ impl Domain {
             operators: b.operators,
             tasks: b.tasks,
             tables: b.tables,
+            infeasibility: b.infeasibility.as_ref().map(|(n, _)| n.clone()),
             engine: Arc::new(engine),
             ast: Arc::new(ast),
         };
         domain.check()?;
+        if let Some((name, pos)) = &b.infeasibility {
+            domain.check_infeasibility(name, *pos)?;
+        }
         Ok(domain)
+    }
+
+    /// `infeasibility(name)` names a declared predicate over two objects.
+    fn check_infeasibility(&self, name: &str, pos: Position) -> Result<(), ScriptError> {
+        let Some(p) = self.predicate(name) else {
+            let declared = self.predicates.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", ");
+            return Err(self.err(pos, format!("infeasibility: unknown predicate `{name}` (declared: {declared}); declare it with `predicate(\"{name}\", [\"object\", \"object\"], \"\")`")));
+        };
+        if p.arg_types.len() != 2 {
+            return Err(self.err(pos, format!("infeasibility: predicate `{name}` takes {} arguments; the infeasibility fluent takes two, (blocker, target)", p.arg_types.len())));
+        }
+        if p.loss_fn.is_some() {
+            return Err(self.err(pos, format!("infeasibility: predicate `{name}` has a loss; the infeasibility fluent is added by the search, never an operator's effect to learn")));
+        }
+        Ok(())
     }
 
     fn err(&self, pos: Position, msg: impl Into<String>) -> ScriptError {

@@ -342,19 +342,17 @@ pub struct Obstructions {
     known: HashSet<GroundAtom>,
 }
 
-/// The infeasibility predicate a domain declares to receive motion failures.
-pub const INFEASIBILITY_PREDICATE: &str = "Obstructs";
-
 impl Obstructions {
-    /// `Obstructs(blocker, target)` if the domain declares the predicate, it
-    /// is new and it closes no cycle (a ↦ b ↦ … ↦ a makes the task
-    /// unsolvable symbolically; the geometric search has to find another way).
+    /// The domain's infeasibility fluent `P(blocker, target)`
+    /// ([`Domain::infeasibility`]) if it declares one, the fact is new and it
+    /// closes no cycle (a ↦ b ↦ … ↦ a makes the task unsolvable
+    /// symbolically; the geometric search has to find another way).
     pub fn add(&mut self, domain: &Domain, blocker: &str, target: &str) -> Option<GroundAtom> {
-        domain.predicate(INFEASIBILITY_PREDICATE)?;
+        let predicate = domain.infeasibility.as_deref()?;
         if blocker == target || self.chain(target, blocker) {
             return None;
         }
-        let atom = GroundAtom { predicate: INFEASIBILITY_PREDICATE.into(), args: vec![blocker.to_string(), target.to_string()] };
+        let atom = GroundAtom { predicate: predicate.into(), args: vec![blocker.to_string(), target.to_string()] };
         self.known.insert(atom.clone()).then_some(atom)
     }
 

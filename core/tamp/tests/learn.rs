@@ -363,6 +363,42 @@ fn warm_start_at_more_objects_keeps_each_networks_function() {
 }
 
 #[test]
+fn migration_follows_edits_that_keep_what_the_networks_see_and_refuses_the_rest() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
+    let src = std::fs::read_to_string(&path).unwrap();
+    let load = |text: &str, file: &str| Domain::load_str(text, file, path.parent().unwrap()).unwrap_or_else(|e| panic!("{e}"));
+    let d = domain();
+    let s = set(&d, 2, &[6], 4);
+    let ck = Checkpoint::capture(&d, &s, Learner::ad(), 12, serde_json::json!({"k": 1})).unwrap();
+    let ck_path = PathBuf::from("trained.json");
+    // A comment changes no network input.
+    let edited = load(&format!("// edited after training\n{src}"), "edited.rhai");
+    assert_ne!(edited.source_hash, d.source_hash);
+    assert!(ck.restore(&ck_path, &edited, Box::new(NativeBackend::new())).is_err(), "the hash ties a checkpoint to its script");
+    let (m, report) = ck.migrate(&ck_path, &d, &edited, 2).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((m.domain_hash, &m.networks), (edited.source_hash, &ck.networks));
+    assert_eq!(m.settings["k"], 1);
+    assert_eq!(m.settings["migrated"][0]["to_file"], "edited.rhai");
+    assert!(report.tasks == d.tasks.len() && report.problems == 2 * d.tasks.len() && report.feature_calls > 0 && report.base_calls > 0, "{report:?}");
+    let back = m.restore(&ck_path, &edited, Box::new(NativeBackend::new())).unwrap();
+    assert_eq!(all_params(&back), all_params(&s));
+    // Refused: the wrong old script, nothing to do, and edits the networks would see.
+    let err = |r: Result<(Checkpoint, metatamp_tamp::learn::checkpoint::Migration), LearnError>| r.map(|_| ()).unwrap_err().to_string();
+    assert!(err(ck.migrate(&ck_path, &edited, &d, 2)).contains("was trained on a script with source hash"));
+    assert!(err(ck.migrate(&ck_path, &d, &d, 2)).contains("nothing to migrate"));
+    let feature = "f += [s.held_index() * 1.0];";
+    assert!(src.contains(feature), "the test expects `{feature}` in tabletop.rhai");
+    let scaled = load(&src.replacen(feature, "f += [s.held_index() * 2.0];", 1), "scaled.rhai");
+    let e = err(ck.migrate(&ck_path, &d, &scaled, 2));
+    assert!(e.contains("`features` of") && e.contains("the networks would see other inputs"), "{e}");
+    let bound = "let pose_upper = [1.2, 1.2, 0.8, 3.1416, 1.7708];";
+    assert!(src.contains(bound), "the test expects `{bound}` in tabletop.rhai");
+    let widened = load(&src.replacen(bound, "let pose_upper = [1.3, 1.2, 0.8, 3.1416, 1.7708];", 1), "widened.rhai");
+    let e = err(ck.migrate(&ck_path, &d, &widened, 2));
+    assert!(e.contains("operator `moveToGrasp` (#0): `params` changed"), "{e}");
+}
+
+#[test]
 fn subset_selection_picks_one_network_per_operator() {
     let d = domain();
     let mut s = set(&d, 1, &[4], 2);

@@ -270,6 +270,145 @@ impl Checkpoint {
     }
 }
 
+/// What [`Checkpoint::migrate`] compared between the two scripts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Migration {
+    pub tasks: usize,
+    pub problems: usize,
+    /// `features(state, args, 0)` calls compared (on each script).
+    pub feature_calls: usize,
+    /// `learned.base` calls compared.
+    pub base_calls: usize,
+}
+
+/// Argument tuples of operator `a` over the problem's objects (each of a
+/// type the argument accepts), at most `cap`.
+fn argument_tuples(domain: &Domain, a: usize, objects: &[(String, String)], cap: usize) -> Vec<Vec<String>> {
+    let mut tuples: Vec<Vec<String>> = vec![Vec::new()];
+    for (_, ty) in &domain.operators[a].args {
+        let fits: Vec<&String> = objects.iter().filter(|(_, t)| domain.is_subtype(t, ty)).map(|(n, _)| n).collect();
+        tuples = tuples.iter().flat_map(|t| fits.iter().map(move |n| t.iter().cloned().chain([(*n).clone()]).collect())).take(cap).collect();
+    }
+    tuples
+}
+
+impl Checkpoint {
+    /// The checkpoint re-addressed to `to`, an edited copy of `from` (the
+    /// script it was trained on), after checking that the edit changes
+    /// nothing its networks see or mean: the same domain name, the same
+    /// operators in order with the same arguments, parameters and bounds,
+    /// learned-specializer counts, bases, scales, `bound` and `turn`; the
+    /// same tasks; and, on `problems` problems of each task at the
+    /// checkpoint's object count, the same initial states and, bit for bit,
+    /// the same `features(state, args, 0)` and `learned.base` outputs for
+    /// every operator and argument tuple (64 at most per operator and
+    /// problem). Weights, counters and settings are kept; the settings
+    /// record the migration. What a check on initial states cannot see (a
+    /// feature that differs only in later states) is the caller's to rule
+    /// out; losses, samplers and hand-crafted rules may change freely.
+    pub fn migrate(&self, path: &Path, from: &Domain, to: &Domain, problems: u64) -> Result<(Checkpoint, Migration), LearnError> {
+        let refuse = |reason: String| LearnError::Checkpoint(CheckpointError::Refused { path: path.to_path_buf(), reason });
+        if from.source_hash != self.domain_hash {
+            return Err(refuse(format!(
+                "was trained on a script with source hash {:016x}; `{}` has hash {:016x}: give the script it was trained with as the old one (e.g. from `git show REV:{}`)",
+                self.domain_hash, from.file, from.source_hash, to.file
+            )));
+        }
+        if to.source_hash == self.domain_hash {
+            return Err(refuse(format!("is already written for `{}` (source hash {:016x}): nothing to migrate", to.file, to.source_hash)));
+        }
+        if from.name != to.name {
+            return Err(refuse(format!("`{}` declares domain `{}`, the checkpoint's is `{}`", to.file, to.name, from.name)));
+        }
+        if problems == 0 {
+            return Err(refuse("the migration check needs at least one problem per task".into()));
+        }
+        let names = |d: &Domain| d.operators.iter().map(|o| o.name.clone()).collect::<Vec<_>>();
+        if names(from) != names(to) {
+            return Err(refuse(format!("the operators differ: {:?} in `{}`, {:?} in `{}`", names(from), from.file, names(to), to.file)));
+        }
+        for (a, (o, n)) in from.operators.iter().zip(&to.operators).enumerate() {
+            let fields: [(&str, String, String); 8] = [
+                ("args", format!("{:?}", o.args), format!("{:?}", n.args)),
+                ("params", format!("{:?}", (&o.params.names, &o.params.lower, &o.params.upper)), format!("{:?}", (&n.params.names, &n.params.lower, &n.params.upper))),
+                ("learned.count", o.learned_specializers.to_string(), n.learned_specializers.to_string()),
+                ("learned.base", format!("{:?}", o.learned_base), format!("{:?}", n.learned_base)),
+                ("learned.scale", format!("{:?}", o.learned_scale), format!("{:?}", n.learned_scale)),
+                ("learned.bound", o.learned_bound.to_string(), n.learned_bound.to_string()),
+                ("learned.turn", format!("{:?}", o.learned_turn), format!("{:?}", n.learned_turn)),
+                ("motion", o.motion.to_string(), n.motion.to_string()),
+            ];
+            for (field, x, y) in fields {
+                if x != y {
+                    return Err(refuse(format!("operator `{}` (#{a}): `{field}` changed from {x} to {y}", o.name)));
+                }
+            }
+        }
+        let mut m = Migration::default();
+        for task in &from.tasks {
+            match to.tasks.iter().find(|t| t.name == task.name) {
+                Some(t) if t.split == task.split => {}
+                _ => return Err(refuse(format!("task `{}` is not in `{}` with the same split", task.name, to.file))),
+            }
+            m.tasks += 1;
+            for seed in 0..problems {
+                let pf = generate(from, &task.name, self.n_objects, seed)?;
+                let pt = generate(to, &task.name, self.n_objects, seed)?;
+                let what = format!("task `{}`, problem seed {seed}, {} objects", task.name, self.n_objects);
+                if pf.init != pt.init || pf.scene.objects != pt.scene.objects || pf.init_facts != pt.init_facts {
+                    return Err(refuse(format!("{what}: the two scripts generate different problems")));
+                }
+                m.problems += 1;
+                let (vf, vt) = (pf.view(), pt.view());
+                let objects = pf.symbolic_objects(from);
+                for a in 0..from.operators.len() {
+                    let op = &from.operators[a];
+                    if op.learned_specializers == 0 {
+                        continue;
+                    }
+                    for args in argument_tuples(from, a, &objects, 64) {
+                        let same = |x: &[f64], y: &[f64]| x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits());
+                        let fx = super::specializers::script_features(from, &vf, &args, 0)?;
+                        let fy = super::specializers::script_features(to, &vt, &args, 0)?;
+                        if !same(&fx, &fy) {
+                            let k = fx.iter().zip(&fy).position(|(p, q)| p.to_bits() != q.to_bits()).unwrap_or(fx.len().min(fy.len()));
+                            return Err(refuse(format!("{what}: `features` of {}({}) differ (length {} and {}, first at input {k}): the networks would see other inputs", op.name, args.join(", "), fx.len(), fy.len())));
+                        }
+                        m.feature_calls += 1;
+                        for f in &op.learned_base {
+                            let bx = from.theta_fn(a, f, &vf, &args, rhai::Dynamic::from(0 as rhai::INT))?;
+                            let by = to.theta_fn(a, f, &vt, &args, rhai::Dynamic::from(0 as rhai::INT))?;
+                            if !same(&bx, &by) {
+                                return Err(refuse(format!("{what}: learned.base `{f}` of {}({}) gives {bx:?} and {by:?}", op.name, args.join(", "))));
+                            }
+                            m.base_calls += 1;
+                        }
+                    }
+                }
+            }
+        }
+        let mut out = self.clone();
+        out.domain_hash = to.source_hash;
+        let record = serde_json::json!({
+            "from_hash": format!("{:016x}", from.source_hash),
+            "from_file": from.file,
+            "to_hash": format!("{:016x}", to.source_hash),
+            "to_file": to.file,
+            "checked": format!("{} tasks × {} problems at {} objects: {} feature and {} base calls equal", m.tasks, problems, self.n_objects, m.feature_calls, m.base_calls),
+        });
+        match out.settings.as_object_mut() {
+            Some(map) => match map.get_mut("migrated").and_then(|v| v.as_array_mut()) {
+                Some(list) => list.push(record),
+                None => {
+                    map.insert("migrated".into(), serde_json::Value::Array(vec![record]));
+                }
+            },
+            None => out.settings = serde_json::json!({ "before_migration": out.settings.clone(), "migrated": [record] }),
+        }
+        Ok((out, m))
+    }
+}
+
 /// How [`Checkpoint::rebuild`] fills the new set.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Rebuild {
