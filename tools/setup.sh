@@ -28,3 +28,16 @@ if [ ${#need_view[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_view[@]}" >/dev/null
 fi
 echo "setup: browser $(command -v chromium >/dev/null && chromium --version 2>/dev/null | head -1 || echo 'not found')"
+# Record what is installed: a recorded package is required from then on (its
+# build script and tests fail instead of falling back or skipping; see
+# plugins/api/src/setup.rs), so the README's test command runs the OMPL and
+# browser tests here.
+root="$(cd "$(dirname "$0")/.." && pwd)"
+mkdir -p "$root/.metatamp"
+{
+  echo "# written by tools/setup.sh on $(date -u +%Y-%m-%d): packages the tests require here"
+  if pkg-config --exists ompl 2>/dev/null; then echo "ompl=$(pkg-config --modversion ompl)"; fi
+  if command -v chromium >/dev/null; then echo "browser=$(command -v chromium)"; fi
+} > "$root/.metatamp/setup.env.tmp"
+mv "$root/.metatamp/setup.env.tmp" "$root/.metatamp/setup.env"
+echo "setup: recorded $(grep -v '^#' "$root/.metatamp/setup.env" | tr '\n' ' ')in .metatamp/setup.env"

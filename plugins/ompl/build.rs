@@ -7,11 +7,18 @@
 //! Environment:
 //! - `METATAMP_OMPL_DISABLE=1` builds the fallback even where OMPL is installed
 //!   (to test the fallback).
-//! - `METATAMP_REQUIRE_OMPL=1` turns "OMPL not found" or "the shim failed to
-//!   compile" into a build error instead of a fallback (CI sets it; the tests
-//!   read it too and fail instead of skipping).
+//! - `METATAMP_REQUIRE_OMPL=1`, or `tools/setup.sh` having recorded OMPL in
+//!   `.metatamp/setup.env` (`metatamp_plugin_api::setup`), turns "OMPL not
+//!   found" or "the shim failed to compile" into a build error instead of a
+//!   fallback (CI sets the variable; the tests read both too and fail
+//!   instead of skipping).
 
 use std::path::Path;
+
+// The same reader the tests use (std only), compiled in by path.
+#[path = "../api/src/setup.rs"]
+#[allow(dead_code)]
+mod setup;
 
 const SHIM: &str = "shim/ompl_shim.cpp";
 
@@ -22,7 +29,10 @@ fn main() {
     for var in ["METATAMP_OMPL_DISABLE", "METATAMP_REQUIRE_OMPL", "PKG_CONFIG_PATH", "PKG_CONFIG_LIBDIR"] {
         println!("cargo:rerun-if-env-changed={var}");
     }
-    let require = env_flag("METATAMP_REQUIRE_OMPL");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    println!("cargo:rerun-if-changed={}", setup::record_path(&root).display());
+    let required = setup::required_in(&root, "ompl");
+    let require = required.is_some();
 
     // An explicit disable wins over METATAMP_REQUIRE_OMPL (then the tests
     // that need OMPL fail at run time, which is how that path is tested).
@@ -46,8 +56,9 @@ fn main() {
             let why = format!("pkg-config could not find OMPL: {gist}");
             if require {
                 panic!(
-                    "METATAMP_REQUIRE_OMPL=1 but {why}. Install it with `apt-get install -y libompl-dev` \
-                     and rebuild with `cargo build -p metatamp-ompl`."
+                    "OMPL is required ({}) but {why}. Install it with `apt-get install -y libompl-dev` \
+                     and rebuild with `cargo build -p metatamp-ompl` (or remove the set-up record if OMPL was uninstalled on purpose).",
+                    required.as_deref().unwrap_or_default()
                 );
             }
             fallback(&why);
@@ -63,7 +74,7 @@ fn main() {
     if let Err(e) = build.try_compile("metatamp_ompl_shim") {
         let why = format!("OMPL {} was found but the C++ shim failed to compile: {}", lib.version, one_line(&e.to_string()));
         if require {
-            panic!("METATAMP_REQUIRE_OMPL=1 but {why}");
+            panic!("OMPL is required ({}) but {why}", required.as_deref().unwrap_or_default());
         }
         fallback(&why);
         return;

@@ -10,7 +10,9 @@
 //! of docs/img/viewer_*.png there (tools/viewer_screenshots.sh).
 //!
 //! Needs `chromium` (or `$METATAMP_CHROMIUM`). Without it the test prints a
-//! SKIP notice, unless `METATAMP_REQUIRE_BROWSER=1` (CI), where it fails.
+//! SKIP notice, unless a browser is required (`METATAMP_REQUIRE_BROWSER=1`, as
+//! CI sets, or `tools/setup.sh` recorded chromium: `metatamp_plugin_api::setup`),
+//! where it fails.
 
 mod view_support;
 
@@ -121,12 +123,12 @@ fn differs(a: [u8; 3], b: [u8; 3]) -> bool {
 #[test]
 fn plan_page_renders_in_headless_chromium() {
     let Some(bin) = chromium() else {
-        if std::env::var("METATAMP_REQUIRE_BROWSER").as_deref() == Ok("1") {
-            panic!("METATAMP_REQUIRE_BROWSER=1 but no chromium on PATH: install it with `bash tools/setup.sh` (apt package `chromium`) or point METATAMP_CHROMIUM at a Chromium binary");
+        if let Some(why) = metatamp_plugin_api::setup::required("browser") {
+            panic!("a browser is required ({why}) but no chromium on PATH: install it with `bash tools/setup.sh` (apt package `chromium`) or point METATAMP_CHROMIUM at a Chromium binary");
         }
         // Straight to stderr, past the test harness's capture, so the skip shows.
         use std::io::Write as _;
-        let _ = writeln!(std::io::stderr(), "SKIP plan_page_renders_in_headless_chromium: no chromium on PATH (set METATAMP_REQUIRE_BROWSER=1 to make this a failure)");
+        let _ = writeln!(std::io::stderr(), "SKIP plan_page_renders_in_headless_chromium: no chromium on PATH (`bash tools/setup.sh` installs it and makes this a failure from then on; or set METATAMP_REQUIRE_BROWSER=1)");
         return;
     };
     let d = domain();

@@ -25,6 +25,7 @@ pub mod specializer;
 pub use specializer::*;
 pub mod learner;
 pub use learner::*;
+pub mod setup;
 
 use std::ffi::{CStr, c_char};
 

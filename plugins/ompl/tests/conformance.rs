@@ -17,8 +17,8 @@ fn conformance_suite_passes_for_every_ompl_variant() {
             plugin.path.display(),
             describe["build_note"]
         );
-        if std::env::var("METATAMP_REQUIRE_OMPL").is_ok_and(|v| v == "1") {
-            panic!("{msg} and METATAMP_REQUIRE_OMPL=1");
+        if let Some(why) = metatamp_plugin_api::setup::required("ompl") {
+            panic!("{msg}, and OMPL is required ({why})");
         }
         use std::io::Write;
         let _ = writeln!(std::io::stderr(), "SKIPPED {msg}");

@@ -201,17 +201,14 @@ pub fn ompl_or_skip(test: &str) -> bool {
     if metatamp_ompl::BUILT_WITH_OMPL {
         return true;
     }
-    if std::env::var("METATAMP_REQUIRE_OMPL").is_ok_and(|v| v == "1") {
-        panic!(
-            "{test}: METATAMP_REQUIRE_OMPL=1 but metatamp-ompl was built without OMPL ({})",
-            metatamp_ompl::BUILD_NOTE
-        );
+    if let Some(why) = metatamp_plugin_api::setup::required("ompl") {
+        panic!("{test}: OMPL is required ({why}) but metatamp-ompl was built without OMPL ({})", metatamp_ompl::BUILD_NOTE);
     }
     // Straight to the stderr handle: libtest captures `eprintln!`.
     let _ = writeln!(
         std::io::stderr(),
-        "SKIPPED {test}: metatamp-ompl was built without OMPL ({}); install libompl-dev, or set \
-         METATAMP_REQUIRE_OMPL=1 to make this a failure",
+        "SKIPPED {test}: metatamp-ompl was built without OMPL ({}); install libompl-dev (`bash tools/setup.sh`, \
+         which also makes this a failure from then on), or set METATAMP_REQUIRE_OMPL=1",
         metatamp_ompl::BUILD_NOTE
     );
     false
