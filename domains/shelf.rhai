@@ -139,11 +139,20 @@ fn apply_move(w, args, th) {
     w.move_to(th)
 }
 
+// Grasp rules (as tabletop's): cylinders from the side, bowls and vases from
+// above on the lip, with these thresholds.
+const SIDE_GRASP = #{ offset: 0.01, low: 0.25, high: 0.8, pitch: 0.1 };
+const LIP_GRASP = #{ radial: 0.01, height: 0.015, pitch: 0.1, across: 0.1 };
+
+fn grasp_legal(w, o) {
+    if w.object_kind(o) == "cylinder" { w.side_grasp_legal(o, SIDE_GRASP) } else { w.lip_grasp_legal(o, LIP_GRASP) }
+}
+
 // Close the gripper: it takes ?o if the hand encloses it (`grasp_legal`, a
 // pure query), else it closes on nothing; then lift to θ either way.
 fn apply_grasp(w, args, th) {
     let o = args[0];
-    if w.held() == "" && w.grasp_legal(o) { w.attach(o); }
+    if w.held() == "" && grasp_legal(w, o) { w.attach(o); }
     w.move_to(th)
 }
 

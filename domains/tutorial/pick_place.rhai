@@ -91,7 +91,8 @@ const MARGIN = 0.02;        // placed objects keep 2 cm from the edges and from 
 // false only when move_to fails (IK unreachable); the losses judge the rest.
 fn apply_move(w, args, th) { w.move_to(th) }
 fn apply_grasp(w, args, th) {
-    if w.held() == "" && w.grasp_legal(args[0]) { w.attach(args[0]); }   // else it closes on nothing
+    // a side grasp of the cylinder: the tool point within 1 cm of its axis, 25-80 % of its height up, level within 0.1 rad
+    if w.held() == "" && w.side_grasp_legal(args[0], #{ offset: 0.01, low: 0.25, high: 0.8, pitch: 0.1 }) { w.attach(args[0]); }   // else it closes on nothing
     w.move_to(th)
 }
 fn apply_place(w, args, th) {

@@ -186,26 +186,81 @@ fn kind_dims(k: &ObjectKind) -> Map {
     m
 }
 
-/// Native grasp-legality test (the predicate `AtGrasp`): cylinders from the
-/// side, bowls and vases from above on the lip. The script's `loss_at_grasp`
-/// is its smooth version (a test checks they agree).
-pub fn grasp_legal(kind: &ObjectKind, object: &Iso3, tool: &Iso3) -> bool {
-    let th = theta_from_pose(tool);
-    let p = object.translation.vector;
-    let off = ((th[0] - p.x).powi(2) + (th[1] - p.y).powi(2)).sqrt();
-    let z = th[2] - p.z;
-    match kind {
-        ObjectKind::Cylinder { height, .. } => off <= 0.01 && z >= 0.25 * height && z <= 0.8 * height && th[4].abs() <= 0.1,
-        _ => {
-            let r = kind.lip_radius().unwrap_or(0.0);
-            let lip = kind.lip_height().unwrap_or(0.0);
-            let along = (th[1] - p.y).atan2(th[0] - p.x);
-            (off - r).abs() <= 0.01
-                && (z - lip).abs() <= 0.015
-                && (th[4] - std::f64::consts::FRAC_PI_2).abs() <= 0.1
-                && (th[3] - along).cos().abs() <= 0.1
-        }
+/// A side grasp (the fingers around a standing object, approaching
+/// horizontally), the native test behind `world.side_grasp_legal(o, rule)`:
+/// the tool point within `offset` (m) of the object's axis, between `low`
+/// and `high` times the object's height above its bottom, the approach
+/// within `pitch` (rad) of horizontal. The thresholds are the domain's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SideGrasp {
+    pub offset: f64,
+    pub low: f64,
+    pub high: f64,
+    pub pitch: f64,
+}
+
+impl SideGrasp {
+    pub const FIELDS: [&'static str; 4] = ["offset", "low", "high", "pitch"];
+
+    pub fn holds(&self, kind: &ObjectKind, object: &Iso3, tool: &Iso3) -> bool {
+        let th = theta_from_pose(tool);
+        let p = object.translation.vector;
+        let off = ((th[0] - p.x).powi(2) + (th[1] - p.y).powi(2)).sqrt();
+        let z = th[2] - p.z;
+        let height = kind.height();
+        off <= self.offset && z >= self.low * height && z <= self.high * height && th[4].abs() <= self.pitch
     }
+}
+
+/// A lip grasp (from above, the fingers closing radially on the rim of a
+/// bowl or vase), the native test behind `world.lip_grasp_legal(o, rule)`:
+/// the tool point within `radial` (m) of the rim circle and `height` (m) of
+/// the lip's height, pointing down within `pitch` (rad), the fingers radial
+/// within `across` (|cos| of the angle between the hand's yaw and the
+/// direction from the object's axis). `None` for an object without a lip.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LipGrasp {
+    pub radial: f64,
+    pub height: f64,
+    pub pitch: f64,
+    pub across: f64,
+}
+
+impl LipGrasp {
+    pub const FIELDS: [&'static str; 4] = ["radial", "height", "pitch", "across"];
+
+    pub fn holds(&self, kind: &ObjectKind, object: &Iso3, tool: &Iso3) -> Option<bool> {
+        let (r, lip) = (kind.lip_radius()?, kind.lip_height()?);
+        let th = theta_from_pose(tool);
+        let p = object.translation.vector;
+        let off = ((th[0] - p.x).powi(2) + (th[1] - p.y).powi(2)).sqrt();
+        let z = th[2] - p.z;
+        let along = (th[1] - p.y).atan2(th[0] - p.x);
+        Some(
+            (off - r).abs() <= self.radial
+                && (z - lip).abs() <= self.height
+                && (th[4] - std::f64::consts::FRAC_PI_2).abs() <= self.pitch
+                && (th[3] - along).cos().abs() <= self.across,
+        )
+    }
+}
+
+/// The thresholds `fields` of a grasp rule map: each present, a finite
+/// number ≥ 0, and no other key (errors at the call's position).
+fn rule_fields<const N: usize>(ctx: &NativeCallContext, what: &str, rule: &Map, fields: [&str; N]) -> HostResult<[f64; N]> {
+    if let Some(k) = rule.keys().find(|k| !fields.contains(&k.as_str())) {
+        return Err(host_error(ctx, format!("{what}: unknown field `{k}` (the rule takes {})", fields.join(", "))));
+    }
+    let mut out = [0.0; N];
+    for (slot, f) in out.iter_mut().zip(fields) {
+        let v = rule.get(f).ok_or_else(|| host_error(ctx, format!("{what}: missing field `{f}` (the rule takes {})", fields.join(", "))))?;
+        let x = v.as_float().ok().or_else(|| v.as_int().ok().map(|i| i as f64));
+        *slot = match x {
+            Some(x) if x.is_finite() && x >= 0.0 => x,
+            _ => return Err(host_error(ctx, format!("{what}: `{f}` must be a finite number ≥ 0, got {v}"))),
+        };
+    }
+    Ok(out)
 }
 
 /// Height of the floor (m): the tables are solid blocks from it to their tops.
@@ -626,10 +681,19 @@ pub fn register(engine: &mut Engine) {
     });
     // A pure query: an illegal grasp is not a refusal (the paper's execution
     // semantics: the gripper then closes on nothing).
-    engine.register_fn("grasp_legal", |ctx: NativeCallContext, w: &mut ScriptWorld, o: &str| -> HostResult<bool> {
+    engine.register_fn("side_grasp_legal", |ctx: NativeCallContext, w: &mut ScriptWorld, o: &str, rule: Map| -> HostResult<bool> {
+        let [offset, low, high, pitch] = rule_fields(&ctx, "side_grasp_legal", &rule, SideGrasp::FIELDS)?;
         let e = w.0.lock().expect("world lock");
         let i = e.view.object(&ctx, o)?;
-        Ok(e.view.ws.held.is_none() && grasp_legal(&e.view.scene.objects[i].kind, &e.view.object_pose(i), &e.view.ee))
+        Ok(e.view.ws.held.is_none() && SideGrasp { offset, low, high, pitch }.holds(&e.view.scene.objects[i].kind, &e.view.object_pose(i), &e.view.ee))
+    });
+    engine.register_fn("lip_grasp_legal", |ctx: NativeCallContext, w: &mut ScriptWorld, o: &str, rule: Map| -> HostResult<bool> {
+        let [radial, height, pitch, across] = rule_fields(&ctx, "lip_grasp_legal", &rule, LipGrasp::FIELDS)?;
+        let e = w.0.lock().expect("world lock");
+        let i = e.view.object(&ctx, o)?;
+        let legal = LipGrasp { radial, height, pitch, across }.holds(&e.view.scene.objects[i].kind, &e.view.object_pose(i), &e.view.ee);
+        let legal = legal.ok_or_else(|| host_error(&ctx, format!("lip_grasp_legal: object `{o}` ({}) has no lip", e.view.scene.objects[i].kind.kind_name())))?;
+        Ok(e.view.ws.held.is_none() && legal)
     });
     engine.register_fn("attach", |ctx: NativeCallContext, w: &mut ScriptWorld, o: &str| -> HostResult<()> {
         let mut e = w.0.lock().expect("world lock");
@@ -761,6 +825,6 @@ mod grasp_debug {
         let ee = scene.robot.ee_pose(&q);
         let back = theta_from_pose(&ee);
         eprintln!("th {th:?}\nback {back:?}");
-        assert!(grasp_legal(&scene.objects[0].kind, &obj, &ee));
+        assert!(SideGrasp { offset: 0.01, low: 0.25, high: 0.8, pitch: 0.1 }.holds(&scene.objects[0].kind, &obj, &ee));
     }
 }
