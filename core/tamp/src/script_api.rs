@@ -266,17 +266,21 @@ fn rule_fields<const N: usize>(ctx: &NativeCallContext, what: &str, rule: &Map, 
 /// Height of the floor (m): the tables are solid blocks from it to their tops.
 pub const FLOOR_Z: f64 = metatamp_world::scene::TABLE_TOP_Z - metatamp_world::scene::TABLE_HEIGHT;
 
-/// Where a released object comes to rest: upright on the highest table top
-/// under its bottom centre that is not above it (1 cm of slack for an object
-/// released just into the top), else on the floor. Its yaw is kept.
-pub fn drop_pose(scene: &Scene, pose: &Iso3) -> Iso3 {
+/// Where released object `o` (at `pose`, the other objects at `ws`) comes to
+/// rest: upright on the highest support under its bottom centre that is not
+/// above it (1 cm of slack for an object released just into it), else on
+/// the floor; its yaw is kept. Supports are the table tops and the tops of
+/// the other objects (stacking): the disc of an object's footprint radius at
+/// its height, a bowl's or vase's open top counting as flat.
+pub fn drop_pose(scene: &Scene, ws: &WorldState, o: usize, pose: &Iso3) -> Iso3 {
     let p = pose.translation.vector;
-    let top = scene
-        .tables
-        .iter()
-        .filter(|t| t.contains_footprint(&p.into(), 0.0) && p.z >= t.pose.translation.vector.z - 0.01)
-        .map(|t| t.pose.translation.vector.z)
-        .fold(None, |m: Option<f64>, z| Some(m.map_or(z, |m| m.max(z))));
+    let tables = scene.tables.iter().filter(|t| t.contains_footprint(&p.into(), 0.0)).map(|t| t.pose.translation.vector.z);
+    let objects = scene.objects.iter().enumerate().filter(|&(j, _)| j != o && ws.held.is_none_or(|h| h.object != j)).filter_map(|(j, obj)| {
+        let q = ws.object_poses.get(j)?.translation.vector;
+        let r = obj.kind.footprint_radius();
+        ((p.x - q.x).powi(2) + (p.y - q.y).powi(2) <= r * r).then(|| q.z + obj.kind.height())
+    });
+    let top = tables.chain(objects).filter(|&z| p.z >= z - 0.01).fold(None, |m: Option<f64>, z| Some(m.map_or(z, |m| m.max(z))));
     let (_, _, yaw) = pose.rotation.euler_angles();
     Iso3::new(Vec3::new(p.x, p.y, top.unwrap_or(FLOOR_Z)), Vec3::new(0.0, 0.0, yaw))
 }
@@ -726,7 +730,8 @@ pub fn register(engine: &mut Engine) {
         e.view.grasp_theta = None;
         e.view.released = Some(Released { object: h.object, offset, grasp_theta });
         e.record.released = Some(h.object);
-        e.view.ws.object_poses[h.object] = drop_pose(&e.view.scene, &e.view.ws.object_poses[h.object]);
+        let pose = e.view.ws.object_poses[h.object];
+        e.view.ws.object_poses[h.object] = drop_pose(&e.view.scene, &e.view.ws, h.object, &pose);
         true
     });
 
@@ -812,6 +817,29 @@ mod grasp_debug {
     use super::*;
     use metatamp_world::scene::{Scene, SceneObject};
     use rand::SeedableRng;
+
+    #[test]
+    fn a_released_object_settles_on_the_top_of_an_object_under_it() {
+        let kinds = [ObjectKind::Cylinder { radius: 0.03, height: 0.14 }, ObjectKind::Cylinder { radius: 0.025, height: 0.1 }];
+        let scene = Scene::tabletop(kinds.iter().enumerate().map(|(i, k)| SceneObject { name: format!("c{i}"), kind: k.clone() }).collect());
+        let goal = &scene.tables[1];
+        let top = goal.pose.translation.vector.z;
+        let (x, y) = (goal.pose.translation.vector.x, goal.pose.translation.vector.y);
+        let mut ws = scene.initial_state();
+        ws.object_poses[0] = Iso3::translation(x, y, top);
+        let at = |ws: &WorldState, dx: f64, z: f64| drop_pose(&scene, ws, 1, &Iso3::translation(x + dx, y, z));
+        // Above the standing cylinder (its top at +0.14): onto it; a little
+        // into its top (within 1 cm): onto it too.
+        assert_eq!(at(&ws, 0.01, top + 0.2).translation.vector.z, top + 0.14);
+        assert_eq!(at(&ws, 0.0, top + 0.135).translation.vector.z, top + 0.14);
+        // Beside it, or released below its top: onto the table.
+        assert_eq!(at(&ws, 0.05, top + 0.2).translation.vector.z, top);
+        assert_eq!(at(&ws, 0.0, top + 0.1).translation.vector.z, top);
+        // The object itself and a held object are no supports.
+        assert_eq!(drop_pose(&scene, &ws, 0, &Iso3::translation(x, y, top + 0.2)).translation.vector.z, top);
+        ws.held = Some(metatamp_world::scene::Held { object: 0, grasp: Iso3::identity() });
+        assert_eq!(at(&ws, 0.0, top + 0.2).translation.vector.z, top);
+    }
 
     #[test]
     fn ik_to_side_grasp_is_legal() {
