@@ -358,6 +358,9 @@ fn a_runtime_error_while_planning_stops_plan_and_eval_at_its_position() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(has_position(&err, "sampler.rhai", line) && err.contains("the lift sampler broke"), "{err}");
+    // No "0 % solved" table for problems that could not be run.
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(!out.contains("solved"), "eval printed a table of problems it could not run:\n{out}");
     // The same for a hand-crafted specializer: a call that does not exist.
     let spec = patched_domain(dir.path(), "spec.rhai", "fn grasp_front(s, args, step) { grasp_from(s, args[0], 0.0) }", "fn grasp_front(s, args, step) { grasp_from_nowhere(s, args[0], 0.0) }");
     let line = line_of("fn grasp_front(");

@@ -256,7 +256,11 @@ pub fn run(global: &Global, a: EvalArgs) -> anyhow::Result<ExitCode> {
     let stop = super::install_sigint();
     let report = pool.install(|| evaluate_observed(&domain, &cfg, &strategy, &a.solve.planner, &make, &progress, Some(stop))).map_err(|e| anyhow::anyhow!(e))?;
     bar.bar.finish_and_clear();
-    print_report(&report);
+    // A table of problems none of which could be run would read as 0 %
+    // solved: the error below says what happened instead.
+    if report.results.iter().any(|r| r.error.is_none()) {
+        print_report(&report);
+    }
     if let Some(path) = &a.json {
         super::write_output(path, serde_json::to_string_pretty(&report)?.as_bytes())?;
     }
