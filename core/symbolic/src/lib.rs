@@ -32,6 +32,7 @@
 pub mod error;
 pub mod fixtures;
 pub mod generator;
+pub mod compile;
 pub mod ground;
 pub mod heuristic;
 pub mod model;
@@ -39,9 +40,9 @@ pub mod search;
 
 pub use error::{Section, Site, SymbolicError};
 pub use generator::{GeneratorConfig, GeneratorStatus, Plan, PlanGenerator, PlanStep};
+pub use compile::{validate_domain, validate_problem};
 pub use ground::{
-    ActionId, FactId, GroundAction, GroundTask, first_unachievable_goal, ground, validate_domain,
-    validate_problem,
+    ActionId, FactId, GroundAction, GroundTask, first_unachievable_goal, ground,
 };
 pub use heuristic::FfHeuristic;
 pub use model::{
