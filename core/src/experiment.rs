@@ -102,7 +102,7 @@ use metatamp_tamp::learn::checkpoint::Checkpoint;
 use metatamp_tamp::learn::meta::{Learner, MetaState};
 use metatamp_tamp::learn::specializers::{SharedSpecializers, SpecializerSet};
 use metatamp_tamp::search::SearchConfig;
-use metatamp_tamp::{Domain, Split};
+use metatamp_tamp::{Domain, TaskRole};
 
 use crate::units::Executor;
 use crate::training::{CurvePoint, Deployment, LearnSettings, TrainEvent, TrainSettings, adapt_copy, adapt_for_tasks, evaluate_with, init_specializers, iterations_to, meta_train};
@@ -443,7 +443,7 @@ fn eval_spec(ctx: &NativeCallContext, exp: &ExperimentContext, domain: &Domain, 
         Some(_) => Some(opt_i(ctx, m, "max_effort", 0)?.max(1) as usize),
     };
     let tasks = match opt_strings(ctx, m, "tasks")? {
-        None => domain.tasks_of(Split::Eval).map(|t| t.name.clone()).collect(),
+        None => domain.tasks_of(TaskRole::Eval).map(|t| t.name.clone()).collect(),
         Some(t) => t,
     };
     if tasks.is_empty() {
@@ -931,8 +931,8 @@ pub fn register(engine: &mut Engine, exp: Arc<ExperimentContext>, started: Insta
     });
     engine.register_fn("tasks", |ctx: NativeCallContext, d: &mut DomainHandle, split: &str| -> HostResult<Array> {
         let split = match split {
-            "eval" => Split::Eval,
-            "train" => Split::Train,
+            "eval" => TaskRole::Eval,
+            "train" => TaskRole::Train,
             other => return Err(host_error(&ctx, format!("tasks(domain, split): split must be \"eval\" or \"train\", got \"{other}\""))),
         };
         Ok(d.0.tasks_of(split).map(|t| Dynamic::from(t.name.clone())).collect())

@@ -36,7 +36,7 @@ use metatamp_tamp::learn::specializers::{SharedSpecializers, SpecializerSet};
 use metatamp_tamp::learn::subset::SubsetConfig;
 use metatamp_tamp::learn::LearnError;
 use metatamp_tamp::search::SearchConfig;
-use metatamp_tamp::{Domain, Split};
+use metatamp_tamp::{Domain, TaskRole};
 
 /// Why training or a deployment evaluation failed.
 #[derive(Debug, thiserror::Error)]
@@ -183,7 +183,7 @@ fn open_planner(name: &str, params: &PlannerParams, seed: u64, plugin_dirs: &[Pa
 /// networks' input width comes from the domain's features on a probe problem
 /// of the first training task.
 pub fn init_specializers(domain: &Domain, backend: &str, hidden: &[usize], objects: usize, seed: u64, plugin_dirs: &[PathBuf]) -> Result<SpecializerSet, TrainingError> {
-    let task = domain.tasks_of(Split::Train).next().ok_or_else(|| TrainingError::Setup(format!("{}: the domain declares no training tasks", domain.file)))?;
+    let task = domain.tasks_of(TaskRole::Train).next().ok_or_else(|| TrainingError::Setup(format!("{}: the domain declares no training tasks", domain.file)))?;
     let probe = metatamp_tamp::generate(domain, &task.name, objects, 0).map_err(|e| TrainingError::Setup(e.to_string()))?;
     let b = crate::specializer::open_backend(backend, plugin_dirs).map_err(|e| TrainingError::Plugin { what: format!("specializer backend `{backend}`"), message: e.to_string() })?;
     Ok(SpecializerSet::new(domain, &probe, b, backend, hidden, seed)?)
@@ -514,7 +514,7 @@ impl TrainSettings {
     /// The curve evaluations' configuration: `eval_problems` per final task.
     pub fn eval_config(&self, domain: &Domain) -> Result<EvalConfig, TrainingError> {
         let eval_timeout = metatamp_tamp::search::time_limit(self.eval_timeout, "eval_timeout").map_err(TrainingError::Setup)?;
-        let tasks: Vec<String> = domain.tasks_of(Split::Eval).map(|t| t.name.clone()).collect();
+        let tasks: Vec<String> = domain.tasks_of(TaskRole::Eval).map(|t| t.name.clone()).collect();
         Ok(EvalConfig {
             problems: self.eval_problems.max(1) * tasks.len(),
             tasks,

@@ -356,7 +356,7 @@ fn num(m: &Map, k: &str, default: f64) -> f64 {
 /// A generous bound on a unit's time on one core (s): the cluster's time
 /// request is derived from it (`--slurm-time` overrides).
 fn estimate_s(func: &str, domain: &Domain, m: &Map) -> f64 {
-    let tasks = m.get("tasks").and_then(|v| v.clone().try_cast::<Array>()).map_or_else(|| domain.tasks_of(metatamp_tamp::Split::Eval).count(), |a| a.len()) as f64;
+    let tasks = m.get("tasks").and_then(|v| v.clone().try_cast::<Array>()).map_or_else(|| domain.tasks_of(metatamp_tamp::TaskRole::Eval).count(), |a| a.len()) as f64;
     let eval = |m: &Map| num(m, "problems", 20.0) * tasks * num(m, "timeout", 30.0);
     match func {
         "meta_train" => {

@@ -18,7 +18,7 @@ use metatamp_plugin_api::{AdamConfig, NetSpec, SpecializerBackend};
 use metatamp_tamp::learn::checkpoint::Checkpoint;
 use metatamp_tamp::learn::meta::Learner;
 use metatamp_tamp::learn::specializers::{PAPER_HIDDEN, SpecializerSet};
-use metatamp_tamp::{Domain, Split, generate};
+use metatamp_tamp::{Domain, TaskRole, generate};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -167,7 +167,7 @@ fn domain() -> Domain {
 }
 
 fn new_set(d: &Domain, backend: Box<dyn SpecializerBackend>, name: &str, seed: u64) -> SpecializerSet {
-    let task = d.tasks_of(Split::Train).next().expect("tabletop has training tasks");
+    let task = d.tasks_of(TaskRole::Train).next().expect("tabletop has training tasks");
     let probe = generate(d, &task.name, 2, 0).unwrap_or_else(|e| panic!("{e}"));
     SpecializerSet::new(d, &probe, backend, name, &PAPER_HIDDEN, seed).unwrap_or_else(|e| panic!("{e}"))
 }

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressState, ProgressStyle};
 
-use metatamp_tamp::Split;
+use metatamp_tamp::TaskRole;
 use metatamp_tamp::eval::{EvalConfig, EvalEvent, EvalReport, evaluate_observed};
 
 use super::Global;
@@ -230,7 +230,7 @@ pub fn run(global: &Global, a: EvalArgs) -> anyhow::Result<ExitCode> {
     let domain = a.solve.load_domain()?;
     let strategy = a.solve.strategy(global)?;
     let search = a.solve.search_config()?;
-    let tasks: Vec<String> = if a.tasks.is_empty() { domain.tasks_of(Split::Eval).map(|t| t.name.clone()).collect() } else { a.tasks.clone() };
+    let tasks: Vec<String> = if a.tasks.is_empty() { domain.tasks_of(TaskRole::Eval).map(|t| t.name.clone()).collect() } else { a.tasks.clone() };
     for t in &tasks {
         domain.task(t).map_err(|e| anyhow::anyhow!(e))?;
     }

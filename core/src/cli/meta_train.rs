@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use metatamp::plugin_api::{LearnRule, MotionPlanner, PlannerParams};
 use metatamp::training::{CurvePoint, EvalProgress, TrainEvent, TrainSettings, TrainingError, meta_train_observed};
 use metatamp_tamp::Domain;
-use metatamp_tamp::Split;
+use metatamp_tamp::TaskRole;
 use metatamp_tamp::learn::ad::AdConfig;
 use metatamp_tamp::learn::checkpoint::Checkpoint;
 use metatamp_tamp::learn::meta::{Learner, MetaState};
@@ -388,7 +388,7 @@ pub fn run(global: &Global, a: MetaTrainArgs) -> anyhow::Result<ExitCode> {
             (ck.warm_start(path, &domain, backend, &a.backend, a.objects, a.seed, a.warm_start_inputs_at)?, 0, Some(origin))
         }
         (None, None) => {
-            let task = domain.tasks_of(Split::Train).next().ok_or_else(|| anyhow::anyhow!("{}: the domain declares no training tasks", domain.file))?;
+            let task = domain.tasks_of(TaskRole::Train).next().ok_or_else(|| anyhow::anyhow!("{}: the domain declares no training tasks", domain.file))?;
             let probe = metatamp_tamp::generate(&domain, &task.name, a.objects, 0).map_err(|e| anyhow::anyhow!("{e}"))?;
             (SpecializerSet::new(&domain, &probe, backend, &a.backend, &hidden, a.seed)?, 0, None)
         }

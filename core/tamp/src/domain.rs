@@ -22,9 +22,10 @@ use metatamp_script::{Limits, ScriptError};
 
 use crate::atoms::{LiftedAtom, LiftedLiteral, Term, parse_literal};
 
-/// Which problems a task serves: meta-training or the final (evaluation) tasks.
+/// The role a task plays: a meta-training task or a final (evaluation) task
+/// (not the half of its problem distribution: that is `ProblemSplit`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-pub enum Split {
+pub enum TaskRole {
     Train,
     Eval,
 }
@@ -151,7 +152,7 @@ pub const TABLE_FIELDS: [(&str, bool); 7] =
 #[derive(Debug, Clone)]
 pub struct TaskDecl {
     pub name: String,
-    pub split: Split,
+    pub split: TaskRole,
     pub spec: Map,
     pub pos: Position,
 }
@@ -612,8 +613,8 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
         let mut b = bb.lock().expect("builder lock");
         guard(&ctx, &b, "task")?;
         let split = match split {
-            "train" => Split::Train,
-            "eval" => Split::Eval,
+            "train" => TaskRole::Train,
+            "eval" => TaskRole::Eval,
             other => return Err(err_at(&ctx, format!("task `{name}`: split must be \"train\" or \"eval\", got \"{other}\""))),
         };
         if b.tasks.iter().any(|t| t.name == name) {
@@ -858,7 +859,7 @@ impl Domain {
                 }
             }
         }
-        if !self.tasks.iter().any(|t| t.split == Split::Eval) {
+        if !self.tasks.iter().any(|t| t.split == TaskRole::Eval) {
             return Err(ScriptError::in_file(&self.file, "the domain declares no evaluation task (`task(name, \"eval\", spec)`)"));
         }
         Ok(())
@@ -907,7 +908,7 @@ impl Domain {
         })
     }
 
-    pub fn tasks_of(&self, split: Split) -> impl Iterator<Item = &TaskDecl> {
+    pub fn tasks_of(&self, split: TaskRole) -> impl Iterator<Item = &TaskDecl> {
         self.tasks.iter().filter(move |t| t.split == split)
     }
 

@@ -28,7 +28,7 @@ pub mod step;
 pub mod validate;
 pub mod view;
 
-pub use domain::{Domain, Split};
+pub use domain::{Domain, TaskRole};
 pub use problem::{Problem, generate};
 pub use search::{Handcrafted, RandomSampler, SearchConfig, SearchOutcome, Searcher, ThetaStrategy};
 pub use validate::{ValidationReport, validate_plan};

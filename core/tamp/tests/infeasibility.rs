@@ -2,7 +2,7 @@
 //! names it with `infeasibility("P")`, the engine knows no predicate by name,
 //! and a bad declaration is an error at its position.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 use metatamp_rrt_connect::RrtConnect;

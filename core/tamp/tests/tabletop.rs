@@ -23,8 +23,8 @@ fn tabletop_loads_and_declares_the_papers_operators() {
     let d = domain();
     let names: Vec<&str> = d.operators.iter().map(|o| o.name.as_str()).collect();
     assert_eq!(names, ["moveToGrasp", "grasp", "moveToPlace", "place"]);
-    assert_eq!(d.tasks_of(metatamp_tamp::Split::Train).count(), 6);
-    assert_eq!(d.tasks_of(metatamp_tamp::Split::Eval).count(), 3);
+    assert_eq!(d.tasks_of(metatamp_tamp::TaskRole::Train).count(), 6);
+    assert_eq!(d.tasks_of(metatamp_tamp::TaskRole::Eval).count(), 3);
 }
 
 #[test]

@@ -1407,7 +1407,6 @@ mod tests {
     /// rely on); overlapping pieces take parry's contact query on both paths.
     #[test]
     fn capsule_distances_agree_with_point_projections_along_the_segment() {
-        use parry3d_f64::query::PointQuery;
         let objects = vec![
             SceneObject { name: "cylinder_1".into(), kind: ObjectKind::Cylinder { radius: 0.025, height: 0.15 } },
             SceneObject { name: "bowl_2".into(), kind: ObjectKind::Bowl { radius: 0.08, height: 0.06, thickness: 0.01 } },

@@ -43,7 +43,7 @@ use super::specializers::SpecializerSet;
 use super::subset::SubsetConfig;
 use super::trajectory::accumulate_gradient;
 use super::{LearnError, mix_seed};
-use crate::domain::{Domain, Split};
+use crate::domain::{Domain, TaskRole};
 
 /// The single-task learner `Learn`, by name: what `--learner` and checkpoints
 /// record. The rule itself is a [`LearnRule`], the learner plugin of this
@@ -132,7 +132,7 @@ impl MetaConfig {
     pub fn new(domain: &Domain, learner: Learner, n_objects: usize, seed: u64) -> Self {
         Self {
             learner,
-            train_tasks: domain.tasks_of(Split::Train).map(|t| t.name.clone()).collect(),
+            train_tasks: domain.tasks_of(TaskRole::Train).map(|t| t.name.clone()).collect(),
             n_objects,
             seed,
             inner_iters: 3,
