@@ -558,25 +558,7 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
         if b.tables.iter().any(|t| t.name == name) {
             return Err(err_at(&ctx, format!("table `{name}` is declared twice")));
         }
-        let fields = TABLE_FIELDS.iter().map(|(k, _)| *k).collect::<Vec<_>>().join(", ");
-        for k in spec.keys() {
-            if !TABLE_FIELDS.iter().any(|(f, _)| *f == k.as_str()) {
-                return Err(err_at(&ctx, format!("table `{name}`: unknown field `{k}` (fields: {fields})")));
-            }
-        }
-        let mut v = [0.0; 7];
-        for (i, (k, required)) in TABLE_FIELDS.iter().enumerate() {
-            match spec.get(*k) {
-                None if *required => return Err(err_at(&ctx, format!("table `{name}`: missing field `{k}` (fields: {fields})"))),
-                None => v[i] = f64::NAN,
-                Some(x) => {
-                    v[i] = number(x)
-                        .filter(|x| x.is_finite())
-                        .ok_or_else(|| err_at(&ctx, format!("table `{name}`: `{k}` must be a finite number, got {x}")))?;
-                }
-            }
-        }
-        let [x, y, z, yaw, half_x, half_y, height] = v;
+        let [x, y, z, yaw, half_x, half_y, height] = crate::script_api::number_fields(&ctx, &format!("table `{name}`"), &spec, TABLE_FIELDS, "fields:", None)?;
         let yaw = if yaw.is_nan() { 0.0 } else { yaw };
         for (k, e) in [("half_x", half_x), ("half_y", half_y)] {
             if e <= 0.0 {

@@ -245,19 +245,29 @@ impl LipGrasp {
     }
 }
 
-/// The thresholds `fields` of a grasp rule map: each present, a finite
-/// number ≥ 0, and no other key (errors at the call's position).
-fn rule_fields<const N: usize>(ctx: &NativeCallContext, what: &str, rule: &Map, fields: [&str; N]) -> HostResult<[f64; N]> {
-    if let Some(k) = rule.keys().find(|k| !fields.contains(&k.as_str())) {
-        return Err(host_error(ctx, format!("{what}: unknown field `{k}` (the rule takes {})", fields.join(", "))));
+/// The number fields of a script map `spec`, in the order of `fields`
+/// (`(name, required)`): a key not among them, a missing required field, or
+/// a value that is not a finite number (at least `at_least`, when given) is
+/// an error at the call, naming `what` and listing the fields after
+/// `listed`; an absent optional field is NaN. Declarations (`table(...)`)
+/// and the grasp rules read their maps with it.
+pub(crate) fn number_fields<const N: usize>(ctx: &NativeCallContext, what: &str, spec: &Map, fields: [(&str, bool); N], listed: &str, at_least: Option<f64>) -> HostResult<[f64; N]> {
+    let names = fields.iter().map(|(k, _)| *k).collect::<Vec<_>>().join(", ");
+    if let Some(k) = spec.keys().find(|k| !fields.iter().any(|(f, _)| *f == k.as_str())) {
+        return Err(host_error(ctx, format!("{what}: unknown field `{k}` ({listed} {names})")));
     }
-    let mut out = [0.0; N];
-    for (slot, f) in out.iter_mut().zip(fields) {
-        let v = rule.get(f).ok_or_else(|| host_error(ctx, format!("{what}: missing field `{f}` (the rule takes {})", fields.join(", "))))?;
+    let mut out = [f64::NAN; N];
+    for (slot, (k, required)) in out.iter_mut().zip(fields) {
+        let Some(v) = spec.get(k) else {
+            if required {
+                return Err(host_error(ctx, format!("{what}: missing field `{k}` ({listed} {names})")));
+            }
+            continue;
+        };
         let x = v.as_float().ok().or_else(|| v.as_int().ok().map(|i| i as f64));
         *slot = match x {
-            Some(x) if x.is_finite() && x >= 0.0 => x,
-            _ => return Err(host_error(ctx, format!("{what}: `{f}` must be a finite number ≥ 0, got {v}"))),
+            Some(x) if x.is_finite() && at_least.is_none_or(|m| x >= m) => x,
+            _ => return Err(host_error(ctx, format!("{what}: `{k}` must be a finite number{}, got {v}", at_least.map_or(String::new(), |m| format!(" ≥ {m}"))))),
         };
     }
     Ok(out)
@@ -686,13 +696,13 @@ pub fn register(engine: &mut Engine) {
     // A pure query: an illegal grasp is not a refusal (the paper's execution
     // semantics: the gripper then closes on nothing).
     engine.register_fn("side_grasp_legal", |ctx: NativeCallContext, w: &mut ScriptWorld, o: &str, rule: Map| -> HostResult<bool> {
-        let [offset, low, high, pitch] = rule_fields(&ctx, "side_grasp_legal", &rule, SideGrasp::FIELDS)?;
+        let [offset, low, high, pitch] = number_fields(&ctx, "side_grasp_legal", &rule, SideGrasp::FIELDS.map(|f| (f, true)), "the rule takes", Some(0.0))?;
         let e = w.0.lock().expect("world lock");
         let i = e.view.object(&ctx, o)?;
         Ok(e.view.ws.held.is_none() && SideGrasp { offset, low, high, pitch }.holds(&e.view.scene.objects[i].kind, &e.view.object_pose(i), &e.view.ee))
     });
     engine.register_fn("lip_grasp_legal", |ctx: NativeCallContext, w: &mut ScriptWorld, o: &str, rule: Map| -> HostResult<bool> {
-        let [radial, height, pitch, across] = rule_fields(&ctx, "lip_grasp_legal", &rule, LipGrasp::FIELDS)?;
+        let [radial, height, pitch, across] = number_fields(&ctx, "lip_grasp_legal", &rule, LipGrasp::FIELDS.map(|f| (f, true)), "the rule takes", Some(0.0))?;
         let e = w.0.lock().expect("world lock");
         let i = e.view.object(&ctx, o)?;
         let legal = LipGrasp { radial, height, pitch, across }.holds(&e.view.scene.objects[i].kind, &e.view.object_pose(i), &e.view.ee);

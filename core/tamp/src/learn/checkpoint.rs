@@ -344,6 +344,7 @@ impl Checkpoint {
                 }
             }
         }
+        let same = |x: &[f64], y: &[f64]| x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits());
         let mut m = Migration::default();
         for task in &from.tasks {
             match to.tasks.iter().find(|t| t.name == task.name) {
@@ -367,7 +368,6 @@ impl Checkpoint {
                         continue;
                     }
                     for args in argument_tuples(from, a, &objects, 64) {
-                        let same = |x: &[f64], y: &[f64]| x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits());
                         let fx = super::specializers::script_features(from, &vf, &args, 0)?;
                         let fy = super::specializers::script_features(to, &vt, &args, 0)?;
                         if !same(&fx, &fy) {
