@@ -35,6 +35,11 @@ pub fn required_in(root: &Path, name: &str) -> Option<String> {
     if std::env::var(&var).is_ok_and(|v| v == "1") {
         return Some(format!("{var}=1"));
     }
+    required_by_record(root, name)
+}
+
+/// The set-up record's part of [`required_in`], whatever the environment says.
+pub fn required_by_record(root: &Path, name: &str) -> Option<String> {
     recorded_in(root, name).map(|v| format!("tools/setup.sh recorded {name} = {v} in {}", record_path(root).display()))
 }
 
@@ -58,8 +63,12 @@ mod tests {
         assert_eq!(recorded_in(&root, "browser").as_deref(), Some("/usr/bin/chromium"));
         assert_eq!(recorded_in(&root, "slurm"), None, "an empty value records nothing");
         assert_eq!(recorded_in(&root, "tch"), None);
-        let why = required_in(&root, "ompl").unwrap();
+        // The record alone (CI also sets METATAMP_REQUIRE_OMPL=1, which
+        // `required_in` reports first).
+        let why = required_by_record(&root, "ompl").unwrap();
         assert!(why.contains("tools/setup.sh recorded ompl = 1.5.2"), "{why}");
+        assert_eq!(required_by_record(&root, "tch"), None);
+        assert!(required_in(&root, "ompl").is_some(), "a recorded package is required whatever the environment");
         std::fs::remove_dir_all(&root).unwrap();
     }
 }
