@@ -17,7 +17,7 @@ if [ ${#need_apt[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_apt[@]}" >/dev/null
 fi
 echo "setup: done (OMPL $(pkg-config --modversion ompl 2>/dev/null || echo 'not found'))"
-# The plan viewer's browser test (core/tamp/tests/view_browser.rs) renders
+# The plan viewer's browser test (core/tests/view_browser.rs) renders
 # pages with headless Debian chromium (software WebGL); DejaVu for its text.
 need_view=()
 command -v chromium >/dev/null || need_view+=(chromium)

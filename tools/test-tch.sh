@@ -4,7 +4,7 @@
 # plugin (no skipping).
 #
 # Usage:
-#   bash tools/test-tch.sh           # core/tests/tch_backend.rs + the crate's own tests
+#   bash tools/test-tch.sh           # tests/tch_backend.rs + the crate's own tests
 #   bash tools/test-tch.sh --bench   # also the native-vs-tch benchmark (release)
 set -euo pipefail
 cd "$(dirname "$0")/.."

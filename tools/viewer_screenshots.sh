@@ -3,7 +3,7 @@
 # chromium on the plan page of the 5-object hand-crafted plan (eval_mix_all,
 # seed 2: `metatamp plan --objects 5 --seed 2 --strategy handcrafted --view
 # FILE.html` solves the same problem), taken by the browser test itself
-# (core/tamp/tests/view_browser.rs, METATAMP_KEEP_SCREENSHOTS), so the
+# (core/tests/view_browser.rs, METATAMP_KEEP_SCREENSHOTS), so the
 # pictures are of the page the test checks.
 #   docs/img/viewer_5obj_midway.png      the plan mid-way: labels, goal region, ghost, trail
 #   docs/img/viewer_failure_<kind>.png   one failed attempt of each kind the search recorded
@@ -15,7 +15,7 @@ cd "$(dirname "$0")/.."
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 METATAMP_REQUIRE_BROWSER=1 METATAMP_KEEP_SCREENSHOTS="$out" \
-  nice -n 10 cargo test --release -p metatamp-tamp --test view_browser -- --nocapture
+  nice -n 10 cargo test --release -p metatamp-core --test view_browser -- --nocapture
 mkdir -p docs/img
 rm -f docs/img/viewer_failure_*.png
 cp "$out"/viewer_*.png docs/img/

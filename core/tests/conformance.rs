@@ -3,7 +3,7 @@
 //! `cargo test -p metatamp-core` builds the cdylib (a dev-dependency) into
 //! `target/<profile>/deps/`, next to this test binary, where the loader looks.
 
-use metatamp::conformance::{format_results, run_conformance};
+use metatamp_conformance::{format_results, run_conformance};
 use metatamp::plugin::{find_planner_plugin, open_planner};
 use metatamp_plugin_api::PlannerParams;
 

@@ -6,6 +6,11 @@
 //! - Only `core/src/plugin.rs` loads libraries.
 //! - `core/world` and `core/symbolic` do not depend on rhai (scripting stays
 //!   in `core/script` and above).
+//! - The crates form the layers ARCHITECTURE.md draws: each depends only on
+//!   crates of lower layers, and a plugin on nothing above the plugin API
+//!   (its tests on nothing above the world).
+//! - Every end-to-end test (a file of the top-level `tests/`) runs the binary
+//!   and is a target of the app's manifest.
 //! - No engine crate's library code names a predicate or operator of a
 //!   shipped domain.
 //! - A solve rate quoted in README.md or docs/results.md and marked
@@ -18,7 +23,7 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// Rust sources under `core/` and `plugins/` (not build outputs).
+/// Rust sources under `core/`, `plugins/` and `tests/` (not build outputs).
 fn sources() -> Vec<(PathBuf, String)> {
     fn walk(dir: &Path, out: &mut Vec<(PathBuf, String)>) {
         let Ok(rd) = std::fs::read_dir(dir) else { return };
@@ -37,6 +42,7 @@ fn sources() -> Vec<(PathBuf, String)> {
     let mut v = Vec::new();
     walk(&root().join("core"), &mut v);
     walk(&root().join("plugins"), &mut v);
+    walk(&root().join("tests"), &mut v);
     assert!(v.len() > 50, "found only {} source files", v.len());
     v
 }
@@ -133,6 +139,106 @@ fn only_the_loader_opens_libraries() {
             assert_eq!(code_lines, 0, "{rel} calls `{needle}`: only core/src/plugin.rs loads libraries");
         }
     }
+}
+
+/// The workspace's crates by layer, bottom first (ARCHITECTURE.md, "Layers").
+/// Every other crate under `plugins/` is a plugin.
+const LAYERS: &[(&str, &str, u8)] = &[
+    ("plugins/api", "metatamp-plugin-api", 0),
+    ("plugins/conformance", "metatamp-planner-conformance", 1),
+    ("core/world", "metatamp-world", 1),
+    ("core/symbolic", "metatamp-symbolic", 1),
+    ("core/script", "metatamp-script", 1),
+    ("core/tamp", "metatamp-tamp", 2),
+    ("core", "metatamp-core", 3),
+];
+
+/// The `metatamp-*` crates a manifest names, by section: `(section, crate)`
+/// for `[dependencies]`, `[dev-dependencies]` and `[build-dependencies]`.
+fn metatamp_dependencies(manifest: &str) -> Vec<(String, String)> {
+    let mut section = String::new();
+    let mut out = Vec::new();
+    for line in manifest.lines().map(str::trim) {
+        if line.starts_with('[') {
+            section = line.trim_matches(|c| c == '[' || c == ']').to_string();
+            continue;
+        }
+        if !section.ends_with("dependencies") || line.starts_with('#') {
+            continue;
+        }
+        let key = line.split(['=', '.']).next().unwrap_or("").trim();
+        if key.starts_with("metatamp-") {
+            out.push((section.clone(), key.to_string()));
+        }
+    }
+    out
+}
+
+/// The layers hold: a crate's dependencies and build dependencies are of
+/// lower layers; its dev-dependencies are of lower layers or plugins (whose
+/// cdylibs the tests load); a plugin depends on the plugin API alone, and its
+/// tests and examples on nothing above layer 1 and on no other plugin. Every
+/// workspace member is in [`LAYERS`] or is a plugin.
+#[test]
+fn crates_depend_only_on_lower_layers() {
+    let layer_of = |krate: &str| LAYERS.iter().find(|(_, name, _)| *name == krate).map(|(_, _, l)| *l);
+    let workspace = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
+    let members_line = workspace.lines().find(|l| l.starts_with("members")).expect("a members list");
+    let mut dirs: Vec<String> = members_line.split('"').skip(1).step_by(2).map(str::to_string).collect();
+    dirs.push("plugins/specializer-tch".into()); // its own workspace, still a plugin
+    let mut broken = Vec::new();
+    let mut plugins = 0;
+    for dir in &dirs {
+        let manifest = std::fs::read_to_string(root().join(dir).join("Cargo.toml")).unwrap();
+        let deps = metatamp_dependencies(&manifest);
+        match LAYERS.iter().find(|(d, _, _)| d == dir) {
+            Some((_, name, layer)) => {
+                for (section, dep) in &deps {
+                    let ok = match layer_of(dep) {
+                        Some(l) => l < *layer,
+                        None => section == "dev-dependencies", // a plugin, for its cdylib
+                    };
+                    if !ok {
+                        broken.push(format!("{dir} ({name}, layer {layer}) [{section}] names {dep}"));
+                    }
+                }
+            }
+            None => {
+                assert!(dir.starts_with("plugins/"), "{dir} is a workspace member but neither in LAYERS nor a plugin");
+                plugins += 1;
+                for (section, dep) in &deps {
+                    let ok = if section == "dev-dependencies" { layer_of(dep).is_some_and(|l| l <= 1) } else { dep == "metatamp-plugin-api" };
+                    if !ok {
+                        broken.push(format!("plugin {dir} [{section}] names {dep}"));
+                    }
+                }
+            }
+        }
+    }
+    assert!(plugins >= 8, "found {plugins} plugins in {dirs:?}");
+    assert!(broken.is_empty(), "dependencies against the layers (ARCHITECTURE.md, \"Layers\"):\n{}", broken.join("\n"));
+}
+
+/// The top-level `tests/` holds the end-to-end tests: each runs the
+/// `metatamp` binary, and each is a `[[test]]` of the app's manifest (they
+/// would otherwise never run), and the manifest names no other file there.
+#[test]
+fn every_end_to_end_test_is_a_target() {
+    let manifest = std::fs::read_to_string(root().join("core/Cargo.toml")).unwrap();
+    let listed: std::collections::BTreeSet<String> =
+        manifest.lines().filter_map(|l| l.trim().strip_prefix("path = \"../tests/")).map(|p| p.trim_end_matches('"').to_string()).collect();
+    let mut on_disk = std::collections::BTreeSet::new();
+    for e in std::fs::read_dir(root().join("tests")).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_name().unwrap().to_string_lossy().to_string();
+        if name.ends_with(".rs") {
+            let text = std::fs::read_to_string(&p).unwrap();
+            assert!(text.contains("CARGO_BIN_EXE_metatamp"), "tests/{name} does not run the binary: it belongs beside the crate it tests");
+            on_disk.insert(name);
+        }
+    }
+    assert!(on_disk.len() >= 5, "{on_disk:?}");
+    assert_eq!(listed, on_disk, "core/Cargo.toml's [[test]] paths into ../tests/ and the files there differ");
 }
 
 /// The world and the task planner stay free of the scripting layer.

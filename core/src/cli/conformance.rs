@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Args;
-use metatamp::conformance::{format_results, run_conformance};
+use metatamp_conformance::{format_results, run_conformance};
 use metatamp::plugin::{find_planner_plugin, parse_planner_spec};
 use metatamp_plugin_api::PlannerParams;
 

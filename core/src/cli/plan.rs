@@ -438,7 +438,7 @@ pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
     if let Some(path) = &a.view {
         let title = format!("{} {} ({} objects, seed {}): {}", domain.name, a.task, a.solve.objects, a.solve.seed, stop_words(out.stop));
         let attempts = a.view_attempts.then_some(out.attempts.as_slice());
-        let st = metatamp_tamp::view::write_plan_html(path, &problem, out.plan.as_ref(), attempts, &title)?;
+        let st = metatamp::view::write_plan_html(path, &problem, out.plan.as_ref(), attempts, &title)?;
         println!(
             "view: wrote {} ({:.1} KiB, {} frames over {:.1} s of plan time, {} triangles, {} of {} failed attempts shown) in {:.3} s",
             path.display(), st.bytes as f64 / 1024.0, st.frames, st.duration_s, st.triangles, st.failures_shown, st.failures_total, st.elapsed.as_secs_f64()

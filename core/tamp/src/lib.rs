@@ -26,7 +26,6 @@ pub mod search;
 pub mod skeleton;
 pub mod step;
 pub mod validate;
-pub mod view;
 
 pub use domain::{Domain, TaskRole};
 pub use problem::{Problem, generate};

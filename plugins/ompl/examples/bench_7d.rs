@@ -81,8 +81,8 @@ fn main() {
         let mut exact = 0;
         for seed in 0..runs as u64 {
             let mut p = create(v, "", seed).unwrap_or_else(|e| panic!("{e}"));
-            let mut w = metatamp::conformance::BoxWorld::joint_space_7d();
-            let (a, b) = (metatamp::conformance::START_7D, metatamp::conformance::GOAL_7D);
+            let mut w = metatamp_conformance::BoxWorld::joint_space_7d();
+            let (a, b) = (metatamp_conformance::START_7D, metatamp_conformance::GOAL_7D);
             let t = Instant::now();
             let out = p.solve(&mut w, &PlanningProblem { start: &a, goal: &b }, &term);
             times.push(t.elapsed());

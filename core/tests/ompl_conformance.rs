@@ -1,8 +1,9 @@
-//! The core's planner conformance suite against every OMPL variant, with the
-//! plugin loaded as the core loads it: the cdylib found on the search path
-//! and opened with dlopen (this test does not link the plugin's rlib).
+//! The planner conformance suite against every OMPL variant, with the plugin
+//! loaded as the app loads it: the cdylib found on the search path and opened
+//! with dlopen (this test does not link the plugin's rlib). It is the app's
+//! test, so the OMPL crate itself depends on nothing above the plugin API.
 
-use metatamp::conformance::{format_results, run_conformance};
+use metatamp_conformance::{format_results, run_conformance};
 use metatamp::plugin::find_planner_plugin;
 use metatamp_plugin_api::PlannerParams;
 

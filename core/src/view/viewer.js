@@ -1,7 +1,7 @@
 // metatamp plan viewer: a small WebGL renderer (depth buffer, Lambert
 // lighting, id-colour picking), no third-party code. The page's data
 // (meshes, sampled body poses, steps, failed attempts, tables, the goal
-// state) is the JSON in #data, written by metatamp_tamp::view. URL:
+// state) is the JSON in #data, written by metatamp::view. URL:
 // ?t=SECONDS opens paused at that time, ?attempt=K opens failed attempt K
 // (1-based, in the page's list order), ?select=NAME selects a body,
 // ?pick=X,Y selects the body drawn at canvas pixel (X, Y),

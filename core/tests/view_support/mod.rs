@@ -11,7 +11,7 @@ use metatamp_tamp::{Domain, Handcrafted, Problem, SearchConfig, Searcher, genera
 use serde_json::Value;
 
 pub fn domain() -> Domain {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../domains/tabletop.rhai");
     Domain::load(&p).unwrap_or_else(|e| panic!("{e}"))
 }
 

@@ -9,8 +9,10 @@
 //! planner never checked (or altered after checking) can fail.
 //!
 //! Use it through [`run_conformance`] with a factory `seed -> planner`; a
-//! planner from a plugin (see [`crate::plugin::open_planner`]) is the intended
-//! subject. A panic in the validity checker is expected to come back as
+//! planner from a plugin, opened by the app's loader (`metatamp::plugin::open_planner`,
+//! as `metatamp conformance` and the app's tests do), is the intended
+//! subject. The crate needs only the plugin API, so a plugin's own tests can
+//! run it on their planner in process. A panic in the validity checker is expected to come back as
 //! `Crash`; for an in-process planner it unwinds instead, which the suite
 //! reports as a failure of that case.
 

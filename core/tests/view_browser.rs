@@ -19,7 +19,7 @@ mod view_support;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use metatamp_tamp::view::write_plan_html;
+use metatamp::view::write_plan_html;
 use nalgebra::{Matrix4, Point3, Vector3};
 use serde_json::Value;
 use view_support::*;
@@ -298,7 +298,7 @@ fn plan_page_renders_in_headless_chromium() {
     for kind in ["ik", "motion", "effect"] {
         let (_, shown, total) = fkinds.iter().find(|k| k.0 == kind).unwrap();
         assert!(*shown > 0, "the failing search recorded no {kind} failure");
-        assert!(*shown <= metatamp_tamp::view::MAX_ATTEMPTS as u64 && shown <= total);
+        assert!(*shown <= metatamp::view::MAX_ATTEMPTS as u64 && shown <= total);
     }
     for a in fdata["attempts"].as_array().unwrap() {
         let nd = fdata["dynamic"].as_array().unwrap().len();

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use metatamp_tamp::Problem;
 use metatamp_tamp::search::FailureReason;
-use metatamp_tamp::view::{FRAMES_PER_SECOND, plan_html, write_plan_html};
+use metatamp::view::{FRAMES_PER_SECOND, plan_html, write_plan_html};
 use metatamp_world::geometry::Iso3;
 use metatamp_world::robot::Robot;
 use metatamp_world::scene::{Scene, WorldState};
@@ -121,7 +121,7 @@ fn failed_attempts_name_the_colliding_bodies() {
     let collisions: Vec<_> = out.attempts.iter().filter(|a| matches!(a.reason, FailureReason::EndPoseCollision { .. })).collect();
     assert!(!collisions.is_empty(), "the 5-object seed-9 search had no end-pose collision to show");
     let (html, st) = plan_html(&p, out.plan.as_ref(), Some(&out.attempts), "attempts").unwrap();
-    assert_eq!(st.attempts_shown, collisions.len().min(metatamp_tamp::view::MAX_ATTEMPTS));
+    assert_eq!(st.attempts_shown, collisions.len().min(metatamp::view::MAX_ATTEMPTS));
     let data = page_data(&html);
     let bodies = data["bodies"].as_array().unwrap();
     let nd = data["dynamic"].as_array().unwrap().len();

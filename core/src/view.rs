@@ -41,8 +41,8 @@ use metatamp_world::geometry::{Iso3, Pt3, Shape, Vec3};
 use metatamp_world::robot::Robot;
 use metatamp_world::scene::{Scene, WorldState};
 
-use crate::problem::Problem;
-use crate::search::{Attempt, FailureReason, SolvedPlan, motion_world};
+use metatamp_tamp::Problem;
+use metatamp_tamp::search::{Attempt, FailureReason, SolvedPlan, motion_world};
 
 /// Animation samples per second of plan time.
 pub const FRAMES_PER_SECOND: f64 = 30.0;
@@ -749,7 +749,7 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
         let head = format!("skeleton {}, step {}: {}({}) with {}", a.skeleton + 1, a.step + 1, a.operator, a.args.join(", "), a.candidate);
         let mut v = json!({ "n": n + 1, "kind": ATTEMPT_KINDS[k].0, "skeleton": a.skeleton + 1, "step": a.step + 1, "red": [] });
         // The tool pose the candidate asked for (θ is a tool pose in the tabletop domain).
-        let target = if a.theta.len() == crate::script_api::POSE_DIM { Some(crate::script_api::pose_from_theta(&a.theta)) } else { None };
+        let target = if a.theta.len() == metatamp_tamp::script_api::POSE_DIM { Some(metatamp_tamp::script_api::pose_from_theta(&a.theta)) } else { None };
         let before = a.before.as_deref().filter(|w| world_ok(w));
         let after = a.after.as_deref().filter(|w| world_ok(w));
         match &a.reason {
