@@ -57,3 +57,41 @@ fn explain_prints_skeletons_phase_times_losses_and_suggestions() {
     // The old keys stay.
     assert!(v["stats"]["motion_time_s"].is_number() && v["stats"]["time_s"].is_number() && e["ranked_causes"].is_array(), "{v}");
 }
+
+/// `plan` and `eval` share one search-then-validate path
+/// (`eval::solve_and_validate`), so `plan --seed S` on an evaluation's
+/// problem of seed S finds what the evaluation found: the same effort,
+/// motion calls, plan length and validator verdict. Random sampling and a
+/// motion planner given 20 iterations per call, so the outcome depends on
+/// both the strategy's and the planner's seeds (before the shared path,
+/// `plan` seeded its planner differently and problem 4000014 took effort 57
+/// where the evaluation took 45).
+#[test]
+fn plan_on_an_evaluation_problem_finds_what_the_evaluation_found() {
+    let dir = tempfile::tempdir().unwrap();
+    let ev = dir.path().join("eval.json");
+    let run = |args: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_metatamp")).current_dir(root()).args(args).env_remove("RUST_LOG").env("RAYON_NUM_THREADS", "1").output().unwrap();
+        assert!(o.status.code().is_some(), "{o:?}");
+        o
+    };
+    let common = ["--strategy", "random", "--objects", "4", "--task", "eval_mix_all", "--max-effort", "60", "--motion-iterations", "20", "--motion-restarts", "1"];
+    let o = run(&[&["eval"][..], &common, &["--problems", "4", "--seed", "4", "--json", ev.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&ev).unwrap()).unwrap();
+    let results = e["results"].as_array().unwrap();
+    assert_eq!(results.len(), 4);
+    for r in results {
+        let seed = r["problem"]["seed"].as_u64().unwrap().to_string();
+        let pj = dir.path().join(format!("plan_{seed}.json"));
+        let o = run(&[&["plan"][..], &common, &["--seed", &seed, "--json", pj.to_str().unwrap()]].concat());
+        let p: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&pj).unwrap()).unwrap();
+        let valid = p["validation"]["valid"].as_bool().unwrap_or(false);
+        assert_eq!(o.status.code(), Some(if valid { 0 } else { 2 }), "exit status follows the validator");
+        assert_eq!(valid, r["valid"].as_bool().unwrap(), "seed {seed}: validator verdict");
+        assert_eq!(p["search_effort"], r["search_effort"], "seed {seed}: search effort");
+        assert_eq!(p["stats"]["motion_calls"], r["motion_calls"], "seed {seed}: motion calls");
+        let steps = p["plan"]["steps"].as_array().map_or(0, |s| s.len()) as u64;
+        assert_eq!(steps, r["plan_steps"].as_u64().unwrap(), "seed {seed}: plan length");
+    }
+}

@@ -1253,9 +1253,9 @@ fn run_plan_view(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHan
     let st = crate::view::write_plan_html(&path, &problem, out.plan.as_ref(), with_attempts.then_some(out.attempts.as_slice()), &title)
         .map_err(|e| host_error(ctx, e.to_string()))?;
     let mut r = Map::new();
-    r.insert("solved".into(), Dynamic::from_bool(solved.valid));
-    if !solved.validation_errors.is_empty() {
-        r.insert("validation_errors".into(), solved.validation_errors.iter().map(|e| Dynamic::from(e.clone())).collect::<Array>().into());
+    r.insert("solved".into(), Dynamic::from_bool(solved.valid()));
+    if !solved.validation_errors().is_empty() {
+        r.insert("validation_errors".into(), solved.validation_errors().iter().map(|e| Dynamic::from(e.clone())).collect::<Array>().into());
     }
     r.insert("bytes".into(), Dynamic::from_int(st.bytes as INT));
     r.insert("steps".into(), Dynamic::from_int(out.plan.as_ref().map_or(0, |p| p.steps.len()) as INT));

@@ -9,8 +9,9 @@ use serde_json::json;
 
 use std::collections::BTreeMap;
 
-use metatamp_tamp::search::{FailureReason, SearchConfig, SearchOutcome, Searcher, StopReason};
-use metatamp_tamp::{generate, validate_plan};
+use metatamp_tamp::search::{FailureReason, SearchConfig, SearchOutcome, StopReason};
+use metatamp_tamp::eval::{Solved, VALIDATION_REFINEMENT, solve_and_validate};
+use metatamp_tamp::generate;
 
 use super::Global;
 use super::solve::SolveArgs;
@@ -356,8 +357,6 @@ pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
     let config = SearchConfig { record_attempt_states: a.view_attempts, ..a.solve.search_config()? };
     let mut planner = a.solve.open_planner(global)?;
     let problem = generate(&domain, &a.task, a.solve.objects, a.solve.seed).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut strat = strategy.build(a.solve.seed ^ 0xabcd);
-    let mut s = Searcher { domain: &domain, problem: &problem, planner: planner.as_mut(), strategy: strat.as_mut(), config: &config, stop: None };
     // --explain: the profiler splits the search's time by kind of work
     // (IK, collision checks, ...); it is off otherwise (it costs a little).
     use metatamp_world::profile;
@@ -366,14 +365,14 @@ pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
         profile::reset();
         profile::set_enabled(true);
     }
-    let searched = s.run();
+    // The one search-then-validate path (as `eval` and the experiment pages).
+    let solved = solve_and_validate(&domain, &problem, &strategy, planner.as_mut(), &config, VALIDATION_REFINEMENT, None);
     let phases = profiling.then(profile::totals);
     if profiling {
         profile::set_enabled(false);
     }
-    let out = searched.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let Solved { outcome: out, report } = solved.map_err(|e| anyhow::anyhow!("{e}"))?;
     let explanation = explain(&out, strategy.label(), phases.as_ref());
-    let report = out.plan.as_ref().map(|p| validate_plan(&domain, &problem, p, metatamp_tamp::validate::validator_check(&config, config.motion_resolution / (2.0 * config.recheck_refinement)), config.effect_tolerance));
 
     println!(
         "problem: domain {} task {} objects {} seed {} | strategy {} | planner {}",

@@ -19,7 +19,7 @@ use metatamp_plugin_api::MotionPlanner;
 use crate::domain::Domain;
 use crate::problem::{Problem, ProblemId, generate};
 use crate::search::{Handcrafted, RandomSampler, SearchConfig, SearchOutcome, Searcher, StopReason, ThetaStrategy};
-use crate::validate::validate_plan;
+use crate::validate::{ValidationReport, validate_plan};
 
 /// Which continuous-parameter strategy to evaluate.
 #[derive(Debug, Clone, Serialize)]
@@ -218,15 +218,28 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 /// A search's outcome and the independent validator's verdict on its plan.
 pub struct Solved {
     pub outcome: SearchOutcome,
-    /// The plan passed the validator (false when there is no plan).
-    pub valid: bool,
-    pub validation_errors: Vec<String>,
+    /// The validator's report on the plan (`None` when there is no plan).
+    pub report: Option<ValidationReport>,
 }
 
-/// The one "search, then validate" path (evaluations, experiment pages):
-/// the planner and the strategy are seeded from `search.seed` (the
+impl Solved {
+    /// The plan passed the validator (false when there is no plan): the
+    /// only sense in which anything here is "solved".
+    pub fn valid(&self) -> bool {
+        self.report.as_ref().is_some_and(|r| r.valid)
+    }
+
+    /// Why the validator refused the plan (empty when it passed or there is none).
+    pub fn validation_errors(&self) -> &[String] {
+        self.report.as_ref().map_or(&[], |r| r.errors.as_slice())
+    }
+}
+
+/// The one "search, then validate" path (`plan`, evaluations, experiment
+/// pages): the planner and the strategy are seeded from `search.seed` (the
 /// problem's seed), and a found plan is replayed by the validator at
-/// `validation_refinement` × the search's motion resolution.
+/// `validation_refinement` × the search's motion resolution. So `metatamp
+/// plan --seed S` finds what an evaluation finds on the problem of seed S.
 pub fn solve_and_validate(
     domain: &Domain,
     problem: &Problem,
@@ -240,14 +253,10 @@ pub fn solve_and_validate(
     let mut strat = strategy.build(search.seed ^ 0xabcd);
     let mut s = Searcher { domain, problem, planner, strategy: strat.as_mut(), config: search, stop };
     let outcome = s.run().map_err(|e| e.to_string())?;
-    let (valid, validation_errors) = match &outcome.plan {
-        Some(plan) => {
-            let r = validate_plan(domain, problem, plan, crate::validate::validator_check(search, search.motion_resolution * validation_refinement), search.effect_tolerance);
-            (r.valid, r.errors)
-        }
-        None => (false, Vec::new()),
-    };
-    Ok(Solved { outcome, valid, validation_errors })
+    let report = outcome.plan.as_ref().map(|plan| {
+        validate_plan(domain, problem, plan, crate::validate::validator_check(search, search.motion_resolution * validation_refinement), search.effect_tolerance)
+    });
+    Ok(Solved { outcome, report })
 }
 
 /// The task of problem `index` of an evaluation (module docs).
@@ -287,10 +296,12 @@ pub fn run_one(
         Err(e) => return (fail(e.to_string()), None),
     };
     let search = SearchConfig { seed, ..cfg.search.clone() };
-    let Solved { outcome: out, valid, validation_errors: verrs } = match solve_and_validate(domain, &problem, strategy, planner, &search, cfg.validation_refinement, stop) {
+    let solved = match solve_and_validate(domain, &problem, strategy, planner, &search, cfg.validation_refinement, stop) {
         Ok(s) => s,
         Err(e) => return (fail(e), None),
     };
+    let (valid, verrs) = (solved.valid(), solved.validation_errors().to_vec());
+    let out = solved.outcome;
     let res = ProblemResult {
         problem: id,
         solved: out.solved(),
