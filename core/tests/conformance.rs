@@ -34,7 +34,7 @@ fn the_suite_catches_a_planner_that_skips_edge_checks() {
     // the suite must fail it, or the suite tests nothing.
     struct Liar;
     impl metatamp_plugin_api::MotionPlanner for Liar {
-        fn solve(
+        fn plan(
             &mut self,
             si: &mut dyn metatamp_plugin_api::SpaceInformation,
             p: &metatamp_plugin_api::PlanningProblem<'_>,
@@ -49,7 +49,14 @@ fn the_suite_catches_a_planner_that_skips_edge_checks() {
     }
     let results = run_conformance(&|_| Box::new(Liar));
     let failed: Vec<&str> = results.iter().filter(|r| !r.passed).map(|r| r.name).collect();
-    for name in ["feasible_2d_narrow_gap", "feasible_7d_joint_boxes", "invalid_start_in_wall", "unreachable_goal_not_exact", "stop_flag_preset"] {
+    for name in ["feasible_2d_narrow_gap", "feasible_7d_joint_boxes", "unreachable_goal_not_exact", "stop_flag_preset"] {
         assert!(failed.contains(&name), "{name} did not fail for a lying planner:\n{}", format_results(&results));
+    }
+    // The ends are checked once for every planner, before it plans
+    // (`MotionPlanner::solve` → `check_query`): even this planner, which
+    // checks nothing, reports an invalid start, goal or a panicking checker
+    // at the start as such.
+    for name in ["invalid_start_in_wall", "invalid_goal_in_wall", "invalid_start_out_of_bounds", "panicking_checker_at_start"] {
+        assert!(!failed.contains(&name), "{name} failed for a planner that does not check ends:\n{}", format_results(&results));
     }
 }

@@ -155,11 +155,8 @@ impl<'a> ArmSpace<'a> {
 }
 
 impl SpaceInformation for ArmSpace<'_> {
-    fn lower(&self) -> &[f64] {
-        &self.lower
-    }
-    fn upper(&self) -> &[f64] {
-        &self.upper
+    fn bounds(&self) -> metatamp_plugin_api::Bounds<'_> {
+        metatamp_plugin_api::Bounds::new(&self.lower, &self.upper)
     }
     fn resolution(&self) -> f64 {
         self.resolution

@@ -21,7 +21,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use metatamp_plugin_api::{
-    MotionPlanner, Path, PlannerStatus, PlanningProblem, SolveOutcome, SpaceInformation, Termination,
+    Bounds, MotionPlanner, Path, PlannerStatus, PlanningProblem, SolveOutcome, SpaceInformation, Termination,
 };
 
 /// An axis-aligned box obstacle, closed (its boundary is in collision).
@@ -125,22 +125,15 @@ impl BoxWorld {
         )
     }
 
-    fn in_bounds(&self, q: &[f64]) -> bool {
-        q.iter().zip(&self.lower).zip(&self.upper).all(|((x, l), h)| l <= x && x <= h)
-    }
-
     /// Validity without counting (for the suite's own re-checks).
     pub fn valid(&self, q: &[f64]) -> bool {
-        q.len() == self.lower.len() && self.in_bounds(q) && !self.obstacles.iter().any(|o| o.contains(q))
+        self.bounds().contains(q) && !self.obstacles.iter().any(|o| o.contains(q))
     }
 }
 
 impl SpaceInformation for BoxWorld {
-    fn lower(&self) -> &[f64] {
-        &self.lower
-    }
-    fn upper(&self) -> &[f64] {
-        &self.upper
+    fn bounds(&self) -> Bounds<'_> {
+        Bounds::new(&self.lower, &self.upper)
     }
     fn resolution(&self) -> f64 {
         self.resolution
@@ -152,7 +145,7 @@ impl SpaceInformation for BoxWorld {
     fn check_motion(&mut self, a: &[f64], b: &[f64]) -> bool {
         self.motion_checks += 1;
         // The bounds are convex: both ends inside means the segment is.
-        self.in_bounds(a) && self.in_bounds(b) && !self.obstacles.iter().any(|o| o.intersects_segment(a, b))
+        self.bounds().contains(a) && self.bounds().contains(b) && !self.obstacles.iter().any(|o| o.intersects_segment(a, b))
     }
 }
 
@@ -165,14 +158,8 @@ struct RaiseStopAfter<'f, S> {
 }
 
 impl<S: SpaceInformation> SpaceInformation for RaiseStopAfter<'_, S> {
-    fn dimension(&self) -> usize {
-        self.inner.dimension()
-    }
-    fn lower(&self) -> &[f64] {
-        self.inner.lower()
-    }
-    fn upper(&self) -> &[f64] {
-        self.inner.upper()
+    fn bounds(&self) -> Bounds<'_> {
+        self.inner.bounds()
     }
     fn resolution(&self) -> f64 {
         self.inner.resolution()
@@ -233,14 +220,8 @@ struct PanicAfter<S> {
 }
 
 impl<S: SpaceInformation> SpaceInformation for PanicAfter<S> {
-    fn dimension(&self) -> usize {
-        self.inner.dimension()
-    }
-    fn lower(&self) -> &[f64] {
-        self.inner.lower()
-    }
-    fn upper(&self) -> &[f64] {
-        self.inner.upper()
+    fn bounds(&self) -> Bounds<'_> {
+        self.inner.bounds()
     }
     fn resolution(&self) -> f64 {
         self.inner.resolution()

@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use metatamp_plugin_api::{
     CB_ERROR, CB_INVALID, CB_VALID, MotionPlanner, Path, PlannerParams, PlannerStatus, PlanningProblem,
-    SolveOutcome, SpaceInformation, Termination, distance,
+    SolveOutcome, SpaceInformation, Termination, distance, panic_message,
 };
 
 use crate::ffi::{self, AttemptStatus, ErrBuf, MtAttempt, MtCallbacks, MtSpace};
@@ -154,15 +154,6 @@ impl CallbackCtx<'_> {
     }
 }
 
-fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
-    if let Some(s) = p.downcast_ref::<&str>() {
-        (*s).to_string()
-    } else if let Some(s) = p.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "unknown panic".to_string()
-    }
-}
 
 unsafe extern "C" fn cb_is_valid(ctx: *mut c_void, q: *const f64) -> u8 {
     // SAFETY: `ctx` is the `CallbackCtx` of the running solve (the shim
@@ -193,7 +184,10 @@ fn outcome(status: PlannerStatus, path: Path, iterations: u64, restarts: u64, me
 }
 
 impl MotionPlanner for OmplPlanner {
-    fn solve(
+    /// The ends are valid and of the space's dimension: the host checked
+    /// them before calling (`check_query`), and OMPL is never given an
+    /// invalid start (it would only log and skip it).
+    fn plan(
         &mut self,
         si: &mut dyn SpaceInformation,
         problem: &PlanningProblem<'_>,
@@ -227,19 +221,6 @@ impl MotionPlanner for OmplPlanner {
             };
             outcome(PlannerStatus::Crash, Path::new(dim), iterations, restarts, Some(msg))
         };
-
-        // Start and goal are judged by the core's checker, before OMPL sees
-        // them (OMPL would only log and skip an invalid start).
-        match ctx.is_valid(problem.start) {
-            CB_VALID => {}
-            CB_INVALID => return outcome(PlannerStatus::InvalidStart, Path::new(dim), 0, 0, None),
-            _ => return crashed(&ctx, 0, 0),
-        }
-        match ctx.is_valid(problem.goal) {
-            CB_VALID => {}
-            CB_INVALID => return outcome(PlannerStatus::InvalidGoal, Path::new(dim), 0, 0, None),
-            _ => return crashed(&ctx, 0, 0),
-        }
 
         // The effective allotments (termination first, plugin defaults second).
         let max_restarts = term.max_restarts.or(self.params.restarts);

@@ -232,10 +232,8 @@ impl RrtConnect {
     }
 
     fn sample_uniform(&mut self, si: &dyn SpaceInformation) {
-        let (lo, hi) = (si.lower(), si.upper());
-        for ((s, l), h) in self.sample.iter_mut().zip(lo).zip(hi) {
-            *s = l + self.rng.random::<f64>() * (h - l);
-        }
+        let rng = &mut self.rng;
+        si.bounds().sample(|| rng.random::<f64>(), &mut self.sample);
     }
 }
 
@@ -278,10 +276,9 @@ fn extend(si: &mut dyn SpaceInformation, tree: &mut Tree, from: u32, target: &[f
 /// the nearest node to the target, so it is at least as close as any other.
 fn connect(si: &mut dyn SpaceInformation, tree: &mut Tree, target: &[f64], range: f64, q_new: &mut [f64]) -> Option<u32> {
     let mut from = tree.nearest(target);
+    // Ends: every step is checked by `si`, and a space whose callback has
+    // failed refuses every motion (trapped at once).
     loop {
-        if si.aborted() {
-            return None;
-        }
         match extend(si, tree, from, target, range, q_new) {
             Step::Trapped => return None,
             Step::Advanced(i) => from = i,
@@ -333,7 +330,7 @@ fn shortcut(si: &mut dyn SpaceInformation, rng: &mut ChaCha8Rng, path: &mut Path
     reset(tried, n);
     let mut untried = n.saturating_sub(1) * n.saturating_sub(2) / 2;
     for _ in 0..attempts {
-        if n < 3 || untried == 0 || si.aborted() {
+        if n < 3 || untried == 0 {
             return;
         }
         let i = rng.random_range(0..n - 2);
@@ -354,7 +351,10 @@ fn shortcut(si: &mut dyn SpaceInformation, rng: &mut ChaCha8Rng, path: &mut Path
 }
 
 impl MotionPlanner for RrtConnect {
-    fn solve(
+    /// Ends are valid and of the space's dimension ([`check_query`](metatamp_plugin_api::check_query)
+    /// ran before); a failed callback stops the solve through the clock and
+    /// is a crash whatever is returned (the exporter folds it in).
+    fn plan(
         &mut self,
         si: &mut dyn SpaceInformation,
         problem: &PlanningProblem<'_>,
@@ -362,34 +362,9 @@ impl MotionPlanner for RrtConnect {
     ) -> SolveOutcome {
         let dim = si.dimension();
         let mut out = SolveOutcome::failed(PlannerStatus::Crash, dim);
-        if problem.start.len() != dim || problem.goal.len() != dim {
-            out.message = Some(format!(
-                "start/goal have {}/{} values but the space has dimension {dim}",
-                problem.start.len(),
-                problem.goal.len()
-            ));
-            return out;
-        }
-        let crash = |mut out: SolveOutcome| {
-            out.status = PlannerStatus::Crash;
-            out.message = Some("a validity callback failed; planning stopped".into());
-            out.path.data.clear();
-            out
-        };
-        if !si.is_valid(problem.start) {
-            out.status = if si.aborted() { PlannerStatus::Crash } else { PlannerStatus::InvalidStart };
-            return out;
-        }
-        if !si.is_valid(problem.goal) {
-            out.status = if si.aborted() { PlannerStatus::Crash } else { PlannerStatus::InvalidGoal };
-            return out;
-        }
         // Many arm motions between nearby tabletop poses are straight; one
         // motion check settles them without a tree (and returns the shortest path).
         if self.direct && si.check_motion(problem.start, problem.goal) {
-            if si.aborted() {
-                return crash(out);
-            }
             out.status = PlannerStatus::Exact;
             out.path.push(problem.start);
             out.path.push(problem.goal);
@@ -411,12 +386,9 @@ impl MotionPlanner for RrtConnect {
             // Index of the tree that extends this iteration; the other connects.
             let mut active = 0usize;
             for it in 0..max_iterations {
-                if let Some(status) = clock.check(it, restarts) {
+                if let Some(status) = clock.check(si, it, restarts) {
                     out.status = status;
                     return out;
-                }
-                if si.aborted() {
-                    return crash(out);
                 }
                 out.iterations += 1;
                 let passive = 1 - active;
@@ -442,9 +414,6 @@ impl MotionPlanner for RrtConnect {
                     extract_path(&self.trees[0], start_node, &self.trees[1], goal_node, &mut out.path);
                     if self.shortcut {
                         shortcut(si, &mut self.rng, &mut out.path, self.shortcut_attempts, &mut self.tried);
-                    }
-                    if si.aborted() {
-                        return crash(out);
                     }
                     out.status = PlannerStatus::Exact;
                     out.restarts = restarts;
@@ -481,41 +450,20 @@ impl MotionPlanner for RrtConnect {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use metatamp_plugin_api::discrete_check_motion;
+    use metatamp_plugin_api::SimpleSpace;
 
     /// The unit square with a vertical wall at x ∈ [0.45, 0.55] except for a
     /// gap at y ∈ [0.85, 0.95]; edges checked by sampling at `res`.
-    struct Wall {
-        res: f64,
-        motions: u64,
-    }
-    impl Wall {
-        fn blocked(q: &[f64]) -> bool {
-            (0.45..=0.55).contains(&q[0]) && !(0.85..=0.95).contains(&q[1])
+    fn wall(res: f64) -> SimpleSpace<fn(&[f64]) -> bool> {
+        fn free(q: &[f64]) -> bool {
+            !((0.45..=0.55).contains(&q[0]) && !(0.85..=0.95).contains(&q[1]))
         }
-    }
-    impl SpaceInformation for Wall {
-        fn lower(&self) -> &[f64] {
-            &[0.0, 0.0]
-        }
-        fn upper(&self) -> &[f64] {
-            &[1.0, 1.0]
-        }
-        fn resolution(&self) -> f64 {
-            self.res
-        }
-        fn is_valid(&mut self, q: &[f64]) -> bool {
-            q.iter().all(|x| (0.0..=1.0).contains(x)) && !Self::blocked(q)
-        }
-        fn check_motion(&mut self, a: &[f64], b: &[f64]) -> bool {
-            self.motions += 1;
-            discrete_check_motion(self, a, b, self.res, &mut [0.0; 2])
-        }
+        SimpleSpace::new(&[0.0, 0.0], &[1.0, 1.0], res, free)
     }
 
     fn solve(seed: u64, params: &str) -> SolveOutcome {
         let mut p = RrtConnect::from_params(&PlannerParams::parse(params).unwrap(), seed).unwrap();
-        let mut si = Wall { res: 0.01, motions: 0 };
+        let mut si = wall(0.01);
         let term = Termination { max_restarts: Some(3), ..Default::default() };
         p.solve(&mut si, &PlanningProblem { start: &[0.1, 0.1], goal: &[0.9, 0.1] }, &term)
     }
@@ -529,7 +477,7 @@ mod tests {
             assert_eq!(p.state(0), &[0.1, 0.1]);
             assert_eq!(p.state(p.len() - 1), &[0.9, 0.1]);
             assert!(p.len() >= 3, "the straight line is blocked");
-            let mut si = Wall { res: 0.001, motions: 0 };
+            let mut si = wall(0.001);
             for i in 1..p.len() {
                 assert!(si.check_motion(p.state(i - 1), p.state(i)), "edge {i} collides");
             }
