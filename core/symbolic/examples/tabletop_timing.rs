@@ -6,7 +6,7 @@
 use std::time::Instant;
 
 use metatamp_symbolic::fixtures::{tabletop_domain, tabletop_problem};
-use metatamp_symbolic::{EnumerationConfig, GeneratorConfig, PlanGenerator, SearchStats, ground};
+use metatamp_symbolic::{EnumerationConfig, GeneratorConfig, PlanGenerator, FfStats, ground};
 
 fn main() {
     println!(
@@ -43,7 +43,7 @@ fn main() {
                 plans += 1;
             }
             let t_ten = t.elapsed();
-            let s: &SearchStats = g.total_stats();
+            let s: &FfStats = g.total_stats();
             println!(
                 "{:>9} {:>5} {:>6} {:>7} {:>10.3?} {:>12.3?} {:>10} {:>12.3?} {:>12}",
                 mode,

@@ -1,5 +1,5 @@
-//! Compilation: the type and name checks of a lifted [`Domain`] and
-//! [`Problem`] (types, predicates, operators, variables, arity, constants),
+//! Compilation: the type and name checks of a lifted [`StripsDomain`] and
+//! [`StripsProblem`] (types, predicates, operators, variables, arity, constants),
 //! and their translation to the index form grounding works on
 //! ([`Compiler`]). `validate_domain` / `validate_problem` run the checks
 //! alone; [`crate::ground::ground`] runs them on its way.
@@ -7,7 +7,7 @@
 use std::collections::HashMap;
 
 use crate::error::{Section, Site, SymbolicError};
-use crate::model::{Atom, Domain, GroundAtom, Literal, Problem, ROOT_TYPE, Term};
+use crate::model::{Atom, StripsDomain, GroundAtom, Literal, StripsProblem, ROOT_TYPE, Arg};
 
 pub(crate) struct Types {
     pub(crate) names: Vec<String>,
@@ -16,7 +16,7 @@ pub(crate) struct Types {
 }
 
 impl Types {
-    pub(crate) fn compile(domain: &Domain) -> Result<Self, SymbolicError> {
+    pub(crate) fn compile(domain: &StripsDomain) -> Result<Self, SymbolicError> {
         let mut names = vec![ROOT_TYPE.to_owned()];
         let mut index = HashMap::from([(ROOT_TYPE.to_owned(), 0usize)]);
         for (i, t) in domain.types.iter().enumerate() {
@@ -136,7 +136,7 @@ pub(crate) struct Compiler<'a> {
 }
 
 impl<'a> Compiler<'a> {
-    pub(crate) fn new(domain: &'a Domain, problem: Option<&'a Problem>) -> Result<Self, SymbolicError> {
+    pub(crate) fn new(domain: &'a StripsDomain, problem: Option<&'a StripsProblem>) -> Result<Self, SymbolicError> {
         let types = Types::compile(domain)?;
         let mut pred_index = HashMap::new();
         let mut pred_params = Vec::new();
@@ -222,7 +222,7 @@ impl<'a> Compiler<'a> {
         let mut args = Vec::with_capacity(atom.args.len());
         for (pos, (term, &want)) in atom.args.iter().zip(expected).enumerate() {
             let (cterm, have) = match term {
-                Term::Var(v) => {
+                Arg::Var(v) => {
                     if let Some((bv, bt)) = bound.filter(|(bv, _)| *bv == v) {
                         debug_assert_eq!(bv, v);
                         (CTerm::Bound, Some(bt))
@@ -235,7 +235,7 @@ impl<'a> Compiler<'a> {
                         });
                     }
                 }
-                Term::Const(c) => match &self.objects {
+                Arg::Const(c) => match &self.objects {
                     None => (CTerm::Obj(u32::MAX), None),
                     Some((idx, tys)) => {
                         let o =
@@ -342,7 +342,7 @@ impl<'a> Compiler<'a> {
         section: Section,
         index: usize,
     ) -> Result<Vec<u32>, SymbolicError> {
-        let lifted = Atom::new(atom.predicate.clone(), atom.args.iter().map(Term::constant));
+        let lifted = Atom::new(atom.predicate.clone(), atom.args.iter().map(Arg::constant));
         let site = || Site {
             operator: None,
             section,
@@ -367,7 +367,7 @@ impl<'a> Compiler<'a> {
 
 /// Checks a domain on its own (types, predicates, operators, variables, arity);
 /// constants are checked only once a problem names the objects, by [`ground`].
-pub fn validate_domain(domain: &Domain) -> Result<(), SymbolicError> {
+pub fn validate_domain(domain: &StripsDomain) -> Result<(), SymbolicError> {
     let c = Compiler::new(domain, None)?;
     for op in &domain.operators {
         c.operator(op)?;
@@ -376,7 +376,7 @@ pub fn validate_domain(domain: &Domain) -> Result<(), SymbolicError> {
 }
 
 /// Checks a problem against a domain without grounding.
-pub fn validate_problem(domain: &Domain, problem: &Problem) -> Result<(), SymbolicError> {
+pub fn validate_problem(domain: &StripsDomain, problem: &StripsProblem) -> Result<(), SymbolicError> {
     let c = Compiler::new(domain, Some(problem))?;
     for (i, a) in problem.init.iter().enumerate() {
         c.ground_atom(a, Section::Init, i)?;

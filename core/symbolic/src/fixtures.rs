@@ -3,7 +3,7 @@
 //! tests need no files.
 
 use crate::model::{
-    Atom, Domain, GroundAtom, Literal, OperatorDef, PredicateDef, Problem, TypeDef,
+    Atom, StripsDomain, GroundAtom, Literal, OperatorDef, PredicateDef, StripsProblem, TypeDef,
 };
 
 fn a(pred: &str, args: &[&str]) -> Atom {
@@ -29,8 +29,8 @@ fn g(pred: &str, args: &[&str]) -> GroundAtom {
 /// Gripper (IPC 1998): two rooms, a robot with two grippers, `balls` balls from
 /// room `rooma` to room `roomb`. Optimal plan length: `3·balls - 1` for even
 /// ball counts (11 for 4 balls).
-pub fn gripper(balls: usize) -> (Domain, Problem) {
-    let domain = Domain {
+pub fn gripper(balls: usize) -> (StripsDomain, StripsProblem) {
+    let domain = StripsDomain {
         types: vec![
             TypeDef::new("room", None),
             TypeDef::new("ball", None),
@@ -90,7 +90,7 @@ pub fn gripper(balls: usize) -> (Domain, Problem) {
     }
     (
         domain,
-        Problem {
+        StripsProblem {
             objects,
             init,
             goal,
@@ -99,8 +99,8 @@ pub fn gripper(balls: usize) -> (Domain, Problem) {
 }
 
 /// The 4-operator blocksworld.
-pub fn blocksworld_domain() -> Domain {
-    Domain {
+pub fn blocksworld_domain() -> StripsDomain {
+    StripsDomain {
         types: vec![TypeDef::new("block", None)],
         predicates: vec![
             PredicateDef::new("on", ["block", "block"]),
@@ -152,7 +152,7 @@ pub fn blocksworld_domain() -> Domain {
 }
 
 /// The Sussman anomaly: C on A, A and B on the table; goal A on B on C. Optimal: 6.
-pub fn sussman() -> (Domain, Problem) {
+pub fn sussman() -> (StripsDomain, StripsProblem) {
     let objects = ["a", "b", "c"]
         .iter()
         .map(|b| (b.to_string(), "block".to_owned()))
@@ -168,7 +168,7 @@ pub fn sussman() -> (Domain, Problem) {
     let goal = vec![g("on", &["a", "b"]), g("on", &["b", "c"])];
     (
         blocksworld_domain(),
-        Problem {
+        StripsProblem {
             objects,
             init,
             goal,
@@ -183,8 +183,8 @@ pub fn sussman() -> (Domain, Problem) {
 /// and nothing obstructs it: `forall ?b - item: not obstructs(?b, ?o)`), grasps it
 /// from its table (which removes the obstructions it caused), moves to a place pose
 /// and places it on the goal table `goal`.
-pub fn tabletop_domain() -> Domain {
-    Domain {
+pub fn tabletop_domain() -> StripsDomain {
+    StripsDomain {
         types: vec![TypeDef::new("item", None), TypeDef::new("table", None)],
         predicates: vec![
             PredicateDef::new("OnTable", ["item", "table"]),
@@ -232,7 +232,7 @@ pub fn tabletop_domain() -> Domain {
 
 /// `n` items `o1..on` on table `start`; goal: all on table `goal`. A third table
 /// `side` exists but no operator places onto it. Optimal plan length: `4n`.
-pub fn tabletop_problem(n: usize) -> Problem {
+pub fn tabletop_problem(n: usize) -> StripsProblem {
     let mut objects: Vec<(String, String)> = ["start", "goal", "side"]
         .iter()
         .map(|t| (t.to_string(), "table".to_owned()))
@@ -245,7 +245,7 @@ pub fn tabletop_problem(n: usize) -> Problem {
         init.push(g("OnTable", &[&o, "start"]));
         goal.push(g("OnTable", &[&o, "goal"]));
     }
-    Problem {
+    StripsProblem {
         objects,
         init,
         goal,

@@ -33,26 +33,26 @@ use std::time::Instant;
 use crate::error::SymbolicError;
 use crate::ground::{ActionId, GroundTask, first_unachievable_goal, ground};
 use crate::heuristic::FfHeuristic;
-use crate::model::{Domain, GroundAtom, Problem};
+use crate::model::{StripsDomain, GroundAtom, StripsProblem};
 use crate::search::{
-    EnumerationConfig, EnumerationEnd, FfConfig, PlanEnumerator, SearchOutcome, SearchStats,
+    EnumerationConfig, EnumerationEnd, FfConfig, PlanEnumerator, FfOutcome, FfStats,
     ff_plan,
 };
 
 /// One step of a plan: the ground action and what it means in the lifted model.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
-pub struct PlanStep {
+pub struct GroundStep {
     /// Id in the [`GroundTask`] the plan was made for (see [`Plan::grounding`]).
     pub action: ActionId,
-    /// Index into `Domain::operators`.
+    /// Index into `StripsDomain::operators`.
     pub operator: usize,
     pub operator_name: String,
-    /// Indices into `Problem::objects`, one per operator parameter.
+    /// Indices into `StripsProblem::objects`, one per operator parameter.
     pub args: Vec<u32>,
     pub arg_names: Vec<String>,
 }
 
-impl fmt::Display for PlanStep {
+impl fmt::Display for GroundStep {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}({})", self.operator_name, self.arg_names.join(", "))
     }
@@ -61,7 +61,7 @@ impl fmt::Display for PlanStep {
 /// A plan skeleton: ground actions without continuous parameters.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct Plan {
-    pub steps: Vec<PlanStep>,
+    pub steps: Vec<GroundStep>,
     /// Which grounding of the generator the action ids refer to (it increases each
     /// time the generator re-grounds).
     pub grounding: u64,
@@ -73,7 +73,7 @@ impl Plan {
             .iter()
             .map(|&a| {
                 let ga = task.action(a);
-                PlanStep {
+                GroundStep {
                     action: a,
                     operator: ga.operator,
                     operator_name: task.operator_name(ga.operator).to_owned(),
@@ -162,8 +162,8 @@ pub enum GeneratorStatus {
 /// Yields successive distinct plans for a domain and problem.
 #[derive(Debug, Clone)]
 pub struct PlanGenerator {
-    domain: Domain,
-    problem: Problem,
+    domain: StripsDomain,
+    problem: StripsProblem,
     task: GroundTask,
     grounding: u64,
     heuristic: FfHeuristic,
@@ -174,15 +174,15 @@ pub struct PlanGenerator {
     returned: HashSet<Vec<u32>>,
     found_since_change: usize,
     status: GeneratorStatus,
-    last_stats: SearchStats,
-    total_stats: SearchStats,
+    last_stats: FfStats,
+    total_stats: FfStats,
 }
 
 impl PlanGenerator {
     /// Type-checks and grounds the problem.
     pub fn new(
-        domain: Domain,
-        problem: Problem,
+        domain: StripsDomain,
+        problem: StripsProblem,
         config: GeneratorConfig,
     ) -> Result<Self, SymbolicError> {
         let task = ground(&domain, &problem)?;
@@ -200,29 +200,29 @@ impl PlanGenerator {
             returned: HashSet::new(),
             found_since_change: 0,
             status: GeneratorStatus::Ready,
-            last_stats: SearchStats::default(),
-            total_stats: SearchStats::default(),
+            last_stats: FfStats::default(),
+            total_stats: FfStats::default(),
         })
     }
 
     pub fn task(&self) -> &GroundTask {
         &self.task
     }
-    pub fn domain(&self) -> &Domain {
+    pub fn domain(&self) -> &StripsDomain {
         &self.domain
     }
-    pub fn problem(&self) -> &Problem {
+    pub fn problem(&self) -> &StripsProblem {
         &self.problem
     }
     pub fn status(&self) -> &GeneratorStatus {
         &self.status
     }
     /// Effort of the last [`Self::next_plan`] call.
-    pub fn last_stats(&self) -> &SearchStats {
+    pub fn last_stats(&self) -> &FfStats {
         &self.last_stats
     }
     /// Effort of all calls since construction.
-    pub fn total_stats(&self) -> &SearchStats {
+    pub fn total_stats(&self) -> &FfStats {
         &self.total_stats
     }
     /// Number of distinct plans handed out so far.
@@ -242,7 +242,7 @@ impl PlanGenerator {
     /// [`Self::status`] for why).
     pub fn next_plan(&mut self) -> Option<Plan> {
         let start = Instant::now();
-        let mut stats = SearchStats::default();
+        let mut stats = FfStats::default();
         let plan = self.next_plan_inner(&mut stats);
         stats.elapsed = start.elapsed();
         self.last_stats = stats;
@@ -256,7 +256,7 @@ impl PlanGenerator {
         }
     }
 
-    fn next_plan_inner(&mut self, stats: &mut SearchStats) -> Option<Plan> {
+    fn next_plan_inner(&mut self, stats: &mut FfStats) -> Option<Plan> {
         match self.status {
             GeneratorStatus::Ready | GeneratorStatus::CallBudget => {
                 self.status = GeneratorStatus::Ready
@@ -272,17 +272,17 @@ impl PlanGenerator {
             let (outcome, st) = ff_plan(&self.task, &mut self.heuristic, &self.config.ff);
             stats.accumulate(&st);
             match outcome {
-                SearchOutcome::Plan(actions) => {
+                FfOutcome::Plan(actions) => {
                     self.found_since_change += 1;
                     if let Some(p) = self.accept(&actions) {
                         return Some(p);
                     }
                 }
-                SearchOutcome::Unsolvable => {
+                FfOutcome::Unsolvable => {
                     self.status = self.unsolvable();
                     return None;
                 }
-                SearchOutcome::LimitReached => self.ff_hit_limit = true,
+                FfOutcome::LimitReached => self.ff_hit_limit = true,
             }
         }
         let enumerator = self
@@ -384,7 +384,7 @@ impl PlanGenerator {
     /// Replaces the whole initial state (e.g. with the state reached after a plan
     /// prefix, see [`Self::state_after`]) and restarts the search; re-grounds.
     pub fn set_init(&mut self, init: Vec<GroundAtom>) -> Result<(), SymbolicError> {
-        let problem = Problem {
+        let problem = StripsProblem {
             init,
             ..self.problem.clone()
         };
@@ -405,7 +405,7 @@ impl PlanGenerator {
         Some(self.task.decode_state(&state))
     }
 
-    fn reground(&mut self, problem: &Problem) -> Result<(), SymbolicError> {
+    fn reground(&mut self, problem: &StripsProblem) -> Result<(), SymbolicError> {
         self.task = ground(&self.domain, problem)?;
         self.grounding += 1;
         Ok(())

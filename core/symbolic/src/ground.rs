@@ -1,4 +1,4 @@
-//! Grounding: type-check a lifted [`Domain`] + [`Problem`] and instantiate only the
+//! Grounding: type-check a lifted [`StripsDomain`] + [`StripsProblem`] and instantiate only the
 //! actions reachable from the initial state in the delete relaxation.
 //!
 //! Reachability is a fixpoint: each round enumerates, per operator, the bindings
@@ -18,7 +18,7 @@ use std::collections::{HashMap, HashSet};
 
 use crate::compile::{CAtom, COp, CTerm, Compiler};
 use crate::error::{Section, SymbolicError};
-use crate::model::{Domain, GroundAtom, Problem};
+use crate::model::{StripsDomain, GroundAtom, StripsProblem};
 
 /// Dense id of a ground fact within one [`GroundTask`].
 pub type FactId = u32;
@@ -33,9 +33,9 @@ pub const MAX_GROUND_ACTIONS: usize = 2_000_000;
 /// are disjoint (applying is `s' = (s \ del) ∪ add`).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct GroundAction {
-    /// Index into `Domain::operators`.
+    /// Index into `StripsDomain::operators`.
     pub operator: usize,
-    /// Indices into `Problem::objects`, one per operator parameter.
+    /// Indices into `StripsProblem::objects`, one per operator parameter.
     pub args: Vec<u32>,
     pub pre_pos: Vec<FactId>,
     pub pre_neg: Vec<FactId>,
@@ -342,7 +342,7 @@ impl Matcher<'_> {
 
 /// Type-checks `domain` and `problem`, then grounds the actions reachable from the
 /// initial state in the delete relaxation (see the module documentation).
-pub fn ground(domain: &Domain, problem: &Problem) -> Result<GroundTask, SymbolicError> {
+pub fn ground(domain: &StripsDomain, problem: &StripsProblem) -> Result<GroundTask, SymbolicError> {
     let comp = Compiler::new(domain, Some(problem))?;
     let ops = domain
         .operators
@@ -675,8 +675,8 @@ mod tests {
 
     #[test]
     fn nullary_operators_ground_once() {
-        use crate::model::{Atom, Domain, OperatorDef, PredicateDef, Problem};
-        let domain = Domain {
+        use crate::model::{Atom, StripsDomain, OperatorDef, PredicateDef, StripsProblem};
+        let domain = StripsDomain {
             types: vec![],
             predicates: vec![
                 PredicateDef::new("p", Vec::<String>::new()),
@@ -688,14 +688,14 @@ mod tests {
                     .add_effect(Atom::new("q", [])),
             ],
         };
-        let problem = Problem {
+        let problem = StripsProblem {
             objects: vec![],
             init: vec![GroundAtom::new("p", Vec::<String>::new())],
             goal: vec![GroundAtom::new("q", Vec::<String>::new())],
         };
         let task = ground(&domain, &problem).unwrap();
         assert_eq!(task.num_actions(), 1);
-        let problem = Problem {
+        let problem = StripsProblem {
             init: vec![],
             ..problem
         };

@@ -2,7 +2,7 @@
 //! `PlanT` (Chitnis et al. 2019), a Fast-Forward planner (Hoffmann & Nebel 2001)
 //! used as a generator of successive plan skeletons by a Srivastava-style TAMP search.
 //!
-//! Pipeline: a lifted typed STRIPS [`Domain`] + [`Problem`] ([`model`]) is type-checked
+//! Pipeline: a lifted typed STRIPS [`StripsDomain`] + [`StripsProblem`] ([`model`]) is type-checked
 //! and grounded with relaxed-reachability pruning into a [`GroundTask`] ([`ground()`]);
 //! [`FfHeuristic`] computes h_FF and helpful actions without allocating;
 //! [`ff_plan`] runs enforced hill-climbing with a complete best-first fallback; and
@@ -39,17 +39,17 @@ pub mod model;
 pub mod search;
 
 pub use error::{Section, Site, SymbolicError};
-pub use generator::{GeneratorConfig, GeneratorStatus, Plan, PlanGenerator, PlanStep};
+pub use generator::{GeneratorConfig, GeneratorStatus, Plan, PlanGenerator, GroundStep};
 pub use compile::{validate_domain, validate_problem};
 pub use ground::{
     ActionId, FactId, GroundAction, GroundTask, first_unachievable_goal, ground,
 };
 pub use heuristic::FfHeuristic;
 pub use model::{
-    Atom, Domain, ForallAtom, GroundAtom, Literal, OperatorDef, PredicateDef, Problem, ROOT_TYPE,
-    Term, TypeDef,
+    Atom, StripsDomain, ForallAtom, GroundAtom, Literal, OperatorDef, PredicateDef, StripsProblem, ROOT_TYPE,
+    Arg, TypeDef,
 };
 pub use search::{
-    EnumerationConfig, EnumerationEnd, FfConfig, PlanEnumerator, SearchOutcome, SearchStats,
+    EnumerationConfig, EnumerationEnd, FfConfig, PlanEnumerator, FfOutcome, FfStats,
     StateRegistry, ff_plan, remove_state_cycles,
 };

@@ -53,24 +53,24 @@ impl PredicateDef {
 /// An argument of a lifted atom: an operator (or quantifier) variable, or an object
 /// named in the problem.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum Term {
+pub enum Arg {
     Var(String),
     Const(String),
 }
 
-impl Term {
+impl Arg {
     pub fn var(name: impl Into<String>) -> Self {
-        Term::Var(name.into())
+        Arg::Var(name.into())
     }
     pub fn constant(name: impl Into<String>) -> Self {
-        Term::Const(name.into())
+        Arg::Const(name.into())
     }
 }
 
-impl fmt::Display for Term {
+impl fmt::Display for Arg {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Term::Var(v) | Term::Const(v) => f.write_str(v),
+            Arg::Var(v) | Arg::Const(v) => f.write_str(v),
         }
     }
 }
@@ -79,11 +79,11 @@ impl fmt::Display for Term {
 #[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Atom {
     pub predicate: String,
-    pub args: Vec<Term>,
+    pub args: Vec<Arg>,
 }
 
 impl Atom {
-    pub fn new(predicate: impl Into<String>, args: impl IntoIterator<Item = Term>) -> Self {
+    pub fn new(predicate: impl Into<String>, args: impl IntoIterator<Item = Arg>) -> Self {
         Self {
             predicate: predicate.into(),
             args: args.into_iter().collect(),
@@ -99,9 +99,9 @@ impl Atom {
             predicate,
             args.into_iter().map(|a| {
                 if a.starts_with('?') {
-                    Term::var(a)
+                    Arg::var(a)
                 } else {
-                    Term::constant(a)
+                    Arg::constant(a)
                 }
             }),
         )
@@ -217,7 +217,7 @@ impl OperatorDef {
 
 /// A planning domain.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub struct Domain {
+pub struct StripsDomain {
     pub types: Vec<TypeDef>,
     pub predicates: Vec<PredicateDef>,
     pub operators: Vec<OperatorDef>,
@@ -248,10 +248,10 @@ impl fmt::Display for GroundAtom {
     }
 }
 
-/// A problem over a [`Domain`]: typed objects, the initial planning state (closed
+/// A problem over a [`StripsDomain`]: typed objects, the initial planning state (closed
 /// world: what is not listed is false) and a conjunctive goal.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub struct Problem {
+pub struct StripsProblem {
     /// `(name, type)`.
     pub objects: Vec<(String, String)>,
     pub init: Vec<GroundAtom>,

@@ -95,7 +95,7 @@ impl StateRegistry {
 
 /// Effort of one search call.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct SearchStats {
+pub struct FfStats {
     /// States whose successors were generated.
     pub expanded: u64,
     /// Heuristic evaluations.
@@ -107,8 +107,8 @@ pub struct SearchStats {
     pub elapsed: Duration,
 }
 
-impl SearchStats {
-    pub fn accumulate(&mut self, other: &SearchStats) {
+impl FfStats {
+    pub fn accumulate(&mut self, other: &FfStats) {
         self.expanded += other.expanded;
         self.evaluated += other.evaluated;
         self.generated += other.generated;
@@ -119,7 +119,7 @@ impl SearchStats {
 
 /// How a search ended.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub enum SearchOutcome {
+pub enum FfOutcome {
     /// A plan: action ids of the task searched.
     Plan(Vec<ActionId>),
     /// The reachable state space holds no goal state (proved).
@@ -149,26 +149,26 @@ impl Default for FfConfig {
 /// FF: enforced hill-climbing restricted to helpful actions, then, if that fails,
 /// greedy best-first search on h_FF over all actions. The fallback is complete: it
 /// keeps every non-dead-end state it reaches (h_FF = ∞ only on proven dead ends), so
-/// it reports [`SearchOutcome::Unsolvable`] only when the reachable space is exhausted.
+/// it reports [`FfOutcome::Unsolvable`] only when the reachable space is exhausted.
 pub fn ff_plan(
     task: &GroundTask,
     heuristic: &mut FfHeuristic,
     config: &FfConfig,
-) -> (SearchOutcome, SearchStats) {
+) -> (FfOutcome, FfStats) {
     let start = Instant::now();
-    let mut stats = SearchStats::default();
+    let mut stats = FfStats::default();
     let init = task.initial_state();
     if task.is_goal_state(&init) {
         stats.elapsed = start.elapsed();
-        return (SearchOutcome::Plan(Vec::new()), stats);
+        return (FfOutcome::Plan(Vec::new()), stats);
     }
     let outcome = if config.enforced_hill_climbing {
         match enforced_hill_climbing(task, heuristic, &init, config, &mut stats) {
-            Some(SearchOutcome::Plan(mut plan)) => {
+            Some(FfOutcome::Plan(mut plan)) => {
                 // Each breadth-first step may pass through states an earlier step
                 // visited; cut such loops out.
                 remove_state_cycles(task, &mut plan);
-                SearchOutcome::Plan(plan)
+                FfOutcome::Plan(plan)
             }
             Some(outcome) => outcome,
             None => {
@@ -230,13 +230,13 @@ fn enforced_hill_climbing(
     heuristic: &mut FfHeuristic,
     init: &[u64],
     config: &FfConfig,
-    stats: &mut SearchStats,
-) -> Option<SearchOutcome> {
+    stats: &mut FfStats,
+) -> Option<FfOutcome> {
     let mut reg = StateRegistry::new(task.words());
     let mut helpful = Vec::new();
     stats.evaluated += 1;
     let Some(mut cur_h) = heuristic.evaluate(task, init, Some(&mut helpful)) else {
-        return Some(SearchOutcome::Unsolvable); // relaxed dead end: proven unsolvable
+        return Some(FfOutcome::Unsolvable); // relaxed dead end: proven unsolvable
     };
     let (mut cur, _) = reg.insert(init);
     let mut cur_helpful = helpful.clone();
@@ -266,7 +266,7 @@ fn enforced_hill_climbing(
         let mut found = None;
         'bfs: while let Some(n) = queue.pop_front() {
             if stats.expanded >= config.max_expansions {
-                return Some(SearchOutcome::LimitReached);
+                return Some(FfOutcome::LimitReached);
             }
             stats.expanded += 1;
             parent_state.copy_from_slice(reg.get(nodes[n as usize].state));
@@ -315,7 +315,7 @@ fn enforced_hill_climbing(
         cur_helpful.clear();
         cur_helpful.extend_from_slice(&arena[node.helpful.0 as usize..node.helpful.1 as usize]);
     }
-    Some(SearchOutcome::Plan(path))
+    Some(FfOutcome::Plan(path))
 }
 
 fn greedy_best_first(
@@ -323,8 +323,8 @@ fn greedy_best_first(
     heuristic: &mut FfHeuristic,
     init: &[u64],
     config: &FfConfig,
-    stats: &mut SearchStats,
-) -> SearchOutcome {
+    stats: &mut FfStats,
+) -> FfOutcome {
     let mut reg = StateRegistry::new(task.words());
     let (root, _) = reg.insert(init);
     let mut parent: Vec<u32> = vec![NONE];
@@ -332,7 +332,7 @@ fn greedy_best_first(
     let mut closed: Vec<bool> = vec![false];
     stats.evaluated += 1;
     let Some(h0) = heuristic.evaluate(task, init, None) else {
-        return SearchOutcome::Unsolvable;
+        return FfOutcome::Unsolvable;
     };
     let mut open = BinaryHeap::new();
     let mut seq = 0u64;
@@ -355,7 +355,7 @@ fn greedy_best_first(
         }
         closed[sid as usize] = true;
         if stats.expanded >= config.max_expansions {
-            return SearchOutcome::LimitReached;
+            return FfOutcome::LimitReached;
         }
         stats.expanded += 1;
         state.copy_from_slice(reg.get(sid));
@@ -371,7 +371,7 @@ fn greedy_best_first(
             via.push(a);
             closed.push(false);
             if task.is_goal_state(&child) {
-                return SearchOutcome::Plan(reconstruct(&parent, &via, cid));
+                return FfOutcome::Plan(reconstruct(&parent, &via, cid));
             }
             stats.evaluated += 1;
             if let Some(h) = heuristic.evaluate(task, &child, None) {
@@ -380,7 +380,7 @@ fn greedy_best_first(
             }
         }
     }
-    SearchOutcome::Unsolvable
+    FfOutcome::Unsolvable
 }
 
 /// Options of [`PlanEnumerator`].
@@ -542,7 +542,7 @@ impl PlanEnumerator {
         &mut self,
         task: &GroundTask,
         heuristic: &mut FfHeuristic,
-        stats: &mut SearchStats,
+        stats: &mut FfStats,
     ) -> Result<Vec<ActionId>, EnumerationEnd> {
         if !self.started {
             self.started = true;

@@ -3,11 +3,11 @@
 
 use metatamp_symbolic::fixtures::{tabletop_domain, tabletop_problem};
 use metatamp_symbolic::{
-    Atom, GeneratorConfig, GroundAtom, Literal, PlanGenerator, Section, SymbolicError, Term,
+    Atom, GeneratorConfig, GroundAtom, Literal, PlanGenerator, Section, SymbolicError, Arg,
     TypeDef, ground, validate_domain,
 };
 
-fn pre_of(op: &str) -> (metatamp_symbolic::Domain, usize) {
+fn pre_of(op: &str) -> (metatamp_symbolic::StripsDomain, usize) {
     let d = tabletop_domain();
     let i = d.operators.iter().position(|o| o.name == op).unwrap();
     (d, i)
@@ -100,7 +100,7 @@ fn type_mismatch_between_parameter_and_predicate() {
     // ?t is a table, Holding expects an item.
     d.operators[i]
         .add
-        .push(Atom::new("Holding", [Term::var("?t")]));
+        .push(Atom::new("Holding", [Arg::var("?t")]));
     match validate_domain(&d).unwrap_err() {
         SymbolicError::TypeMismatch {
             predicate,

@@ -10,7 +10,7 @@ use common::{assert_valid, grasp_order};
 use metatamp_symbolic::fixtures::{tabletop_domain, tabletop_problem};
 use metatamp_symbolic::{
     EnumerationConfig, FfConfig, FfHeuristic, GeneratorConfig, GeneratorStatus, GroundAtom,
-    PlanGenerator, SearchOutcome, ff_plan, first_unachievable_goal, ground,
+    PlanGenerator, FfOutcome, ff_plan, first_unachievable_goal, ground,
 };
 
 fn generator(n: usize) -> PlanGenerator {
@@ -130,7 +130,7 @@ fn cyclic_obstructions_are_reported_unsolvable() {
     let task = ground(&tabletop_domain(), &problem).unwrap();
     assert_eq!(first_unachievable_goal(&task), None);
     let (outcome, stats) = ff_plan(&task, &mut FfHeuristic::new(&task), &FfConfig::default());
-    assert_eq!(outcome, SearchOutcome::Unsolvable);
+    assert_eq!(outcome, FfOutcome::Unsolvable);
     assert!(stats.fell_back_to_best_first);
     assert!(stats.expanded > 1);
 

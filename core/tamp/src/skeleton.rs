@@ -42,10 +42,10 @@ impl std::fmt::Display for Skeleton {
     }
 }
 
-fn term(t: &Term) -> sym::Term {
+fn term(t: &Term) -> sym::Arg {
     match t {
-        Term::Var(v) => sym::Term::Var(format!("?{v}")),
-        Term::Const(c) => sym::Term::Const(c.clone()),
+        Term::Var(v) => sym::Arg::Var(format!("?{v}")),
+        Term::Const(c) => sym::Arg::Const(c.clone()),
     }
 }
 
@@ -54,7 +54,7 @@ fn atom(a: &crate::atoms::LiftedAtom) -> sym::Atom {
 }
 
 /// The lifted model of a domain script, for the task planner.
-pub fn symbolic_domain(d: &Domain) -> sym::Domain {
+pub fn symbolic_domain(d: &Domain) -> sym::StripsDomain {
     let types = d
         .types
         .iter()
@@ -94,11 +94,11 @@ pub fn symbolic_domain(d: &Domain) -> sym::Domain {
             op
         })
         .collect();
-    sym::Domain { types, predicates, operators }
+    sym::StripsDomain { types, predicates, operators }
 }
 
-pub fn symbolic_problem(d: &Domain, p: &Problem) -> sym::Problem {
-    sym::Problem { objects: p.symbolic_objects(d), init: p.init_facts.clone(), goal: p.goal.clone() }
+pub fn symbolic_problem(d: &Domain, p: &Problem) -> sym::StripsProblem {
+    sym::StripsProblem { objects: p.symbolic_objects(d), init: p.init_facts.clone(), goal: p.goal.clone() }
 }
 
 fn sym_err(d: &Domain, e: sym::SymbolicError) -> ScriptError {

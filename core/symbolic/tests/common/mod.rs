@@ -4,9 +4,9 @@
 
 use std::collections::{HashMap, HashSet};
 
-use metatamp_symbolic::{Atom, Domain, GroundAtom, Literal, Plan, Problem, Term};
+use metatamp_symbolic::{Atom, StripsDomain, GroundAtom, Literal, Plan, StripsProblem, Arg};
 
-fn is_subtype<'a>(domain: &'a Domain, mut t: &'a str, ancestor: &str) -> bool {
+fn is_subtype<'a>(domain: &'a StripsDomain, mut t: &'a str, ancestor: &str) -> bool {
     loop {
         if t == ancestor || ancestor == "object" {
             return true;
@@ -30,8 +30,8 @@ fn inst(atom: &Atom, b: &HashMap<String, String>) -> GroundAtom {
             .args
             .iter()
             .map(|t| match t {
-                Term::Var(v) => b.get(v).unwrap_or_else(|| panic!("unbound {v}")).clone(),
-                Term::Const(c) => c.clone(),
+                Arg::Var(v) => b.get(v).unwrap_or_else(|| panic!("unbound {v}")).clone(),
+                Arg::Const(c) => c.clone(),
             })
             .collect(),
     }
@@ -40,8 +40,8 @@ fn inst(atom: &Atom, b: &HashMap<String, String>) -> GroundAtom {
 /// Replays `steps` (operator name, argument names) from `problem.init`; returns the
 /// final state, or a message naming the first violated precondition.
 pub fn replay(
-    domain: &Domain,
-    problem: &Problem,
+    domain: &StripsDomain,
+    problem: &StripsProblem,
     steps: &[(String, Vec<String>)],
 ) -> Result<HashSet<GroundAtom>, String> {
     let mut state: HashSet<GroundAtom> = problem.init.iter().cloned().collect();
@@ -126,7 +126,7 @@ pub fn steps_of(plan: &Plan) -> Vec<(String, Vec<String>)> {
 }
 
 /// Asserts that `plan` is executable from `problem.init` and reaches the goal.
-pub fn assert_valid(domain: &Domain, problem: &Problem, plan: &Plan) {
+pub fn assert_valid(domain: &StripsDomain, problem: &StripsProblem, plan: &Plan) {
     let state = replay(domain, problem, &steps_of(plan))
         .unwrap_or_else(|e| panic!("invalid plan {plan}: {e}"));
     for g in &problem.goal {
