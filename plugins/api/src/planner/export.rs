@@ -8,7 +8,6 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use super::ffi::*;
 use super::{MotionPlanner, PlannerParams, PlannerPlugin, PlannerStatus, PlanningProblem, SpaceInformation};
 
-
 /// Plugin-side view of the core's space: implements [`SpaceInformation`] over
 /// the C callbacks.
 pub struct FfiSpace<'a> {
@@ -174,7 +173,6 @@ pub unsafe extern "C" fn ffi_solve(
     }
 }
 
-
 /// Exports a [`PlannerPlugin`] implementation as a metatamp plugin:
 /// `export_planner!(MyPlugin, name = "rrt-connect", description = "...");`
 #[macro_export]
@@ -194,11 +192,11 @@ macro_rules! export_planner {
                 .as_ptr()
         }
         static __METATAMP_PLANNER_VTABLE: $crate::PlannerVTable = $crate::PlannerVTable {
-            create: $crate::planner::export::ffi_create::<$ty>,
-            destroy: $crate::planner::export::ffi_destroy,
-            set_seed: $crate::planner::export::ffi_set_seed,
-            clear: $crate::planner::export::ffi_clear,
-            solve: $crate::planner::export::ffi_solve,
+            create: $crate::planner::ffi_create::<$ty>,
+            destroy: $crate::planner::ffi_destroy,
+            set_seed: $crate::planner::ffi_set_seed,
+            clear: $crate::planner::ffi_clear,
+            solve: $crate::planner::ffi_solve,
             describe: __metatamp_describe,
         };
         static __METATAMP_DECLARATION: $crate::PluginDeclaration = $crate::PluginDeclaration {

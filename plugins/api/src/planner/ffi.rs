@@ -7,7 +7,6 @@ use std::time::Duration;
 
 use super::Termination;
 
-
 /// Callback results: valid, invalid, or the callback failed (a caught panic on
 /// the core side; the plugin treats it as invalid and stops).
 pub const CB_INVALID: u8 = 0;

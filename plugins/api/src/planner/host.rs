@@ -9,7 +9,6 @@ use std::sync::Arc;
 use super::ffi::*;
 use super::{MotionPlanner, Path, check_query, PlannerParams, PlannerStatus, PlanningProblem, SolveOutcome, SpaceInformation, Termination};
 
-
 /// A planner living in a loaded plugin, seen as a [`MotionPlanner`].
 ///
 /// Holds `keep_alive` (the library handle, type-erased) so that the code the

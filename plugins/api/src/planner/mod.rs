@@ -1,21 +1,20 @@
 //! Motion-planner extension point, in four rooms: the Rust-side interface
 //! both sides use (this file: the space, its bounds and validity checker,
 //! queries, statuses, paths, termination, the planner trait), the C structs
-//! that cross the library boundary ([`ffi`]), the plugin side's exporter
-//! ([`export`]: the vtable functions and [`export_planner!`](crate::export_planner))
-//! and the host side's adapter ([`host`]: [`PluginPlanner`]).
+//! that cross the library boundary (`ffi.rs`), the plugin side's exporter
+//! (`export.rs`: the vtable functions and [`export_planner!`](crate::export_planner))
+//! and the host side's adapter (`host.rs`: [`PluginPlanner`]).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-pub mod export;
-pub mod ffi;
-pub mod host;
+mod export;
+mod ffi;
+mod host;
 
-pub use export::FfiSpace;
+pub use export::*;
 pub use ffi::*;
-pub use host::PluginPlanner;
-
+pub use host::*;
 
 /// A box of joint-space bounds, `lower[i] <= q[i] <= upper[i]`, borrowed from
 /// whoever owns them (the robot's limits, the C struct of a solve). The one
@@ -537,7 +536,6 @@ pub trait PlannerPlugin {
     /// empty for the plugin's default).
     fn create(variant: &str, params: &PlannerParams, seed: u64) -> Result<Box<dyn MotionPlanner>, String>;
 }
-
 
 #[cfg(test)]
 mod tests {
