@@ -608,9 +608,8 @@ thread_local! {
 /// train its specializers against tightened constraints (a margin) that the
 /// search then accepts at their nominal values: gradient descent on a hinge
 /// approaches the feasible set from outside, and without a margin learned θ
-/// end just short of it (measured: single-task AD on eval_cyl_mid, 3 objects,
-/// 0–1/10 solved under the compute-comparable budget without, 6–7/10 with a
-/// 2 mm margin).
+/// end just short of it (docs/results.md, "Measurements moved out of doc
+/// comments").
 pub fn while_training<R>(f: impl FnOnce() -> R) -> R {
     struct Restore(bool);
     impl Drop for Restore {

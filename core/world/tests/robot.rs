@@ -56,7 +56,7 @@ fn random_q(robot: &Robot, rng: &mut SeededRng) -> Vec<f64> {
 
 /// FK of the bundled URDF against pybullet's FK of its own kuka_iiwa model
 /// (same joint frames), on 50 random configurations recorded with
-/// /work/shared/tools/pybullet_fk.py (tests/robot_data/README).
+/// `robot_data/gen_pybullet_fk.py --kuka 50 7` (robot_data/README.md).
 #[test]
 fn fk_matches_pybullet() {
     let data: serde_json::Value =

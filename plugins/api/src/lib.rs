@@ -1,10 +1,11 @@
 //! The boundary between the metatamp core and its dynamically loaded plugins.
 //!
-//! Design (after OMPL's planner abstraction, see `../shared/STYLE.md`):
+//! Design (after OMPL's planner abstraction: `SpaceInformation`,
+//! `StateValidityChecker`, `MotionValidator`, `PlannerTerminationCondition`):
 //! - A planner sees a [`SpaceInformation`]: the configuration space (bounds,
 //!   distance, interpolation), a state validity checker and a motion validator
 //!   with a stated checking resolution. It never sees the world.
-//! - [`MotionPlanner::solve`] takes a [`PlanningProblem`] and a [`Termination`]
+//! - [`MotionPlanner::solve`] (a planner implements `plan`) takes a [`PlanningProblem`] and a [`Termination`]
 //!   (time limit OR restart allotment OR iteration allotment OR an external stop
 //!   flag) and returns a [`PlannerStatus`] plus a path.
 //! - Across the dynamic-library boundary everything is `extern "C"` and

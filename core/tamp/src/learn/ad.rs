@@ -34,17 +34,14 @@ use crate::domain::Domain;
 use crate::problem::{Problem, generate};
 
 /// The default Adam learning rate: 1e-3, decaying 10 % every 1000 steps
-/// (the paper: 1e-2). Measured with single-task AD from the paper-form
-/// networks (random initialisation), one object, batch 1, 2500 iterations
-/// (docs/results.md, "Learning-rate sweep"): 1e-2 drove every network off the
-/// reachable set within 400 iterations (0 feasible plans, 0/10 solved);
-/// 1e-3 reached 9/10 solved; 1e-4 had not moved the grasp loss at 600.
+/// (the paper: 1e-2, which drove the paper-form networks off the reachable
+/// set here). Chosen by the learning-rate sweep in docs/results.md,
+/// "Single-task AD from scratch (`learn_diag`)".
 pub const DEFAULT_LR: f64 = 1e-3;
 /// The default per-network batch: 1 step sample per Adam step (the paper:
-/// 32). A network gets about len / (operators · networks) samples per plan
-/// (one per plan at one object), so a 32-sample buffer stepped a network
-/// about 6 times in 600 AD-Learn iterations and nothing was learned; with 1,
-/// every sample is a step (measured beside the learning-rate sweep).
+/// 32). A network gets about len / (operators · networks) samples per plan,
+/// so a 32-sample buffer steps each network rarely; with 1, every sample is
+/// a step (the same sweep in docs/results.md).
 pub const DEFAULT_BATCH: usize = 1;
 /// The default SS batch: L_S over 16 problems (the paper's batches), so that
 /// L_S takes 17 values and ties are rare.

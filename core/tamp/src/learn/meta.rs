@@ -260,10 +260,8 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
 /// The step samples per network in one "batch of training data" at
 /// deployment: the paper's batch size (32). The paper deploys AD on 10 such
 /// batches; with this project's Adam batch of 1 sample
-/// (`ad::DEFAULT_BATCH`) that is 320 Adam steps per network, the same data.
-/// (Until this was measured, a batch here meant `ad.batch` samples, i.e.
-/// 10 samples per network and 9 AD-Learn iterations at 3 objects:
-/// docs/results.md, "Deployment".)
+/// (`ad::DEFAULT_BATCH`) that is 320 Adam steps per network, the same data
+/// (docs/results.md, "Deployment").
 pub const BATCH_SAMPLES: usize = 32;
 
 /// Whether deployment (AD) and MetaLearn's inner `Learn` continue `W`'s own

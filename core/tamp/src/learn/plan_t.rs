@@ -64,11 +64,10 @@ pub struct PlanTConfig {
     pub max_reinit_rounds: usize,
     /// With no feasible plan, return the longest executed prefix (true, the
     /// default) or nothing (false, the paper). A departure: the paper-form
-    /// networks start at random, and at 3 objects not one of their 12-step
-    /// plans is motion-feasible, so the paper's PlanT returns nothing to learn
-    /// from (measured: MetaLearn AD at 3 objects, 750 iterations, 4 % of test
-    /// PlanT calls returned a plan, solve 0 %; single-task AD, 1500
-    /// iterations: 0 feasible plans after iteration 1350). The prefix's
+    /// networks start at random, and at 3 objects almost none of their
+    /// 12-step plans is motion-feasible, so the paper's PlanT returns nothing
+    /// to learn from (docs/results.md, "Measurements moved out of doc
+    /// comments", and the `--partial-plans false` ablation). The prefix's
     /// failing step is kept with the state its `apply` produced, so its
     /// effects' losses (e.g. the arm's clearance at a colliding end pose)
     /// carry the gradient. `--partial-plans false` is the paper's PlanT
