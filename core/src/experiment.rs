@@ -494,19 +494,20 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
             .map(|w| w.as_int().ok().filter(|w| *w >= 1).map(|w| w as usize).ok_or_else(|| host_error(ctx, "`hidden`: each layer width must be an integer ≥ 1")))
             .collect::<HostResult<_>>()?,
     };
+    let d = TrainSettings::default();
     let settings = TrainSettings {
         learner: learner.clone(),
-        objects: opt_usize(ctx, m, "objects", 3, 1)?,
-        iters: opt_usize(ctx, m, "iters", 100, 0)? as u64,
-        eval_every: opt_usize(ctx, m, "eval_every", 0, 0)? as u64,
-        eval_problems: opt_usize(ctx, m, "eval_problems", 4, 1)?,
-        eval_timeout: opt_f(ctx, m, "eval_timeout", 10.0)?,
-        eval_effort_per_object: opt_usize(ctx, m, "eval_effort_per_object", 15, 0)?,
-        adapt_batches: opt_usize(ctx, m, "adapt_batches", 10, 0)?,
+        objects: opt_usize(ctx, m, "objects", d.objects, 1)?,
+        iters: opt_usize(ctx, m, "iters", d.iters as usize, 0)? as u64,
+        eval_every: opt_usize(ctx, m, "eval_every", d.eval_every as usize, 0)? as u64,
+        eval_problems: opt_usize(ctx, m, "eval_problems", d.eval_problems, 1)?,
+        eval_timeout: opt_f(ctx, m, "eval_timeout", d.eval_timeout)?,
+        eval_effort_per_object: opt_usize(ctx, m, "eval_effort_per_object", d.eval_effort_per_object, 0)?,
+        adapt_batches: opt_usize(ctx, m, "adapt_batches", d.adapt_batches, 0)?,
         seed: opt_i(ctx, m, "seed", exp.seed as i64)? as u64,
         train_tasks: opt_strings(ctx, m, "train_tasks")?,
-        inner_iters: opt_usize(ctx, m, "inner_iters", 3, 1)?,
-        n_grad_est: opt_usize(ctx, m, "n_grad_est", 2, 1)?,
+        inner_iters: opt_usize(ctx, m, "inner_iters", d.inner_iters, 1)?,
+        n_grad_est: opt_usize(ctx, m, "n_grad_est", d.n_grad_est, 1)?,
         learn: learn_settings(ctx, m)?,
     };
     let backend = opt_s(ctx, m, "backend", "native")?;

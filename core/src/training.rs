@@ -117,12 +117,38 @@ fn certified() -> MotionCheckKind {
 
 pub use metatamp_tamp::learn::ad::{DEFAULT_BATCH, DEFAULT_LR, DEFAULT_SS_BATCH};
 
+/// The learners' defaults, from the library's own (`PlanTConfig`,
+/// `SubsetConfig`, `learn::ad`, `learn::meta`): the one place the CLI's
+/// `meta-train` / `adapt` options and the experiment API's `meta_train`
+/// take theirs from.
 impl Default for LearnSettings {
     fn default() -> Self {
         let pt = PlanTConfig::default();
-        Self { planner: "rrt-connect".into(), n_plans: 4, n_skeletons: 2, t0: 1.0, tau: 100.0, plan_timeout: 5.0, batch: DEFAULT_BATCH, lr: DEFAULT_LR, failure_weight: pt.failure_weight, partial_plans: pt.partial_plans, per_step: pt.per_step, ss_batch: DEFAULT_SS_BATCH, ss_timeout: 3.0, ss_effort_per_object: 5, ss_graded: false, motion_check: MotionCheckKind::Certified, inner_keep_optimizer: metatamp_tamp::learn::meta::KEEP_OPTIMIZER }
+        let ss = metatamp_tamp::learn::subset::SubsetConfig::default();
+        Self {
+            planner: DEFAULT_PLANNER.into(),
+            n_plans: pt.n_plans,
+            n_skeletons: pt.n_skeletons,
+            t0: pt.t0,
+            tau: pt.tau,
+            plan_timeout: pt.exec.timeout.as_secs_f64(),
+            batch: DEFAULT_BATCH,
+            lr: DEFAULT_LR,
+            failure_weight: pt.failure_weight,
+            partial_plans: pt.partial_plans,
+            per_step: pt.per_step,
+            ss_batch: DEFAULT_SS_BATCH,
+            ss_timeout: ss.search.timeout.as_secs_f64(),
+            ss_effort_per_object: 5,
+            ss_graded: ss.graded,
+            motion_check: MotionCheckKind::Certified,
+            inner_keep_optimizer: metatamp_tamp::learn::meta::KEEP_OPTIMIZER,
+        }
     }
 }
+
+/// The motion planner plugin everything uses unless told otherwise.
+pub const DEFAULT_PLANNER: &str = "rrt-connect";
 
 impl LearnSettings {
     pub fn ad(&self) -> Result<AdConfig, TrainingError> {
@@ -424,6 +450,31 @@ pub struct TrainSettings {
     pub inner_iters: usize,
     pub n_grad_est: usize,
     pub learn: LearnSettings,
+}
+
+/// `meta-train`'s defaults (the CLI's options and the experiment API's
+/// `meta_train` options both start here): the AD learner, 3 objects, 100
+/// iterations, evaluations of 4 problems per final task (10 s, effort ≤ 15
+/// per object, 10 deployment batches) only at the end, MetaLearn's own inner
+/// iterations and `n_gradEst`, and [`LearnSettings::default`].
+impl Default for TrainSettings {
+    fn default() -> Self {
+        Self {
+            learner: Learner::ad(),
+            objects: 3,
+            iters: 100,
+            eval_every: 0,
+            eval_problems: 4,
+            eval_timeout: 10.0,
+            eval_effort_per_object: 15,
+            adapt_batches: 10,
+            seed: 0,
+            train_tasks: None,
+            inner_iters: metatamp_tamp::learn::meta::DEFAULT_INNER_ITERS,
+            n_grad_est: metatamp_tamp::learn::meta::DEFAULT_N_GRAD_EST,
+            learn: LearnSettings::default(),
+        }
+    }
 }
 
 /// One point of the learning curve.

@@ -19,7 +19,7 @@ use super::eval::{BarTarget, styled_bar};
 use serde::{Deserialize, Serialize};
 
 use metatamp::plugin_api::{LearnRule, MotionPlanner, PlannerParams};
-use metatamp::training::{CurvePoint, EvalProgress, TrainEvent, TrainSettings, TrainingError, meta_train_observed};
+use metatamp::training::{CurvePoint, EvalProgress, LearnSettings, TrainEvent, TrainSettings, TrainingError, meta_train_observed};
 use metatamp_tamp::Domain;
 use metatamp_tamp::TaskRole;
 use metatamp_tamp::learn::ad::AdConfig;
@@ -38,22 +38,22 @@ use super::Global;
 #[derive(Debug, Clone, Args, Serialize, Deserialize)]
 pub struct LearnArgs {
     /// Motion planner plugin.
-    #[arg(long, default_value = "rrt-connect")]
+    #[arg(long, default_value_t = LearnSettings::default().planner)]
     pub planner: String,
     /// Plans PlanT draws per call (n_plans).
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = LearnSettings::default().n_plans)]
     pub n_plans: usize,
     /// Skeletons PlanT takes from the FF generator.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = LearnSettings::default().n_skeletons)]
     pub n_skeletons: usize,
     /// PlanT's initial temperature T0 (T(t) = T0 / (1 + t/τ)).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = LearnSettings::default().t0)]
     pub t0: f64,
     /// PlanT's temperature time constant τ (iterations).
-    #[arg(long, default_value_t = 100.0)]
+    #[arg(long, default_value_t = LearnSettings::default().tau)]
     pub tau: f64,
     /// PlanT's per-plan time limit, seconds.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = LearnSettings::default().plan_timeout)]
     pub plan_timeout: f64,
     /// Samples per network per Adam step (the paper: 32; default 1, see
     /// `training::DEFAULT_BATCH`).
@@ -86,10 +86,10 @@ pub struct LearnArgs {
     #[arg(long)]
     pub ss_batch: Option<usize>,
     /// SS: search time limit per problem and combination, seconds.
-    #[arg(long, default_value_t = 3.0)]
+    #[arg(long, default_value_t = LearnSettings::default().ss_timeout)]
     pub ss_timeout: f64,
     /// SS: search-effort cap per problem and combination, × objects.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = LearnSettings::default().ss_effort_per_object)]
     pub ss_effort_per_object: usize,
     /// SS: break `L_S` ties by how far the failed searches got (an
     /// extension; false, the default, is the paper's 0-1 `L_S`).
@@ -171,13 +171,13 @@ pub struct MetaTrainArgs {
     /// selection), `greedy_ss` (subset selection by coordinate descent) or
     /// any other found as `libmetatamp_learner_<name>` on the plugin search
     /// path (`metatamp plugins` lists them), or the path of a learner library.
-    #[arg(long, default_value = "ad")]
+    #[arg(long, default_value_t = TrainSettings::default().learner.name().to_string())]
     pub learner: String,
     /// Number of objects (the networks' input width depends on it).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = TrainSettings::default().objects)]
     pub objects: usize,
     /// MetaLearn iterations (in total, counting those of a resumed run).
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = TrainSettings::default().iters)]
     pub iters: u64,
     /// Checkpoint to write (JSON); the curve goes next to it (FILE.curve.csv/.json).
     #[arg(long, value_name = "FILE")]
@@ -202,19 +202,19 @@ pub struct MetaTrainArgs {
     #[arg(long)]
     pub force: bool,
     /// Evaluate on the final tasks every M iterations (0: only at the end).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = TrainSettings::default().eval_every)]
     pub eval_every: u64,
     /// Problems per final task in each evaluation.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = TrainSettings::default().eval_problems)]
     pub eval_problems: usize,
     /// Evaluation search time limit per problem, seconds.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = TrainSettings::default().eval_timeout)]
     pub eval_timeout: f64,
     /// Evaluation search-effort cap, × objects.
-    #[arg(long, default_value_t = 15)]
+    #[arg(long, default_value_t = TrainSettings::default().eval_effort_per_object)]
     pub eval_effort_per_object: usize,
     /// Deployment AD in evaluations: batches of the final task's training data.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = TrainSettings::default().adapt_batches)]
     pub adapt_batches: usize,
     /// Write a checkpoint every N iterations.
     #[arg(long, default_value_t = 10)]
@@ -227,12 +227,12 @@ pub struct MetaTrainArgs {
     #[arg(long, value_delimiter = ',')]
     pub hidden: Option<Vec<usize>>,
     /// AD: AD-Learn iterations of each inner Learn.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = TrainSettings::default().inner_iters)]
     pub inner_iters: usize,
     /// Test problems per outer gradient estimate (n_gradEst).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = TrainSettings::default().n_grad_est)]
     pub n_grad_est: usize,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = TrainSettings::default().seed)]
     pub seed: u64,
     /// No progress bars (they are drawn on stderr, and only on a terminal).
     #[arg(long)]

@@ -41,7 +41,7 @@ pub struct SolveArgs {
     #[arg(long, default_value_t = 3)]
     pub samples_per_step: usize,
     /// Motion planner plugin (`rrt-connect`, `ompl:RRTConnect`, ...).
-    #[arg(long, default_value = "rrt-connect")]
+    #[arg(long, default_value_t = metatamp::training::DEFAULT_PLANNER.to_string())]
     pub planner: String,
     /// Planner parameters, `name=value`, comma-separated or repeated.
     #[arg(long = "planner-param", value_name = "NAME=VALUE")]
@@ -50,7 +50,7 @@ pub struct SolveArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Wall-clock limit per problem, seconds (the paper: 30).
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = SearchConfig::default().timeout.as_secs_f64())]
     pub timeout: f64,
     /// Cap on motion-planner calls per problem.
     #[arg(long)]
@@ -60,10 +60,10 @@ pub struct SolveArgs {
     #[arg(long, value_name = "N|per-object:K")]
     pub max_effort: Option<String>,
     /// Joint-space distance between collision checks along motions (rad).
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = SearchConfig::default().motion_resolution)]
     pub resolution: f64,
     /// RRT-Connect restarts before a motion is judged infeasible.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = SearchConfig::default().motion_restarts)]
     pub motion_restarts: u64,
     /// RRT-Connect tree extensions per restart (with --motion-restarts, the
     /// planner's allotment before a motion is judged infeasible).

@@ -107,6 +107,11 @@ fn check_rule(expected: &Learner, rule: &dyn LearnRule) -> Result<(), LearnError
     }
 }
 
+/// AD-Learn iterations of each inner `Learn` by default.
+pub const DEFAULT_INNER_ITERS: usize = 3;
+/// Test problems per outer gradient estimate (`n_gradEst`) by default.
+pub const DEFAULT_N_GRAD_EST: usize = 2;
+
 #[derive(Debug, Clone)]
 pub struct MetaConfig {
     pub learner: Learner,
@@ -135,9 +140,9 @@ impl MetaConfig {
             train_tasks: domain.tasks_of(TaskRole::Train).map(|t| t.name.clone()).collect(),
             n_objects,
             seed,
-            inner_iters: 3,
+            inner_iters: DEFAULT_INNER_ITERS,
             ss_batch: super::ad::DEFAULT_SS_BATCH,
-            n_grad_est: 2,
+            n_grad_est: DEFAULT_N_GRAD_EST,
             ad: AdConfig::default(),
             subset: SubsetConfig::default(),
             outer_adam: AdamConfig::default(),
