@@ -390,6 +390,21 @@ impl SpecializersHandle {
 /// `meta_train`, `adapt` and `adapt_and_evaluate`.
 const LEARN_OPTIONS: [&str; 17] = ["planner", "n_plans", "n_skeletons", "t0", "tau", "plan_timeout", "batch", "lr", "failure_weight", "partial_plans", "per_step", "ss_batch", "ss_timeout", "ss_effort_per_object", "ss_graded", "motion_check", "inner_keep_optimizer"];
 
+/// The `hidden` option: layer widths, each an integer ≥ 1 (default the
+/// paper's, `PAPER_HIDDEN`).
+fn opt_hidden(ctx: &NativeCallContext, m: &Map) -> HostResult<Vec<usize>> {
+    match m.get("hidden") {
+        None => Ok(metatamp_tamp::learn::specializers::PAPER_HIDDEN.to_vec()),
+        Some(v) => v
+            .clone()
+            .try_cast::<Array>()
+            .ok_or_else(|| host_error(ctx, format!("`hidden` must be an array of layer widths, got {}", v.type_name())))?
+            .into_iter()
+            .map(|w| w.as_int().ok().filter(|w| *w >= 1).map(|w| w as usize).ok_or_else(|| host_error(ctx, "`hidden`: each layer width must be an integer ≥ 1")))
+            .collect(),
+    }
+}
+
 fn learn_settings(ctx: &NativeCallContext, m: &Map) -> HostResult<LearnSettings> {
     let d = LearnSettings::default();
     Ok(LearnSettings {
@@ -484,16 +499,7 @@ fn run_meta_train(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHa
     check_options(ctx, "meta_train", m, &known)?;
     let domain = d.0.clone();
     let learner = opt_learner(ctx, m, Learner::ad())?;
-    let hidden: Vec<usize> = match m.get("hidden") {
-        None => vec![100, 50, 20],
-        Some(v) => v
-            .clone()
-            .try_cast::<Array>()
-            .ok_or_else(|| host_error(ctx, format!("`hidden` must be an array of layer widths, got {}", v.type_name())))?
-            .into_iter()
-            .map(|w| w.as_int().ok().filter(|w| *w >= 1).map(|w| w as usize).ok_or_else(|| host_error(ctx, "`hidden`: each layer width must be an integer ≥ 1")))
-            .collect::<HostResult<_>>()?,
-    };
+    let hidden = opt_hidden(ctx, m)?;
     let d = TrainSettings::default();
     let settings = TrainSettings {
         learner: learner.clone(),
@@ -743,16 +749,7 @@ fn from_json(v: &serde_json::Value) -> Dynamic {
 
 fn run_init_specializers(ctx: &NativeCallContext, exp: &ExperimentContext, d: &DomainHandle, m: &Map) -> HostResult<SpecializersHandle> {
     check_options(ctx, "init_specializers", m, &["objects", "backend", "hidden", "seed", "learner"])?;
-    let hidden: Vec<usize> = match m.get("hidden") {
-        None => vec![100, 50, 20],
-        Some(v) => v
-            .clone()
-            .try_cast::<Array>()
-            .ok_or_else(|| host_error(ctx, format!("`hidden` must be an array of layer widths, got {}", v.type_name())))?
-            .into_iter()
-            .map(|w| w.as_int().ok().filter(|w| *w >= 1).map(|w| w as usize).ok_or_else(|| host_error(ctx, "`hidden`: each layer width must be an integer ≥ 1")))
-            .collect::<HostResult<_>>()?,
-    };
+    let hidden = opt_hidden(ctx, m)?;
     let objects = opt_usize(ctx, m, "objects", 3, 1)?;
     let seed = opt_i(ctx, m, "seed", exp.seed as i64)? as u64;
     let backend = opt_s(ctx, m, "backend", "native")?;
