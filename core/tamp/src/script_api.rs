@@ -634,6 +634,15 @@ pub fn register(engine: &mut Engine) {
 
     view_fns!(engine, ScriptState, state_view);
     view_fns!(engine, ScriptWorld, world_view);
+    register_queries(engine);
+    register_actions(engine);
+    register_random(engine);
+    register_pose_math(engine);
+}
+
+/// The state queries a loss may call with native geometry inside:
+/// `training()`, `arm_clearance`, `reach_error`.
+fn register_queries(engine: &mut Engine) {
     engine.register_fn("training", is_training);
     engine.register_fn("arm_clearance", |ctx: NativeCallContext, s: &mut ScriptState, th: Array, skip: &str| -> HostResult<Dual> {
         let th = duals_arg(&ctx, &th)?;
@@ -644,7 +653,11 @@ pub fn register(engine: &mut Engine) {
         let th = duals_arg(&ctx, &th)?;
         Ok(reach_error(&s.0, &th))
     });
+}
 
+/// What an operator's `apply` does to the world: `move_to` (IK), the grasp
+/// rules, `attach`, `release`.
+fn register_actions(engine: &mut Engine) {
     engine.register_fn("move_to", |ctx: NativeCallContext, w: &mut ScriptWorld, th: Array| -> HostResult<bool> {
         let th = theta_arg(&ctx, &th, POSE_DIM)?;
         let mut e = w.0.lock().expect("world lock");
@@ -743,7 +756,10 @@ pub fn register(engine: &mut Engine) {
         e.view.ws.object_poses[h.object] = drop_pose(&e.view.scene, &e.view.ws, h.object, &pose);
         true
     });
+}
 
+/// The samplers' random numbers: `uniform`, `index`.
+fn register_random(engine: &mut Engine) {
     engine.register_fn("uniform", |ctx: NativeCallContext, r: &mut ScriptRng, a: Dynamic, b: Dynamic| -> HostResult<FLOAT> {
         let (a, b) = (num(&ctx, "uniform(a, b): a", &a)?, num(&ctx, "uniform(a, b): b", &b)?);
         if !(a <= b) {
@@ -759,7 +775,11 @@ pub fn register(engine: &mut Engine) {
         let mut g = r.0.lock().expect("rng lock");
         Ok(g.random_range(0..n))
     });
+}
 
+/// Dual numbers and the pose arithmetic losses use: `dual`, `tool_point`,
+/// `pose_point`.
+fn register_pose_math(engine: &mut Engine) {
     engine.register_fn("dual", |x: FLOAT| Dual::constant(x));
     engine.register_fn("dual", |x: INT| Dual::constant(x as f64));
     engine.register_fn("dual", |x: Dual| x);
