@@ -88,6 +88,12 @@ fn plan_on_an_evaluation_problem_finds_what_the_evaluation_found() {
         let p: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&pj).unwrap()).unwrap();
         let valid = p["validation"]["valid"].as_bool().unwrap_or(false);
         assert_eq!(o.status.code(), Some(if valid { 0 } else { 2 }), "exit status follows the validator");
+        if valid {
+            // The step table names θ by the operator's own parameters.
+            let out = String::from_utf8_lossy(&o.stdout);
+            let step = out.lines().find(|l| l.contains("moveToGrasp") && l.contains("sample")).unwrap_or_else(|| panic!("no moveToGrasp step in\n{out}"));
+            assert!(["x ", "y ", "z ", "yaw ", "pitch "].iter().all(|n| step.contains(n)), "{step}");
+        }
         assert_eq!(valid, r["valid"].as_bool().unwrap(), "seed {seed}: validator verdict");
         assert_eq!(p["search_effort"], r["search_effort"], "seed {seed}: search effort");
         assert_eq!(p["stats"]["motion_calls"], r["motion_calls"], "seed {seed}: motion calls");

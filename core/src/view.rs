@@ -41,7 +41,7 @@ use metatamp_world::geometry::{Iso3, Pt3, Shape, Vec3};
 use metatamp_world::robot::Robot;
 use metatamp_world::scene::{Scene, WorldState};
 
-use metatamp_tamp::Problem;
+use metatamp_tamp::{Domain, Problem};
 use metatamp_tamp::search::{Attempt, FailureReason, SolvedPlan, motion_world};
 
 /// Animation samples per second of plan time.
@@ -556,15 +556,16 @@ fn attempt_kind(r: &FailureReason) -> usize {
 /// shows the initial state only (useful with the failed attempts of an
 /// unsolved search). `attempts`: the search's attempts; every kind (at most
 /// [`MAX_ATTEMPTS`] of each) is listed, put on a timeline and drawn.
-pub fn write_plan_html(path: &Path, problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<&[Attempt]>, title: &str) -> Result<PageStats, ViewError> {
+pub fn write_plan_html(path: &Path, domain: &Domain, problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<&[Attempt]>, title: &str) -> Result<PageStats, ViewError> {
     let started = Instant::now();
-    let html = plan_html(problem, plan, attempts, title)?;
+    let html = plan_html(domain, problem, plan, attempts, title)?;
     std::fs::write(path, html.0.as_bytes()).map_err(|source| ViewError::Io { path: path.to_path_buf(), source })?;
     Ok(PageStats { bytes: html.0.len() as u64, elapsed: started.elapsed(), ..html.1 })
 }
 
 /// The page as a string, with its statistics (`bytes` and `elapsed` unset).
-pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<&[Attempt]>, title: &str) -> Result<(String, PageStats), ViewError> {
+/// `domain` names each step's θ by its operator's parameters.
+pub fn plan_html(domain: &Domain, problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<&[Attempt]>, title: &str) -> Result<(String, PageStats), ViewError> {
     let scene = &problem.scene;
     let robot = &scene.robot;
     let initial_only;
@@ -706,6 +707,7 @@ pub fn plan_html(problem: &Problem, plan: Option<&SolvedPlan>, attempts: Option<
             json!({
                 "t": round4(t.start), "op": s.operator, "args": s.args.join(", "), "label": s.label,
                 "theta": s.theta.iter().map(|x| (x * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+                "names": domain.operators.iter().find(|o| o.name == s.operator).map_or(&[][..], |o| o.params.names.as_slice()),
             })
         })
         .collect();

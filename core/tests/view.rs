@@ -33,7 +33,7 @@ fn page_is_self_contained_and_follows_the_plan() {
     let plan = out.plan.as_ref().expect("eval_mix_all, 5 objects, seed 2 is solved");
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("plan.html");
-    let st = write_plan_html(&path, &p, Some(plan), None, "seed 2 <test>").unwrap();
+    let st = write_plan_html(&path, &d, &p, Some(plan), None, "seed 2 <test>").unwrap();
     let html = std::fs::read_to_string(&path).unwrap();
     assert_eq!(st.bytes as usize, html.len());
     eprintln!("page: {st:?}");
@@ -46,6 +46,13 @@ fn page_is_self_contained_and_follows_the_plan() {
     assert!(st.bytes < 2_000_000, "page of {} bytes", st.bytes);
 
     let data = page_data(&html);
+    // Each step's θ is named by its operator's parameters (the step table).
+    for (k, step) in data["steps"].as_array().unwrap().iter().enumerate() {
+        let op = d.operators.iter().find(|o| o.name == step["op"].as_str().unwrap()).unwrap();
+        let names: Vec<&str> = step["names"].as_array().unwrap().iter().map(|n| n.as_str().unwrap()).collect();
+        assert_eq!(names, op.params.names.iter().map(String::as_str).collect::<Vec<_>>(), "step {k}");
+        assert_eq!(names.len(), step["theta"].as_array().unwrap().len(), "step {k}");
+    }
     let robot = &p.scene.robot;
     let (nl, no, nt) = (robot.links().len(), p.scene.objects.len(), p.scene.tables.len());
     assert_eq!(st.bodies, nl + nt + no + 1);
@@ -120,7 +127,7 @@ fn failed_attempts_name_the_colliding_bodies() {
     let (p, out) = solve(&d, 5, 9);
     let collisions: Vec<_> = out.attempts.iter().filter(|a| matches!(a.reason, FailureReason::EndPoseCollision { .. })).collect();
     assert!(!collisions.is_empty(), "the 5-object seed-9 search had no end-pose collision to show");
-    let (html, st) = plan_html(&p, out.plan.as_ref(), Some(&out.attempts), "attempts").unwrap();
+    let (html, st) = plan_html(&d, &p, out.plan.as_ref(), Some(&out.attempts), "attempts").unwrap();
     assert_eq!(st.attempts_shown, collisions.len().min(metatamp::view::MAX_ATTEMPTS));
     let data = page_data(&html);
     let bodies = data["bodies"].as_array().unwrap();
@@ -144,7 +151,7 @@ fn failed_attempts_name_the_colliding_bodies() {
         assert!((drawn[0] - t.x).abs() < 1e-3 && (drawn[1] - t.y).abs() < 1e-3 && (drawn[2] - t.z).abs() < 1e-3);
     }
     // Without attempts, the page lists none and hides the list.
-    let (html, st) = plan_html(&p, out.plan.as_ref(), None, "no attempts").unwrap();
+    let (html, st) = plan_html(&d, &p, out.plan.as_ref(), None, "no attempts").unwrap();
     assert_eq!(st.attempts_shown, 0);
     assert_eq!(page_data(&html)["attemptsGiven"], serde_json::Value::Bool(false));
 }
@@ -179,7 +186,7 @@ fn mesh_robot_is_drawn_with_its_visual_mesh() {
     let scene = Arc::new(Scene::tabletop_with_robot(Arc::new(robot), Vec::new()));
     let init = WorldState { q: vec![0.5], object_poses: Vec::new(), held: None };
     let problem = Problem { task: "mesh".into(), n_objects: 0, seed: 0, scene, names: Arc::new(HashMap::new()), init, init_facts: Vec::new(), goal: Vec::new(), start_tables: Vec::new(), goal_table: None };
-    let (html, st) = plan_html(&problem, None, None, "mesh robot").unwrap();
+    let (html, st) = plan_html(&domain(), &problem, None, None, "mesh robot").unwrap();
     assert_eq!(st.frames, 1);
     let data = page_data(&html);
     let body = &data["bodies"][arm];
@@ -198,8 +205,8 @@ fn inconsistent_plan_is_an_error() {
     let (p, out) = solve(&d, 2, 0);
     let mut plan = out.plan.expect("a 2-object problem is solved");
     plan.states.pop();
-    let e = plan_html(&p, Some(&plan), None, "bad").unwrap_err();
+    let e = plan_html(&d, &p, Some(&plan), None, "bad").unwrap_err();
     assert!(e.to_string().contains("states"), "{e}");
-    let e = write_plan_html(std::path::Path::new("/nonexistent-dir/x.html"), &p, None, None, "t").unwrap_err();
+    let e = write_plan_html(std::path::Path::new("/nonexistent-dir/x.html"), &d, &p, None, None, "t").unwrap_err();
     assert!(e.to_string().contains("/nonexistent-dir/x.html"), "{e}");
 }

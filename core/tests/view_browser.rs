@@ -136,7 +136,7 @@ fn plan_page_renders_in_headless_chromium() {
     let plan = out.plan.as_ref().expect("eval_mix_all, 5 objects, seed 2 is solved");
     let dir = tempfile::tempdir().unwrap();
     let page = dir.path().join("plan.html");
-    let st = write_plan_html(&page, &p, Some(plan), Some(&out.attempts), "browser test").unwrap();
+    let st = write_plan_html(&page, &d, &p, Some(plan), Some(&out.attempts), "browser test").unwrap();
     eprintln!("page: {} bytes, {} frames, {:.1} s, {} attempts, written in {:?}", st.bytes, st.frames, st.duration_s, st.attempts_shown, st.elapsed);
     let data = page_data(&std::fs::read_to_string(&page).unwrap());
     let url = |q: &str| format!("file://{}?{q}", page.display());
@@ -280,7 +280,7 @@ fn plan_page_renders_in_headless_chromium() {
     // its allotment, effects not achieved, collisions), capped per kind.
     let (fp, fout) = solve_failing(&d, 5, 3);
     let fpage = dir.path().join("failures.html");
-    let fst = write_plan_html(&fpage, &fp, fout.plan.as_ref(), Some(&fout.attempts), "failed attempts").unwrap();
+    let fst = write_plan_html(&fpage, &d, &fp, fout.plan.as_ref(), Some(&fout.attempts), "failed attempts").unwrap();
     let fdata = page_data(&std::fs::read_to_string(&fpage).unwrap());
     let fkinds: Vec<(String, u64, u64)> = fdata["attemptKinds"]
         .as_array()

@@ -215,7 +215,7 @@ fn effect_lines(out: &SearchOutcome) -> (Vec<String>, Vec<serde_json::Value>) {
     if by.is_empty() {
         return (l, all);
     }
-    l.push("effects not achieved (predicate loss > 0; θ asked for = [x, y, z, yaw, pitch]):".into());
+    l.push("effects not achieved (predicate loss > 0; θ asked for, in the operator's parameter order):".into());
     let mut rows: Vec<(&str, Vec<(f64, &[f64], &str)>)> = by.into_iter().collect();
     rows.sort_by(|a, b| b.1.len().cmp(&a.1.len()).then(a.0.cmp(b.0)));
     for (fluent, mut v) in rows.iter().take(SHOWN_EFFECTS).cloned() {
@@ -349,6 +349,16 @@ fn stop_words(s: StopReason) -> &'static str {
     }
 }
 
+/// θ as `name value` pairs in the operator's own parameter names (`x 0.512,
+/// y -0.100, …`); a value without a name (none declared) is shown bare.
+fn named_theta(names: &[String], theta: &[f64]) -> String {
+    let parts: Vec<String> = theta.iter().enumerate().map(|(i, v)| match names.get(i) {
+        Some(n) => format!("{n} {v:.3}"),
+        None => format!("{v:.3}"),
+    }).collect();
+    parts.join(", ")
+}
+
 pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
     let outputs: Vec<(&str, &std::path::Path)> = a.json.iter().map(|p| ("--json", p.as_path())).chain(a.view.iter().map(|p| ("--view", p.as_path()))).collect();
     super::check_outputs(&outputs, &a.solve.inputs())?;
@@ -381,10 +391,10 @@ pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
     match &out.plan {
         Some(plan) => {
             println!("plan ({} steps):", plan.steps.len());
-            println!("  {:>3}  {:<12} {:<12} {:<18} θ = [x, y, z, yaw, pitch]", "#", "operator", "object", "specializer");
+            println!("  {:>3}  {:<12} {:<12} {:<18} θ (by the operator's parameter names)", "#", "operator", "object", "specializer");
             for (i, st) in plan.steps.iter().enumerate() {
-                let th: Vec<String> = st.theta.iter().map(|v| format!("{v:.3}")).collect();
-                println!("  {:>3}  {:<12} {:<12} {:<18} [{}]", i + 1, st.operator, st.args.join(","), st.label, th.join(", "));
+                let names = domain.operators.iter().find(|o| o.name == st.operator).map(|o| o.params.names.as_slice()).unwrap_or(&[]);
+                println!("  {:>3}  {:<12} {:<12} {:<18} {}", i + 1, st.operator, st.args.join(","), st.label, named_theta(names, &st.theta));
             }
         }
         None => println!("no plan: {}", stop_words(out.stop)),
@@ -437,7 +447,7 @@ pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
     if let Some(path) = &a.view {
         let title = format!("{} {} ({} objects, seed {}): {}", domain.name, a.task, a.solve.objects, a.solve.seed, stop_words(out.stop));
         let attempts = a.view_attempts.then_some(out.attempts.as_slice());
-        let st = metatamp::view::write_plan_html(path, &problem, out.plan.as_ref(), attempts, &title)?;
+        let st = metatamp::view::write_plan_html(path, &domain, &problem, out.plan.as_ref(), attempts, &title)?;
         println!(
             "view: wrote {} ({:.1} KiB, {} frames over {:.1} s of plan time, {} triangles, {} of {} failed attempts shown) in {:.3} s",
             path.display(), st.bytes as f64 / 1024.0, st.frames, st.duration_s, st.triangles, st.failures_shown, st.failures_total, st.elapsed.as_secs_f64()

@@ -181,7 +181,7 @@ pub(super) fn run_plan_view(ctx: &NativeCallContext, exp: &ExperimentContext, d:
     let path = out_path(ctx, exp, name)?;
     let with_attempts = m.get("attempts").and_then(|v| v.as_bool().ok()).unwrap_or(false);
     let title = format!("{} {task}, {objects} objects, seed {seed}, {}", domain.name, strategy.label());
-    let st = crate::view::write_plan_html(&path, &problem, out.plan.as_ref(), with_attempts.then_some(out.attempts.as_slice()), &title)
+    let st = crate::view::write_plan_html(&path, &domain, &problem, out.plan.as_ref(), with_attempts.then_some(out.attempts.as_slice()), &title)
         .map_err(|e| host_error(ctx, e.to_string()))?;
     let mut r = Map::new();
     r.insert("solved".into(), Dynamic::from_bool(solved.valid()));

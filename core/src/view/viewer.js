@@ -249,7 +249,9 @@
       var li = el("li");
       li.appendChild(el("b", "", s.op + " " + s.args));
       li.appendChild(el("span", "label", " " + s.label));
-      li.appendChild(el("div", "theta", "θ = [" + s.theta.map(function (x) { return x.toFixed(3); }).join(", ") + "]  t = " + s.t.toFixed(2) + " s"));
+      // θ by the operator's own parameter names (bare values where none are declared).
+      var named = s.theta.map(function (x, k) { return (s.names && s.names[k] ? s.names[k] + " " : "") + x.toFixed(3); });
+      li.appendChild(el("div", "theta", "θ: " + named.join(", ") + "  t = " + s.t.toFixed(2) + " s"));
       li.addEventListener("click", function () { pause(); setTime(s.t); });
       stepsEl.appendChild(li);
       return li;
