@@ -145,6 +145,35 @@ impl TableDecl {
     }
 }
 
+/// The domain's robot, `robot("file.urdf", #{ .. })` at top level: its
+/// declaration (the spec a serialised scene records) and the robot built
+/// from it, shared by every scene of the domain.
+#[derive(Debug, Clone)]
+pub struct RobotDecl {
+    pub spec: metatamp_world::robot::RobotSpec,
+    pub robot: Arc<metatamp_world::robot::Robot>,
+    pub pos: Position,
+}
+
+/// The options of `robot(path, #{ .. })`.
+pub const ROBOT_OPTIONS: [&str; 4] = ["base", "tool", "tool_offset", "home"];
+
+/// Where `robot(path, ..)` looks for `path`: the declaring script's folder,
+/// then the repository's `assets/`; the file found (made absolute, so a
+/// scene written to JSON finds it again from anywhere), or an error saying
+/// where it looked.
+pub fn resolve_robot_path(path: &str, dir: &Path) -> Result<PathBuf, String> {
+    let assets = Path::new(metatamp_world::robot::ASSETS_DIR);
+    let tried = [dir.join(path), assets.join(path)];
+    match tried.iter().find(|p| p.is_file()) {
+        Some(p) => Ok(std::fs::canonicalize(p).unwrap_or_else(|_| p.clone())),
+        None => {
+            let assets = std::fs::canonicalize(assets).unwrap_or_else(|_| assets.to_path_buf());
+            Err(format!("robot: URDF file `{path}` not found (looked for {} and {})", tried[0].display(), assets.join(path).display()))
+        }
+    }
+}
+
 /// The fields of `table(name, #{ .. })`: (key, required).
 pub const TABLE_FIELDS: [(&str, bool); 7] =
     [("x", true), ("y", true), ("z", true), ("yaw", false), ("half_x", true), ("half_y", true), ("height", false)];
@@ -180,6 +209,8 @@ pub struct Domain {
     /// (see `step::Obstructions`). `None`: motion failures are not told to
     /// the task planner.
     pub infeasibility: Option<String>,
+    /// The declared robot, `robot(..)`; `None`: the bundled iiwa14.
+    pub robot: Option<RobotDecl>,
     pub engine: Arc<Engine>,
     pub ast: Arc<AST>,
 }
@@ -212,6 +243,15 @@ struct Builder {
     tasks: Vec<TaskDecl>,
     tables: Vec<TableDecl>,
     infeasibility: Option<(String, Position)>,
+    robot: Option<RobotDecl>,
+    /// `extends(path)`, a variant's base domain.
+    extends: Option<(String, Position)>,
+    /// The variant's own top level is running (after `extends`): only
+    /// `domain` and `robot` may be declared.
+    variant: bool,
+    /// A variant's base is running: its `domain(..)` does not rename a
+    /// variant that named itself.
+    base: bool,
     sealed: bool,
 }
 
@@ -272,10 +312,17 @@ fn literals(ctx: &NativeCallContext, op: &str, what: &str, v: &Dynamic) -> HostR
         .collect()
 }
 
-fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
+/// `dir`: the declaring script's folder (where `robot(path, ..)` looks first).
+fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>, dir: &Path) {
     fn guard(ctx: &NativeCallContext, b: &Builder, what: &str) -> HostResult<()> {
         if b.sealed {
             return Err(err_at(ctx, format!("`{what}(...)` declares the domain and may only be called at the top level of the domain script")));
+        }
+        if b.variant && what != "domain" && what != "robot" {
+            return Err(err_at(ctx, format!("`{what}(...)` in a variant: a file that `extends(...)` another domain declares only its `domain(...)` and `robot(...)`; the rest belongs in the base domain")));
+        }
+        if b.base && what == "extends" {
+            return Err(err_at(ctx, "`extends(...)` in the base of a variant: a variant's base is a whole domain, not another variant"));
         }
         Ok(())
     }
@@ -283,7 +330,62 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
     engine.register_fn("domain", move |ctx: NativeCallContext, name: &str| -> HostResult<()> {
         let mut b = bb.lock().expect("builder lock");
         guard(&ctx, &b, "domain")?;
-        b.name = Some(name.to_string());
+        if !(b.base && b.name.is_some()) {
+            b.name = Some(name.to_string());
+        }
+        Ok(())
+    });
+    let bb = b.clone();
+    engine.register_fn("extends", move |ctx: NativeCallContext, path: &str| -> HostResult<()> {
+        let mut b = bb.lock().expect("builder lock");
+        guard(&ctx, &b, "extends")?;
+        let declared = b.name.is_some() || !b.types.is_empty() || !b.constants.is_empty() || !b.predicates.is_empty() || !b.operators.is_empty() || !b.tasks.is_empty() || !b.tables.is_empty() || b.robot.is_some() || b.infeasibility.is_some();
+        if declared {
+            return Err(err_at(&ctx, "`extends(...)` must come first: it makes this file a variant of another domain"));
+        }
+        b.extends = Some((path.to_string(), ctx.call_position()));
+        b.variant = true;
+        Ok(())
+    });
+    let bb = b.clone();
+    let robot_dir = dir.to_path_buf();
+    engine.register_fn("robot", move |ctx: NativeCallContext, path: &str, spec: Map| -> HostResult<()> {
+        let mut b = bb.lock().expect("builder lock");
+        guard(&ctx, &b, "robot")?;
+        if let Some(first) = &b.robot {
+            return Err(err_at(&ctx, format!("the robot is declared twice (`{}` at line {}, then `{path}`): a domain has one", first.spec.urdf.display(), first.pos.line().unwrap_or(0))));
+        }
+        if let Some(k) = spec.keys().find(|k| !ROBOT_OPTIONS.contains(&k.as_str())) {
+            return Err(err_at(&ctx, format!("robot: unknown option `{k}` (options: {})", ROBOT_OPTIONS.join(", "))));
+        }
+        let numbers = |key: &str, n: Option<usize>, what: &str| -> HostResult<Option<Vec<f64>>> {
+            let Some(v) = spec.get(key) else { return Ok(None) };
+            let xs = floats(&ctx, key, v)?;
+            if let Some(x) = xs.iter().find(|x| !x.is_finite()) {
+                return Err(err_at(&ctx, format!("robot: `{key}` holds {x}; every value must be finite")));
+            }
+            if n.is_some_and(|n| xs.len() != n) {
+                return Err(err_at(&ctx, format!("robot: `{key}` must be {what}, got {} values", xs.len())));
+            }
+            Ok(Some(xs))
+        };
+        let base = numbers("base", Some(4), "[x, y, z, yaw] (4 numbers: m, m, m, rad)")?;
+        let tool_offset = numbers("tool_offset", Some(3), "[x, y, z] (3 numbers, m, in the tool link's frame)")?;
+        let home = numbers("home", None, "")?;
+        let tool = match spec.get("tool") {
+            None => None,
+            Some(t) => Some(t.clone().into_immutable_string().map_err(|_| err_at(&ctx, format!("robot: `tool` must be a link name (string), got {}", t.type_name())))?.to_string()),
+        };
+        let urdf = resolve_robot_path(path, &robot_dir).map_err(|e| err_at(&ctx, e))?;
+        let spec = metatamp_world::robot::RobotSpec {
+            urdf,
+            tool,
+            tool_offset: tool_offset.map_or([0.0; 3], |v| [v[0], v[1], v[2]]),
+            base: base.map_or([0.0; 4], |v| [v[0], v[1], v[2], v[3]]),
+            home,
+        };
+        let robot = spec.load_shared().map_err(|e| err_at(&ctx, format!("robot: {e}")))?;
+        b.robot = Some(RobotDecl { spec, robot, pos: ctx.call_position() });
         Ok(())
     });
     let bb = b.clone();
@@ -611,7 +713,7 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>) {
 /// State/World/Rng API.
 fn domain_engine(dir: &Path, builder: Arc<Mutex<Builder>>) -> Engine {
     let mut engine = metatamp_script::sandboxed_engine(&Limits::default(), Some(dir));
-    register_declarations(&mut engine, builder);
+    register_declarations(&mut engine, builder, dir);
     crate::script_api::register(&mut engine);
     engine
 }
@@ -654,7 +756,9 @@ impl Domain {
         Self::load_str(&src, &file, &dir)
     }
 
-    /// Loads a domain from text; `file` names it in errors; imports resolve in `dir`.
+    /// Loads a domain from text; `file` names it in errors; imports resolve in
+    /// `dir`. A variant (`extends(base)` first) runs its own declarations,
+    /// then its base's script (found relative to `dir`) as if loaded itself.
     pub fn load_str(src: &str, file: &str, dir: &Path) -> Result<Domain, ScriptError> {
         let _scripts = metatamp_script::DeadlineGuard::setup();
         let builder = Arc::new(Mutex::new(Builder::default()));
@@ -662,6 +766,39 @@ impl Domain {
         let ast = metatamp_script::compile_str(&engine, src, file)?;
         let mut scope = Scope::new();
         engine.run_ast_with_scope(&mut scope, &ast).map_err(|e| ScriptError::from_eval(&engine, &e, file))?;
+        let extends = builder.lock().expect("builder lock").extends.clone();
+        let Some((base, pos)) = extends else {
+            return Self::finish(builder, engine, &scope, src, file, dir, src.as_bytes().to_vec());
+        };
+        if ast.iter_functions().next().is_some() {
+            return Err(ScriptError::at(file, pos, format!("a variant defines no functions (`fn ...`): they belong in its base domain `{base}`")));
+        }
+        let path = dir.join(&base);
+        let text = std::fs::metadata(&path)
+            .map_err(|e| e.to_string())
+            .and_then(|m| if m.is_file() && m.len() <= MAX_SCRIPT_BYTES { Ok(()) } else { Err(format!("not a regular file of at most {MAX_SCRIPT_BYTES} bytes")) })
+            .and_then(|()| std::fs::read_to_string(&path).map_err(|e| e.to_string()))
+            .map_err(|e| ScriptError::at(file, pos, format!("extends: cannot read the base domain {}: {e}", path.display())))?;
+        {
+            let mut b = builder.lock().expect("builder lock");
+            b.variant = false;
+            b.base = true;
+        }
+        let bdir = path.parent().filter(|d| !d.as_os_str().is_empty()).map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
+        let bfile = path.display().to_string();
+        let bengine = domain_engine(&bdir, builder.clone());
+        let bast = metatamp_script::compile_str(&bengine, &text, &bfile)?;
+        let mut bscope = Scope::new();
+        bengine.run_ast_with_scope(&mut bscope, &bast).map_err(|e| ScriptError::from_eval(&bengine, &e, &bfile))?;
+        let hashed = [src.as_bytes(), &[0], text.as_bytes()].concat();
+        Self::finish(builder, bengine, &bscope, &text, &bfile, &bdir, hashed)
+    }
+
+    /// The rest of loading, once the top level has run: the script compiled
+    /// again with its `const`s in scope, the declarations taken and checked.
+    /// `hashed`: the text the source hash covers (the declared robot's URDF
+    /// is added to it).
+    fn finish(builder: Arc<Mutex<Builder>>, engine: Engine, scope: &Scope, src: &str, file: &str, dir: &Path, mut hashed: Vec<u8>) -> Result<Domain, ScriptError> {
         // rhai functions cannot see top-level variables. Top-level `const`s are
         // made visible inside functions by compiling once more with them in the
         // scope, so that the optimiser inlines them (a documented domain rule).
@@ -673,15 +810,20 @@ impl Domain {
         }
         let mut ast = engine.compile_with_scope(&consts, src).map_err(|e| ScriptError::from_parse(&e, file))?;
         ast.set_source(file);
-        let mut b = builder.lock().expect("builder lock");
-        b.sealed = true;
-        let b = std::mem::take(&mut *b);
+        // The builder stays sealed: a declaration called later, from a
+        // function at planning time, is an error, not a silent no-op.
+        let b = std::mem::replace(&mut *builder.lock().expect("builder lock"), Builder { sealed: true, ..Builder::default() });
         let name = b.name.ok_or_else(|| ScriptError::in_file(file, "the script never calls `domain(\"name\")`"))?;
+        if let Some(r) = &b.robot {
+            // The robot is part of the domain: a changed URDF is a changed domain.
+            hashed.push(0);
+            hashed.extend(std::fs::read(&r.spec.urdf).unwrap_or_default());
+        }
         let domain = Domain {
             name,
             file: file.to_string(),
             dir: dir.to_path_buf(),
-            source_hash: fnv1a(src.as_bytes()),
+            source_hash: fnv1a(&hashed),
             types: b.types,
             constants: b.constants,
             predicates: b.predicates,
@@ -689,6 +831,7 @@ impl Domain {
             tasks: b.tasks,
             tables: b.tables,
             infeasibility: b.infeasibility.as_ref().map(|(n, _)| n.clone()),
+            robot: b.robot,
             engine: Arc::new(engine),
             ast: Arc::new(ast),
         };
@@ -699,7 +842,6 @@ impl Domain {
         Ok(domain)
     }
 
-    /// `infeasibility(name)` names a declared predicate over two objects.
     fn check_infeasibility(&self, name: &str, pos: Position) -> Result<(), ScriptError> {
         let Some(p) = self.predicate(name) else {
             let declared = self.predicates.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", ");
@@ -865,11 +1007,15 @@ impl Domain {
     /// ([`Scene::tabletop`](metatamp_world::scene::Scene::tabletop)).
     pub fn scene(&self, objects: Vec<metatamp_world::scene::SceneObject>) -> metatamp_world::scene::Scene {
         use metatamp_world::scene::Scene;
-        if self.tables.is_empty() {
+        let mut scene = if self.tables.is_empty() {
             Scene::tabletop(objects)
         } else {
             Scene::with_tables(self.tables.iter().map(TableDecl::table).collect(), objects)
+        };
+        if let Some(r) = &self.robot {
+            scene.robot = r.robot.clone();
         }
+        scene
     }
 
     pub fn operator(&self, name: &str) -> Option<(usize, &OperatorDecl)> {

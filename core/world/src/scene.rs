@@ -392,17 +392,50 @@ pub struct SceneObject {
 
 /// The bundled iiwa14, parsed once per process and shared by every scene
 /// (so the geometry prepared for it is shared too).
-fn default_robot() -> Arc<Robot> {
+pub fn default_robot() -> Arc<Robot> {
     static ROBOT: std::sync::OnceLock<Arc<Robot>> = std::sync::OnceLock::new();
     ROBOT.get_or_init(|| Arc::new(Robot::iiwa14())).clone()
 }
 
-/// Robot, tables and objects. Serialising a scene records the tables and
-/// objects only; a deserialised scene gets the bundled iiwa14
-/// ([`Robot::iiwa14`]) as its robot.
+/// How a scene's robot is written: its [`RobotSpec`](crate::robot::RobotSpec)
+/// (`null` for the bundled iiwa14), and read back: the same spec loaded
+/// again ([`RobotSpec::load_shared`](crate::robot::RobotSpec::load_shared)),
+/// the iiwa14 for `null` or a scene written before robots were recorded.
+/// A robot that has no spec and is not the bundled one (built in code)
+/// cannot be written: serialising its scene is an error, not a silent iiwa14.
+mod robot_serde {
+    use std::sync::Arc;
+
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use crate::robot::{Robot, RobotSpec};
+
+    pub fn serialize<S: Serializer>(robot: &Arc<Robot>, s: S) -> Result<S::Ok, S::Error> {
+        match robot.spec() {
+            Some(spec) => Some(spec).serialize(s),
+            None if Arc::ptr_eq(robot, &super::default_robot()) => None::<&RobotSpec>.serialize(s),
+            None => Err(serde::ser::Error::custom(format!(
+                "the scene's robot `{}` was built in code, not declared (no RobotSpec): it cannot be written",
+                robot.name()
+            ))),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Arc<Robot>, D::Error> {
+        match Option::<RobotSpec>::deserialize(d)? {
+            None => Ok(super::default_robot()),
+            Some(spec) => spec.load_shared().map_err(|e| serde::de::Error::custom(format!("the scene's robot: {e}"))),
+        }
+    }
+}
+
+/// Robot, tables and objects. Serialising a scene records its robot by its
+/// declaration ([`RobotSpec`](crate::robot::RobotSpec); `null`: the bundled
+/// iiwa14), the tables and the objects; a deserialised scene loads that
+/// robot again.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Scene {
-    #[serde(skip, default = "default_robot")]
+    #[serde(default = "default_robot", with = "robot_serde")]
     pub robot: Arc<Robot>,
     pub tables: Vec<Table>,
     pub objects: Vec<SceneObject>,

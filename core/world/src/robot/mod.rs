@@ -109,6 +109,93 @@ pub enum RobotError {
         root: String,
         end: String,
     },
+    /// A [`RobotSpec`] that does not fit its URDF (a home of the wrong
+    /// length or outside the joint limits, a non-finite base or offset).
+    #[error("{file}: {reason}")]
+    BadSpec { file: String, reason: String },
+}
+
+/// Where the declared robots' URDFs are looked up after the domain's own
+/// folder: the repository's `assets/` (an absolute path fixed at build time).
+pub const ASSETS_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets");
+
+/// A robot as a domain declares it (`robot("file.urdf", #{ .. })`): which
+/// URDF, which link is the tool, how the base stands, where home is. It is
+/// what a serialised [`crate::scene::Scene`] records of its robot, so a
+/// scene read back gets the same robot ([`RobotSpec::load_shared`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RobotSpec {
+    /// The URDF file (resolved: the path it was loaded from).
+    pub urdf: PathBuf,
+    /// The link that ends the chain and carries the tool frame; `None`: the
+    /// loader's default end link.
+    pub tool: Option<String>,
+    /// The tool point's offset in the tool link's frame (m): for an arm
+    /// without a gripper, where the grasp point lies beyond its flange.
+    pub tool_offset: [f64; 3],
+    /// The base: position (m) and turn about +Z (rad), `[x, y, z, yaw]`.
+    pub base: [f64; 4],
+    /// The home configuration; `None`: every joint at zero, clamped into its limits.
+    pub home: Option<Vec<f64>>,
+}
+
+impl RobotSpec {
+    /// The bare URDF at `urdf`: default tool link, base at the origin.
+    pub fn urdf(urdf: &Path) -> RobotSpec {
+        RobotSpec { urdf: urdf.to_path_buf(), tool: None, tool_offset: [0.0; 3], base: [0.0; 4], home: None }
+    }
+
+    /// Builds the robot: the URDF's joints, limits and collision geometry,
+    /// the chain ending at `tool`, the tool point moved by `tool_offset`, the
+    /// base posed, home set (checked against the length and the limits).
+    pub fn load(&self) -> Result<Robot, RobotError> {
+        let file = self.urdf.display().to_string();
+        let bad = |reason: String| RobotError::BadSpec { file: file.clone(), reason };
+        if !self.base.iter().chain(&self.tool_offset).all(|v| v.is_finite()) {
+            return Err(bad(format!("base {:?} and tool offset {:?} must be finite", self.base, self.tool_offset)));
+        }
+        let options = urdf::UrdfOptions { end_link: self.tool.clone(), ..Default::default() };
+        let mut robot = urdf::load_file(&self.urdf, &options)?;
+        let [ox, oy, oz] = self.tool_offset;
+        robot.tool = Attachment::new(robot.tool.body, robot.tool.offset * Iso3::translation(ox, oy, oz));
+        let [x, y, z, yaw] = self.base;
+        robot.base_pose = Iso3::new(Vec3::new(x, y, z), Vec3::new(0.0, 0.0, yaw));
+        if let Some(home) = &self.home {
+            if home.len() != robot.dof() {
+                return Err(bad(format!("home has {} values; the chain to `{}` has {} joints ({})", home.len(), robot.tool_name, robot.dof(), robot.joint_names.join(", "))));
+            }
+            if !robot.set_home(home) {
+                let out: Vec<String> = home
+                    .iter()
+                    .enumerate()
+                    .filter(|&(i, v)| !(*v >= robot.lower[i] && *v <= robot.upper[i]))
+                    .map(|(i, v)| format!("{} = {v} not in [{}, {}]", robot.joint_names[i], robot.lower[i], robot.upper[i]))
+                    .collect();
+                return Err(bad(format!("home is outside the joint limits: {}", out.join("; "))));
+            }
+        }
+        robot.spec = Some(self.clone());
+        Ok(robot)
+    }
+
+    /// [`RobotSpec::load`], shared: one robot per spec per process, so every
+    /// scene of a domain (and every scene read back from JSON) holds the same
+    /// `Arc` and shares the collision geometry prepared for it.
+    pub fn load_shared(&self) -> Result<std::sync::Arc<Robot>, RobotError> {
+        type Cache = std::sync::Mutex<Vec<(RobotSpec, std::sync::Arc<Robot>)>>;
+        static CACHE: std::sync::OnceLock<Cache> = std::sync::OnceLock::new();
+        let cache = CACHE.get_or_init(Default::default);
+        if let Some((_, r)) = cache.lock().unwrap_or_else(|e| e.into_inner()).iter().find(|(s, _)| s == self) {
+            return Ok(r.clone());
+        }
+        let robot = std::sync::Arc::new(self.load()?);
+        let mut cache = cache.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, r)) = cache.iter().find(|(s, _)| s == self) {
+            return Ok(r.clone());
+        }
+        cache.push((self.clone(), robot.clone()));
+        Ok(robot)
+    }
 }
 
 /// One link of the robot with its geometry, in the link's own frame (the
@@ -217,6 +304,9 @@ pub struct Robot {
     ee_link: usize,
     base_pose: Iso3,
     home: Vec<f64>,
+    /// How it was declared; `None` for the bundled iiwa14 and robots built
+    /// by the URDF functions directly.
+    spec: Option<RobotSpec>,
 }
 
 impl Robot {
@@ -295,7 +385,14 @@ impl Robot {
             ee_link,
             base_pose: Iso3::identity(),
             home,
+            spec: None,
         }
+    }
+
+    /// The declaration this robot was built from ([`RobotSpec::load`]);
+    /// `None` for the bundled iiwa14 and robots loaded without one.
+    pub fn spec(&self) -> Option<&RobotSpec> {
+        self.spec.as_ref()
     }
 
     pub fn name(&self) -> &str {
@@ -338,8 +435,11 @@ impl Robot {
         self.base_pose
     }
 
+    /// Poses the base. A robot built from a [`RobotSpec`] forgets it (the
+    /// spec could no longer rebuild it).
     pub fn set_base_pose(&mut self, pose: Iso3) {
         self.base_pose = pose;
+        self.spec = None;
     }
 
     /// Every link with geometry on the chain, base first, in chain order
@@ -597,6 +697,9 @@ impl Robot {
     pub fn set_home(&mut self, q: &[f64]) -> bool {
         if self.within_limits(q) {
             self.home = q.to_vec();
+            if let Some(spec) = &mut self.spec {
+                spec.home = Some(q.to_vec());
+            }
             true
         } else {
             false
