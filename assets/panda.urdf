@@ -27,7 +27,9 @@
   - Hand: mounted at the flange turned -pi/4 about Z; fingers start 0.0584 m
     and the tool centre point (TCP) is 0.1034 m from the flange (FCI
     documentation, "end effector frame"); maximum opening 0.08 m (datasheet).
-    Here the fingers are fixed fully open (0.08 m between them).
+    Here the fingers are fixed 0.06 m apart (inner faces), inside that range
+    and as the bundled iiwa14's gripper: tabletop's lip grasps put one finger
+    inside a bowl's 3.3-3.6 cm mouth, which a fully open hand spans.
   - Collision geometry: simple capsules per link and boxes for the hand,
     sized by eye to enclose the real links (not taken from any file).
   CAPSULE CONVENTION (as assets/iiwa14.urdf): a <collision>/<visual> named
@@ -141,20 +143,20 @@
   <joint name="panda_finger_left_joint" type="fixed">
     <parent link="panda_hand"/>
     <child link="panda_finger_left"/>
-    <origin xyz="0 0.05 0.0584" rpy="0 0 0"/>
+    <origin xyz="0 0.0375 0.0584" rpy="0 0 0"/>
   </joint>
   <link name="panda_finger_left">
-    <visual><origin xyz="0 0 0.027" rpy="0 0 0"/><geometry><box size="0.02 0.02 0.054"/></geometry><material name="white"/></visual>
-    <collision><origin xyz="0 0 0.027" rpy="0 0 0"/><geometry><box size="0.02 0.02 0.054"/></geometry></collision>
+    <visual><origin xyz="0 0 0.027" rpy="0 0 0"/><geometry><box size="0.02 0.015 0.054"/></geometry><material name="white"/></visual>
+    <collision><origin xyz="0 0 0.027" rpy="0 0 0"/><geometry><box size="0.02 0.015 0.054"/></geometry></collision>
   </link>
   <joint name="panda_finger_right_joint" type="fixed">
     <parent link="panda_hand"/>
     <child link="panda_finger_right"/>
-    <origin xyz="0 -0.05 0.0584" rpy="0 0 0"/>
+    <origin xyz="0 -0.0375 0.0584" rpy="0 0 0"/>
   </joint>
   <link name="panda_finger_right">
-    <visual><origin xyz="0 0 0.027" rpy="0 0 0"/><geometry><box size="0.02 0.02 0.054"/></geometry><material name="white"/></visual>
-    <collision><origin xyz="0 0 0.027" rpy="0 0 0"/><geometry><box size="0.02 0.02 0.054"/></geometry></collision>
+    <visual><origin xyz="0 0 0.027" rpy="0 0 0"/><geometry><box size="0.02 0.015 0.054"/></geometry><material name="white"/></visual>
+    <collision><origin xyz="0 0 0.027" rpy="0 0 0"/><geometry><box size="0.02 0.015 0.054"/></geometry></collision>
   </link>
   <!-- Tool frame: the TCP, 0.1034 m from the flange. -->
   <joint name="panda_tool_joint" type="fixed">
