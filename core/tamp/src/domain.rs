@@ -384,7 +384,12 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>, dir: &Path
             base: base.map_or([0.0; 4], |v| [v[0], v[1], v[2], v[3]]),
             home,
         };
-        let robot = spec.load_shared().map_err(|e| err_at(&ctx, format!("robot: {e}")))?;
+        let robot = spec.load_shared().map_err(|e| match e {
+            metatamp_world::robot::RobotError::UnknownEndLink { file, link, available } => {
+                err_at(&ctx, format!("robot: unknown `tool` link `{link}`: {file} has no such link (links: {available})"))
+            }
+            e => err_at(&ctx, format!("robot: {e}")),
+        })?;
         b.robot = Some(RobotDecl { spec, robot, pos: ctx.call_position() });
         Ok(())
     });

@@ -113,7 +113,7 @@ fn a_file_that_does_not_parse_is_refused_with_the_parsers_reason() {
 
 #[test]
 fn an_unknown_tool_link_is_refused_listing_the_links() {
-    refused(r#"robot("panda.urdf", #{ tool: "panda_wrist" });"#, &repo().join("domains"), &["panda_wrist", "does not exist", "panda_hand"]);
+    refused(r#"robot("panda.urdf", #{ tool: "panda_wrist" });"#, &repo().join("domains"), &["unknown `tool` link `panda_wrist`", "panda_hand"]);
 }
 
 #[test]

@@ -204,6 +204,40 @@ fn tables_are_reachable_from_above() {
     }
 }
 
+/// A scene records its robot by its spec and loads it back; `null` and a
+/// scene written before robots were recorded are the bundled iiwa14; a
+/// robot built in code (no spec) is refused, never silently swapped.
+#[test]
+fn serde_keeps_the_scenes_robot() {
+    use std::sync::Arc;
+    use metatamp_world::robot::{Robot, RobotSpec};
+    let assets = std::path::Path::new(metatamp_world::robot::ASSETS_DIR);
+    let spec = RobotSpec { tool: Some("panda_tool".into()), base: [0.1, 0.0, 0.0, 0.3], ..RobotSpec::urdf(&assets.join("panda.urdf")) };
+    let panda = spec.load_shared().unwrap();
+    assert_eq!(panda.spec(), Some(&spec));
+    let scene = Scene::tabletop_with_robot(panda.clone(), objects());
+    let json = serde_json::to_string(&scene).unwrap();
+    let back: Scene = serde_json::from_str(&json).unwrap();
+    assert!(Arc::ptr_eq(&back.robot, &panda), "the same spec gives the same shared robot");
+    assert!((back.robot.base_pose().translation.vector.x - 0.1).abs() < 1e-12);
+
+    let iiwa = Scene::tabletop(objects());
+    let mut v: serde_json::Value = serde_json::to_value(&iiwa).unwrap();
+    assert!(v["robot"].is_null());
+    v.as_object_mut().unwrap().remove("robot");
+    let old: Scene = serde_json::from_value(v).unwrap();
+    assert!(Arc::ptr_eq(&old.robot, &iiwa.robot), "a scene without `robot` gets the bundled iiwa14");
+
+    let built = Robot::from_urdf_str(metatamp_world::robot::IIWA14_URDF, std::path::Path::new("."), "iiwa14.urdf").unwrap();
+    let e = serde_json::to_string(&Scene::tabletop_with_robot(Arc::new(built), objects())).unwrap_err().to_string();
+    assert!(e.contains("built in code"), "{e}");
+
+    let mut v: serde_json::Value = serde_json::to_value(&scene).unwrap();
+    v["robot"]["urdf"] = serde_json::json!("/no/such/arm.urdf");
+    let e = serde_json::from_value::<Scene>(v).unwrap_err().to_string();
+    assert!(e.contains("the scene's robot") && e.contains("/no/such/arm.urdf"), "{e}");
+}
+
 #[test]
 fn serde_round_trip() {
     let scene = Scene::tabletop(objects());
