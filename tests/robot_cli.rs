@@ -50,3 +50,23 @@ fn a_missing_mesh_names_the_file_the_link_and_the_mesh() {
     one_paragraph_error(&err);
     assert!(err.contains("meshy.urdf") && err.contains("base") && err.contains("base.stl"), "{err}");
 }
+
+/// `metatamp robot --domain D`: the robot the domain declares (the Panda
+/// variant), its declared home; a bad declaration is a one-paragraph error
+/// at its position.
+#[test]
+fn a_domains_declared_robot_prints_and_a_bad_one_is_refused_at_its_line() {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let variant = root.join("domains/examples/tabletop_panda.rhai");
+    let (ok, out, err) = metatamp(&["robot", "--domain", variant.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(out.starts_with("robot panda: 7 joints"), "{out}");
+    assert!(out.contains("panda_finger_left"), "{out}");
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("v.rhai");
+    std::fs::write(&bad, format!("extends({:?});\nrobot(\"panda.urdf\", #{{ base: [0.0, 0.0] }});\n", root.join("domains/tabletop.rhai").display().to_string())).unwrap();
+    let (ok, _, err) = metatamp(&["robot", "--domain", bad.to_str().unwrap()]);
+    assert!(!ok);
+    one_paragraph_error(&err);
+    assert!(err.contains("v.rhai:2:1:") && err.contains("`base` must be [x, y, z, yaw]"), "{err}");
+}

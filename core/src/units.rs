@@ -319,7 +319,7 @@ pub fn call(
     let spec = {
         let specializers = h.map(|h| col.store.save_input(domain, h)).transpose().map_err(|e| host_error(ctx, e))?;
         let options = encode(&Dynamic::from_map(m.clone()), &mut |h| Ok(serde_json::json!({ "$specializers": format!("inputs/{}", col.store.save_input(domain, h)?) }))).map_err(|e| host_error(ctx, e))?;
-        let file = std::fs::canonicalize(&domain.file).unwrap_or_else(|_| PathBuf::from(&domain.file));
+        let file = std::fs::canonicalize(&domain.loaded_from).unwrap_or_else(|_| PathBuf::from(&domain.loaded_from));
         let pos = ctx.call_position();
         let origin = match (ctx.call_source(), pos.line(), pos.position()) {
             (Some(src), Some(l), Some(c)) => format!("{src}:{l}:{c}"),

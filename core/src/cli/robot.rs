@@ -1,4 +1,5 @@
-//! `metatamp robot [FILE.urdf]`: load a robot (the bundled iiwa14 by default)
+//! `metatamp robot [FILE.urdf | --domain D]`: load a robot (a URDF, the
+//! robot a domain declares, or the bundled iiwa14 by default)
 //! and print what metatamp sees of it: joints and limits, links and their
 //! collision shapes, the tool frame at home. For people bringing their own
 //! URDF: a broken file or a missing mesh is reported here, before planning.
@@ -16,7 +17,12 @@ use super::Global;
 #[derive(Debug, Args)]
 pub struct RobotArgs {
     /// A URDF file (mesh paths relative to it); default: the bundled KUKA iiwa14.
+    #[arg(conflicts_with = "domain")]
     pub urdf: Option<PathBuf>,
+    /// Show the robot this domain script plans with (its `robot(...)`
+    /// declaration: tool, base and home included; else the bundled iiwa14).
+    #[arg(long, value_name = "FILE")]
+    pub domain: Option<PathBuf>,
 }
 
 fn shape_name(s: &Shape) -> String {
@@ -32,9 +38,13 @@ fn shape_name(s: &Shape) -> String {
 }
 
 pub fn run(_global: &Global, a: RobotArgs) -> anyhow::Result<ExitCode> {
-    let robot = match &a.urdf {
-        Some(p) => Robot::from_urdf_file(p)?,
-        None => Robot::iiwa14(),
+    let robot = match (&a.urdf, &a.domain) {
+        (Some(p), _) => Robot::from_urdf_file(p)?,
+        (None, Some(d)) => {
+            let domain = metatamp_tamp::Domain::load(d).map_err(|e| anyhow::anyhow!("{e}"))?;
+            (*domain.scene(Vec::new()).robot).clone()
+        }
+        (None, None) => Robot::iiwa14(),
     };
     println!("robot {}: {} joints, {} links with geometry", robot.name(), robot.dof(), robot.links().len());
     for (i, n) in robot.joint_names().iter().enumerate() {

@@ -190,8 +190,12 @@ pub struct TaskDecl {
 #[derive(Clone)]
 pub struct Domain {
     pub name: String,
-    /// The script path as given (used in messages).
+    /// The script path as given (used in messages): the file whose
+    /// functions and declarations the domain runs (for a variant, its base).
     pub file: String,
+    /// The file loaded, as given: `file`, or a variant's own file. Reload the
+    /// domain from this (the variant's robot is declared there).
+    pub loaded_from: String,
     pub dir: PathBuf,
     /// FNV-1a hash of the script text: checkpoints record it.
     pub source_hash: u64,
@@ -773,7 +777,7 @@ impl Domain {
         engine.run_ast_with_scope(&mut scope, &ast).map_err(|e| ScriptError::from_eval(&engine, &e, file))?;
         let extends = builder.lock().expect("builder lock").extends.clone();
         let Some((base, pos)) = extends else {
-            return Self::finish(builder, engine, &scope, src, file, dir, src.as_bytes().to_vec());
+            return Self::finish(builder, engine, &scope, src, file, dir, file, src.as_bytes().to_vec());
         };
         if ast.iter_functions().next().is_some() {
             return Err(ScriptError::at(file, pos, format!("a variant defines no functions (`fn ...`): they belong in its base domain `{base}`")));
@@ -796,14 +800,15 @@ impl Domain {
         let mut bscope = Scope::new();
         bengine.run_ast_with_scope(&mut bscope, &bast).map_err(|e| ScriptError::from_eval(&bengine, &e, &bfile))?;
         let hashed = [src.as_bytes(), &[0], text.as_bytes()].concat();
-        Self::finish(builder, bengine, &bscope, &text, &bfile, &bdir, hashed)
+        Self::finish(builder, bengine, &bscope, &text, &bfile, &bdir, file, hashed)
     }
 
     /// The rest of loading, once the top level has run: the script compiled
     /// again with its `const`s in scope, the declarations taken and checked.
-    /// `hashed`: the text the source hash covers (the declared robot's URDF
-    /// is added to it).
-    fn finish(builder: Arc<Mutex<Builder>>, engine: Engine, scope: &Scope, src: &str, file: &str, dir: &Path, mut hashed: Vec<u8>) -> Result<Domain, ScriptError> {
+    /// `given`: the file loaded (a variant's own); `hashed`: the text the
+    /// source hash covers (the declared robot's URDF is added to it).
+    #[allow(clippy::too_many_arguments)]
+    fn finish(builder: Arc<Mutex<Builder>>, engine: Engine, scope: &Scope, src: &str, file: &str, dir: &Path, given: &str, mut hashed: Vec<u8>) -> Result<Domain, ScriptError> {
         // rhai functions cannot see top-level variables. Top-level `const`s are
         // made visible inside functions by compiling once more with them in the
         // scope, so that the optimiser inlines them (a documented domain rule).
@@ -827,6 +832,7 @@ impl Domain {
         let domain = Domain {
             name,
             file: file.to_string(),
+            loaded_from: given.to_string(),
             dir: dir.to_path_buf(),
             source_hash: fnv1a(&hashed),
             types: b.types,
@@ -847,6 +853,7 @@ impl Domain {
         Ok(domain)
     }
 
+    /// `infeasibility(name)` names a declared predicate over two objects.
     fn check_infeasibility(&self, name: &str, pos: Position) -> Result<(), ScriptError> {
         let Some(p) = self.predicate(name) else {
             let declared = self.predicates.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", ");

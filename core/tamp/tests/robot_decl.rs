@@ -156,6 +156,12 @@ fn the_shipped_variants_extend_tabletop_with_their_robot() {
     assert_eq!(names(&v), names(&base));
     assert_eq!(v.tasks.len(), base.tasks.len());
     assert_ne!(v.source_hash, base.source_hash, "the variant's text is part of its hash");
+    // Errors in the base's functions name the base; reloading goes through the variant.
+    assert!(v.file.ends_with("tabletop.rhai") && !v.file.ends_with("tabletop_panda.rhai"), "{}", v.file);
+    assert!(v.loaded_from.ends_with("examples/tabletop_panda.rhai"), "{}", v.loaded_from);
+    let again = Domain::load(Path::new(&v.loaded_from)).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(again.source_hash, v.source_hash);
+    assert!(Arc::ptr_eq(&again.robot.unwrap().robot, &v.robot.as_ref().unwrap().robot));
 }
 
 #[test]
