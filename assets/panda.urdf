@@ -57,46 +57,46 @@
   <joint name="panda_joint2" type="revolute">
     <parent link="panda_link1"/>
     <child link="panda_link2"/>
-    <origin xyz="0 0 0" rpy="-1.5708 0 0"/>
+    <origin xyz="0 0 0" rpy="-1.57079632679 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-1.7628" upper="1.7628" effort="87" velocity="2.175"/>
   </joint>
   <link name="panda_link2">
     <visual name="capsule"><origin xyz="0 0 0" rpy="-0 0 0"/><geometry><cylinder radius="0.06" length="0.12"/></geometry><material name="white"/></visual>
     <collision name="capsule"><origin xyz="0 0 0" rpy="-0 0 0"/><geometry><cylinder radius="0.06" length="0.12"/></geometry></collision>
-    <visual name="capsule"><origin xyz="0 -0.1 0" rpy="1.5708 0 0"/><geometry><cylinder radius="0.06" length="0.2"/></geometry><material name="white"/></visual>
-    <collision name="capsule"><origin xyz="0 -0.1 0" rpy="1.5708 0 0"/><geometry><cylinder radius="0.06" length="0.2"/></geometry></collision>
+    <visual name="capsule"><origin xyz="0 -0.1 0" rpy="1.57079632679 0 0"/><geometry><cylinder radius="0.06" length="0.2"/></geometry><material name="white"/></visual>
+    <collision name="capsule"><origin xyz="0 -0.1 0" rpy="1.57079632679 0 0"/><geometry><cylinder radius="0.06" length="0.2"/></geometry></collision>
   </link>
   <joint name="panda_joint3" type="revolute">
     <parent link="panda_link2"/>
     <child link="panda_link3"/>
-    <origin xyz="0 -0.316 0" rpy="1.5708 0 0"/>
+    <origin xyz="0 -0.316 0" rpy="1.57079632679 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-2.8973" upper="2.8973" effort="87" velocity="2.175"/>
   </joint>
   <link name="panda_link3">
     <visual name="capsule"><origin xyz="0 0 -0.08" rpy="-0 0 0"/><geometry><cylinder radius="0.06" length="0.1"/></geometry><material name="white"/></visual>
     <collision name="capsule"><origin xyz="0 0 -0.08" rpy="-0 0 0"/><geometry><cylinder radius="0.06" length="0.1"/></geometry></collision>
-    <visual name="capsule"><origin xyz="0.04125 0 0" rpy="-0 1.5708 0"/><geometry><cylinder radius="0.055" length="0.0825"/></geometry><material name="white"/></visual>
-    <collision name="capsule"><origin xyz="0.04125 0 0" rpy="-0 1.5708 0"/><geometry><cylinder radius="0.055" length="0.0825"/></geometry></collision>
+    <visual name="capsule"><origin xyz="0.04125 0 0" rpy="-0 1.57079632679 0"/><geometry><cylinder radius="0.055" length="0.0825"/></geometry><material name="white"/></visual>
+    <collision name="capsule"><origin xyz="0.04125 0 0" rpy="-0 1.57079632679 0"/><geometry><cylinder radius="0.055" length="0.0825"/></geometry></collision>
   </link>
   <joint name="panda_joint4" type="revolute">
     <parent link="panda_link3"/>
     <child link="panda_link4"/>
-    <origin xyz="0.0825 0 0" rpy="1.5708 0 0"/>
+    <origin xyz="0.0825 0 0" rpy="1.57079632679 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-3.0718" upper="-0.0698" effort="87" velocity="2.175"/>
   </joint>
   <link name="panda_link4">
     <visual name="capsule"><origin xyz="0 0 0" rpy="-0 0 0"/><geometry><cylinder radius="0.055" length="0.1"/></geometry><material name="white"/></visual>
     <collision name="capsule"><origin xyz="0 0 0" rpy="-0 0 0"/><geometry><cylinder radius="0.055" length="0.1"/></geometry></collision>
-    <visual name="capsule"><origin xyz="-0.04125 0.05 0" rpy="-0.880996 -1.5708 0"/><geometry><cylinder radius="0.055" length="0.129639"/></geometry><material name="white"/></visual>
-    <collision name="capsule"><origin xyz="-0.04125 0.05 0" rpy="-0.880996 -1.5708 0"/><geometry><cylinder radius="0.055" length="0.129639"/></geometry></collision>
+    <visual name="capsule"><origin xyz="-0.04125 0.05 0" rpy="-0.880996282061 -1.57079632679 0"/><geometry><cylinder radius="0.055" length="0.129639"/></geometry><material name="white"/></visual>
+    <collision name="capsule"><origin xyz="-0.04125 0.05 0" rpy="-0.880996282061 -1.57079632679 0"/><geometry><cylinder radius="0.055" length="0.129639"/></geometry></collision>
   </link>
   <joint name="panda_joint5" type="revolute">
     <parent link="panda_link4"/>
     <child link="panda_link5"/>
-    <origin xyz="-0.0825 0.384 0" rpy="-1.5708 0 0"/>
+    <origin xyz="-0.0825 0.384 0" rpy="-1.57079632679 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-2.8973" upper="2.8973" effort="12" velocity="2.61"/>
   </joint>
@@ -109,20 +109,20 @@
   <joint name="panda_joint6" type="revolute">
     <parent link="panda_link5"/>
     <child link="panda_link6"/>
-    <origin xyz="0 0 0" rpy="1.5708 0 0"/>
+    <origin xyz="0 0 0" rpy="1.57079632679 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-0.0175" upper="3.7525" effort="12" velocity="2.61"/>
   </joint>
   <link name="panda_link6">
     <visual name="capsule"><origin xyz="0 0 0" rpy="-0 0 0"/><geometry><cylinder radius="0.05" length="0.06"/></geometry><material name="white"/></visual>
     <collision name="capsule"><origin xyz="0 0 0" rpy="-0 0 0"/><geometry><cylinder radius="0.05" length="0.06"/></geometry></collision>
-    <visual name="capsule"><origin xyz="0.044 0 0" rpy="-0 1.5708 0"/><geometry><cylinder radius="0.05" length="0.088"/></geometry><material name="white"/></visual>
-    <collision name="capsule"><origin xyz="0.044 0 0" rpy="-0 1.5708 0"/><geometry><cylinder radius="0.05" length="0.088"/></geometry></collision>
+    <visual name="capsule"><origin xyz="0.044 0 0" rpy="-0 1.57079632679 0"/><geometry><cylinder radius="0.05" length="0.088"/></geometry><material name="white"/></visual>
+    <collision name="capsule"><origin xyz="0.044 0 0" rpy="-0 1.57079632679 0"/><geometry><cylinder radius="0.05" length="0.088"/></geometry></collision>
   </link>
   <joint name="panda_joint7" type="revolute">
     <parent link="panda_link6"/>
     <child link="panda_link7"/>
-    <origin xyz="0.088 0 0" rpy="1.5708 0 0"/>
+    <origin xyz="0.088 0 0" rpy="1.57079632679 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-2.8973" upper="2.8973" effort="12" velocity="2.61"/>
   </joint>

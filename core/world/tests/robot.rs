@@ -405,3 +405,43 @@ fn capsule_convention_and_link_geometry() {
             .all(|l| !l.visual.is_empty() && !l.collision.is_empty())
     );
 }
+
+/// `assets/panda.urdf`, written from Franka's modified-DH parameters, puts
+/// every arm link and the hand where pybullet puts them for pybullet's own
+/// `franka_panda/panda.urdf` (30 random configurations recorded with
+/// `tests/robot_data/gen_pybullet_panda_fk.py`): the numbers, not a copied
+/// file, give the same kinematics. Also loaded through a `RobotSpec` with a
+/// base pose: every frame moves by exactly that pose.
+#[test]
+fn panda_urdf_matches_pybullets_panda() {
+    use metatamp_world::robot::RobotSpec;
+    let data: serde_json::Value = serde_json::from_str(include_str!("robot_data/pybullet_panda_fk.json")).unwrap();
+    let urdf = std::path::Path::new(metatamp_world::robot::ASSETS_DIR).join("panda.urdf");
+    let robot = RobotSpec { tool: Some("panda_tool".into()), ..RobotSpec::urdf(&urdf) }.load().unwrap();
+    let base = [0.2, -0.1, 0.05, 0.7];
+    let moved = RobotSpec { tool: Some("panda_tool".into()), base, ..RobotSpec::urdf(&urdf) }.load().unwrap();
+    let base = Iso3::new(Vec3::new(base[0], base[1], base[2]), Vec3::new(0.0, 0.0, base[3]));
+    let mut poses = vec![Iso3::identity(); robot.links().len()];
+    let mut moved_poses = poses.clone();
+    let configs = data["configs"].as_array().unwrap();
+    assert_eq!(configs.len(), 30);
+    let (mut worst_p, mut worst_r, mut worst_base) = (0.0f64, 0.0f64, 0.0f64);
+    for config in configs {
+        let q: Vec<f64> = config["q"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        robot.link_poses(&q, &mut poses);
+        moved.link_poses(&q, &mut moved_poses);
+        let names: Vec<String> = (1..=7).map(|k| format!("panda_link{k}")).chain(["panda_hand".to_string()]).collect();
+        for name in &names {
+            let want = reference_pose(&config["links"][name.as_str()]);
+            let i = robot.link_index(name).unwrap_or_else(|| panic!("no link {name}"));
+            worst_p = worst_p.max((poses[i].translation.vector - want.translation.vector).norm());
+            worst_r = worst_r.max(poses[i].rotation.angle_to(&want.rotation));
+            let b = base * poses[i];
+            worst_base = worst_base.max((moved_poses[i].translation.vector - b.translation.vector).norm() + moved_poses[i].rotation.angle_to(&b.rotation));
+        }
+    }
+    println!("panda FK vs pybullet's panda: worst position error {worst_p:.2e} m, rotation {worst_r:.2e} rad; based: {worst_base:.2e}");
+    assert!(worst_p < 1e-7, "position error {worst_p}");
+    assert!(worst_r < 1e-6, "rotation error {worst_r}");
+    assert!(worst_base < 1e-12, "base pose error {worst_base}");
+}
