@@ -211,6 +211,32 @@ fn pybullets_kuka_plans_a_tabletop_problem() {
     let robot = &d.robot.as_ref().unwrap().robot;
     assert_eq!(robot.name(), "lbr_iiwa");
     assert!(robot.links().iter().any(|l| l.collision.iter().any(|(_, s)| matches!(s, metatamp_world::geometry::Shape::ConvexHull { .. }))), "mesh collision geometry");
+    // Its frames are pybullet's own (the fixture core/world/tests/robot_data/
+    // pybullet_kuka_iiwa_fk.json, recorded with pybullet_fk.py on this file),
+    // moved by the declared base.
+    let moved = metatamp_world::robot::RobotSpec { base: [0.3, -0.2, 0.1, 0.5], ..d.robot.as_ref().unwrap().spec.clone() }.load().unwrap();
+    let base = metatamp_world::geometry::Iso3::new(metatamp_world::geometry::Vec3::new(0.3, -0.2, 0.1), metatamp_world::geometry::Vec3::new(0.0, 0.0, 0.5));
+    let data: serde_json::Value = serde_json::from_str(include_str!("../../world/tests/robot_data/pybullet_kuka_iiwa_fk.json")).unwrap();
+    let mut poses = vec![metatamp_world::geometry::Iso3::identity(); moved.links().len()];
+    let mut worst = 0.0f64;
+    for c in data["configs"].as_array().unwrap() {
+        let q: Vec<f64> = c["q"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        moved.link_poses(&q, &mut poses);
+        for k in 1..=7 {
+            let name = format!("lbr_iiwa_link_{k}");
+            let r = &c["links"][&name];
+            let f = |key: &str| -> Vec<f64> { r[key].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect() };
+            let (pos, quat) = (f("position"), f("quaternion_xyzw"));
+            let want = base
+                * metatamp_world::geometry::Iso3::from_parts(
+                    nalgebra::Translation3::new(pos[0], pos[1], pos[2]),
+                    nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(quat[3], quat[0], quat[1], quat[2])),
+                );
+            let ours = &poses[moved.link_index(&name).unwrap()];
+            worst = worst.max((ours.translation.vector - want.translation.vector).norm() + ours.rotation.angle_to(&want.rotation));
+        }
+    }
+    assert!(worst < 2e-6, "the declared kuka's frames are {worst} from pybullet's");
     let p = generate(&d, "eval_cyl_mid", 2, 1).unwrap_or_else(|e| panic!("{e}"));
     assert!(Arc::ptr_eq(&p.scene.robot, robot));
     let json = serde_json::to_string(&*p.scene).unwrap();
