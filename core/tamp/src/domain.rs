@@ -394,6 +394,9 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>, dir: &Path
             }
             e => err_at(&ctx, format!("robot: {e}")),
         })?;
+        if robot.dof() == 0 {
+            return Err(err_at(&ctx, format!("robot: {}: the chain from the root to `{}` has no actuated joint: nothing to plan with (name the tool link with `tool`)", spec.urdf.display(), robot.tool_link_name())));
+        }
         b.robot = Some(RobotDecl { spec, robot, pos: ctx.call_position() });
         Ok(())
     });

@@ -112,6 +112,11 @@ fn a_file_that_does_not_parse_is_refused_with_the_parsers_reason() {
 }
 
 #[test]
+fn a_chain_without_actuated_joints_is_refused() {
+    refused(r#"robot("panda.urdf", #{ tool: "panda_link0" });"#, &repo().join("domains"), &["no actuated joint", "panda_link0"]);
+}
+
+#[test]
 fn an_unknown_tool_link_is_refused_listing_the_links() {
     refused(r#"robot("panda.urdf", #{ tool: "panda_wrist" });"#, &repo().join("domains"), &["unknown `tool` link `panda_wrist`", "panda_hand"]);
 }
