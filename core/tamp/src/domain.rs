@@ -316,6 +316,245 @@ fn literals(ctx: &NativeCallContext, op: &str, what: &str, v: &Dynamic) -> HostR
         .collect()
 }
 
+/// `operator(name, #{ args, params, pre, add, del, apply, ... })`: checks
+/// every field and records the operator.
+fn declare_operator(ctx: &NativeCallContext, b: &mut Builder, name: &str, spec: Map) -> HostResult<()> {
+    if b.operators.iter().any(|o| o.name == name) {
+        return Err(err_at(&ctx, format!("operator `{name}` is declared twice")));
+    }
+    let known = ["args", "params", "pre", "add", "del", "apply", "motion", "approach", "depart", "specializers", "sampler", "learned"];
+    for k in spec.keys() {
+        if !known.contains(&k.as_str()) {
+            return Err(err_at(&ctx, format!("operator `{name}`: unknown field `{k}` (fields: {})", known.join(", "))));
+        }
+    }
+    let mut args = Vec::new();
+    for a in strings(&ctx, "args", map_get(&ctx, name, &spec, "args")?)? {
+        let Some((v, t)) = a.split_once(':') else {
+            return Err(err_at(&ctx, format!("operator `{name}`: argument `{a}` must be written `?name: type`")));
+        };
+        let v = v.trim();
+        let Some(v) = v.strip_prefix('?') else {
+            return Err(err_at(&ctx, format!("operator `{name}`: argument `{a}` must start with `?`")));
+        };
+        let t = t.trim();
+        if !b.types.iter().any(|(n, _)| n == t) {
+            return Err(err_at(&ctx, format!("operator `{name}`: argument type `{t}` is not declared")));
+        }
+        args.push((v.to_string(), t.to_string()));
+    }
+    let params_map = map_get(&ctx, name, &spec, "params")?
+        .clone()
+        .try_cast::<Map>()
+        .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `params` must be a map #{{ names, lower, upper }}")))?;
+    let pnames = strings(&ctx, "params.names", map_get(&ctx, name, &params_map, "names")?)?;
+    let lower = floats(&ctx, "params.lower", map_get(&ctx, name, &params_map, "lower")?)?;
+    let upper = floats(&ctx, "params.upper", map_get(&ctx, name, &params_map, "upper")?)?;
+    if lower.len() != pnames.len() || upper.len() != pnames.len() {
+        return Err(err_at(
+            &ctx,
+            format!(
+                "operator `{name}`: parameter dimension mismatch: {} names but {} lower and {} upper bounds",
+                pnames.len(),
+                lower.len(),
+                upper.len()
+            ),
+        ));
+    }
+    if pnames.len() > metatamp_script::MAX_DUAL_DIM {
+        return Err(err_at(
+            &ctx,
+            format!("operator `{name}`: {} continuous parameters; at most {} are supported", pnames.len(), metatamp_script::MAX_DUAL_DIM),
+        ));
+    }
+    for (i, (l, u)) in lower.iter().zip(&upper).enumerate() {
+        if !(l < u) {
+            return Err(err_at(&ctx, format!("operator `{name}`: parameter `{}` has lower bound {l} ≥ upper bound {u}", pnames[i])));
+        }
+    }
+    let pre = literals(&ctx, name, "pre", map_get(&ctx, name, &spec, "pre")?)?;
+    let add = literals(&ctx, name, "add", map_get(&ctx, name, &spec, "add")?)?;
+    let del = match spec.get("del") {
+        Some(d) => literals(&ctx, name, "del", d)?,
+        None => Vec::new(),
+    };
+    let apply_fn = map_get(&ctx, name, &spec, "apply")?
+        .clone()
+        .into_immutable_string()
+        .map_err(|_| err_at(&ctx, format!("operator `{name}`: `apply` must be a function name (string)")))?
+        .to_string();
+    let motion = match spec.get("motion") {
+        None => false,
+        Some(m) => m.as_bool().map_err(|_| err_at(&ctx, format!("operator `{name}`: `motion` must be true or false")))?,
+    };
+    let length = |key: &str| -> HostResult<f64> {
+        match spec.get(key) {
+            None => Ok(0.0),
+            Some(v) => {
+                number(v)
+                    .filter(|x| x.is_finite() && *x >= 0.0 && *x <= 0.5)
+                    .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `{key}` must be a length in metres between 0 and 0.5")))
+            }
+        }
+    };
+    let approach = length("approach")?;
+    let depart = length("depart")?;
+    let specializers = match spec.get("specializers") {
+        None => Vec::new(),
+        Some(s) => strings(&ctx, "specializers", s)?,
+    };
+    let sampler = match spec.get("sampler") {
+        None => None,
+        Some(s) => Some(
+            s.clone()
+                .into_immutable_string()
+                .map_err(|_| err_at(&ctx, format!("operator `{name}`: `sampler` must be a function name (string)")))?
+                .to_string(),
+        ),
+    };
+    // learned: #{ count: 3, base: "fn", scale: [..], spread: [..] }
+    let learned = match spec.get("learned") {
+        None => Map::new(),
+        Some(m) => m.clone().try_cast::<Map>().ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned` must be a map #{{ count, base, scale, spread, init_scale, bound, turn }}")))?,
+    };
+    for k in learned.keys() {
+        if !["count", "base", "scale", "spread", "init_scale", "bound", "turn"].contains(&k.as_str()) {
+            return Err(err_at(&ctx, format!("operator `{name}`: unknown field `learned.{k}` (fields: count, base, scale, spread, init_scale, bound, turn)")));
+        }
+    }
+    let learned_specializers = match learned.get("count") {
+        None => specializers.len().max(1),
+        Some(n) => n
+            .as_int()
+            .ok()
+            .filter(|n| *n >= 1 && *n <= 64)
+            .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned.count` must be an integer from 1 to 64")))?
+            as usize,
+    };
+    let learned_base = match learned.get("base") {
+        None => Vec::new(),
+        Some(b) => {
+            let bad = || err_at(&ctx, format!("operator `{name}`: `learned.base` must be a function name (string) or an array of them, one per network"));
+            let names: Vec<String> = if b.is_array() {
+                let arr = b.clone().into_array().map_err(|_| bad())?;
+                arr.into_iter().map(|v| v.into_immutable_string().map(|s| s.to_string()).map_err(|_| bad())).collect::<Result<_, _>>()?
+            } else {
+                vec![b.clone().into_immutable_string().map_err(|_| bad())?.to_string()]
+            };
+            if names.is_empty() {
+                return Err(err_at(&ctx, format!("operator `{name}`: `learned.base` is an empty array")));
+            }
+            if names.len() > 1 && names.len() != learned_specializers {
+                return Err(err_at(&ctx, format!("operator `{name}`: `learned.base` names {} functions; give one, or one per network (`learned.count` is {learned_specializers})", names.len())));
+            }
+            names
+        }
+    };
+    let learned_scale = match learned.get("scale") {
+        None => lower.iter().zip(&upper).map(|(l, u)| 0.5 * (u - l)).collect(),
+        Some(v) => {
+            let sc = floats(&ctx, "learned.scale", v)?;
+            if sc.len() != pnames.len() {
+                return Err(err_at(&ctx, format!("operator `{name}`: `learned.scale` has {} values; the operator has {} parameters", sc.len(), pnames.len())));
+            }
+            sc
+        }
+    };
+    let learned_spread = match learned.get("spread") {
+        None => vec![0.0; pnames.len()],
+        Some(v) => {
+            let sp = floats(&ctx, "learned.spread", v)?;
+            if sp.len() != pnames.len() {
+                return Err(err_at(&ctx, format!("operator `{name}`: `learned.spread` has {} values; the operator has {} parameters", sp.len(), pnames.len())));
+            }
+            if let Some(x) = sp.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+                return Err(err_at(&ctx, format!("operator `{name}`: `learned.spread` values must be finite and >= 0, found {x}")));
+            }
+            sp
+        }
+    };
+    let learned_init_scale = match learned.get("init_scale") {
+        None => crate::learn::specializers::OUTPUT_INIT_SCALE,
+        Some(v) => number(v)
+            .filter(|x| x.is_finite() && *x >= 0.0)
+            .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned.init_scale` must be a number >= 0")))?,
+    };
+    let learned_bound = match learned.get("bound") {
+        None => false,
+        Some(v) => v.as_bool().map_err(|_| err_at(&ctx, format!("operator `{name}`: `learned.bound` must be true or false")))?,
+    };
+    let learned_turn = match learned.get("turn") {
+        None => None,
+        Some(v) => {
+            let bad = |found: String| err_at(&ctx, format!("operator `{name}`: `learned.turn` must name three distinct parameters [x, y, angle] (parameters: {}); found {found}", pnames.join(", ")));
+            let arr = v.clone().into_array().map_err(|_| bad(v.type_name().to_string()))?;
+            let names: Vec<String> = arr.iter().map(|x| x.clone().into_immutable_string().map(|s| s.to_string())).collect::<Result<_, _>>().map_err(|_| bad(format!("{v}")))?;
+            let idx: Vec<usize> = names
+                .iter()
+                .map(|n| pnames.iter().position(|p| p == n).ok_or_else(|| bad(format!("`{n}`"))))
+                .collect::<Result<_, _>>()?;
+            if idx.len() != 3 || idx[0] == idx[1] || idx[0] == idx[2] || idx[1] == idx[2] {
+                return Err(bad(format!("{v}")));
+            }
+            Some([idx[0], idx[1], idx[2]])
+        }
+    };
+    b.operators.push(OperatorDecl {
+        name: name.to_string(),
+        args,
+        params: ParamSpec { names: pnames, lower, upper },
+        pre,
+        add,
+        del,
+        apply_fn,
+        motion,
+        approach,
+        depart,
+        specializers,
+        sampler,
+        learned_specializers,
+        learned_base,
+        learned_scale,
+        learned_spread,
+        learned_init_scale,
+        learned_bound,
+        learned_turn,
+        pos: ctx.call_position(),
+    });
+    Ok(())
+}
+
+/// `table(name, #{ x, y, z, yaw, half_x, half_y, height })`: a supporting box.
+fn declare_table(ctx: &NativeCallContext, b: &mut Builder, name: &str, spec: Map) -> HostResult<()> {
+    if name.is_empty() {
+        return Err(err_at(&ctx, "table: the name is empty"));
+    }
+    if b.tables.iter().any(|t| t.name == name) {
+        return Err(err_at(&ctx, format!("table `{name}` is declared twice")));
+    }
+    let [x, y, z, yaw, half_x, half_y, height] = crate::script_api::number_fields(&ctx, &format!("table `{name}`"), &spec, TABLE_FIELDS, "fields:", None)?;
+    let yaw = if yaw.is_nan() { 0.0 } else { yaw };
+    for (k, e) in [("half_x", half_x), ("half_y", half_y)] {
+        if e <= 0.0 {
+            return Err(err_at(&ctx, format!("table `{name}`: `{k}` must be positive (a half extent in m), got {e}")));
+        }
+    }
+    let floor = crate::script_api::FLOOR_Z;
+    let height = if height.is_nan() {
+        if z <= floor {
+            return Err(err_at(&ctx, format!("table `{name}`: its top z = {z} is not above the floor (z = {floor}); give `height`")));
+        }
+        z - floor
+    } else {
+        height
+    };
+    if height <= 0.0 {
+        return Err(err_at(&ctx, format!("table `{name}`: `height` (the thickness below the top, m) must be positive, got {height}")));
+    }
+    b.tables.push(TableDecl { name: name.to_string(), x, y, z, yaw, half_x, half_y, height, pos: ctx.call_position() });
+    Ok(())
+}
+
 /// `dir`: the declaring script's folder (where `robot(path, ..)` looks first).
 fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>, dir: &Path) {
     fn guard(ctx: &NativeCallContext, b: &Builder, what: &str) -> HostResult<()> {
@@ -458,241 +697,13 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>, dir: &Path
     engine.register_fn("operator", move |ctx: NativeCallContext, name: &str, spec: Map| -> HostResult<()> {
         let mut b = bb.lock().expect("builder lock");
         guard(&ctx, &b, "operator")?;
-        if b.operators.iter().any(|o| o.name == name) {
-            return Err(err_at(&ctx, format!("operator `{name}` is declared twice")));
-        }
-        let known = ["args", "params", "pre", "add", "del", "apply", "motion", "approach", "depart", "specializers", "sampler", "learned"];
-        for k in spec.keys() {
-            if !known.contains(&k.as_str()) {
-                return Err(err_at(&ctx, format!("operator `{name}`: unknown field `{k}` (fields: {})", known.join(", "))));
-            }
-        }
-        let mut args = Vec::new();
-        for a in strings(&ctx, "args", map_get(&ctx, name, &spec, "args")?)? {
-            let Some((v, t)) = a.split_once(':') else {
-                return Err(err_at(&ctx, format!("operator `{name}`: argument `{a}` must be written `?name: type`")));
-            };
-            let v = v.trim();
-            let Some(v) = v.strip_prefix('?') else {
-                return Err(err_at(&ctx, format!("operator `{name}`: argument `{a}` must start with `?`")));
-            };
-            let t = t.trim();
-            if !b.types.iter().any(|(n, _)| n == t) {
-                return Err(err_at(&ctx, format!("operator `{name}`: argument type `{t}` is not declared")));
-            }
-            args.push((v.to_string(), t.to_string()));
-        }
-        let params_map = map_get(&ctx, name, &spec, "params")?
-            .clone()
-            .try_cast::<Map>()
-            .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `params` must be a map #{{ names, lower, upper }}")))?;
-        let pnames = strings(&ctx, "params.names", map_get(&ctx, name, &params_map, "names")?)?;
-        let lower = floats(&ctx, "params.lower", map_get(&ctx, name, &params_map, "lower")?)?;
-        let upper = floats(&ctx, "params.upper", map_get(&ctx, name, &params_map, "upper")?)?;
-        if lower.len() != pnames.len() || upper.len() != pnames.len() {
-            return Err(err_at(
-                &ctx,
-                format!(
-                    "operator `{name}`: parameter dimension mismatch: {} names but {} lower and {} upper bounds",
-                    pnames.len(),
-                    lower.len(),
-                    upper.len()
-                ),
-            ));
-        }
-        if pnames.len() > metatamp_script::MAX_DUAL_DIM {
-            return Err(err_at(
-                &ctx,
-                format!("operator `{name}`: {} continuous parameters; at most {} are supported", pnames.len(), metatamp_script::MAX_DUAL_DIM),
-            ));
-        }
-        for (i, (l, u)) in lower.iter().zip(&upper).enumerate() {
-            if !(l < u) {
-                return Err(err_at(&ctx, format!("operator `{name}`: parameter `{}` has lower bound {l} ≥ upper bound {u}", pnames[i])));
-            }
-        }
-        let pre = literals(&ctx, name, "pre", map_get(&ctx, name, &spec, "pre")?)?;
-        let add = literals(&ctx, name, "add", map_get(&ctx, name, &spec, "add")?)?;
-        let del = match spec.get("del") {
-            Some(d) => literals(&ctx, name, "del", d)?,
-            None => Vec::new(),
-        };
-        let apply_fn = map_get(&ctx, name, &spec, "apply")?
-            .clone()
-            .into_immutable_string()
-            .map_err(|_| err_at(&ctx, format!("operator `{name}`: `apply` must be a function name (string)")))?
-            .to_string();
-        let motion = match spec.get("motion") {
-            None => false,
-            Some(m) => m.as_bool().map_err(|_| err_at(&ctx, format!("operator `{name}`: `motion` must be true or false")))?,
-        };
-        let length = |key: &str| -> HostResult<f64> {
-            match spec.get(key) {
-                None => Ok(0.0),
-                Some(v) => {
-                    number(v)
-                        .filter(|x| x.is_finite() && *x >= 0.0 && *x <= 0.5)
-                        .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `{key}` must be a length in metres between 0 and 0.5")))
-                }
-            }
-        };
-        let approach = length("approach")?;
-        let depart = length("depart")?;
-        let specializers = match spec.get("specializers") {
-            None => Vec::new(),
-            Some(s) => strings(&ctx, "specializers", s)?,
-        };
-        let sampler = match spec.get("sampler") {
-            None => None,
-            Some(s) => Some(
-                s.clone()
-                    .into_immutable_string()
-                    .map_err(|_| err_at(&ctx, format!("operator `{name}`: `sampler` must be a function name (string)")))?
-                    .to_string(),
-            ),
-        };
-        // learned: #{ count: 3, base: "fn", scale: [..], spread: [..] }
-        let learned = match spec.get("learned") {
-            None => Map::new(),
-            Some(m) => m.clone().try_cast::<Map>().ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned` must be a map #{{ count, base, scale, spread, init_scale, bound, turn }}")))?,
-        };
-        for k in learned.keys() {
-            if !["count", "base", "scale", "spread", "init_scale", "bound", "turn"].contains(&k.as_str()) {
-                return Err(err_at(&ctx, format!("operator `{name}`: unknown field `learned.{k}` (fields: count, base, scale, spread, init_scale, bound, turn)")));
-            }
-        }
-        let learned_specializers = match learned.get("count") {
-            None => specializers.len().max(1),
-            Some(n) => n
-                .as_int()
-                .ok()
-                .filter(|n| *n >= 1 && *n <= 64)
-                .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned.count` must be an integer from 1 to 64")))?
-                as usize,
-        };
-        let learned_base = match learned.get("base") {
-            None => Vec::new(),
-            Some(b) => {
-                let bad = || err_at(&ctx, format!("operator `{name}`: `learned.base` must be a function name (string) or an array of them, one per network"));
-                let names: Vec<String> = if b.is_array() {
-                    let arr = b.clone().into_array().map_err(|_| bad())?;
-                    arr.into_iter().map(|v| v.into_immutable_string().map(|s| s.to_string()).map_err(|_| bad())).collect::<Result<_, _>>()?
-                } else {
-                    vec![b.clone().into_immutable_string().map_err(|_| bad())?.to_string()]
-                };
-                if names.is_empty() {
-                    return Err(err_at(&ctx, format!("operator `{name}`: `learned.base` is an empty array")));
-                }
-                if names.len() > 1 && names.len() != learned_specializers {
-                    return Err(err_at(&ctx, format!("operator `{name}`: `learned.base` names {} functions; give one, or one per network (`learned.count` is {learned_specializers})", names.len())));
-                }
-                names
-            }
-        };
-        let learned_scale = match learned.get("scale") {
-            None => lower.iter().zip(&upper).map(|(l, u)| 0.5 * (u - l)).collect(),
-            Some(v) => {
-                let sc = floats(&ctx, "learned.scale", v)?;
-                if sc.len() != pnames.len() {
-                    return Err(err_at(&ctx, format!("operator `{name}`: `learned.scale` has {} values; the operator has {} parameters", sc.len(), pnames.len())));
-                }
-                sc
-            }
-        };
-        let learned_spread = match learned.get("spread") {
-            None => vec![0.0; pnames.len()],
-            Some(v) => {
-                let sp = floats(&ctx, "learned.spread", v)?;
-                if sp.len() != pnames.len() {
-                    return Err(err_at(&ctx, format!("operator `{name}`: `learned.spread` has {} values; the operator has {} parameters", sp.len(), pnames.len())));
-                }
-                if let Some(x) = sp.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
-                    return Err(err_at(&ctx, format!("operator `{name}`: `learned.spread` values must be finite and >= 0, found {x}")));
-                }
-                sp
-            }
-        };
-        let learned_init_scale = match learned.get("init_scale") {
-            None => crate::learn::specializers::OUTPUT_INIT_SCALE,
-            Some(v) => number(v)
-                .filter(|x| x.is_finite() && *x >= 0.0)
-                .ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned.init_scale` must be a number >= 0")))?,
-        };
-        let learned_bound = match learned.get("bound") {
-            None => false,
-            Some(v) => v.as_bool().map_err(|_| err_at(&ctx, format!("operator `{name}`: `learned.bound` must be true or false")))?,
-        };
-        let learned_turn = match learned.get("turn") {
-            None => None,
-            Some(v) => {
-                let bad = |found: String| err_at(&ctx, format!("operator `{name}`: `learned.turn` must name three distinct parameters [x, y, angle] (parameters: {}); found {found}", pnames.join(", ")));
-                let arr = v.clone().into_array().map_err(|_| bad(v.type_name().to_string()))?;
-                let names: Vec<String> = arr.iter().map(|x| x.clone().into_immutable_string().map(|s| s.to_string())).collect::<Result<_, _>>().map_err(|_| bad(format!("{v}")))?;
-                let idx: Vec<usize> = names
-                    .iter()
-                    .map(|n| pnames.iter().position(|p| p == n).ok_or_else(|| bad(format!("`{n}`"))))
-                    .collect::<Result<_, _>>()?;
-                if idx.len() != 3 || idx[0] == idx[1] || idx[0] == idx[2] || idx[1] == idx[2] {
-                    return Err(bad(format!("{v}")));
-                }
-                Some([idx[0], idx[1], idx[2]])
-            }
-        };
-        b.operators.push(OperatorDecl {
-            name: name.to_string(),
-            args,
-            params: ParamSpec { names: pnames, lower, upper },
-            pre,
-            add,
-            del,
-            apply_fn,
-            motion,
-            approach,
-            depart,
-            specializers,
-            sampler,
-            learned_specializers,
-            learned_base,
-            learned_scale,
-            learned_spread,
-            learned_init_scale,
-            learned_bound,
-            learned_turn,
-            pos: ctx.call_position(),
-        });
-        Ok(())
+        declare_operator(&ctx, &mut b, name, spec)
     });
     let bb = b.clone();
     engine.register_fn("table", move |ctx: NativeCallContext, name: &str, spec: Map| -> HostResult<()> {
         let mut b = bb.lock().expect("builder lock");
         guard(&ctx, &b, "table")?;
-        if name.is_empty() {
-            return Err(err_at(&ctx, "table: the name is empty"));
-        }
-        if b.tables.iter().any(|t| t.name == name) {
-            return Err(err_at(&ctx, format!("table `{name}` is declared twice")));
-        }
-        let [x, y, z, yaw, half_x, half_y, height] = crate::script_api::number_fields(&ctx, &format!("table `{name}`"), &spec, TABLE_FIELDS, "fields:", None)?;
-        let yaw = if yaw.is_nan() { 0.0 } else { yaw };
-        for (k, e) in [("half_x", half_x), ("half_y", half_y)] {
-            if e <= 0.0 {
-                return Err(err_at(&ctx, format!("table `{name}`: `{k}` must be positive (a half extent in m), got {e}")));
-            }
-        }
-        let floor = crate::script_api::FLOOR_Z;
-        let height = if height.is_nan() {
-            if z <= floor {
-                return Err(err_at(&ctx, format!("table `{name}`: its top z = {z} is not above the floor (z = {floor}); give `height`")));
-            }
-            z - floor
-        } else {
-            height
-        };
-        if height <= 0.0 {
-            return Err(err_at(&ctx, format!("table `{name}`: `height` (the thickness below the top, m) must be positive, got {height}")));
-        }
-        b.tables.push(TableDecl { name: name.to_string(), x, y, z, yaw, half_x, half_y, height, pos: ctx.call_position() });
-        Ok(())
+        declare_table(&ctx, &mut b, name, spec)
     });
     let bb = b.clone();
     engine.register_fn("infeasibility", move |ctx: NativeCallContext, name: &str| -> HostResult<()> {
