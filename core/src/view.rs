@@ -707,7 +707,7 @@ pub fn plan_html(domain: &Domain, problem: &Problem, plan: Option<&SolvedPlan>, 
             json!({
                 "t": round4(t.start), "op": s.operator, "args": s.args.join(", "), "label": s.label,
                 "theta": s.theta.iter().map(|x| (x * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
-                "names": domain.operators.iter().find(|o| o.name == s.operator).map_or(&[][..], |o| o.params.names.as_slice()),
+                "names": domain.param_names(&s.operator),
             })
         })
         .collect();

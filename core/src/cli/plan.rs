@@ -393,8 +393,7 @@ pub fn run(global: &Global, a: PlanArgs) -> anyhow::Result<ExitCode> {
             println!("plan ({} steps):", plan.steps.len());
             println!("  {:>3}  {:<12} {:<12} {:<18} θ (by the operator's parameter names)", "#", "operator", "object", "specializer");
             for (i, st) in plan.steps.iter().enumerate() {
-                let names = domain.operators.iter().find(|o| o.name == st.operator).map(|o| o.params.names.as_slice()).unwrap_or(&[]);
-                println!("  {:>3}  {:<12} {:<12} {:<18} {}", i + 1, st.operator, st.args.join(","), st.label, named_theta(names, &st.theta));
+                println!("  {:>3}  {:<12} {:<12} {:<18} {}", i + 1, st.operator, st.args.join(","), st.label, named_theta(domain.param_names(&st.operator), &st.theta));
             }
         }
         None => println!("no plan: {}", stop_words(out.stop)),

@@ -1044,6 +1044,12 @@ impl Domain {
         scene
     }
 
+    /// The names of operator `name`'s continuous parameters θ, in order (empty
+    /// for an unknown operator): what `plan` and the viewer label θ with.
+    pub fn param_names(&self, name: &str) -> &[String] {
+        self.operator(name).map_or(&[], |(_, o)| o.params.names.as_slice())
+    }
+
     pub fn operator(&self, name: &str) -> Option<(usize, &OperatorDecl)> {
         self.operators.iter().enumerate().find(|(_, o)| o.name == name)
     }

@@ -89,7 +89,7 @@ impl<C: StateValidityChecker> SpaceInformation for SimpleSpace<C> {
         self.resolution
     }
     fn is_valid(&mut self, q: &[f64]) -> bool {
-        Bounds::new(&self.lower, &self.upper).contains(q) && self.checker.is_valid(q)
+        self.bounds().contains(q) && self.checker.is_valid(q)
     }
 }
 
