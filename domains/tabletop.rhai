@@ -47,6 +47,25 @@ object_type("object");
 constant("start", "table");
 constant("goal", "table");
 
+// ---------------------------------------------------------------- the scene
+// The scene is the domain's (docs/domains.md, "The scene"): the paper's two
+// tables, START to the robot's right and GOAL to its left, centred 0.67 m
+// from the base axis, tops 30 × 40 cm at z = 0 (level with the robot's base)
+// and solid down to the floor. Each table's local +x points away from the
+// robot, so local −x is its FRONT (nearest the robot) and +x its BACK.
+// table(name, #{ x, y, z, yaw, half_x, half_y, height }): a solid box whose
+// top is centred at (x, y, z); height (below the top) defaults to the floor.
+const TABLE_R = 0.67;
+const START_YAW = -PI() / 4.0;
+const GOAL_YAW = PI() / 4.0;
+table("start", #{ x: TABLE_R * cos(START_YAW), y: TABLE_R * sin(START_YAW), z: 0.0, yaw: START_YAW, half_x: 0.15, half_y: 0.2 });
+table("goal", #{ x: TABLE_R * cos(GOAL_YAW), y: TABLE_R * sin(GOAL_YAW), z: 0.0, yaw: GOAL_YAW, half_x: 0.15, half_y: 0.2 });
+// The goal table's front, middle and back thirds, which the hand-crafted
+// place rules try in that order (`free_spot`); the viewer draws them.
+region("goal_front", #{ table: "goal", x: [-0.15, -0.05], y: [-0.2, 0.2] });
+region("goal_middle", #{ table: "goal", x: [-0.05, 0.05], y: [-0.2, 0.2] });
+region("goal_back", #{ table: "goal", x: [0.05, 0.15], y: [-0.2, 0.2] });
+
 // ---------------------------------------------------------------- predicates
 // predicate(name, [argument types], loss function or "") — the loss is
 // L_p(θ, state, args) ≥ 0, zero exactly when the fluent holds.

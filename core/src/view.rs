@@ -404,6 +404,8 @@ fn round3(x: f64) -> f64 {
 struct Layout {
     links: usize,
     tables: usize,
+    /// Fixed bodies that are not supports (walls, posts, meshes).
+    fixed: usize,
 }
 
 impl Layout {
@@ -411,8 +413,14 @@ impl Layout {
         match id {
             BodyId::Link(i) => i,
             BodyId::Table(i) => self.links + i,
-            BodyId::Object(o) | BodyId::Held(o) => self.links + self.tables + o,
+            BodyId::Fixed(i) => self.links + self.tables + i,
+            BodyId::Object(o) | BodyId::Held(o) => self.object(o),
         }
+    }
+
+    /// The page's index of object `o`: after the links, tables and fixed bodies.
+    fn object(&self, o: usize) -> usize {
+        self.links + self.tables + self.fixed + o
     }
 }
 
@@ -593,7 +601,7 @@ pub fn plan_html(domain: &Domain, problem: &Problem, plan: Option<&SolvedPlan>, 
             &initial_only
         }
     };
-    let layout = Layout { links: robot.links().len(), tables: scene.tables.len() };
+    let layout = Layout { links: robot.links().len(), tables: scene.tables.len(), fixed: scene.bodies.len() };
     let mut stats = PageStats { bytes: 0, bodies: 0, triangles: 0, frames: 0, duration_s: 0.0, attempts_shown: 0, failures_shown: 0, failures_total: 0, shapes_skipped: 0, elapsed: Duration::ZERO };
 
     // Bodies: links (dynamic), tables (static), objects (dynamic), floor (static).
@@ -630,6 +638,9 @@ pub fn plan_html(domain: &Domain, problem: &Problem, plan: Option<&SolvedPlan>, 
         reach = reach.max(t.pose.translation.vector.xy().norm() + t.half_extents[0].hypot(t.half_extents[1]));
         let color = if k % 2 == 0 { [0.62, 0.46, 0.32] } else { [0.52, 0.4, 0.3] };
         bodies.push(body(&mut stats, &format!("table {}", t.name), color, &[table_body], Some(&t.pose)));
+    }
+    for b in &scene.bodies {
+        bodies.push(body(&mut stats, &format!("body {}", b.name), [0.58, 0.6, 0.64], &b.shapes, Some(&b.pose)));
     }
     for o in &scene.objects {
         let color = match o.kind.kind_name() {
@@ -673,19 +684,31 @@ pub fn plan_html(domain: &Domain, problem: &Problem, plan: Option<&SolvedPlan>, 
         .zip(&goal_tables)
         .map(|(t, &goal)| json!({ "name": t.name, "pose": pose7(&t.pose).map(round4), "half": [round4(t.half_extents[0]), round4(t.half_extents[1])], "goal": goal }))
         .collect();
+    // The domain's regions (`region(..)`): rectangles on their tables' tops.
+    let regions: Vec<Value> = domain
+        .regions
+        .iter()
+        .filter_map(|r| {
+            let t = scene.tables.iter().find(|t| t.name == r.table)?;
+            let centre = t.pose * Iso3::translation(0.5 * (r.x[0] + r.x[1]), 0.5 * (r.y[0] + r.y[1]), 0.0);
+            Some(json!({ "name": r.name, "table": r.table, "pose": pose7(&centre).map(round4), "half": [round4(0.5 * (r.x[1] - r.x[0])), round4(0.5 * (r.y[1] - r.y[0]))] }))
+        })
+        .collect();
     for (i, b) in bodies.iter_mut().enumerate() {
         let kind = if i < layout.links {
             "link"
         } else if i < layout.links + layout.tables {
             "table"
-        } else if i < layout.links + layout.tables + scene.objects.len() {
+        } else if i < layout.object(0) {
+            "body"
+        } else if i < layout.object(scene.objects.len()) {
             "object"
         } else {
             "scene"
         };
         b["kind"] = json!(kind);
     }
-    for (o, b) in scene.objects.iter().zip(&mut bodies[layout.links + layout.tables..]) {
+    for (o, b) in scene.objects.iter().zip(&mut bodies[layout.object(0)..]) {
         b["type"] = json!(o.kind.kind_name());
     }
 
@@ -697,7 +720,7 @@ pub fn plan_html(domain: &Domain, problem: &Problem, plan: Option<&SolvedPlan>, 
     stats.duration_s = duration;
     let (frame_bytes, pos_scale) = quantise(&mut poses, per_frame);
     let frame_section = blob.push(&frame_bytes);
-    let dynamic: Vec<usize> = (0..layout.links).chain((0..scene.objects.len()).map(|o| layout.links + layout.tables + o)).collect();
+    let dynamic: Vec<usize> = (0..layout.links).chain((0..scene.objects.len()).map(|o| layout.object(o))).collect();
 
     let steps: Vec<Value> = plan
         .steps
@@ -774,7 +797,7 @@ pub fn plan_html(domain: &Domain, problem: &Problem, plan: Option<&SolvedPlan>, 
                 if let Some(g) = after {
                     v["gs"] = json!(state_of(&WorldState { q: g.q.clone(), ..w.clone() }, &mut links, &mut states));
                 }
-                let red: Vec<usize> = blamed.iter().filter_map(|b| scene.objects.iter().position(|o| o.name == *b)).map(|o| layout.links + layout.tables + o).collect();
+                let red: Vec<usize> = blamed.iter().filter_map(|b| scene.objects.iter().position(|o| o.name == *b)).map(|o| layout.object(o)).collect();
                 v["red"] = json!(red);
             }
             FailureReason::EffectLoss { fluent, loss } => {
@@ -784,7 +807,7 @@ pub fn plan_html(domain: &Domain, problem: &Problem, plan: Option<&SolvedPlan>, 
                 let Some(w) = after.or(before) else { continue };
                 v["s"] = json!(state_of(w, &mut links, &mut states));
                 if let Some(o) = a.args.first().and_then(|o| scene.objects.iter().position(|x| x.name == *o)) {
-                    v["mark"] = json!([layout.links + layout.tables + o]);
+                    v["mark"] = json!([layout.object(o)]);
                 }
             }
             FailureReason::Script { message } => {
@@ -839,6 +862,7 @@ pub fn plan_html(domain: &Domain, problem: &Problem, plan: Option<&SolvedPlan>, 
         "attemptStates": { "sec": state_section, "scale": state_scale },
         "extras": extras,
         "tables": tables,
+        "regions": regions,
         "ghost": ghost,
         "ee": robot.ee_link(),
         "floorZ": round4(low),

@@ -210,3 +210,44 @@ fn inconsistent_plan_is_an_error() {
     let e = write_plan_html(std::path::Path::new("/nonexistent-dir/x.html"), &d, &p, None, None, "t").unwrap_err();
     assert!(e.to_string().contains("/nonexistent-dir/x.html"), "{e}");
 }
+
+#[test]
+fn the_page_draws_the_domains_regions_and_fixed_bodies() {
+    // tabletop.rhai's three regions of the goal table, centred on their
+    // rectangles in the table's frame.
+    let d = domain();
+    let p = metatamp_tamp::generate(&d, "eval_mix_all", 2, 1).unwrap();
+    let (html, _) = plan_html(&d, &p, None, None, "regions").unwrap();
+    let data = page_data(&html);
+    let regions = data["regions"].as_array().unwrap();
+    let names: Vec<&str> = regions.iter().map(|r| r["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["goal_front", "goal_middle", "goal_back"]);
+    let goal = &p.scene.tables[p.scene.table_index("goal").unwrap()];
+    for (r, decl) in regions.iter().zip(&d.regions) {
+        let pose: Vec<f64> = r["pose"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let centre = goal.pose * metatamp_world::geometry::Pt3::new(0.5 * (decl.x[0] + decl.x[1]), 0.5 * (decl.y[0] + decl.y[1]), 0.0);
+        for k in 0..3 {
+            assert!((pose[k] - centre[k]).abs() < 1e-3, "{}: {pose:?} vs {centre:?}", decl.name);
+        }
+        assert_eq!(r["half"][0].as_f64().unwrap(), 0.05, "{}", decl.name);
+        assert_eq!(r["half"][1].as_f64().unwrap(), 0.2, "{}", decl.name);
+    }
+    // A declared body is a static body of kind "body", after the tables and
+    // before the objects; the failed attempts' indices account for it.
+    let src = std::fs::read_to_string(std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../domains/tabletop.rhai")).unwrap();
+    let anchor = "region(\"goal_front\"";
+    let src = src.replacen(anchor, &format!("body(\"post\", #{{ shape: \"cylinder\", x: 0.0, y: -0.9, z: 0.3, radius: 0.03, half_height: 0.3 }});\n{anchor}"), 1);
+    let d = metatamp_tamp::Domain::load_str(&src, "post.rhai", std::path::Path::new("../domains")).unwrap_or_else(|e| panic!("{e}"));
+    let p = metatamp_tamp::generate(&d, "eval_mix_all", 2, 1).unwrap();
+    let (html, st) = plan_html(&d, &p, None, None, "post").unwrap();
+    let data = page_data(&html);
+    let bodies = data["bodies"].as_array().unwrap();
+    let (nl, nt) = (p.scene.robot.links().len(), p.scene.tables.len());
+    assert_eq!(st.bodies, nl + nt + 1 + 2 + 1);
+    assert_eq!(bodies[nl + nt]["kind"], "body");
+    assert_eq!(bodies[nl + nt]["name"], "body post");
+    assert!(bodies[nl + nt]["pose"].is_array(), "a fixed body is posed once");
+    assert_eq!(bodies[nl + nt + 1]["kind"], "object");
+    let dynamic: Vec<u64> = data["dynamic"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    assert_eq!(dynamic[nl..], [(nl + nt + 1) as u64, (nl + nt + 2) as u64]);
+}

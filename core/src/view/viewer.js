@@ -345,6 +345,7 @@
     (D.tables || []).forEach(function (t) { goalOf[t.name] = t.goal; });
     group("Robot " + (D.robotName || ""), indicesOf("link"), null, false);
     group("Tables", indicesOf("table"), function (i) { return goalOf[shortName(all[i])] ? "goal region" : ""; }, true);
+    group("Fixed bodies", indicesOf("body"), null, true);
     group("Objects", indicesOf("object"), function (i) { return all[i].type || ""; }, true);
     group("Scene", indicesOf("scene"), null, true);
     var ov = el("div", "group overlays", "");
@@ -445,15 +446,19 @@
       r.axes = [lines([0, 0, z, L, 0, z]), lines([0, 0, z, 0, L, z]), lines([0, 0, z, 0, 0, z + L])];
       r.axisEnds = [[L, 0, z], [0, L, z], [0, 0, z + L]];
       var m4 = new Float32Array(16);
-      r.tables = (D.tables || []).map(function (t) {
+      // A rectangle on a top (a table's, or a declared region's), `lift` m above it.
+      function rect(t, lift) {
         poseMatrix(t.pose, 0, m4);
-        function at(u, v) { return [m4[0] * u + m4[4] * v + m4[8] * 0.002 + m4[12], m4[1] * u + m4[5] * v + m4[9] * 0.002 + m4[13], m4[2] * u + m4[6] * v + m4[10] * 0.002 + m4[14]]; }
+        function at(u, v) { return [m4[0] * u + m4[4] * v + m4[8] * lift + m4[12], m4[1] * u + m4[5] * v + m4[9] * lift + m4[13], m4[2] * u + m4[6] * v + m4[10] * lift + m4[14]]; }
         var c = [at(-t.half[0], -t.half[1]), at(t.half[0], -t.half[1]), at(t.half[0], t.half[1]), at(-t.half[0], t.half[1])];
         var out = [], fill = [];
         for (var i = 0; i < 4; i++) out = out.concat(c[i], c[(i + 1) % 4]);
         fill = fill.concat(c[0], c[1], c[2], c[0], c[2], c[3]);
         return { t: t, outline: lines(out), fill: lines(fill), centre: [t.pose[0], t.pose[1], t.pose[2]] };
-      });
+      }
+      r.tables = (D.tables || []).map(function (t) { return rect(t, 0.002); });
+      // The domain's regions (`region(..)` in its script), just above the tables' outlines.
+      r.regions = (D.regions || []).map(function (t) { return rect(t, 0.003); });
       // The end effector's path over the whole plan.
       var ee = dyn.indexOf(D.ee), trail = [];
       if (ee >= 0) for (var f = 0; f < D.frames; f++) { var o = (f * nd + ee) * 7; trail.push(frames[o] * D.posScale, frames[o + 1] * D.posScale, frames[o + 2] * D.posScale); }
@@ -541,11 +546,13 @@
         drawLines(R.gridMajor, [0.5, 0.52, 0.56], 1);
       }
       if (show.regions) R.tables.forEach(function (t) { drawLines(t.outline, t.t.goal ? [0.05, 0.55, 0.2] : [0.3, 0.3, 0.3], 1); });
+      if (show.regions) R.regions.forEach(function (t) { drawLines(t.outline, [0.85, 0.5, 0.05], 1); });
       // Translucent: goal regions, the goal state's ghost, a motion's goal configuration.
       gl.enable(gl.BLEND);
       gl.blendFunc(gl.SRC_ALPHA, gl.ONE_MINUS_SRC_ALPHA);
       gl.depthMask(false);
       if (show.regions) R.tables.forEach(function (t) { if (t.t.goal) drawLines(t.fill, [0.2, 0.8, 0.35], 0.35, gl.TRIANGLES); });
+      if (show.regions) R.regions.forEach(function (t, k) { drawLines(t.fill, k % 2 ? [0.95, 0.7, 0.2] : [0.95, 0.55, 0.1], 0.18, gl.TRIANGLES); });
       if (attempt < 0 && show.ghost && D.ghost) {
         for (i = 0; i < na; i++) if (all[i].kind === "object" && !hidden[i]) drawBody(i, ghostPose, all[i].color, 0.3, false);
       }
@@ -613,7 +620,7 @@
       if (!show.labels) return;
       for (var i = 0; i < na; i++) {
         var b = all[i];
-        if (hidden[i] || !(b.kind === "object" || b.kind === "table" || (b.kind === "link" && i === 0) || b.name === "pedestal")) continue;
+        if (hidden[i] || !(b.kind === "object" || b.kind === "table" || b.kind === "body" || (b.kind === "link" && i === 0) || b.name === "pedestal")) continue;
         var top = R.meshes[i].top, p = [pose[i * 7], pose[i * 7 + 1], pose[i * 7 + 2] + (b.kind === "object" ? top + 0.02 : 0.02)];
         var text = b.kind === "link" ? (D.robotName || "robot") : b.kind === "table" ? "table " + shortName(b) + (goalOf[shortName(b)] ? " (goal region)" : "") : shortName(b);
         // Table names on the table's side, below the objects' names.
@@ -621,6 +628,7 @@
         if (b.name === "pedestal") { p[2] = D.floorZ + 0.05; text = "pedestal"; }
         label("b" + i, text, p, (red[i] ? "red" : "") + (i === sel ? " sel" : "") + " " + b.kind);
       }
+      if (show.regions) R.regions.forEach(function (t, k) { label("r" + k, t.t.name, [t.centre[0], t.centre[1], t.centre[2] + 0.004], "region"); });
       if (show.grid) ["x", "y", "z"].forEach(function (a, k) { label("ax" + a, a, R.axisEnds[k], "axis"); });
       if (at && at.target) label("target", "target tool pose", [at.target[0], at.target[1], at.target[2]], "target");
     }

@@ -163,15 +163,62 @@ pub const ROBOT_OPTIONS: [&str; 4] = ["base", "tool", "tool_offset", "home"];
 /// scene written to JSON finds it again from anywhere), or an error saying
 /// where it looked.
 pub fn resolve_robot_path(path: &str, dir: &Path) -> Result<PathBuf, String> {
+    resolve_asset_path("robot: URDF file", path, dir)
+}
+
+/// [`resolve_robot_path`] for any file a declaration names (`what`, e.g.
+/// "body `bin`: mesh file", starts the error).
+pub fn resolve_asset_path(what: &str, path: &str, dir: &Path) -> Result<PathBuf, String> {
     let assets = Path::new(metatamp_world::robot::ASSETS_DIR);
     let tried = [dir.join(path), assets.join(path)];
     match tried.iter().find(|p| p.is_file()) {
         Some(p) => Ok(std::fs::canonicalize(p).unwrap_or_else(|_| p.clone())),
         None => {
             let assets = std::fs::canonicalize(assets).unwrap_or_else(|_| assets.to_path_buf());
-            Err(format!("robot: URDF file `{path}` not found (looked for {} and {})", tried[0].display(), assets.join(path).display()))
+            Err(format!("{what} `{path}` not found (looked for {} and {})", tried[0].display(), assets.join(path).display()))
         }
     }
+}
+
+/// A fixed body that is not a support, declared at top level
+/// (`body(name, #{ shape, .. })`): a wall, a post, a bin's side, a mesh.
+/// The arm and the held object keep clear of it; `release()` never settles
+/// onto it. Its name need not be a constant.
+#[derive(Debug, Clone, Serialize)]
+pub struct BodyDecl {
+    pub name: String,
+    /// `box`, `cylinder` or `mesh` (what was declared; `body` has the geometry).
+    pub shape: String,
+    /// The mesh file, made absolute (for `shape: "mesh"`).
+    pub file: Option<PathBuf>,
+    #[serde(skip)]
+    pub body: metatamp_world::scene::FixedBody,
+    #[serde(skip)]
+    pub pos: Position,
+}
+
+/// The fields of `body(name, #{ shape: "box", .. })`: the centre and the
+/// half extents along the body's axes (turned by `yaw` about +Z).
+pub const BOX_BODY_FIELDS: [(&str, bool); 7] =
+    [("x", true), ("y", true), ("z", true), ("yaw", false), ("half_x", true), ("half_y", true), ("half_z", true)];
+/// `body(name, #{ shape: "cylinder", .. })`: the centre, an upright axis.
+pub const CYLINDER_BODY_FIELDS: [(&str, bool); 5] = [("x", true), ("y", true), ("z", true), ("radius", true), ("half_height", true)];
+/// `body(name, #{ shape: "mesh", file, .. })`: where the file's origin goes,
+/// and a uniform scale (default 1).
+pub const MESH_BODY_FIELDS: [(&str, bool); 5] = [("x", true), ("y", true), ("z", true), ("yaw", false), ("scale", false)];
+
+/// A named rectangle on a table's top (`region(name, #{ table, x, y })`,
+/// `x` and `y` the `[low, high]` ranges in the table's frame, m): the
+/// viewer draws it; a domain names the parts of a table its rules and
+/// losses speak of (the back third of the goal table, a shelf's slot).
+#[derive(Debug, Clone, Serialize)]
+pub struct RegionDecl {
+    pub name: String,
+    pub table: String,
+    pub x: [f64; 2],
+    pub y: [f64; 2],
+    #[serde(skip)]
+    pub pos: Position,
 }
 
 /// The fields of `table(name, #{ .. })`: (key, required).
@@ -204,9 +251,13 @@ pub struct Domain {
     pub predicates: Vec<PredicateDecl>,
     pub operators: Vec<OperatorDecl>,
     pub tasks: Vec<TaskDecl>,
-    /// The declared fixed bodies; empty: the built-in `start` and `goal`
-    /// tables of [`Scene::tabletop`](metatamp_world::scene::Scene::tabletop).
+    /// The declared tables (supports), in declaration order: every scene of
+    /// the domain has exactly these. A domain declares at least one.
     pub tables: Vec<TableDecl>,
+    /// The declared fixed bodies that are not supports (`body(..)`).
+    pub bodies: Vec<BodyDecl>,
+    /// The declared regions of table tops (`region(..)`), drawn by the viewer.
+    pub regions: Vec<RegionDecl>,
     /// The infeasibility fluent, `infeasibility("P")`: a declared predicate
     /// over (blocker, target) objects that the search and PlanT add to the
     /// initial state when `blocker` blocks a motion of a step on `target`
@@ -246,6 +297,8 @@ struct Builder {
     operators: Vec<OperatorDecl>,
     tasks: Vec<TaskDecl>,
     tables: Vec<TableDecl>,
+    bodies: Vec<BodyDecl>,
+    regions: Vec<RegionDecl>,
     infeasibility: Option<(String, Position)>,
     robot: Option<RobotDecl>,
     /// `extends(path)`, a variant's base domain.
@@ -555,6 +608,95 @@ fn declare_table(ctx: &NativeCallContext, b: &mut Builder, name: &str, spec: Map
     Ok(())
 }
 
+/// `body(name, #{ shape, .. })`: see [`BodyDecl`]; `dir` is where a mesh
+/// file is looked for first.
+fn declare_body(ctx: &NativeCallContext, b: &mut Builder, name: &str, mut spec: Map, dir: &Path) -> HostResult<()> {
+    use metatamp_world::geometry::{Iso3, Shape, Vec3};
+    if name.is_empty() {
+        return Err(err_at(ctx, "body: the name is empty"));
+    }
+    if b.bodies.iter().any(|t| t.name == name) || b.tables.iter().any(|t| t.name == name) {
+        return Err(err_at(ctx, format!("body `{name}` is declared twice (bodies and tables share names)")));
+    }
+    let what = format!("body `{name}`");
+    let shape = match spec.remove("shape") {
+        Some(v) => v.into_immutable_string().map_err(|t| err_at(ctx, format!("{what}: `shape` must be a string (\"box\", \"cylinder\" or \"mesh\"), found a {t}")))?.to_string(),
+        None => return Err(err_at(ctx, format!("{what}: missing field `shape` (\"box\", \"cylinder\" or \"mesh\")"))),
+    };
+    let positive = |k: &str, v: f64| -> HostResult<()> {
+        if v > 0.0 { Ok(()) } else { Err(err_at(ctx, format!("{what}: `{k}` must be positive (m), got {v}"))) }
+    };
+    let yaw0 = |y: f64| if y.is_nan() { 0.0 } else { y };
+    let mut file = None;
+    let (pose, shapes) = match shape.as_str() {
+        "box" => {
+            let [x, y, z, yaw, hx, hy, hz] = crate::script_api::number_fields(ctx, &what, &spec, BOX_BODY_FIELDS, "a box's fields: shape,", None)?;
+            for (k, v) in [("half_x", hx), ("half_y", hy), ("half_z", hz)] {
+                positive(k, v)?;
+            }
+            (Iso3::new(Vec3::new(x, y, z), Vec3::new(0.0, 0.0, yaw0(yaw))), vec![(Iso3::identity(), Shape::Box { half_extents: Vec3::new(hx, hy, hz) })])
+        }
+        "cylinder" => {
+            let [x, y, z, r, hh] = crate::script_api::number_fields(ctx, &what, &spec, CYLINDER_BODY_FIELDS, "a cylinder's fields: shape,", None)?;
+            positive("radius", r)?;
+            positive("half_height", hh)?;
+            (Iso3::translation(x, y, z), vec![(Iso3::identity(), Shape::Cylinder { radius: r, half_height: hh })])
+        }
+        "mesh" => {
+            let path = match spec.remove("file") {
+                Some(v) => v.into_immutable_string().map_err(|t| err_at(ctx, format!("{what}: `file` must be a string (a .stl or .obj path), found a {t}")))?.to_string(),
+                None => return Err(err_at(ctx, format!("{what}: a mesh needs `file` (a .stl or .obj path, looked for beside the script, then in assets/)"))),
+            };
+            let [x, y, z, yaw, scale] = crate::script_api::number_fields(ctx, &what, &spec, MESH_BODY_FIELDS, "a mesh's fields: shape, file,", None)?;
+            let scale = if scale.is_nan() { 1.0 } else { scale };
+            positive("scale", scale)?;
+            let found = resolve_asset_path(&format!("{what}: mesh file"), &path, dir).map_err(|e| err_at(ctx, e))?;
+            let mesh = metatamp_world::geometry::mesh::read_mesh(&found, Vec3::new(scale, scale, scale)).map_err(|e| err_at(ctx, format!("{what}: {e}")))?;
+            let shape = metatamp_world::robot::urdf::mesh_collision_shape(mesh).map_err(|e| err_at(ctx, format!("{what}: mesh {} cannot be made convex: {e}", found.display())))?;
+            file = Some(found);
+            (Iso3::new(Vec3::new(x, y, z), Vec3::new(0.0, 0.0, yaw0(yaw))), vec![(Iso3::identity(), shape)])
+        }
+        other => return Err(err_at(ctx, format!("{what}: unknown shape \"{other}\" (\"box\", \"cylinder\" or \"mesh\")"))),
+    };
+    let body = metatamp_world::scene::FixedBody { name: name.to_string(), pose, shapes };
+    b.bodies.push(BodyDecl { name: name.to_string(), shape, file, body, pos: ctx.call_position() });
+    Ok(())
+}
+
+/// `region(name, #{ table, x: [lo, hi], y: [lo, hi] })`: see [`RegionDecl`].
+fn declare_region(ctx: &NativeCallContext, b: &mut Builder, name: &str, spec: Map) -> HostResult<()> {
+    let what = format!("region `{name}`");
+    if name.is_empty() {
+        return Err(err_at(ctx, "region: the name is empty"));
+    }
+    if b.regions.iter().any(|r| r.name == name) {
+        return Err(err_at(ctx, format!("{what} is declared twice")));
+    }
+    if let Some(k) = spec.keys().find(|k| !["table", "x", "y"].contains(&k.as_str())) {
+        return Err(err_at(ctx, format!("{what}: unknown field `{k}` (fields: table, x, y)")));
+    }
+    let table = match spec.get("table") {
+        Some(v) => v.clone().into_immutable_string().map_err(|t| err_at(ctx, format!("{what}: `table` must be a table's name, found a {t}")))?.to_string(),
+        None => return Err(err_at(ctx, format!("{what}: missing field `table` (the table whose top it lies on)"))),
+    };
+    let Some(t) = b.tables.iter().find(|t| t.name == table) else {
+        let known: Vec<&str> = b.tables.iter().map(|t| t.name.as_str()).collect();
+        return Err(err_at(ctx, format!("{what}: no table `{table}` declared before it (tables: {})", known.join(", "))));
+    };
+    let range = |k: &str, half: f64| -> HostResult<[f64; 2]> {
+        let v = spec.get(k).ok_or_else(|| err_at(ctx, format!("{what}: missing field `{k}` ([low, high] in the table's frame, m)")))?;
+        let a = v.clone().try_cast::<rhai::Array>().filter(|a| a.len() == 2).ok_or_else(|| err_at(ctx, format!("{what}: `{k}` must be [low, high] (two numbers, m), got {v}")))?;
+        let n = |d: &Dynamic| d.as_float().ok().or_else(|| d.as_int().ok().map(|i| i as f64)).filter(|x| x.is_finite());
+        match (n(&a[0]), n(&a[1])) {
+            (Some(lo), Some(hi)) if lo < hi && lo >= -half - 1e-9 && hi <= half + 1e-9 => Ok([lo, hi]),
+            _ => Err(err_at(ctx, format!("{what}: `{k}` must be [low, high] with low < high inside table `{table}`'s top (±{half} m), got {v}"))),
+        }
+    };
+    let (x, y) = (range("x", t.half_x)?, range("y", t.half_y)?);
+    b.regions.push(RegionDecl { name: name.to_string(), table, x, y, pos: ctx.call_position() });
+    Ok(())
+}
+
 /// `dir`: the declaring script's folder (where `robot(path, ..)` looks first).
 fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>, dir: &Path) {
     fn guard(ctx: &NativeCallContext, b: &Builder, what: &str) -> HostResult<()> {
@@ -582,7 +724,7 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>, dir: &Path
     engine.register_fn("extends", move |ctx: NativeCallContext, path: &str| -> HostResult<()> {
         let mut b = bb.lock().expect("builder lock");
         guard(&ctx, &b, "extends")?;
-        let declared = b.name.is_some() || !b.types.is_empty() || !b.constants.is_empty() || !b.predicates.is_empty() || !b.operators.is_empty() || !b.tasks.is_empty() || !b.tables.is_empty() || b.robot.is_some() || b.infeasibility.is_some();
+        let declared = b.name.is_some() || !b.types.is_empty() || !b.constants.is_empty() || !b.predicates.is_empty() || !b.operators.is_empty() || !b.tasks.is_empty() || !b.tables.is_empty() || !b.bodies.is_empty() || !b.regions.is_empty() || b.robot.is_some() || b.infeasibility.is_some();
         if declared {
             return Err(err_at(&ctx, "`extends(...)` must come first: it makes this file a variant of another domain"));
         }
@@ -704,6 +846,19 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>, dir: &Path
         let mut b = bb.lock().expect("builder lock");
         guard(&ctx, &b, "table")?;
         declare_table(&ctx, &mut b, name, spec)
+    });
+    let bb = b.clone();
+    let body_dir = dir.to_path_buf();
+    engine.register_fn("body", move |ctx: NativeCallContext, name: &str, spec: Map| -> HostResult<()> {
+        let mut b = bb.lock().expect("builder lock");
+        guard(&ctx, &b, "body")?;
+        declare_body(&ctx, &mut b, name, spec, &body_dir)
+    });
+    let bb = b.clone();
+    engine.register_fn("region", move |ctx: NativeCallContext, name: &str, spec: Map| -> HostResult<()> {
+        let mut b = bb.lock().expect("builder lock");
+        guard(&ctx, &b, "region")?;
+        declare_region(&ctx, &mut b, name, spec)
     });
     let bb = b.clone();
     engine.register_fn("infeasibility", move |ctx: NativeCallContext, name: &str| -> HostResult<()> {
@@ -855,6 +1010,8 @@ impl Domain {
             operators: b.operators,
             tasks: b.tasks,
             tables: b.tables,
+            bodies: b.bodies,
+            regions: b.regions,
             infeasibility: b.infeasibility.as_ref().map(|(n, _)| n.clone()),
             robot: b.robot,
             engine: Arc::new(engine),
@@ -988,25 +1145,33 @@ impl Domain {
                     return Err(self.err(op.pos, format!("operator `{}`: sampler {} (`fn {s}(state, args, rng)`)", op.name, describe_fn(s, 3))));
                 }
         }
+        if self.tables.is_empty() {
+            return Err(ScriptError::in_file(
+                &self.file,
+                "the domain declares no table: objects stand on tables, declare each with `table(\"name\", #{ x, y, z, half_x, half_y })` (its name a constant)",
+            ));
+        }
+        let movable = metatamp_symbolic::model::ROOT_TYPE;
         for t in &self.tables {
             match self.constants.iter().find(|(n, _)| *n == t.name) {
                 None => {
-                    return Err(self.err(t.pos, format!("table `{}`: no constant of that name; declare it with `constant(\"{}\", \"table\")`", t.name, t.name)));
+                    return Err(self.err(t.pos, format!("table `{}`: no constant of that name; declare it with `constant(\"{}\", \"<type>\")`", t.name, t.name)));
                 }
-                Some((_, ty)) if !self.is_subtype(ty, "table") => {
-                    return Err(self.err(t.pos, format!("table `{}`: the constant `{}` has type `{ty}`, not `table` or a subtype of it", t.name, t.name)));
+                Some((_, ty)) if ty == movable => {
+                    return Err(self.err(t.pos, format!("table `{}`: the constant `{}` has type `{movable}`, the type of the movable objects; give tables a type of their own (`object_type(\"table\")`)", t.name, t.name)));
                 }
                 Some(_) => {}
             }
         }
-        if let Some(t) = self.tables.first() {
-            for (c, ty) in &self.constants {
-                if self.is_subtype(ty, "table") && !self.tables.iter().any(|t| t.name == *c) {
-                    return Err(self.err(
-                        t.pos,
-                        format!("the domain declares tables, but not the `{ty}` constant `{c}`: declare it with `table(\"{c}\", #{{ .. }})` (with tables declared, the scene holds exactly those)"),
-                    ));
-                }
+        // Every constant of a type some table has is a table: the scene holds
+        // exactly the declared tables, so `OnTable(o, c)` must mean one.
+        let table_types: Vec<&str> = self.tables.iter().filter_map(|t| self.constants.iter().find(|(n, _)| *n == t.name)).map(|(_, ty)| ty.as_str()).collect();
+        for (c, ty) in &self.constants {
+            if table_types.contains(&ty.as_str()) && !self.tables.iter().any(|t| t.name == *c) {
+                return Err(self.err(
+                    self.tables[0].pos,
+                    format!("the constant `{c}` has type `{ty}`, as declared tables do, but is not declared as a table: declare it with `table(\"{c}\", #{{ .. }})` (the scene holds exactly the declared tables)"),
+                ));
             }
         }
         if !self.tasks.iter().any(|t| t.split == TaskRole::Eval) {
@@ -1028,16 +1193,15 @@ impl Domain {
         false
     }
 
-    /// The scene of a problem with these objects: the declared tables, or,
-    /// if the domain declares none, the built-in `start` and `goal` tables
-    /// ([`Scene::tabletop`](metatamp_world::scene::Scene::tabletop)).
+    /// The scene of a problem with these objects: the declared robot (the
+    /// bundled iiwa14 if none), tables and fixed bodies.
     pub fn scene(&self, objects: Vec<metatamp_world::scene::SceneObject>) -> metatamp_world::scene::Scene {
         use metatamp_world::scene::Scene;
-        let mut scene = if self.tables.is_empty() {
-            Scene::tabletop(objects)
-        } else {
-            Scene::with_tables(self.tables.iter().map(TableDecl::table).collect(), objects)
-        };
+        let mut scene = Scene::with_bodies(
+            self.tables.iter().map(TableDecl::table).collect(),
+            self.bodies.iter().map(|b| b.body.clone()).collect(),
+            objects,
+        );
         if let Some(r) = &self.robot {
             scene.robot = r.robot.clone();
         }

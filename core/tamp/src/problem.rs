@@ -72,12 +72,27 @@ fn get_f(m: &Map, k: &str) -> Option<f64> {
     v.as_float().ok().or_else(|| v.as_int().ok().map(|i| i as f64))
 }
 
-fn kind_from_map(m: &Map) -> Result<(String, ObjectKind, f64, f64, Option<String>), String> {
+/// One object of `initial_state`'s answer: name, kind, where (x, y, the
+/// optional bottom height z) and the optional table it starts on.
+struct Placed {
+    name: String,
+    kind: ObjectKind,
+    x: f64,
+    y: f64,
+    z: Option<f64>,
+    on: Option<String>,
+}
+
+fn kind_from_map(m: &Map) -> Result<Placed, String> {
     let name = m.get("name").and_then(|v| v.clone().into_immutable_string().ok()).ok_or("each object needs a `name` string")?;
     let kind = m.get("kind").and_then(|v| v.clone().into_immutable_string().ok()).ok_or_else(|| format!("object `{name}`: needs a `kind` string"))?;
     let need = |k: &str| get_f(m, k).ok_or_else(|| format!("object `{name}`: needs a number `{k}`"));
     let (r, h) = (need("radius")?, need("height")?);
     let (x, y) = (need("x")?, need("y")?);
+    let z = match m.get("z") {
+        None => None,
+        Some(_) => Some(get_f(m, "z").filter(|z| z.is_finite()).ok_or_else(|| format!("object `{name}`: `z` (its bottom's height, m) must be a finite number"))?),
+    };
     let on = match m.get("on") {
         None => None,
         Some(v) => Some(v.clone().into_immutable_string().map_err(|_| format!("object `{name}`: `on` must be a table name (string)"))?.to_string()),
@@ -102,8 +117,12 @@ fn kind_from_map(m: &Map) -> Result<(String, ObjectKind, f64, f64, Option<String
         other => return Err(format!("object `{name}`: unknown kind `{other}` (cylinder, bowl, vase)")),
     };
     kind.validate(&name).map_err(|e| e.to_string())?;
-    Ok((name.to_string(), kind, x, y, on))
+    Ok(Placed { name: name.to_string(), kind, x, y, z, on })
 }
+
+/// How far (m) an object's declared bottom `z` may be from the top it rests
+/// on; it is then put exactly on that top.
+pub const REST_TOLERANCE: f64 = 1e-3;
 
 fn facts(domain: &Domain, fn_name: &str, objs: &Array) -> Result<Vec<GroundAtom>, ScriptError> {
     let v: Array = domain.call(fn_name, (objs.clone(),))?;
@@ -152,80 +171,96 @@ pub fn generate(domain: &Domain, task: &str, n: usize, seed: u64) -> Result<Prob
     for attempt in 0..20u64 {
         let rng = ScriptRng::new(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(attempt));
         let objs: Array = domain.call("initial_state", (t.spec.clone(), n as INT, rng, ScriptState(Arc::new(empty_view.clone()))))?;
-        let mut scene_objs = Vec::with_capacity(objs.len());
-        let mut xy = Vec::with_capacity(objs.len());
-        let mut on = Vec::with_capacity(objs.len());
+        let mut placed: Vec<Placed> = Vec::with_capacity(objs.len());
         for o in &objs {
             let m = o.clone().try_cast::<Map>().ok_or_else(|| {
                 ScriptError::in_file(&domain.file, format!("`initial_state` must return an array of maps, found a {}", o.type_name()))
             })?;
-            let (name, kind, x, y, o_on) = kind_from_map(&m).map_err(|e| ScriptError::in_file(&domain.file, format!("`initial_state`: {e}")))?;
-            if scene_objs.iter().any(|s: &SceneObject| s.name == name) {
-                return Err(ScriptError::in_file(&domain.file, format!("`initial_state`: two objects are named `{name}`")));
+            let p = kind_from_map(&m).map_err(|e| ScriptError::in_file(&domain.file, format!("`initial_state`: {e}")))?;
+            if placed.iter().any(|s| s.name == p.name) {
+                return Err(ScriptError::in_file(&domain.file, format!("`initial_state`: two objects are named `{}`", p.name)));
             }
-            scene_objs.push(SceneObject { name, kind });
-            xy.push((x, y));
-            on.push(o_on);
+            placed.push(p);
         }
-        // Footprints must not overlap (the script should ensure it; check natively).
-        let mut overlap = None;
-        for i in 0..xy.len() {
-            for j in i + 1..xy.len() {
-                let d = ((xy[i].0 - xy[j].0).powi(2) + (xy[i].1 - xy[j].1).powi(2)).sqrt();
-                if d < scene_objs[i].kind.footprint_radius() + scene_objs[j].kind.footprint_radius() {
-                    overlap = Some((i, j));
-                }
-            }
-        }
-        if let Some((i, j)) = overlap {
-            last_err = format!("`{}` and `{}` overlap", scene_objs[i].name, scene_objs[j].name);
-            continue;
-        }
-        let scene = domain.scene(scene_objs);
-        // Each object stands on the table `on` names; without `on`, on the
-        // built-in start table (a domain that declares no tables) or on the
-        // highest declared top over its centre.
-        let mut start_tables = Vec::with_capacity(xy.len());
-        for (i, (&(x, y), on)) in xy.iter().zip(&on).enumerate() {
-            let name = &scene.objects[i].name;
+        let scene = domain.scene(placed.iter().map(|p| SceneObject { name: p.name.clone(), kind: p.kind.clone() }).collect());
+        // Each object rests on a table: the one `on` names, else the highest
+        // declared top over its centre. With `z` (its bottom's height), it
+        // rests at that height: on that table's top, or on the top of an
+        // object listed before it (stacking), each within REST_TOLERANCE.
+        let err = |m: String| ScriptError::in_file(&domain.file, format!("`initial_state`: {m}"));
+        let mut start_tables = Vec::with_capacity(placed.len());
+        let mut bottoms: Vec<f64> = Vec::with_capacity(placed.len());
+        for (i, o) in placed.iter().enumerate() {
+            let (name, x, y) = (&o.name, o.x, o.y);
             let p = metatamp_world::geometry::Pt3::new(x, y, 0.0);
-            let t = match on {
+            let t = match &o.on {
                 Some(t) => {
                     let k = scene.table_index(t).ok_or_else(|| {
                         let known: Vec<&str> = scene.tables.iter().map(|t| t.name.as_str()).collect();
-                        ScriptError::in_file(&domain.file, format!("`initial_state`: object `{name}` is `on` `{t}`, which is not a table (tables: {})", known.join(", ")))
+                        err(format!("object `{name}` is `on` `{t}`, which is not a table (tables: {})", known.join(", ")))
                     })?;
                     if !scene.tables[k].contains_footprint(&p, 0.0) {
-                        return Err(ScriptError::in_file(&domain.file, format!("`initial_state`: object `{name}` at ({x:.3}, {y:.3}) is not over table `{t}`")));
+                        return Err(err(format!("object `{name}` at ({x:.3}, {y:.3}) is not over table `{t}`")));
                     }
                     k
                 }
-                None if domain.tables.is_empty() => metatamp_world::scene::START_TABLE,
                 None => scene
                     .tables
                     .iter()
                     .enumerate()
                     .filter(|(_, t)| t.contains_footprint(&p, 0.0))
+                    .filter(|(_, t)| o.z.is_none_or(|z| t.pose.translation.vector.z <= z + REST_TOLERANCE))
                     .max_by(|a, b| a.1.pose.translation.vector.z.total_cmp(&b.1.pose.translation.vector.z))
                     .map(|(k, _)| k)
-                    .ok_or_else(|| ScriptError::in_file(&domain.file, format!("`initial_state`: object `{name}` at ({x:.3}, {y:.3}) is over no table; say which with `on: \"table\"`")))?,
+                    .ok_or_else(|| err(format!("object `{name}` at ({x:.3}, {y:.3}) is over no table; say which with `on: \"table\"`")))?,
             };
-            start_tables.push(t);
+            let top = scene.tables[t].pose.translation.vector.z;
+            let (table, bottom) = match o.z {
+                None => (t, top),
+                Some(z) if (z - top).abs() <= REST_TOLERANCE => (t, top),
+                Some(z) => {
+                    // On an object listed before it, over its centre.
+                    let below = (0..i).find(|&j| {
+                        let r = placed[j].kind.footprint_radius();
+                        (placed[j].x - x).hypot(placed[j].y - y) <= r && (bottoms[j] + placed[j].kind.height() - z).abs() <= REST_TOLERANCE
+                    });
+                    match below {
+                        Some(j) => (start_tables[j], bottoms[j] + placed[j].kind.height()),
+                        None => {
+                            return Err(err(format!(
+                                "object `{name}` at z = {z:.4} rests on nothing: table `{}`'s top is at z = {top:.4}, and no object listed before it has its top there under ({x:.3}, {y:.3})",
+                                scene.tables[t].name
+                            )));
+                        }
+                    }
+                }
+            };
+            start_tables.push(table);
+            bottoms.push(bottom);
         }
-        let poses = xy
-            .iter()
-            .zip(&start_tables)
-            .map(|(&(x, y), &t)| metatamp_world::geometry::Iso3::translation(x, y, scene.tables[t].pose.translation.vector.z))
-            .collect();
+        // Footprints at the same height must not overlap (the script should
+        // ensure it; check natively): an object stacked on another does not
+        // overlap it.
+        let mut overlap = None;
+        for i in 0..placed.len() {
+            for j in i + 1..placed.len() {
+                let (a, b) = (&placed[i], &placed[j]);
+                let apart = bottoms[i] + a.kind.height() <= bottoms[j] + REST_TOLERANCE || bottoms[j] + b.kind.height() <= bottoms[i] + REST_TOLERANCE;
+                if !apart && ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt() < a.kind.footprint_radius() + b.kind.footprint_radius() {
+                    overlap = Some((i, j));
+                }
+            }
+        }
+        if let Some((i, j)) = overlap {
+            last_err = format!("`{}` and `{}` overlap", placed[i].name, placed[j].name);
+            continue;
+        }
+        let poses = placed.iter().zip(&bottoms).map(|(o, &z)| metatamp_world::geometry::Iso3::translation(o.x, o.y, z)).collect();
         let init = WorldState { q: scene.robot.home(), object_poses: poses, held: None };
         let names: HashMap<String, usize> = scene.objects.iter().enumerate().map(|(i, o)| (o.name.clone(), i)).collect();
         let init_facts = facts(domain, "initial_facts", &objs)?;
         let goal = facts(domain, "goal_facts", &objs)?;
-        let goal_table = if domain.tables.is_empty() {
-            scene.table_index("goal")
-        } else {
-            goal.iter().flat_map(|g| g.args.iter()).find_map(|a| scene.table_index(a))
-        };
+        let goal_table = goal.iter().flat_map(|g| g.args.iter()).find_map(|a| scene.table_index(a));
         return Ok(Problem {
             task: task.to_string(),
             n_objects: n,

@@ -72,14 +72,16 @@ fn declared_tables_are_the_scene_with_their_poses() {
     // The engine's goal table is the first table the goal names.
     assert_eq!(p.goal_table, p.scene.table_index("shelf_high"));
 
-    // A domain that declares no tables keeps the built-in two.
+    // Tabletop declares its two tables like any domain: the paper's scene,
+    // bit for bit the world crate's `Scene::tabletop` (the scene benches and
+    // world tests build without a script).
     let tabletop = Domain::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai")).unwrap();
-    assert!(tabletop.tables.is_empty());
     let q = generate(&tabletop, "eval_mix_all", 2, 0).unwrap();
-    let names: Vec<&str> = q.scene.tables.iter().map(|t| t.name.as_str()).collect();
-    assert_eq!(names, ["start", "goal"]);
+    assert_eq!(q.scene.tables, metatamp_world::scene::Scene::tabletop(vec![]).tables);
     assert_eq!(q.start_tables, vec![metatamp_world::scene::START_TABLE; 2]);
     assert_eq!(q.goal_table, Some(metatamp_world::scene::GOAL_TABLE));
+    let regions: Vec<(&str, &str)> = tabletop.regions.iter().map(|r| (r.name.as_str(), r.table.as_str())).collect();
+    assert_eq!(regions, [("goal_front", "goal"), ("goal_middle", "goal"), ("goal_back", "goal")]);
 }
 
 #[test]
@@ -131,7 +133,7 @@ fn bad_table_declarations_get_positioned_errors() {
         ("z: HIGH_Z,", "z: HIGH_Z, depth: 0.1,", "table `shelf_high`: unknown field `depth`"),
         ("z: HIGH_Z,", "", "table `shelf_high`: missing field `z`"),
         ("table(\"shelf_high\"", "table(\"shelf_low\"", "table `shelf_low` is declared twice"),
-        ("table(\"shelf_high\"", "table(\"attic\"", "table `attic`: no constant of that name; declare it with `constant(\"attic\", \"table\")`"),
+        ("table(\"shelf_high\"", "table(\"attic\"", "table `attic`: no constant of that name; declare it with `constant(\"attic\", \"<type>\")`"),
         ("x: HIGH_R * cos(SHELF_YAW)", "x: \"far\"", "table `shelf_high`: `x` must be a finite number, got far"),
     ];
     let line = line_of(&src, decl);
@@ -146,11 +148,20 @@ fn bad_table_declarations_get_positioned_errors() {
     let bad = src.replace("constant(\"shelf_high\", \"level\");", "constant(\"shelf_high\", \"object\");");
     let e = load(&bad).unwrap_err();
     assert!(e.starts_with(&format!("bad.rhai:{line}:")), "{e}");
-    assert!(e.contains("the constant `shelf_high` has type `object`, not `table` or a subtype of it"), "{e}");
+    assert!(e.contains("table `shelf_high`: the constant `shelf_high` has type `object`, the type of the movable objects"), "{e}");
     let bad = src.replace(decl, "");
     let e = load(&bad).unwrap_err();
     assert!(e.starts_with(&format!("bad.rhai:{}:", line_of(&bad, "table(\"bench\""))), "{e}");
-    assert!(e.contains("not the `level` constant `shelf_high`"), "{e}");
+    assert!(e.contains("the constant `shelf_high` has type `level`, as declared tables do, but is not declared as a table"), "{e}");
+    // A domain with no table at all is refused: the engine has none built in.
+    let mut none = src.clone();
+    for name in ["bench", "shelf_low", "shelf_high"] {
+        let at = none.find(&format!("table(\"{name}\", #{{")).unwrap();
+        let end = at + none[at..].find(");").unwrap() + 2;
+        none.replace_range(at..end, "");
+    }
+    let e = load(&none).unwrap_err();
+    assert!(e.contains("the domain declares no table: objects stand on tables"), "{e}");
 }
 
 #[test]
@@ -166,32 +177,141 @@ fn handcrafted_solves_and_validates_shelf_problems() {
     assert_eq!(solved, 4, "the hand-crafted rules solved {solved} of 4 two-object eval_mix_all problems");
 }
 
-#[test]
-fn declaring_tabletops_two_tables_gives_the_built_in_scene_and_the_same_plans() {
-    // tabletop.rhai with its two tables written out as declarations, at the
-    // built-in poses (scene.rs: 0.67 m from the base at ∓π/4, 30 × 40 cm,
-    // 0.7 m thick): the declared path must be the built-in one exactly.
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/tabletop.rhai");
-    let src = std::fs::read_to_string(&path).unwrap();
-    let anchor = "constant(\"goal\", \"table\");";
-    assert!(src.contains(anchor));
-    let decls = "\ntable(\"start\", #{ x: 0.67 * cos(-0.7853981633974483), y: 0.67 * sin(-0.7853981633974483), z: 0.0, yaw: -0.7853981633974483, half_x: 0.15, half_y: 0.2, height: 0.7 });\n\
-                 table(\"goal\", #{ x: 0.67 * cos(0.7853981633974483), y: 0.67 * sin(0.7853981633974483), z: 0.0, yaw: 0.7853981633974483, half_x: 0.15, half_y: 0.2, height: 0.7 });";
-    let declared = Domain::load_str(&src.replacen(anchor, &format!("{anchor}{decls}"), 1), "tabletop_declared.rhai", path.parent().unwrap())
-        .unwrap_or_else(|e| panic!("{e}"));
-    let built_in = Domain::load(&path).unwrap();
-    assert_eq!(declared.tables.len(), 2);
-    // (seeds whose plans take the hand-crafted search a few dozen candidates:
-    // far from the time limit, so the comparison cannot depend on the load)
-    for seed in [1, 2, 5] {
-        let a = generate(&built_in, "eval_mix_all", 3, seed).unwrap();
-        let b = generate(&declared, "eval_mix_all", 3, seed).unwrap();
-        assert_eq!(a.scene.tables, b.scene.tables, "seed {seed}");
-        assert_eq!(a.init, b.init, "seed {seed}");
-        assert_eq!((&a.start_tables, a.goal_table), (&b.start_tables, b.goal_table), "seed {seed}");
-        let (pa, pb) = (solve(&built_in, &a, seed), solve(&declared, &b, seed));
-        let json = |p: &Option<metatamp_tamp::search::SolvedPlan>| p.as_ref().map(|p| serde_json::to_string(&p.steps).unwrap());
-        assert!(pa.is_some(), "seed {seed}: the built-in tabletop solves it");
-        assert_eq!(json(&pa), json(&pb), "seed {seed}: the same plan");
+
+/// `domains/shelf.rhai` with `extra` declared after its tables, loaded from
+/// a fresh folder holding `files` (name, text), so a mesh is found beside
+/// the script.
+fn shelf_with(extra: &str, files: &[(&str, &str)]) -> Result<Domain, String> {
+    let dir = std::env::temp_dir().join(format!("metatamp-scene-{}-{}", std::process::id(), files.len() + extra.len()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, text) in files {
+        std::fs::write(dir.join(name), text).unwrap();
     }
+    let src = shelf_src();
+    let anchor = "\n// ---------------------------------------------------------------- predicates";
+    assert!(src.contains(anchor), "the test expects the predicates section in shelf.rhai");
+    let src = src.replacen(anchor, &format!("\n{extra}{anchor}"), 1);
+    Domain::load_str(&src, "scene.rhai", &dir).map_err(|e| e.to_string())
+}
+
+/// A unit cube centred at the origin, as an OBJ file.
+const CUBE_OBJ: &str = "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n\
+f 1 2 3 4\nf 5 8 7 6\nf 1 5 6 2\nf 2 6 7 3\nf 3 7 8 4\nf 4 8 5 1\n";
+
+#[test]
+fn declared_bodies_are_obstacles_the_checker_names() {
+    use metatamp_world::collision::{BodyId, CollisionChecker};
+    use metatamp_world::geometry::Shape;
+    // Where the tool is at home: a box there collides with the hand.
+    let home_tool = metatamp_world::scene::default_robot().ee_pose(&metatamp_world::scene::default_robot().home()).translation.vector;
+    let extra = format!(
+        "body(\"wall\", #{{ shape: \"box\", x: {:.6}, y: {:.6}, z: {:.6}, yaw: 0.3, half_x: 0.05, half_y: 0.06, half_z: 0.07 }});\n\
+         body(\"post\", #{{ shape: \"cylinder\", x: 0.0, y: -0.9, z: 0.3, radius: 0.03, half_height: 0.3 }});\n\
+         body(\"rock\", #{{ shape: \"mesh\", file: \"cube.obj\", x: -0.6, y: 0.0, z: 0.2, yaw: 0.5, scale: 0.05 }});\n",
+        home_tool.x, home_tool.y, home_tool.z
+    );
+    let d = shelf_with(&extra, &[("cube.obj", CUBE_OBJ)]).unwrap_or_else(|e| panic!("{e}"));
+    let names: Vec<(&str, &str)> = d.bodies.iter().map(|b| (b.name.as_str(), b.shape.as_str())).collect();
+    assert_eq!(names, [("wall", "box"), ("post", "cylinder"), ("rock", "mesh")]);
+    let p = generate(&d, "eval_mix_all", 2, 0).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(p.scene.bodies.len(), 3);
+    assert!((p.scene.bodies[0].pose.rotation.angle() - 0.3).abs() < 1e-12);
+    // The mesh is its hull, scaled: the cube's 8 corners at ±5 cm.
+    match &p.scene.bodies[2].shapes[0].1 {
+        Shape::ConvexHull { points } => {
+            assert_eq!(points.len(), 8);
+            assert!(points.iter().all(|q| q.coords.iter().all(|c| (c.abs() - 0.05).abs() < 1e-7)), "{points:?}");
+        }
+        other => panic!("a mesh body is a hull, got {other:?}"),
+    }
+    let mut c = CollisionChecker::new(&p.scene).unwrap();
+    let home = p.scene.robot.home();
+    let hit = c.first_collision(&home).expect("the wall around the tool collides at home");
+    let (link, body) = match (hit.a, hit.b) {
+        (BodyId::Link(l), BodyId::Fixed(b)) | (BodyId::Fixed(b), BodyId::Link(l)) => (l, b),
+        other => panic!("expected a link against the wall, got {other:?}"),
+    };
+    assert!(link < p.scene.robot.links().len());
+    assert_eq!(c.body_name(BodyId::Fixed(body)), "body wall");
+    // Without the wall, home is free, and the post and the rock are where
+    // they were declared (their boxes around their centres).
+    let d2 = shelf_with(&extra.lines().skip(1).collect::<Vec<_>>().join("\n"), &[("cube.obj", CUBE_OBJ)]).unwrap_or_else(|e| panic!("{e}"));
+    let p2 = generate(&d2, "eval_mix_all", 2, 0).unwrap();
+    let mut c2 = CollisionChecker::new(&p2.scene).unwrap();
+    assert_eq!(c2.first_collision(&home), None);
+    let (lo, hi) = c2.body_aabb(BodyId::Fixed(0)).unwrap();
+    assert!((lo.z - 0.0).abs() < 1e-9 && (hi.z - 0.6).abs() < 1e-9 && (lo.y + 0.93).abs() < 1e-9, "{lo:?} {hi:?}");
+    let (lo, hi) = c2.body_aabb(BodyId::Fixed(1)).unwrap();
+    assert!(lo.z > 0.12 && hi.z < 0.28 && lo.x > -0.7 && hi.x < -0.5, "{lo:?} {hi:?}");
+}
+
+#[test]
+fn a_plan_beside_a_declared_post_keeps_clear_of_it_and_validates() {
+    // A post at the front corner of the high level, between the arm and part
+    // of the shelf: plans still validate (the validator checks every body).
+    let extra = "body(\"post\", #{ shape: \"cylinder\", x: 0.36, y: 0.52, z: 0.2, radius: 0.015, half_height: 0.2 });\n";
+    let d = shelf_with(extra, &[]).unwrap_or_else(|e| panic!("{e}"));
+    let mut solved = 0;
+    for seed in 0..3 {
+        let p = generate(&d, "eval_mix_all", 2, seed).unwrap_or_else(|e| panic!("{e}"));
+        if let Some(plan) = solve(&d, &p, seed) {
+            solved += 1;
+            let mut c = metatamp_world::collision::CollisionChecker::new(&p.scene).unwrap();
+            for s in &plan.states {
+                c.set_state(s);
+                assert!(c.first_collision(&s.q).is_none_or(|h| !matches!((h.a, h.b), (metatamp_world::collision::BodyId::Fixed(_), _) | (_, metatamp_world::collision::BodyId::Fixed(_)))));
+            }
+        }
+    }
+    assert!(solved >= 2, "the hand-crafted rules solved {solved} of 3 with the post");
+}
+
+#[test]
+fn bad_body_and_region_declarations_get_positioned_errors() {
+    let cases: [(&str, &str); 12] = [
+        ("body(\"w\", #{ shape: \"cone\", x: 0.0, y: 0.0, z: 0.0 });", "body `w`: unknown shape \"cone\""),
+        ("body(\"w\", #{ x: 0.0, y: 0.0, z: 0.0 });", "body `w`: missing field `shape`"),
+        ("body(\"w\", #{ shape: \"box\", x: 0.0, y: 0.0, z: 0.0, half_x: 0.1, half_y: 0.1 });", "body `w`: missing field `half_z`"),
+        ("body(\"w\", #{ shape: \"box\", x: 0.0, y: 0.0, z: 0.0, half_x: 0.1, half_y: -0.1, half_z: 0.1 });", "body `w`: `half_y` must be positive (m), got -0.1"),
+        ("body(\"w\", #{ shape: \"cylinder\", x: 0.0, y: 0.0, z: 0.0, radius: 0.1, height: 0.1 });", "body `w`: unknown field `height`"),
+        ("body(\"w\", #{ shape: \"mesh\", x: 0.0, y: 0.0, z: 0.0 });", "body `w`: a mesh needs `file`"),
+        ("body(\"w\", #{ shape: \"mesh\", file: \"nope.obj\", x: 0.0, y: 0.0, z: 0.0 });", "body `w`: mesh file `nope.obj` not found"),
+        ("body(\"w\", #{ shape: \"mesh\", file: \"flat.obj\", x: 0.0, y: 0.0, z: 0.0 });", "body `w`: mesh"),
+        ("body(\"bench\", #{ shape: \"box\", x: 0.0, y: 0.0, z: 0.0, half_x: 0.1, half_y: 0.1, half_z: 0.1 });", "body `bench` is declared twice (bodies and tables share names)"),
+        ("region(\"r\", #{ table: \"attic\", x: [0.0, 0.1], y: [0.0, 0.1] });", "region `r`: no table `attic` declared before it (tables: bench, shelf_low, shelf_high)"),
+        ("region(\"r\", #{ table: \"bench\", x: [0.0, 0.2], y: [0.0, 0.1] });", "region `r`: `x` must be [low, high] with low < high inside table `bench`'s top (±0.15 m)"),
+        ("region(\"r\", #{ table: \"bench\", x: [0.0, 0.1] });", "region `r`: missing field `y`"),
+    ];
+    let flat = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+    for (decl, want) in cases {
+        let e = shelf_with(decl, &[("flat.obj", flat)]).err().unwrap_or_else(|| panic!("`{decl}` must be refused"));
+        let line = line_of(&shelf_src(), "// ---------------------------------------------------------------- predicates");
+        assert!(e.starts_with(&format!("scene.rhai:{line}:")), "{want}: {e}");
+        assert!(e.contains(want), "wanted `{want}`, got {e}");
+    }
+}
+
+#[test]
+fn objects_start_at_a_declared_height_on_a_table_or_stacked_on_an_earlier_object() {
+    let end = "    objs\n}\n\nfn initial_facts";
+    assert!(shelf_src().contains(end), "the test expects initial_state's end in shelf.rhai");
+    let with = |code: &str| load(&shelf_src().replacen(end, &format!("    {code}\n{end}"), 1)).unwrap_or_else(|e| panic!("{e}"));
+    // Object 1 stacked on object 0: it rests on 0's top, starts "on" the bench.
+    let d = with("objs[1].x = objs[0].x; objs[1].y = objs[0].y; objs[1].z = objs[0].height;");
+    let p = generate(&d, "eval_mix_all", 2, 4).unwrap_or_else(|e| panic!("{e}"));
+    let h0 = p.scene.objects[0].kind.height();
+    assert_eq!(p.init.object_poses[0].translation.vector.z, 0.0);
+    assert_eq!(p.init.object_poses[1].translation.vector.z, h0);
+    assert_eq!(p.start_tables, vec![p.scene.table_index("bench").unwrap(); 2]);
+    // A z within a millimetre of the table's top is put on it exactly.
+    let d = with("objs[0].z = 0.0004;");
+    let p = generate(&d, "eval_mix_all", 2, 4).unwrap();
+    assert_eq!(p.init.object_poses[0].translation.vector.z, 0.0);
+    // A z that rests on nothing is an error naming the object and the table.
+    let d = with("objs[1].z = 0.5;");
+    let e = generate(&d, "eval_mix_all", 2, 4).err().expect("an object in mid-air is refused").to_string();
+    assert!(e.contains("object `") && e.contains("at z = 0.5000 rests on nothing: table `bench`'s top is at z = 0.0000"), "{e}");
+    let d = with("objs[1].z = \"high\";");
+    let e = generate(&d, "eval_mix_all", 2, 4).err().expect("a z that is not a number is refused").to_string();
+    assert!(e.contains("`z` (its bottom's height, m) must be a finite number"), "{e}");
 }

@@ -56,6 +56,8 @@ pub enum BodyId {
     Link(usize),
     /// Index into [`Scene::tables`].
     Table(usize),
+    /// Index into [`Scene::bodies`] (fixed bodies that are not supports).
+    Fixed(usize),
     /// Index into [`Scene::objects`], while not held.
     Object(usize),
     /// Index into [`Scene::objects`] of the object in the gripper.
@@ -198,6 +200,7 @@ impl Collider {
 enum BodyKind {
     Link,
     Table,
+    Fixed,
     Object,
 }
 
@@ -237,6 +240,9 @@ pub struct CollisionChecker {
     bodies: Vec<Body>,
     n_links: usize,
     first_table: usize,
+    /// Fixed bodies follow the tables: `first_table..first_fixed` are tables,
+    /// `first_fixed..first_object` fixed bodies (both never move).
+    first_fixed: usize,
     first_object: usize,
     /// Pairs of link bodies to test against each other.
     self_pairs: Vec<(usize, usize)>,
@@ -403,6 +409,7 @@ pub struct PreparedCollision(std::sync::OnceLock<Arc<Prepared>>);
 struct Prepared {
     robot: Arc<Robot>,
     tables: Vec<crate::scene::Table>,
+    bodies: Vec<crate::scene::FixedBody>,
     objects: Vec<crate::scene::SceneObject>,
     /// Behind a lock only because the checker's cost counter is a `Cell`
     /// (a scene is shared between threads); it is only ever cloned.
@@ -411,7 +418,7 @@ struct Prepared {
 
 impl Prepared {
     fn matches(&self, scene: &Scene) -> bool {
-        Arc::ptr_eq(&self.robot, &scene.robot) && self.tables == scene.tables && self.objects == scene.objects
+        Arc::ptr_eq(&self.robot, &scene.robot) && self.tables == scene.tables && self.bodies == scene.bodies && self.objects == scene.objects
     }
 }
 
@@ -438,6 +445,7 @@ impl CollisionChecker {
         let prepared = Prepared {
             robot: scene.robot.clone(),
             tables: scene.tables.clone(),
+            bodies: scene.bodies.clone(),
             objects: scene.objects.clone(),
             checker: std::sync::Mutex::new(checker.clone()),
         };
@@ -461,6 +469,7 @@ impl CollisionChecker {
                 let what = match kind {
                     BodyKind::Link => "link",
                     BodyKind::Table => "table",
+                    BodyKind::Fixed => "body",
                     BodyKind::Object => "object",
                 };
                 GeometryError::InBody { body: format!("{what} `{name}`"), source: Box::new(e) }
@@ -482,6 +491,10 @@ impl CollisionChecker {
         let n_links = bodies.len();
         for (i, t) in scene.tables.iter().enumerate() {
             push_body(&mut colliders, &mut bodies, BodyKind::Table, i, t.name.clone(), &[t.body()])?;
+        }
+        let first_fixed = bodies.len();
+        for (i, b) in scene.bodies.iter().enumerate() {
+            push_body(&mut colliders, &mut bodies, BodyKind::Fixed, i, b.name.clone(), &b.shapes)?;
         }
         let first_object = bodies.len();
         for (i, o) in scene.objects.iter().enumerate() {
@@ -521,6 +534,7 @@ impl CollisionChecker {
             bodies,
             n_links,
             first_table: n_links,
+            first_fixed,
             first_object,
             self_pairs,
             gripper,
@@ -574,9 +588,12 @@ impl CollisionChecker {
             }
         }
         checker.levers = levers;
-        // Tables never move: pose them now.
+        // Tables and fixed bodies never move: pose them now.
         for (i, t) in scene.tables.iter().enumerate() {
             checker.place_body(n_links + i, &t.pose);
+        }
+        for (i, b) in scene.bodies.iter().enumerate() {
+            checker.place_body(first_fixed + i, &b.pose);
         }
         let initial = scene.initial_state();
         checker.set_state(&initial);
@@ -1040,6 +1057,7 @@ impl CollisionChecker {
         match body.kind {
             BodyKind::Link => BodyId::Link(body.index),
             BodyKind::Table => BodyId::Table(body.index),
+            BodyKind::Fixed => BodyId::Fixed(body.index),
             BodyKind::Object if self.held.is_some_and(|(h, _)| h == b) => BodyId::Held(body.index),
             BodyKind::Object => BodyId::Object(body.index),
         }
@@ -1048,7 +1066,8 @@ impl CollisionChecker {
     fn body_index(&self, id: BodyId) -> Option<usize> {
         let b = match id {
             BodyId::Link(i) => (i < self.n_links).then_some(i)?,
-            BodyId::Table(i) => (i < self.first_object - self.first_table).then(|| self.first_table + i)?,
+            BodyId::Table(i) => (i < self.first_fixed - self.first_table).then(|| self.first_table + i)?,
+            BodyId::Fixed(i) => (i < self.first_object - self.first_fixed).then(|| self.first_fixed + i)?,
             BodyId::Object(i) | BodyId::Held(i) => {
                 (i < self.bodies.len() - self.first_object).then(|| self.first_object + i)?
             }
@@ -1063,12 +1082,14 @@ impl CollisionChecker {
         match id {
             BodyId::Link(_) => format!("link {}", name(self.body_index(id))),
             BodyId::Table(_) => format!("table {}", name(self.body_index(id))),
+            BodyId::Fixed(_) => format!("body {}", name(self.body_index(id))),
             BodyId::Object(_) => format!("object {}", name(self.body_index(id))),
             BodyId::Held(_) => format!("held object {}", name(self.body_index(id))),
         }
     }
 
-    /// Every body the checker knows, in a fixed order (links, tables, objects).
+    /// Every body the checker knows, in a fixed order (links, tables, fixed
+    /// bodies, objects).
     pub fn bodies(&self) -> impl Iterator<Item = BodyId> + '_ {
         (0..self.bodies.len()).map(|b| self.body_id(b))
     }

@@ -76,6 +76,8 @@ pub enum SceneError {
     BadObject { object: String, reason: String },
     #[error("table `{table}`: {reason}")]
     BadTable { table: String, reason: String },
+    #[error("body `{body}`: {reason}")]
+    BadBody { body: String, reason: String },
     #[error("world state: {reason}")]
     BadState { reason: String },
 }
@@ -383,6 +385,19 @@ impl Table {
     }
 }
 
+/// A fixed body that is not a support: a wall, a post, a bin's side, a
+/// mesh. The arm and the held object must keep clear of it; objects are
+/// never released onto it (supports are [`Table`]s).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FixedBody {
+    pub name: String,
+    /// World pose of the body's frame.
+    pub pose: Iso3,
+    /// Its convex pieces in the body frame (a mesh is its hull, or one hull
+    /// per object group of an OBJ file).
+    pub shapes: Vec<(Iso3, Shape)>,
+}
+
 /// One object of the scene (its pose lives in [`WorldState`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SceneObject {
@@ -438,6 +453,10 @@ pub struct Scene {
     #[serde(default = "default_robot", with = "robot_serde")]
     pub robot: Arc<Robot>,
     pub tables: Vec<Table>,
+    /// Fixed bodies that are not supports (walls, posts, meshes), posed
+    /// once; a scene written before they existed has none.
+    #[serde(default)]
+    pub bodies: Vec<FixedBody>,
     pub objects: Vec<SceneObject>,
     /// Collision geometry built from this scene on first use
     /// ([`crate::collision::CollisionChecker::new`]); it is checked against
@@ -466,6 +485,7 @@ impl Scene {
         Scene {
             robot,
             tables: vec![table("start", START_TABLE_YAW), table("goal", GOAL_TABLE_YAW)],
+            bodies: Vec::new(),
             objects,
             prepared: Default::default(),
         }
@@ -474,7 +494,12 @@ impl Scene {
     /// A scene of the given tables (a domain's declared ones) with the
     /// bundled iiwa14 at the origin: [`Scene::tabletop`] with other tables.
     pub fn with_tables(tables: Vec<Table>, objects: Vec<SceneObject>) -> Scene {
-        Scene { robot: default_robot(), tables, objects, prepared: Default::default() }
+        Self::with_bodies(tables, Vec::new(), objects)
+    }
+
+    /// [`Scene::with_tables`] with fixed bodies besides the tables.
+    pub fn with_bodies(tables: Vec<Table>, bodies: Vec<FixedBody>, objects: Vec<SceneObject>) -> Scene {
+        Scene { robot: default_robot(), tables, bodies, objects, prepared: Default::default() }
     }
 
     /// Checks every object's sizes and every table's extents.
@@ -492,6 +517,11 @@ impl Scene {
                         t.half_extents, t.height
                     ),
                 });
+            }
+        }
+        for b in &self.bodies {
+            if b.shapes.is_empty() {
+                return Err(SceneError::BadBody { body: b.name.clone(), reason: "it has no shape".into() });
             }
         }
         Ok(())

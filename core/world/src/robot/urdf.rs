@@ -711,6 +711,13 @@ impl Loader {
 /// Replaces each hull's points by the hull's own vertices (a 50k-vertex
 /// mesh becomes a few hundred points), and finds a hull without volume now,
 /// where the URDF file and link can be named, rather than when a scene is built.
+/// A mesh as collision geometry, as links' collision meshes are: one convex
+/// hull per object group of the file (one for STL), each reduced to its
+/// hull's vertices; an error says why a piece cannot be made convex.
+pub fn mesh_collision_shape(mesh: TriangleMesh) -> Result<Shape, String> {
+    reduce_hulls(mesh_shape(mesh, true, MeshCollision::HullPerObject))
+}
+
 fn reduce_hulls(shape: Shape) -> Result<Shape, String> {
     let reduce = |points: &[crate::geometry::Pt3]| -> Result<Vec<crate::geometry::Pt3>, String> {
         let hull = crate::geometry::parry::convex_hull(points, "collision mesh")
