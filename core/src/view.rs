@@ -646,6 +646,8 @@ pub fn plan_html(domain: &Domain, problem: &Problem, plan: Option<&SolvedPlan>, 
         let color = match o.kind.kind_name() {
             "bowl" => [0.25, 0.65, 0.35],
             "vase" => [0.55, 0.35, 0.75],
+            "box" => [0.85, 0.6, 0.2],
+            "mesh" => [0.6, 0.6, 0.55],
             _ => [0.2, 0.45, 0.85],
         };
         bodies.push(body(&mut stats, &format!("object {}", o.name), color, &[(Iso3::identity(), o.kind.shape())], None));

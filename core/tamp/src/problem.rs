@@ -80,44 +80,88 @@ struct Placed {
     x: f64,
     y: f64,
     z: Option<f64>,
+    yaw: Option<f64>,
     on: Option<String>,
 }
 
-fn kind_from_map(m: &Map) -> Result<Placed, String> {
+fn kind_from_map(m: &Map, dir: &std::path::Path) -> Result<Placed, String> {
     let name = m.get("name").and_then(|v| v.clone().into_immutable_string().ok()).ok_or("each object needs a `name` string")?;
     let kind = m.get("kind").and_then(|v| v.clone().into_immutable_string().ok()).ok_or_else(|| format!("object `{name}`: needs a `kind` string"))?;
     let need = |k: &str| get_f(m, k).ok_or_else(|| format!("object `{name}`: needs a number `{k}`"));
-    let (r, h) = (need("radius")?, need("height")?);
     let (x, y) = (need("x")?, need("y")?);
     let z = match m.get("z") {
         None => None,
         Some(_) => Some(get_f(m, "z").filter(|z| z.is_finite()).ok_or_else(|| format!("object `{name}`: `z` (its bottom's height, m) must be a finite number"))?),
     };
+    let yaw = match m.get("yaw") {
+        None => None,
+        Some(_) => Some(get_f(m, "yaw").filter(|z| z.is_finite()).ok_or_else(|| format!("object `{name}`: `yaw` (its turn about +Z, rad) must be a finite number"))?),
+    };
     let on = match m.get("on") {
         None => None,
         Some(v) => Some(v.clone().into_immutable_string().map_err(|_| format!("object `{name}`: `on` must be a table name (string)"))?.to_string()),
     };
-    let t = get_f(m, "thickness").unwrap_or(0.006);
     let kind = match kind.as_str() {
-        "cylinder" => ObjectKind::Cylinder { radius: r, height: h },
-        "bowl" => ObjectKind::Bowl { radius: r, height: h, thickness: t },
+        "cylinder" => ObjectKind::Cylinder { radius: need("radius")?, height: need("height")? },
+        "bowl" => ObjectKind::Bowl { radius: need("radius")?, height: need("height")?, thickness: get_f(m, "thickness").unwrap_or(0.006) },
         // A vase of body radius r and total height h: body 60% of the height,
         // a neck of 0.9 r for 30%, a lip flush with the body for the last 10%,
         // 5 mm walls. (A narrower neck would not let the inner finger of the
         // fixed 6 cm gripper in: a lip grasp straddles the wall.)
-        "vase" => ObjectKind::Vase {
-            body_radius: r,
-            body_height: 0.6 * h,
-            neck_radius: 0.9 * r,
-            neck_height: 0.3 * h,
-            lip_radius: r,
-            lip_height: 0.1 * h,
-            thickness: get_f(m, "thickness").unwrap_or(0.005),
-        },
-        other => return Err(format!("object `{name}`: unknown kind `{other}` (cylinder, bowl, vase)")),
+        "vase" => {
+            let (r, h) = (need("radius")?, need("height")?);
+            ObjectKind::Vase {
+                body_radius: r,
+                body_height: 0.6 * h,
+                neck_radius: 0.9 * r,
+                neck_height: 0.3 * h,
+                lip_radius: r,
+                lip_height: 0.1 * h,
+                thickness: get_f(m, "thickness").unwrap_or(0.005),
+            }
+        }
+        "box" => ObjectKind::Box { half_x: need("half_x")?, half_y: need("half_y")?, height: need("height")? },
+        "mesh" => {
+            let file = m.get("file").and_then(|v| v.clone().into_immutable_string().ok()).ok_or_else(|| format!("object `{name}`: a mesh needs `file` (a .stl or .obj path)"))?;
+            let scale = get_f(m, "scale").unwrap_or(1.0);
+            if !(scale.is_finite() && scale > 0.0) {
+                return Err(format!("object `{name}`: `scale` must be positive, got {scale}"));
+            }
+            let found = crate::domain::resolve_asset_path(&format!("object `{name}`: mesh file"), &file, dir)?;
+            ObjectKind::mesh(found.clone(), scale, &mesh_points(&found, scale).map_err(|e| format!("object `{name}`: {e}"))?)
+        }
+        other => return Err(format!("object `{name}`: unknown kind `{other}` (cylinder, bowl, vase, box, mesh)")),
     };
     kind.validate(&name).map_err(|e| e.to_string())?;
-    Ok(Placed { name: name.to_string(), kind, x, y, z, on })
+    Ok(Placed { name: name.to_string(), kind, x, y, z, yaw, on })
+}
+
+/// The hull vertices of a mesh object's file at `scale`, read once per
+/// process (problems are drawn thousands of times).
+fn mesh_points(path: &std::path::Path, scale: f64) -> Result<Vec<metatamp_world::geometry::Pt3>, String> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    type Cache = Mutex<HashMap<(std::path::PathBuf, u64), Vec<metatamp_world::geometry::Pt3>>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
+    let key = (path.to_path_buf(), scale.to_bits());
+    if let Some(p) = CACHE.get_or_init(Default::default).lock().expect("mesh cache").get(&key) {
+        return Ok(p.clone());
+    }
+    let v = metatamp_world::geometry::Vec3::new(scale, scale, scale);
+    let mesh = metatamp_world::geometry::mesh::read_mesh(path, v).map_err(|e| e.to_string())?;
+    let points = match metatamp_world::robot::urdf::mesh_collision_shape(mesh).map_err(|e| format!("mesh {} cannot be made convex: {e}", path.display()))? {
+        metatamp_world::geometry::Shape::ConvexHull { points } => points,
+        metatamp_world::geometry::Shape::Compound { parts } => parts
+            .into_iter()
+            .flat_map(|(_, s)| match s {
+                metatamp_world::geometry::Shape::ConvexHull { points } => points,
+                _ => Vec::new(),
+            })
+            .collect(),
+        _ => return Err(format!("mesh {} is not a hull", path.display())),
+    };
+    CACHE.get_or_init(Default::default).lock().expect("mesh cache").insert(key, points.clone());
+    Ok(points)
 }
 
 /// How far (m) an object's declared bottom `z` may be from the top it rests
@@ -176,7 +220,7 @@ pub fn generate(domain: &Domain, task: &str, n: usize, seed: u64) -> Result<Prob
             let m = o.clone().try_cast::<Map>().ok_or_else(|| {
                 ScriptError::in_file(&domain.file, format!("`initial_state` must return an array of maps, found a {}", o.type_name()))
             })?;
-            let p = kind_from_map(&m).map_err(|e| ScriptError::in_file(&domain.file, format!("`initial_state`: {e}")))?;
+            let p = kind_from_map(&m, &domain.dir).map_err(|e| ScriptError::in_file(&domain.file, format!("`initial_state`: {e}")))?;
             if placed.iter().any(|s| s.name == p.name) {
                 return Err(ScriptError::in_file(&domain.file, format!("`initial_state`: two objects are named `{}`", p.name)));
             }
@@ -255,7 +299,14 @@ pub fn generate(domain: &Domain, task: &str, n: usize, seed: u64) -> Result<Prob
             last_err = format!("`{}` and `{}` overlap", placed[i].name, placed[j].name);
             continue;
         }
-        let poses = placed.iter().zip(&bottoms).map(|(o, &z)| metatamp_world::geometry::Iso3::translation(o.x, o.y, z)).collect();
+        let poses = placed
+            .iter()
+            .zip(&bottoms)
+            .map(|(o, &z)| match o.yaw {
+                None => metatamp_world::geometry::Iso3::translation(o.x, o.y, z),
+                Some(yaw) => metatamp_world::geometry::Iso3::new(metatamp_world::geometry::Vec3::new(o.x, o.y, z), metatamp_world::geometry::Vec3::new(0.0, 0.0, yaw)),
+            })
+            .collect();
         let init = WorldState { q: scene.robot.home(), object_poses: poses, held: None };
         let names: HashMap<String, usize> = scene.objects.iter().enumerate().map(|(i, o)| (o.name.clone(), i)).collect();
         let init_facts = facts(domain, "initial_facts", &objs)?;

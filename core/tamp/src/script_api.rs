@@ -182,6 +182,17 @@ fn kind_dims(k: &ObjectKind) -> Map {
             put("height", k.height());
             put("thickness", k.lip_thickness().unwrap_or(0.0));
         }
+        ObjectKind::Box { half_x, half_y, height } => {
+            put("radius", k.footprint_radius());
+            put("height", height);
+            put("half_x", half_x);
+            put("half_y", half_y);
+        }
+        ObjectKind::Mesh { scale, .. } => {
+            put("radius", k.footprint_radius());
+            put("height", k.height());
+            put("scale", scale);
+        }
     }
     m
 }
@@ -209,6 +220,36 @@ impl SideGrasp {
         let z = th[2] - p.z;
         let height = kind.height();
         off <= self.offset && z >= self.low * height && z <= self.high * height && th[4].abs() <= self.pitch
+    }
+}
+
+/// A side grasp of a box, the native test behind `world.box_grasp_legal(o,
+/// rule)`: a [`SideGrasp`] (`offset`, `low`, `high`, `pitch`) whose approach
+/// is within `square` (rad) of one of the box's face normals, and whose
+/// fingers, closing across the other pair of faces, open wider than the box
+/// there (`gap`, m: the gripper's opening). `None` for an object that is not
+/// a box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxGrasp {
+    pub side: SideGrasp,
+    pub square: f64,
+    pub gap: f64,
+}
+
+impl BoxGrasp {
+    pub const FIELDS: [&'static str; 6] = ["offset", "low", "high", "pitch", "square", "gap"];
+
+    pub fn holds(&self, kind: &ObjectKind, object: &Iso3, tool: &Iso3) -> Option<bool> {
+        let ObjectKind::Box { half_x, half_y, .. } = *kind else { return None };
+        let th = theta_from_pose(tool);
+        let (_, _, box_yaw) = object.rotation.euler_angles();
+        // The approach's angle from the box's local x, folded into a quarter turn.
+        let rel = (th[3] - box_yaw).rem_euclid(std::f64::consts::FRAC_PI_2);
+        let off_face = rel.min(std::f64::consts::FRAC_PI_2 - rel);
+        // Approaching along local x the fingers close across y, and vice versa.
+        let along_x = (th[3] - box_yaw).cos().abs() >= (th[3] - box_yaw).sin().abs();
+        let across = 2.0 * if along_x { half_y } else { half_x };
+        Some(self.side.holds(kind, object, tool) && off_face <= self.square && across < self.gap)
     }
 }
 
@@ -409,6 +450,22 @@ macro_rules! view_fns {
             let i = v.object(&ctx, o)?;
             Ok(v.scene.objects[i].kind.kind_name().to_string())
         });
+        $engine.register_fn("kind_onehot", move |ctx: NativeCallContext, s: &mut $ty, o: &str, kinds: Array| -> HostResult<Array> {
+            let v = get(s);
+            let i = v.object(&ctx, o)?;
+            let name = v.scene.objects[i].kind.kind_name();
+            let kinds: Vec<String> = kinds.into_iter().map(|k| k.into_immutable_string().map(|k| k.to_string())).collect::<Result<_, _>>()
+                .map_err(|t| host_error(&ctx, format!("kind_onehot: the kinds must be strings, found a {t}")))?;
+            if !kinds.iter().any(|k| k == name) {
+                return Err(host_error(&ctx, format!("kind_onehot: `{o}` is a {name}, not one of {kinds:?}")));
+            }
+            Ok(kinds.iter().map(|k| Dynamic::from_float(if k == name { 1.0 } else { 0.0 })).collect())
+        });
+        $engine.register_fn("object_yaw", move |ctx: NativeCallContext, s: &mut $ty, o: &str| -> HostResult<f64> {
+            let v = get(s);
+            let i = v.object(&ctx, o)?;
+            Ok(v.object_pose(i).rotation.euler_angles().2)
+        });
         $engine.register_fn("object_dims", move |ctx: NativeCallContext, s: &mut $ty, o: &str| -> HostResult<Map> {
             let v = get(s);
             let i = v.object(&ctx, o)?;
@@ -482,10 +539,13 @@ macro_rules! view_fns {
             let i = v.object(&ctx, o)?;
             let k = &v.scene.objects[i].kind;
             let p = v.object_pose(i).translation.vector;
+            // The paper's three kinds (a box or a mesh has none of them: a
+            // domain with those builds its features with `kind_onehot`).
             let onehot = match k {
                 ObjectKind::Cylinder { .. } => [1.0, 0.0, 0.0],
                 ObjectKind::Bowl { .. } => [0.0, 1.0, 0.0],
                 ObjectKind::Vase { .. } => [0.0, 0.0, 1.0],
+                ObjectKind::Box { .. } | ObjectKind::Mesh { .. } => [0.0, 0.0, 0.0],
             };
             Ok(arr(&[p.x, p.y, p.z, onehot[0], onehot[1], onehot[2], k.footprint_radius(), k.height(), k.lip_radius().unwrap_or(0.0)]))
         });
@@ -712,6 +772,15 @@ fn register_actions(engine: &mut Engine) {
         let e = w.0.lock().expect("world lock");
         let i = e.view.object(&ctx, o)?;
         Ok(e.view.ws.held.is_none() && SideGrasp { offset, low, high, pitch }.holds(&e.view.scene.objects[i].kind, &e.view.object_pose(i), &e.view.ee))
+    });
+    engine.register_fn("box_grasp_legal", |ctx: NativeCallContext, w: &mut ScriptWorld, o: &str, rule: Map| -> HostResult<bool> {
+        let [offset, low, high, pitch, square, gap] = number_fields(&ctx, "box_grasp_legal", &rule, BoxGrasp::FIELDS.map(|f| (f, true)), "the rule takes", Some(0.0))?;
+        let e = w.0.lock().expect("world lock");
+        let i = e.view.object(&ctx, o)?;
+        let rule = BoxGrasp { side: SideGrasp { offset, low, high, pitch }, square, gap };
+        let legal = rule.holds(&e.view.scene.objects[i].kind, &e.view.object_pose(i), &e.view.ee);
+        let legal = legal.ok_or_else(|| host_error(&ctx, format!("box_grasp_legal: object `{o}` is a {}, not a box", e.view.scene.objects[i].kind.kind_name())))?;
+        Ok(e.view.ws.held.is_none() && legal)
     });
     engine.register_fn("lip_grasp_legal", |ctx: NativeCallContext, w: &mut ScriptWorld, o: &str, rule: Map| -> HostResult<bool> {
         let [radial, height, pitch, across] = number_fields(&ctx, "lip_grasp_legal", &rule, LipGrasp::FIELDS.map(|f| (f, true)), "the rule takes", Some(0.0))?;

@@ -1,6 +1,8 @@
-//! The tabletop scene of the paper: a KUKA iiwa between a START table and a
-//! GOAL table, and objects of three kinds (cylinders, bowls, vases) that must
-//! all be moved from one table to the other.
+//! Scenes: a robot, the tables objects rest on, fixed bodies that are not
+//! supports, and movable objects of five kinds (the paper's cylinders, bowls
+//! and vases, boxes, and convex meshes). A domain script declares its scene;
+//! [`Scene::tabletop`] is the paper's (a KUKA iiwa between a START and a GOAL
+//! table), for benches and tests.
 //!
 //! Why the split between [`Scene`] and [`WorldState`]: the scene is what does
 //! not change during a task (robot, tables, the objects' shapes); the state is
@@ -82,7 +84,8 @@ pub enum SceneError {
     BadState { reason: String },
 }
 
-/// The three object kinds of the paper, with their sizes as parameters (m).
+/// The object kinds: the paper's three, boxes and convex meshes, with their
+/// sizes as parameters (m).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum ObjectKind {
     /// A solid upright cylinder. Grasped from the side.
@@ -103,6 +106,21 @@ pub enum ObjectKind {
         lip_height: f64,
         thickness: f64,
     },
+    /// An upright box (its yaw is the object pose's), `half_x` × `half_y`
+    /// half extents, `height` tall. Grasped from the side, on two faces.
+    Box { half_x: f64, half_y: f64, height: f64 },
+    /// The convex hull of a mesh file (`file`, scaled by `scale`), moved so
+    /// that its lowest point is at z = 0 and its bounding box is centred on
+    /// the z axis: `points` are the hull's vertices in the object frame.
+    Mesh { file: std::path::PathBuf, scale: f64, points: Vec<Pt3> },
+}
+
+/// Volume of the convex hull of `points` (parry's hull, m³; 0 if degenerate).
+fn hull_volume(points: &[Pt3]) -> f64 {
+    match crate::geometry::parry::convex_hull(points, "mesh object") {
+        Ok(h) => h.mass_properties(1.0).mass(),
+        Err(_) => 0.0,
+    }
 }
 
 /// Area of a regular `n`-gon with circumradius `r`.
@@ -147,7 +165,22 @@ impl ObjectKind {
             Self::Cylinder { .. } => "cylinder",
             Self::Bowl { .. } => "bowl",
             Self::Vase { .. } => "vase",
+            Self::Box { .. } => "box",
+            Self::Mesh { .. } => "mesh",
         }
+    }
+
+    /// A mesh object: the hull of `points` (a mesh's vertices, any frame),
+    /// moved so that the lowest point is at z = 0 and the bounding box is
+    /// centred on the z axis.
+    pub fn mesh(file: std::path::PathBuf, scale: f64, points: &[Pt3]) -> ObjectKind {
+        let (mut lo, mut hi) = (Vec3::repeat(f64::INFINITY), Vec3::repeat(f64::NEG_INFINITY));
+        for p in points {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+        }
+        let shift = Vec3::new(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), lo.z);
+        ObjectKind::Mesh { file, scale, points: points.iter().map(|p| p - shift).collect() }
     }
 
     /// Checks that every size is positive and finite and the parts fit
@@ -197,6 +230,18 @@ impl ObjectKind {
                 }
                 Ok(())
             }
+            Self::Box { half_x, half_y, height } => {
+                positive("half_x", half_x)?;
+                positive("half_y", half_y)?;
+                positive("height", height)
+            }
+            Self::Mesh { ref points, .. } => {
+                if points.len() < 4 || points.iter().any(|p| !p.coords.iter().all(|c| c.is_finite())) {
+                    return Err(bad(format!("a mesh object needs at least 4 finite points, got {}", points.len())));
+                }
+                positive("height", self.height())?;
+                positive("footprint radius", self.footprint_radius())
+            }
         }
     }
 
@@ -228,6 +273,10 @@ impl ObjectKind {
                 ring(r_open, lip_radius, z_neck, z_neck + lip_height, &mut parts);
                 Shape::Compound { parts }
             }
+            Self::Box { half_x, half_y, height } => Shape::Compound {
+                parts: vec![(Iso3::translation(0.0, 0.0, 0.5 * height), Shape::Box { half_extents: Vec3::new(half_x, half_y, 0.5 * height) })],
+            },
+            Self::Mesh { ref points, .. } => Shape::Compound { parts: vec![(Iso3::identity(), Shape::ConvexHull { points: points.clone() })] },
         }
     }
 
@@ -236,6 +285,8 @@ impl ObjectKind {
         match *self {
             Self::Cylinder { height, .. } | Self::Bowl { height, .. } => height,
             Self::Vase { body_height, neck_height, lip_height, .. } => body_height + neck_height + lip_height,
+            Self::Box { height, .. } => height,
+            Self::Mesh { ref points, .. } => points.iter().map(|p| p.z).fold(0.0, f64::max),
         }
     }
 
@@ -245,6 +296,8 @@ impl ObjectKind {
         match *self {
             Self::Cylinder { radius, .. } | Self::Bowl { radius, .. } => radius,
             Self::Vase { body_radius, lip_radius, .. } => body_radius.max(lip_radius),
+            Self::Box { half_x, half_y, .. } => half_x.hypot(half_y),
+            Self::Mesh { ref points, .. } => points.iter().map(|p| p.x.hypot(p.y)).fold(0.0, f64::max),
         }
     }
 
@@ -263,6 +316,8 @@ impl ObjectKind {
                     + (polygon_area(neck_radius, n) - open) * neck_height
                     + (polygon_area(lip_radius, n) - open) * lip_height
             }
+            Self::Box { half_x, half_y, height } => 4.0 * half_x * half_y * height,
+            Self::Mesh { ref points, .. } => hull_volume(points),
         }
     }
 
@@ -271,7 +326,7 @@ impl ObjectKind {
     /// for kinds that are not grasped by a lip (cylinders).
     pub fn lip_radius(&self) -> Option<f64> {
         match *self {
-            Self::Cylinder { .. } => None,
+            Self::Cylinder { .. } | Self::Box { .. } | Self::Mesh { .. } => None,
             Self::Bowl { radius, thickness, .. } => Some(radius - 0.5 * thickness),
             Self::Vase { neck_radius, lip_radius, thickness, .. } => {
                 Some(0.5 * (neck_radius - thickness + lip_radius))
@@ -282,7 +337,7 @@ impl ObjectKind {
     /// Radial width of the rim wall (the fingers must open wider than this).
     pub fn lip_thickness(&self) -> Option<f64> {
         match *self {
-            Self::Cylinder { .. } => None,
+            Self::Cylinder { .. } | Self::Box { .. } | Self::Mesh { .. } => None,
             Self::Bowl { thickness, .. } => Some(thickness),
             Self::Vase { neck_radius, lip_radius, thickness, .. } => Some(lip_radius - neck_radius + thickness),
         }
@@ -292,8 +347,8 @@ impl ObjectKind {
     /// finger tips close, minus however deep the fingers reach).
     pub fn lip_height(&self) -> Option<f64> {
         match self {
-            Self::Cylinder { .. } => None,
-            _ => Some(self.height()),
+            Self::Bowl { .. } | Self::Vase { .. } => Some(self.height()),
+            _ => None,
         }
     }
 
@@ -301,7 +356,7 @@ impl ObjectKind {
     /// the bottom (bowl base, vase body top): the most an inner finger can dip.
     pub fn mouth_depth(&self) -> Option<f64> {
         match *self {
-            Self::Cylinder { .. } => None,
+            Self::Cylinder { .. } | Self::Box { .. } | Self::Mesh { .. } => None,
             Self::Bowl { height, thickness, .. } => Some(height - thickness),
             Self::Vase { neck_height, lip_height, .. } => Some(neck_height + lip_height),
         }
@@ -312,19 +367,20 @@ impl ObjectKind {
     pub fn mouth_radius(&self) -> Option<f64> {
         let c = (PI / RIM_SEGMENTS as f64).cos();
         match *self {
-            Self::Cylinder { .. } => None,
+            Self::Cylinder { .. } | Self::Box { .. } | Self::Mesh { .. } => None,
             Self::Bowl { radius, thickness, .. } => Some((radius - thickness) * c),
             Self::Vase { neck_radius, thickness, .. } => Some((neck_radius - thickness) * c),
         }
     }
 
-    /// For side grasps (cylinders only): the range of heights above the bottom
-    /// face at which the grasp point (the tool origin) may sit, keeping
-    /// [`SIDE_GRASP_MARGIN`] (or a quarter of the height, if smaller) between
-    /// the grasp point and the top and bottom faces.
+    /// For side grasps (cylinders, boxes, meshes): the range of heights above
+    /// the bottom face at which the grasp point (the tool origin) may sit,
+    /// keeping [`SIDE_GRASP_MARGIN`] (or a quarter of the height, if smaller)
+    /// between the grasp point and the top and bottom faces.
     pub fn side_grasp_height_range(&self) -> Option<(f64, f64)> {
         match *self {
-            Self::Cylinder { height, .. } => {
+            Self::Cylinder { .. } | Self::Box { .. } | Self::Mesh { .. } => {
+                let height = self.height();
                 let m = SIDE_GRASP_MARGIN.min(0.25 * height);
                 Some((m, height - m))
             }
@@ -332,10 +388,14 @@ impl ObjectKind {
         }
     }
 
-    /// For side grasps: the width the fingers must span (the diameter).
+    /// For side grasps: the width the fingers must span (a cylinder's
+    /// diameter; a box's narrower side, across the faces a face-on grasp
+    /// closes on; a mesh's footprint diameter).
     pub fn side_grasp_width(&self) -> Option<f64> {
         match *self {
             Self::Cylinder { radius, .. } => Some(2.0 * radius),
+            Self::Box { half_x, half_y, .. } => Some(2.0 * half_x.min(half_y)),
+            Self::Mesh { .. } => Some(2.0 * self.footprint_radius()),
             _ => None,
         }
     }
