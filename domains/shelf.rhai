@@ -12,6 +12,9 @@
 //   grasp(?o)              close the gripper on ?o and lift it to θ
 //   moveToPlace(?o, ?l)    carry ?o to a pose above shelf level ?l
 //   place(?o, ?l)          lower ?o onto level ?l and release it
+//   moveToStack(?o, ?b)    carry ?o to a pose above the top of object ?b
+//                          (resting on the low level, nothing on it yet)
+//   stack(?o, ?b)          lower ?o onto ?b's top and release it
 // What is hard here: the back of the high level is near the edge of the
 // arm's reach (a top grasp of a bowl there is out of reach: the rules fall
 // back to the middle third), objects already on a level crowd the next
@@ -19,6 +22,10 @@
 // Obstructs facts for them, as in tabletop).
 // The losses, specializers and samplers follow tabletop.rhai (copied and
 // made to take the level as an argument); see that file for the reasoning.
+// Stacking (the eval_stack / train_stack tasks): objects go to the low level
+// in pairs, the second of each pair onto the first (`On(a, b)`); a task
+// marks the objects that may carry another one with `Stackable(b)`, so the
+// stacking operators never apply in the other tasks.
 
 domain("shelf");
 
@@ -50,6 +57,15 @@ predicate("HandEmpty", [], "");
 predicate("Holding", ["object"], "loss_holding");
 predicate("AtGrasp", ["object"], "loss_at_grasp");
 predicate("AtPlace", ["object", "level"], "loss_at_place");
+// Stacking: ?a rests upright on ?b's top; the held ?a hovers above ?b's top;
+// ?b may carry another object (given by the task's initial facts).
+predicate("On", ["object", "object"], "loss_on");
+predicate("AtStack", ["object", "object"], "loss_at_stack");
+predicate("Stackable", ["object"], "");
+// A base not yet placed (initial facts of a stacking task; `place` deletes
+// it): towers are built only once every base stands on the level, since a
+// tower is in the arm's way to the spots behind and beside it.
+predicate("BaseWaiting", ["object"], "");
 // Infeasibility fluent: added when a motion is blocked by ?b (an object still
 // on the bench) while manipulating ?o.
 predicate("Obstructs", ["object", "object"], "");
@@ -92,7 +108,7 @@ operator("moveToPlace", #{
     params: #{ names: ["x", "y", "z", "yaw", "pitch"], lower: pose_lower, upper: pose_upper },
     pre: ["Holding(?o)"],
     add: ["AtPlace(?o, ?l)"],
-    del: ["forall ?x: level. AtPlace(?o, ?x)"],
+    del: ["forall ?x: level. AtPlace(?o, ?x)", "forall ?x: object. AtStack(?o, ?x)"],
     apply: "apply_move",
     motion: true,
     specializers: ["above_level_back", "above_level_middle", "above_level_front"],
@@ -105,11 +121,39 @@ operator("place", #{
     params: #{ names: ["x", "y", "z", "yaw", "pitch"], lower: pose_lower, upper: pose_upper },
     pre: ["Holding(?o)", "AtPlace(?o, ?l)"],
     add: ["OnTable(?o, ?l)", "HandEmpty()"],
-    del: ["Holding(?o)", "AtPlace(?o, ?l)"],
+    del: ["Holding(?o)", "AtPlace(?o, ?l)", "BaseWaiting(?o)"],
     apply: "apply_place",
     motion: true,
     specializers: ["lower_onto_level"],
     sampler: "sample_lower",
+    learned: #{ count: 1, base: "frame_lower", scale: [0.03, 0.03, 0.045, 0.2, 0.2], init_scale: 1.0, bound: true },
+});
+
+// Stacking on the low level: ?b must rest there with nothing on its top, be
+// marked Stackable by the task, and the hand must hold ?o.
+operator("moveToStack", #{
+    args: ["?o: object", "?b: object"],
+    params: #{ names: ["x", "y", "z", "yaw", "pitch"], lower: pose_lower, upper: pose_upper },
+    pre: ["Holding(?o)", "Stackable(?b)", "OnTable(?b, shelf_low)", "forall ?x: object. not On(?x, ?b)", "forall ?x: object. not BaseWaiting(?x)"],
+    add: ["AtStack(?o, ?b)"],
+    del: ["forall ?x: object. AtStack(?o, ?x)", "forall ?x: level. AtPlace(?o, ?x)"],
+    apply: "apply_move",
+    motion: true,
+    specializers: ["above_top_facing", "above_top_left", "above_top_right"],
+    sampler: "sample_above_top",
+    learned: #{ count: 3, base: "frame_above_top", scale: [0.06, 0.06, 0.035, 3.1416, 0.3], init_scale: 1.0, bound: true },
+});
+
+operator("stack", #{
+    args: ["?o: object", "?b: object"],
+    params: #{ names: ["x", "y", "z", "yaw", "pitch"], lower: pose_lower, upper: pose_upper },
+    pre: ["Holding(?o)", "AtStack(?o, ?b)", "Stackable(?b)", "OnTable(?b, shelf_low)", "forall ?x: object. not On(?x, ?b)"],
+    add: ["On(?o, ?b)", "HandEmpty()"],
+    del: ["Holding(?o)", "AtStack(?o, ?b)"],
+    apply: "apply_place",
+    motion: true,
+    specializers: ["lower_onto_top"],
+    sampler: "sample_lower_onto_top",
     learned: #{ count: 1, base: "frame_lower", scale: [0.03, 0.03, 0.045, 0.2, 0.2], init_scale: 1.0, bound: true },
 });
 
@@ -129,6 +173,8 @@ const PLACE_DROP_MID = 0.045; // place lowers the hand by 0.01..0.08 m
 const PLACE_HOVER = 0.05;     // the hand-crafted moveToPlace hovers the object 5 cm above the table
 const PLACE_HEIGHT = 0.007;   // place releases the object's bottom 7 mm above the table
 const PLACE_SLACK = 0.005;    // the hand-crafted place spots keep 5 mm inside the edge margin and clearance
+const STACK_TOL = 0.01;       // a stacked object's centre is let go within 1 cm of the lower one's axis
+const REST_TOL = 0.001;       // ... and rests on its top within 1 mm (the engine settles it exactly)
 
 // ---------------------------------------------------------------- world changes
 // apply(world, args, θ) -> false only if `move_to` fails (IK unreachable):
@@ -330,6 +376,65 @@ fn placement_loss(s, o, q, rad, t, mg) {
     loss
 }
 
+// ---- stacking losses
+// The top of object ?b: its bottom centre raised by its height (a bowl's
+// open top counts as flat, as `release()` has it).
+fn top_of(s, b) {
+    let p = s.object_pos(b);
+    [p[0], p[1], p[2] + s.object_dims(b).height]
+}
+
+// Above ?b: the held ?o (θ composed with the grasp offset) hovers
+// PLACE_HOVER_MIN..PLACE_HOVER_MAX above ?b's top, its centre within
+// STACK_TOL of ?b's axis; the arm clear and in reach. If ?o is not held:
+// 1 plus the distance of the tool point at θ from ?o.
+fn loss_at_stack(th, s, args) {
+    let o = args[0];
+    if s.held() != o { return 1.0 + away(th, s, o); }
+    let q = held_object_pos(s, o, th);
+    let t = top_of(s, args[1]);
+    let h = q[2] - t[2];
+    pen(dist2(q[0] - t[0], q[1] - t[1]) - STACK_TOL) + pen(PLACE_HOVER_MIN - h) + pen(h - PLACE_HOVER_MAX)
+        + pen(ARM_CLEARANCE - s.arm_clearance(th, "")) + pen0(s.reach_error(th))
+}
+
+// ?a rests upright on ?b's top: its bottom at ?b's top height, its centre
+// over ?b's top disc (what `release()` settles onto). Three cases, as in
+// loss_on_table:
+// - ?a neither held nor just released (a goal check, another step): the
+//   resting check, constant in θ, so no margin; when it fails (or ?b is
+//   held), 0.1 * (1 + the tool point's distance from ?a) is added, a slope.
+// - ?a held or just released by this step: where the θ puts it (let go
+//   2..12 mm above ?b's top, within STACK_TOL of its axis, its tilted rim
+//   clear), the arm clear of everything but ?a and in reach; and, once
+//   released, that physics did settle it on ?b's top (else 1 plus the slope
+//   term).
+fn loss_on(th, s, args) {
+    let o = args[0];
+    let b = args[1];
+    if s.held() == b { return 1.0 + away(th, s, o); }
+    let t = top_of(s, b);
+    let rb = s.object_radius(b);
+    if s.held() != o && s.released() != o {
+        let q = lift3(s.object_pos(o));
+        let rest = pen0(dist2(q[0] - t[0], q[1] - t[1]) - rb) + pen0(abs(q[2] - t[2]) - REST_TOL);
+        if rest > 0.0 { return rest + 0.1 * (1.0 + away(th, s, o)); }
+        return rest;
+    }
+    let q = if s.held() == o { held_object_pos(s, o, th) } else { tool_point(th, s.released_offset()) };
+    let g = if s.held() == o { s.grasp_pose(o) } else { s.released_grasp_pose() };
+    let tilt = abs(th[4] - g[4]);
+    let h = q[2] - t[2];
+    let loss = pen(dist2(q[0] - t[0], q[1] - t[1]) - STACK_TOL) + pen(abs(h - 0.007) - 0.005)
+        + pen(0.002 + s.object_radius(o) * tilt - h)
+        + pen(ARM_CLEARANCE - s.arm_clearance(th, o)) + pen0(s.reach_error(th));
+    if s.held() != o {
+        let r = s.object_pos(o);
+        if dist2(r[0] - t[0], r[1] - t[1]) > rb || abs(r[2] - t[2]) > REST_TOL { loss += 1.0 + away(th, s, o); }
+    }
+    loss
+}
+
 // Position of the held object's bottom centre if the hand were at pose θ.
 fn held_object_pos(s, o, th) {
     tool_point(th, s.held_offset())
@@ -459,6 +564,29 @@ fn hand_for_object_at(s, o, yaw, pitch, target) {
     [target[0] - r[0], target[1] - r[1], target[2] - r[2], yaw, pitch]
 }
 
+// moveToStack: the held object's centre over ?b's axis, its bottom
+// PLACE_HOVER above ?b's top, at the current pitch; the hand facing ?b from
+// the robot, or turned about ?b by 0.5 rad (29°) to the left or the right
+// (an arm coming in beside a neighbouring stack or the high level's front).
+fn above_top_facing(s, args, step) { above_top_at(s, args[0], args[1], 0.0) }
+fn above_top_left(s, args, step) { above_top_at(s, args[0], args[1], 0.5) }
+fn above_top_right(s, args, step) { above_top_at(s, args[0], args[1], -0.5) }
+fn above_top_at(s, o, b, turn) {
+    let t = top_of(s, b);
+    let base = s.base_position();
+    hand_for_object_at(s, o, wrap(atan2(t[1] - base[1], t[0] - base[0]) + turn), s.ee_theta()[4], [t[0], t[1], t[2] + PLACE_HOVER])
+}
+
+// stack: lower straight down until the held object's bottom is
+// PLACE_HEIGHT (7 mm) above ?b's top. (Holding nothing: down by PLACE_HOVER.)
+fn lower_onto_top(s, args, step) {
+    let e = s.ee_theta();
+    if s.held() != args[0] { return [e[0], e[1], e[2] - PLACE_HOVER, e[3], e[4]]; }
+    let q = s.held_object_pos_now();
+    let t = top_of(s, args[1]);
+    [e[0], e[1], e[2] - (q[2] - t[2]) + PLACE_HEIGHT, e[3], e[4]]
+}
+
 // ---------------------------------------------------------------- random conditional samplers
 // Sample only poses that satisfy the operators' kinematic constraints (the
 // paper's conditional random sampler): legal grasps, lifts, poses above the level.
@@ -486,6 +614,18 @@ fn sample_above_level(s, args, rng) {
 
 fn sample_lower(s, args, rng) { lower_onto_level(s, args, 0) }
 
+// Above ?b: the held object's centre uniform in the disc of radius STACK_TOL
+// about ?b's axis, 2..8 cm above its top, any yaw.
+fn sample_above_top(s, args, rng) {
+    let t = top_of(s, args[1]);
+    let r = STACK_TOL * sqrt(rng.uniform(0.0, 1.0));
+    let a = rng.uniform(-PI, PI);
+    let e = s.ee_theta();
+    hand_for_object_at(s, args[0], rng.uniform(-PI, PI), e[4], [t[0] + r * cos(a), t[1] + r * sin(a), t[2] + rng.uniform(PLACE_HOVER_MIN, PLACE_HOVER_MAX)])
+}
+
+fn sample_lower_onto_top(s, args, rng) { lower_onto_top(s, args, 0) }
+
 // ---------------------------------------------------------------- learned specializers' output
 // The paper's form, as in tabletop.rhai: θ = frame + scale ⊙ tanh(y), one
 // kind-blind frame per operator. moveToPlace's box is tabletop's, ± 32 cm in
@@ -501,6 +641,10 @@ fn frame_here(s, args, step) { s.ee_theta() }
 // the place drop (boxes of legal θ: both directions of z are never legal)
 fn frame_lift(s, args, step) { let e = s.ee_theta(); [e[0], e[1], e[2] + 0.5 * (LIFT_MIN + LIFT_MAX), e[3], e[4]] }
 fn frame_lower(s, args, step) { let e = s.ee_theta(); [e[0], e[1], e[2] - PLACE_DROP_MID, e[3], e[4]] }
+// moveToStack: the hand putting the held object's bottom PLACE_HOVER above
+// ?b's top centre, facing it from the robot, at the current pitch (± 6 cm
+// in x and y: the 1 cm disc plus a lip grasp's offset, turned by any yaw).
+fn frame_above_top(s, args, step) { above_top_at(s, args[0], args[1], 0.0) }
 fn frame_above_level(s, args, step) {
     let t = s.table(args[1]);
     let b = s.base_position();
@@ -584,12 +728,23 @@ task("eval_mix_all",     "eval",  #{ to: "split", kinds: #{ cylinder: #{ radius:
                                                            bowl: #{ radius: [0.031, 0.035], height: [0.04, 0.06] } } });
 task("eval_high",        "eval",  #{ to: "high",  kinds: #{ cylinder: #{ radius: [0.021, 0.025], height: [0.16, 0.20] },
                                                            bowl: #{ radius: [0.031, 0.035], height: [0.04, 0.06] } } });
+// Stacking on the low level (`to: "stack"`): the objects come in pairs, an
+// even number of them; the first of each pair (a base: a kind of `bases`)
+// goes onto shelf_low, the second (a kind of `tops`) onto the base's top:
+// a cylinder on a cylinder (a tower of 32-40 cm) or in a bowl.
+task("train_stack",      "train", #{ to: "stack", bases: ["cylinder", "bowl"], tops: ["cylinder"],
+                                     kinds: #{ cylinder: #{ radius: [0.020, 0.026], height: [0.16, 0.20] },
+                                               bowl: #{ radius: [0.030, 0.034], height: [0.04, 0.06] } } });
+task("eval_stack",       "eval",  #{ to: "stack", bases: ["cylinder", "bowl"], tops: ["cylinder"],
+                                     kinds: #{ cylinder: #{ radius: [0.021, 0.025], height: [0.16, 0.20] },
+                                               bowl: #{ radius: [0.031, 0.035], height: [0.04, 0.06] } } });
 
 // initial_state(task spec, number of objects, rng, state) -> array of objects
 // #{ name, kind, radius, height, x, y, on } on the bench (`on` names the
 // table an object starts on: its z is that table's top): a jittered grid.
-// Each object also carries `to`, the level it must go to (read by
-// goal_facts; the engine ignores fields it does not know).
+// Each object also carries `to`, the level it must go to, and `onto`, the
+// object it must be stacked on ("" for none; then `to` is unused) (read by
+// initial_facts and goal_facts; the engine ignores fields it does not know).
 fn initial_state(spec, n, rng, s) {
     let t = s.table("bench");
     let kinds = spec.kinds.keys();
@@ -599,22 +754,35 @@ fn initial_state(spec, n, rng, s) {
     let nx = ((2.0 * t.hx - 0.02) / pitch).floor().to_int();
     let ny = ((2.0 * t.hy - 0.02) / pitch).floor().to_int();
     if nx * ny < n { throw "only " + (nx * ny) + " objects of this task fit on the bench, asked for " + n; }
+    let stack = spec.to == "stack";
+    if stack && n % 2 != 0 { throw "a stacking task stacks objects in pairs: ask for an even number of objects, got " + n; }
     let cells = [];
     for c in 0..(nx * ny) { cells.push(c); }
+    // A stacking task puts the bases in the bench's front column (nearest
+    // the robot) and the tops behind it: a top standing in the way of a
+    // base could not be set aside (moveToGrasp takes objects from the bench
+    // only), so such a problem would have no plan.
+    let front = [];
+    let behind = [];
+    for c in 0..(nx * ny) { if c % nx == 0 { front.push(c); } else { behind.push(c); } }
+    if stack && (n / 2 > front.len() || n / 2 > behind.len()) { throw "only " + (2 * min(front.len(), behind.len())) + " objects of this stacking task fit on the bench, asked for " + n; }
     let objs = [];
     for i in 0..n {
-        let kind = kinds[rng.index(kinds.len())];
+        let choice = if !stack { kinds } else if i % 2 == 0 { spec.bases } else { spec.tops };
+        let kind = choice[rng.index(choice.len())];
         let k = spec.kinds[kind];
         let r = rng.uniform(k.radius[0], k.radius[1]);
         let h = rng.uniform(k.height[0], k.height[1]);
-        let c = cells.remove(rng.index(cells.len()));
+        let c = if !stack { cells.remove(rng.index(cells.len())) }
+                else if i % 2 == 0 { front.remove(rng.index(front.len())) } else { behind.remove(rng.index(behind.len())) };
         let slack = pitch / 2.0 - r - 0.005;
         let lx = -(nx.to_float() * pitch) / 2.0 + (c % nx).to_float() * pitch + pitch / 2.0 + rng.uniform(-slack, slack);
         let ly = -(ny.to_float() * pitch) / 2.0 + (c / nx).to_float() * pitch + pitch / 2.0 + rng.uniform(-slack, slack);
         let p = s.table_point("bench", lx, ly);
-        let to = if spec.to == "high" { "shelf_high" } else if spec.to == "low" { "shelf_low" }
+        let to = if spec.to == "high" { "shelf_high" } else if spec.to == "low" || stack { "shelf_low" }
                  else if 2 * i < n { "shelf_high" } else { "shelf_low" };
-        objs.push(#{ name: kind + "_" + i, kind: kind, radius: r, height: h, x: p[0], y: p[1], on: "bench", to: to });
+        let onto = if stack && i % 2 == 1 { objs[i - 1].name } else { "" };
+        objs.push(#{ name: kind + "_" + i, kind: kind, radius: r, height: h, x: p[0], y: p[1], on: "bench", to: to, onto: onto });
     }
     objs
 }
@@ -622,11 +790,14 @@ fn initial_state(spec, n, rng, s) {
 fn initial_facts(objs) {
     let f = ["HandEmpty()"];
     for o in objs { f.push("OnTable(" + o.name + ", " + o.on + ")"); }
+    for o in objs { if o.onto != "" { f.push("Stackable(" + o.onto + ")"); f.push("BaseWaiting(" + o.onto + ")"); } }
     f
 }
 
 fn goal_facts(objs) {
     let g = [];
-    for o in objs { g.push("OnTable(" + o.name + ", " + o.to + ")"); }
+    for o in objs {
+        if o.onto != "" { g.push("On(" + o.name + ", " + o.onto + ")"); } else { g.push("OnTable(" + o.name + ", " + o.to + ")"); }
+    }
     g
 }

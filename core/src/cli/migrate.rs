@@ -40,7 +40,8 @@ pub fn run(_global: &Global, a: MigrateArgs) -> anyhow::Result<ExitCode> {
     super::check_outputs(&[("--out", a.out.as_path())], &[("CHECKPOINT", a.checkpoint.as_path()), ("--from-domain", a.from_domain.as_path()), ("--domain", a.domain.as_path())])?;
     anyhow::ensure!(a.force || !a.out.exists(), "--out {} exists (use --force to replace it)", a.out.display());
     let ck = Checkpoint::load(&a.checkpoint).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let from = Domain::load(&a.from_domain).map_err(|e| anyhow::anyhow!("--from-domain: {e}"))?;
+    // The old script may predate declared tables (it then gets the paper's two).
+    let from = Domain::load_legacy(&a.from_domain).map_err(|e| anyhow::anyhow!("--from-domain: {e}"))?;
     let to = Domain::load(&a.domain).map_err(|e| anyhow::anyhow!("--domain: {e}"))?;
     let (migrated, m) = ck.migrate(&a.checkpoint, &from, &to, a.problems).map_err(|e| anyhow::anyhow!("{e}"))?;
     migrated.save(&a.out).map_err(|e| anyhow::anyhow!("{e}"))?;

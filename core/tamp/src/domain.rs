@@ -134,6 +134,14 @@ pub struct TableDecl {
 }
 
 impl TableDecl {
+    /// The declaration of an upright table (its pose a turn about +Z):
+    /// [`TableDecl::table`] gives it back exactly.
+    pub fn from_table(t: &metatamp_world::scene::Table) -> TableDecl {
+        let v = t.pose.translation.vector;
+        let yaw = t.pose.rotation.scaled_axis().z;
+        TableDecl { name: t.name.clone(), x: v.x, y: v.y, z: v.z, yaw, half_x: t.half_extents[0], half_y: t.half_extents[1], height: t.height, pos: Position::NONE }
+    }
+
     pub fn table(&self) -> metatamp_world::scene::Table {
         use metatamp_world::geometry::{Iso3, Vec3};
         metatamp_world::scene::Table {
@@ -918,6 +926,21 @@ impl Domain {
     /// Reads a domain script file (a regular file of at most
     /// [`MAX_SCRIPT_BYTES`]); imports resolve in its folder.
     pub fn load(path: &Path) -> Result<Domain, ScriptError> {
+        Self::load_file(path, false)
+    }
+
+    /// [`Domain::load`] for a script written before domains declared their
+    /// tables (checkpoints name the scripts they were trained with, and
+    /// `metatamp migrate` reads them): one that declares no table gets the
+    /// paper's `start` and `goal` tables, exactly [`Scene::tabletop`]'s, as
+    /// the engine used to give it. Only for reading old scripts.
+    ///
+    /// [`Scene::tabletop`]: metatamp_world::scene::Scene::tabletop
+    pub fn load_legacy(path: &Path) -> Result<Domain, ScriptError> {
+        Self::load_file(path, true)
+    }
+
+    fn load_file(path: &Path, legacy: bool) -> Result<Domain, ScriptError> {
         let file = path.display().to_string();
         // A FIFO or a device would block or never end: only regular files.
         let meta = std::fs::metadata(path).map_err(|e| ScriptError::in_file(&file, format!("cannot read domain script: {e}")))?;
@@ -931,13 +954,17 @@ impl Domain {
             .map_err(|e| ScriptError::in_file(&file, format!("cannot read domain script: {e}")))?;
         // A bare file name's folder is the working directory.
         let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
-        Self::load_str(&src, &file, &dir)
+        Self::load_text(&src, &file, &dir, legacy)
     }
 
     /// Loads a domain from text; `file` names it in errors; imports resolve in
     /// `dir`. A variant (`extends(base)` first) runs its own declarations,
     /// then its base's script (found relative to `dir`) as if loaded itself.
     pub fn load_str(src: &str, file: &str, dir: &Path) -> Result<Domain, ScriptError> {
+        Self::load_text(src, file, dir, false)
+    }
+
+    fn load_text(src: &str, file: &str, dir: &Path, legacy: bool) -> Result<Domain, ScriptError> {
         let _scripts = metatamp_script::DeadlineGuard::setup();
         let builder = Arc::new(Mutex::new(Builder::default()));
         let engine = domain_engine(dir, builder.clone());
@@ -946,7 +973,7 @@ impl Domain {
         engine.run_ast_with_scope(&mut scope, &ast).map_err(|e| ScriptError::from_eval(&engine, &e, file))?;
         let extends = builder.lock().expect("builder lock").extends.clone();
         let Some((base, pos)) = extends else {
-            return Self::finish(builder, engine, &scope, src, file, dir, file, src.as_bytes().to_vec());
+            return Self::finish(builder, engine, &scope, src, file, dir, file, src.as_bytes().to_vec(), legacy);
         };
         if ast.iter_functions().next().is_some() {
             return Err(ScriptError::at(file, pos, format!("a variant defines no functions (`fn ...`): they belong in its base domain `{base}`")));
@@ -969,7 +996,7 @@ impl Domain {
         let mut bscope = Scope::new();
         bengine.run_ast_with_scope(&mut bscope, &bast).map_err(|e| ScriptError::from_eval(&bengine, &e, &bfile))?;
         let hashed = [src.as_bytes(), &[0], text.as_bytes()].concat();
-        Self::finish(builder, bengine, &bscope, &text, &bfile, &bdir, file, hashed)
+        Self::finish(builder, bengine, &bscope, &text, &bfile, &bdir, file, hashed, legacy)
     }
 
     /// The rest of loading, once the top level has run: the script compiled
@@ -977,7 +1004,7 @@ impl Domain {
     /// `given`: the file loaded (a variant's own); `hashed`: the text the
     /// source hash covers (the declared robot's URDF is added to it).
     #[allow(clippy::too_many_arguments)]
-    fn finish(builder: Arc<Mutex<Builder>>, engine: Engine, scope: &Scope, src: &str, file: &str, dir: &Path, given: &str, mut hashed: Vec<u8>) -> Result<Domain, ScriptError> {
+    fn finish(builder: Arc<Mutex<Builder>>, engine: Engine, scope: &Scope, src: &str, file: &str, dir: &Path, given: &str, mut hashed: Vec<u8>, legacy: bool) -> Result<Domain, ScriptError> {
         // rhai functions cannot see top-level variables. Top-level `const`s are
         // made visible inside functions by compiling once more with them in the
         // scope, so that the optimiser inlines them (a documented domain rule).
@@ -991,7 +1018,10 @@ impl Domain {
         ast.set_source(file);
         // The builder stays sealed: a declaration called later, from a
         // function at planning time, is an error, not a silent no-op.
-        let b = std::mem::replace(&mut *builder.lock().expect("builder lock"), Builder { sealed: true, ..Builder::default() });
+        let mut b = std::mem::replace(&mut *builder.lock().expect("builder lock"), Builder { sealed: true, ..Builder::default() });
+        if legacy && b.tables.is_empty() {
+            b.tables = metatamp_world::scene::Scene::tabletop(Vec::new()).tables.iter().map(TableDecl::from_table).collect();
+        }
         let name = b.name.ok_or_else(|| ScriptError::in_file(file, "the script never calls `domain(\"name\")`"))?;
         if let Some(r) = &b.robot {
             // The robot is part of the domain: a changed URDF is a changed domain.
