@@ -6,12 +6,11 @@
 //! task written in (its grasp rules told that boxes and meshes are grasped
 //! from the side).
 
-use std::path::{Path, PathBuf};
-use std::time::Duration;
+mod common;
 
-use metatamp_rrt_connect::RrtConnect;
-use metatamp_tamp::validate::validator_check;
-use metatamp_tamp::{Domain, Handcrafted, SearchConfig, Searcher, generate, validate_plan};
+use std::path::{Path, PathBuf};
+
+use metatamp_tamp::{Domain, generate};
 use metatamp_world::scene::ObjectKind;
 
 fn tabletop_src() -> String {
@@ -63,16 +62,7 @@ fn d_source(dir: &Path) -> String {
     src
 }
 
-fn solve(d: &Domain, p: &metatamp_tamp::Problem, seed: u64) -> Option<metatamp_tamp::search::SolvedPlan> {
-    let mut planner = RrtConnect::new(seed);
-    let mut strategy = Handcrafted;
-    let config = SearchConfig { timeout: Duration::from_secs(20), seed, ..SearchConfig::default() };
-    let mut s = Searcher { domain: d, problem: p, planner: &mut planner, strategy: &mut strategy, config: &config, stop: None };
-    let plan = s.run().unwrap_or_else(|e| panic!("{e}")).plan?;
-    let report = validate_plan(d, p, &plan, validator_check(&config, config.motion_resolution / 8.0), 1e-9);
-    assert!(report.valid, "seed {seed}: {:?}", report.errors);
-    Some(plan)
-}
+use common::solve_handcrafted as solve;
 
 #[test]
 fn boxes_face_the_robot_and_the_handcrafted_rules_move_them_with_face_on_grasps() {

@@ -3,12 +3,11 @@
 //! height, `release()` settles onto the top under the object, and the
 //! second shipped domain, `domains/shelf.rhai`, plans and validates.
 
-use std::path::{Path, PathBuf};
-use std::time::Duration;
+mod common;
 
-use metatamp_rrt_connect::RrtConnect;
-use metatamp_tamp::validate::validator_check;
-use metatamp_tamp::{Domain, Handcrafted, SearchConfig, Searcher, generate, validate_plan};
+use std::path::{Path, PathBuf};
+
+use metatamp_tamp::{Domain, generate};
 
 fn shelf_path() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../domains/shelf.rhai")
@@ -30,19 +29,7 @@ fn line_of(src: &str, needle: &str) -> usize {
     src.lines().position(|l| l.contains(needle)).map(|i| i + 1).unwrap_or_else(|| panic!("`{needle}` not in script"))
 }
 
-/// Searches one problem with the hand-crafted specializers; the plan, if
-/// found, must pass the validator.
-fn solve(d: &Domain, p: &metatamp_tamp::Problem, seed: u64) -> Option<metatamp_tamp::search::SolvedPlan> {
-    let mut planner = RrtConnect::new(seed);
-    let mut strategy = Handcrafted;
-    let config = SearchConfig { timeout: Duration::from_secs(20), seed, ..SearchConfig::default() };
-    let mut s = Searcher { domain: d, problem: p, planner: &mut planner, strategy: &mut strategy, config: &config, stop: None };
-    let out = s.run().unwrap_or_else(|e| panic!("{e}"));
-    let plan = out.plan?;
-    let report = validate_plan(d, p, &plan, validator_check(&config, config.motion_resolution / 8.0), 1e-9);
-    assert!(report.valid, "seed {seed}: {:?}", report.errors);
-    Some(plan)
-}
+use common::solve_handcrafted as solve;
 
 #[test]
 fn declared_tables_are_the_scene_with_their_poses() {

@@ -5,15 +5,14 @@
 //! validator, the stacked object ends exactly on the lower one's top, and
 //! the `On` loss is 0 there and positive before.
 
+mod common;
+
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Duration;
 
-use metatamp_rrt_connect::RrtConnect;
 use metatamp_tamp::domain::args_array as arr;
 use metatamp_tamp::script_api::{ScriptState, StateView, theta_from_pose, while_training};
-use metatamp_tamp::validate::validator_check;
-use metatamp_tamp::{Domain, Handcrafted, SearchConfig, Searcher, generate, validate_plan};
+use metatamp_tamp::{Domain, generate};
 use metatamp_world::scene::WorldState;
 
 fn shelf_path() -> PathBuf {
@@ -24,19 +23,7 @@ fn shelf() -> Domain {
     Domain::load(&shelf_path()).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Searches one problem with the hand-crafted specializers; the plan, if
-/// found, must pass the validator. (As in `tests/shelf.rs`.)
-fn solve(d: &Domain, p: &metatamp_tamp::Problem, seed: u64) -> Option<metatamp_tamp::search::SolvedPlan> {
-    let mut planner = RrtConnect::new(seed);
-    let mut strategy = Handcrafted;
-    let config = SearchConfig { timeout: Duration::from_secs(20), seed, ..SearchConfig::default() };
-    let mut s = Searcher { domain: d, problem: p, planner: &mut planner, strategy: &mut strategy, config: &config, stop: None };
-    let out = s.run().unwrap_or_else(|e| panic!("{e}"));
-    let plan = out.plan?;
-    let report = validate_plan(d, p, &plan, validator_check(&config, config.motion_resolution / 8.0), 1e-9);
-    assert!(report.valid, "seed {seed}: {:?}", report.errors);
-    Some(plan)
-}
+use common::solve_handcrafted as solve;
 
 /// The `On(a, b)` loss in world state `ws`, at the hand's own pose there
 /// (the goal check, as the validator does it), with `training()` off or on.

@@ -1,9 +1,27 @@
-//! Shared by the integration tests that need the tabletop domain with only
-//! script-written losses.
+//! Shared by the integration tests: the tabletop domain with only
+//! script-written losses, and one validated hand-crafted search.
 
 use std::path::PathBuf;
+use std::time::Duration;
 
-use metatamp_tamp::Domain;
+use metatamp_rrt_connect::RrtConnect;
+use metatamp_tamp::validate::validator_check;
+use metatamp_tamp::{Domain, Handcrafted, SearchConfig, Searcher, validate_plan};
+
+/// Searches one problem with the hand-crafted specializers (RRT-Connect
+/// seeded by `seed`, 20 s); the plan, if found, must pass the validator.
+#[allow(dead_code)]
+pub fn solve_handcrafted(d: &Domain, p: &metatamp_tamp::Problem, seed: u64) -> Option<metatamp_tamp::search::SolvedPlan> {
+    let mut planner = RrtConnect::new(seed);
+    let mut strategy = Handcrafted;
+    let config = SearchConfig { timeout: Duration::from_secs(20), seed, ..SearchConfig::default() };
+    let mut s = Searcher { domain: d, problem: p, planner: &mut planner, strategy: &mut strategy, config: &config, stop: None };
+    let out = s.run().unwrap_or_else(|e| panic!("{e}"));
+    let plan = out.plan?;
+    let report = validate_plan(d, p, &plan, validator_check(&config, config.motion_resolution / 8.0), 1e-9);
+    assert!(report.valid, "seed {seed}: {:?}", report.errors);
+    Some(plan)
+}
 
 /// The tabletop domain with only script-written losses and the plainest
 /// references: the native clearance/reach queries replaced by constants (their
