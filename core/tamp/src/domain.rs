@@ -266,6 +266,8 @@ pub struct Domain {
     pub bodies: Vec<BodyDecl>,
     /// The declared regions of table tops (`region(..)`), drawn by the viewer.
     pub regions: Vec<RegionDecl>,
+    /// The floor's height, `floor_at(z)` (default: the paper's, −0.7 m).
+    pub floor_z: f64,
     /// The infeasibility fluent, `infeasibility("P")`: a declared predicate
     /// over (blocker, target) objects that the search and PlanT add to the
     /// initial state when `blocker` blocks a motion of a step on `target`
@@ -307,6 +309,7 @@ struct Builder {
     tables: Vec<TableDecl>,
     bodies: Vec<BodyDecl>,
     regions: Vec<RegionDecl>,
+    floor: Option<(f64, Position)>,
     infeasibility: Option<(String, Position)>,
     robot: Option<RobotDecl>,
     /// `extends(path)`, a variant's base domain.
@@ -600,7 +603,7 @@ fn declare_table(ctx: &NativeCallContext, b: &mut Builder, name: &str, spec: Map
             return Err(err_at(&ctx, format!("table `{name}`: `{k}` must be positive (a half extent in m), got {e}")));
         }
     }
-    let floor = crate::script_api::FLOOR_Z;
+    let floor = b.floor.map_or(metatamp_world::scene::DEFAULT_FLOOR_Z, |(z, _)| z);
     let height = if height.is_nan() {
         if z <= floor {
             return Err(err_at(&ctx, format!("table `{name}`: its top z = {z} is not above the floor (z = {floor}); give `height`")));
@@ -732,7 +735,7 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>, dir: &Path
     engine.register_fn("extends", move |ctx: NativeCallContext, path: &str| -> HostResult<()> {
         let mut b = bb.lock().expect("builder lock");
         guard(&ctx, &b, "extends")?;
-        let declared = b.name.is_some() || !b.types.is_empty() || !b.constants.is_empty() || !b.predicates.is_empty() || !b.operators.is_empty() || !b.tasks.is_empty() || !b.tables.is_empty() || !b.bodies.is_empty() || !b.regions.is_empty() || b.robot.is_some() || b.infeasibility.is_some();
+        let declared = b.name.is_some() || !b.types.is_empty() || !b.constants.is_empty() || !b.predicates.is_empty() || !b.operators.is_empty() || !b.tasks.is_empty() || !b.tables.is_empty() || !b.bodies.is_empty() || !b.regions.is_empty() || b.floor.is_some() || b.robot.is_some() || b.infeasibility.is_some();
         if declared {
             return Err(err_at(&ctx, "`extends(...)` must come first: it makes this file a variant of another domain"));
         }
@@ -867,6 +870,20 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>, dir: &Path
         let mut b = bb.lock().expect("builder lock");
         guard(&ctx, &b, "region")?;
         declare_region(&ctx, &mut b, name, spec)
+    });
+    let bb = b.clone();
+    engine.register_fn("floor_at", move |ctx: NativeCallContext, z: Dynamic| -> HostResult<()> {
+        let mut b = bb.lock().expect("builder lock");
+        guard(&ctx, &b, "floor_at")?;
+        let z = number(&z).filter(|z| z.is_finite()).ok_or_else(|| err_at(&ctx, format!("floor_at: the height must be a finite number (m), got {z}")))?;
+        if b.floor.is_some() {
+            return Err(err_at(&ctx, "the floor is declared twice: a domain has one"));
+        }
+        if let Some(t) = b.tables.first() {
+            return Err(err_at(&ctx, format!("floor_at(...) after table `{}`: declare the floor first (a table's default height reaches down to it)", t.name)));
+        }
+        b.floor = Some((z, ctx.call_position()));
+        Ok(())
     });
     let bb = b.clone();
     engine.register_fn("infeasibility", move |ctx: NativeCallContext, name: &str| -> HostResult<()> {
@@ -1042,6 +1059,7 @@ impl Domain {
             tables: b.tables,
             bodies: b.bodies,
             regions: b.regions,
+            floor_z: b.floor.map_or(metatamp_world::scene::DEFAULT_FLOOR_Z, |(z, _)| z),
             infeasibility: b.infeasibility.as_ref().map(|(n, _)| n.clone()),
             robot: b.robot,
             engine: Arc::new(engine),
@@ -1232,6 +1250,7 @@ impl Domain {
             self.bodies.iter().map(|b| b.body.clone()).collect(),
             objects,
         );
+        scene.floor_z = self.floor_z;
         if let Some(r) = &self.robot {
             scene.robot = r.robot.clone();
         }

@@ -314,8 +314,7 @@ pub(crate) fn number_fields<const N: usize>(ctx: &NativeCallContext, what: &str,
     Ok(out)
 }
 
-/// Height of the floor (m): the tables are solid blocks from it to their tops.
-pub const FLOOR_Z: f64 = metatamp_world::scene::TABLE_TOP_Z - metatamp_world::scene::TABLE_HEIGHT;
+
 
 /// Where released object `o` (at `pose`, the other objects at `ws`) comes to
 /// rest: upright on the highest support under its bottom centre that is not
@@ -333,7 +332,7 @@ pub fn drop_pose(scene: &Scene, ws: &WorldState, o: usize, pose: &Iso3) -> Iso3 
     });
     let top = tables.chain(objects).filter(|&z| p.z >= z - 0.01).fold(None, |m: Option<f64>, z| Some(m.map_or(z, |m| m.max(z))));
     let (_, _, yaw) = pose.rotation.euler_angles();
-    Iso3::new(Vec3::new(p.x, p.y, top.unwrap_or(FLOOR_Z)), Vec3::new(0.0, 0.0, yaw))
+    Iso3::new(Vec3::new(p.x, p.y, top.unwrap_or(scene.floor_z)), Vec3::new(0.0, 0.0, yaw))
 }
 
 /// How `World.move_to` finds configurations.

@@ -302,3 +302,32 @@ fn objects_start_at_a_declared_height_on_a_table_or_stacked_on_an_earlier_object
     let e = generate(&d, "eval_mix_all", 2, 4).err().expect("a z that is not a number is refused").to_string();
     assert!(e.contains("`z` (its bottom's height, m) must be a finite number"), "{e}");
 }
+
+#[test]
+fn the_floor_is_the_domains_and_catches_what_falls_past_the_tables() {
+    use metatamp_world::geometry::Iso3;
+    let anchor = "table(\"bench\"";
+    let src = shelf_src().replacen(anchor, &format!("floor_at(-0.3);\n{anchor}"), 1);
+    let d = load(&src).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(d.floor_z, -0.3);
+    let p = generate(&d, "eval_mix_all", 2, 0).unwrap();
+    assert_eq!(p.scene.floor_z, -0.3);
+    // A table without `height` reaches down to the declared floor.
+    let bench = &p.scene.tables[p.scene.table_index("bench").unwrap()];
+    assert!((bench.height - 0.3).abs() < 1e-12, "{}", bench.height);
+    // Released over no table, an object rests on the floor, turned as it was.
+    let away = Iso3::new(metatamp_world::geometry::Vec3::new(-0.6, 0.0, 0.1), metatamp_world::geometry::Vec3::new(0.0, 0.0, 0.4));
+    let rest = metatamp_tamp::script_api::drop_pose(&p.scene, &p.init, 0, &away);
+    assert_eq!(rest.translation.vector.z, -0.3);
+    assert!((rest.rotation.euler_angles().2 - 0.4).abs() < 1e-12);
+    // Without the declaration, the paper's floor.
+    assert_eq!(shelf().floor_z, metatamp_world::scene::DEFAULT_FLOOR_Z);
+    // After a table, or twice: refused where it is written.
+    let late = shelf_src().replacen("table(\"shelf_low\"", "floor_at(-0.3);\ntable(\"shelf_low\"", 1);
+    let e = load(&late).unwrap_err();
+    assert!(e.starts_with(&format!("bad.rhai:{}:", line_of(&late, "floor_at(-0.3);"))) && e.contains("floor_at(...) after table `bench`: declare the floor first"), "{e}");
+    let twice = src.replacen("floor_at(-0.3);", "floor_at(-0.3);\nfloor_at(-0.2);", 1);
+    assert!(load(&twice).unwrap_err().contains("the floor is declared twice"));
+    let bad = src.replacen("floor_at(-0.3);", "floor_at(\"low\");", 1);
+    assert!(load(&bad).unwrap_err().contains("floor_at: the height must be a finite number (m), got low"));
+}

@@ -39,6 +39,9 @@ pub const TABLE_TOP_Z: f64 = 0.0;
 /// Thickness of the table body below its top (m): tables are solid blocks
 /// reaching down to the floor, so no plan can pass under a table.
 pub const TABLE_HEIGHT: f64 = 0.7;
+/// Height of the paper's floor (m), the default of [`Scene::floor_z`]: the
+/// tables' bottom, where an object let go over no table comes to rest.
+pub const DEFAULT_FLOOR_Z: f64 = TABLE_TOP_Z - TABLE_HEIGHT;
 /// Half extents of each table top (m): `[radial, tangential]`. Each table's
 /// local +x points radially away from the robot base, so local −x is the
 /// table's FRONT (nearest the robot) and +x its BACK.
@@ -458,6 +461,10 @@ pub struct FixedBody {
     pub shapes: Vec<(Iso3, Shape)>,
 }
 
+fn default_floor_z() -> f64 {
+    DEFAULT_FLOOR_Z
+}
+
 /// One object of the scene (its pose lives in [`WorldState`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SceneObject {
@@ -518,6 +525,10 @@ pub struct Scene {
     #[serde(default)]
     pub bodies: Vec<FixedBody>,
     pub objects: Vec<SceneObject>,
+    /// Height of the floor (m): where an object released over no support
+    /// comes to rest (a domain's `floor_at(z)`; default [`DEFAULT_FLOOR_Z`]).
+    #[serde(default = "default_floor_z")]
+    pub floor_z: f64,
     /// Collision geometry built from this scene on first use
     /// ([`crate::collision::CollisionChecker::new`]); it is checked against
     /// the fields above before it is reused, so editing them is safe.
@@ -547,6 +558,7 @@ impl Scene {
             tables: vec![table("start", START_TABLE_YAW), table("goal", GOAL_TABLE_YAW)],
             bodies: Vec::new(),
             objects,
+            floor_z: DEFAULT_FLOOR_Z,
             prepared: Default::default(),
         }
     }
@@ -559,7 +571,7 @@ impl Scene {
 
     /// [`Scene::with_tables`] with fixed bodies besides the tables.
     pub fn with_bodies(tables: Vec<Table>, bodies: Vec<FixedBody>, objects: Vec<SceneObject>) -> Scene {
-        Scene { robot: default_robot(), tables, bodies, objects, prepared: Default::default() }
+        Scene { robot: default_robot(), tables, bodies, objects, floor_z: DEFAULT_FLOOR_Z, prepared: Default::default() }
     }
 
     /// Checks every object's sizes and every table's extents.
