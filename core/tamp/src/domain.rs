@@ -323,6 +323,13 @@ struct Builder {
     sealed: bool,
 }
 
+impl Builder {
+    /// The declared floor's height, else the paper's.
+    fn floor_z(&self) -> f64 {
+        self.floor.map_or(metatamp_world::scene::DEFAULT_FLOOR_Z, |(z, _)| z)
+    }
+}
+
 /// FNV-1a, 64 bits: the domain's source hash and other content keys.
 pub fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -603,7 +610,7 @@ fn declare_table(ctx: &NativeCallContext, b: &mut Builder, name: &str, spec: Map
             return Err(err_at(&ctx, format!("table `{name}`: `{k}` must be positive (a half extent in m), got {e}")));
         }
     }
-    let floor = b.floor.map_or(metatamp_world::scene::DEFAULT_FLOOR_Z, |(z, _)| z);
+    let floor = b.floor_z();
     let height = if height.is_nan() {
         if z <= floor {
             return Err(err_at(&ctx, format!("table `{name}`: its top z = {z} is not above the floor (z = {floor}); give `height`")));
@@ -663,7 +670,7 @@ fn declare_body(ctx: &NativeCallContext, b: &mut Builder, name: &str, mut spec: 
             positive("scale", scale)?;
             let found = resolve_asset_path(&format!("{what}: mesh file"), &path, dir).map_err(|e| err_at(ctx, e))?;
             let mesh = metatamp_world::geometry::mesh::read_mesh(&found, Vec3::new(scale, scale, scale)).map_err(|e| err_at(ctx, format!("{what}: {e}")))?;
-            let shape = metatamp_world::robot::urdf::mesh_collision_shape(mesh).map_err(|e| err_at(ctx, format!("{what}: mesh {} cannot be made convex: {e}", found.display())))?;
+            let shape = metatamp_world::robot::urdf::mesh_collision_shape(mesh, metatamp_world::robot::urdf::MeshCollision::HullPerObject).map_err(|e| err_at(ctx, format!("{what}: mesh {} cannot be made convex: {e}", found.display())))?;
             file = Some(found);
             (Iso3::new(Vec3::new(x, y, z), Vec3::new(0.0, 0.0, yaw0(yaw))), vec![(Iso3::identity(), shape)])
         }
@@ -721,6 +728,20 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>, dir: &Path
             return Err(err_at(ctx, "`extends(...)` in the base of a variant: a variant's base is a whole domain, not another variant"));
         }
         Ok(())
+    }
+    /// `what(name, #{ .. })`: a declaration `declare` makes in the builder.
+    fn named(
+        engine: &mut Engine,
+        b: &Arc<Mutex<Builder>>,
+        what: &'static str,
+        declare: impl Fn(&NativeCallContext, &mut Builder, &str, Map) -> HostResult<()> + Send + Sync + 'static,
+    ) {
+        let bb = b.clone();
+        engine.register_fn(what, move |ctx: NativeCallContext, name: &str, spec: Map| -> HostResult<()> {
+            let mut b = bb.lock().expect("builder lock");
+            guard(&ctx, &b, what)?;
+            declare(&ctx, &mut b, name, spec)
+        });
     }
     let bb = b.clone();
     engine.register_fn("domain", move |ctx: NativeCallContext, name: &str| -> HostResult<()> {
@@ -846,31 +867,11 @@ fn register_declarations(engine: &mut Engine, b: Arc<Mutex<Builder>>, dir: &Path
             Ok(())
         },
     );
-    let bb = b.clone();
-    engine.register_fn("operator", move |ctx: NativeCallContext, name: &str, spec: Map| -> HostResult<()> {
-        let mut b = bb.lock().expect("builder lock");
-        guard(&ctx, &b, "operator")?;
-        declare_operator(&ctx, &mut b, name, spec)
-    });
-    let bb = b.clone();
-    engine.register_fn("table", move |ctx: NativeCallContext, name: &str, spec: Map| -> HostResult<()> {
-        let mut b = bb.lock().expect("builder lock");
-        guard(&ctx, &b, "table")?;
-        declare_table(&ctx, &mut b, name, spec)
-    });
-    let bb = b.clone();
+    named(engine, &b, "operator", declare_operator);
+    named(engine, &b, "table", declare_table);
     let body_dir = dir.to_path_buf();
-    engine.register_fn("body", move |ctx: NativeCallContext, name: &str, spec: Map| -> HostResult<()> {
-        let mut b = bb.lock().expect("builder lock");
-        guard(&ctx, &b, "body")?;
-        declare_body(&ctx, &mut b, name, spec, &body_dir)
-    });
-    let bb = b.clone();
-    engine.register_fn("region", move |ctx: NativeCallContext, name: &str, spec: Map| -> HostResult<()> {
-        let mut b = bb.lock().expect("builder lock");
-        guard(&ctx, &b, "region")?;
-        declare_region(&ctx, &mut b, name, spec)
-    });
+    named(engine, &b, "body", move |ctx, b, name, spec| declare_body(ctx, b, name, spec, &body_dir));
+    named(engine, &b, "region", declare_region);
     let bb = b.clone();
     engine.register_fn("floor_at", move |ctx: NativeCallContext, z: Dynamic| -> HostResult<()> {
         let mut b = bb.lock().expect("builder lock");
@@ -1039,6 +1040,7 @@ impl Domain {
         if legacy && b.tables.is_empty() {
             b.tables = metatamp_world::scene::Scene::tabletop(Vec::new()).tables.iter().map(TableDecl::from_table).collect();
         }
+        let floor_z = b.floor_z();
         let name = b.name.ok_or_else(|| ScriptError::in_file(file, "the script never calls `domain(\"name\")`"))?;
         if let Some(r) = &b.robot {
             // The robot is part of the domain: a changed URDF is a changed domain.
@@ -1059,7 +1061,7 @@ impl Domain {
             tables: b.tables,
             bodies: b.bodies,
             regions: b.regions,
-            floor_z: b.floor.map_or(metatamp_world::scene::DEFAULT_FLOOR_Z, |(z, _)| z),
+            floor_z,
             infeasibility: b.infeasibility.as_ref().map(|(n, _)| n.clone()),
             robot: b.robot,
             engine: Arc::new(engine),

@@ -89,14 +89,13 @@ fn kind_from_map(m: &Map, dir: &std::path::Path) -> Result<Placed, String> {
     let kind = m.get("kind").and_then(|v| v.clone().into_immutable_string().ok()).ok_or_else(|| format!("object `{name}`: needs a `kind` string"))?;
     let need = |k: &str| get_f(m, k).ok_or_else(|| format!("object `{name}`: needs a number `{k}`"));
     let (x, y) = (need("x")?, need("y")?);
-    let z = match m.get("z") {
-        None => None,
-        Some(_) => Some(get_f(m, "z").filter(|z| z.is_finite()).ok_or_else(|| format!("object `{name}`: `z` (its bottom's height, m) must be a finite number"))?),
+    // An optional field that, when given, must be a finite number.
+    let optional = |k: &str, what: &str| match m.get(k) {
+        None => Ok(None),
+        Some(_) => get_f(m, k).filter(|v| v.is_finite()).map(Some).ok_or_else(|| format!("object `{name}`: `{k}` ({what}) must be a finite number")),
     };
-    let yaw = match m.get("yaw") {
-        None => None,
-        Some(_) => Some(get_f(m, "yaw").filter(|z| z.is_finite()).ok_or_else(|| format!("object `{name}`: `yaw` (its turn about +Z, rad) must be a finite number"))?),
-    };
+    let z = optional("z", "its bottom's height, m")?;
+    let yaw = optional("yaw", "its turn about +Z, rad")?;
     let on = match m.get("on") {
         None => None,
         Some(v) => Some(v.clone().into_immutable_string().map_err(|_| format!("object `{name}`: `on` must be a table name (string)"))?.to_string()),
@@ -149,16 +148,11 @@ fn mesh_points(path: &std::path::Path, scale: f64) -> Result<Vec<metatamp_world:
     }
     let v = metatamp_world::geometry::Vec3::new(scale, scale, scale);
     let mesh = metatamp_world::geometry::mesh::read_mesh(path, v).map_err(|e| e.to_string())?;
-    let points = match metatamp_world::robot::urdf::mesh_collision_shape(mesh).map_err(|e| format!("mesh {} cannot be made convex: {e}", path.display()))? {
-        metatamp_world::geometry::Shape::ConvexHull { points } => points,
-        metatamp_world::geometry::Shape::Compound { parts } => parts
-            .into_iter()
-            .flat_map(|(_, s)| match s {
-                metatamp_world::geometry::Shape::ConvexHull { points } => points,
-                _ => Vec::new(),
-            })
-            .collect(),
-        _ => return Err(format!("mesh {} is not a hull", path.display())),
+    let whole = metatamp_world::robot::urdf::MeshCollision::ConvexHull;
+    let metatamp_world::geometry::Shape::ConvexHull { points } =
+        metatamp_world::robot::urdf::mesh_collision_shape(mesh, whole).map_err(|e| format!("mesh {} cannot be made convex: {e}", path.display()))?
+    else {
+        return Err(format!("mesh {}: its collision shape is not one hull", path.display()));
     };
     CACHE.get_or_init(Default::default).lock().expect("mesh cache").insert(key, points.clone());
     Ok(points)

@@ -712,10 +712,11 @@ impl Loader {
 /// mesh becomes a few hundred points), and finds a hull without volume now,
 /// where the URDF file and link can be named, rather than when a scene is built.
 /// A mesh as collision geometry, as links' collision meshes are: one convex
-/// hull per object group of the file (one for STL), each reduced to its
-/// hull's vertices; an error says why a piece cannot be made convex.
-pub fn mesh_collision_shape(mesh: TriangleMesh) -> Result<Shape, String> {
-    reduce_hulls(mesh_shape(mesh, true, MeshCollision::HullPerObject))
+/// hull of the whole mesh, or one per object group of the file (`mode`),
+/// each reduced to its hull's vertices; an error says why a piece cannot be
+/// made convex.
+pub fn mesh_collision_shape(mesh: TriangleMesh, mode: MeshCollision) -> Result<Shape, String> {
+    reduce_hulls(mesh_shape(mesh, true, mode))
 }
 
 fn reduce_hulls(shape: Shape) -> Result<Shape, String> {
