@@ -108,8 +108,36 @@ pub struct OperatorDecl {
     /// the world's. `None` (the default): every offset is in the world frame.
     /// Stored as the three parameter indices.
     pub learned_turn: Option<[usize; 3]>,
+    /// `learned.route: "fn"` with `learned.groups: ["g0", "g1", ..]`: the
+    /// operator gets `learned_specializers` networks *per group*, and a step
+    /// is offered only its group's networks, the group being what
+    /// `fn(state, args)` returns at the step's state (e.g. the object's kind:
+    /// each kind its own grasp networks). `None` (the default, the paper):
+    /// every network serves every step. See [`Self::learned_networks`].
+    pub learned_route: Option<LearnedRoute>,
     #[serde(skip)]
     pub pos: Position,
+}
+
+/// An operator's `learned.route` and `learned.groups` (see
+/// [`OperatorDecl::learned_route`]).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct LearnedRoute {
+    pub function: String,
+    pub groups: Vec<String>,
+}
+
+impl OperatorDecl {
+    /// The operator's learned networks: `learned_specializers` per route
+    /// group (group-major: group g's networks are `g · count ..`), or
+    /// `learned_specializers` without a route.
+    pub fn learned_networks(&self) -> usize {
+        self.learned_specializers * self.learned_route.as_ref().map_or(1, |r| r.groups.len())
+    }
+    /// The route group network `i` serves (`None` without a route).
+    pub fn learned_group_of(&self, i: usize) -> Option<usize> {
+        self.learned_route.as_ref().map(|_| i / self.learned_specializers.max(1))
+    }
 }
 
 /// A fixed box the domain declares at top level (`table(name, #{ .. })`):
@@ -486,11 +514,11 @@ fn declare_operator(ctx: &NativeCallContext, b: &mut Builder, name: &str, spec: 
     // learned: #{ count: 3, base: "fn", scale: [..], spread: [..] }
     let learned = match spec.get("learned") {
         None => Map::new(),
-        Some(m) => m.clone().try_cast::<Map>().ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned` must be a map #{{ count, base, scale, spread, init_scale, bound, turn }}")))?,
+        Some(m) => m.clone().try_cast::<Map>().ok_or_else(|| err_at(&ctx, format!("operator `{name}`: `learned` must be a map #{{ count, base, scale, spread, init_scale, bound, turn, route, groups }}")))?,
     };
     for k in learned.keys() {
-        if !["count", "base", "scale", "spread", "init_scale", "bound", "turn"].contains(&k.as_str()) {
-            return Err(err_at(&ctx, format!("operator `{name}`: unknown field `learned.{k}` (fields: count, base, scale, spread, init_scale, bound, turn)")));
+        if !["count", "base", "scale", "spread", "init_scale", "bound", "turn", "route", "groups"].contains(&k.as_str()) {
+            return Err(err_at(&ctx, format!("operator `{name}`: unknown field `learned.{k}` (fields: count, base, scale, spread, init_scale, bound, turn, route, groups)")));
         }
     }
     let learned_specializers = match learned.get("count") {
@@ -570,6 +598,22 @@ fn declare_operator(ctx: &NativeCallContext, b: &mut Builder, name: &str, spec: 
             Some([idx[0], idx[1], idx[2]])
         }
     };
+    let learned_route = match (learned.get("route"), learned.get("groups")) {
+        (None, None) => None,
+        (Some(f), Some(g)) => {
+            let function = f.clone().into_immutable_string().map_err(|_| err_at(&ctx, format!("operator `{name}`: `learned.route` must be a function name (string), `fn route(state, args)` returning one of `learned.groups`")))?.to_string();
+            let bad = |found: String| err_at(&ctx, format!("operator `{name}`: `learned.groups` must be an array of distinct, non-empty strings (at most 64); found {found}"));
+            let arr = g.clone().into_array().map_err(|_| bad(g.type_name().to_string()))?;
+            let groups: Vec<String> = arr.iter().map(|x| x.clone().into_immutable_string().map(|s| s.to_string())).collect::<Result<_, _>>().map_err(|_| bad(format!("{g}")))?;
+            let distinct: std::collections::BTreeSet<&String> = groups.iter().collect();
+            if groups.is_empty() || groups.len() > 64 || distinct.len() != groups.len() || groups.iter().any(|s| s.is_empty()) {
+                return Err(bad(format!("{g}")));
+            }
+            Some(LearnedRoute { function, groups })
+        }
+        (Some(_), None) => return Err(err_at(&ctx, format!("operator `{name}`: `learned.route` needs `learned.groups`, the names its function returns"))),
+        (None, Some(_)) => return Err(err_at(&ctx, format!("operator `{name}`: `learned.groups` needs `learned.route`, the function that picks a step's group"))),
+    };
     b.operators.push(OperatorDecl {
         name: name.to_string(),
         args,
@@ -590,6 +634,7 @@ fn declare_operator(ctx: &NativeCallContext, b: &mut Builder, name: &str, spec: 
         learned_init_scale,
         learned_bound,
         learned_turn,
+        learned_route,
         pos: ctx.call_position(),
     });
     Ok(())
@@ -1190,6 +1235,10 @@ impl Domain {
                     return Err(self.err(op.pos, format!("operator `{}`: learned.base {} (`fn {b}(state, args, step)`)", op.name, describe_fn(b, 3))));
                 }
             }
+            if let Some(r) = &op.learned_route
+                && !has_fn(&r.function, 2) {
+                    return Err(self.err(op.pos, format!("operator `{}`: learned.route {} (`fn {}(state, args)`)", op.name, describe_fn(&r.function, 2), r.function)));
+                }
             if let Some(s) = &op.sampler
                 && !has_fn(s, 3) {
                     return Err(self.err(op.pos, format!("operator `{}`: sampler {} (`fn {s}(state, args, rng)`)", op.name, describe_fn(s, 3))));
@@ -1321,6 +1370,21 @@ impl Domain {
         let s = crate::script_api::ScriptState(Arc::new(state.clone()));
         let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Script);
         metatamp_script::eval_loss(&self.engine, &self.ast, loss, (s, args_array(args)), theta).map(Some)
+    }
+
+    /// The route group of a step of operator `a` (`learned.route`, called at
+    /// the step's state): `None` when the operator has no route. A value that
+    /// is not one of `learned.groups` is an error at the function.
+    pub fn learned_group(&self, a: usize, state: &crate::script_api::StateView, args: &[String]) -> Result<Option<usize>, ScriptError> {
+        let Some(r) = &self.operators[a].learned_route else { return Ok(None) };
+        let s = crate::script_api::ScriptState(Arc::new(state.clone()));
+        let v: Dynamic = self.call(&r.function, (s, args_array(args)))?;
+        let at = |message: String| ScriptError::at(&self.file, metatamp_script::fn_position(&self.ast, &r.function, 2).unwrap_or(Position::NONE), message);
+        let found = v.to_string();
+        let name = v.into_immutable_string().map_err(|_| at(format!("`{}` must return a string, one of {:?}; got {found}", r.function, r.groups)))?;
+        r.groups.iter().position(|g| g.as_str() == name.as_str()).map(Some).ok_or_else(|| {
+            at(format!("`{}` returned \"{name}\" for operator `{}` with arguments {args:?}; `learned.groups` is {:?}", r.function, self.operators[a].name, r.groups))
+        })
     }
 
     /// θ from the script function `f(state, args, x)` (a specializer with

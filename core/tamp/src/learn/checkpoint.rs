@@ -328,7 +328,7 @@ impl Checkpoint {
             return Err(refuse(format!("the operators differ: {:?} in `{}`, {:?} in `{}`", names(from), from.file, names(to), to.file)));
         }
         for (a, (o, n)) in from.operators.iter().zip(&to.operators).enumerate() {
-            let fields: [(&str, String, String); 8] = [
+            let fields: [(&str, String, String); 9] = [
                 ("args", format!("{:?}", o.args), format!("{:?}", n.args)),
                 ("params", format!("{:?}", (&o.params.names, &o.params.lower, &o.params.upper)), format!("{:?}", (&n.params.names, &n.params.lower, &n.params.upper))),
                 ("learned.count", o.learned_specializers.to_string(), n.learned_specializers.to_string()),
@@ -336,6 +336,7 @@ impl Checkpoint {
                 ("learned.scale", format!("{:?}", o.learned_scale), format!("{:?}", n.learned_scale)),
                 ("learned.bound", o.learned_bound.to_string(), n.learned_bound.to_string()),
                 ("learned.turn", format!("{:?}", o.learned_turn), format!("{:?}", n.learned_turn)),
+                ("learned.route", format!("{:?}", o.learned_route), format!("{:?}", n.learned_route)),
                 ("motion", o.motion.to_string(), n.motion.to_string()),
             ];
             for (field, x, y) in fields {
@@ -375,6 +376,10 @@ impl Checkpoint {
                             return Err(refuse(format!("{what}: `features` of {}({}) differ (length {} and {}, first at input {k}): the networks would see other inputs", op.name, args.join(", "), fx.len(), fy.len())));
                         }
                         m.feature_calls += 1;
+                        let (gx, gy) = (from.learned_group(a, &vf, &args)?, to.learned_group(a, &vt, &args)?);
+                        if gx != gy {
+                            return Err(refuse(format!("{what}: learned.route of {}({}) gives group {gx:?} and {gy:?}: the step would go to other networks", op.name, args.join(", "))));
+                        }
                         for f in &op.learned_base {
                             let bx = from.theta_fn(a, f, &vf, &args, rhai::Dynamic::from(0 as rhai::INT))?;
                             let by = to.theta_fn(a, f, &vt, &args, rhai::Dynamic::from(0 as rhai::INT))?;

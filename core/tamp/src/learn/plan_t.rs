@@ -8,7 +8,8 @@
 //! initial state (unless it closes a cycle) and the generator's next skeleton
 //! joins the pool. Plan `i` uses one of the `n_skeletons` most recent
 //! skeletons (round robin, newest first) with, at every step, one of the
-//! operator's *active* networks drawn uniformly with the seeded RNG. Each is
+//! operator's *active* networks drawn uniformly with the seeded RNG (of the
+//! step's route group when the operator has a `learned.route`). Each is
 //! executed ([`execute_assignment`]: IK, end pose, one motion-planner call per
 //! motion, with the cheaper allotment in `PlanTConfig::exec`); the
 //! motion-feasible ones (every step executed) get `score = −L_τ`, and one is
@@ -44,7 +45,7 @@ use metatamp_plugin_api::MotionPlanner;
 use metatamp_world::SeededRng;
 
 use super::specializers::SpecializerSet;
-use super::trajectory::{PlanTrace, StepGrad, TrajectoryLoss, execute_assignment, execute_per_step, step_loss, trajectory_loss};
+use super::trajectory::{PlanTrace, StepGrad, TrajectoryLoss, execute_assignment, execute_drawn, execute_per_step, step_loss, trajectory_loss};
 use super::LearnError;
 use crate::domain::Domain;
 use crate::problem::Problem;
@@ -180,6 +181,8 @@ pub fn plan_t(
             let sk = &sk;
             let trace = if cfg.per_step {
                 execute_per_step(&mut exec, set, sk, temperature(cfg, t), rng, planner)?
+            } else if set.routed() {
+                execute_drawn(&mut exec, set, sk, rng, planner)?
             } else {
                 let assignment: Vec<usize> = sk
                     .steps

@@ -92,6 +92,9 @@ pub struct SpecializerSet {
     /// `trained[a][i]`: σ_a^i took an optimiser step since it was drawn,
     /// even if its Adam state was reset since (see [`Self::ever_trained`]).
     trained: Vec<Vec<bool>>,
+    /// `groups[a][i]`: the route group σ_a^i serves (`learned.route`; `None`
+    /// without one).
+    groups: Vec<Vec<Option<usize>>>,
     /// Re-initialisations in this set's life, as (counter after it, a, i),
     /// so that a copy's draws can be replayed on the original
     /// ([`Self::replay_reinitializations`]).
@@ -149,6 +152,7 @@ impl SpecializerSet {
             seed,
             reinits: 0,
             trained: Vec::new(),
+            groups: Vec::new(),
             reinit_log: Vec::new(),
         };
         let view = probe.view();
@@ -158,8 +162,8 @@ impl SpecializerSet {
             let args: Vec<String> = (0..op.args.len()).map(|k| objects.get(k).cloned().unwrap_or_default()).collect();
             let inputs = script_features(domain, &view, &args, 0)?.len();
             let spec = NetSpec { inputs, outputs: op.params.dim(), hidden: hidden.to_vec() };
-            let mut ids = Vec::with_capacity(op.learned_specializers);
-            for i in 0..op.learned_specializers {
+            let mut ids = Vec::with_capacity(op.learned_networks());
+            for i in 0..op.learned_networks() {
                 let net_seed = mix_seed(seed, a as u64, i as u64);
                 let id = set
                     .backend
@@ -173,6 +177,7 @@ impl SpecializerSet {
             }
             set.active.push(vec![true; ids.len()]);
             set.trained.push(vec![false; ids.len()]);
+            set.groups.push((0..ids.len()).map(|i| op.learned_group_of(i)).collect());
             set.nets.push(ids);
             set.specs.push(spec);
         }
@@ -193,6 +198,7 @@ impl SpecializerSet {
             seed: self.seed,
             reinits: self.reinits,
             trained: self.trained.clone(),
+            groups: self.groups.clone(),
             reinit_log: self.reinit_log.clone(),
         })
     }
@@ -222,6 +228,17 @@ impl SpecializerSet {
     pub fn active_indices(&self, a: usize) -> Vec<usize> {
         self.active[a].iter().enumerate().filter(|(_, b)| **b).map(|(i, _)| i).collect()
     }
+    /// The networks a step of operator `a` at `state` may use: the active
+    /// ones of the step's route group (`learned.route`), or every active one
+    /// without a route.
+    pub fn step_candidates(&self, domain: &Domain, a: usize, state: &StateView, args: &[String]) -> Result<Vec<usize>, ScriptError> {
+        let group = domain.learned_group(a, state, args)?;
+        Ok(self.active[a].iter().enumerate().filter(|(i, on)| **on && (group.is_none() || self.groups[a][*i] == group)).map(|(i, _)| i).collect())
+    }
+    /// Does any operator route its steps to groups of networks?
+    pub fn routed(&self) -> bool {
+        self.groups.iter().flatten().any(|g| g.is_some())
+    }
     /// Activates every network.
     pub fn activate_all(&mut self) {
         for m in &mut self.active {
@@ -232,6 +249,12 @@ impl SpecializerSet {
     pub fn set_active(&mut self, a: usize, mask: &[bool]) -> Result<(), LearnError> {
         if mask.len() != self.nets[a].len() || !mask.iter().any(|b| *b) {
             return Err(LearnError::Setup(format!("active mask {mask:?} for operator {a}: needs {} entries, at least one true", self.nets[a].len())));
+        }
+        let groups = &self.groups[a];
+        if let Some(g) = groups.iter().flatten().find(|g| !mask.iter().zip(groups).any(|(on, h)| *on && h == &Some(**g))) {
+            return Err(LearnError::Setup(format!(
+                "active mask {mask:?} for operator {a} leaves route group {g} (`learned.groups`) without a network; a routed operator needs at least one active network per group (subset selection picks per operator, not per group: train routed domains with AD)"
+            )));
         }
         self.active[a] = mask.to_vec();
         Ok(())
@@ -461,7 +484,7 @@ fn learned_candidates(set: &mut SpecializerSet, ctx: &StepContext<'_>) -> Result
     let n_bases = ctx.domain.operators[a].learned_base.len().max(1);
     let mut bases: Vec<Option<Vec<f64>>> = vec![None; n_bases];
     let mut out = Vec::new();
-    for i in set.active_indices(a) {
+    for i in set.step_candidates(ctx.domain, a, ctx.state, ctx.args)? {
         let k = i % n_bases;
         if bases[k].is_none() {
             bases[k] = Some(set.base(ctx.domain, a, k, ctx.state, ctx.args, ctx.step)?);

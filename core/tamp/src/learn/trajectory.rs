@@ -175,6 +175,31 @@ pub fn execute_assignment(
     run_plan(exec, set, skeleton, planner, |exec, set, planner, j, state, features, stats| propose(exec, set, planner, skeleton, j, assignment[j], state, features, stats))
 }
 
+/// Runs `skeleton` with, at each step, one of the step's candidate networks
+/// ([`SpecializerSet::step_candidates`]: the active networks of its route
+/// group) drawn uniformly with `rng` when the step is reached. PlanT's
+/// uniform draw for a set with `learned.route`; without routes PlanT draws
+/// the whole assignment before executing ([`execute_assignment`]), the same
+/// distribution with the draws in another order.
+pub fn execute_drawn(
+    exec: &mut StepExecutor<'_>,
+    set: &mut SpecializerSet,
+    skeleton: &Skeleton,
+    rng: &mut metatamp_world::SeededRng,
+    planner: &mut dyn MotionPlanner,
+) -> Result<PlanTrace, LearnError> {
+    let domain = exec.domain;
+    run_plan(exec, set, skeleton, planner, |exec, set, planner, j, state, features, stats| {
+        let st = &skeleton.steps[j];
+        let nets = set.step_candidates(domain, st.operator, state, &st.args)?;
+        if nets.is_empty() {
+            return Err(LearnError::Setup(format!("operator `{}` has no active network for this step's route group", domain.operators[st.operator].name)));
+        }
+        let net = nets[rand::RngExt::random_range(rng, 0..nets.len())];
+        propose(exec, set, planner, skeleton, j, net, state, features, stats)
+    })
+}
+
 /// Runs `skeleton` choosing the network at each step by its own effects'
 /// loss (`PlanTConfig::per_step`): at step `j` every active network of
 /// the operator proposes θ from the same state, each proposal is executed
@@ -202,7 +227,7 @@ pub fn execute_per_step(
         let a = skeleton.steps[j].operator;
         let mut feasible: Vec<(Proposal, f64)> = Vec::new();
         let mut failed: Vec<Proposal> = Vec::new();
-        for net in set.active_indices(a) {
+        for net in set.step_candidates(domain, a, state, &skeleton.steps[j].args)? {
             let p = propose(exec, set, planner, skeleton, j, net, state, features.clone(), stats)?;
             if p.failure.is_some() {
                 failed.push(p);
