@@ -491,7 +491,11 @@ fn learned_candidates(set: &mut SpecializerSet, ctx: &StepContext<'_>) -> Result
         }
         let base = bases[k].as_deref().expect("filled above");
         let theta = set.theta_from(ctx.domain, a, i, &x, base).map_err(|e| to_script(ctx.domain, e))?;
-        out.push(Candidate { source: ThetaSourceKind::Learned(i), label: format!("net {i}"), theta });
+        let label = match (&ctx.domain.operators[a].learned_route, set.groups[a][i]) {
+            (Some(r), Some(g)) => format!("net {i} ({})", r.groups[g]),
+            _ => format!("net {i}"),
+        };
+        out.push(Candidate { source: ThetaSourceKind::Learned(i), label, theta });
     }
     Ok(out)
 }
