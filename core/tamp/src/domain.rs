@@ -1380,8 +1380,7 @@ impl Domain {
         let s = crate::script_api::ScriptState(Arc::new(state.clone()));
         let v: Dynamic = self.call(&r.function, (s, args_array(args)))?;
         let at = |message: String| ScriptError::at(&self.file, metatamp_script::fn_position(&self.ast, &r.function, 2).unwrap_or(Position::NONE), message);
-        let found = v.to_string();
-        let name = v.into_immutable_string().map_err(|_| at(format!("`{}` must return a string, one of {:?}; got {found}", r.function, r.groups)))?;
+        let name = v.into_immutable_string().map_err(|found| at(format!("`{}` must return a string, one of {:?}; got a {found}", r.function, r.groups)))?;
         r.groups.iter().position(|g| g.as_str() == name.as_str()).map(Some).ok_or_else(|| {
             at(format!("`{}` returned \"{name}\" for operator `{}` with arguments {args:?}; `learned.groups` is {:?}", r.function, self.operators[a].name, r.groups))
         })

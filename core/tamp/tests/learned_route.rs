@@ -36,7 +36,7 @@ fn routed_source(route: &str) -> String {
         src.insert_str(end, &format!(", {route}"));
     }
     let op = src.find("operator(\"moveToGrasp\"").unwrap();
-    src.insert_str(op, "fn kind_route(state, args) { state.object_kind(args[0]) }\nfn bad_route(state, args) { \"plate\" }\n");
+    src.insert_str(op, "fn kind_route(state, args) { state.object_kind(args[0]) }\nfn bad_route(state, args) { \"plate\" }\nfn number_route(state, args) { 3 }\n");
     src
 }
 
@@ -154,6 +154,10 @@ fn a_bad_route_declaration_or_value_is_an_error_at_the_script() {
     let p = generate(&d, "eval_mix_all", 3, 0).unwrap();
     let e = s.step_candidates(&d, op(&d, "moveToGrasp"), &p.view(), &[p.scene.objects[0].name.clone()]).unwrap_err().to_string();
     assert!(e.contains("tabletop_route.rhai:") && e.contains("`bad_route` returned \"plate\"") && e.contains("learned.groups"), "{e}");
+    let d = load(&routed_source("route: \"number_route\", groups: [\"cylinder\", \"bowl\", \"vase\"]")).unwrap();
+    let s = set(&d, 0);
+    let e = s.step_candidates(&d, op(&d, "moveToGrasp"), &p.view(), &[p.scene.objects[0].name.clone()]).unwrap_err().to_string();
+    assert!(e.contains("tabletop_route.rhai:") && e.contains("`number_route` must return a string") && e.contains("got a i64"), "{e}");
 }
 
 #[test]
