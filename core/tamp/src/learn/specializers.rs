@@ -1,6 +1,7 @@
 //! `Σ(W)`: the learned specializers of every operator.
 //!
-//! Operator `a` has `OperatorDecl::learned_specializers` networks σ_a^i. Each
+//! Operator `a` has `OperatorDecl::learned_networks` networks σ_a^i
+//! (`learned.count`, times the route groups if it has `learned.route`). Each
 //! maps the script's `features(state, args, step)` to `y`, and θ is
 //! `clamp(base(state, args, step) + scale ⊙ y)` into the operator's bounds:
 //! the script names a reference pose (`learned.base`; the middle of the
@@ -130,7 +131,7 @@ pub fn script_features(domain: &Domain, state: &StateView, args: &[String], step
 
 impl SpecializerSet {
     /// Builds `Σ(W)` for `domain` at `probe`'s object count: operator `a`
-    /// gets `learned_specializers` networks with inputs = the length of the
+    /// gets `learned_networks()` networks with inputs = the length of the
     /// script's features on `probe`'s initial state, outputs = θ's dimension,
     /// the given hidden widths. Network `(a, i)` is initialised from
     /// `mix_seed(seed, a, i)`.
@@ -251,7 +252,8 @@ impl SpecializerSet {
             return Err(LearnError::Setup(format!("active mask {mask:?} for operator {a}: needs {} entries, at least one true", self.nets[a].len())));
         }
         let groups = &self.groups[a];
-        if let Some(g) = groups.iter().flatten().find(|g| !mask.iter().zip(groups).any(|(on, h)| *on && h == &Some(**g))) {
+        let served = |g: usize| groups.iter().zip(mask).any(|(h, on)| *on && *h == Some(g));
+        if let Some(g) = groups.iter().flatten().copied().find(|g| !served(*g)) {
             return Err(LearnError::Setup(format!(
                 "active mask {mask:?} for operator {a} leaves route group {g} (`learned.groups`) without a network; a routed operator needs at least one active network per group (subset selection picks per operator, not per group: train routed domains with AD)"
             )));
