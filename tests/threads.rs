@@ -70,3 +70,20 @@ fn meta_training_gives_the_same_weights_with_one_and_two_threads() {
     }
     assert_eq!(sums[0], sums[1], "weights differ between 1 and 2 threads");
 }
+
+/// SS searches a batch's problems side by side, and the combinations share
+/// each problem's step memo across threads: its choice (and so the weights
+/// its gradient steps move) is the same at one and two threads.
+#[test]
+fn subset_selection_gives_the_same_weights_with_one_and_two_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sums = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.path().join(format!("ss{threads}.json"));
+        metatamp(threads, &["meta-train", "--learner", "ss", "--objects", "2", "--iters", "3", "--seed", "6", "--out"], &out);
+        let v = read(&out);
+        assert_eq!(v["iteration"], 3);
+        sums.push(v["weights_checksum"].as_str().unwrap().to_string());
+    }
+    assert_eq!(sums[0], sums[1], "weights differ between 1 and 2 threads");
+}

@@ -100,6 +100,11 @@ pub struct LearnSettings {
     /// the default: the paper's 0-1 count).
     #[serde(default)]
     pub ss_graded: bool,
+    /// SS: share step outcomes across a selection's combinations
+    /// (`SubsetConfig::memo`; true, the default). A unit record without it
+    /// predates the option and searched without it (false).
+    #[serde(default)]
+    pub ss_step_memo: bool,
     /// How motions are checked while learning and in the curve evaluations
     /// (default certified; `SearchConfig::motion_check`).
     #[serde(default = "certified")]
@@ -141,6 +146,7 @@ impl Default for LearnSettings {
             ss_timeout: ss.search.timeout.as_secs_f64(),
             ss_effort_per_object: 5,
             ss_graded: ss.graded,
+            ss_step_memo: ss.memo,
             motion_check: MotionCheckKind::Certified,
             inner_keep_optimizer: metatamp_tamp::learn::meta::KEEP_OPTIMIZER,
         }
@@ -193,6 +199,7 @@ impl LearnSettings {
             k: 1,
             search: SearchConfig { timeout: ss_timeout, max_effort: Some(self.ss_effort_per_object.max(1) * objects), record_attempts: false, motion_check: self.motion_check, ..SearchConfig::default() },
             graded: self.ss_graded,
+            memo: self.ss_step_memo,
         })
     }
 

@@ -96,6 +96,13 @@ pub struct LearnArgs {
     #[arg(long, value_name = "BOOL")]
     #[serde(default)]
     pub ss_graded: Option<bool>,
+    /// SS: seed every step of `L_S`'s searches from what it is and reuse
+    /// the outcomes other combinations already found on the same problem
+    /// (true, the default; false: each search seeded by its problem, every
+    /// step executed).
+    #[arg(long, value_name = "BOOL")]
+    #[serde(default)]
+    pub ss_step_memo: Option<bool>,
     /// How motions are checked while learning and evaluating: `certified`
     /// (the default) or `discrete` (for comparison).
     #[arg(long, value_name = "certified|discrete")]
@@ -144,6 +151,7 @@ impl LearnArgs {
             ss_timeout: self.ss_timeout,
             ss_effort_per_object: self.ss_effort_per_object,
             ss_graded: self.ss_graded.unwrap_or(d.ss_graded),
+            ss_step_memo: self.ss_step_memo.unwrap_or(d.ss_step_memo),
             motion_check: self.motion_check.unwrap_or(d.motion_check),
             inner_keep_optimizer: self.inner_keep_optimizer.unwrap_or(d.inner_keep_optimizer),
         }

@@ -60,7 +60,8 @@
 //! - `Specializers` values have `objects`, `learner` and `iteration`.
 //! - Learner options (as `metatamp meta-train`): `planner, n_plans,
 //!   n_skeletons, t0, tau, plan_timeout, batch, lr, failure_weight, partial_plans, per_step, ss_batch, ss_timeout,
-//!   ss_effort_per_object, ss_graded, motion_check, inner_keep_optimizer`.
+//!   ss_effort_per_object, ss_graded, ss_step_memo, motion_check,
+//!   inner_keep_optimizer`.
 //!
 //! Every option map is checked: an unknown name or a wrong type is an error
 //! at the call's `file:line:col`.

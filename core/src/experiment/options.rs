@@ -121,7 +121,7 @@ pub(super) fn opt_specializers(ctx: &NativeCallContext, m: &Map, func: &str) -> 
 
 /// The options of the learners (see [`LearnSettings`]), shared by
 /// `meta_train`, `adapt` and `adapt_and_evaluate`.
-pub(super) const LEARN_OPTIONS: [&str; 17] = ["planner", "n_plans", "n_skeletons", "t0", "tau", "plan_timeout", "batch", "lr", "failure_weight", "partial_plans", "per_step", "ss_batch", "ss_timeout", "ss_effort_per_object", "ss_graded", "motion_check", "inner_keep_optimizer"];
+pub(super) const LEARN_OPTIONS: [&str; 18] = ["planner", "n_plans", "n_skeletons", "t0", "tau", "plan_timeout", "batch", "lr", "failure_weight", "partial_plans", "per_step", "ss_batch", "ss_timeout", "ss_effort_per_object", "ss_graded", "ss_step_memo", "motion_check", "inner_keep_optimizer"];
 
 
 /// The `hidden` option: layer widths, each an integer ≥ 1 (default the
@@ -158,6 +158,7 @@ pub(super) fn learn_settings(ctx: &NativeCallContext, m: &Map) -> HostResult<Lea
         ss_timeout: opt_f(ctx, m, "ss_timeout", d.ss_timeout)?,
         ss_effort_per_object: opt_usize(ctx, m, "ss_effort_per_object", d.ss_effort_per_object, 1)?,
         ss_graded: opt_b(ctx, m, "ss_graded", d.ss_graded)?,
+        ss_step_memo: opt_b(ctx, m, "ss_step_memo", d.ss_step_memo)?,
         motion_check: opt_s(ctx, m, "motion_check", &d.motion_check.to_string())?.parse().map_err(|e: String| host_error(ctx, e))?,
         inner_keep_optimizer: opt_b(ctx, m, "inner_keep_optimizer", d.inner_keep_optimizer)?,
     })

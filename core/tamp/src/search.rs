@@ -65,6 +65,10 @@ pub struct StepContext<'a> {
     pub args: &'a [String],
     pub step: usize,
     pub state: &'a StateView,
+    /// The search's step memo, if it has one: a strategy whose proposals
+    /// are functions of the state (the learned networks' features and
+    /// bases) may keep them there ([`crate::step::StepMemo::remember`]).
+    pub memo: Option<&'a crate::step::StepMemo>,
 }
 
 /// The continuous-parameter search strategy: the baselines and learned specializers.
@@ -577,7 +581,7 @@ impl Run<'_, '_> {
         let domain = self.exec.domain;
         let st = &sk.steps[j];
         let op = &domain.operators[st.operator];
-        let ctx = StepContext { domain, operator: st.operator, args: &st.args, step: j, state };
+        let ctx = StepContext { domain, operator: st.operator, args: &st.args, step: j, state, memo: self.exec.memo };
         let t_propose = Instant::now();
         let proposed = self.strategy.candidates(&ctx);
         self.stats.propose_time_s += t_propose.elapsed().as_secs_f64();
@@ -670,11 +674,19 @@ pub fn script_deadline(deadline: Instant, timeout: Duration) -> metatamp_script:
 impl Searcher<'_> {
     /// Runs `Plan` on the problem.
     pub fn run(&mut self) -> Result<SearchOutcome, ScriptError> {
+        self.run_with_memo(None)
+    }
+
+    /// Runs `Plan` on the problem with a step memo for it
+    /// ([`crate::step::StepMemo`]: steps seeded from what they are, and
+    /// outcomes other searches of the same problem already found reused).
+    pub fn run_with_memo(&mut self, memo: Option<&crate::step::StepMemo>) -> Result<SearchOutcome, ScriptError> {
         let started = Instant::now();
         let deadline = deadline_after(started, self.config.timeout);
         let _scripts = script_deadline(deadline, self.config.timeout);
         let mut exec = StepExecutor::new(self.domain, self.problem, self.config, self.config.seed ^ 0x1357_9bdf, deadline)?;
         exec.stop = self.stop;
+        exec.memo = memo;
         let t_task = Instant::now();
         let mut skeletons = SkeletonGenerator::new(self.domain, self.problem)?;
         let task_planning_s = t_task.elapsed().as_secs_f64();

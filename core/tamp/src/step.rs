@@ -18,14 +18,30 @@
 //! feasibility check); the validator replays a recorded configuration and
 //! path instead of solving.
 //!
+//! **Step memo** ([`StepMemo`], subset selection's searches): with a memo,
+//! every step's randomness (the IK restarts, the motion planner) is seeded
+//! from what the step is — the problem's seed, its index, operator,
+//! arguments and positive effects, the state's bits and θ's bits
+//! ([`StepKey`]) — so a step's outcome is a function of them, and a memo
+//! that caches keeps each outcome for every later search of the same
+//! problem with the same key. SS searches every combination of networks on
+//! the same batch: the combinations that share the networks of a plan's
+//! first steps repeat those steps exactly (at three objects 93 % of its step
+//! executions repeat one already made). A cached outcome is replayed with the
+//! counters it added (motion calls, validity checks, IK failures), so a
+//! search with a caching memo returns what the same search with a seeding
+//! one does, bit for bit (times aside). Outcomes the clock decided (a
+//! motion stopped by the deadline or the stop flag) and script errors are
+//! never cached.
+//!
 //! The one infeasibility policy ([`Obstructions`]) lives here too: a motion
 //! failure caused by a movable object `b` still on the start table while
 //! handling `o` (`b` in the colliding end configuration, or on the straight
 //! line of a motion the planner could not find) yields `Obstructs(b, o)`,
 //! unless that closes a cycle of obstructions.
 
-use std::collections::HashSet;
-use std::sync::atomic::AtomicBool;
+use std::collections::{HashMap, HashSet};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -83,6 +99,7 @@ pub struct Executed {
 }
 
 /// A step that did not execute, or whose effects do not hold.
+#[derive(Clone)]
 pub struct StepFailure {
     pub reason: FailureReason,
     /// The state `apply` produced, when it ran (its effects' losses are
@@ -142,6 +159,9 @@ pub struct StepExecutor<'a> {
     pub self_check: Option<Arc<Mutex<CollisionChecker>>>,
     pub deadline: Instant,
     pub stop: Option<&'a AtomicBool>,
+    /// Seed each step from its key and, if the memo caches, reuse outcomes
+    /// (module docs, "Step memo"). Search mode only.
+    pub memo: Option<&'a StepMemo>,
 }
 
 impl<'a> StepExecutor<'a> {
@@ -149,7 +169,7 @@ impl<'a> StepExecutor<'a> {
         use rand::SeedableRng;
         let checker = CollisionChecker::new(&problem.scene).map_err(|e| ScriptError::in_file(&domain.file, format!("cannot build the collision world: {e}")))?;
         let self_check = config.ik.avoid_self_collision.then(|| Arc::new(Mutex::new(checker.clone())));
-        Ok(Self { domain, problem, config, checker, ik_rng: Arc::new(Mutex::new(SeededRng::seed_from_u64(ik_seed))), self_check, deadline, stop: None })
+        Ok(Self { domain, problem, config, checker, ik_rng: Arc::new(Mutex::new(SeededRng::seed_from_u64(ik_seed))), self_check, deadline, stop: None, memo: None })
     }
 
     /// Is object `o` resting on the table it started on in `ws`?
@@ -158,8 +178,40 @@ impl<'a> StepExecutor<'a> {
     }
 
     /// Executes `step` with θ from `state`. `planner` is needed for motion
-    /// operators in Search and Score modes.
+    /// operators in Search and Score modes. With a memo (Search mode), the
+    /// step is seeded from its key and, if the memo caches, an outcome
+    /// already known is replayed (module docs, "Step memo").
     pub fn execute(
+        &mut self,
+        mut planner: Option<&mut dyn MotionPlanner>,
+        mode: StepMode<'_>,
+        step: StepSpec<'_>,
+        state: &StateView,
+        theta: &[f64],
+        stats: &mut SearchStats,
+    ) -> Result<Executed, StepFailure> {
+        let Some(memo) = self.memo.filter(|_| matches!(mode, StepMode::Search)) else {
+            return self.execute_now(planner, mode, step, state, theta, stats);
+        };
+        use rand::SeedableRng;
+        let key = StepKey::new(step, state, theta);
+        if let Some(known) = memo.get(&key) {
+            known.counters.add_to(stats);
+            return known.outcome;
+        }
+        let seed = key.seed(self.problem.seed);
+        *self.ik_rng.lock().unwrap_or_else(|e| e.into_inner()) = SeededRng::seed_from_u64(seed);
+        if let Some(p) = planner.as_mut() {
+            p.set_seed(seed ^ 0x5eed);
+        }
+        let before = Counters::of(stats);
+        let outcome = self.execute_now(planner, mode, step, state, theta, stats);
+        let clock = Instant::now() >= self.deadline || self.stop.is_some_and(|f| f.load(Ordering::Relaxed));
+        memo.put(key, &outcome, Counters::of(stats).minus(before), clock);
+        outcome
+    }
+
+    fn execute_now(
         &mut self,
         planner: Option<&mut dyn MotionPlanner>,
         mode: StepMode<'_>,
@@ -332,6 +384,208 @@ impl<'a> StepExecutor<'a> {
             }
         }
         hit
+    }
+}
+
+/// What determines a step's outcome (module docs, "Step memo"), for one
+/// problem: the step's index, operator, arguments and positive effects, the
+/// state's bits and θ's bits.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct StepKey {
+    index: usize,
+    operator: usize,
+    args: Vec<String>,
+    add: Vec<GroundAtom>,
+    /// The state (configuration, object poses, what is held and how, the
+    /// grasp θ, the last release) and θ, as bits.
+    bits: Vec<u64>,
+}
+
+impl StepKey {
+    pub fn new(step: StepSpec<'_>, state: &StateView, theta: &[f64]) -> Self {
+        let mut bits = state_bits(state, 1 + theta.len());
+        bits.push(theta.len() as u64);
+        bits.extend(theta.iter().map(|x| x.to_bits()));
+        Self { index: step.index, operator: step.operator, args: step.args.to_vec(), add: step.add.to_vec(), bits }
+    }
+
+    /// The step's seed for a problem seeded `problem`: a fixed mix of the
+    /// key (SplitMix64 steps), the same on every machine and build.
+    pub fn seed(&self, problem: u64) -> u64 {
+        fn mix(h: u64, v: u64) -> u64 {
+            let mut z = (h ^ v).wrapping_add(0x9e37_79b9_7f4a_7c15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^ (z >> 31)
+        }
+        fn text(mut h: u64, s: &str) -> u64 {
+            for c in s.as_bytes().chunks(8) {
+                let mut w = [0u8; 8];
+                w[..c.len()].copy_from_slice(c);
+                h = mix(h, u64::from_le_bytes(w));
+            }
+            mix(h, s.len() as u64)
+        }
+        let mut h = mix(mix(mix(0x5_7e9_5eed, problem), self.index as u64), self.operator as u64);
+        for a in &self.args {
+            h = text(h, a);
+        }
+        for atom in &self.add {
+            h = text(h, &atom.predicate);
+            for a in &atom.args {
+                h = text(h, a);
+            }
+        }
+        self.bits.iter().fold(h, |h, &b| mix(h, b))
+    }
+}
+
+/// A state as bits: the configuration, the object poses, what is held and
+/// how, the grasp θ and the last release (`extra`: room to reserve).
+fn state_bits(state: &StateView, extra: usize) -> Vec<u64> {
+    let ws = &state.ws;
+    let mut bits: Vec<u64> = Vec::with_capacity(ws.q.len() + 7 * ws.object_poses.len() + 24 + extra);
+    let iso = |bits: &mut Vec<u64>, p: &Iso3| {
+        bits.extend(p.translation.vector.iter().map(|x| x.to_bits()));
+        bits.extend(p.rotation.coords.iter().map(|x| x.to_bits()));
+    };
+    bits.extend(ws.q.iter().map(|x| x.to_bits()));
+    for p in &ws.object_poses {
+        iso(&mut bits, p);
+    }
+    match ws.held {
+        Some(h) => {
+            bits.push(h.object as u64);
+            iso(&mut bits, &h.grasp);
+        }
+        None => bits.push(u64::MAX),
+    }
+    match state.grasp_theta {
+        Some(t) => bits.extend(t.iter().map(|x| x.to_bits())),
+        None => bits.push(u64::MAX),
+    }
+    match state.released {
+        Some(r) => {
+            bits.push(r.object as u64);
+            bits.extend(r.offset.iter().chain(&r.grasp_theta).map(|x| x.to_bits()));
+        }
+        None => bits.push(u64::MAX),
+    }
+    bits
+}
+
+/// A script value a strategy computes from the state alone, kept by
+/// [`StepMemo::remember`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Remembered {
+    /// The domain's `features(state, args, step)`.
+    Features,
+    /// Operator `operator`'s `learned.base` entry `index`.
+    Base { operator: usize, index: usize },
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+struct ValueKey {
+    what: Remembered,
+    args: Vec<String>,
+    step: usize,
+    bits: Vec<u64>,
+}
+
+/// The counters a step adds to [`SearchStats`] (times are not replayed).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Counters {
+    motion_calls: u64,
+    validity_checks: u64,
+    ik_failures: usize,
+}
+
+impl Counters {
+    fn of(s: &SearchStats) -> Self {
+        Self { motion_calls: s.motion_calls, validity_checks: s.validity_checks, ik_failures: s.ik_failures }
+    }
+    fn minus(self, o: Self) -> Self {
+        Self { motion_calls: self.motion_calls - o.motion_calls, validity_checks: self.validity_checks - o.validity_checks, ik_failures: self.ik_failures - o.ik_failures }
+    }
+    fn add_to(self, s: &mut SearchStats) {
+        s.motion_calls += self.motion_calls;
+        s.validity_checks += self.validity_checks;
+        s.ik_failures += self.ik_failures;
+    }
+}
+
+#[derive(Clone)]
+struct Known {
+    outcome: Result<Executed, StepFailure>,
+    counters: Counters,
+}
+
+/// Step outcomes of one problem (module docs, "Step memo"), shared by the
+/// searches that use it (thread-safe). [`StepMemo::seeding`] only seeds each
+/// step from its key; [`StepMemo::caching`] also keeps the outcomes.
+pub struct StepMemo {
+    cache: bool,
+    known: Mutex<HashMap<StepKey, Known>>,
+    values: Mutex<HashMap<ValueKey, Vec<f64>>>,
+    hits: AtomicU64,
+    misses: AtomicU64,
+}
+
+impl StepMemo {
+    /// Seeds every step from its key and keeps every outcome.
+    pub fn caching() -> Self {
+        Self { cache: true, known: Mutex::new(HashMap::new()), values: Mutex::new(HashMap::new()), hits: AtomicU64::new(0), misses: AtomicU64::new(0) }
+    }
+    /// Seeds every step from its key; keeps nothing (what a caching memo
+    /// must reproduce).
+    pub fn seeding() -> Self {
+        Self { cache: false, ..Self::caching() }
+    }
+    /// Steps replayed from the memo.
+    pub fn hits(&self) -> u64 {
+        self.hits.load(Ordering::Relaxed)
+    }
+    /// Steps executed.
+    pub fn misses(&self) -> u64 {
+        self.misses.load(Ordering::Relaxed)
+    }
+    /// `compute()`'s value for `what` at this state, arguments and step: kept
+    /// the first time (a caching memo), returned after. The value must be a
+    /// function of them (a domain's features and bases are: scripts have no
+    /// other input). Errors are not kept.
+    pub fn remember(&self, what: Remembered, args: &[String], step: usize, state: &StateView, compute: &mut dyn FnMut() -> Result<Vec<f64>, ScriptError>) -> Result<Vec<f64>, ScriptError> {
+        if !self.cache {
+            return compute();
+        }
+        let key = ValueKey { what, args: args.to_vec(), step, bits: state_bits(state, 0) };
+        if let Some(v) = self.values.lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
+            return Ok(v.clone());
+        }
+        let v = compute()?;
+        self.values.lock().unwrap_or_else(|e| e.into_inner()).insert(key, v.clone());
+        Ok(v)
+    }
+
+    fn get(&self, key: &StepKey) -> Option<Known> {
+        let known = if self.cache { self.known.lock().unwrap_or_else(|e| e.into_inner()).get(key).cloned() } else { None };
+        let counter = if known.is_some() { &self.hits } else { &self.misses };
+        counter.fetch_add(1, Ordering::Relaxed);
+        known
+    }
+    /// Keeps `outcome` unless the clock may have decided it (`clock`: the
+    /// deadline passed or the stop flag was raised by the step's end; a
+    /// motion that timed out or was stopped) or it is a script error.
+    fn put(&self, key: StepKey, outcome: &Result<Executed, StepFailure>, counters: Counters, clock: bool) {
+        let timed = |status: &str| status == PlannerStatus::Timeout.as_str() || status == PlannerStatus::Stopped.as_str();
+        let keep = self.cache
+            && !clock
+            && match outcome {
+                Ok(_) => true,
+                Err(f) => f.error.is_none() && !matches!(&f.reason, FailureReason::Motion { status, .. } if timed(status)) && !matches!(f.reason, FailureReason::Script { .. }),
+            };
+        if keep {
+            self.known.lock().unwrap_or_else(|e| e.into_inner()).insert(key, Known { outcome: outcome.clone(), counters });
+        }
     }
 }
 

@@ -146,7 +146,7 @@ fn learned_strategy_offers_the_active_networks_within_bounds() {
     let p = generate(&d, "eval_mix_all", 2, 4).unwrap();
     let view = p.view();
     let args = vec![p.scene.objects[0].name.clone()];
-    let ctx = metatamp_tamp::search::StepContext { domain: &d, operator: 0, args: &args, step: 0, state: &view };
+    let ctx = metatamp_tamp::search::StepContext { domain: &d, operator: 0, args: &args, step: 0, state: &view, memo: None };
     use metatamp_tamp::ThetaStrategy;
     let c = LearnedStrategy { set: &mut s }.candidates(&ctx).unwrap();
     assert_eq!(c.iter().map(|c| c.label.as_str()).collect::<Vec<_>>(), ["net 0", "net 1", "net 2"]);
@@ -164,7 +164,7 @@ fn learned_strategy_offers_the_active_networks_within_bounds() {
     // Features built for 2 objects refuse a 3-object state, saying why.
     let p3 = generate(&d, "eval_mix_all", 3, 4).unwrap();
     let v3 = p3.view();
-    let ctx3 = metatamp_tamp::search::StepContext { domain: &d, operator: 0, args: &args, step: 0, state: &v3 };
+    let ctx3 = metatamp_tamp::search::StepContext { domain: &d, operator: 0, args: &args, step: 0, state: &v3, memo: None };
     let e = LearnedStrategy { set: &mut s }.candidates(&ctx3).err().unwrap().to_string();
     assert!(e.contains("2 objects"), "{e}");
 }
@@ -438,8 +438,8 @@ fn graded_subset_loss_breaks_ties_by_how_far_failed_searches_got() {
     let problems: Vec<Problem> = (0..4).map(|k| generate(&d, "train_cyl_wide", 2, 40 + k).unwrap()).collect();
     let search = SearchConfig { timeout: Duration::from_millis(800), max_effort: Some(8), record_attempts: false, ..SearchConfig::default() };
     let mut planner = RrtConnect::new(0);
-    let binary = zero_one_loss(&d, &problems, &mut s, &search, false, &mut planner, None).unwrap();
-    let graded = zero_one_loss(&d, &problems, &mut s, &search, true, &mut planner, None).unwrap();
+    let binary = zero_one_loss(&d, &problems, &mut s, &search, false, &mut planner, None, None).unwrap();
+    let graded = zero_one_loss(&d, &problems, &mut s, &search, true, &mut planner, None, None).unwrap();
     // The same searches, one by one, as `zero_one_loss` seeds them.
     let (mut failed, mut got) = (0.0, 0.0);
     for p in &problems {
@@ -460,7 +460,7 @@ fn graded_subset_loss_breaks_ties_by_how_far_failed_searches_got() {
     assert!((graded - (failed - 0.5 * got / failed) / n).abs() < 1e-12, "graded {graded}, binary {binary}, progress {got}");
     assert!(graded < binary && graded >= (failed - 0.5) / n);
     // A bound already passed: the count, no tie-break.
-    let bounded = zero_one_loss(&d, &problems, &mut s, &search, true, &mut planner, Some(0)).unwrap();
+    let bounded = zero_one_loss(&d, &problems, &mut s, &search, true, &mut planner, Some(0), None).unwrap();
     assert!(bounded >= 1.0 / n && (bounded * n).fract() == 0.0, "{bounded}");
     // A solved search has progress 1.
     let p = generate(&d, "eval_cyl_mid", 1, 0).unwrap();

@@ -38,7 +38,7 @@ fn first_grasp(d: &Domain, task: &str, seed: u64) -> (Vec<Vec<f64>>, Vec<Vec<f64
     let a = d.operators.iter().position(|o| o.name == "moveToGrasp").unwrap();
     let view = p.view();
     let args = vec![p.scene.objects[0].name.clone()];
-    let ctx = StepContext { domain: d, operator: a, args: &args, step: 0, state: &view };
+    let ctx = StepContext { domain: d, operator: a, args: &args, step: 0, state: &view, memo: None };
     let learned = LearnedStrategy { set: &mut set }.candidates(&ctx).unwrap().into_iter().map(|c| c.theta).collect();
     let hand = Handcrafted.candidates(&ctx).unwrap().into_iter().map(|c| c.theta).collect();
     (learned, hand)

@@ -27,6 +27,7 @@ use super::subset::{SubsetConfig, zero_one_loss};
 use super::LearnError;
 use crate::domain::Domain;
 use crate::problem::Problem;
+use crate::step::StepMemo;
 
 /// [`LearnerServices`] over a domain, one task's data and a specializer set.
 pub struct CoreServices<'a> {
@@ -39,6 +40,9 @@ pub struct CoreServices<'a> {
     ad: &'a AdConfig,
     subset: &'a SubsetConfig,
     problems: Vec<Problem>,
+    /// Per problem, its step memo for `L_S`'s searches (`SubsetConfig::memo`):
+    /// one selection's combinations share it.
+    memos: Vec<StepMemo>,
     /// `None` once accumulated.
     plans: Vec<Option<SampledPlan>>,
     buffer: GradBuffer,
@@ -71,6 +75,7 @@ impl<'a> CoreServices<'a> {
             ad,
             subset,
             problems: Vec::new(),
+            memos: Vec::new(),
             plans: Vec::new(),
             buffer: GradBuffer::new(),
             failure: None,
@@ -129,6 +134,7 @@ impl LearnerServices for CoreServices<'_> {
         match data.sample(self.domain, self.rng) {
             Ok(p) => {
                 self.problems.push(p);
+                self.memos.push(StepMemo::caching());
                 Ok(self.problems.len() as u64 - 1)
             }
             Err(e) => Err(self.fail(e)),
@@ -182,7 +188,10 @@ impl LearnerServices for CoreServices<'_> {
 
     fn zero_one_loss(&mut self, problems: &[ProblemId], max_failures: Option<u64>) -> Result<f64, LearnerError> {
         let batch = problems.iter().map(|&id| self.problem(id).cloned()).collect::<Result<Vec<_>, _>>()?;
-        match zero_one_loss(self.domain, &batch, self.set, &self.subset.search, self.subset.graded, self.planner, max_failures) {
+        // Ids are valid here (`problem` checked them), so are the memos'.
+        let memos: Vec<&StepMemo> = problems.iter().map(|&id| &self.memos[id as usize]).collect();
+        let memos = self.subset.memo.then_some(memos.as_slice());
+        match zero_one_loss(self.domain, &batch, self.set, &self.subset.search, self.subset.graded, self.planner, max_failures, memos) {
             Ok(l) => Ok(l),
             Err(e) => Err(self.fail(e)),
         }

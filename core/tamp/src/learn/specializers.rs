@@ -26,6 +26,7 @@ use crate::domain::Domain;
 use crate::problem::Problem;
 use crate::script_api::{ScriptState, StateView};
 use crate::search::{Candidate, StepContext, ThetaSourceKind, ThetaStrategy};
+use crate::step::Remembered;
 
 /// The paper's hidden layers.
 pub const PAPER_HIDDEN: [usize; 3] = [100, 50, 20];
@@ -480,7 +481,13 @@ impl ThetaStrategy for LearnedStrategy<'_> {
 
 fn learned_candidates(set: &mut SpecializerSet, ctx: &StepContext<'_>) -> Result<Vec<Candidate>, ScriptError> {
     let a = ctx.operator;
-    let x = set.features(ctx.domain, a, ctx.state, ctx.args, ctx.step)?;
+    // Features and bases are functions of the state: a search with a memo
+    // computes each once per state (`StepMemo::remember`).
+    let remember = |what: Remembered, f: &mut dyn FnMut() -> Result<Vec<f64>, ScriptError>| match ctx.memo {
+        Some(m) => m.remember(what, ctx.args, ctx.step, ctx.state, f),
+        None => f(),
+    };
+    let x = remember(Remembered::Features, &mut || set.features(ctx.domain, a, ctx.state, ctx.args, ctx.step))?;
     // Each base at most once (network i uses entry i mod their number), and
     // only for active networks (SS keeps one per operator).
     let n_bases = ctx.domain.operators[a].learned_base.len().max(1);
@@ -489,7 +496,7 @@ fn learned_candidates(set: &mut SpecializerSet, ctx: &StepContext<'_>) -> Result
     for i in set.step_candidates(ctx.domain, a, ctx.state, ctx.args)? {
         let k = i % n_bases;
         if bases[k].is_none() {
-            bases[k] = Some(set.base(ctx.domain, a, k, ctx.state, ctx.args, ctx.step)?);
+            bases[k] = Some(remember(Remembered::Base { operator: a, index: k }, &mut || set.base(ctx.domain, a, k, ctx.state, ctx.args, ctx.step))?);
         }
         let base = bases[k].as_deref().expect("filled above");
         let theta = set.theta_from(ctx.domain, a, i, &x, base).map_err(|e| to_script(ctx.domain, e))?;

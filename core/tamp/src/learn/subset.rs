@@ -27,6 +27,7 @@ use super::LearnError;
 use crate::domain::Domain;
 use crate::problem::Problem;
 use crate::search::{SearchConfig, Searcher};
+use crate::step::StepMemo;
 
 #[derive(Debug, Clone)]
 pub struct SubsetConfig {
@@ -36,6 +37,12 @@ pub struct SubsetConfig {
     pub search: SearchConfig,
     /// The graded tie-break above (false: the paper's 0-1 `L_S`).
     pub graded: bool,
+    /// Remember step outcomes across the combinations of one selection
+    /// ([`crate::step::StepMemo`]; true, the default): each step is seeded
+    /// from what it is, and a step another combination already executed on
+    /// the same problem is replayed. False: each problem's search is seeded
+    /// once, by the problem, and executes every step.
+    pub memo: bool,
 }
 
 impl Default for SubsetConfig {
@@ -44,6 +51,7 @@ impl Default for SubsetConfig {
             k: 1,
             search: SearchConfig { timeout: std::time::Duration::from_secs(3), max_effort: Some(60), record_attempts: false, ..SearchConfig::default() },
             graded: false,
+            memo: true,
         }
     }
 }
@@ -53,6 +61,10 @@ impl Default for SubsetConfig {
 /// With `max_failures = Some(m)` it stops once more than `m` problems have
 /// failed and returns that count's fraction (see
 /// [`metatamp_plugin_api::LearnerServices::zero_one_loss`]).
+///
+/// With `memos` (one [`StepMemo`] per problem, kept by the caller across the
+/// combinations of a selection) every step is seeded from its key and known
+/// outcomes are reused (module docs of [`crate::step`], "Step memo").
 ///
 /// Each problem's search is seeded by the problem alone (planner, IK and
 /// search seeds), so the problems are searched side by side on rayon's
@@ -69,8 +81,14 @@ pub fn zero_one_loss(
     graded: bool,
     planner: &mut dyn MotionPlanner,
     max_failures: Option<u64>,
+    memos: Option<&[&StepMemo]>,
 ) -> Result<f64, LearnError> {
     let n = problems.len();
+    if let Some(m) = memos
+        && m.len() != n
+    {
+        return Err(LearnError::Setup(format!("subset loss: {} step memos for {n} problems", m.len())));
+    }
     let workers = rayon::current_num_threads().min(n).max(1);
     let mut extra: Vec<(SpecializerSet, Box<dyn MotionPlanner>)> = Vec::new();
     for _ in 1..workers {
@@ -92,7 +110,7 @@ pub fn zero_one_loss(
         }
         let i = next.fetch_add(1, Ordering::SeqCst);
         let Some(p) = problems.get(i) else { return };
-        match solves(domain, p, set, search, planner) {
+        match solves(domain, p, set, search, planner, memos.map(|m| m[i])) {
             Ok(None) => {}
             Ok(Some(got)) => {
                 if let Some(slot) = progress.get(i) {
@@ -129,11 +147,11 @@ pub fn zero_one_loss(
 
 /// Searches `p` restricted to the set's active networks: `None` when it is
 /// solved, else how far the search got (`SearchStats::progress`).
-fn solves(domain: &Domain, p: &Problem, set: &mut SpecializerSet, search: &SearchConfig, planner: &mut dyn MotionPlanner) -> Result<Option<f64>, LearnError> {
+fn solves(domain: &Domain, p: &Problem, set: &mut SpecializerSet, search: &SearchConfig, planner: &mut dyn MotionPlanner, memo: Option<&StepMemo>) -> Result<Option<f64>, LearnError> {
     planner.set_seed(p.seed ^ 0x5eed);
     let cfg = SearchConfig { seed: p.seed, ..search.clone() };
     let mut strategy = LearnedStrategy { set };
     let mut s = Searcher { domain, problem: p, planner, strategy: &mut strategy, config: &cfg, stop: None };
-    let out = s.run()?;
+    let out = s.run_with_memo(memo)?;
     Ok((!out.solved()).then_some(out.stats.progress))
 }
