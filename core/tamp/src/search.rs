@@ -35,7 +35,7 @@ use crate::atoms::GroundAtom;
 use crate::domain::Domain;
 use crate::problem::Problem;
 use crate::script_api::{ScriptRng, StateView};
-use crate::skeleton::{Skeleton, SkeletonGenerator};
+use crate::skeleton::{Skeleton, Skeletons};
 pub use crate::step::motion_world;
 use crate::step::{Obstructions, StepExecutor, StepMode, StepSpec};
 
@@ -688,9 +688,10 @@ impl Searcher<'_> {
         exec.stop = self.stop;
         exec.memo = memo;
         let t_task = Instant::now();
-        let mut skeletons = SkeletonGenerator::new(self.domain, self.problem)?;
+        let mut skeletons = Skeletons::new(self.domain, self.problem, memo.and_then(|m| m.skeletons()))?;
+        let unachievable = skeletons.unachievable_goal()?;
         let task_planning_s = t_task.elapsed().as_secs_f64();
-        if let Some(g) = skeletons.unachievable_goal() {
+        if let Some(g) = unachievable {
             return Ok(SearchOutcome {
                 stop: StopReason::SymbolicallyUnsolvable,
                 plan: None,
@@ -733,11 +734,7 @@ impl Searcher<'_> {
                 None if run.strategy.is_stochastic() && run.stats.skeletons > last_restart_at => {
                     last_restart_at = run.stats.skeletons;
                     let t_task = Instant::now();
-                    skeletons = SkeletonGenerator::new(self.domain, self.problem)?;
-                    let facts = run.obstructions.facts();
-                    if !facts.is_empty() {
-                        skeletons.add_init_facts(&facts)?;
-                    }
+                    skeletons.restart(&run.obstructions.facts())?;
                     run.stats.task_planning_time_s += t_task.elapsed().as_secs_f64();
                     continue;
                 }

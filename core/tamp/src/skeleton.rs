@@ -166,6 +166,126 @@ impl<'d> SkeletonGenerator<'d> {
     }
 }
 
+/// One call a search made of its skeleton generator: the generator's output
+/// is a function of the calls before it.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub enum SkeletonCall {
+    Next,
+    Facts(Vec<GroundAtom>),
+}
+
+/// What the searches of one problem learnt from its skeleton generator
+/// (kept in a [`crate::step::StepMemo`]): every `next_skeleton`'s answer by
+/// the calls before it, and whether the goal is unachievable.
+#[derive(Default)]
+pub struct SkeletonMemo {
+    answers: std::collections::HashMap<Vec<SkeletonCall>, Option<Skeleton>>,
+    unachievable: Option<Option<String>>,
+}
+
+/// The skeletons of one search: the FF generator itself, or (with a memo)
+/// the answers other searches of the same problem already got for the same
+/// calls, the generator being built — and the calls replayed into it — only
+/// when the search asks something no search asked before. Either way the
+/// search sees the same skeletons.
+pub struct Skeletons<'d> {
+    domain: &'d Domain,
+    problem: &'d Problem,
+    live: Option<SkeletonGenerator<'d>>,
+    memo: Option<&'d std::sync::Mutex<SkeletonMemo>>,
+    calls: Vec<SkeletonCall>,
+}
+
+impl<'d> Skeletons<'d> {
+    pub fn new(domain: &'d Domain, problem: &'d Problem, memo: Option<&'d std::sync::Mutex<SkeletonMemo>>) -> Result<Self, ScriptError> {
+        let mut s = Self { domain, problem, live: None, memo, calls: Vec::new() };
+        if memo.is_none() {
+            s.live = Some(SkeletonGenerator::new(domain, problem)?);
+        }
+        Ok(s)
+    }
+
+    fn lock(m: &std::sync::Mutex<SkeletonMemo>) -> std::sync::MutexGuard<'_, SkeletonMemo> {
+        m.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The generator, built and brought to this search's calls if need be.
+    fn live(&mut self) -> Result<&mut SkeletonGenerator<'d>, ScriptError> {
+        if self.live.is_none() {
+            let mut g = SkeletonGenerator::new(self.domain, self.problem)?;
+            for c in &self.calls {
+                match c {
+                    SkeletonCall::Next => {
+                        g.next_skeleton()?;
+                    }
+                    SkeletonCall::Facts(f) => g.add_init_facts(f)?,
+                }
+            }
+            self.live = Some(g);
+        }
+        Ok(self.live.as_mut().expect("built above"))
+    }
+
+    /// [`SkeletonGenerator::unachievable_goal`].
+    pub fn unachievable_goal(&mut self) -> Result<Option<String>, ScriptError> {
+        if let Some(m) = self.memo
+            && let Some(known) = Self::lock(m).unachievable.clone()
+        {
+            return Ok(known);
+        }
+        let g = self.live()?.unachievable_goal();
+        if let Some(m) = self.memo {
+            Self::lock(m).unachievable = Some(g.clone());
+        }
+        Ok(g)
+    }
+
+    /// [`SkeletonGenerator::next_skeleton`]. Until the generator is built
+    /// the memo answers; once it is (a call no search made before), it
+    /// answers itself, in step with the calls.
+    pub fn next_skeleton(&mut self) -> Result<Option<Skeleton>, ScriptError> {
+        let Some(m) = self.memo else {
+            return self.live()?.next_skeleton();
+        };
+        if self.live.is_none() {
+            self.calls.push(SkeletonCall::Next);
+            if let Some(known) = Self::lock(m).answers.get(&self.calls).cloned() {
+                return Ok(known);
+            }
+            self.calls.pop();
+        }
+        let sk = self.live()?.next_skeleton()?;
+        self.calls.push(SkeletonCall::Next);
+        Self::lock(m).answers.insert(self.calls.clone(), sk.clone());
+        Ok(sk)
+    }
+
+    /// [`SkeletonGenerator::add_init_facts`].
+    pub fn add_init_facts(&mut self, facts: &[GroundAtom]) -> Result<(), ScriptError> {
+        if let Some(g) = self.live.as_mut() {
+            g.add_init_facts(facts)?;
+        }
+        if self.memo.is_some() {
+            self.calls.push(SkeletonCall::Facts(facts.to_vec()));
+        }
+        Ok(())
+    }
+
+    /// Starts the skeletons over with `facts` in the initial state (a
+    /// stochastic strategy's next pass).
+    pub fn restart(&mut self, facts: &[GroundAtom]) -> Result<(), ScriptError> {
+        self.calls.clear();
+        self.live = None;
+        if self.memo.is_none() {
+            self.live = Some(SkeletonGenerator::new(self.domain, self.problem)?);
+        }
+        if !facts.is_empty() {
+            self.add_init_facts(facts)?;
+        }
+        Ok(())
+    }
+}
+
 /// Replays a plan's discrete side on the grounded task, from the problem's
 /// original initial state.
 pub struct SymbolicReplay {

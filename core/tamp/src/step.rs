@@ -27,7 +27,10 @@
 //! problem with the same key. SS searches every combination of networks on
 //! the same batch: the combinations that share the networks of a plan's
 //! first steps repeat those steps exactly (at three objects 93 % of its step
-//! executions repeat one already made). A cached outcome is replayed with the
+//! executions repeat one already made). The memo also keeps what the
+//! strategy computes from a state alone ([`StepMemo::remember`]: the
+//! networks' features and bases) and the skeleton generator's answers
+//! ([`StepMemo::skeletons`], [`crate::skeleton::Skeletons`]). A cached outcome is replayed with the
 //! counters it added (motion calls, validity checks, IK failures), so a
 //! search with a caching memo returns what the same search with a seeding
 //! one does, bit for bit (times aside). Outcomes the clock decided (a
@@ -59,6 +62,7 @@ use crate::domain::{Domain, OperatorDecl};
 use crate::problem::Problem;
 use crate::script_api::{MoveMode, StateView};
 use crate::search::{FailureReason, SearchConfig, SearchStats};
+use crate::skeleton::SkeletonMemo;
 
 /// How a step is executed (module docs).
 #[derive(Debug, Clone, Copy)]
@@ -527,6 +531,7 @@ pub struct StepMemo {
     cache: bool,
     known: Mutex<HashMap<StepKey, Known>>,
     values: Mutex<HashMap<ValueKey, Vec<f64>>>,
+    skeletons: Mutex<SkeletonMemo>,
     hits: AtomicU64,
     misses: AtomicU64,
 }
@@ -534,13 +539,19 @@ pub struct StepMemo {
 impl StepMemo {
     /// Seeds every step from its key and keeps every outcome.
     pub fn caching() -> Self {
-        Self { cache: true, known: Mutex::new(HashMap::new()), values: Mutex::new(HashMap::new()), hits: AtomicU64::new(0), misses: AtomicU64::new(0) }
+        Self { cache: true, known: Mutex::new(HashMap::new()), values: Mutex::new(HashMap::new()), skeletons: Mutex::new(SkeletonMemo::default()), hits: AtomicU64::new(0), misses: AtomicU64::new(0) }
     }
     /// Seeds every step from its key; keeps nothing (what a caching memo
     /// must reproduce).
     pub fn seeding() -> Self {
         Self { cache: false, ..Self::caching() }
     }
+    /// The skeleton generator's answers for this problem (a caching memo):
+    /// the searches sharing the memo ask the generator the same questions.
+    pub fn skeletons(&self) -> Option<&Mutex<SkeletonMemo>> {
+        self.cache.then_some(&self.skeletons)
+    }
+
     /// Steps replayed from the memo.
     pub fn hits(&self) -> u64 {
         self.hits.load(Ordering::Relaxed)

@@ -46,8 +46,9 @@ fn combinations(s: &SpecializerSet) -> usize {
 fn decided(o: &SearchOutcome) -> String {
     let st = &o.stats;
     format!(
-        "stop {:?}\nplan {}\nattempts {}\nskeletons {} candidates {} nodes {} motion calls {} checks {} ik failures {} replans {} progress {:?}",
+        "stop {:?}\nfluents {:?}\nplan {}\nattempts {}\nskeletons {} candidates {} nodes {} motion calls {} checks {} ik failures {} replans {} progress {:?}",
         o.stop,
+        o.infeasibility_fluents,
         serde_json::to_string(&o.plan).unwrap(),
         serde_json::to_string(&o.attempts).unwrap(),
         st.skeletons,
@@ -78,14 +79,18 @@ fn a_caching_memo_changes_no_search_and_replays_most_steps() {
     let d = domain();
     let mut s = set(&d, 2, 3);
     // Generous time, small effort: the clock decides nothing here.
-    let cfg = SearchConfig { timeout: Duration::from_secs(20), max_effort: Some(10), record_attempts: true, ..SearchConfig::default() };
+    let cfg = SearchConfig { timeout: Duration::from_secs(20), max_effort: Some(40), record_attempts: true, ..SearchConfig::default() };
     let problems: Vec<Problem> = (0..2).map(|k| generate(&d, "train_cyl_wide", 2, 60 + k).unwrap()).collect();
     let caching: Vec<StepMemo> = problems.iter().map(|_| StepMemo::caching()).collect();
     let mut differ = Vec::new();
+    let mut replanned = 0;
     for c in 0..combinations(&s) {
         activate(&mut s, c);
         for (p, memo) in problems.iter().zip(&caching) {
-            let cached = decided(&search(&d, p, &mut s, &cfg, memo));
+            let out = search(&d, p, &mut s, &cfg, memo);
+            // A skeleton asked for after a replan.
+            replanned += usize::from(out.stats.replans > 0 && out.stats.skeletons > out.stats.replans);
+            let cached = decided(&out);
             let seeded = decided(&search(&d, p, &mut s, &cfg, &StepMemo::seeding()));
             if cached != seeded {
                 differ.push(format!("combination {c}, problem {}:\n{cached}\n--- seeding only:\n{seeded}", p.seed));
@@ -93,6 +98,9 @@ fn a_caching_memo_changes_no_search_and_replays_most_steps() {
         }
     }
     assert!(differ.is_empty(), "{} searches differ; the first:\n{}", differ.len(), differ[0]);
+    // Searches that added infeasibility fluents and replanned: the skeleton
+    // answers after a fact are reused too.
+    assert!(replanned > 0, "no search replanned: the skeleton memo's facts are not exercised");
     let (hits, misses) = caching.iter().fold((0, 0), |(h, m), x| (h + x.hits(), m + x.misses()));
     assert!(misses > 0 && hits > misses, "{hits} steps replayed, {misses} executed: the memo should replay most of SS's steps");
 }
@@ -122,4 +130,36 @@ fn the_subset_loss_is_the_same_with_and_without_reuse() {
     let seeded = losses(&mut s, false, 1);
     assert_eq!(losses(&mut s, true, 1), seeded);
     assert_eq!(losses(&mut s, true, 2), seeded);
+}
+
+/// The skeleton memo answers a `next_skeleton` by every call before it:
+/// three searches of one problem, with and without an infeasibility fluent
+/// before their second skeleton, each get what a generator of their own
+/// gives for the same calls, whichever asked first.
+#[test]
+fn skeleton_answers_are_keyed_by_every_call_before_them() {
+    use metatamp_tamp::atoms::GroundAtom;
+    use metatamp_tamp::skeleton::{SkeletonGenerator, SkeletonMemo, Skeletons};
+    let d = domain();
+    let p = generate(&d, "train_cyl_wide", 3, 5).unwrap();
+    let name = |i: usize| p.scene.objects[i].name.clone();
+    let fact = GroundAtom { predicate: d.infeasibility.clone().expect("tabletop names its infeasibility fluent"), args: vec![name(1), name(0)] };
+    // `None`: next_skeleton; `Some(facts)`: add_init_facts.
+    let with_fact: Vec<Option<Vec<GroundAtom>>> = vec![None, Some(vec![fact.clone()]), None, None];
+    let without: Vec<Option<Vec<GroundAtom>>> = vec![None, None, None];
+    let fresh = |calls: &[Option<Vec<GroundAtom>>]| -> Vec<String> {
+        let mut g = SkeletonGenerator::new(&d, &p).unwrap();
+        calls.iter().filter_map(|c| match c { None => Some(format!("{:?}", g.next_skeleton().unwrap().map(|s| s.to_string()))), Some(f) => { g.add_init_facts(f).unwrap(); None } }).collect()
+    };
+    let memo = std::sync::Mutex::new(SkeletonMemo::default());
+    let through_memo = |calls: &[Option<Vec<GroundAtom>>]| -> Vec<String> {
+        let mut g = Skeletons::new(&d, &p, Some(&memo)).unwrap();
+        calls.iter().filter_map(|c| match c { None => Some(format!("{:?}", g.next_skeleton().unwrap().map(|s| s.to_string()))), Some(f) => { g.add_init_facts(f).unwrap(); None } }).collect()
+    };
+    let (a, b) = (fresh(&with_fact), fresh(&without));
+    assert_ne!(a[1], b[1], "the fluent should change the second skeleton, else this test shows nothing");
+    assert_eq!(through_memo(&with_fact), a);
+    assert_eq!(through_memo(&without), b);
+    assert_eq!(through_memo(&with_fact), a);
+    assert_eq!(through_memo(&without[..2]), b[..2]);
 }
