@@ -199,9 +199,7 @@ pub struct Skeletons<'d> {
 impl<'d> Skeletons<'d> {
     pub fn new(domain: &'d Domain, problem: &'d Problem, memo: Option<&'d std::sync::Mutex<SkeletonMemo>>) -> Result<Self, ScriptError> {
         let mut s = Self { domain, problem, live: None, memo, calls: Vec::new() };
-        if memo.is_none() {
-            s.live = Some(SkeletonGenerator::new(domain, problem)?);
-        }
+        s.restart(&[])?;
         Ok(s)
     }
 
