@@ -164,7 +164,8 @@ pub struct StepExecutor<'a> {
     pub deadline: Instant,
     pub stop: Option<&'a AtomicBool>,
     /// Seed each step from its key and, if the memo caches, reuse outcomes
-    /// (module docs, "Step memo"). Search mode only.
+    /// (module docs, "Step memo"): Search mode only. PlanT (`Score` mode)
+    /// keeps only its draws' features in it ([`StepMemo::remember`]).
     pub memo: Option<&'a StepMemo>,
 }
 

@@ -741,3 +741,72 @@ fn per_step_choice_keeps_the_least_loss_proposal() {
     let again = run(&mut s);
     assert_eq!(trace.steps.iter().map(|t| t.net).collect::<Vec<_>>(), again.steps.iter().map(|t| t.net).collect::<Vec<_>>());
 }
+
+/// MetaLearn's `n_gradEst` test plans (`plan_t_each`): on two threads, each
+/// with its own copy of the set and of the planner, they are the plans one
+/// `plan_t` call per draw gives, in the draws' order, bit for bit.
+#[test]
+fn test_plans_side_by_side_are_the_plans_of_one_call_each() {
+    use metatamp_tamp::learn::plan_t::plan_t_each;
+    let d = domain();
+    let cfg = PlanTConfig { max_reinit_rounds: 0, ..small_plan_t() };
+    let draws: Vec<(Problem, u64)> = (0..4).map(|k| (generate(&d, "train_cyl_wide", 2, 40 + k).unwrap(), 900 + k)).collect();
+    let key = |pi: &Option<metatamp_tamp::learn::plan_t::SampledPlan>| {
+        pi.as_ref().map(|pi| {
+            let thetas: Vec<u64> = pi.trace.steps.iter().flat_map(|s| s.theta.iter().chain(&s.features).map(|v| v.to_bits())).collect();
+            (pi.loss.value.to_bits(), pi.complete, thetas)
+        })
+    };
+    let mut s = set(&d, 2, &[8], 3);
+    let one_by_one: Vec<_> = draws.iter().map(|(p, seed)| key(&plan_t(&d, p, &mut s, None, &cfg, &mut RrtConnect::new(1), &mut SeededRng::seed_from_u64(*seed)).unwrap())).collect();
+    assert!(one_by_one.iter().filter(|k| k.as_ref().is_some_and(|(_, _, t)| !t.is_empty())).count() >= 2, "too few plans to compare: {one_by_one:?}");
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let side_by_side: Vec<_> = pool.install(|| plan_t_each(&d, &draws, &mut s, None, &cfg, &mut RrtConnect::new(7)).unwrap()).iter().map(key).collect();
+    assert_eq!(one_by_one, side_by_side);
+}
+
+/// PlanT's draws keep each state's features in a memo: the same
+/// assignments executed with and without it give the same features and θ
+/// at every step, and a second assignment, which reaches other states,
+/// gets its own features, not the first one's.
+#[test]
+fn a_feature_memo_changes_no_executed_plan() {
+    use metatamp_tamp::step::StepMemo;
+    let d = domain();
+    let cfg = small_plan_t().exec;
+    // Runs networks 0…0, 1…1 (0 where an operator has one), 0…0 on one
+    // executor, as PlanT's draws do.
+    let run = |p: &Problem, s: &mut SpecializerSet, memo: Option<&StepMemo>| {
+        let sk = SkeletonGenerator::new(&d, p).unwrap().next_skeleton().unwrap().unwrap();
+        let mut exec = StepExecutor::new(&d, p, &cfg, 77, std::time::Instant::now()).unwrap();
+        exec.memo = memo;
+        let mut planner = RrtConnect::new(3);
+        [0, 1, 0]
+            .iter()
+            .map(|&net| {
+                let a: Vec<usize> = sk.steps.iter().map(|st| net.min(s.active_indices(st.operator).len() - 1)).collect();
+                let t = execute_assignment(&mut exec, s, &sk, &a, &mut planner).unwrap();
+                t.steps.iter().map(|st| (st.features.iter().chain(&st.theta).map(|v| v.to_bits()).collect::<Vec<_>>(), st.q.iter().map(|v| v.to_bits()).collect::<Vec<_>>())).collect::<Vec<_>>()
+            })
+            .collect::<Vec<_>>()
+    };
+    // Random networks: the first set whose two assignments both execute
+    // their first step (so step 1 is reached from two different states).
+    let mut compared = 0;
+    for seed in 0..40 {
+        let p = generate(&d, "train_cyl_wide", 1, seed).unwrap();
+        let mut s = set(&d, 1, &[4], seed);
+        let memo = StepMemo::caching();
+        let with = run(&p, &mut s, Some(&memo));
+        if with[0].len() < 2 || with[1].len() < 2 {
+            continue;
+        }
+        assert_ne!(with[0][1], with[1][1], "the two assignments should reach different states at step 1");
+        assert_eq!(with, run(&p, &mut s, None), "seed {seed}: the memo changed an executed plan");
+        compared += 1;
+        if compared == 2 {
+            return;
+        }
+    }
+    panic!("only {compared} of 40 sets executed two steps with both assignments");
+}

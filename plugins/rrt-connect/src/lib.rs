@@ -445,6 +445,20 @@ impl MotionPlanner for RrtConnect {
     fn set_seed(&mut self, seed: u64) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
     }
+
+    /// The same parameters, empty trees; the caller seeds it.
+    fn duplicate(&self) -> Option<Box<dyn MotionPlanner>> {
+        Some(Box::new(RrtConnect {
+            range: self.range,
+            goal_bias: self.goal_bias,
+            max_iterations: self.max_iterations,
+            max_restarts: self.max_restarts,
+            direct: self.direct,
+            shortcut: self.shortcut,
+            shortcut_attempts: self.shortcut_attempts,
+            ..RrtConnect::new(0)
+        }))
+    }
 }
 
 #[cfg(test)]

@@ -51,7 +51,7 @@ use crate::domain::Domain;
 use crate::problem::Problem;
 use crate::search::SearchConfig;
 use crate::skeleton::SkeletonGenerator;
-use crate::step::{Obstructions, StepExecutor};
+use crate::step::{Obstructions, StepExecutor, StepMemo};
 
 #[derive(Debug, Clone)]
 pub struct PlanTConfig {
@@ -167,7 +167,12 @@ pub fn plan_t(
     let mut obstructions = Obstructions::default();
     planner.set_seed(rng.random::<u64>());
     let ik_seed = rng.random::<u64>();
+    // The draws start from the same state and often share their first
+    // steps: each state's features are computed once (`StepMemo::remember`;
+    // in `Score` mode the memo keeps no step outcomes and seeds nothing).
+    let memo = StepMemo::caching();
     let mut exec = StepExecutor::new(domain, problem, &cfg.exec, ik_seed, std::time::Instant::now())?;
+    exec.memo = Some(&memo);
     let mut reinitialized = 0;
     let mut partial: Vec<PlanTrace> = Vec::new();
     for round in 0..=cfg.max_reinit_rounds {
@@ -254,21 +259,79 @@ pub fn plan_t(
     if !cfg.partial_plans {
         return Ok(None);
     }
+    // Losses only for the longest prefixes: a shorter one is never chosen.
+    let longest = partial.iter().map(|t| t.steps.len()).max().unwrap_or(0);
     let mut best: Option<(PlanTrace, TrajectoryLoss)> = None;
     for trace in partial {
-        if trace.steps.is_empty() {
+        if trace.steps.is_empty() || trace.steps.len() < longest {
             continue;
         }
         let loss = trajectory_loss(domain, set, &trace)?;
-        let better = match &best {
-            None => true,
-            Some((b, bl)) => trace.steps.len() > b.steps.len() || (trace.steps.len() == b.steps.len() && loss.value < bl.value),
-        };
-        if better {
+        if best.as_ref().is_none_or(|(_, bl)| loss.value < bl.value) {
             best = Some((trace, loss));
         }
     }
     Ok(best.map(|(trace, loss)| SampledPlan { trace, loss, complete: false, scored: 0, reinitialized, lessons: 0 }))
+}
+
+/// `PlanT` on each of `draws` (a problem and the seed of its RNG), side by
+/// side on rayon's threads (each with its own copy of `set` and a
+/// [`MotionPlanner::duplicate`] of `planner`; one after another when the
+/// planner cannot be duplicated, or when `cfg` lets PlanT re-initialise
+/// networks, which changes the set). Each call depends only on its problem,
+/// its seed and the weights, so the plans, in `draws`' order, are the same
+/// whatever the thread count: MetaLearn's `n_gradEst` test plans.
+pub fn plan_t_each(
+    domain: &Domain,
+    draws: &[(Problem, u64)],
+    set: &mut SpecializerSet,
+    t: Option<u64>,
+    cfg: &PlanTConfig,
+    planner: &mut dyn MotionPlanner,
+) -> Result<Vec<Option<SampledPlan>>, LearnError> {
+    use rand::SeedableRng;
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let one = |set: &mut SpecializerSet, planner: &mut dyn MotionPlanner, (problem, seed): &(Problem, u64)| plan_t(domain, problem, set, t, cfg, planner, &mut SeededRng::seed_from_u64(*seed));
+    let workers = if cfg.max_reinit_rounds == 0 { rayon::current_num_threads().min(draws.len()).max(1) } else { 1 };
+    let mut extra: Vec<(SpecializerSet, Box<dyn MotionPlanner>)> = Vec::new();
+    for _ in 1..workers {
+        let Some(p) = planner.duplicate() else { break };
+        extra.push((set.try_clone()?, p));
+    }
+    if extra.is_empty() {
+        return draws.iter().map(|d| one(set, planner, d)).collect();
+    }
+    let slots: Vec<Mutex<Option<Result<Option<SampledPlan>, LearnError>>>> = draws.iter().map(|_| Mutex::new(None)).collect();
+    let next = AtomicUsize::new(0);
+    let work = |set: &mut SpecializerSet, planner: &mut dyn MotionPlanner| loop {
+        let i = next.fetch_add(1, Ordering::SeqCst);
+        let Some(d) = draws.get(i) else { return };
+        let r = one(set, planner, d);
+        let failed = r.is_err();
+        *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
+        if failed {
+            // The first error in order is returned; later draws need not run.
+            next.fetch_max(draws.len(), Ordering::SeqCst);
+            return;
+        }
+    };
+    std::thread::scope(|scope| {
+        for (s, p) in extra.iter_mut() {
+            let work = &work;
+            scope.spawn(move || work(s, p.as_mut()));
+        }
+        work(set, planner);
+    });
+    let mut out = Vec::with_capacity(draws.len());
+    for slot in slots {
+        match slot.into_inner().unwrap_or_else(|e| e.into_inner()) {
+            Some(r) => out.push(r?),
+            // Skipped after an earlier error, which was returned above.
+            None => return Err(LearnError::Setup("PlanT: a draw was not run".into())),
+        }
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

@@ -35,7 +35,7 @@ use crate::domain::Domain;
 use crate::script_api::StateView;
 use crate::search::SearchStats;
 use crate::skeleton::Skeleton;
-use crate::step::{StepExecutor, StepMode, StepSpec};
+use crate::step::{Remembered, StepExecutor, StepMode, StepSpec};
 
 /// One executed step.
 #[derive(Clone)]
@@ -149,7 +149,11 @@ fn run_plan(
     let mut steps = Vec::with_capacity(skeleton.steps.len());
     let mut stats = SearchStats::default();
     for (j, st) in skeleton.steps.iter().enumerate() {
-        let features = set.features(exec.domain, st.operator, &state, &st.args, j)?;
+        // Features are a function of the state: with a memo, once per state.
+        let features = match exec.memo {
+            Some(m) => m.remember(Remembered::Features, &st.args, j, &state, &mut || set.features(exec.domain, st.operator, &state, &st.args, j))?,
+            None => set.features(exec.domain, st.operator, &state, &st.args, j)?,
+        };
         let p = choose(exec, set, planner, j, &state, features, &mut stats)?;
         if let Some((why, obstruction)) = p.failure {
             steps.push(p.step);
