@@ -25,9 +25,11 @@ pub struct SkeletonStep {
     pub add: Vec<GroundAtom>,
 }
 
+/// A plan skeleton. Its steps are shared: a clone (the step memo's answers,
+/// PlanT's pool) copies a pointer, not the steps.
 #[derive(Debug, Clone)]
 pub struct Skeleton {
-    pub steps: Vec<SkeletonStep>,
+    pub steps: std::sync::Arc<[SkeletonStep]>,
 }
 
 impl std::fmt::Display for Skeleton {
@@ -149,7 +151,7 @@ impl<'d> SkeletonGenerator<'d> {
     pub fn next_skeleton(&mut self) -> Result<Option<Skeleton>, ScriptError> {
         let _phase = metatamp_world::profile::enter(metatamp_world::profile::Phase::Symbolic);
         let Some(plan) = self.inner.next_plan() else { return Ok(None) };
-        let steps = plan
+        let steps: Vec<SkeletonStep> = plan
             .steps
             .iter()
             .map(|s| {
@@ -157,7 +159,7 @@ impl<'d> SkeletonGenerator<'d> {
                 SkeletonStep { operator: s.operator, args: s.arg_names.clone(), add }
             })
             .collect();
-        Ok(Some(Skeleton { steps }))
+        Ok(Some(Skeleton { steps: steps.into() }))
     }
 
     /// Adds infeasibility fluents to the initial state (the generator replans).
