@@ -29,7 +29,8 @@
 //! first steps repeat those steps exactly (at three objects 93 % of its step
 //! executions repeat one already made). The memo also keeps what the
 //! strategy computes from a state alone ([`StepMemo::remember`]: the
-//! networks' features and bases) and the skeleton generator's answers
+//! networks' features and bases, and each network's θ at the weights'
+//! generation) and the skeleton generator's answers
 //! ([`StepMemo::skeletons`], [`crate::skeleton::Skeletons`]). A cached outcome is replayed with the
 //! counters it added (motion calls, validity checks, IK failures), so a
 //! search with a caching memo returns what the same search with a seeding
@@ -479,14 +480,17 @@ fn state_bits(state: &StateView, extra: usize) -> Vec<u64> {
     bits
 }
 
-/// A script value a strategy computes from the state alone, kept by
-/// [`StepMemo::remember`].
+/// A value a strategy computes from the state alone (and, for θ, the
+/// weights), kept by [`StepMemo::remember`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Remembered {
     /// The domain's `features(state, args, step)`.
     Features,
     /// Operator `operator`'s `learned.base` entry `index`.
     Base { operator: usize, index: usize },
+    /// θ of network `net` of operator `operator` at weights `generation`
+    /// (`SpecializerSet::weights_generation`).
+    Theta { operator: usize, net: usize, generation: u64 },
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]

@@ -163,3 +163,25 @@ fn skeleton_answers_are_keyed_by_every_call_before_them() {
     assert_eq!(through_memo(&with_fact), a);
     assert_eq!(through_memo(&without[..2]), b[..2]);
 }
+
+/// The memo keeps each network's θ per state and weights generation: a memo
+/// kept across a change of weights (as a learner that steps between two
+/// `L_S` calls would keep it) gives the new weights' search, not the old θ.
+#[test]
+fn a_memo_kept_across_a_weight_change_searches_with_the_new_weights() {
+    let d = domain();
+    let mut s = set(&d, 2, 5);
+    activate(&mut s, 0);
+    let cfg = SearchConfig { timeout: Duration::from_secs(20), max_effort: Some(20), record_attempts: true, ..SearchConfig::default() };
+    let p = generate(&d, "train_cyl_wide", 2, 64).unwrap();
+    let memo = StepMemo::caching();
+    let before = decided(&search(&d, &p, &mut s, &cfg, &memo));
+    for (a, i) in s.all_nets() {
+        let w: Vec<f64> = s.params(a, i).unwrap().iter().map(|w| w + 0.05).collect();
+        s.set_params(a, i, &w).unwrap();
+    }
+    let kept = decided(&search(&d, &p, &mut s, &cfg, &memo));
+    let fresh = decided(&search(&d, &p, &mut s, &cfg, &StepMemo::seeding()));
+    assert_ne!(before, fresh, "the new weights should search differently");
+    assert_eq!(kept, fresh, "a memo kept across the change replayed the old weights' θ");
+}

@@ -101,6 +101,8 @@ pub struct SpecializerSet {
     /// so that a copy's draws can be replayed on the original
     /// ([`Self::replay_reinitializations`]).
     reinit_log: Vec<(u64, usize, usize)>,
+    /// Bumped by every access that may change weights ([`Self::weights_generation`]).
+    generation: u64,
 }
 
 impl std::fmt::Debug for SpecializerSet {
@@ -156,6 +158,7 @@ impl SpecializerSet {
             trained: Vec::new(),
             groups: Vec::new(),
             reinit_log: Vec::new(),
+            generation: 0,
         };
         let view = probe.view();
         let objects: Vec<String> = probe.scene.objects.iter().map(|o| o.name.clone()).collect();
@@ -202,6 +205,7 @@ impl SpecializerSet {
             trained: self.trained.clone(),
             groups: self.groups.clone(),
             reinit_log: self.reinit_log.clone(),
+            generation: self.generation,
         })
     }
 
@@ -270,7 +274,15 @@ impl SpecializerSet {
         self.backend.as_ref()
     }
     pub fn backend_mut(&mut self) -> &mut dyn SpecializerBackend {
+        self.generation += 1;
         self.backend.as_mut()
+    }
+    /// Changes whenever the weights may have changed ([`Self::backend_mut`],
+    /// [`Self::set_params`], re-initialisation); a copy starts at its
+    /// original's. A θ kept for (state, network, generation) is the θ the
+    /// network would propose again (`step::Remembered::Theta`).
+    pub fn weights_generation(&self) -> u64 {
+        self.generation
     }
 
     /// Flat parameters of σ_a^i (the backend's documented layout).
@@ -282,6 +294,7 @@ impl SpecializerSet {
         Ok(p)
     }
     pub fn set_params(&mut self, a: usize, i: usize, p: &[f64]) -> Result<(), LearnError> {
+        self.generation += 1;
         let id = self.nets[a][i];
         self.backend.set_params(id, p).map_err(backend_err(&self.backend_name, format!("writing network {i} of operator {a}")))
     }
@@ -481,8 +494,8 @@ impl ThetaStrategy for LearnedStrategy<'_> {
 
 fn learned_candidates(set: &mut SpecializerSet, ctx: &StepContext<'_>) -> Result<Vec<Candidate>, ScriptError> {
     let a = ctx.operator;
-    // Features and bases are functions of the state: a search with a memo
-    // computes each once per state (`StepMemo::remember`).
+    // Features and bases are functions of the state, θ of the state and the
+    // weights: a search with a memo computes each once (`StepMemo::remember`).
     let remember = |what: Remembered, f: &mut dyn FnMut() -> Result<Vec<f64>, ScriptError>| match ctx.memo {
         Some(m) => m.remember(what, ctx.args, ctx.step, ctx.state, f),
         None => f(),
@@ -499,7 +512,10 @@ fn learned_candidates(set: &mut SpecializerSet, ctx: &StepContext<'_>) -> Result
             bases[k] = Some(remember(Remembered::Base { operator: a, index: k }, &mut || set.base(ctx.domain, a, k, ctx.state, ctx.args, ctx.step))?);
         }
         let base = bases[k].as_deref().expect("filled above");
-        let theta = set.theta_from(ctx.domain, a, i, &x, base).map_err(|e| to_script(ctx.domain, e))?;
+        // θ is a function of the state and the weights: once per state and
+        // weights generation.
+        let generation = set.weights_generation();
+        let theta = remember(Remembered::Theta { operator: a, net: i, generation }, &mut || set.theta_from(ctx.domain, a, i, &x, base).map_err(|e| to_script(ctx.domain, e)))?;
         let label = match (&ctx.domain.operators[a].learned_route, set.groups[a][i]) {
             (Some(r), Some(g)) => format!("net {i} ({})", r.groups[g]),
             _ => format!("net {i}"),
