@@ -181,7 +181,7 @@ pub enum SkeletonCall {
 /// the calls before it, and whether the goal is unachievable.
 #[derive(Default)]
 pub struct SkeletonMemo {
-    answers: std::collections::HashMap<Vec<SkeletonCall>, Option<Skeleton>>,
+    answers: crate::step::MemoMap<Vec<SkeletonCall>, Option<Skeleton>>,
     unachievable: Option<Option<String>>,
 }
 

@@ -480,6 +480,46 @@ fn state_bits(state: &StateView, extra: usize) -> Vec<u64> {
     bits
 }
 
+/// The memo's maps: keyed by exact bits and names, looked up for every step
+/// of every `L_S` search, so hashed with a multiply-rotate hash (FxHash's
+/// scheme) rather than SipHash (about a seventh of SS's time at five
+/// objects). Only lookups depend on it, never an order.
+pub type MemoMap<K, V> = HashMap<K, V, std::hash::BuildHasherDefault<MemoHasher>>;
+
+/// The hasher of [`MemoMap`].
+#[derive(Default, Clone, Copy)]
+pub struct MemoHasher(u64);
+
+impl std::hash::Hasher for MemoHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        let mut chunks = bytes.chunks_exact(8);
+        for c in &mut chunks {
+            self.write_u64(u64::from_le_bytes(c.try_into().expect("8 bytes")));
+        }
+        let rest = chunks.remainder();
+        if !rest.is_empty() {
+            let mut w = [0u8; 8];
+            w[..rest.len()].copy_from_slice(rest);
+            self.write_u64(u64::from_le_bytes(w));
+        }
+    }
+    fn write_u8(&mut self, v: u8) {
+        self.write_u64(u64::from(v));
+    }
+    fn write_u32(&mut self, v: u32) {
+        self.write_u64(u64::from(v));
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+}
+
 /// A value a strategy computes from the state alone (and, for θ, the
 /// weights), kept by [`StepMemo::remember`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -534,8 +574,8 @@ struct Known {
 /// step from its key; [`StepMemo::caching`] also keeps the outcomes.
 pub struct StepMemo {
     cache: bool,
-    known: Mutex<HashMap<StepKey, Known>>,
-    values: Mutex<HashMap<ValueKey, Vec<f64>>>,
+    known: Mutex<MemoMap<StepKey, Known>>,
+    values: Mutex<MemoMap<ValueKey, Vec<f64>>>,
     skeletons: Mutex<SkeletonMemo>,
     hits: AtomicU64,
     misses: AtomicU64,
@@ -544,7 +584,7 @@ pub struct StepMemo {
 impl StepMemo {
     /// Seeds every step from its key and keeps every outcome.
     pub fn caching() -> Self {
-        Self { cache: true, known: Mutex::new(HashMap::new()), values: Mutex::new(HashMap::new()), skeletons: Mutex::new(SkeletonMemo::default()), hits: AtomicU64::new(0), misses: AtomicU64::new(0) }
+        Self { cache: true, known: Mutex::new(MemoMap::default()), values: Mutex::new(MemoMap::default()), skeletons: Mutex::new(SkeletonMemo::default()), hits: AtomicU64::new(0), misses: AtomicU64::new(0) }
     }
     /// Seeds every step from its key; keeps nothing (what a caching memo
     /// must reproduce).
