@@ -725,8 +725,7 @@ fn per_step_choice_keeps_the_least_loss_proposal() {
     for net in s.active_indices(a) {
         let mut assignment = vec![0; sk.steps.len()];
         assignment[0] = net;
-        let mut one = sk.clone();
-        one.steps.truncate(1);
+        let one = metatamp_tamp::skeleton::Skeleton { steps: sk.steps[..1].into() };
         let mut exec = StepExecutor::new(&d, &p, &cfg, 3, std::time::Instant::now()).unwrap();
         let t = execute_assignment(&mut exec, &mut s, &one, &assignment[..1], &mut RrtConnect::new(1)).unwrap();
         if t.complete() {

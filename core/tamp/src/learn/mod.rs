@@ -38,6 +38,7 @@ pub use specializers::{LearnedStrategy, SharedSpecializers, SpecializerSet};
 pub use subset::{SubsetConfig, zero_one_loss};
 pub use trajectory::{PlanTrace, StepGrad, TraceStep, TrajectoryLoss, execute_assignment, trajectory_loss};
 
+use metatamp_plugin_api::MotionPlanner;
 use metatamp_plugin_api::specializer::BackendError;
 use metatamp_script::ScriptError;
 
@@ -65,4 +66,25 @@ pub fn mix_seed(seed: u64, a: u64, b: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
+}
+
+/// Runs `work` on up to `workers` threads side by side: this one with `set`
+/// and `planner`, each other with its own copy of the set and a
+/// [`MotionPlanner::duplicate`] of the planner (fewer threads when the
+/// planner cannot be duplicated). `work` takes its jobs from a shared
+/// counter, so what it computes must not depend on which thread ran a job
+/// (`L_S`'s searches, MetaLearn's test plans). Returns the threads used.
+pub(crate) fn on_copies(set: &mut SpecializerSet, planner: &mut dyn MotionPlanner, workers: usize, work: &(dyn Fn(&mut SpecializerSet, &mut dyn MotionPlanner) + Sync)) -> Result<usize, LearnError> {
+    let mut extra: Vec<(SpecializerSet, Box<dyn MotionPlanner>)> = Vec::new();
+    for _ in 1..workers {
+        let Some(p) = planner.duplicate() else { break };
+        extra.push((set.try_clone()?, p));
+    }
+    std::thread::scope(|scope| {
+        for (s, p) in extra.iter_mut() {
+            scope.spawn(move || work(s, p.as_mut()));
+        }
+        work(set, planner);
+    });
+    Ok(1 + extra.len())
 }

@@ -294,14 +294,6 @@ pub fn plan_t_each(
     use std::sync::atomic::{AtomicUsize, Ordering};
     let one = |set: &mut SpecializerSet, planner: &mut dyn MotionPlanner, (problem, seed): &(Problem, u64)| plan_t(domain, problem, set, t, cfg, planner, &mut SeededRng::seed_from_u64(*seed));
     let workers = if cfg.max_reinit_rounds == 0 { rayon::current_num_threads().min(draws.len()).max(1) } else { 1 };
-    let mut extra: Vec<(SpecializerSet, Box<dyn MotionPlanner>)> = Vec::new();
-    for _ in 1..workers {
-        let Some(p) = planner.duplicate() else { break };
-        extra.push((set.try_clone()?, p));
-    }
-    if extra.is_empty() {
-        return draws.iter().map(|d| one(set, planner, d)).collect();
-    }
     let slots: Vec<Mutex<Option<Result<Option<SampledPlan>, LearnError>>>> = draws.iter().map(|_| Mutex::new(None)).collect();
     let next = AtomicUsize::new(0);
     let work = |set: &mut SpecializerSet, planner: &mut dyn MotionPlanner| loop {
@@ -316,13 +308,7 @@ pub fn plan_t_each(
             return;
         }
     };
-    std::thread::scope(|scope| {
-        for (s, p) in extra.iter_mut() {
-            let work = &work;
-            scope.spawn(move || work(s, p.as_mut()));
-        }
-        work(set, planner);
-    });
+    super::on_copies(set, planner, workers, &work)?;
     let mut out = Vec::with_capacity(draws.len());
     for slot in slots {
         match slot.into_inner().unwrap_or_else(|e| e.into_inner()) {

@@ -90,11 +90,6 @@ pub fn zero_one_loss(
         return Err(LearnError::Setup(format!("subset loss: {} step memos for {n} problems", m.len())));
     }
     let workers = rayon::current_num_threads().min(n).max(1);
-    let mut extra: Vec<(SpecializerSet, Box<dyn MotionPlanner>)> = Vec::new();
-    for _ in 1..workers {
-        let Some(p) = planner.duplicate() else { break };
-        extra.push((set.try_clone()?, p));
-    }
     let failed = AtomicU64::new(0);
     // Per problem, how far its failed search got (summed in problem order,
     // so the loss does not depend on which thread searched what).
@@ -124,13 +119,7 @@ pub fn zero_one_loss(
             }
         }
     };
-    std::thread::scope(|scope| {
-        for (s, p) in extra.iter_mut() {
-            let work = &work;
-            scope.spawn(move || work(s, p.as_mut()));
-        }
-        work(set, planner);
-    });
+    super::on_copies(set, planner, workers, &work)?;
     if let Some(e) = first_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
         return Err(e);
     }
