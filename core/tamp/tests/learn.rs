@@ -741,29 +741,6 @@ fn per_step_choice_keeps_the_least_loss_proposal() {
     assert_eq!(trace.steps.iter().map(|t| t.net).collect::<Vec<_>>(), again.steps.iter().map(|t| t.net).collect::<Vec<_>>());
 }
 
-/// MetaLearn's `n_gradEst` test plans (`plan_t_each`): on two threads, each
-/// with its own copy of the set and of the planner, they are the plans one
-/// `plan_t` call per draw gives, in the draws' order, bit for bit.
-#[test]
-fn test_plans_side_by_side_are_the_plans_of_one_call_each() {
-    use metatamp_tamp::learn::plan_t::plan_t_each;
-    let d = domain();
-    let cfg = PlanTConfig { max_reinit_rounds: 0, ..small_plan_t() };
-    let draws: Vec<(Problem, u64)> = (0..4).map(|k| (generate(&d, "train_cyl_wide", 2, 40 + k).unwrap(), 900 + k)).collect();
-    let key = |pi: &Option<metatamp_tamp::learn::plan_t::SampledPlan>| {
-        pi.as_ref().map(|pi| {
-            let thetas: Vec<u64> = pi.trace.steps.iter().flat_map(|s| s.theta.iter().chain(&s.features).map(|v| v.to_bits())).collect();
-            (pi.loss.value.to_bits(), pi.complete, thetas)
-        })
-    };
-    let mut s = set(&d, 2, &[8], 3);
-    let one_by_one: Vec<_> = draws.iter().map(|(p, seed)| key(&plan_t(&d, p, &mut s, None, &cfg, &mut RrtConnect::new(1), &mut SeededRng::seed_from_u64(*seed)).unwrap())).collect();
-    assert!(one_by_one.iter().filter(|k| k.as_ref().is_some_and(|(_, _, t)| !t.is_empty())).count() >= 2, "too few plans to compare: {one_by_one:?}");
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-    let side_by_side: Vec<_> = pool.install(|| plan_t_each(&d, &draws, &mut s, None, &cfg, &mut RrtConnect::new(7)).unwrap()).iter().map(key).collect();
-    assert_eq!(one_by_one, side_by_side);
-}
-
 /// PlanT's draws keep each state's features in a memo: the same
 /// assignments executed with and without it give the same features and θ
 /// at every step, and a second assignment, which reaches other states,

@@ -37,7 +37,7 @@ use metatamp_plugin_api::specializer::AdamConfig;
 use metatamp_world::SeededRng;
 
 use super::ad::{AdConfig, TaskData};
-use super::plan_t::{PlanTConfig, plan_t_each};
+use super::plan_t::{PlanTConfig, plan_t};
 use super::services::CoreServices;
 use super::specializers::SpecializerSet;
 use super::subset::SubsetConfig;
@@ -213,15 +213,10 @@ pub fn meta_learn_iteration(domain: &Domain, cfg: &MetaConfig, state: &mut MetaS
     wj.backend_mut().zero_grad();
     let mut touched: Vec<(usize, usize)> = Vec::new();
     let mut total = 0.0;
-    // Drawn in the order one loop would draw them; the plans are the same
-    // whatever the thread count (`plan_t_each`).
-    let mut draws = Vec::with_capacity(cfg.n_grad_est.max(1));
     for _ in 0..cfg.n_grad_est.max(1) {
         let problem = test.sample(domain, &mut rng)?;
-        draws.push((problem, rng.random::<u64>()));
-    }
-    for pi in plan_t_each(domain, &draws, &mut wj, None, &pt, planner)? {
-        let Some(pi) = pi else { continue };
+        let mut prng = SeededRng::seed_from_u64(rng.random::<u64>());
+        let Some(pi) = plan_t(domain, &problem, &mut wj, None, &pt, planner, &mut prng)? else { continue };
         stats.test_plans += 1;
         stats.test_feasible += usize::from(pi.complete);
         stats.test_with_gradient += usize::from(pi.loss.grads.iter().any(|g| g.grad_y.iter().any(|v| *v != 0.0)));

@@ -274,52 +274,6 @@ pub fn plan_t(
     Ok(best.map(|(trace, loss)| SampledPlan { trace, loss, complete: false, scored: 0, reinitialized, lessons: 0 }))
 }
 
-/// `PlanT` on each of `draws` (a problem and the seed of its RNG), side by
-/// side on rayon's threads (each with its own copy of `set` and a
-/// [`MotionPlanner::duplicate`] of `planner`; one after another when the
-/// planner cannot be duplicated, or when `cfg` lets PlanT re-initialise
-/// networks, which changes the set). Each call depends only on its problem,
-/// its seed and the weights, so the plans, in `draws`' order, are the same
-/// whatever the thread count: MetaLearn's `n_gradEst` test plans.
-pub fn plan_t_each(
-    domain: &Domain,
-    draws: &[(Problem, u64)],
-    set: &mut SpecializerSet,
-    t: Option<u64>,
-    cfg: &PlanTConfig,
-    planner: &mut dyn MotionPlanner,
-) -> Result<Vec<Option<SampledPlan>>, LearnError> {
-    use rand::SeedableRng;
-    use std::sync::Mutex;
-    use std::sync::atomic::{AtomicUsize, Ordering};
-    let one = |set: &mut SpecializerSet, planner: &mut dyn MotionPlanner, (problem, seed): &(Problem, u64)| plan_t(domain, problem, set, t, cfg, planner, &mut SeededRng::seed_from_u64(*seed));
-    let workers = if cfg.max_reinit_rounds == 0 { rayon::current_num_threads().min(draws.len()).max(1) } else { 1 };
-    let slots: Vec<Mutex<Option<Result<Option<SampledPlan>, LearnError>>>> = draws.iter().map(|_| Mutex::new(None)).collect();
-    let next = AtomicUsize::new(0);
-    let work = |set: &mut SpecializerSet, planner: &mut dyn MotionPlanner| loop {
-        let i = next.fetch_add(1, Ordering::SeqCst);
-        let Some(d) = draws.get(i) else { return };
-        let r = one(set, planner, d);
-        let failed = r.is_err();
-        *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
-        if failed {
-            // The first error in order is returned; later draws need not run.
-            next.fetch_max(draws.len(), Ordering::SeqCst);
-            return;
-        }
-    };
-    super::on_copies(set, planner, workers, &work)?;
-    let mut out = Vec::with_capacity(draws.len());
-    for slot in slots {
-        match slot.into_inner().unwrap_or_else(|e| e.into_inner()) {
-            Some(r) => out.push(r?),
-            // Skipped after an earlier error, which was returned above.
-            None => return Err(LearnError::Setup("PlanT: a draw was not run".into())),
-        }
-    }
-    Ok(out)
-}
-
 #[cfg(test)]
 mod tests {
     use rand::SeedableRng;
