@@ -425,11 +425,7 @@ impl StepKey {
             z ^ (z >> 31)
         }
         fn text(mut h: u64, s: &str) -> u64 {
-            for c in s.as_bytes().chunks(8) {
-                let mut w = [0u8; 8];
-                w[..c.len()].copy_from_slice(c);
-                h = mix(h, u64::from_le_bytes(w));
-            }
+            for_each_word(s.as_bytes(), |w| h = mix(h, w));
             mix(h, s.len() as u64)
         }
         let mut h = mix(mix(mix(0x5_7e9_5eed, problem), self.index as u64), self.operator as u64);
@@ -480,6 +476,16 @@ fn state_bits(state: &StateView, extra: usize) -> Vec<u64> {
     bits
 }
 
+/// `bytes` as little-endian 64-bit words, the last one zero-padded (the
+/// step keys' seed and the memo's hash both fold them).
+fn for_each_word(bytes: &[u8], mut f: impl FnMut(u64)) {
+    for c in bytes.chunks(8) {
+        let mut w = [0u8; 8];
+        w[..c.len()].copy_from_slice(c);
+        f(u64::from_le_bytes(w));
+    }
+}
+
 /// The memo's maps: keyed by exact bits and names, looked up for every step
 /// of every `L_S` search, so hashed with a multiply-rotate hash (FxHash's
 /// scheme) rather than SipHash (about a seventh of SS's time at five
@@ -495,16 +501,7 @@ impl std::hash::Hasher for MemoHasher {
         self.0
     }
     fn write(&mut self, bytes: &[u8]) {
-        let mut chunks = bytes.chunks_exact(8);
-        for c in &mut chunks {
-            self.write_u64(u64::from_le_bytes(c.try_into().expect("8 bytes")));
-        }
-        let rest = chunks.remainder();
-        if !rest.is_empty() {
-            let mut w = [0u8; 8];
-            w[..rest.len()].copy_from_slice(rest);
-            self.write_u64(u64::from_le_bytes(w));
-        }
+        for_each_word(bytes, |w| self.write_u64(w));
     }
     fn write_u8(&mut self, v: u8) {
         self.write_u64(u64::from(v));

@@ -73,8 +73,8 @@ pub fn mix_seed(seed: u64, a: u64, b: u64) -> u64 {
 /// [`MotionPlanner::duplicate`] of the planner (fewer threads when the
 /// planner cannot be duplicated). `work` takes its jobs from a shared
 /// counter, so what it computes must not depend on which thread ran a job
-/// (`L_S`'s searches, MetaLearn's test plans). Returns the threads used.
-pub(crate) fn on_copies(set: &mut SpecializerSet, planner: &mut dyn MotionPlanner, workers: usize, work: &(dyn Fn(&mut SpecializerSet, &mut dyn MotionPlanner) + Sync)) -> Result<usize, LearnError> {
+/// (`L_S`'s searches).
+pub(crate) fn on_copies(set: &mut SpecializerSet, planner: &mut dyn MotionPlanner, workers: usize, work: &(dyn Fn(&mut SpecializerSet, &mut dyn MotionPlanner) + Sync)) -> Result<(), LearnError> {
     let mut extra: Vec<(SpecializerSet, Box<dyn MotionPlanner>)> = Vec::new();
     for _ in 1..workers {
         let Some(p) = planner.duplicate() else { break };
@@ -86,5 +86,5 @@ pub(crate) fn on_copies(set: &mut SpecializerSet, planner: &mut dyn MotionPlanne
         }
         work(set, planner);
     });
-    Ok(1 + extra.len())
+    Ok(())
 }
